@@ -1,0 +1,28 @@
+# Set-up and the main jobs. Every target installs what it needs into .venv first.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.hearshape-installed
+
+.PHONY: install demo test bench clean
+
+$(STAMP): pyproject.toml constraints.txt
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@echo "installing hearshape and its dependencies into $(VENV) (about a minute on a fresh machine)"
+	# torch==2.13.0 stands in the same command as everything that depends on it: the CPU build
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt torch==2.13.0 -e ".[dev]"
+	@touch $@
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/hearshape demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/spectra.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis build *.egg-info

@@ -1,0 +1,144 @@
+"""The smallest eigenpairs of ``L u = lam M u``: shift-invert Lanczos over a sparse Cholesky factor.
+
+``L`` is symmetric positive semi-definite and ``M`` symmetric positive definite, so for a shift
+``sigma < 0`` the matrix ``L - sigma M`` is positive definite and a Cholesky factorization solves
+with it. ARPACK's shift-invert mode then finds the eigenvalues nearest ``sigma``, the smallest ones,
+from a fixed start vector, so results repeat exactly run to run.
+
+Factorizations, fastest first as measured in docs/benchmarks.md: ``"cholespy"`` (CHOLMOD bundled in
+a wheel), ``"cholmod"`` (scikit-sparse over the system's SuiteSparse), ``"superlu"`` (scipy,
+always present). ``"auto"`` takes the first one importable. Small problems are solved densely.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import scipy.linalg
+from scipy import sparse
+from scipy.sparse import linalg as splinalg
+
+from hearshape.errors import InvalidOptionError, SpectrumError
+
+__all__ = ["FACTORIZATIONS", "available_factorizations", "smallest_eigenpairs"]
+
+DENSE_LIMIT = 600  # below this many degrees of freedom a dense solver is faster and exact
+
+Solve = Callable[[np.ndarray], np.ndarray]
+
+
+def _cholespy(A: sparse.csr_array) -> Solve:
+    from cholespy import CholeskySolverD, MatrixType
+
+    A = A.tocoo()
+    solver = CholeskySolverD(
+        A.shape[0], A.row.astype(np.int32), A.col.astype(np.int32), A.data.astype(np.float64), MatrixType.COO
+    )
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        b = np.ascontiguousarray(b, dtype=np.float64)
+        x = np.empty_like(b)
+        solver.solve(b, x)
+        return x
+
+    return solve
+
+
+def _cholmod(A: sparse.csr_array) -> Solve:
+    from sksparse.cholmod import cholesky
+
+    return cholesky(sparse.csc_matrix(A))
+
+
+def _superlu(A: sparse.csr_array) -> Solve:
+    # a symmetric ordering and no pivoting: what a Cholesky-like LU of an SPD matrix wants
+    lu = splinalg.splu(
+        sparse.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
+    )
+    return lu.solve
+
+
+FACTORIZATIONS: dict[str, Callable[[sparse.csr_array], Solve]] = {
+    "cholespy": _cholespy,
+    "cholmod": _cholmod,
+    "superlu": _superlu,
+}
+
+_MODULES = {"cholespy": "cholespy", "cholmod": "sksparse.cholmod", "superlu": "scipy.sparse.linalg"}
+
+
+def available_factorizations() -> list[str]:
+    """Names of the factorizations importable here, fastest first."""
+    import importlib.util
+
+    out = []
+    for name, module in _MODULES.items():
+        try:
+            found = importlib.util.find_spec(module) is not None
+        except ModuleNotFoundError:
+            found = False
+        if found:
+            out.append(name)
+    return out
+
+
+def _factorize(A: sparse.csr_array, factorization: str) -> Solve:
+    if factorization == "auto":
+        factorization = available_factorizations()[0]
+    if factorization not in FACTORIZATIONS:
+        raise InvalidOptionError(
+            f"factorization should be 'auto' or one of {sorted(FACTORIZATIONS)}, got {factorization!r}"
+        )
+    try:
+        return FACTORIZATIONS[factorization](A)
+    except ImportError as exc:
+        raise InvalidOptionError(
+            f"factorization {factorization!r} is not installed ({exc}); available here: "
+            f"{available_factorizations()}"
+        ) from None
+
+
+def smallest_eigenpairs(
+    L: sparse.sparray,
+    M: sparse.sparray,
+    n: int,
+    *,
+    sigma: float,
+    vectors: bool = False,
+    factorization: str = "auto",
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The ``n`` smallest eigenpairs of ``L u = lam M u``.
+
+    Parameters
+    ----------
+    L : (D, D) sparse, symmetric positive semi-definite
+    M : (D, D) sparse, symmetric positive definite
+    n : how many eigenpairs, ``n < D``
+    sigma : negative shift, small against the smallest non-zero eigenvalue
+    vectors : also return the eigenvectors
+    factorization : ``"auto"``, ``"cholespy"``, ``"cholmod"`` or ``"superlu"``
+
+    Returns
+    -------
+    evals : (n,) float64 ascending
+    evecs : (D, n) float64 M-orthonormal, or None
+    """
+    D = L.shape[0]
+    if n > D:
+        raise SpectrumError(f"asked for {n} eigenpairs of a problem with only {D} degrees of freedom")
+    if not sigma < 0:
+        raise InvalidOptionError(f"sigma should be negative, got {sigma}")
+    if D <= DENSE_LIMIT or n >= D - 1:
+        w, U = scipy.linalg.eigh(L.toarray(), M.toarray(), subset_by_index=[0, n - 1])
+        return w, (U if vectors else None)
+    A = (sparse.csr_array(L) - sigma * sparse.csr_array(M)).tocsr()
+    solve = _factorize(A, factorization)
+    op = splinalg.LinearOperator((D, D), matvec=solve, dtype=np.float64)
+    v0 = np.random.default_rng(0).standard_normal(D)  # fixed: the same answer on every run
+    result = splinalg.eigsh(L, n, M, sigma=sigma, OPinv=op, v0=v0, return_eigenvectors=vectors)
+    if vectors:
+        w, U = result
+        order = np.argsort(w)
+        return w[order], U[:, order]
+    return np.sort(result), None

@@ -1,0 +1,39 @@
+"""The one small error hierarchy of hearshape.
+
+Every error a user can cause derives from :class:`HearshapeError`, so the CLI can answer any of them
+with one clear line and exit code 2, and Python callers can catch them all at once. Messages say what
+was expected and what came.
+"""
+
+from __future__ import annotations
+
+
+class HearshapeError(Exception):
+    """Base class of every error that bad input, options or configuration can cause."""
+
+
+class InvalidShapeError(HearshapeError, ValueError):
+    """A mesh, point cloud or contour that a computation cannot accept as it is."""
+
+
+class ShapeIOError(HearshapeError, OSError):
+    """A file that is missing, empty, unreadable or of a format hearshape does not read."""
+
+
+class InvalidOptionError(HearshapeError, ValueError):
+    """An option value outside what a component or function accepts."""
+
+
+class UnknownComponentError(HearshapeError, KeyError):
+    """A (kind, name) pair that no registered plugin provides."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class DuplicateComponentError(HearshapeError):
+    """Two plugins register components of the same kind under the same name."""
+
+
+class SpectrumError(HearshapeError, ArithmeticError):
+    """The eigenvalue problem cannot give what was asked (too many eigenvalues, disconnected operator)."""

@@ -1,0 +1,213 @@
+"""Reading and writing shapes.
+
+| extension | gives |
+|---|---|
+| .ply | Mesh, or PointCloud when the file has no faces |
+| .obj .off .stl | Mesh (trimesh, with ``process=False``: vertices kept as they are, in order) |
+| .xyz .txt .pts | PointCloud from the first three columns, or Contour from two columns |
+| .npy | PointCloud from (N, 3), Contour from (N, 2) |
+| .npz | Mesh from ``verts`` and ``faces``; PointCloud from ``points``; Contour from ``contour`` |
+| .mat | Mesh from a MATLAB struct (or top-level variables) with ``VERT`` and 1-based ``TRIV`` |
+
+``force`` turns what a file holds into another shape type where that is well defined: ``"points"``
+keeps a mesh's vertices, ``"contour"`` takes the boundary loop of a flat mesh.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from hearshape.errors import InvalidShapeError, ShapeIOError
+from hearshape.shapes import Contour, Mesh, PointCloud, Shape, boundary_contour
+
+__all__ = ["load", "save", "atomic_path", "READERS"]
+
+FORCE = ("mesh", "points", "contour")
+
+
+def load(path: str | os.PathLike, *, force: str | None = None) -> Shape:
+    """Read a mesh, point cloud or contour from a file (see the module docstring for formats).
+
+    Parameters
+    ----------
+    path : the file
+    force : ``None`` (what the file holds), ``"mesh"``, ``"points"`` or ``"contour"``
+
+    Raises
+    ------
+    ShapeIOError : missing, empty or unreadable file, unknown extension
+    InvalidShapeError : a file whose arrays break the shape contracts (NaN, bad indices, ...)
+    """
+    if force is not None and force not in FORCE:
+        raise InvalidShapeError(f"force should be one of {FORCE} or None, got {force!r}")
+    p = Path(path)
+    if not p.exists():
+        raise ShapeIOError(f"{p}: no such file")
+    if p.is_dir():
+        raise ShapeIOError(f"{p}: is a folder, expected a shape file")
+    if p.stat().st_size == 0:
+        raise ShapeIOError(f"{p}: file is empty")
+    ext = p.suffix.lower()
+    if ext not in READERS:
+        raise ShapeIOError(f"{p}: unknown format {ext or '(no extension)'}; expected one of {sorted(READERS)}")
+    try:
+        shape = READERS[ext](p)
+    except (InvalidShapeError, ShapeIOError) as exc:
+        raise type(exc)(f"{p}: {exc}") from None
+    except Exception as exc:  # a reader's own error: the file is not what its extension says
+        raise ShapeIOError(f"{p}: cannot read as {ext[1:].upper()}: {type(exc).__name__}: {exc}") from None
+    return _convert(shape, force, p)
+
+
+def _convert(shape: Shape, force: str | None, p: Path) -> Shape:
+    if force is None or force == shape.kind:
+        return shape
+    if force == "points":
+        return PointCloud(shape.points)
+    if force == "contour" and isinstance(shape, Mesh):
+        try:
+            return boundary_contour(shape)
+        except InvalidShapeError as exc:
+            raise InvalidShapeError(f"{p}: {exc}") from None
+    raise InvalidShapeError(f"{p}: holds a {shape.kind}, which cannot be read as a {force}")
+
+
+def _trimesh(p: Path) -> Shape:
+    import trimesh
+
+    loaded = trimesh.load(str(p), process=False, maintain_order=True)
+    if isinstance(loaded, trimesh.Scene):
+        if not loaded.geometry:
+            raise ShapeIOError("file holds no geometry")
+        loaded = loaded.to_mesh() if hasattr(loaded, "to_mesh") else loaded.dump(concatenate=True)
+    if isinstance(loaded, trimesh.PointCloud):
+        return PointCloud(np.asarray(loaded.vertices))
+    if len(loaded.faces) == 0:
+        if len(loaded.vertices) == 0:
+            raise ShapeIOError("file holds no vertices")
+        return PointCloud(np.asarray(loaded.vertices))
+    return Mesh(np.asarray(loaded.vertices), np.asarray(loaded.faces))
+
+
+def _points_array(a: np.ndarray) -> Shape:
+    if a.ndim != 2 or a.shape[1] < 2:
+        raise InvalidShapeError(f"expected an (N, 3) point array or an (N, 2) contour, got shape {a.shape}")
+    if a.shape[1] == 2:
+        return Contour(a)
+    return PointCloud(a[:, :3])
+
+
+def _text(p: Path) -> Shape:
+    a = np.loadtxt(p, ndmin=2, comments=("#", "//"))
+    if a.size == 0:
+        raise ShapeIOError("file holds no points")
+    return _points_array(a)
+
+
+def _npy(p: Path) -> Shape:
+    return _points_array(np.load(p, allow_pickle=False))
+
+
+def _npz(p: Path) -> Shape:
+    with np.load(p, allow_pickle=False) as z:
+        keys = set(z.files)
+        if {"verts", "faces"} <= keys:
+            return Mesh(z["verts"], z["faces"])
+        if "points" in keys:
+            return PointCloud(z["points"])
+        if "contour" in keys:
+            return Contour(z["contour"])
+    raise InvalidShapeError(
+        f"expected arrays 'verts' and 'faces' (a mesh), 'points' (a point cloud) or 'contour', "
+        f"got {sorted(keys)}"
+    )
+
+
+def _mat(p: Path) -> Shape:
+    import scipy.io
+
+    try:
+        data = scipy.io.loadmat(p, squeeze_me=True, struct_as_record=False)
+    except NotImplementedError:
+        raise ShapeIOError("MATLAB v7.3 (HDF5) files are not read; save it with -v7 in MATLAB") from None
+    candidates = [data] + [v for k, v in data.items() if not k.startswith("__")]
+    for c in candidates:
+        get = c.get if isinstance(c, dict) else lambda key, c=c: getattr(c, key, None)
+        vert, triv = get("VERT"), get("TRIV")
+        if vert is not None and triv is not None:
+            triv = np.asarray(triv)
+            if triv.size and np.asarray(triv).min() < 1:
+                raise InvalidShapeError(
+                    f"TRIV should hold 1-based MATLAB indices, got a minimum index of {int(triv.min())}"
+                )
+            return Mesh(np.asarray(vert, dtype=np.float64), triv.astype(np.int64) - 1)
+    names = sorted(k for k in data if not k.startswith("__"))
+    raise InvalidShapeError(f"expected a struct (or variables) with fields VERT and TRIV, got variables {names}")
+
+
+READERS = {
+    ".ply": _trimesh,
+    ".obj": _trimesh,
+    ".off": _trimesh,
+    ".stl": _trimesh,
+    ".xyz": _text,
+    ".txt": _text,
+    ".pts": _text,
+    ".npy": _npy,
+    ".npz": _npz,
+    ".mat": _mat,
+}
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[Path]:
+    """A temporary path beside ``path`` that replaces it only when the block succeeds.
+
+    Refuses to replace an existing file unless ``overwrite``; on an error nothing is left behind.
+    """
+    dest = Path(path)
+    if dest.exists() and not overwrite:
+        raise ShapeIOError(f"{dest} exists; pass overwrite=True (CLI: --overwrite) to replace it")
+    if not dest.parent.exists():
+        raise ShapeIOError(f"{dest.parent}: no such folder")
+    fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.", suffix=dest.suffix)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, dest)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def save(path: str | os.PathLike, shape: Shape, *, overwrite: bool = False) -> Path:
+    """Write a shape: meshes and point clouds as PLY, OBJ, OFF or STL (trimesh), any shape as NPZ."""
+    dest = Path(path)
+    ext = dest.suffix.lower()
+    with atomic_path(dest, overwrite=overwrite) as tmp:
+        if ext == ".npz":
+            if isinstance(shape, Mesh):
+                np.savez(tmp, verts=shape.verts, faces=shape.faces)
+            elif isinstance(shape, Contour):
+                np.savez(tmp, contour=shape.points)
+            else:
+                np.savez(tmp, points=shape.points)
+        elif ext in (".ply", ".obj", ".off", ".stl"):
+            import trimesh
+
+            if isinstance(shape, Mesh):
+                geom = trimesh.Trimesh(shape.verts, shape.faces, process=False)
+            elif isinstance(shape, PointCloud) and ext == ".ply":
+                geom = trimesh.PointCloud(shape.points)
+            else:
+                raise ShapeIOError(f"a {shape.kind} cannot be written as {ext}; use .npz")
+            geom.export(str(tmp), file_type=ext[1:])
+        else:
+            raise ShapeIOError(f"{dest}: unknown format {ext or '(no extension)'} for writing; use .ply or .npz")
+    return dest

@@ -1,0 +1,154 @@
+"""The component registry, keyed by (kind, class name), filled by pluggy hooks.
+
+``build_plugin_manager`` loads the built-in plugins and then the ``hearshape`` entry points;
+``Registry.from_plugin_manager`` asks every registration hook for its classes. Nothing happens at
+import time: ``default_registry()`` builds the process-wide registry on first use, and tests build
+fresh ones.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import inspect
+import os
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import pluggy
+
+from hearshape import hookspecs
+from hearshape.discretization import Discretization
+from hearshape.errors import DuplicateComponentError, HearshapeError, UnknownComponentError
+
+__all__ = ["KINDS", "Registry", "build_plugin_manager", "default_registry", "ENTRY_POINT_GROUP"]
+
+ENTRY_POINT_GROUP = "hearshape"
+AUTOLOAD_ENV = "HEARSHAPE_DISABLE_PLUGIN_AUTOLOAD"
+
+
+@dataclass(frozen=True)
+class Kind:
+    name: str
+    hook: str
+    base: type
+
+
+KINDS: dict[str, Kind] = {
+    k.name: k for k in [Kind("discretization", "hearshape_register_discretizations", Discretization)]
+}
+
+BUILTIN_PLUGINS = ("hearshape.plugins.discretizations",)
+
+
+def build_plugin_manager(autoload: bool = True) -> pluggy.PluginManager:
+    """A plugin manager with hearshape's hookspecs, the built-in plugins and, unless disabled, the
+    plugins of the ``hearshape`` entry-point group.
+
+    Autoloading is skipped when ``autoload`` is false or the environment variable
+    ``HEARSHAPE_DISABLE_PLUGIN_AUTOLOAD`` is set. A hook implementation with a misspelled name fails.
+    """
+    pm = pluggy.PluginManager(hookspecs.PROJECT)
+    pm.add_hookspecs(hookspecs)
+    for module in BUILTIN_PLUGINS:
+        pm.register(importlib.import_module(module), name=module)
+    if autoload and not os.environ.get(AUTOLOAD_ENV):
+        pm.load_setuptools_entrypoints(ENTRY_POINT_GROUP)
+    pm.check_pending()
+    return pm
+
+
+class Registry:
+    """Component classes by kind and class name."""
+
+    def __init__(self, components: dict[str, dict[str, type]] | None = None):
+        self._components = {kind: {} for kind in KINDS}
+        for kind, classes in (components or {}).items():
+            for cls in classes.values():
+                self.add(kind, cls)
+
+    @classmethod
+    def from_plugin_manager(cls, pm: pluggy.PluginManager) -> Registry:
+        registry = cls()
+        for kind in KINDS.values():
+            # each implementation is called on its own, so an error can name the plugin at fault
+            for impl in getattr(pm.hook, kind.hook).get_hookimpls():
+                for component in impl.function() or []:
+                    registry.add(kind.name, component, plugin=impl.plugin_name)
+        return registry
+
+    def add(self, kind: str, cls: type, *, plugin: str | None = None) -> None:
+        """Register ``cls`` under its class name; a second class of the same name raises."""
+        base = self._kind(kind).base
+        if not (inspect.isclass(cls) and issubclass(cls, base)):
+            raise HearshapeError(
+                f"plugin {plugin or '?'} registered {cls!r} as a {kind}; expected a subclass of "
+                f"{base.__module__}.{base.__qualname__}"
+            )
+        if inspect.isabstract(cls):
+            raise HearshapeError(f"plugin {plugin or '?'} registered the abstract class {cls.__qualname__} as a {kind}")
+        table = self._components[kind]
+        old = table.get(cls.__name__)
+        if old is not None and old is not cls:
+            raise DuplicateComponentError(
+                f"two {kind}s are named {cls.__name__}: {old.__module__}.{old.__qualname__} and "
+                f"{cls.__module__}.{cls.__qualname__}; rename one of them"
+            )
+        table[cls.__name__] = cls
+
+    def _kind(self, kind: str) -> Kind:
+        if kind not in KINDS:
+            raise UnknownComponentError(f"unknown kind {kind!r}; kinds are: {', '.join(KINDS)}")
+        return KINDS[kind]
+
+    def names(self, kind: str) -> list[str]:
+        """Registered names of one kind, sorted."""
+        self._kind(kind)
+        return sorted(self._components[kind])
+
+    def kinds(self) -> list[str]:
+        return list(KINDS)
+
+    def get(self, kind: str, name: str) -> type:
+        """The class registered as ``name``; an unknown name raises with the close matches."""
+        table = self._components[self._kind(kind).name]
+        if name in table:
+            return table[name]
+        folded = {n.lower(): n for n in table}
+        close = difflib.get_close_matches(name.lower(), list(folded), n=3, cutoff=0.6)
+        hint = f" Did you mean {' or '.join(repr(folded[c]) for c in close)}?" if close else ""
+        known = ", ".join(sorted(table)) or "(none)"
+        raise UnknownComponentError(
+            f"unknown {kind} {name!r}.{hint} Registered {kind}s: {known}. Components of other packages "
+            f"register through the entry-point group {ENTRY_POINT_GROUP!r} (see docs/plugins.md)"
+        )
+
+    def create(self, kind: str, name: str, /, **kwargs: Any) -> Any:
+        """An instance of the component ``name`` with hyperparameters ``kwargs``."""
+        cls = self.get(kind, name)
+        try:
+            inspect.signature(cls).bind(**kwargs)
+        except TypeError as exc:
+            params = [p for p in inspect.signature(cls).parameters if p not in ("args", "kwargs")]
+            raise UnknownComponentError(
+                f"{name} does not take {sorted(kwargs)}: {exc}; its options are {params}"
+            ) from None
+        return cls(**kwargs)
+
+    def rows(self, kind: str | None = None) -> list[tuple[str, str, str, str]]:
+        """(kind, name, module, one-line summary) for every component, or those of one kind."""
+        kinds = [self._kind(kind).name] if kind else list(KINDS)
+        out = []
+        for k in kinds:
+            for name in self.names(k):
+                cls = self._components[k][name]
+                doc = inspect.getdoc(cls) or ""
+                out.append((k, name, cls.__module__, doc.strip().splitlines()[0] if doc else ""))
+        return out
+
+
+@cache
+def default_registry() -> Registry:
+    """The registry of this process: built-ins and installed plugins, built on first use."""
+    return Registry.from_plugin_manager(build_plugin_manager())

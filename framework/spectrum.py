@@ -1,0 +1,296 @@
+"""Laplace-Beltrami spectra of shapes: one at a time, or many in parallel with a cache."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hearshape import eigen
+from hearshape.discretization import Discretization
+from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeError, SpectrumError
+from hearshape.shapes import Mesh, Shape, largest_component, repair as repair_mesh
+
+__all__ = ["Spectrum", "spectrum", "spectra", "resolve_discretization"]
+
+NORMALIZE = ("none", "area")
+COMPONENTS = ("error", "largest")
+DEFAULT_DISCRETIZATION = "CubicFEM"
+
+
+@dataclass(frozen=True, eq=False)
+class Spectrum:
+    """The ``k`` smallest non-zero Laplace-Beltrami eigenvalues of a shape.
+
+    Attributes
+    ----------
+    eigenvalues : (k,) float64, ascending, the zero eigenvalue dropped
+    discretization : the discretization's registered name
+    options : its options
+    k, normalize : as asked
+    n_vertices : V, points of the shape the spectrum was computed on
+    n_dofs : D, degrees of freedom of the discretization
+    area : the shape's measure ``1 @ M @ 1`` (surface area; length for contours)
+    eigenvectors : (V, k) float64 at the vertices, M-orthonormal on all D dofs, or None
+    vertices : (V,) int64 indices into the input's points, when components='largest' kept a subset
+    seconds : wall time of the computation
+    """
+
+    eigenvalues: np.ndarray
+    discretization: str
+    options: dict[str, Any]
+    k: int
+    normalize: str
+    n_vertices: int
+    n_dofs: int
+    area: float
+    eigenvectors: np.ndarray | None = None
+    vertices: np.ndarray | None = None
+    seconds: float = field(default=0.0, compare=False)
+
+    def to_json(self, **extra: Any) -> dict[str, Any]:
+        """A JSON-ready dict, ``extra`` first (``hearshape spectrum --format json`` adds the path)."""
+        out = dict(extra)
+        for key in ("discretization", "options", "k", "normalize", "n_vertices", "n_dofs", "area"):
+            out[key] = getattr(self, key)
+        out["eigenvalues"] = self.eigenvalues.tolist()
+        out["seconds"] = round(self.seconds, 6)
+        return out
+
+
+def resolve_discretization(discretization: str | Discretization | type | dict, registry=None) -> Discretization:
+    """A Discretization from a registered name, a class, an instance, or a ``class_path``/``init_args`` dict."""
+    if isinstance(discretization, Discretization):
+        return discretization
+    if isinstance(discretization, type) and issubclass(discretization, Discretization):
+        return discretization()
+    if registry is None:
+        from hearshape.registry import default_registry
+
+        registry = default_registry()
+    if isinstance(discretization, str):
+        return registry.create("discretization", discretization)
+    if isinstance(discretization, dict) and "class_path" in discretization:
+        name = str(discretization["class_path"]).rsplit(".", 1)[-1]
+        return registry.create("discretization", name, **dict(discretization.get("init_args") or {}))
+    raise InvalidOptionError(
+        f"discretization should be a registered name, a Discretization or a class_path dict, "
+        f"got {type(discretization).__name__}"
+    )
+
+
+def _prepare(shape: Shape, components: str, repair: bool) -> tuple[Shape, np.ndarray | None]:
+    if components not in COMPONENTS:
+        raise InvalidOptionError(f"components should be one of {COMPONENTS}, got {components!r}")
+    if not isinstance(shape, Mesh):
+        return shape, None
+    if repair:
+        shape = repair_mesh(shape)
+    if components == "largest" and shape.components().max() > 0:
+        return largest_component(shape)
+    return shape, None
+
+
+def spectrum(
+    shape: Shape | str | os.PathLike,
+    discretization: str | Discretization | type | dict = DEFAULT_DISCRETIZATION,
+    k: int = 30,
+    normalize: str = "none",
+    eigenvectors: bool = False,
+    *,
+    components: str = "error",
+    repair: bool = False,
+    factorization: str = "auto",
+) -> Spectrum:
+    """The ``k`` smallest non-zero eigenvalues of the Laplace-Beltrami operator of ``shape``.
+
+    Parameters
+    ----------
+    shape : a Mesh, PointCloud or Contour, or a path that :func:`hearshape.load` reads
+    discretization : registered name (``"CubicFEM"``, ``"LinearFEM"``, ...), class or instance
+    k : number of non-zero eigenvalues
+    normalize : ``"none"``, or ``"area"`` to multiply by ``area ** (2 / dim)`` (scale-invariant)
+    eigenvectors : also return the eigenvectors at the vertices
+    components : ``"error"`` refuses a mesh of several connected components; ``"largest"`` keeps the
+        one of largest area
+    repair : first merge duplicate vertices and drop degenerate faces and unreferenced vertices
+    factorization : sparse factorization of the shift-invert solves, see :mod:`hearshape.eigen`
+    """
+    start = time.perf_counter()
+    if isinstance(shape, (str, os.PathLike)):
+        from hearshape.io import load
+
+        shape = load(shape)
+    if not isinstance(shape, Shape):
+        raise InvalidShapeError(f"shape should be a Mesh, PointCloud, Contour or path, got {type(shape).__name__}")
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise InvalidOptionError(f"k should be a positive integer, got {k!r}")
+    if normalize not in NORMALIZE:
+        raise InvalidOptionError(f"normalize should be one of {NORMALIZE}, got {normalize!r}")
+    disc = resolve_discretization(discretization)
+    shape, kept = _prepare(shape, components, repair)
+    L, M = disc.assemble(shape)
+    D = L.shape[0]
+    if k + 1 > D:
+        raise SpectrumError(
+            f"k={k} needs {k + 1} eigenvalues (with the zero one), but {disc.name} gives only {D} degrees "
+            f"of freedom on this {shape.kind} of {shape.n_points} points; ask for k <= {D - 1} or refine it"
+        )
+    area = float(M.sum())
+    scale = area ** (-2.0 / disc.dim)  # eigenvalues of a unit-measure shape are O(1)
+    w, U = eigen.smallest_eigenpairs(
+        L, M, k + 1, sigma=-1e-3 * scale, vectors=eigenvectors, factorization=factorization
+    )
+    zeros = int(np.sum(w <= 1e-8 * w[-1]))
+    if zeros != 1:
+        raise SpectrumError(
+            f"{disc.name} has {zeros} zero eigenvalues on this {shape.kind}; expected one. The operator "
+            "is disconnected (several components, or points too far apart for their neighbourhoods)"
+        )
+    evals = w[1:]
+    if normalize == "area":
+        evals = evals * area ** (2.0 / disc.dim)
+    evals.setflags(write=False)
+    vecs = None
+    if U is not None:
+        vecs = np.ascontiguousarray(U[: shape.n_points, 1:])
+    return Spectrum(
+        eigenvalues=evals,
+        discretization=disc.name,
+        options=disc.options,
+        k=int(k),
+        normalize=normalize,
+        n_vertices=shape.n_points,
+        n_dofs=D,
+        area=area,
+        eigenvectors=vecs,
+        vertices=kept,
+        seconds=time.perf_counter() - start,
+    )
+
+
+# -- many spectra: parallel, cached ---------------------------------------------------------------
+
+
+def _cache_root(cache: bool | str | os.PathLike) -> Path | None:
+    if cache is False or cache is None:
+        return None
+    if cache is True:
+        base = os.environ.get("HEARSHAPE_CACHE_DIR") or os.path.join(
+            os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "hearshape"
+        )
+        return Path(base) / "spectra"
+    return Path(cache)
+
+
+def _worker_init() -> None:
+    # one BLAS thread per worker: the workers are the parallelism
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        pass
+
+
+def _compute(item: Shape | str | os.PathLike, config: dict[str, Any]) -> Spectrum:
+    return spectrum(item, **config)
+
+
+def spectra(
+    shapes: Iterable[Shape | str | os.PathLike],
+    discretization: str | Discretization | type | dict = DEFAULT_DISCRETIZATION,
+    k: int = 30,
+    normalize: str = "none",
+    eigenvectors: bool = False,
+    *,
+    components: str = "error",
+    repair: bool = False,
+    workers: int = 1,
+    cache: bool | str | os.PathLike = True,
+    progress: bool = True,
+    factorization: str = "auto",
+    names: list[str] | None = None,
+) -> list[Spectrum]:
+    """Spectra of many shapes, in input order, computed by ``workers`` processes, with a cache.
+
+    The cache (``cache=True``: ``$HEARSHAPE_CACHE_DIR``, else ``~/.cache/hearshape``, ``/spectra``;
+    a path; or ``False``) is keyed by the content of each shape and the whole configuration:
+    discretization class and options, k, normalize, eigenvectors, components, repair. Entries are
+    written atomically; one that fails to read or to match its checksum is computed again.
+    A shape that fails raises :class:`HearshapeError` naming it (by ``names[i]`` when given, else
+    its path or position); nothing is returned then.
+    """
+    from hearshape.cache import SpectrumCache, spectrum_key
+    from hearshape.io import load
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InvalidOptionError(f"workers should be a positive integer, got {workers!r}")
+    items = list(shapes)
+    disc = resolve_discretization(discretization)
+    config = dict(
+        discretization=disc, k=k, normalize=normalize, eigenvectors=eigenvectors,
+        components=components, repair=repair, factorization=factorization,
+    )
+    store = SpectrumCache(_cache_root(cache)) if _cache_root(cache) else None
+    if names is None:
+        names = [str(s) if isinstance(s, (str, os.PathLike)) else f"shape {i}" for i, s in enumerate(items)]
+    results: list[Spectrum | None] = [None] * len(items)
+    keys: list[str | None] = [None] * len(items)
+    todo = []
+    for i, item in enumerate(items):
+        if store is not None:
+            try:
+                shape = load(item) if isinstance(item, (str, os.PathLike)) else item
+            except HearshapeError as exc:
+                raise type(exc)(str(exc)) from None
+            keys[i] = spectrum_key(shape, disc, config)
+            results[i] = store.get(keys[i])
+            items[i] = shape
+        if results[i] is None:
+            todo.append(i)
+    bar = _progress(len(todo), progress)
+    try:
+        if workers == 1 or len(todo) <= 1:
+            for i in todo:
+                results[i] = _named(names[i], _compute, items[i], config)
+                _store(store, keys[i], results[i])
+                bar.update(1)
+        else:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("forkserver")
+            with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx, initializer=_worker_init) as pool:
+                futures = {i: pool.submit(_compute, items[i], config) for i in todo}
+                for i, fut in futures.items():
+                    results[i] = _named(names[i], fut.result)
+                    _store(store, keys[i], results[i])
+                    bar.update(1)
+    finally:
+        bar.close()
+    return results  # type: ignore[return-value]
+
+
+def _named(name: str, fn, *args):
+    try:
+        return fn(*args)
+    except HearshapeError as exc:
+        raise type(exc)(f"{name}: {exc}" if not str(exc).startswith(name) else str(exc)) from None
+
+
+def _store(store, key, result) -> None:
+    if store is not None and key is not None:
+        store.put(key, result)
+
+
+def _progress(total: int, enabled: bool):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc="spectra", unit="shape", disable=not enabled or total <= 1, leave=False)
+

@@ -1,0 +1,56 @@
+"""The point-cloud Laplacian of robust_laplacian (Sharp & Crane 2020)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+
+from hearshape.discretization import Discretization
+from hearshape.errors import InvalidOptionError, InvalidShapeError
+from hearshape.shapes import Mesh, PointCloud
+
+
+class PointCloudLaplacian(Discretization):
+    """Laplacian of a point cloud from local Delaunay triangulations of its neighbourhoods (tufted cover).
+
+    Takes point clouds, and meshes by their vertices alone (the faces are ignored). The mass is
+    lumped: each point's share of the estimated surface area.
+
+    Parameters
+    ----------
+    n_neighbors : neighbours of each point in its local triangulation
+    mollify_factor : intrinsic mollification, relative to the mean edge length
+    """
+
+    accepts = (PointCloud, Mesh)
+
+    def __init__(self, n_neighbors: int = 30, mollify_factor: float = 1e-5):
+        if int(n_neighbors) != n_neighbors or n_neighbors < 3:
+            raise InvalidOptionError(f"n_neighbors should be an integer of at least 3, got {n_neighbors!r}")
+        if not mollify_factor >= 0:
+            raise InvalidOptionError(f"mollify_factor should be non-negative, got {mollify_factor!r}")
+        self.n_neighbors = int(n_neighbors)
+        self.mollify_factor = float(mollify_factor)
+
+    def assemble(self, shape: PointCloud | Mesh) -> tuple[sparse.csr_array, sparse.csr_array]:
+        import robust_laplacian
+
+        self.check_type(shape)
+        points = shape.points
+        if points.shape[1] != 3:
+            raise InvalidShapeError(f"{self.name} needs 3D points, got shape {points.shape}")
+        if len(points) <= self.n_neighbors:
+            raise InvalidShapeError(
+                f"{self.name}(n_neighbors={self.n_neighbors}) needs more than {self.n_neighbors} points, "
+                f"got {len(points)}"
+            )
+        n_distinct = len(np.unique(points, axis=0))
+        if n_distinct < len(points):
+            raise InvalidShapeError(
+                f"{self.name}: {len(points) - n_distinct} points repeat another point's position; "
+                "remove the duplicates (numpy.unique(points, axis=0))"
+            )
+        L, M = robust_laplacian.point_cloud_laplacian(
+            np.array(points), mollify_factor=self.mollify_factor, n_neighbors=self.n_neighbors
+        )
+        return sparse.csr_array(L), sparse.csr_array(M)
