@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Literal, Optional
 
 import numpy as np
-from jsonargparse import ArgumentParser
+from jsonargparse import ActionConfigFile, ArgumentParser
 
 from hearshape.discretization import Discretization
 from hearshape.errors import HearshapeError
@@ -36,6 +36,8 @@ def _parser(**kwargs) -> ArgumentParser:
 
 def _spectrum_parser() -> ArgumentParser:
     p = _parser(description="Laplace-Beltrami spectra of meshes, point clouds and contours.")
+    p.add_argument("--config", action=ActionConfigFile, help="a YAML file (or string) of these options")
+    p.add_argument("--preset", type=Optional[str], default=None, help="a named config of registry.yaml (see --help)")
     p.add_argument("paths", nargs="+", help="shape files (PLY, OBJ, OFF, STL, XYZ, NPY, NPZ, MAT)")
     p.add_argument(
         "--discretization",
@@ -199,6 +201,27 @@ def _check_names(args: list[str]) -> None:
                 default_registry().get(flags[key], value)
 
 
+def _expand_presets(args: list[str]) -> list[str]:
+    """``--preset NAME`` becomes ``--config <its YAML>`` in place, so later options still override it."""
+    import yaml
+
+    from hearshape.registry import get_preset
+
+    out, i = [], 0
+    command = next((a for a in args if a in SUBCOMMANDS), None)
+    while i < len(args):
+        key, eq, value = args[i].partition("=")
+        if key == "--preset":
+            if not eq:
+                i += 1
+                value = args[i] if i < len(args) else ""
+            out += ["--config", yaml.safe_dump(get_preset(value, command))]
+        else:
+            out.append(args[i])
+        i += 1
+    return out
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the ``hearshape`` command with ``args`` (default: ``sys.argv[1:]``); return the exit code."""
     args = list(sys.argv[1:] if args is None else args)
@@ -208,6 +231,7 @@ def main(args: list[str] | None = None) -> int:
             parser.print_help()
             return 0
         _check_names(args)
+        args = _expand_presets(args)
         cfg = parser.parse_args(args)
         name = cfg.subcommand
         sub = cfg[name]

@@ -70,11 +70,15 @@ class Discretization(abc.ABC):
             want = " or ".join(t.__name__ for t in self.accepts)
             raise InvalidShapeError(f"{self.name} takes a {want}, got {type(shape).__name__}")
 
-    def check_mesh(self, mesh: Mesh, *, manifold: bool = True) -> None:
-        """Raise :class:`InvalidShapeError` with the first problem that makes ``mesh`` no FEM domain."""
+    def check_mesh(self, mesh: Mesh, *, manifold: bool = True, nonmanifold_hint: str = "") -> None:
+        """Raise :class:`InvalidShapeError` with the first problem that makes ``mesh`` no FEM domain.
+
+        ``nonmanifold_hint`` ends the message about non-manifold edges: what to use instead.
+        """
         problems = mesh_problems(mesh, manifold=manifold)
         if problems:
-            raise InvalidShapeError(f"{self.name}: {problems[0]}")
+            hint = f"; {nonmanifold_hint}" if nonmanifold_hint and "non-manifold" in problems[0] else ""
+            raise InvalidShapeError(f"{self.name}: {problems[0]}{hint}")
 
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.options.items())

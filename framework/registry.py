@@ -14,6 +14,7 @@ import inspect
 import os
 from dataclasses import dataclass
 from functools import cache
+from pathlib import Path
 from typing import Any
 
 import pluggy
@@ -146,6 +147,43 @@ class Registry:
                 doc = inspect.getdoc(cls) or ""
                 out.append((k, name, cls.__module__, doc.strip().splitlines()[0] if doc else ""))
         return out
+
+
+REGISTRY_ENV = "HEARSHAPE_REGISTRY"
+
+
+def registry_file() -> Path:
+    """The registry.yaml in use: ``$HEARSHAPE_REGISTRY``, else the one at the project root."""
+    return Path(os.environ.get(REGISTRY_ENV) or Path(__file__).resolve().parents[1] / "registry.yaml")
+
+
+def load_presets(path: str | os.PathLike | None = None) -> dict[str, dict[str, Any]]:
+    """The ``presets`` table of registry.yaml: name -> {command, summary, config}."""
+    import yaml
+
+    file = Path(path) if path else registry_file()
+    if not file.exists():
+        raise HearshapeError(f"{file}: no registry file (set {REGISTRY_ENV} to a registry.yaml)")
+    data = yaml.safe_load(file.read_text()) or {}
+    presets = data.get("presets") or {}
+    for name, preset in presets.items():
+        missing = {"command", "config"} - set(preset or {})
+        if missing:
+            raise HearshapeError(f"{file}: preset {name!r} lacks {sorted(missing)}")
+    return presets
+
+
+def get_preset(name: str, command: str | None = None, path: str | os.PathLike | None = None) -> dict[str, Any]:
+    """One preset's ``config``; an unknown name raises with the close matches."""
+    presets = load_presets(path)
+    if name not in presets:
+        close = difflib.get_close_matches(name, list(presets), n=3)
+        hint = f" Did you mean {' or '.join(map(repr, close))}?" if close else ""
+        raise UnknownComponentError(f"unknown preset {name!r}.{hint} Presets: {', '.join(sorted(presets))}")
+    preset = presets[name]
+    if command and preset["command"] != command:
+        raise HearshapeError(f"preset {name!r} is for 'hearshape {preset['command']}', not 'hearshape {command}'")
+    return preset["config"]
 
 
 @cache

@@ -31,7 +31,7 @@ __all__ = [
 
 def _as_points(array, name: str, dims: tuple[int, ...]) -> np.ndarray:
     try:
-        a = np.asarray(array, dtype=np.float64)
+        a = np.array(array, dtype=np.float64)  # a copy: the caller's array stays writable and ours can't change
     except (TypeError, ValueError) as exc:
         raise InvalidShapeError(f"{name} should be a numeric array, got {type(array).__name__}: {exc}") from None
     want = " or ".join(f"(N, {d})" for d in dims)
@@ -45,7 +45,6 @@ def _as_points(array, name: str, dims: tuple[int, ...]) -> np.ndarray:
         raise InvalidShapeError(
             f"{name} should be finite, got NaN or inf in {idx.size} rows (first: {idx[:5].tolist()})"
         )
-    a = np.ascontiguousarray(a)
     a.setflags(write=False)
     return a
 
@@ -100,7 +99,7 @@ class Mesh(Shape):
         if not np.issubdtype(faces.dtype, np.integer):
             if not np.issubdtype(faces.dtype, np.floating) or not np.all(faces == np.round(faces)):
                 raise InvalidShapeError(f"faces should hold integer indices, got dtype {faces.dtype}")
-        faces = np.ascontiguousarray(faces, dtype=np.int64)
+        faces = np.array(faces, dtype=np.int64)
         lo, hi = int(faces.min()), int(faces.max())
         if lo < 0 or hi >= len(verts):
             raise InvalidShapeError(

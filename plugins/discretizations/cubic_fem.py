@@ -20,6 +20,10 @@ class CubicFEM(Discretization):
 
     def assemble(self, shape: Mesh) -> tuple[sparse.csr_array, sparse.csr_array]:
         self.check_type(shape)
-        self.check_mesh(shape, manifold=True)
+        self.check_mesh(
+            shape,
+            nonmanifold_hint="CubicFEM needs a manifold mesh: use LinearFEM(nonmanifold='tufted') "
+            "(CLI: --discretization LinearFEM --discretization.nonmanifold tufted) or fix the mesh",
+        )
         L, M, _ = fem.assemble(shape.verts, shape.faces, 3)
         return L, M

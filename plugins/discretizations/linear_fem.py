@@ -39,7 +39,11 @@ class LinearFEM(Discretization):
 
     def assemble(self, shape: Mesh) -> tuple[sparse.csr_array, sparse.csr_array]:
         self.check_type(shape)
-        self.check_mesh(shape, manifold=self.nonmanifold == "error")
+        self.check_mesh(
+            shape,
+            manifold=self.nonmanifold == "error",
+            nonmanifold_hint="pass nonmanifold='tufted' (CLI: --discretization.nonmanifold tufted) to accept them",
+        )
         L, M, _ = fem.assemble(shape.verts, shape.faces, 1)
         if self.mass == "lumped":
             M = sparse.diags_array(np.asarray(M.sum(axis=1)).ravel(), format="csr")

@@ -1,0 +1,5 @@
+"""``python -m hearshape`` is the ``hearshape`` command."""
+
+from hearshape.cli import run
+
+run()

@@ -1,0 +1,60 @@
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hearshape.shapes import Mesh
+from hearshape.testing import icosphere
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = Path(os.environ.get("HEARSHAPE_TEST_DATA", ROOT.parent / "shared" / "data"))
+
+
+def data_file(relative: str) -> Path:
+    """A file of ../shared/data, or a skip that says why."""
+    path = DATA / relative
+    if not path.exists():
+        pytest.skip(f"real test meshes not found: {path} (set HEARSHAPE_TEST_DATA to the data folder)")
+    return path
+
+
+@pytest.fixture(autouse=True)
+def _private_cache(tmp_path, monkeypatch):
+    """Every test gets its own spectrum cache, so no test reads another's entries."""
+    monkeypatch.setenv("HEARSHAPE_CACHE_DIR", str(tmp_path / "cache"))
+
+
+@pytest.fixture(scope="session")
+def sphere2562() -> Mesh:
+    return icosphere(4)
+
+
+@pytest.fixture(scope="session")
+def sphere162() -> Mesh:
+    return icosphere(2)
+
+
+def sphere_eigenvalues(k: int) -> np.ndarray:
+    """l(l+1) with multiplicity 2l+1, l >= 1: the unit sphere's first k non-zero eigenvalues."""
+    return np.concatenate([[l * (l + 1)] * (2 * l + 1) for l in range(1, 20)])[:k].astype(float)
+
+
+def grid_square(n: int, jitter: float = 0.0, seed: int = 0) -> Mesh:
+    """The unit square [0, 1]^2 as an n x n grid of right triangles (open, Neumann boundary)."""
+    x, y = np.meshgrid(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
+    verts = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+    if jitter:
+        rng = np.random.default_rng(seed)
+        inner = (verts[:, 0] > 0) & (verts[:, 0] < 1) & (verts[:, 1] > 0) & (verts[:, 1] < 1)
+        verts[inner, :2] += jitter / n * rng.uniform(-1, 1, (inner.sum(), 2))
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
+    return Mesh(verts, faces)
+
+
+def square_eigenvalues(k: int) -> np.ndarray:
+    """pi^2 (m^2 + n^2), (m, n) != (0, 0): the Neumann unit square."""
+    vals = sorted(np.pi**2 * (m * m + n * n) for m in range(12) for n in range(12) if m or n)
+    return np.array(vals[:k])

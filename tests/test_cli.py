@@ -1,0 +1,148 @@
+"""The hearshape command as a user runs it: output formats, files, and every error as one line."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import hearshape
+from hearshape.cli import main
+from hearshape.testing import icosphere
+
+from conftest import data_file
+
+KEYS = ["path", "discretization", "options", "k", "normalize", "n_vertices", "n_dofs", "area", "eigenvalues", "seconds"]
+
+
+@pytest.fixture
+def mesh_file(tmp_path):
+    return str(hearshape.save(tmp_path / "sphere.ply", icosphere(2)))
+
+
+def test_json_lines_have_exactly_the_documented_keys(mesh_file, tmp_path, capsys):
+    other = str(hearshape.save(tmp_path / "big.off", hearshape.Mesh(icosphere(2).verts * 2, icosphere(2).faces)))
+    assert main(["spectrum", mesh_file, other, "-k", "6", "--format", "json", "--discretization", "LinearFEM",
+                 "--discretization.mass", "lumped"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 2
+    a, b = map(json.loads, lines)
+    assert list(a) == KEYS
+    assert a["path"] == mesh_file and a["discretization"] == "LinearFEM" and a["options"]["mass"] == "lumped"
+    assert a["k"] == 6 and a["normalize"] == "none" and a["n_vertices"] == 162 and a["n_dofs"] == 162
+    np.testing.assert_allclose(np.array(b["eigenvalues"]) * 4, a["eigenvalues"], rtol=1e-5)  # twice the size (OFF keeps ~8 digits)
+
+
+def test_table_and_default_discretization(mesh_file, capsys):
+    assert main(["spectrum", mesh_file, "-k", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "CubicFEM()" in out and "D=1442" in out
+    rows = [l.split() for l in out.splitlines() if not l.startswith("#")][1:]
+    assert [r[0] for r in rows] == ["1", "2", "3"]
+    assert float(rows[0][1]) == pytest.approx(2.0, rel=3e-2)  # l(l+1) on a coarse 162-vertex sphere
+
+
+def test_out_file_written_and_never_overwritten(mesh_file, tmp_path, capsys):
+    out = tmp_path / "spectra.npz"
+    assert main(["spectrum", mesh_file, "-k", "4", "--out", str(out), "--format", "json"]) == 0
+    with np.load(out) as z:
+        assert z["eigenvalues"].shape == (1, 4) and list(z["paths"]) == [mesh_file]
+        assert json.loads(str(z["config"]))["discretization"] == "CubicFEM"
+    before = out.read_bytes()
+    capsys.readouterr()
+    assert main(["spectrum", mesh_file, "-k", "5", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "exists; pass --overwrite" in err and out.read_bytes() == before
+    assert main(["spectrum", mesh_file, "-k", "5", "--out", str(out), "--overwrite", "true"]) == 0
+    with np.load(out) as z:
+        assert z["eigenvalues"].shape == (1, 5)
+
+
+def test_presets_and_config_files(mesh_file, tmp_path, capsys):
+    assert main(["spectrum", mesh_file, "--preset", "linear-lumped-k30", "-k", "3", "--format", "json"]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["discretization"] == "LinearFEM" and rec["options"]["mass"] == "lumped" and rec["k"] == 3
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("discretization:\n  class_path: ContourLaplacian\n  init_args: {order: 3}\nk: 4\n")
+    np.save(tmp_path / "c.npy", np.stack([np.cos(np.linspace(0, 6, 40)), np.sin(np.linspace(0, 6, 40))], 1))
+    assert main(["spectrum", str(tmp_path / "c.npy"), "--config", str(cfg), "--format", "json"]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["discretization"] == "ContourLaplacian" and rec["options"] == {"order": 3} and rec["n_dofs"] == 120
+
+
+def test_workers_and_cache_flags(mesh_file, tmp_path, capsys):
+    files = [mesh_file, str(hearshape.save(tmp_path / "b.ply", hearshape.Mesh(icosphere(2).verts * 3, icosphere(2).faces)))]
+    assert main(["spectrum", *files, "-k", "4", "--workers", "2", "--format", "json", "--discretization", "LinearFEM"]) == 0
+    par = [json.loads(l)["eigenvalues"] for l in capsys.readouterr().out.splitlines()]
+    assert main(["spectrum", *files, "-k", "4", "--cache", "false", "--format", "json", "--discretization", "LinearFEM"]) == 0
+    seq = [json.loads(l)["eigenvalues"] for l in capsys.readouterr().out.splitlines()]
+    np.testing.assert_allclose(par, seq, rtol=1e-12)  # BLAS threads differ between the two: round-off only
+
+
+def test_components_and_repair_flags(capsys):
+    flame = str(data_file("coma/flame_template.obj"))
+    assert main(["spectrum", flame, "-k", "3", "--components", "largest", "--discretization", "LinearFEM", "--format", "json"]) == 0
+    assert json.loads(capsys.readouterr().out)["n_vertices"] == 3931
+    soup = str(data_file("spectral_tutorial/estrellica.off"))
+    assert main(["spectrum", soup, "-k", "3", "--repair", "true", "--format", "json"]) == 0
+    assert json.loads(capsys.readouterr().out)["n_vertices"] == 12
+
+
+def test_list(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].split() == ["kind", "name", "module", "summary"]
+    assert any(l.split()[:3] == ["discretization", "CubicFEM", "hearshape.plugins.discretizations.cubic_fem"] for l in out)
+    assert main(["list", "discretization"]) == 0
+    assert main(["list", "decoders"]) == 2
+
+
+def test_demo_prints_the_comparison(capsys):
+    assert main(["demo", "--subdivisions", "3", "-k", "9"]) == 0
+    out = capsys.readouterr().out
+    assert "LinearFEM" in out and "CubicFEM" in out and "mean relative error" in out
+
+
+BAD = [
+    (["spectrum", "{missing}"], "no such file"),
+    (["spectrum", "{mesh}", "--discretization", "CubicFem"], "Did you mean 'CubicFEM'"),
+    (["spectrum", "{mesh}", "--discretization", "LinearFEM", "--discretization.mass", "lumpy"], "lumpy"),
+    (["spectrum", "{mesh}", "--discretization.mass", "lumped"], "mass"),
+    (["spectrum", "{mesh}", "-k", "zero"], "zero"),
+    (["spectrum", "{mesh}", "-k", "0"], "k should be a positive integer"),
+    (["spectrum", "{mesh}", "-k", "5000"], "k=5000 needs 5001 eigenvalues"),
+    (["spectrum", "{mesh}", "--normalize", "volume"], "volume"),
+    (["spectrum", "{mesh}", "--format", "xml"], "xml"),
+    (["spectrum", "{mesh}", "--workers", "0"], "workers should be a positive integer"),
+    (["spectrum", "{empty}"], "file is empty"),
+    (["spectrum", "{nan}"], "NaN or inf"),
+    (["spectrum", "{mesh}", "--out", "{dir}/x.txt"], "--out should name a .npz file"),
+    (["spectrum", "{mesh}", "--preset", "nope"], "unknown preset 'nope'"),
+    (["spectrum"], "paths"),
+    (["frobnicate"], "frobnicate"),
+]
+
+
+@pytest.mark.parametrize("args,message", BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_bad_input_is_one_line_exit_2_and_no_output_file(args, message, mesh_file, tmp_path):
+    (tmp_path / "empty.ply").write_bytes(b"")
+    np.save(tmp_path / "nan.npy", np.array([[0, 0, np.nan]] * 40))
+    fill = dict(mesh=mesh_file, missing=str(tmp_path / "missing.ply"), empty=str(tmp_path / "empty.ply"),
+                nan=str(tmp_path / "nan.npy"), dir=str(tmp_path))
+    argv = [a.format(**fill) for a in args] + ["--out", str(tmp_path / "result.npz")] * (args[0] == "spectrum" and "--out" not in args)
+    proc = subprocess.run([sys.executable, "-m", "hearshape", *argv], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("hearshape: error: ") and message in lines[0]
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    assert not (tmp_path / "result.npz").exists() and not list(tmp_path.glob(".result*"))
+
+
+def test_help_and_version():
+    for args in (["--help"], ["spectrum", "--help"], ["list", "--help"]):
+        proc = subprocess.run([sys.executable, "-m", "hearshape", *args], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0 and "usage" in proc.stdout.lower()
+    proc = subprocess.run([sys.executable, "-m", "hearshape", "--version"], capture_output=True, text=True)
+    assert proc.stdout.strip() == f"hearshape {hearshape.__version__}"

@@ -1,0 +1,175 @@
+"""Every registered discretization: the contract, analytic oracles, convergence, agreement with LaPy."""
+
+import numpy as np
+import pytest
+
+import hearshape
+from hearshape import Contour, InvalidShapeError, Mesh, PointCloud
+from hearshape.testing import check_discretization, icosphere
+
+from conftest import data_file, grid_square, sphere_eigenvalues, square_eigenvalues
+
+REGISTRY = hearshape.default_registry()
+VARIANTS = [(name, {}) for name in REGISTRY.names("discretization")] + [
+    ("LinearFEM", {"mass": "lumped"}),
+    ("LinearFEM", {"nonmanifold": "tufted"}),
+    ("ContourLaplacian", {"order": 3}),
+]
+
+
+@pytest.mark.parametrize("name,options", VARIANTS, ids=lambda v: str(v))
+def test_contract(name, options):
+    check_discretization(REGISTRY.create("discretization", name, **options))
+
+
+def mean_rel(got, want):
+    return float(np.mean(np.abs(got - want) / want))
+
+
+def test_unit_sphere_accuracy(sphere2562):
+    exact = sphere_eigenvalues(30)
+    linear = hearshape.spectrum(sphere2562, "LinearFEM", k=30).eigenvalues
+    cubic = hearshape.spectrum(sphere2562, "CubicFEM", k=30).eigenvalues
+    cubic_area = hearshape.spectrum(sphere2562, "CubicFEM", k=30, normalize="area").eigenvalues
+    assert mean_rel(linear, exact) <= 7e-3
+    assert mean_rel(cubic, exact) <= 1.3e-3
+    assert mean_rel(cubic_area, exact * 4 * np.pi) <= 3e-5
+
+
+def test_sphere_multiplicities(sphere2562):
+    w = hearshape.spectrum(sphere2562, "CubicFEM", k=24, normalize="area").eigenvalues / (4 * np.pi)
+    # l = 1, 2, 3, 4 with 3, 5, 7, 9 copies each, all within 1e-4 of l(l+1)
+    start = 0
+    for l in (1, 2, 3, 4):
+        group = w[start : start + 2 * l + 1]
+        np.testing.assert_allclose(group, l * (l + 1), rtol=1e-4)
+        start += 2 * l + 1
+
+
+@pytest.mark.parametrize("name,tol", [("LinearFEM", 5e-2), ("CubicFEM", 1e-5)])
+def test_neumann_unit_square(name, tol):
+    w = hearshape.spectrum(grid_square(24), name, k=15).eigenvalues
+    np.testing.assert_allclose(w, square_eigenvalues(15), rtol=tol)
+
+
+@pytest.mark.parametrize("order,tol", [(1, 5e-3), (3, 1e-9)])
+def test_circle_pairs(order, tol):
+    n, radius = 200, 1.7
+    t = 2 * np.pi * np.arange(n) / n
+    circle = Contour(radius * np.stack([np.cos(t), np.sin(t)], axis=1))
+    disc = REGISTRY.create("discretization", "ContourLaplacian", order=order)
+    spec = hearshape.spectrum(circle, disc, k=10)
+    length = spec.area  # the polygon's perimeter: the exact answer for the polygon's own cycle graph
+    j = np.repeat(np.arange(1, 6), 2)
+    np.testing.assert_allclose(spec.eigenvalues, (2 * np.pi * j / length) ** 2, rtol=tol)
+    # eigenvalues come in equal pairs
+    np.testing.assert_allclose(spec.eigenvalues[::2], spec.eigenvalues[1::2], rtol=1e-9)
+
+
+@pytest.mark.parametrize("name,order", [("LinearFEM", 2), ("CubicFEM", 6)])
+def test_convergence_order_on_the_square(name, order):
+    """Eigenvalue error falls as h^(2p): halving h divides it by about 2^(2p)."""
+    exact = square_eigenvalues(6)
+    errs = []
+    for n in (8, 16):
+        w = hearshape.spectrum(grid_square(n, jitter=0.3), name, k=6).eigenvalues
+        errs.append(np.max(np.abs(w - exact) / exact))
+    rate = np.log2(errs[0] / errs[1])
+    assert rate == pytest.approx(order, abs=0.6), f"observed order {rate:.2f}"
+
+
+def test_cubic_beats_linear_on_every_eigenvalue_of_the_square():
+    exact = square_eigenvalues(20)
+    mesh = grid_square(10, jitter=0.3)
+    lin = np.abs(hearshape.spectrum(mesh, "LinearFEM", k=20).eigenvalues - exact)
+    cub = np.abs(hearshape.spectrum(mesh, "CubicFEM", k=20).eigenvalues - exact)
+    assert np.all(cub < lin / 100)
+
+
+def test_point_cloud_laplacian_approximates_the_sphere():
+    sphere = icosphere(4)
+    w = hearshape.spectrum(PointCloud(sphere.verts), "PointCloudLaplacian", k=8).eigenvalues
+    np.testing.assert_allclose(w, sphere_eigenvalues(8), rtol=0.03)
+
+
+def test_point_cloud_laplacian_reads_a_mesh_by_its_vertices(sphere162):
+    a = hearshape.spectrum(sphere162, "PointCloudLaplacian", k=5).eigenvalues
+    b = hearshape.spectrum(PointCloud(sphere162.verts), "PointCloudLaplacian", k=5).eigenvalues
+    np.testing.assert_array_equal(a, b)
+
+
+# -- LaPy, the peer: the same linear FEM to round-off -------------------------------------------------
+
+REAL = ["coma/pose.mat", "faust/tr_reg_000.off", "smal/horse.off", "animals/cat-00.off", "spectral_tutorial/heart.ply"]
+
+
+@pytest.mark.parametrize("relative", REAL)
+@pytest.mark.parametrize("lump", [False, True])
+def test_linear_fem_agrees_with_lapy(relative, lump):
+    lapy = pytest.importorskip("lapy")
+    mesh = hearshape.load(data_file(relative))
+    tria = lapy.TriaMesh(mesh.verts, mesh.faces)
+    w_lapy, _ = lapy.Solver(tria, lump=lump).eigs(k=31)
+    ours = hearshape.spectrum(mesh, REGISTRY.create("discretization", "LinearFEM", mass="lumped" if lump else "consistent"), k=30)
+    np.testing.assert_allclose(ours.eigenvalues, np.sort(w_lapy)[1:], rtol=1e-8)
+
+
+# -- refusals ---------------------------------------------------------------------------------------
+
+
+def test_cubic_fem_names_non_manifold_edges_and_the_way_out():
+    mesh = hearshape.load(data_file("animals/camel_gallop/camel-gallop-01.off"))
+    with pytest.raises(InvalidShapeError, match=r"CubicFEM: mesh has 5 non-manifold edges .*\(4914, 4926\)"):
+        hearshape.spectrum(mesh, "CubicFEM")
+    with pytest.raises(InvalidShapeError, match="tufted"):
+        hearshape.spectrum(mesh, "CubicFEM")
+
+
+def test_tufted_linear_fem_accepts_non_manifold_meshes():
+    mesh = hearshape.load(data_file("animals/camel_gallop/camel-gallop-01.off"))
+    with pytest.raises(InvalidShapeError, match="non-manifold"):
+        hearshape.spectrum(mesh, "LinearFEM")
+    tufted = REGISTRY.create("discretization", "LinearFEM", nonmanifold="tufted")
+    w = hearshape.spectrum(mesh, tufted, k=10).eigenvalues
+    clean = hearshape.spectrum(hearshape.load(data_file("animals/camel_gallop/camel-gallop-03.off")), "LinearFEM", k=10)
+    np.testing.assert_allclose(w, clean.eigenvalues, rtol=0.15)  # another frame of the same camel
+
+
+def test_tufted_stiffness_equals_cotangent_on_a_delaunay_manifold_mesh(sphere162):
+    tufted = REGISTRY.create("discretization", "LinearFEM", nonmanifold="tufted")
+    a = hearshape.spectrum(sphere162, tufted, k=10).eigenvalues
+    b = hearshape.spectrum(sphere162, "LinearFEM", k=10).eigenvalues
+    np.testing.assert_allclose(a, b, rtol=1e-4)
+
+
+def test_wrong_shape_type_is_refused(sphere162):
+    with pytest.raises(InvalidShapeError, match="LinearFEM takes a Mesh, got PointCloud"):
+        hearshape.spectrum(PointCloud(sphere162.verts), "LinearFEM")
+    with pytest.raises(InvalidShapeError, match="ContourLaplacian takes a Contour, got Mesh"):
+        hearshape.spectrum(sphere162, "ContourLaplacian")
+
+
+def test_point_cloud_too_few_points_and_duplicates():
+    rng = np.random.default_rng(0)
+    with pytest.raises(InvalidShapeError, match="needs more than 30 points, got 20"):
+        hearshape.spectrum(PointCloud(rng.standard_normal((20, 3))), "PointCloudLaplacian")
+    pts = rng.standard_normal((100, 3))
+    with pytest.raises(InvalidShapeError, match="1 points repeat"):
+        hearshape.spectrum(PointCloud(np.vstack([pts, pts[:1]])), "PointCloudLaplacian")
+
+
+def test_contour_with_repeated_points_is_refused():
+    t = np.linspace(0, 2 * np.pi, 20, endpoint=False)
+    pts = np.stack([np.cos(t), np.sin(t)], 1)
+    with pytest.raises(InvalidShapeError, match="zero-length segments"):
+        hearshape.spectrum(Contour(np.vstack([pts[:5], pts[4:]])), "ContourLaplacian", k=3)
+
+
+def test_bad_options_are_refused():
+    reg = hearshape.default_registry()
+    with pytest.raises(hearshape.InvalidOptionError, match="mass should be 'consistent' or 'lumped', got 'lumpy'"):
+        reg.create("discretization", "LinearFEM", mass="lumpy")
+    with pytest.raises(hearshape.InvalidOptionError, match="order should be 1 or 3"):
+        reg.create("discretization", "ContourLaplacian", order=2)
+    with pytest.raises(hearshape.UnknownComponentError, match="does not take"):
+        reg.create("discretization", "CubicFEM", mass="lumped")

@@ -1,0 +1,114 @@
+"""The plugin system: fresh managers, the registry's keys, its errors."""
+
+import types
+
+import pluggy
+import pytest
+
+import hearshape
+from hearshape import DuplicateComponentError, HearshapeError, UnknownComponentError, hookimpl
+from hearshape.plugins.discretizations import CubicFEM, LinearFEM
+from hearshape.registry import Registry, build_plugin_manager
+
+
+def plugin(name, classes):
+    mod = types.ModuleType(name)
+
+    @hookimpl
+    def hearshape_register_discretizations():
+        return classes
+
+    mod.hearshape_register_discretizations = hearshape_register_discretizations
+    return mod
+
+
+class Other(hearshape.Discretization):
+    """A test discretization."""
+
+    def assemble(self, shape):
+        raise NotImplementedError
+
+
+def test_builtins_come_through_the_hook():
+    pm = build_plugin_manager(autoload=False)
+    assert "hearshape.plugins.discretizations" in [name for name, _ in pm.list_name_plugin()]
+    reg = Registry.from_plugin_manager(pm)
+    assert reg.names("discretization") == ["ContourLaplacian", "CubicFEM", "LinearFEM", "PointCloudLaplacian"]
+    assert reg.get("discretization", "CubicFEM") is CubicFEM
+
+
+def test_a_registered_plugin_adds_components():
+    pm = build_plugin_manager(autoload=False)
+    pm.register(plugin("mine", [Other]))
+    reg = Registry.from_plugin_manager(pm)
+    assert reg.get("discretization", "Other") is Other
+    assert ("discretization", "Other", __name__, "A test discretization.") in reg.rows("discretization")
+
+
+def test_duplicate_names_raise_naming_both_modules():
+    class LinearFEM(Other):  # noqa: F811 - the clash is the point
+        pass
+
+    pm = build_plugin_manager(autoload=False)
+    pm.register(plugin("clash", [LinearFEM]))
+    with pytest.raises(DuplicateComponentError, match=r"linear_fem\.LinearFEM and .*test_registry.*LinearFEM"):
+        Registry.from_plugin_manager(pm)
+
+
+def test_registering_a_non_component_fails_naming_the_plugin():
+    pm = build_plugin_manager(autoload=False)
+    pm.register(plugin("broken", [dict]))
+    with pytest.raises(HearshapeError, match="plugin broken registered <class 'dict'> as a discretization"):
+        Registry.from_plugin_manager(pm)
+
+
+def test_a_misspelled_hook_fails_loudly(monkeypatch):
+    mod = types.ModuleType("typo")
+
+    @hookimpl
+    def hearshape_register_discretisations():
+        return []
+
+    mod.hearshape_register_discretisations = hearshape_register_discretisations
+    pm = pluggy.PluginManager("hearshape")
+    from hearshape import hookspecs
+
+    pm.add_hookspecs(hookspecs)
+    pm.register(mod)
+    with pytest.raises(pluggy.PluginValidationError, match="unknown hook"):
+        pm.check_pending()
+
+
+def test_autoload_can_be_disabled(monkeypatch):
+    calls = []
+    monkeypatch.setattr(pluggy.PluginManager, "load_setuptools_entrypoints", lambda self, group: calls.append(group))
+    build_plugin_manager()
+    assert calls == ["hearshape"]
+    monkeypatch.setenv("HEARSHAPE_DISABLE_PLUGIN_AUTOLOAD", "1")
+    build_plugin_manager()
+    assert calls == ["hearshape"]
+
+
+def test_unknown_names_list_close_matches_and_everything():
+    reg = hearshape.default_registry()
+    with pytest.raises(UnknownComponentError) as info:
+        reg.get("discretization", "CubicFem")
+    msg = str(info.value)
+    assert "Did you mean 'CubicFEM'?" in msg
+    assert "ContourLaplacian, CubicFEM, LinearFEM, PointCloudLaplacian" in msg
+    assert "entry-point group 'hearshape'" in msg
+    with pytest.raises(UnknownComponentError, match="unknown kind 'decoder'; kinds are: discretization"):
+        reg.names("decoder")
+
+
+def test_create_passes_hyperparameters_and_checks_their_names():
+    reg = hearshape.default_registry()
+    disc = reg.create("discretization", "LinearFEM", mass="lumped")
+    assert isinstance(disc, LinearFEM) and disc.options == {"mass": "lumped", "nonmanifold": "error"}
+    assert repr(disc) == "LinearFEM(mass='lumped', nonmanifold='error')"
+    with pytest.raises(UnknownComponentError, match=r"LinearFEM does not take \['mas'\].*options are \['mass', 'nonmanifold'\]"):
+        reg.create("discretization", "LinearFEM", mas="lumped")
+
+
+def test_default_registry_is_built_once():
+    assert hearshape.default_registry() is hearshape.default_registry()

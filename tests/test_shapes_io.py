@@ -1,0 +1,211 @@
+"""Shapes and files: every reader, the array contracts, and every bad input answered clearly."""
+
+import numpy as np
+import pytest
+import scipy.io
+
+import hearshape
+from hearshape import Contour, InvalidShapeError, Mesh, PointCloud, ShapeIOError
+from hearshape.shapes import mesh_problems
+from hearshape.testing import icosphere
+
+from conftest import data_file
+
+SPHERE = icosphere(1)
+
+
+@pytest.mark.parametrize("ext", [".ply", ".obj", ".off", ".stl", ".npz"])
+def test_mesh_round_trip(tmp_path, ext):
+    path = hearshape.save(tmp_path / f"s{ext}", SPHERE)
+    back = hearshape.load(path)
+    assert isinstance(back, Mesh)
+    if ext == ".stl":  # STL stores triangles, not shared vertices: compare the geometry
+        assert back.area == pytest.approx(SPHERE.area, rel=1e-6)
+    else:
+        np.testing.assert_allclose(back.verts, SPHERE.verts, atol=1e-6)
+        np.testing.assert_array_equal(back.faces, SPHERE.faces)
+
+
+def test_save_refuses_to_overwrite(tmp_path):
+    path = hearshape.save(tmp_path / "s.ply", SPHERE)
+    before = path.read_bytes()
+    with pytest.raises(ShapeIOError, match="exists; pass overwrite=True"):
+        hearshape.save(path, Mesh(SPHERE.verts * 2, SPHERE.faces))
+    assert path.read_bytes() == before
+    hearshape.save(path, Mesh(SPHERE.verts * 2, SPHERE.faces), overwrite=True)
+    assert path.read_bytes() != before
+
+
+def test_point_clouds_and_contours_from_files(tmp_path):
+    pts = np.random.default_rng(0).standard_normal((50, 3))
+    hearshape.save(tmp_path / "p.ply", PointCloud(pts))
+    assert isinstance(hearshape.load(tmp_path / "p.ply"), PointCloud)
+    np.savetxt(tmp_path / "p.xyz", np.hstack([pts, np.ones((50, 3))]))  # with normals: first 3 columns
+    np.testing.assert_allclose(hearshape.load(tmp_path / "p.xyz").points, pts)
+    np.save(tmp_path / "p.npy", pts)
+    assert isinstance(hearshape.load(tmp_path / "p.npy"), PointCloud)
+    np.save(tmp_path / "c.npy", pts[:, :2])
+    assert isinstance(hearshape.load(tmp_path / "c.npy"), Contour)
+    np.savez(tmp_path / "c.npz", contour=pts[:, :2])
+    assert isinstance(hearshape.load(tmp_path / "c.npz"), Contour)
+
+
+def test_force_turns_a_mesh_into_points_or_its_boundary(tmp_path):
+    heart = data_file("spectral_tutorial/heart.ply")
+    pts = hearshape.load(heart, force="points")
+    assert isinstance(pts, PointCloud) and pts.n_points == 350
+    c = hearshape.load(heart, force="contour")
+    assert isinstance(c, Contour) and c.points.shape[1] == 2  # flat: z dropped
+    with pytest.raises(InvalidShapeError, match="no boundary"):
+        hearshape.load(data_file("smal/horse.off"), force="contour")
+    np.save(tmp_path / "p.npy", np.zeros((5, 3)) + np.arange(5)[:, None])
+    with pytest.raises(InvalidShapeError, match="holds a points, which cannot be read as a mesh"):
+        hearshape.load(tmp_path / "p.npy", force="mesh")
+
+
+def test_boundary_contour_of_a_flat_mesh_is_its_outline():
+    mesh = hearshape.load(data_file("spectral_tutorial/heart.ply"))
+    c = hearshape.boundary_contour(mesh)
+    # consecutive contour points are joined by boundary edges of the mesh
+    index = {tuple(np.round(v, 12)): i for i, v in enumerate(mesh.verts[:, :2])}
+    ids = [index[tuple(np.round(p, 12))] for p in c.points]
+    edges = {tuple(e) for e in mesh.boundary_edges()} | {tuple(e[::-1]) for e in mesh.boundary_edges()}
+    assert all((a, b) in edges for a, b in zip(ids, ids[1:] + ids[:1]))
+    assert len(ids) == len(mesh.boundary_edges())
+    # its spectrum is a contour spectrum: pairs are close for a roundish shape only, so check positivity
+    assert np.all(hearshape.spectrum(c, "ContourLaplacian", k=6).eigenvalues > 0)
+
+
+def test_matlab_struct_with_one_based_faces(tmp_path):
+    mesh = hearshape.load(data_file("coma/pose.mat"))
+    assert mesh.verts.shape == (3931, 3) and mesh.faces.shape == (7800, 3) and mesh.faces.min() == 0
+    scipy.io.savemat(tmp_path / "m.mat", {"M": {"VERT": SPHERE.verts, "TRIV": SPHERE.faces + 1}})
+    np.testing.assert_array_equal(hearshape.load(tmp_path / "m.mat").faces, SPHERE.faces)
+    scipy.io.savemat(tmp_path / "zero.mat", {"M": {"VERT": SPHERE.verts, "TRIV": SPHERE.faces}})
+    with pytest.raises(InvalidShapeError, match="TRIV should hold 1-based MATLAB indices, got a minimum index of 0"):
+        hearshape.load(tmp_path / "zero.mat")
+    scipy.io.savemat(tmp_path / "other.mat", {"X": np.eye(3)})
+    with pytest.raises(InvalidShapeError, match=r"fields VERT and TRIV, got variables \['X'\]"):
+        hearshape.load(tmp_path / "other.mat")
+
+
+def test_real_meshes_load_with_their_vertex_counts():
+    for rel, V in [("faust/tr_reg_000.off", 6890), ("smal/horse.off", 3889), ("coma/flame_template.obj", 5023),
+                   ("coma/flame_sample.ply", 5023), ("animals/cat-00.off", 7207)]:
+        assert hearshape.load(data_file(rel)).verts.shape == (V, 3)
+
+
+# -- bad input ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "verts,faces,message",
+    [
+        (np.zeros((4, 4)), [[0, 1, 2]], r"verts should have shape \(N, 3\) or \(N, 2\), got \(4, 4\)"),
+        (np.eye(3), [[0, 1, 2, 0]], r"faces should have shape \(F, 3\), got \(1, 4\)"),
+        (np.eye(3), np.zeros((0, 3), int), "faces is empty"),
+        (np.zeros((0, 3)), [[0, 1, 2]], "verts is empty"),
+        (np.array([[0, 0, 0], [1, 0, 0], [0, np.nan, 0]]), [[0, 1, 2]], r"finite, got NaN or inf in 1 rows \(first: \[2\]\)"),
+        (np.array([[0, 0, 0], [1, 0, np.inf], [0, 1, 0]]), [[0, 1, 2]], "finite, got NaN or inf"),
+        (np.eye(3), [[0, 1, 3]], r"face indices should lie in \[0, 2\] for 3 vertices, got indices from 0 to 3"),
+        (np.eye(3), [[0, -1, 2]], r"got indices from -1 to 2"),
+        (np.eye(3), [[0, 1.5, 2]], "integer indices"),
+        ("abc", [[0, 1, 2]], "numeric array"),
+    ],
+)
+def test_mesh_array_contracts(verts, faces, message):
+    with pytest.raises(InvalidShapeError, match=message):
+        Mesh(verts, faces)
+
+
+def test_arrays_are_read_only_copies():
+    v = SPHERE.verts.copy()
+    m = Mesh(v, SPHERE.faces)
+    v[0] = 100
+    assert m.verts[0, 0] != 100
+    with pytest.raises(ValueError):
+        m.verts[0, 0] = 1
+
+
+def test_mesh_problems_in_order():
+    v, f = SPHERE.verts, SPHERE.faces
+    assert mesh_problems(SPHERE) == []
+    unref = Mesh(np.vstack([v, [[3.0, 3, 3]]]), f)
+    assert "1 unreferenced vertices (first: [42])" in mesh_problems(unref)[0]
+    degenerate = Mesh(v, np.vstack([f, [[0, 0, 1]]]))
+    assert "1 zero-area faces" in mesh_problems(degenerate)[0]
+    a, b = f[0, 0], f[0, 1]
+    collinear = Mesh(np.vstack([v, [(v[a] + v[b]) / 2]]), np.vstack([f, [[a, b, len(v)]]]))
+    assert "1 zero-area faces (first: [80])" in mesh_problems(collinear)[0]
+    dup = Mesh(np.vstack([v, v[:1]]), np.vstack([f[1:], [[len(v), f[0, 1], f[0, 2]]]]))
+    assert "1 vertices at the same position" in mesh_problems(dup)[0]
+    two = Mesh(np.vstack([v, v + 5]), np.vstack([f, f + len(v)]))
+    assert "2 connected components" in mesh_problems(two)[0]
+    fin = Mesh(np.vstack([v, [[2.0, 0, 0]]]), np.vstack([f, [[f[0, 0], f[0, 1], len(v)]]]))
+    assert "1 non-manifold edges" in mesh_problems(fin)[0]
+
+
+@pytest.mark.parametrize(
+    "relative,message",
+    [
+        ("spectral_tutorial/estrellica.off", "168 vertices at the same position"),
+        ("shapenet/bowl_modelS.obj", "313 non-manifold edges"),
+        ("shapenet/tub_tub_modelS.obj", "5504 unreferenced vertices"),
+        ("coma/flame_template.obj", "3 connected components"),
+        ("animals/camel_gallop/camel-gallop-01.off", "5 non-manifold edges"),
+    ],
+)
+def test_real_bad_meshes(relative, message):
+    with pytest.raises(InvalidShapeError, match=message):
+        hearshape.spectrum(data_file(relative), "CubicFEM")
+
+
+def test_repair_merges_a_triangle_soup():
+    soup = hearshape.load(data_file("spectral_tutorial/estrellica.off"))
+    fixed = hearshape.repair(soup)
+    # 60 separate triangles over 12 distinct positions: an icosahedron, each face three times
+    assert fixed.verts.shape == (12, 3) and fixed.faces.shape == (20, 3) and mesh_problems(fixed) == []
+
+
+def test_every_shapenet_pair_gives_a_clear_answer():
+    for path in sorted(data_file("shapenet").glob("*.obj")):
+        try:
+            s = hearshape.spectrum(path, "CubicFEM", k=10)
+        except InvalidShapeError as exc:
+            assert str(exc).startswith(f"CubicFEM: mesh has"), str(exc)
+        else:
+            assert np.all(s.eigenvalues > 0)
+
+
+@pytest.mark.parametrize(
+    "content,name,message",
+    [
+        (b"", "empty.ply", "file is empty"),
+        (b"", "empty.off", "file is empty"),
+        (b"\x00\xff garbage \x13\x37" * 20, "junk.ply", "cannot read as PLY"),
+        (b"OFF\n3 1 0\n0 0 0\n1 0 0\n", "short.off", "cannot read as OFF"),
+        (b"not numbers at all\n", "p.xyz", "cannot read as XYZ"),
+        (b"solid x\n", "s.stl", "file holds no geometry"),
+        (b"hello", "x.mat", "cannot read as MAT"),
+        (b"hello", "x.npz", "cannot read as NPZ"),
+        (b"hello", "x.dae", "unknown format .dae"),
+    ],
+)
+def test_bad_files(tmp_path, content, name, message):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises((ShapeIOError, InvalidShapeError), match=message):
+        hearshape.load(path)
+
+
+def test_missing_file_and_folder(tmp_path):
+    with pytest.raises(ShapeIOError, match="no such file"):
+        hearshape.load(tmp_path / "nope.ply")
+    with pytest.raises(ShapeIOError, match="is a folder"):
+        hearshape.load(tmp_path)
+
+
+def test_npz_with_wrong_keys(tmp_path):
+    np.savez(tmp_path / "w.npz", vertices=np.eye(3))
+    with pytest.raises(InvalidShapeError, match=r"got \['vertices'\]"):
+        hearshape.load(tmp_path / "w.npz")

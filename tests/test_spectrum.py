@@ -1,0 +1,166 @@
+"""hearshape.spectrum and hearshape.spectra: options, eigenvectors, determinism, parallelism, cache."""
+
+import numpy as np
+import pytest
+
+import hearshape
+from hearshape import InvalidOptionError, InvalidShapeError, Mesh, SpectrumError
+from hearshape.cache import SpectrumCache
+from hearshape.eigen import available_factorizations
+from hearshape.testing import icosphere
+
+from conftest import data_file
+
+
+def test_spectrum_fields(sphere162):
+    s = hearshape.spectrum(sphere162, "CubicFEM", k=10)
+    assert s.eigenvalues.shape == (10,) and s.k == 10 and s.discretization == "CubicFEM"
+    assert s.n_vertices == 162 and s.n_dofs == 162 + 2 * 480 + 320
+    assert s.area == pytest.approx(sphere162.area, rel=1e-12)
+    assert s.eigenvectors is None and s.options == {}
+
+
+def test_eigenvectors_are_m_orthonormal_eigenpairs():
+    mesh = icosphere(3)  # 642 vertices: the sparse path for LinearFEM
+    disc = hearshape.default_registry().create("discretization", "LinearFEM")
+    s = hearshape.spectrum(mesh, disc, k=8, eigenvectors=True)
+    L, M = disc.assemble(mesh)
+    U = s.eigenvectors
+    np.testing.assert_allclose(U.T @ (M @ U), np.eye(8), atol=1e-8)
+    np.testing.assert_allclose(L @ U, (M @ U) * s.eigenvalues, atol=1e-7 * s.eigenvalues[-1])
+
+
+def test_deterministic_to_the_bit(sphere2562):
+    a = hearshape.spectrum(sphere2562, "CubicFEM", k=30).eigenvalues
+    b = hearshape.spectrum(sphere2562, "CubicFEM", k=30).eigenvalues
+    assert a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("factorization", available_factorizations())
+def test_factorizations_agree(factorization, sphere2562):
+    ref = hearshape.spectrum(sphere2562, "LinearFEM", k=30, factorization="superlu").eigenvalues
+    got = hearshape.spectrum(sphere2562, "LinearFEM", k=30, factorization=factorization).eigenvalues
+    np.testing.assert_allclose(got, ref, rtol=1e-10)
+
+
+def test_dense_and_sparse_paths_agree():
+    mesh = icosphere(3)  # 642 vertices: sparse by default, dense when the limit is raised
+    from hearshape import eigen
+
+    disc = hearshape.default_registry().create("discretization", "LinearFEM")
+    old = eigen.DENSE_LIMIT
+    try:
+        eigen.DENSE_LIMIT = 10**6
+        dense = hearshape.spectrum(mesh, disc, k=10).eigenvalues
+    finally:
+        eigen.DENSE_LIMIT = old
+    sparse_ = hearshape.spectrum(mesh, disc, k=10).eigenvalues
+    np.testing.assert_allclose(dense, sparse_, rtol=1e-10)
+
+
+def test_k_larger_than_the_shape_allows():
+    tetra = Mesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]), np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]]))
+    with pytest.raises(SpectrumError, match=r"k=30 needs 31 eigenvalues .* LinearFEM gives only 4 degrees of freedom .* k <= 3"):
+        hearshape.spectrum(tetra, "LinearFEM", k=30)
+    assert hearshape.spectrum(tetra, "LinearFEM", k=3).eigenvalues.shape == (3,)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 2.5, True, "10"])
+def test_bad_k(bad, sphere162):
+    with pytest.raises(InvalidOptionError, match="k should be a positive integer"):
+        hearshape.spectrum(sphere162, "LinearFEM", k=bad)
+
+
+def test_bad_normalize_and_components(sphere162):
+    with pytest.raises(InvalidOptionError, match="normalize should be one of"):
+        hearshape.spectrum(sphere162, "LinearFEM", normalize="volume")
+    with pytest.raises(InvalidOptionError, match="components should be one of"):
+        hearshape.spectrum(sphere162, "LinearFEM", components="all")
+
+
+def test_unknown_discretization_name(sphere162):
+    with pytest.raises(hearshape.UnknownComponentError, match="Did you mean 'CubicFEM'"):
+        hearshape.spectrum(sphere162, "cubicfem")
+
+
+def test_flame_template_components():
+    path = data_file("coma/flame_template.obj")
+    with pytest.raises(InvalidShapeError, match="mesh has 3 connected components"):
+        hearshape.spectrum(path, "LinearFEM")
+    s = hearshape.spectrum(path, "LinearFEM", k=5, components="largest", eigenvectors=True)
+    assert s.n_vertices == 3931  # the face without the eyeballs: the paper's topology
+    np.testing.assert_array_equal(s.vertices, np.arange(3931))
+    face = hearshape.spectrum(data_file("coma/pose.mat"), "LinearFEM", k=5)
+    assert s.eigenvectors.shape == (3931, 5) and face.n_vertices == 3931
+
+
+def test_repair_fixes_what_the_checks_refuse():
+    path = data_file("shapenet/bottle_modelT.obj")
+    with pytest.raises(InvalidShapeError, match="unreferenced vertices"):
+        hearshape.spectrum(path, "LinearFEM")
+    tufted = hearshape.default_registry().create("discretization", "LinearFEM", nonmanifold="tufted")
+    s = hearshape.spectrum(path, tufted, k=5, repair=True, components="largest")
+    assert np.all(s.eigenvalues > 0)
+
+
+def test_disconnected_point_cloud_is_a_clear_error():
+    rng = np.random.default_rng(0)
+    a = rng.standard_normal((200, 3))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    pts = np.vstack([a, a + 100.0])
+    with pytest.raises(SpectrumError, match="2 zero eigenvalues"):
+        hearshape.spectrum(hearshape.PointCloud(pts), "PointCloudLaplacian", k=5)
+
+
+# -- many at once -----------------------------------------------------------------------------------
+
+
+def shapes_to_batch(n=4):
+    base = icosphere(3)
+    return [Mesh(base.verts * (1 + 0.1 * i * base.verts[:, :1] ** 2), base.faces) for i in range(n)]
+
+
+def test_spectra_in_parallel_equal_the_loop(tmp_path):
+    shapes = shapes_to_batch()
+    loop = [hearshape.spectrum(s, "LinearFEM", k=8).eigenvalues for s in shapes]
+    par = hearshape.spectra(shapes, "LinearFEM", k=8, workers=2, cache=False, progress=False)
+    for a, b in zip(loop, par):
+        np.testing.assert_array_equal(a, b.eigenvalues)
+
+
+def test_spectra_cache_hit_miss_and_corrupt_entry(tmp_path):
+    shapes = shapes_to_batch(3)
+    cache = tmp_path / "c"
+    first = hearshape.spectra(shapes, "LinearFEM", k=8, cache=cache, progress=False)
+    files = sorted(cache.rglob("*.npz"))
+    assert len(files) == 3
+    stamps = [f.stat().st_mtime_ns for f in files]
+    again = hearshape.spectra(shapes, "LinearFEM", k=8, cache=cache, progress=False)
+    assert [f.stat().st_mtime_ns for f in files] == stamps  # read, not rewritten
+    for a, b in zip(first, again):
+        np.testing.assert_array_equal(a.eigenvalues, b.eigenvalues)
+        assert a.n_dofs == b.n_dofs and a.options == b.options
+    # another configuration is another entry
+    hearshape.spectra(shapes[:1], "LinearFEM", k=9, cache=cache, progress=False)
+    assert len(list(cache.rglob("*.npz"))) == 4
+    # a corrupt entry (truncated) and a tampered one (valid file, wrong numbers) are both recomputed
+    files[0].write_bytes(files[0].read_bytes()[:50])
+    with np.load(files[1]) as z:
+        arrays = dict(z)
+    arrays["eigenvalues"] = arrays["eigenvalues"] * 2
+    np.savez(files[1], **arrays)
+    assert SpectrumCache(cache).get(files[0].stem) is None and SpectrumCache(cache).get(files[1].stem) is None
+    fixed = hearshape.spectra(shapes, "LinearFEM", k=8, cache=cache, progress=False)
+    for a, b in zip(first, fixed):
+        np.testing.assert_array_equal(a.eigenvalues, b.eigenvalues)
+    assert SpectrumCache(cache).get(files[0].stem) is not None
+    assert not list(cache.rglob(".tmp-*"))
+
+
+def test_spectra_names_the_shape_that_failed(tmp_path):
+    good = shapes_to_batch(1)[0]
+    bad = Mesh(np.vstack([good.verts, [[5.0, 5, 5]]]), good.faces)  # an unreferenced vertex
+    with pytest.raises(InvalidShapeError, match="^shape 1: LinearFEM: mesh has 1 unreferenced"):
+        hearshape.spectra([good, bad], "LinearFEM", k=4, cache=False, progress=False)
+    with pytest.raises(InvalidShapeError, match="^b.ply: "):
+        hearshape.spectra([good, bad], "LinearFEM", k=4, cache=False, progress=False, workers=2, names=["a.ply", "b.ply"])
