@@ -99,6 +99,43 @@ def _factorize(A: sparse.csr_array, factorization: str) -> Solve:
         ) from None
 
 
+def _condensed_solver(A: sparse.csr_array, factorization: str) -> Solve | None:
+    """A solver that eliminates the degrees of freedom coupled to nothing but a clique first.
+
+    Degrees of freedom with the fewest couplings that are coupled to no other such one (the interior
+    node of each P3 triangle) have a diagonal block of their own; when eliminating them adds no fill
+    (their neighbours are already coupled to each other) the Schur complement
+    ``S = A_oo - A_ob diag(A_bb)^-1 A_bo`` is as sparse as ``A_oo`` and smaller than ``A``, so it
+    factorizes and solves faster, exactly. Returns None where no such set is worth eliminating.
+    """
+    D = A.shape[0]
+    degree = np.diff(A.indptr)
+    b = np.flatnonzero(degree == degree.min())
+    b = b[np.diff(A[b][:, b].indptr) == 1]  # keep those coupled to no other candidate: independent
+    if len(b) < 0.1 * D:
+        return None
+    cand = np.zeros(D, dtype=bool)
+    cand[b] = True
+    o = np.flatnonzero(~cand)
+    d = A[b][:, b].diagonal()
+    Aob, Abo, Aoo = A[o][:, b], A[b][:, o], A[o][:, o]
+    X = Aob @ sparse.diags_array(1.0 / d) @ Abo
+    pattern = abs(Aoo) + abs(X)
+    if pattern.nnz != Aoo.nnz:  # elimination would add fill: leave it to the factorization's ordering
+        return None
+    solve_S = _factorize((Aoo - X).tocsr(), factorization)
+
+    def solve(r: np.ndarray) -> np.ndarray:
+        y = r[b] / d
+        x = np.empty(D)
+        xo = solve_S(r[o] - Aob @ y)
+        x[o] = xo
+        x[b] = y - (Abo @ xo) / d
+        return x
+
+    return solve
+
+
 def smallest_eigenpairs(
     L: sparse.sparray,
     M: sparse.sparray,
@@ -133,10 +170,12 @@ def smallest_eigenpairs(
         w, U = scipy.linalg.eigh(L.toarray(), M.toarray(), subset_by_index=[0, n - 1])
         return w, (U if vectors else None)
     A = (sparse.csr_array(L) - sigma * sparse.csr_array(M)).tocsr()
-    solve = _factorize(A, factorization)
+    solve = _condensed_solver(A, factorization) or _factorize(A, factorization)
     op = splinalg.LinearOperator((D, D), matvec=solve, dtype=np.float64)
+    M = sparse.csr_array(M)
+    mass = splinalg.LinearOperator((D, D), matvec=M.dot, dtype=np.float64)  # lean: ARPACK calls it ~3x per step
     v0 = np.random.default_rng(0).standard_normal(D)  # fixed: the same answer on every run
-    result = splinalg.eigsh(L, n, M, sigma=sigma, OPinv=op, v0=v0, return_eigenvectors=vectors)
+    result = splinalg.eigsh(L, n, mass, sigma=sigma, OPinv=op, v0=v0, return_eigenvectors=vectors)
     if vectors:
         w, U = result
         order = np.argsort(w)

@@ -275,6 +275,13 @@ def _area_tolerance(mesh: Mesh) -> float:
     return 1e-14 * float(extent) ** 2
 
 
+def _count_repeated_rows(a: np.ndarray) -> int:
+    """How many rows equal an earlier row (after sorting): len(a) - len(unique rows), without np.unique's copy."""
+    order = np.lexsort(a.T[::-1])
+    s = a[order]
+    return int(np.all(s[1:] == s[:-1], axis=1).sum())
+
+
 def mesh_problems(mesh: Mesh, *, manifold: bool = True) -> list[str]:
     """What keeps a mesh from being a valid FEM domain, as sentences; empty when it is valid.
 
@@ -300,7 +307,7 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True) -> list[str]:
             f"mesh has {idx.size} zero-area faces (first: {idx[:5].tolist()}); "
             "remove them with hearshape.repair(mesh) or --repair"
         ]
-    n_distinct = len(np.unique(mesh.verts, axis=0))
+    n_distinct = n - _count_repeated_rows(mesh.verts)
     if n_distinct < n:
         return [
             f"mesh has {n - n_distinct} vertices at the same position as another vertex "

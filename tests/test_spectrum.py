@@ -164,3 +164,17 @@ def test_spectra_names_the_shape_that_failed(tmp_path):
         hearshape.spectra([good, bad], "LinearFEM", k=4, cache=False, progress=False)
     with pytest.raises(InvalidShapeError, match="^b.ply: "):
         hearshape.spectra([good, bad], "LinearFEM", k=4, cache=False, progress=False, workers=2, names=["a.ply", "b.ply"])
+
+
+def test_condensed_solver_equals_the_plain_factorization(sphere162):
+    from hearshape import eigen
+
+    disc = hearshape.default_registry().create("discretization", "CubicFEM")
+    L, M = disc.assemble(sphere162)
+    A = (L + 1e-2 * M).tocsr()
+    condensed = eigen._condensed_solver(A, "auto")
+    assert condensed is not None  # P3 interior nodes are eliminated first
+    b = np.random.default_rng(0).standard_normal(A.shape[0])
+    np.testing.assert_allclose(condensed(b), eigen._factorize(A, "superlu")(b), rtol=1e-9, atol=1e-12)
+    L1, M1 = hearshape.default_registry().create("discretization", "LinearFEM").assemble(sphere162)
+    assert eigen._condensed_solver((L1 + M1).tocsr(), "auto") is None  # P1: elimination would add fill

@@ -1,0 +1,246 @@
+"""Spectrum speed, side by side with the peers in one process; writes its section of docs/benchmarks.md.
+
+    python benchmarks/spectra.py [--repeats 5] [--quick]
+
+Compared, k = 30 non-zero eigenvalues each:
+- hearshape LinearFEM against LaPy's ``Solver(mesh).eigs`` (assembly included) and robust_laplacian's
+  ``mesh_laplacian`` + scipy ``eigsh(L, 31, M, sigma=1e-8)``, as their documentation shows;
+- hearshape CubicFEM against hearshape LinearFEM, and hearshape's eigensolver against scipy's default
+  shift-invert (``eigsh(L, 31, M, sigma=...)``, SuperLU) on the same P3 matrices;
+- peak memory of CubicFEM at 40962 vertices (a child process's maximum resident set);
+- ``hearshape.spectra`` throughput with 1 and 2 workers.
+Times are medians of ``--repeats`` runs (the slow scipy default at 40962 vertices: of 3).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = Path(os.environ.get("HEARSHAPE_TEST_DATA", ROOT.parent / "shared" / "data"))
+DOC = ROOT / "docs" / "benchmarks.md"
+BEGIN, END = "<!-- spectra:begin -->", "<!-- spectra:end -->"
+
+
+def machine() -> str:
+    cpu = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    import scipy
+
+    import hearshape
+    from hearshape.eigen import available_factorizations
+
+    return (
+        f"{cpu}, {os.cpu_count()} cores, {mem:.0f} GiB; Python {platform.python_version()}, "
+        f"numpy {np.__version__}, scipy {scipy.__version__}, hearshape {hearshape.__version__}, "
+        f"factorizations here: {', '.join(available_factorizations())}; {time.strftime('%Y-%m-%d')}"
+    )
+
+
+def median_time(fn, repeats: int) -> float:
+    return medians({"x": fn}, repeats)["x"]
+
+
+def medians(fns: dict, repeats: int, slow: dict | None = None) -> dict[str, float]:
+    """Median seconds of each function, run round-robin so that drift in the machine's load hits all alike.
+
+    ``slow`` maps names to a smaller number of repeats for those (they drop out of later rounds).
+    """
+    times = {name: [] for name in fns}
+    for i in range(repeats):
+        for name, fn in fns.items():
+            if i >= (slow or {}).get(name, repeats):
+                continue
+            t = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t)
+    return {name: float(np.median(t)) for name, t in times.items()}
+
+
+def shapes(quick: bool):
+    import hearshape
+    from hearshape.testing import icosphere
+
+    out = [("icosphere 2562", icosphere(4)), ("icosphere 10242", icosphere(5))]
+    if not quick:
+        out.append(("icosphere 40962", icosphere(6)))
+    for label, rel in [("CoMA face", "coma/pose.mat"), ("FAUST body", "faust/tr_reg_000.off"), ("cat", "animals/cat-00.off")]:
+        if (DATA / rel).exists():
+            out.append((label, hearshape.load(DATA / rel)))
+    return out
+
+
+def speed_rows(repeats: int, quick: bool) -> list[dict]:
+    import lapy
+    import robust_laplacian
+    from scipy.sparse.linalg import eigsh
+
+    import hearshape
+    from hearshape import eigen
+
+    reg = hearshape.default_registry()
+    cubic = reg.create("discretization", "CubicFEM")
+    rows = []
+    for label, mesh in shapes(quick):
+        print(f"  {label} ...", file=sys.stderr, flush=True)
+        row = {"shape": label, "V": len(mesh.verts)}
+
+        def rl():
+            L, M = robust_laplacian.mesh_laplacian(np.array(mesh.verts), np.array(mesh.faces))
+            eigsh(L, 31, M, sigma=1e-8)
+
+        L, M = cubic.assemble(mesh)
+        sigma = -1e-3 / float(M.sum())
+        row["D"] = L.shape[0]
+        row.update(
+            medians(
+                {
+                    "linear": lambda: hearshape.spectrum(mesh, "LinearFEM", k=30),
+                    "lapy": lambda: lapy.Solver(lapy.TriaMesh(mesh.verts, mesh.faces)).eigs(k=31),
+                    "robust_laplacian": rl,
+                    "cubic": lambda: hearshape.spectrum(mesh, cubic, k=30),
+                    "cubic_solver": lambda: eigen.smallest_eigenpairs(L, M, 31, sigma=sigma),
+                    "scipy_default": lambda: eigsh(L, 31, M, sigma=sigma),
+                },
+                repeats,
+                slow={"scipy_default": repeats if row["D"] < 200_000 else 3},
+            )
+        )
+        rows.append(row)
+    return rows
+
+
+def peak_memory() -> dict:
+    """Maximum resident set of a child that reads the 40962-vertex sphere, then computes its spectrum."""
+    import tempfile
+
+    import hearshape
+    from hearshape.testing import icosphere
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = hearshape.save(Path(tmp) / "sphere.npz", icosphere(6))
+        code = (
+            "import resource, sys, hearshape\n"
+            "m = hearshape.load(sys.argv[1])\n"
+            "hearshape.default_registry()\n"
+            "base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+            "s = hearshape.spectrum(m, 'CubicFEM', k=30)\n"
+            "peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+            "print(base, peak, s.n_dofs)\n"
+        )
+        out = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, check=True)
+    base, peak, dofs = (int(x) for x in out.stdout.split())
+    return {"V": 40962, "D": dofs, "base_MiB": base / 1024, "peak_MiB": peak / 1024}
+
+
+def throughput(repeats: int) -> dict:
+    import hearshape
+    from hearshape.testing import icosphere
+
+    base = icosphere(4)
+    rng = np.random.default_rng(0)
+    batch = [hearshape.Mesh(base.verts * (1 + 0.2 * rng.uniform(-1, 1, 3)), base.faces) for _ in range(8)]
+    out = {"shapes": len(batch), "V": len(base.verts)}
+    for workers in (1, 2):
+        t = median_time(
+            lambda: hearshape.spectra(batch, "CubicFEM", k=30, workers=workers, cache=False, progress=False),
+            max(3, repeats // 2),
+        )
+        out[f"workers_{workers}"] = len(batch) / t
+    return out
+
+
+def render(rows, mem, thr, info, repeats) -> str:
+    lines = [
+        BEGIN,
+        "## Spectra (`benchmarks/spectra.py`)",
+        "",
+        f"Machine: {info}. Medians of {repeats} runs in one process, the methods run round-robin (the scipy default at 40962 vertices: 3 runs);",
+        "k = 30 non-zero eigenvalues. Ratios are this run's; the machine is shared and noisy.",
+        "",
+        "### Linear FEM against the peers (seconds; ratio = peer / hearshape)",
+        "",
+        "| shape | V | hearshape LinearFEM | LaPy `Solver.eigs` | robust_laplacian + `eigsh` | faster peer / hearshape |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        best = min(r["lapy"], r["robust_laplacian"])
+        lines.append(
+            f"| {r['shape']} | {r['V']} | {r['linear']:.3f} | {r['lapy']:.3f} | {r['robust_laplacian']:.3f} | {best / r['linear']:.2f}x |"
+        )
+    lines += [
+        "",
+        "### Cubic FEM (seconds)",
+        "",
+        "| shape | V | D (P3) | CubicFEM | CubicFEM / LinearFEM | hearshape solver on P3 | scipy default on P3 | speed-up over the default |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['shape']} | {r['V']} | {r['D']} | {r['cubic']:.3f} | {r['cubic'] / r['linear']:.1f}x | "
+            f"{r['cubic_solver']:.3f} | {r['scipy_default']:.3f} | {r['scipy_default'] / r['cubic_solver']:.1f}x |"
+        )
+    lines += [
+        "",
+        f"Peak memory of `hearshape.spectrum(icosphere(6), 'CubicFEM', k=30)` (V = {mem['V']}, D = {mem['D']}): "
+        f"{mem['peak_MiB']:.0f} MiB maximum resident set, {mem['peak_MiB'] - mem['base_MiB']:.0f} MiB above the "
+        f"{mem['base_MiB']:.0f} MiB of the process before the call.",
+        "",
+        f"`hearshape.spectra` throughput, CubicFEM on {thr['shapes']} shapes of {thr['V']} vertices, cache off: "
+        f"{thr['workers_1']:.2f} shapes/s with 1 worker, {thr['workers_2']:.2f} shapes/s with 2 "
+        f"({thr['workers_2'] / thr['workers_1']:.2f}x).",
+        END,
+    ]
+    return "\n".join(lines)
+
+
+def write_section(section: str) -> None:
+    text = DOC.read_text() if DOC.exists() else "# Benchmarks\n\nWritten by `make bench`.\n"
+    if BEGIN in text and END in text:
+        head, rest = text.split(BEGIN, 1)
+        text = head + section + rest.split(END, 1)[1]
+    else:
+        text = text.rstrip() + "\n\n" + section + "\n"
+    DOC.write_text(text)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--quick", action="store_true", help="skip the 40962-vertex sphere")
+    parser.add_argument("--no-write", action="store_true", help="print, do not touch docs/benchmarks.md")
+    args = parser.parse_args()
+    info = machine()
+    print("speed ...", file=sys.stderr)
+    rows = speed_rows(args.repeats, args.quick)
+    print("memory ...", file=sys.stderr)
+    mem = peak_memory()
+    print("throughput ...", file=sys.stderr)
+    thr = throughput(args.repeats)
+    section = render(rows, mem, thr, info, args.repeats)
+    print(section)
+    out = ROOT / "benchmarks" / "results"
+    out.mkdir(exist_ok=True)
+    (out / "spectra.json").write_text(json.dumps({"machine": info, "rows": rows, "memory": mem, "throughput": thr}, indent=1))
+    if not args.no_write:
+        write_section(section)
+
+
+if __name__ == "__main__":
+    main()
