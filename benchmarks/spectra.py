@@ -135,14 +135,14 @@ def peak_memory() -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         path = hearshape.save(Path(tmp) / "sphere.npz", icosphere(6))
-        code = (
-            "import resource, sys, hearshape\n"
+        code = (  # VmHWM: this process's own peak (ru_maxrss would carry the parent's over fork and exec)
+            "import re, sys, hearshape\n"
+            "hwm = lambda: int(re.search(r'VmHWM:\\s+(\\d+)', open('/proc/self/status').read()).group(1))\n"
             "m = hearshape.load(sys.argv[1])\n"
-            "hearshape.default_registry()\n"
-            "base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+            "hearshape.default_registry().names('discretization')\n"
+            "base = hwm()\n"
             "s = hearshape.spectrum(m, 'CubicFEM', k=30)\n"
-            "peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
-            "print(base, peak, s.n_dofs)\n"
+            "print(base, hwm(), s.n_dofs)\n"
         )
         out = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, check=True)
     base, peak, dofs = (int(x) for x in out.stdout.split())

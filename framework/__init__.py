@@ -27,6 +27,13 @@ from hearshape.spectrum import Spectrum, spectra, spectrum
 
 __version__ = "0.1.0"
 
+
+def load_model(name_or_path, **kwargs):
+    """A trained model from a checkpoint path or a name in registry.yaml (see hearshape.training.load_model)."""
+    from hearshape.training import load_model as _load
+
+    return _load(name_or_path, **kwargs)
+
 __all__ = [
     "Contour",
     "Discretization",
@@ -48,6 +55,7 @@ __all__ = [
     "hookimpl",
     "largest_component",
     "load",
+    "load_model",
     "repair",
     "save",
     "spectra",

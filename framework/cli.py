@@ -69,26 +69,50 @@ def _list_parser() -> ArgumentParser:
 
 
 def _demo_parser() -> ArgumentParser:
-    p = _parser(description="Compare linear and cubic FEM spectra on a unit icosphere against l(l+1).")
-    p.add_argument("--subdivisions", type=int, default=4, help="icosphere subdivisions (4: 2562 vertices)")
-    p.add_argument("-k", "--k", type=int, default=30)
+    p = _parser(description="The main job on built-in data: spectra, a dense and a point-cloud model, evaluation, figures.")
+    p.add_argument("--out", type=str, default="runs/demo", help="results folder")
+    p.add_argument("--n_train", type=int, default=600, help="training shapes")
+    p.add_argument("--n_test", type=int, default=48, help="held-out shapes")
+    p.add_argument("--steps", type=int, default=2000, help="training steps of each model")
+    p.add_argument("--overwrite", type=bool, default=False, help="replace an earlier demo's results in --out")
+    return p
+
+
+def _recover_parser() -> ArgumentParser:
+    p = _parser(description="Recover a shape from a spectrum, or from a mesh or point cloud of any resolution.")
+    p.add_argument("--model", type=str, required=True, help="a checkpoint (.ckpt) or a model named in registry.yaml")
+    p.add_argument("--spectrum", type=Optional[str], default=None, help="JSON (as hearshape spectrum writes) or NPZ")
+    p.add_argument("--index", type=int, default=0, help="which spectrum of a file that holds several")
+    p.add_argument("--mesh", type=Optional[str], default=None, help="a mesh or point cloud whose spectrum to recover from")
+    p.add_argument("--out", type=str, required=True, help="the recovered mesh (.ply, .obj, .off, .npz)")
+    p.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")
     return p
 
 
 SUBCOMMANDS = {
     "list": (_list_parser, "list registered components"),
     "spectrum": (_spectrum_parser, "compute Laplace-Beltrami spectra of shape files"),
+    "recover": (_recover_parser, "recover a shape from a spectrum or from a shape of any resolution"),
     "demo": (_demo_parser, "the main job on built-in data"),
+}
+
+LIGHTNING = {
+    "fit": "train a model (LightningCLI: --config FILE.yaml, --print_config, --model.encoder NAME, ...)",
+    "validate": "validate a model",
+    "test": "evaluate a model on its data's held-out split: Table-1 errors, report.md, a plot",
+    "predict": "run a model's predictions",
 }
 
 
 def build_parser() -> ArgumentParser:
-    default_registry()  # imports every plugin, so class names resolve
+    default_registry().names("discretization")  # imports the discretizations, so their names resolve
     parser = _parser(prog=PROG, description="hearshape: shapes from spectra, spectra from shapes.")
     from hearshape import __version__
 
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subcommands(dest="subcommand")
+    for name, help_ in LIGHTNING.items():  # listed for --help; parsed by LightningCLI itself
+        sub.add_subcommand(name, _parser(description=help_, add_help=False), help=help_)
     for name, (make, help_) in SUBCOMMANDS.items():
         sub.add_subcommand(name, make(), help=help_)
     return parser
@@ -152,33 +176,85 @@ def _print_table(paths, results, disc) -> None:
 
 
 def cmd_demo(cfg) -> int:
-    import trimesh
+    from hearshape.demo import run_demo
 
-    from hearshape.shapes import Mesh
+    metrics = run_demo(cfg.out, n_train=cfg.n_train, n_test=cfg.n_test, steps=cfg.steps, overwrite=cfg.overwrite)
+    print((Path(cfg.out) / "report.md").read_text())
+    se = metrics["shape_error"]
+    print(f"results in {cfg.out}/: model.ckpt, pointcloud.ckpt, report.md, metrics.json, test/, recovered/, *.png")
+    print(f"model / nearest neighbour at full resolution: {se['model']['full'] / se['nearest_neighbour']['full']:.2f}")
+    return 0
+
+
+def read_spectrum(path: str, index: int = 0) -> tuple[np.ndarray, dict]:
+    """Eigenvalues and what is known of their making, from ``hearshape spectrum``'s JSON lines or NPZ."""
+    p = Path(path)
+    if not p.exists():
+        raise CLIError(f"{p}: no such file")
+    if p.suffix.lower() == ".npz":
+        with np.load(p, allow_pickle=False) as z:
+            if "eigenvalues" not in z.files:
+                raise CLIError(f"{p}: expected an array 'eigenvalues', got {sorted(z.files)}")
+            evals = np.atleast_2d(z["eigenvalues"])
+            info = json.loads(str(z["config"])) if "config" in z.files else {}
+    else:
+        try:
+            records = [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
+        except json.JSONDecodeError as exc:
+            raise CLIError(f"{p}: not JSON lines as hearshape spectrum --format json writes ({exc})") from None
+        if not records or not all(isinstance(r, dict) and "eigenvalues" in r for r in records):
+            raise CLIError(f"{p}: expected JSON objects with 'eigenvalues', one per line")
+        evals = np.array([r["eigenvalues"] for r in records], dtype=float)
+        info = records[min(index, len(records) - 1)]
+    if not 0 <= index < len(evals):
+        raise CLIError(f"{p}: holds {len(evals)} spectra, --index {index} is out of range")
+    return np.asarray(evals[index], dtype=float), info
+
+
+def cmd_recover(cfg) -> int:
+    from hearshape.io import save
+    from hearshape.shapes import Mesh, PointCloud
     from hearshape.spectrum import spectrum
+    from hearshape.training import load_model
 
-    ico = trimesh.creation.icosphere(subdivisions=cfg.subdivisions)
-    sphere = Mesh(ico.vertices, ico.faces)
-    k = cfg.k
-    exact = np.concatenate([[l * (l + 1)] * (2 * l + 1) for l in range(1, 2 * int(np.sqrt(k)) + 3)])[:k]
-    rows = {
-        "LinearFEM": spectrum(sphere, "LinearFEM", k=k),
-        "CubicFEM": spectrum(sphere, "CubicFEM", k=k),
-        "CubicFEM, area": spectrum(sphere, "CubicFEM", k=k, normalize="area"),
-    }
-    target = {"LinearFEM": exact, "CubicFEM": exact, "CubicFEM, area": exact * 4 * np.pi}
-    print(f"unit icosphere, V={len(sphere.verts)}, F={len(sphere.faces)}; exact eigenvalues l(l+1)")
-    print(f"{'i':>3} {'exact':>8} " + " ".join(f"{name:>16} {'rel.err':>9}" for name in rows))
-    for j in range(k):
-        cells = " ".join(
-            f"{r.eigenvalues[j]:16.8g} {abs(r.eigenvalues[j] - target[n][j]) / target[n][j]:9.2e}"
-            for n, r in rows.items()
-        )
-        print(f"{j + 1:>3} {exact[j]:8.0f} {cells}")
-    print("mean relative error and seconds:")
-    for name, r in rows.items():
-        err = np.mean(np.abs(r.eigenvalues - target[name]) / target[name])
-        print(f"  {name:16s} {err:9.2e}  D={r.n_dofs:6d}  {r.seconds:.3f} s")
+    if (cfg.spectrum is None) == (cfg.mesh is None):
+        raise CLIError("give exactly one of --spectrum FILE and --mesh FILE")
+    out = Path(cfg.out)
+    if out.exists() and not cfg.overwrite:
+        raise CLIError(f"{out} exists; pass --overwrite true to replace it")
+    model = load_model(cfg.model)
+    disc = model.discretization
+    if cfg.spectrum is not None:
+        evals, info = read_spectrum(cfg.spectrum, cfg.index)
+        for key, want in (("discretization", disc.name), ("k", model.hparams.k), ("normalize", model.info.get("normalize", "none"))):
+            if key in info and info[key] != want:
+                raise CLIError(f"{cfg.spectrum}: the spectrum's {key} is {info[key]!r}, the model was trained on {want!r}")
+        verts = model.recover(evals)[0]
+    else:
+        shape = load(cfg.mesh)
+        if isinstance(shape, PointCloud) or (model.point_input and not isinstance(shape, Mesh)):
+            if not model.point_input:
+                raise CLIError(
+                    f"{cfg.mesh} is a point cloud and this model reads {disc.name} spectra of meshes; "
+                    "use a point-cloud model (trained with PointNetEncoder)"
+                )
+            import torch
+
+            with torch.no_grad():
+                x = torch.tensor(np.array(shape.points), dtype=torch.float32)[None]
+                verts = model.decode(model.encode(x))[0].numpy().astype(float)
+        else:
+            evals = spectrum(shape, disc, k=model.hparams.k, normalize=model.info.get("normalize", "none")).eigenvalues
+            verts = model.recover(evals)[0]
+    save(out, Mesh(verts, model.faces), overwrite=cfg.overwrite)
+    print(f"recovered {out} (V={len(verts)}, F={len(model.faces)})")
+    return 0
+
+
+def run_lightning(args: list[str]) -> int:
+    from hearshape.training import make_cli
+
+    make_cli(args)
     return 0
 
 
@@ -190,15 +266,27 @@ def _one_line(exc: BaseException) -> str:
     return text.replace('Parser key "', '"')
 
 
+COMPONENT_FLAGS = {
+    "--discretization": "discretization",
+    "--data": "dataset",
+    "--data.discretization": "discretization",
+    "--data.init_args.discretization": "discretization",
+    "--model.encoder": "encoder",
+    "--model.decoder": "decoder",
+    "--model.pi": "mapper",
+    "--model.rho": "mapper",
+}
+
+
 def _check_names(args: list[str]) -> None:
-    """Answer an unknown ``--discretization NAME`` with the registry's own error (close matches)."""
-    flags = {f"--{kind}": kind for kind in KINDS}
+    """Answer an unknown component name (``--discretization NAME``, ``--model.encoder NAME``, ...) with
+    the registry's own error: the close matches and every registered name."""
     for i, arg in enumerate(args):
-        key, _, value = arg.partition("=")
-        if key in flags:
-            value = value or (args[i + 1] if i + 1 < len(args) else "")
+        key, eq, value = arg.partition("=")
+        if key in COMPONENT_FLAGS:
+            value = value if eq else (args[i + 1] if i + 1 < len(args) else "")
             if value and "." not in value and not value.lstrip().startswith(("{", "[")):
-                default_registry().get(flags[key], value)
+                default_registry().get(COMPONENT_FLAGS[key], value)
 
 
 def _expand_presets(args: list[str]) -> list[str]:
@@ -226,6 +314,9 @@ def main(args: list[str] | None = None) -> int:
     """Run the ``hearshape`` command with ``args`` (default: ``sys.argv[1:]``); return the exit code."""
     args = list(sys.argv[1:] if args is None else args)
     try:
+        if args and args[0] in LIGHTNING:
+            _check_names(args)
+            return run_lightning(args)
         parser = build_parser()
         if not args:
             parser.print_help()
@@ -240,6 +331,8 @@ def main(args: list[str] | None = None) -> int:
         if name == "spectrum":
             init = parser.instantiate(cfg)
             return cmd_spectrum(sub, init[name].discretization)
+        if name == "recover":
+            return cmd_recover(sub)
         return cmd_demo(sub)
     except HearshapeError as exc:
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)

@@ -20,7 +20,6 @@ from typing import Any
 import pluggy
 
 from hearshape import hookspecs
-from hearshape.discretization import Discretization
 from hearshape.errors import DuplicateComponentError, HearshapeError, UnknownComponentError
 
 __all__ = ["KINDS", "Registry", "build_plugin_manager", "default_registry", "ENTRY_POINT_GROUP"]
@@ -33,14 +32,32 @@ AUTOLOAD_ENV = "HEARSHAPE_DISABLE_PLUGIN_AUTOLOAD"
 class Kind:
     name: str
     hook: str
-    base: type
+    base_path: str  # "module:Class", imported when the kind is first used (torch only loads for networks)
+
+    @property
+    def base(self) -> type:
+        module, _, cls = self.base_path.partition(":")
+        return getattr(importlib.import_module(module), cls)
 
 
 KINDS: dict[str, Kind] = {
-    k.name: k for k in [Kind("discretization", "hearshape_register_discretizations", Discretization)]
+    k.name: k
+    for k in [
+        Kind("discretization", "hearshape_register_discretizations", "hearshape.discretization:Discretization"),
+        Kind("encoder", "hearshape_register_encoders", "hearshape.nn:Encoder"),
+        Kind("decoder", "hearshape_register_decoders", "hearshape.nn:Decoder"),
+        Kind("mapper", "hearshape_register_mappers", "hearshape.nn:Mapper"),
+        Kind("dataset", "hearshape_register_datasets", "hearshape.data:ShapeDataModule"),
+    ]
 }
 
-BUILTIN_PLUGINS = ("hearshape.plugins.discretizations",)
+BUILTIN_PLUGINS = (
+    "hearshape.plugins.discretizations",
+    "hearshape.plugins.encoders",
+    "hearshape.plugins.decoders",
+    "hearshape.plugins.mappers",
+    "hearshape.plugins.datasets",
+)
 
 
 def build_plugin_manager(autoload: bool = True) -> pluggy.PluginManager:
@@ -61,27 +78,35 @@ def build_plugin_manager(autoload: bool = True) -> pluggy.PluginManager:
 
 
 class Registry:
-    """Component classes by kind and class name."""
+    """Component classes by kind and class name.
 
-    def __init__(self, components: dict[str, dict[str, type]] | None = None):
-        self._components = {kind: {} for kind in KINDS}
-        for kind, classes in (components or {}).items():
-            for cls in classes.values():
-                self.add(kind, cls)
+    Built from a plugin manager, each kind's hooks are called the first time that kind is used, so
+    computing a spectrum never imports the networks' dependencies.
+    """
+
+    def __init__(self, pm: pluggy.PluginManager | None = None):
+        self._pm = pm
+        self._components: dict[str, dict[str, type]] = {}
 
     @classmethod
     def from_plugin_manager(cls, pm: pluggy.PluginManager) -> Registry:
-        registry = cls()
-        for kind in KINDS.values():
-            # each implementation is called on its own, so an error can name the plugin at fault
-            for impl in getattr(pm.hook, kind.hook).get_hookimpls():
-                for component in impl.function() or []:
-                    registry.add(kind.name, component, plugin=impl.plugin_name)
-        return registry
+        return cls(pm)
+
+    def _table(self, kind: str) -> dict[str, type]:
+        k = self._kind(kind)
+        if k.name not in self._components:
+            self._components[k.name] = {}
+            if self._pm is not None:
+                # each implementation is called on its own, so an error can name the plugin at fault
+                for impl in getattr(self._pm.hook, k.hook).get_hookimpls():
+                    for component in impl.function() or []:
+                        self.add(k.name, component, plugin=impl.plugin_name)
+        return self._components[k.name]
 
     def add(self, kind: str, cls: type, *, plugin: str | None = None) -> None:
         """Register ``cls`` under its class name; a second class of the same name raises."""
         base = self._kind(kind).base
+        table = self._table(kind)
         if not (inspect.isclass(cls) and issubclass(cls, base)):
             raise HearshapeError(
                 f"plugin {plugin or '?'} registered {cls!r} as a {kind}; expected a subclass of "
@@ -89,7 +114,6 @@ class Registry:
             )
         if inspect.isabstract(cls):
             raise HearshapeError(f"plugin {plugin or '?'} registered the abstract class {cls.__qualname__} as a {kind}")
-        table = self._components[kind]
         old = table.get(cls.__name__)
         if old is not None and old is not cls:
             raise DuplicateComponentError(
@@ -105,15 +129,14 @@ class Registry:
 
     def names(self, kind: str) -> list[str]:
         """Registered names of one kind, sorted."""
-        self._kind(kind)
-        return sorted(self._components[kind])
+        return sorted(self._table(kind))
 
     def kinds(self) -> list[str]:
         return list(KINDS)
 
     def get(self, kind: str, name: str) -> type:
         """The class registered as ``name``; an unknown name raises with the close matches."""
-        table = self._components[self._kind(kind).name]
+        table = self._table(kind)
         if name in table:
             return table[name]
         folded = {n.lower(): n for n in table}
@@ -143,7 +166,7 @@ class Registry:
         out = []
         for k in kinds:
             for name in self.names(k):
-                cls = self._components[k][name]
+                cls = self._table(k)[name]
                 doc = inspect.getdoc(cls) or ""
                 out.append((k, name, cls.__module__, doc.strip().splitlines()[0] if doc else ""))
         return out

@@ -292,5 +292,6 @@ def _store(store, key, result) -> None:
 def _progress(total: int, enabled: bool):
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, desc="spectra", unit="shape", disable=not enabled or total <= 1, leave=False)
+    # disable=None: tqdm shows the bar on a terminal only, so logs and pipes stay clean
+    return tqdm(total=total, desc="spectra", unit="shape", disable=None if enabled and total > 1 else True, leave=False)
 

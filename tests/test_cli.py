@@ -98,12 +98,6 @@ def test_list(capsys):
     assert main(["list", "decoders"]) == 2
 
 
-def test_demo_prints_the_comparison(capsys):
-    assert main(["demo", "--subdivisions", "3", "-k", "9"]) == 0
-    out = capsys.readouterr().out
-    assert "LinearFEM" in out and "CubicFEM" in out and "mean relative error" in out
-
-
 BAD = [
     (["spectrum", "{missing}"], "no such file"),
     (["spectrum", "{mesh}", "--discretization", "CubicFem"], "Did you mean 'CubicFEM'"),

@@ -32,6 +32,7 @@ class Other(hearshape.Discretization):
 def test_builtins_come_through_the_hook():
     pm = build_plugin_manager(autoload=False)
     assert "hearshape.plugins.discretizations" in [name for name, _ in pm.list_name_plugin()]
+    assert "hearshape.plugins.encoders" in [name for name, _ in pm.list_name_plugin()]
     reg = Registry.from_plugin_manager(pm)
     assert reg.names("discretization") == ["ContourLaplacian", "CubicFEM", "LinearFEM", "PointCloudLaplacian"]
     assert reg.get("discretization", "CubicFEM") is CubicFEM
@@ -52,14 +53,14 @@ def test_duplicate_names_raise_naming_both_modules():
     pm = build_plugin_manager(autoload=False)
     pm.register(plugin("clash", [LinearFEM]))
     with pytest.raises(DuplicateComponentError, match=r"linear_fem\.LinearFEM and .*test_registry.*LinearFEM"):
-        Registry.from_plugin_manager(pm)
+        Registry.from_plugin_manager(pm).names("discretization")
 
 
 def test_registering_a_non_component_fails_naming_the_plugin():
     pm = build_plugin_manager(autoload=False)
     pm.register(plugin("broken", [dict]))
     with pytest.raises(HearshapeError, match="plugin broken registered <class 'dict'> as a discretization"):
-        Registry.from_plugin_manager(pm)
+        Registry.from_plugin_manager(pm).get("discretization", "LinearFEM")
 
 
 def test_a_misspelled_hook_fails_loudly(monkeypatch):
@@ -97,8 +98,8 @@ def test_unknown_names_list_close_matches_and_everything():
     assert "Did you mean 'CubicFEM'?" in msg
     assert "ContourLaplacian, CubicFEM, LinearFEM, PointCloudLaplacian" in msg
     assert "entry-point group 'hearshape'" in msg
-    with pytest.raises(UnknownComponentError, match="unknown kind 'decoder'; kinds are: discretization"):
-        reg.names("decoder")
+    with pytest.raises(UnknownComponentError, match="unknown kind 'decoders'; kinds are: discretization, encoder"):
+        reg.names("decoders")
 
 
 def test_create_passes_hyperparameters_and_checks_their_names():
@@ -108,6 +109,21 @@ def test_create_passes_hyperparameters_and_checks_their_names():
     assert repr(disc) == "LinearFEM(mass='lumped', nonmanifold='error')"
     with pytest.raises(UnknownComponentError, match=r"LinearFEM does not take \['mas'\].*options are \['mass', 'nonmanifold'\]"):
         reg.create("discretization", "LinearFEM", mas="lumped")
+
+
+def test_kinds_load_lazily_so_spectra_never_import_torch():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, hearshape\n"
+        "from hearshape.testing import icosphere\n"
+        "hearshape.spectrum(icosphere(1), 'LinearFEM', k=3)\n"
+        "assert 'torch' not in sys.modules, 'torch was imported'\n"
+        "assert hearshape.default_registry().names('encoder') == ['MLPEncoder', 'PointNetEncoder']\n"
+        "assert 'torch' in sys.modules\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_default_registry_is_built_once():

@@ -1,0 +1,240 @@
+"""Shape collections with their spectra, as Lightning data modules.
+
+A :class:`ShapeDataModule` owns the discretization. Subclasses say what the shapes are
+(:meth:`ShapeDataModule.build`); the base computes every spectrum once, in parallel and cached, with
+a progress bar, and serves batches. Under DDP each rank computes its share of the spectra into the
+shared cache, waits for the others, then reads them all.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from typing import Any
+
+import lightning as L
+import numpy as np
+import torch
+
+from hearshape.discretization import Discretization
+from hearshape.errors import InvalidShapeError
+from hearshape.shapes import Mesh, PointCloud, Shape
+from hearshape.spectrum import resolve_discretization, spectra
+
+__all__ = ["ShapeDataModule", "Collection", "RESOLUTIONS"]
+
+RESOLUTIONS = ("1000", "500", "200")
+
+
+@dataclass
+class Collection:
+    """What a dataset is made of: shapes in one connectivity, and what is known about them.
+
+    Attributes
+    ----------
+    faces : (F, 3) the template's faces
+    train, test : (n, V, 3) vertices in the template's order
+    train_alt : per training shape, the same surface in another connectivity (pi is trained on
+        their spectra part of the time, for resolution robustness), or empty
+    test_remeshed : resolution name -> per test shape, a remeshed copy with its own connectivity
+    train_points, test_points : (n, N, 3) point samples of each surface
+    """
+
+    faces: np.ndarray
+    train: np.ndarray
+    test: np.ndarray
+    train_alt: list[Mesh] = field(default_factory=list)
+    test_remeshed: dict[str, list[Mesh]] = field(default_factory=dict)
+    train_points: np.ndarray | None = None
+    test_points: np.ndarray | None = None
+
+    def check(self, source: str) -> None:
+        V = self.train.shape[1] if self.train.ndim == 3 else -1
+        for name in ("train", "test"):
+            a = getattr(self, name)
+            if a.ndim != 3 or a.shape[1:] != (V, 3):
+                raise InvalidShapeError(f"{source}: {name} shapes should be (n, {V}, 3), got {a.shape}")
+            if len(a) == 0:
+                raise InvalidShapeError(f"{source}: the {name} split is empty")
+            if not np.all(np.isfinite(a)):
+                bad = np.flatnonzero(~np.isfinite(a).all(axis=(1, 2)))
+                raise InvalidShapeError(f"{source}: {name} shapes {bad[:5].tolist()} hold NaN or inf")
+        if self.train_alt and len(self.train_alt) != len(self.train):
+            raise InvalidShapeError(f"{source}: {len(self.train_alt)} alternative meshes for {len(self.train)} training shapes")
+        for res, meshes in self.test_remeshed.items():
+            if len(meshes) != len(self.test):
+                raise InvalidShapeError(f"{source}: {len(meshes)} remeshed copies at {res} for {len(self.test)} test shapes")
+
+
+class _Split(torch.utils.data.Dataset):
+    def __init__(self, tensors: dict[str, torch.Tensor], alt: torch.Tensor | None, alt_fraction: float, seed: int):
+        self.t = tensors
+        self.alt = alt
+        self.alt_fraction = alt_fraction
+        self.rng = np.random.default_rng(seed)
+
+    def __len__(self) -> int:
+        return len(self.t["verts"])
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        item = {k: v[i] for k, v in self.t.items()}
+        use_alt = self.alt is not None and self.rng.random() < self.alt_fraction
+        item["evals_in"] = self.alt[i] if use_alt else item["evals"]
+        return item
+
+
+class ShapeDataModule(L.LightningDataModule, abc.ABC):
+    """A collection of shapes in one connectivity, their spectra, and the batches to train on.
+
+    Parameters
+    ----------
+    discretization : registered name or instance; every spectrum of the dataset comes from it
+    k : eigenvalues per spectrum
+    normalize : ``"none"`` or ``"area"``, as :func:`hearshape.spectrum`
+    batch_size : shapes per batch
+    spectra_workers : processes computing spectra
+    cache : the spectrum cache (see :func:`hearshape.spectra`)
+    val_fraction : training shapes held out for validation
+    alt_fraction : how often pi reads the spectrum of a remeshed copy instead of the shape's own
+    seed : every random choice of the dataset
+    """
+
+    def __init__(
+        self,
+        discretization: str | Discretization = "CubicFEM",
+        k: int = 30,
+        normalize: str = "none",
+        batch_size: int = 16,
+        spectra_workers: int = 2,
+        cache: bool | str = True,
+        val_fraction: float = 0.05,
+        alt_fraction: float = 0.5,
+        seed: int = 0,
+    ):
+        super().__init__()
+        self.discretization = resolve_discretization(discretization)
+        self.k = int(k)
+        self.normalize = normalize
+        self.batch_size = int(batch_size)
+        self.spectra_workers = int(spectra_workers)
+        self.cache = cache
+        self.val_fraction = float(val_fraction)
+        self.alt_fraction = float(alt_fraction)
+        self.seed = int(seed)
+        self._collection: Collection | None = None
+        self.evals: dict[str, np.ndarray] = {}
+
+    # -- what subclasses give --------------------------------------------------------------------------
+
+    @abc.abstractmethod
+    def build(self) -> Collection:
+        """The shapes. Called once, lazily; deterministic given the hyperparameters."""
+
+    @property
+    @abc.abstractmethod
+    def n_vertices(self) -> int:
+        """V of the template, known without building the collection."""
+
+    # -- shared machinery ------------------------------------------------------------------------------
+
+    @property
+    def collection(self) -> Collection:
+        if self._collection is None:
+            c = self.build()
+            c.check(type(self).__name__)
+            self._collection = c
+        return self._collection
+
+    def _jobs(self) -> dict[str, list[Shape]]:
+        c = self.collection
+        jobs = {
+            "train": [Mesh(v, c.faces) for v in c.train],
+            "test": [Mesh(v, c.faces) for v in c.test],
+        }
+        if c.train_alt:
+            jobs["train_alt"] = list(c.train_alt)
+        for res, meshes in c.test_remeshed.items():
+            jobs[f"test_{res}"] = list(meshes)
+        return jobs
+
+    def _spectra(self, shapes: list[Shape], progress: bool = True) -> np.ndarray:
+        out = spectra(
+            shapes, self.discretization, k=self.k, normalize=self.normalize,
+            workers=self.spectra_workers, cache=self.cache, progress=progress,
+        )
+        return np.stack([s.eigenvalues for s in out])
+
+    def prepare_data(self) -> None:
+        """Nothing to download; spectra are computed in :meth:`setup`, split across ranks."""
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.evals:
+            return
+        jobs = self._jobs()
+        trainer = getattr(self, "trainer", None)
+        world = trainer.world_size if trainer is not None else 1
+        rank = trainer.global_rank if trainer is not None else 0
+        if world > 1:  # each rank fills its share of the cache, then everyone reads everything
+            flat = [s for shapes in jobs.values() for s in shapes]
+            self._spectra(flat[rank::world], progress=rank == 0)
+            trainer.strategy.barrier("hearshape-spectra")
+        self.evals = {name: self._spectra(shapes, progress=rank == 0) for name, shapes in jobs.items()}
+        c = self.collection
+        n = len(c.train)
+        order = np.random.default_rng(self.seed).permutation(n)
+        n_val = max(1, int(round(self.val_fraction * n))) if n > 1 else 0
+        self._val_idx, self._train_idx = np.sort(order[:n_val]), np.sort(order[n_val:])
+
+    def _split(self, idx: np.ndarray, part: str, alt: bool) -> _Split:
+        c = self.collection
+        verts = c.train if part == "train" else c.test
+        t = {
+            "verts": torch.as_tensor(verts[idx], dtype=torch.float32),
+            "evals": torch.as_tensor(self.evals[part][idx], dtype=torch.float32),
+        }
+        pts = c.train_points if part == "train" else c.test_points
+        if pts is not None:
+            t["points"] = torch.as_tensor(pts[idx], dtype=torch.float32)
+        alt_evals = None
+        if alt and "train_alt" in self.evals:
+            alt_evals = torch.as_tensor(self.evals["train_alt"][idx], dtype=torch.float32)
+        return _Split(t, alt_evals, self.alt_fraction, self.seed)
+
+    def _loader(self, ds, shuffle: bool):
+        trainer = getattr(self, "trainer", None)
+        world = trainer.world_size if trainer is not None else 1
+        # a last batch of one shape would break batch norm; drop the remainder when a full batch is left
+        drop_last = shuffle and len(ds) // world > self.batch_size
+        return torch.utils.data.DataLoader(ds, batch_size=self.batch_size, shuffle=shuffle, drop_last=drop_last)
+
+    def train_dataloader(self):
+        return self._loader(self._split(self._train_idx, "train", alt=True), shuffle=True)
+
+    def val_dataloader(self):
+        return self._loader(self._split(self._val_idx, "train", alt=False), shuffle=False)
+
+    def test_dataloader(self):
+        return self._loader(self._split(np.arange(len(self.collection.test)), "test", alt=False), shuffle=False)
+
+    def predict_dataloader(self):
+        return self.test_dataloader()
+
+    def model_info(self) -> dict[str, Any]:
+        """What a model trained on this data records: template, centring, spectra, discretization."""
+        c = self.collection
+        train = c.train[self._train_idx]
+        d = self.discretization
+        return {
+            "mean_shape": train.mean(axis=0),
+            "spectra": self.evals["train"][self._train_idx],
+            "faces": c.faces,
+            "discretization": {"class_path": d.name, "init_args": d.options},
+            "normalize": self.normalize,
+            "dataset": type(self).__name__,
+        }
+
+    def point_cloud(self, split: str, i: int) -> PointCloud:
+        pts = self.collection.train_points if split == "train" else self.collection.test_points
+        if pts is None:
+            raise InvalidShapeError(f"{type(self).__name__} has no point samples")
+        return PointCloud(pts[i])

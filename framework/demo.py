@@ -1,0 +1,87 @@
+"""The main job, ``hearshape demo``: data, spectra, two models, evaluation, recoveries and figures.
+
+Everything lands in one folder (``runs/demo`` by default):
+``model.ckpt`` (the dense model, usable by ``hearshape recover --model``), ``pointcloud.ckpt``,
+``report.md``, ``metrics.json``, ``test/*.ply`` (held-out ground truths, template connectivity),
+``recovered/*.ply``, ``recovered.png`` and ``error_vs_resolution.png``. A second run reuses the
+cached spectra.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hearshape.errors import ShapeIOError
+
+__all__ = ["run_demo", "train"]
+
+
+def train(data, *, encoder: str = "MLPEncoder", max_steps: int = 2000, lr: float = 1e-3, out: Path, name: str,
+          spectrum_transform: str = "raw", progress: bool = True):
+    """Fit a SpectralAutoencoder on ``data`` with Lightning; returns the trained model (eval mode)."""
+    import lightning as L
+    from lightning.pytorch.loggers import CSVLogger
+
+    from hearshape.model import SpectralAutoencoder
+    from hearshape.registry import default_registry
+
+    enc = default_registry().get("encoder", encoder)
+    L.seed_everything(data.seed, verbose=False)
+    model = SpectralAutoencoder(data.n_vertices, k=data.k, encoder=enc, lr=lr, spectrum_transform=spectrum_transform)
+    trainer = L.Trainer(
+        max_steps=max_steps,
+        logger=CSVLogger(out / "logs", name=name),
+        enable_checkpointing=False,
+        enable_progress_bar=progress,
+        enable_model_summary=False,
+        check_val_every_n_epoch=10,
+        accelerator="cpu",
+        devices=1,
+    )
+    trainer.fit(model, datamodule=data)
+    trainer.save_checkpoint(out / f"{name}.ckpt")
+    return model.eval()
+
+
+def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int = 48, steps: int = 2000,
+             overwrite: bool = False, progress: bool = True) -> dict:
+    """Run the whole job; returns the metrics (also in ``out/metrics.json``)."""
+    from hearshape.evaluate import evaluate, write_report
+    from hearshape.io import save
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+    from hearshape.shapes import Mesh
+
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not overwrite:
+        raise ShapeIOError(f"{out} exists and is not empty; pass --overwrite true to replace its results")
+    out.mkdir(parents=True, exist_ok=True)
+    seconds = {}
+    t = time.perf_counter()
+    data = SyntheticShapes(n_train=n_train, n_test=n_test, batch_size=16)
+    data.setup("fit")
+    seconds["spectra"] = time.perf_counter() - t
+    t = time.perf_counter()
+    dense = train(data, max_steps=steps, out=out, name="model", progress=progress)
+    points = train(data, encoder="PointNetEncoder", max_steps=steps, out=out, name="pointcloud", progress=progress)
+    seconds["train"] = time.perf_counter() - t
+    metrics = evaluate(dense, data, point_model=points)
+    metrics["seconds"] = seconds
+    c = data.collection
+    (out / "test").mkdir(exist_ok=True)
+    (out / "recovered").mkdir(exist_ok=True)
+    shown = min(4, len(c.test))
+    recovered = dense.recover(data.evals["test"][:shown])
+    for i in range(shown):
+        save(out / "test" / f"{i:03d}.ply", Mesh(c.test[i], c.faces), overwrite=True)
+        save(out / "recovered" / f"{i:03d}.ply", Mesh(recovered[i], c.faces), overwrite=True)
+    try:
+        from hearshape.figures import recovered_beside_truth
+
+        recovered_beside_truth(recovered, c.test[:shown], c.faces, out / "recovered.png")
+    except ImportError:
+        pass
+    write_report(metrics, out, title="hearshape demo: the synthetic family's held-out subject")
+    return metrics

@@ -1,0 +1,166 @@
+"""Evaluation: the paper's Table 1 metric, the spectrum-estimation error, and the nearest-neighbour baseline.
+
+- shape error: mean over vertices of the squared Euclidean distance between a recovered shape and the
+  ground truth, no alignment, averaged over the test shapes; for spectra from the full-resolution
+  shapes and from their remeshed copies (1000, 500, 200 vertices), the ground truth staying the same;
+- spectrum error: the sum over the k eigenvalues of the relative error, averaged over test shapes;
+- the nearest-neighbour baseline answers with the training shape whose spectrum is closest (Euclidean
+  distance of the raw eigenvalues), and for point clouds with the training shape whose points are
+  closest (Chamfer distance) and its spectrum.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hearshape.data import RESOLUTIONS
+
+__all__ = ["NearestNeighbour", "shape_error", "spectrum_error", "evaluate", "write_report"]
+
+
+def shape_error(pred: np.ndarray, true: np.ndarray) -> float:
+    """Mean over shapes and vertices of ``||pred - true||^2``; (n, V, 3) each."""
+    return float(((np.asarray(pred) - np.asarray(true)) ** 2).sum(axis=-1).mean())
+
+
+def spectrum_error(pred: np.ndarray, true: np.ndarray) -> float:
+    """Mean over shapes of ``sum_k |pred - true| / true``; (n, k) each."""
+    return float((np.abs(np.asarray(pred) - true) / true).sum(axis=1).mean())
+
+
+class NearestNeighbour:
+    """The baseline: the training shape whose spectrum (or point cloud) is closest to the query."""
+
+    def __init__(self, evals: np.ndarray, verts: np.ndarray, points: np.ndarray | None = None):
+        self.evals = np.asarray(evals, dtype=np.float64)  # (n, k)
+        self.verts = np.asarray(verts, dtype=np.float64)  # (n, V, 3)
+        self.points = points
+
+    def index(self, evals: np.ndarray) -> np.ndarray:
+        d = ((np.atleast_2d(evals)[:, None, :] - self.evals[None]) ** 2).sum(-1)  # (m, n)
+        return d.argmin(axis=1)
+
+    def recover(self, evals: np.ndarray) -> np.ndarray:
+        """(m, k) spectra to (m, V, 3): the nearest training spectrum's shape."""
+        return self.verts[self.index(evals)]
+
+    def estimate_spectrum(self, points: np.ndarray) -> np.ndarray:
+        """(m, N, 3) point clouds to (m, k): the spectrum of the training shape nearest in Chamfer distance."""
+        from hearshape.model import chamfer
+
+        ref = torch.as_tensor(self.verts, dtype=torch.float32)
+        out = []
+        for p in np.atleast_3d(points):
+            q = torch.as_tensor(p, dtype=torch.float32)[None].expand(len(ref), -1, -1)
+            out.append(int(chamfer(q, ref).argmin()))
+        return self.evals[out]
+
+
+def evaluate(model, data, point_model=None) -> dict[str, Any]:
+    """Table-1 metrics of ``model`` (and spectrum estimation of ``point_model``) on ``data``'s test split.
+
+    Returns the dict written as metrics.json (see docs/learning.md): ``shape_error`` for the model
+    and the baseline at ``full`` and every remeshed resolution, ``spectrum_error`` when a point model
+    and point samples are given, and ``n_test``.
+    """
+    data.setup("test")
+    c = data.collection
+    train_idx = data._train_idx
+    nn = NearestNeighbour(data.evals["train"][train_idx], c.train[train_idx])
+    true = c.test
+    out: dict[str, Any] = {"shape_error": {"model": {}, "nearest_neighbour": {}}, "n_test": int(len(true))}
+    sources = {"full": data.evals["test"]} | {r: data.evals[f"test_{r}"] for r in RESOLUTIONS if f"test_{r}" in data.evals}
+    for name, evals in sources.items():
+        out["shape_error"]["model"][name] = shape_error(model.recover(evals), true)
+        out["shape_error"]["nearest_neighbour"][name] = shape_error(nn.recover(evals), true)
+    if point_model is not None and c.test_points is not None:
+        from hearshape.shapes import PointCloud
+        from hearshape.spectrum import spectrum
+
+        truth = data.evals["test"]
+        est = np.stack([point_model.estimate_spectrum(PointCloud(p)) for p in c.test_points])
+        pcl = np.stack(
+            [spectrum(PointCloud(p), "PointCloudLaplacian", k=data.k, normalize=data.normalize).eigenvalues for p in c.test_points]
+        )
+        nn_pts = nn.estimate_spectrum(c.test_points)
+        out["spectrum_error"] = {
+            "model": spectrum_error(est, truth),
+            "point_cloud_laplacian": spectrum_error(pcl, truth),
+            "nearest_neighbour": spectrum_error(nn_pts, truth),
+        }
+    return out
+
+
+def write_report(metrics: dict[str, Any], out_dir: str | Path, title: str = "hearshape evaluation") -> Path:
+    """report.md (a Markdown table) and error_vs_resolution.png in ``out_dir``; returns the report's path."""
+    out = Path(out_dir)
+    se = metrics["shape_error"]
+    cols = list(se["model"])
+    lines = [
+        f"# {title}",
+        "",
+        f"Shape-from-spectrum error on {metrics['n_test']} held-out shapes: mean over vertices of the squared",
+        "Euclidean distance to the ground truth, no alignment, with spectra from the full-resolution shape",
+        "and from remeshed copies (the ground truth stays the full mesh).",
+        "",
+        "| spectrum from | " + " | ".join(cols) + " |",
+        "|---|" + "---|" * len(cols),
+    ]
+    for who, label in (("model", "hearshape"), ("nearest_neighbour", "nearest neighbour")):
+        lines.append(f"| {label} | " + " | ".join(f"{se[who][c]:.4g}" for c in cols) + " |")
+    lines.append("| hearshape / nearest neighbour | " + " | ".join(f"{se['model'][c] / se['nearest_neighbour'][c]:.2f}" for c in cols) + " |")
+    if "200" in se["model"]:
+        lines += ["", f"Error from 200-vertex remeshes over the full-resolution error: {se['model']['200'] / se['model']['full']:.2f}x."]
+    if "spectrum_error" in metrics:
+        sp = metrics["spectrum_error"]
+        lines += [
+            "",
+            "Spectrum from a point cloud (sum over k of relative errors against the surface's spectrum):",
+            "",
+            "| hearshape (rho(E(P))) | point-cloud Laplacian | nearest neighbour |",
+            "|---|---|---|",
+            f"| {sp['model']:.4g} | {sp['point_cloud_laplacian']:.4g} | {sp['nearest_neighbour']:.4g} |",
+        ]
+    if "seconds" in metrics:
+        lines += ["", "Seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in metrics["seconds"].items()) + "."]
+    report = out / "report.md"
+    report.write_text("\n".join(lines) + "\n")
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    try:
+        _plot_resolution(metrics, out / "error_vs_resolution.png")
+    except ImportError:  # matplotlib is optional
+        pass
+    return report
+
+
+def _plot_resolution(metrics: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    se = metrics["shape_error"]
+    cols = list(se["model"])
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
+    for who, label, style in (("model", "hearshape", "o-"), ("nearest_neighbour", "nearest neighbour", "s--")):
+        ax.plot(cols, [se[who][c] for c in cols], style, label=label)
+    ax.set_xlabel("spectrum computed from (vertices)")
+    ax.set_ylabel("mean squared vertex error")
+    ax.set_yscale("log")
+    ax.legend()
+    ax.set_title("Shape from spectrum, held-out subject")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def timed(fn, *args, **kwargs):
+    t = time.perf_counter()
+    result = fn(*args, **kwargs)
+    return result, time.perf_counter() - t

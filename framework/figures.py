@@ -1,0 +1,57 @@
+"""Figures, rendered headless with matplotlib: meshes with per-vertex colour maps."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["recovered_beside_truth", "render_meshes"]
+
+
+def render_meshes(ax_row, meshes, faces, colors=None, vmax=None, cmap="Reds", view=(20, -60)):
+    """Draw meshes (list of (V, 3)) on a row of 3D axes, one camera and one scale for all."""
+    allv = np.concatenate(meshes)
+    lo, hi = allv.min(0), allv.max(0)
+    centre, half = (lo + hi) / 2, (hi - lo).max() / 2
+    import matplotlib.cm as cm
+
+    colormap = cm.get_cmap(cmap) if hasattr(cm, "get_cmap") else __import__("matplotlib").colormaps[cmap]
+    for ax, v, i in zip(ax_row, meshes, range(len(meshes))):
+        tri = v[faces]
+        if colors is not None and colors[i] is not None:
+            c = colors[i][faces].mean(axis=1) / (vmax or 1.0)
+            fc = colormap(np.clip(c, 0, 1))
+        else:
+            fc = (0.8, 0.8, 0.85, 1.0)
+        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+        ax.add_collection3d(Poly3DCollection(tri, facecolors=fc, edgecolors=(0, 0, 0, 0.08), linewidths=0.2))
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+        ax.set_zlim(centre[2] - half, centre[2] + half)
+        ax.view_init(*view)
+        ax.set_axis_off()
+
+
+def recovered_beside_truth(recovered: np.ndarray, truth: np.ndarray, faces: np.ndarray, path: str | Path) -> Path:
+    """Ground truth above, recovered shape below, coloured by per-vertex error (white to dark red)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(recovered)
+    err = np.linalg.norm(recovered - truth, axis=-1)  # (n, V)
+    vmax = float(err.max()) or 1.0
+    fig = plt.figure(figsize=(3 * n, 6.2), dpi=110)
+    top = [fig.add_subplot(2, n, i + 1, projection="3d") for i in range(n)]
+    bottom = [fig.add_subplot(2, n, n + i + 1, projection="3d") for i in range(n)]
+    render_meshes(top + bottom, list(truth) + list(recovered), faces, colors=[None] * n + list(err), vmax=vmax)
+    top[0].set_title("ground truth", loc="left")
+    bottom[0].set_title("recovered from its spectrum", loc="left")
+    sm = plt.cm.ScalarMappable(cmap="Reds", norm=plt.Normalize(0, vmax))
+    fig.colorbar(sm, ax=bottom, shrink=0.6, label="vertex error")
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)

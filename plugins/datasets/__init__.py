@@ -1,0 +1,13 @@
+"""Built-in datasets: shape collections with their spectra, as Lightning data modules."""
+
+from hearshape.hookspecs import hookimpl
+
+__all__ = ["hearshape_register_datasets"]
+
+
+@hookimpl
+def hearshape_register_datasets():
+    # imported here, not at module import: Lightning loads only when datasets are asked for
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    return [SyntheticShapes]

@@ -1,0 +1,242 @@
+"""The learning stack: networks, the spectral autoencoder, the synthetic data, recovery and evaluation."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import hearshape
+from hearshape import InvalidOptionError
+from hearshape.data import RESOLUTIONS
+from hearshape.evaluate import NearestNeighbour, evaluate, shape_error, spectrum_error, write_report
+from hearshape.model import SpectralAutoencoder, chamfer
+from hearshape.plugins.datasets.synthetic import SyntheticShapes, deform, fibonacci_sphere
+
+REG = hearshape.default_registry()
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# -- networks: every registered one, its shapes and its gradients ---------------------------------------
+
+
+@pytest.mark.parametrize("name", REG.names("encoder"))
+def test_encoders(name):
+    enc = REG.create("encoder", name, n_vertices=50, latent_dim=7)
+    x = torch.randn(4, 50, 3, requires_grad=True)
+    z = enc(x)
+    assert z.shape == (4, 7)
+    z.sum().backward()
+    assert x.grad is not None and torch.isfinite(x.grad).all()
+    assert all(p.grad is not None for p in enc.parameters() if p.requires_grad)
+    if enc.input == "points":  # order and count of points are free
+        enc.eval()
+        perm = torch.randperm(50)
+        torch.testing.assert_close(enc(x[:, perm]), enc(x))
+        assert enc(torch.randn(2, 123, 3)).shape == (2, 7)
+
+
+@pytest.mark.parametrize("name", REG.names("decoder"))
+def test_decoders(name):
+    dec = REG.create("decoder", name, n_vertices=50, latent_dim=7)
+    z = torch.randn(4, 7, requires_grad=True)
+    x = dec(z)
+    assert x.shape == (4, 50, 3)
+    x.sum().backward()
+    assert torch.isfinite(z.grad).all()
+
+
+@pytest.mark.parametrize("name", REG.names("mapper"))
+def test_mappers(name):
+    m = REG.create("mapper", name, in_features=30, out_features=12)
+    x = torch.randn(8, 30, requires_grad=True)
+    y = m(x)
+    assert y.shape == (8, 12)
+    y.sum().backward()
+    assert torch.isfinite(x.grad).all()
+
+
+def test_paper_layer_sizes():
+    enc = REG.create("encoder", "MLPEncoder", n_vertices=3931, latent_dim=30)
+    sizes = [m.out_features for m in enc.modules() if isinstance(m, torch.nn.Linear)]
+    assert sizes == [300, 200, 30] and isinstance(list(enc.net)[-1], torch.nn.Tanh)
+    mapper = REG.create("mapper", "MLPMapper", in_features=30, out_features=30)
+    sizes = [m.out_features for m in mapper.modules() if isinstance(m, torch.nn.Linear)]
+    assert sizes == [80, 160, 320, 640, 320, 160, 80, 30]
+    assert isinstance(list(mapper.net)[0], torch.nn.BatchNorm1d)
+    assert sum(isinstance(m, torch.nn.SELU) for m in mapper.modules()) == 7
+
+
+def test_chamfer_is_zero_on_itself_and_symmetric():
+    a, b = torch.randn(2, 30, 3), torch.randn(2, 40, 3)
+    assert torch.allclose(chamfer(a, a), torch.zeros(2))
+    assert torch.allclose(chamfer(a, b), chamfer(b, a))
+
+
+# -- the synthetic family ------------------------------------------------------------------------------
+
+
+def test_synthetic_family_is_deterministic_and_held_out():
+    a, b = SyntheticShapes(n_train=30, n_test=5, seed=3), SyntheticShapes(n_train=30, n_test=5, seed=3)
+    np.testing.assert_array_equal(a.collection.train, b.collection.train)
+    train, test = a.parameters()
+    assert train.shape == (30, 10) and test.shape == (5, 10)
+    # the held-out subject: no training identity comes near a test identity
+    gap = np.linalg.norm(train[:, None, :8] - test[None, :, :8], axis=-1).min()
+    assert gap > a.test_radius
+    c = a.collection
+    assert c.train.shape == (30, 642, 3) and c.faces.shape == (1280, 3)
+    assert {r: len(m) for r, m in c.test_remeshed.items()} == {r: 5 for r in RESOLUTIONS}
+    assert abs(len(c.test_remeshed["200"][0].verts) - 200) <= 2
+    assert c.train_points.shape == (30, 500, 3)
+
+
+def test_deformation_is_not_an_isometry_and_has_no_mirror_twins():
+    rng = np.random.default_rng(0)
+    centers = rng.standard_normal((5, 3))
+    centers /= np.linalg.norm(centers, axis=1, keepdims=True)
+    from hearshape.testing import icosphere
+
+    sphere = icosphere(2)
+    t = np.full(10, 0.5)
+    a = hearshape.Mesh(deform(sphere.verts, t, centers), sphere.faces)
+    assert abs(a.area / sphere.area - 1) > 0.05  # area changes: not isometric
+    # a mirror image has the same spectrum, so the family must not contain one: each shape's mirror
+    # lies farther from the family (Chamfer distance, blind to vertex order) than its nearest relative
+    fam = torch.tensor(SyntheticShapes(n_train=300, n_test=1).collection.train, dtype=torch.float32)
+    for i in range(5):
+        shape = fam[i : i + 1]
+        nearest = chamfer(shape.expand(len(fam), -1, -1), fam)
+        nearest[i] = float("inf")
+        mirrored = chamfer((shape * torch.tensor([-1.0, 1, 1])).expand(len(fam), -1, -1), fam)
+        assert mirrored.min() > 1.5 * nearest.min()
+
+
+def test_fibonacci_remesh_is_a_clean_sphere():
+    from hearshape.plugins.datasets.synthetic import sphere_mesh
+
+    m = sphere_mesh(fibonacci_sphere(500))
+    assert hearshape.shapes.mesh_problems(m) == []
+    w = hearshape.spectrum(m, "CubicFEM", k=3).eigenvalues
+    np.testing.assert_allclose(w, 2.0, rtol=2e-2)
+
+
+# -- a tiny model, trained once for the tests below ---------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    import lightning as L
+
+    out = tmp_path_factory.mktemp("tiny")
+    data = SyntheticShapes(n_train=160, n_test=12, discretization="LinearFEM", k=12, batch_size=16,
+                           cache=str(out / "cache"), spectra_workers=1)
+    L.seed_everything(0, verbose=False)
+    model = SpectralAutoencoder(data.n_vertices, k=data.k, lr=1e-3)
+    trainer = L.Trainer(max_steps=400, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                        enable_model_summary=False, accelerator="cpu", devices=1, check_val_every_n_epoch=50)
+    trainer.fit(model, datamodule=data)
+    ckpt = out / "tiny.ckpt"
+    trainer.save_checkpoint(ckpt)
+    return data, model.eval(), ckpt
+
+
+def test_tiny_model_beats_the_nearest_neighbour_on_held_out_shapes(tiny):
+    data, model, _ = tiny
+    m = evaluate(model, data)
+    se = m["shape_error"]
+    assert set(se["model"]) == {"full", *RESOLUTIONS}
+    assert se["model"]["full"] < 0.7 * se["nearest_neighbour"]["full"], se
+
+
+def test_checkpoint_round_trip(tiny, tmp_path):
+    data, model, ckpt = tiny
+    loaded = hearshape.load_model(ckpt)
+    evals = data.evals["test"][:3]
+    np.testing.assert_allclose(loaded.recover(evals), model.recover(evals), atol=1e-6)
+    np.testing.assert_array_equal(loaded.faces, data.collection.faces)
+    assert loaded.discretization.name == "LinearFEM" and loaded.hparams.k == 12
+    # recover from a mesh of another connectivity: its spectrum comes from the model's own discretization
+    remesh = data.collection.test_remeshed["500"][0]
+    spec = hearshape.spectrum(remesh, loaded.discretization, k=12)
+    out = loaded.recover(spec.eigenvalues)
+    assert out.shape == (1, data.n_vertices, 3)
+
+
+def test_corrupted_checkpoint_and_checksum_mismatch(tiny, tmp_path):
+    _, _, ckpt = tiny
+    bad = tmp_path / "bad.ckpt"
+    bad.write_bytes(ckpt.read_bytes()[:1000])
+    with pytest.raises(hearshape.ShapeIOError, match="not a readable hearshape checkpoint"):
+        hearshape.load_model(bad)
+    reg = tmp_path / "registry.yaml"
+    reg.write_text(f"models:\n  tiny:\n    file: {ckpt}\n    sha256: '{'0' * 64}'\n    k: 12\n")
+    with pytest.raises(hearshape.HearshapeError, match="does not match the registry"):
+        hearshape.load_model("tiny", registry_path=reg)
+    reg.write_text(f"models:\n  tiny:\n    file: {ckpt}\n    sha256: {'0' * 64}\n")  # unquoted: YAML reads 0
+    with pytest.raises(hearshape.HearshapeError, match="expected 64 hex digits, quoted in YAML"):
+        hearshape.load_model("tiny", registry_path=reg)
+    from hearshape.training import sha256
+
+    reg.write_text(f"models:\n  tiny:\n    file: {ckpt}\n    sha256: {sha256(ckpt)}\n")
+    assert hearshape.load_model("tiny", registry_path=reg).hparams.k == 12
+    with pytest.raises(hearshape.UnknownComponentError, match="no model named 'nope'.*registered models: tiny"):
+        hearshape.load_model("nope", registry_path=reg)
+
+
+@pytest.mark.parametrize(
+    "evals,message",
+    [
+        (np.arange(1, 11.0), "k=12 eigenvalues, got shape"),
+        (np.r_[np.nan, np.arange(2, 13.0)], "finite"),
+        (np.r_[-1.0, np.arange(2, 13.0)], "positive"),
+        (np.arange(12, 0, -1.0), "ascend"),
+    ],
+)
+def test_recover_refuses_bad_spectra(tiny, evals, message):
+    _, model, _ = tiny
+    with pytest.raises(InvalidOptionError, match=message):
+        model.recover(evals)
+
+
+def test_estimate_spectrum_refuses_what_does_not_fit(tiny):
+    data, model, _ = tiny
+    with pytest.raises(InvalidOptionError, match="takes a Mesh in its template's connectivity, got PointCloud"):
+        model.estimate_spectrum(hearshape.PointCloud(data.collection.test_points[0]))
+    with pytest.raises(InvalidOptionError, match="642 vertices, got 200"):
+        model.estimate_spectrum(data.collection.test_remeshed["200"][0])
+    est = model.estimate_spectrum(hearshape.Mesh(data.collection.test[0], data.collection.faces))
+    assert est.shape == (12,)
+
+
+def test_metrics_and_report(tmp_path):
+    true = np.zeros((2, 5, 3))
+    assert shape_error(true + [1, 0, 0], true) == pytest.approx(1.0)
+    assert spectrum_error(np.array([[2.0, 4.0]]), np.array([[1.0, 4.0]])) == pytest.approx(1.0)
+    nn = NearestNeighbour(np.array([[1.0, 2], [5, 6]]), np.stack([true[0], true[0] + 1]))
+    np.testing.assert_array_equal(nn.index(np.array([[4.9, 6.1], [0, 0]])), [1, 0])
+    metrics = {"shape_error": {"model": {"full": 1.0, "200": 1.2}, "nearest_neighbour": {"full": 4.0, "200": 4.0}}, "n_test": 2}
+    report = write_report(metrics, tmp_path)
+    text = report.read_text()
+    assert "| hearshape | 1 | 1.2 |" in text and "| hearshape / nearest neighbour | 0.25 | 0.30 |" in text
+    assert json.loads((tmp_path / "metrics.json").read_text()) == metrics
+    assert (tmp_path / "error_vs_resolution.png").stat().st_size > 1000
+
+
+def test_bad_model_options():
+    with pytest.raises(InvalidOptionError, match="spectrum_transform should be one of"):
+        SpectralAutoencoder(10, spectrum_transform="sqrt")
+    with pytest.raises(InvalidOptionError, match="n_vertices should be a positive integer"):
+        SpectralAutoencoder(0)
+
+
+@pytest.mark.parametrize("transform", ["raw", "log", "standardize"])
+def test_spectrum_transforms_invert(transform):
+    model = SpectralAutoencoder(10, k=4, spectrum_transform=transform)
+    model.attach(mean_shape=np.zeros((10, 3)), spectra=np.array([[1.0, 2, 3, 4], [2, 3, 5, 8]]), faces=[[0, 1, 2]],
+                 discretization={"class_path": "LinearFEM"}, normalize="none", dataset="x")
+    lam = torch.tensor([[1.5, 2.5, 4.0, 6.0]])
+    torch.testing.assert_close(model.untransform(model.transform(lam)), lam)

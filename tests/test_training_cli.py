@@ -1,0 +1,165 @@
+"""hearshape fit / test / recover from the command line, as a user runs them."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import hearshape
+from hearshape.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
+SMALL = ["--data.init_args.n_train", "24", "--data.init_args.n_test", "4", "--data.init_args.discretization", "LinearFEM",
+         "--data.init_args.k", "8", "--data.init_args.spectra_workers", "1"]
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=lambda p: p.name)
+def test_fast_dev_run_of_every_config(config, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["fit", "--config", str(config), "--trainer.fast_dev_run", "true", *SMALL]) == 0
+
+
+def test_print_config_and_component_swap(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exit_:  # jsonargparse exits 0 after printing
+        main(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--model.encoder", "PointNetEncoder", "--print_config"])
+    assert exit_.value.code == 0
+    cfg = yaml.safe_load(capsys.readouterr().out)
+    assert cfg["model"]["encoder"]["class_path"].endswith("PointNetEncoder")
+    # k is defined once, on the data; the model's k is a link target, so the config has no second copy
+    assert cfg["data"]["init_args"]["k"] == 30 and "k" not in cfg["model"] and "n_vertices" not in cfg["model"]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A short real run of `hearshape fit`, then its checkpoint and log folder."""
+    tmp = tmp_path_factory.mktemp("fit")
+    cwd = os.getcwd()
+    os.chdir(tmp)
+    try:
+        code = main(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--trainer.max_steps", "30",
+                     "--trainer.enable_progress_bar", "false", *SMALL])
+    finally:
+        os.chdir(cwd)
+    assert code == 0
+    ckpts = sorted(tmp.glob("runs/**/checkpoints/*.ckpt"))
+    assert ckpts, list(tmp.rglob("*"))
+    return tmp, ckpts[-1]
+
+
+def test_fit_writes_checkpoint_csv_logs_and_its_config(trained):
+    tmp, ckpt = trained
+    run = ckpt.parent.parent
+    assert (run / "metrics.csv").exists() and (run / "config.yaml").exists()
+    assert "train/loss_recon" in (run / "metrics.csv").read_text()
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    assert saved["data"]["init_args"]["n_train"] == 24
+
+
+def test_recover_from_a_mesh_and_from_a_spectrum_file(trained, tmp_path, capsys):
+    _, ckpt = trained
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    data = SyntheticShapes(n_train=24, n_test=4, discretization="LinearFEM", k=8)
+    remesh = hearshape.save(tmp_path / "low.ply", data.collection.test_remeshed["200"][0])
+    out = tmp_path / "rec.ply"
+    assert main(["recover", "--model", str(ckpt), "--mesh", str(remesh), "--out", str(out)]) == 0
+    rec = hearshape.load(out)
+    assert rec.verts.shape == (642, 3)
+    capsys.readouterr()
+    assert main(["spectrum", str(remesh), "--discretization", "LinearFEM", "-k", "8", "--format", "json"]) == 0
+    spec_file = tmp_path / "s.json"
+    spec_file.write_text(capsys.readouterr().out)
+    out2 = tmp_path / "rec2.ply"
+    assert main(["recover", "--model", str(ckpt), "--spectrum", str(spec_file), "--out", str(out2)]) == 0
+    np.testing.assert_allclose(hearshape.load(out2).verts, rec.verts, atol=1e-5)
+
+
+def _cli(args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "hearshape", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def test_recover_bad_inputs_are_one_line(trained, tmp_path):
+    _, ckpt = trained
+    from hearshape.testing import icosphere
+
+    mesh = hearshape.save(tmp_path / "m.ply", icosphere(2))
+    cubic = tmp_path / "cubic.json"
+    cubic.write_text(json.dumps({"discretization": "CubicFEM", "k": 8, "eigenvalues": list(range(1, 9))}) + "\n")
+    short = tmp_path / "short.json"
+    short.write_text(json.dumps({"eigenvalues": [1, 2, 3]}) + "\n")
+    pts = tmp_path / "p.npy"
+    np.save(pts, np.random.default_rng(0).standard_normal((100, 3)))
+    cases = [
+        (["--spectrum", str(cubic)], "the spectrum's discretization is 'CubicFEM', the model was trained on 'LinearFEM'"),
+        (["--spectrum", str(short)], "k=8 eigenvalues"),
+        (["--mesh", str(pts)], "is a point cloud and this model reads LinearFEM spectra"),
+        (["--mesh", str(mesh), "--spectrum", str(short)], "exactly one of"),
+        (["--mesh", str(tmp_path / "none.ply")], "no such file"),
+    ]
+    for extra, message in cases:
+        out = tmp_path / "x.ply"
+        proc = _cli(["recover", "--model", str(ckpt), "--out", str(out), *extra])
+        assert proc.returncode == 2, (extra, proc.stderr)
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and message in lines[0] and "Traceback" not in proc.stderr, proc.stderr
+        assert not out.exists()
+    proc = _cli(["recover", "--model", str(tmp_path / "missing.ckpt"), "--mesh", str(mesh), "--out", str(tmp_path / "y.ply")])
+    assert proc.returncode == 2 and "no such checkpoint" in proc.stderr
+
+
+def test_fit_bad_option_is_one_line(tmp_path):
+    proc = _cli(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--model.encoder", "PointNetEncodr"], cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hearshape: error:"), proc.stderr
+
+
+def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch):
+    _, ckpt = trained
+    monkeypatch.chdir(tmp_path)
+    assert main(["test", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--ckpt_path", str(ckpt),
+                 "--trainer.enable_progress_bar", "false", *SMALL]) == 0
+    reports = list(tmp_path.glob("runs/**/report.md"))
+    assert reports, list(tmp_path.rglob("*"))
+    metrics = json.loads((reports[0].parent / "metrics.json").read_text())
+    assert set(metrics["shape_error"]["model"]) == {"full", "1000", "500", "200"}
+    assert (reports[0].parent / "error_vs_resolution.png").exists()
+
+
+@pytest.mark.slow
+def test_ddp_two_cpu_processes(tmp_path):
+    proc = _cli(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--trainer.strategy", "ddp",
+                 "--trainer.devices", "2", "--trainer.accelerator", "cpu", "--trainer.max_steps", "4",
+                 "--trainer.enable_progress_bar", "false", *SMALL], cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert list(tmp_path.glob("runs/**/checkpoints/*.ckpt"))
+
+
+def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("HEARSHAPE_CACHE_DIR", str(tmp_path / "cache"))
+    out = tmp_path / "demo"
+    args = ["demo", "--out", str(out), "--n_train", "24", "--n_test", "4", "--steps", "20"]
+    assert main(args) == 0
+    for name in ["model.ckpt", "pointcloud.ckpt", "report.md", "metrics.json", "recovered.png", "error_vs_resolution.png"]:
+        assert (out / name).exists(), name
+    assert len(list((out / "test").glob("*.ply"))) == 4 and len(list((out / "recovered").glob("*.ply"))) == 4
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["shape_error"]) == {"model", "nearest_neighbour"}
+    assert set(m["shape_error"]["model"]) == {"full", "1000", "500", "200"}
+    assert set(m["spectrum_error"]) == {"model", "point_cloud_laplacian", "nearest_neighbour"}
+    assert m["n_test"] == 4 and set(m["seconds"]) == {"spectra", "train"}
+    # the dense model is usable by hearshape recover
+    assert main(["recover", "--model", str(out / "model.ckpt"), "--mesh", str(out / "test" / "000.ply"), "--out", str(tmp_path / "r.ply")]) == 0
+    # never overwritten without asking; a second run computes no spectrum again
+    before = (out / "report.md").read_text()
+    assert main(args) == 2 and (out / "report.md").read_text() == before
+    cached = sorted((tmp_path / "cache").rglob("*.npz"))
+    assert main(args + ["--overwrite", "true"]) == 0
+    assert sorted((tmp_path / "cache").rglob("*.npz")) == cached
