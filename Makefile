@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/hearshape demo
+	$(BIN)/hearshape demo --out runs/demo --overwrite true
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -31,6 +31,7 @@ def render_meshes(ax_row, meshes, faces, colors=None, vmax=None, cmap="Reds", vi
         ax.set_ylim(centre[1] - half, centre[1] + half)
         ax.set_zlim(centre[2] - half, centre[2] + half)
         ax.view_init(*view)
+        ax.set_box_aspect((1, 1, 1), zoom=1.5)
         ax.set_axis_off()
 
 
@@ -44,14 +45,16 @@ def recovered_beside_truth(recovered: np.ndarray, truth: np.ndarray, faces: np.n
     n = len(recovered)
     err = np.linalg.norm(recovered - truth, axis=-1)  # (n, V)
     vmax = float(err.max()) or 1.0
-    fig = plt.figure(figsize=(3 * n, 6.2), dpi=110)
+    fig = plt.figure(figsize=(2.6 * n + 1, 5.4), dpi=110)
     top = [fig.add_subplot(2, n, i + 1, projection="3d") for i in range(n)]
     bottom = [fig.add_subplot(2, n, n + i + 1, projection="3d") for i in range(n)]
     render_meshes(top + bottom, list(truth) + list(recovered), faces, colors=[None] * n + list(err), vmax=vmax)
     top[0].set_title("ground truth", loc="left")
     bottom[0].set_title("recovered from its spectrum", loc="left")
     sm = plt.cm.ScalarMappable(cmap="Reds", norm=plt.Normalize(0, vmax))
-    fig.colorbar(sm, ax=bottom, shrink=0.6, label="vertex error")
+    fig.subplots_adjust(left=0.01, right=0.88, top=0.95, bottom=0.02, wspace=0.0, hspace=0.05)
+    cax = fig.add_axes([0.9, 0.1, 0.015, 0.35])
+    fig.colorbar(sm, cax=cax, label="vertex error")
     fig.savefig(path)
     plt.close(fig)
     return Path(path)

@@ -48,7 +48,7 @@ def _default_mapper(in_features: int, out_features: int) -> Mapper:
 
 def chamfer(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """Symmetric Chamfer distance of point sets (B, N, 3) and (B, M, 3): mean squared nearest distances, (B,)."""
-    d = torch.cdist(a, b, compute_mode="donot_use_mm_for_euclid_dist").pow(2)  # (B, N, M), exact near 0
+    d = torch.cdist(a, b).pow(2)  # (B, N, M); the matrix-product form, fast, accurate to about 1e-7
     return d.min(dim=2).values.mean(dim=1) + d.min(dim=1).values.mean(dim=1)
 
 
