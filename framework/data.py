@@ -18,7 +18,7 @@ import torch
 
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidShapeError
-from hearshape.shapes import Mesh, PointCloud, Shape
+from hearshape.shapes import Mesh, Shape
 from hearshape.spectrum import resolve_discretization, spectra
 
 __all__ = ["ShapeDataModule", "Collection", "RESOLUTIONS"]
@@ -233,8 +233,3 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             "dataset": type(self).__name__,
         }
 
-    def point_cloud(self, split: str, i: int) -> PointCloud:
-        pts = self.collection.train_points if split == "train" else self.collection.test_points
-        if pts is None:
-            raise InvalidShapeError(f"{type(self).__name__} has no point samples")
-        return PointCloud(pts[i])

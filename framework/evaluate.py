@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 from typing import Any
 
@@ -159,8 +158,3 @@ def _plot_resolution(metrics: dict[str, Any], path: Path) -> None:
     fig.savefig(path)
     plt.close(fig)
 
-
-def timed(fn, *args, **kwargs):
-    t = time.perf_counter()
-    result = fn(*args, **kwargs)
-    return result, time.perf_counter() - t

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from hearshape.errors import HearshapeError, ShapeIOError, UnknownComponentError
 
-__all__ = ["HearshapeCLI", "load_model", "sha256"]
+__all__ = ["make_cli", "load_model", "sha256"]
 
 NETWORK_KINDS = ("encoder", "decoder", "mapper", "dataset")
 
@@ -83,8 +83,6 @@ def make_cli(args: list[str], run: bool = True):
         save_config_kwargs={"overwrite": False},
     )
 
-
-HearshapeCLI = make_cli
 
 
 def sha256(path: str | os.PathLike) -> str:
