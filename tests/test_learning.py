@@ -260,3 +260,48 @@ def test_recovered_beside_truth_figure(tmp_path):
     dark_red = (img[..., 0] > 90) & (img[..., 0] < 200) & (img[..., 1] < 60) & (img[..., 2] < 60)
     h = img.shape[0]
     assert dark_red[h // 2 :].sum() > 20 and dark_red[: h // 2].sum() == 0
+
+
+def _write_family(folder, n=6):
+    from hearshape.testing import icosphere
+
+    s = icosphere(2)
+    folder.mkdir()
+    for i in range(n):
+        name = f"shape_{i:02d}{'_test' if i >= n - 2 else ''}.off"
+        hearshape.save(folder / name, hearshape.Mesh(s.verts * (1 + 0.1 * i * s.verts[:, :1] ** 2), s.faces))
+    return s
+
+
+def test_mesh_folder_splits_by_pattern_and_trains(tmp_path):
+    from hearshape.plugins.datasets.mesh_folder import MeshFolder
+
+    _write_family(tmp_path / "f")
+    data = MeshFolder(str(tmp_path / "f"), test_pattern="*_test*", discretization="LinearFEM", k=6,
+                      batch_size=2, cache=False, spectra_workers=1, n_points=50)
+    assert data.n_vertices == 162
+    c = data.collection
+    assert c.train.shape == (4, 162, 3) and c.test.shape == (2, 162, 3) and c.test_points.shape == (2, 50, 3)
+    data.setup("fit")
+    batch = next(iter(data.train_dataloader()))
+    assert batch["verts"].shape[1:] == (162, 3) and batch["evals"].shape[1] == 6
+    glob_data = MeshFolder(str(tmp_path / "f" / "*.off"), test_pattern="shape_05*")
+    assert glob_data.collection.test.shape[0] == 1
+
+
+def test_mesh_folder_errors_name_the_file(tmp_path):
+    from hearshape.plugins.datasets.mesh_folder import MeshFolder
+    from hearshape.testing import icosphere
+
+    s = _write_family(tmp_path / "f")
+    with pytest.raises(InvalidOptionError, match="matches 0 of 6 files"):
+        MeshFolder(str(tmp_path / "f"), test_pattern="nothing*").collection
+    hearshape.save(tmp_path / "f" / "shape_99.off", icosphere(1))
+    with pytest.raises(hearshape.InvalidShapeError, match="shape_99.off: has 42 vertices, expected 162"):
+        MeshFolder(str(tmp_path / "f")).collection
+    (tmp_path / "f" / "shape_99.off").unlink()
+    hearshape.save(tmp_path / "f" / "shape_98.off", hearshape.Mesh(s.verts, s.faces[:, ::-1]))
+    with pytest.raises(hearshape.InvalidShapeError, match="shape_98.off: its faces differ"):
+        MeshFolder(str(tmp_path / "f")).collection
+    with pytest.raises(InvalidOptionError, match="no mesh files"):
+        MeshFolder(str(tmp_path / "empty*")).collection

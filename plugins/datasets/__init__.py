@@ -8,6 +8,7 @@ __all__ = ["hearshape_register_datasets"]
 @hookimpl
 def hearshape_register_datasets():
     # imported here, not at module import: Lightning loads only when datasets are asked for
+    from hearshape.plugins.datasets.mesh_folder import MeshFolder
     from hearshape.plugins.datasets.synthetic import SyntheticShapes
 
-    return [SyntheticShapes]
+    return [SyntheticShapes, MeshFolder]

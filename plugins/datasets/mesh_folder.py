@@ -1,0 +1,78 @@
+"""A folder (or glob) of meshes in one connectivity, such as registered FAUST bodies."""
+
+from __future__ import annotations
+
+import fnmatch
+import glob
+from pathlib import Path
+
+import numpy as np
+
+from hearshape.data import Collection, ShapeDataModule
+from hearshape.errors import InvalidOptionError, InvalidShapeError
+from hearshape.io import READERS, load
+from hearshape.shapes import Mesh
+
+
+class MeshFolder(ShapeDataModule):
+    """Meshes that share one connectivity, from a folder or a glob, split by a file-name pattern.
+
+    Parameters
+    ----------
+    path : a folder (every mesh file in it) or a glob such as ``"scans/*.off"``
+    test_pattern : files whose name matches this ``fnmatch`` pattern form the test split
+    n_points : points per point-cloud sample (random vertices of each shape)
+    """
+
+    def __init__(self, path: str, test_pattern: str = "*test*", n_points: int = 500, **kwargs):
+        super().__init__(**kwargs)
+        self.path = str(path)
+        self.test_pattern = test_pattern
+        self.n_points = int(n_points)
+
+    def files(self) -> list[Path]:
+        p = Path(self.path)
+        if p.is_dir():
+            found = sorted(f for f in p.iterdir() if f.suffix.lower() in READERS and f.suffix.lower() != ".npy")
+        else:
+            found = sorted(Path(f) for f in glob.glob(self.path))
+        if not found:
+            raise InvalidOptionError(f"MeshFolder: no mesh files at {self.path!r}")
+        return found
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self._load(self.files()[0]).verts)
+
+    @staticmethod
+    def _load(f: Path) -> Mesh:
+        mesh = load(f)
+        if not isinstance(mesh, Mesh):
+            raise InvalidShapeError(f"{f}: expected a mesh, got a {mesh.kind}")
+        return mesh
+
+    def build(self) -> Collection:
+        files = self.files()
+        first = self._load(files[0])
+        verts = []
+        for f in files:
+            m = self._load(f)
+            if len(m.verts) != len(first.verts):
+                raise InvalidShapeError(f"{f}: has {len(m.verts)} vertices, expected {len(first.verts)} like {files[0].name}")
+            if not np.array_equal(m.faces, first.faces):
+                raise InvalidShapeError(f"{f}: its faces differ from {files[0].name}'s; every mesh needs one connectivity")
+            verts.append(m.verts)
+        verts = np.stack(verts)
+        test = np.array([fnmatch.fnmatch(f.name, self.test_pattern) for f in files])
+        if test.all() or not test.any():
+            raise InvalidOptionError(
+                f"MeshFolder: test_pattern {self.test_pattern!r} matches {int(test.sum())} of {len(files)} files; "
+                "both splits need at least one"
+            )
+        rng = np.random.default_rng(self.seed)
+        n = min(self.n_points, verts.shape[1])
+        points = np.stack([v[rng.choice(len(v), n, replace=False)] for v in verts])
+        return Collection(
+            faces=first.faces, train=verts[~test], test=verts[test],
+            train_points=points[~test], test_points=points[test],
+        )
