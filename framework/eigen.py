@@ -111,13 +111,14 @@ def _condensed_solver(A: sparse.csr_array, factorization: str) -> Solve | None:
     D = A.shape[0]
     degree = np.diff(A.indptr)
     b = np.flatnonzero(degree == degree.min())
-    b = b[np.diff(A[b][:, b].indptr) == 1]  # keep those coupled to no other candidate: independent
+    Acc = A[b][:, b]
+    isolated = np.diff(Acc.indptr) == 1  # coupled to no other candidate: an independent set
+    b, d = b[isolated], Acc.diagonal()[isolated]
     if len(b) < 0.1 * D:
         return None
     cand = np.zeros(D, dtype=bool)
     cand[b] = True
     o = np.flatnonzero(~cand)
-    d = A[b][:, b].diagonal()
     Aob, Abo, Aoo = A[o][:, b], A[b][:, o], A[o][:, o]
     X = Aob @ sparse.diags_array(1.0 / d) @ Abo
     pattern = abs(Aoo) + abs(X)

@@ -56,8 +56,10 @@ class NearestNeighbour:
         ref = torch.as_tensor(self.verts, dtype=torch.float32)
         out = []
         for p in np.atleast_3d(points):
-            q = torch.as_tensor(p, dtype=torch.float32)[None].expand(len(ref), -1, -1)
-            out.append(int(chamfer(q, ref).argmin()))
+            q = torch.as_tensor(p, dtype=torch.float32)[None]
+            # in chunks of training shapes: the distance tensor is (chunk, N, V), not (n_train, N, V)
+            d = torch.cat([chamfer(q.expand(len(r), -1, -1), r) for r in ref.split(64)])
+            out.append(int(d.argmin()))
         return self.evals[out]
 
 

@@ -14,9 +14,9 @@ def render_meshes(ax_row, meshes, faces, colors=None, vmax=None, cmap="Reds", vi
     allv = np.concatenate(meshes)
     lo, hi = allv.min(0), allv.max(0)
     centre, half = (lo + hi) / 2, (hi - lo).max() / 2
-    import matplotlib.cm as cm
+    import matplotlib
 
-    colormap = cm.get_cmap(cmap) if hasattr(cm, "get_cmap") else __import__("matplotlib").colormaps[cmap]
+    colormap = matplotlib.colormaps[cmap]
     for ax, v, i in zip(ax_row, meshes, range(len(meshes))):
         tri = v[faces]
         if colors is not None and colors[i] is not None:

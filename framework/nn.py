@@ -16,7 +16,16 @@ from torch import nn
 __all__ = ["Encoder", "Decoder", "Mapper", "mlp", "activation_layer"]
 
 
-class Encoder(nn.Module, abc.ABC):
+class _ShapeNetwork(nn.Module, abc.ABC):
+    """What encoders and decoders share: the template's vertex count and the latent size."""
+
+    def __init__(self, n_vertices: int, latent_dim: int):
+        super().__init__()
+        self.n_vertices = int(n_vertices)
+        self.latent_dim = int(latent_dim)
+
+
+class Encoder(_ShapeNetwork):
     """Shapes to latent codes.
 
     ``input = "dense"``: ``forward(x)`` takes (B, V, 3) vertices in the template's order.
@@ -26,22 +35,12 @@ class Encoder(nn.Module, abc.ABC):
 
     input: ClassVar[str] = "dense"
 
-    def __init__(self, n_vertices: int, latent_dim: int):
-        super().__init__()
-        self.n_vertices = int(n_vertices)
-        self.latent_dim = int(latent_dim)
-
     @abc.abstractmethod
     def forward(self, x: torch.Tensor) -> torch.Tensor: ...
 
 
-class Decoder(nn.Module, abc.ABC):
+class Decoder(_ShapeNetwork):
     """Latent codes (B, d) to vertices (B, V, 3) in the template's connectivity."""
-
-    def __init__(self, n_vertices: int, latent_dim: int):
-        super().__init__()
-        self.n_vertices = int(n_vertices)
-        self.latent_dim = int(latent_dim)
 
     @abc.abstractmethod
     def forward(self, z: torch.Tensor) -> torch.Tensor: ...

@@ -238,7 +238,8 @@ def spectra(
         discretization=disc, k=k, normalize=normalize, eigenvectors=eigenvectors,
         components=components, repair=repair, factorization=factorization,
     )
-    store = SpectrumCache(_cache_root(cache)) if _cache_root(cache) else None
+    root = _cache_root(cache)
+    store = SpectrumCache(root) if root else None
     if names is None:
         names = [str(s) if isinstance(s, (str, os.PathLike)) else f"shape {i}" for i, s in enumerate(items)]
     results: list[Spectrum | None] = [None] * len(items)

@@ -106,7 +106,7 @@ def load_model(name_or_path: str | os.PathLike, *, registry_path: str | os.PathL
 
     path = Path(name_or_path)
     expected = None
-    if not path.suffix == ".ckpt" and not path.exists():
+    if path.suffix != ".ckpt" and not path.exists():
         reg_file = Path(registry_path) if registry_path else registry_file()
         models = (yaml.safe_load(reg_file.read_text()) or {}).get("models") or {} if reg_file.exists() else {}
         if str(name_or_path) not in models:
