@@ -64,6 +64,9 @@ class SpectralAutoencoder(L.LightningModule):
     pi, rho : ``(in_features, out_features) -> Mapper``
     lr : Adam's learning rate
     w_recon, w_rho, w_pi, w_decode_pi : loss weights
+    scale_shapes : the networks see shapes centred on the training mean and divided by the training
+        set's RMS deviation from it (a scalar), so that the same learning rate suits shapes in metres
+        and in unit sizes; losses stay in the data's own units. False: centred only
     spectrum_transform : what pi sees and rho predicts: ``"raw"`` eigenvalues (the paper: batch norm at
         pi's input is the only normalization), ``"log"`` eigenvalues (compresses the growth with
         the index), or ``"standardize"`` (z-scores with the training set's mean and deviation)
@@ -84,6 +87,7 @@ class SpectralAutoencoder(L.LightningModule):
         w_pi: float = 1e-4,
         w_decode_pi: float = 0.0,
         spectrum_transform: Literal["raw", "log", "standardize"] = "raw",
+        scale_shapes: bool = True,
     ):
         super().__init__()
         if spectrum_transform not in SPECTRUM_TRANSFORMS:
@@ -97,6 +101,7 @@ class SpectralAutoencoder(L.LightningModule):
         self.pi = pi(k, latent_dim)
         self.rho = rho(latent_dim, k)
         self.register_buffer("mean_shape", torch.zeros(n_vertices, 3))
+        self.register_buffer("shape_scale", torch.ones(()))
         self.register_buffer("spectrum_mean", torch.zeros(k))
         self.register_buffer("spectrum_std", torch.ones(k))
         self.info: dict[str, Any] = {}  # faces, discretization, dataset: saved in the checkpoint
@@ -112,8 +117,9 @@ class SpectralAutoencoder(L.LightningModule):
         if dm is not None and hasattr(dm, "model_info") and stage == "fit":
             self.attach(**dm.model_info())
 
-    def attach(self, *, mean_shape, spectra, faces, discretization: dict, normalize: str, dataset: str) -> None:
-        """Record what the model needs to run without its data: template, centring, spectrum statistics."""
+    def attach(self, *, mean_shape, spectra, faces, discretization: dict, normalize: str, dataset: str,
+               train_shapes=None) -> None:
+        """Record what the model needs to run without its data: template, centring and scale, spectrum statistics."""
         mean_shape = torch.as_tensor(np.asarray(mean_shape), dtype=torch.float32)
         if mean_shape.shape != (self.hparams.n_vertices, 3):
             raise InvalidOptionError(
@@ -123,6 +129,9 @@ class SpectralAutoencoder(L.LightningModule):
         if spectra.ndim != 2 or spectra.shape[1] != self.hparams.k:
             raise InvalidOptionError(f"the data's spectra have shape {tuple(spectra.shape)}, the model expects (n, {self.hparams.k})")
         self.mean_shape.copy_(mean_shape)
+        if self.hparams.get("scale_shapes", True) and train_shapes is not None:
+            x = torch.as_tensor(np.asarray(train_shapes), dtype=torch.float32)
+            self.shape_scale.copy_(((x - mean_shape) ** 2).sum(-1).mean().sqrt().clamp_min(1e-12))
         t = self._raw_transform(spectra)
         self.spectrum_mean.copy_(t.mean(0))
         self.spectrum_std.copy_(t.std(0).clamp_min(1e-8))
@@ -161,12 +170,12 @@ class SpectralAutoencoder(L.LightningModule):
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         """Shapes (B, V, 3) or points (B, N, 3), in input coordinates, to latent codes (B, d)."""
         if self.point_input:
-            return self.encoder(x - self.mean_shape.mean(0))
-        return self.encoder(x - self.mean_shape)
+            return self.encoder((x - self.mean_shape.mean(0)) / self.shape_scale)
+        return self.encoder((x - self.mean_shape) / self.shape_scale)
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
         """Latent codes (B, d) to vertices (B, V, 3) in input coordinates."""
-        return self.decoder(z) + self.mean_shape
+        return self.decoder(z) * self.shape_scale + self.mean_shape
 
     def forward(self, evals: torch.Tensor) -> torch.Tensor:
         """Shapes from spectra: ``D(pi(lam))``, (B, k) -> (B, V, 3)."""
