@@ -32,12 +32,16 @@ class Collection:
 
     Attributes
     ----------
-    faces : (F, 3) the template's faces
-    train, test : (n, V, 3) vertices in the template's order
+    faces : (F, 3) the template's faces; (0, 3) for a collection of many connectivities
+    train, test : (n, V, 3) vertices in the template's order, or point samples of each surface
+        (the reconstruction targets of a point-cloud model) when ``faces`` is empty
     train_alt : per training shape, the same surface in another connectivity (pi is trained on
         their spectra part of the time, for resolution robustness), or empty
     test_remeshed : resolution name -> per test shape, a remeshed copy with its own connectivity
-    train_points, test_points : (n, N, 3) point samples of each surface
+    train_points, test_points : (n, N, 3) point samples of each surface (the point encoder's input)
+    train_meshes, test_meshes : the surfaces whose spectra are computed, when they are not
+        ``Mesh(train[i], faces)`` (a collection of many connectivities)
+    names : ``"train"`` / ``"test"`` -> a name per shape (its file), used in error messages
     """
 
     faces: np.ndarray
@@ -47,6 +51,9 @@ class Collection:
     test_remeshed: dict[str, list[Mesh]] = field(default_factory=dict)
     train_points: np.ndarray | None = None
     test_points: np.ndarray | None = None
+    train_meshes: list[Mesh] = field(default_factory=list)
+    test_meshes: list[Mesh] = field(default_factory=list)
+    names: dict[str, list[str]] = field(default_factory=dict)
 
     def check(self, source: str) -> None:
         V = self.train.shape[1] if self.train.ndim == 3 else -1
@@ -59,6 +66,12 @@ class Collection:
             if not np.all(np.isfinite(a)):
                 bad = np.flatnonzero(~np.isfinite(a).all(axis=(1, 2)))
                 raise InvalidShapeError(f"{source}: {name} shapes {bad[:5].tolist()} hold NaN or inf")
+        for name in ("train", "test"):
+            meshes = getattr(self, f"{name}_meshes")
+            if meshes and len(meshes) != len(getattr(self, name)):
+                raise InvalidShapeError(f"{source}: {len(meshes)} {name} meshes for {len(getattr(self, name))} {name} shapes")
+            if len(self.faces) == 0 and not meshes:
+                raise InvalidShapeError(f"{source}: a collection without template faces needs its {name} meshes")
         if self.train_alt and len(self.train_alt) != len(self.train):
             raise InvalidShapeError(f"{source}: {len(self.train_alt)} alternative meshes for {len(self.train)} training shapes")
         for res, meshes in self.test_remeshed.items():
@@ -96,6 +109,11 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
     cache : the spectrum cache (see :func:`hearshape.spectra`)
     val_fraction : training shapes held out for validation
     alt_fraction : how often pi reads the spectrum of a remeshed copy instead of the shape's own
+    remesh : when the dataset gives no remeshed copies of its own, make them by decimating the mean
+        training shape (:func:`hearshape.remesh.decimate`): test copies at 1000, 500 and 200 vertices
+        (those below the template's count) and, for the training shapes, copies in one of
+        ``n_train_remeshes`` connectivities of 200 to 1000 vertices, drawn at random
+    n_train_remeshes : coarse connectivities the training copies are spread over
     seed : every random choice of the dataset
     """
 
@@ -109,6 +127,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         cache: bool | str = True,
         val_fraction: float = 0.05,
         alt_fraction: float = 0.5,
+        remesh: bool = True,
+        n_train_remeshes: int = 6,
         seed: int = 0,
     ):
         super().__init__()
@@ -120,6 +140,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self.cache = cache
         self.val_fraction = float(val_fraction)
         self.alt_fraction = float(alt_fraction)
+        self.remesh = bool(remesh)
+        self.n_train_remeshes = int(n_train_remeshes)
         self.seed = int(seed)
         self._collection: Collection | None = None
         self.evals: dict[str, np.ndarray] = {}
@@ -142,14 +164,40 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         if self._collection is None:
             c = self.build()
             c.check(type(self).__name__)
+            if self.remesh and len(c.faces):
+                self._add_remeshed(c)
             self._collection = c
         return self._collection
+
+    def _add_remeshed(self, c: Collection) -> None:
+        from hearshape.remesh import decimate
+
+        V = c.train.shape[1]
+        template = Mesh(c.train.mean(axis=0), c.faces)
+        if not c.test_remeshed:
+            for res in RESOLUTIONS:
+                if int(res) < V:
+                    r = decimate(template, int(res))
+                    c.test_remeshed[res] = [r.apply(v) for v in c.test]
+        hi = min(1000, V - 1)
+        if not c.train_alt and self.n_train_remeshes > 0 and hi > 200:
+            rng = np.random.default_rng(self.seed + 2)
+            # log-uniform targets, off the test resolutions' exact counts
+            targets = np.exp(rng.uniform(np.log(200), np.log(hi), self.n_train_remeshes)).astype(int)
+            remeshings = [decimate(template, int(n)) for n in targets]
+            which = rng.integers(0, len(remeshings), len(c.train))
+            c.train_alt = [remeshings[j].apply(v) for j, v in zip(which, c.train)]
+
+    def _names(self, job: str, n: int) -> list[str]:
+        given = self.collection.names.get(job.split("_")[0], [])
+        suffix = "" if job in ("train", "test") else f" ({job.split('_', 1)[1]} copy)"
+        return [f"{given[i]}{suffix}" if i < len(given) else f"{job} shape {i}" for i in range(n)]
 
     def _jobs(self) -> dict[str, list[Shape]]:
         c = self.collection
         jobs = {
-            "train": [Mesh(v, c.faces) for v in c.train],
-            "test": [Mesh(v, c.faces) for v in c.test],
+            "train": list(c.train_meshes) or [Mesh(v, c.faces) for v in c.train],
+            "test": list(c.test_meshes) or [Mesh(v, c.faces) for v in c.test],
         }
         if c.train_alt:
             jobs["train_alt"] = list(c.train_alt)
@@ -157,10 +205,10 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             jobs[f"test_{res}"] = list(meshes)
         return jobs
 
-    def _spectra(self, shapes: list[Shape], progress: bool = True) -> np.ndarray:
+    def _spectra(self, shapes: list[Shape], names: list[str], progress: bool = True) -> np.ndarray:
         out = spectra(
             shapes, self.discretization, k=self.k, normalize=self.normalize,
-            workers=self.spectra_workers, cache=self.cache, progress=progress,
+            workers=self.spectra_workers, cache=self.cache, progress=progress, names=names,
         )
         return np.stack([s.eigenvalues for s in out])
 
@@ -174,11 +222,13 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         trainer = getattr(self, "trainer", None)
         world = trainer.world_size if trainer is not None else 1
         rank = trainer.global_rank if trainer is not None else 0
+        names = {job: self._names(job, len(shapes)) for job, shapes in jobs.items()}
         if world > 1:  # each rank fills its share of the cache, then everyone reads everything
             flat = [s for shapes in jobs.values() for s in shapes]
-            self._spectra(flat[rank::world], progress=rank == 0)
+            flat_names = [n for job in jobs for n in names[job]]
+            self._spectra(flat[rank::world], flat_names[rank::world], progress=rank == 0)
             trainer.strategy.barrier("hearshape-spectra")
-        self.evals = {name: self._spectra(shapes, progress=rank == 0) for name, shapes in jobs.items()}
+        self.evals = {job: self._spectra(shapes, names[job], progress=rank == 0) for job, shapes in jobs.items()}
         c = self.collection
         n = len(c.train)
         order = np.random.default_rng(self.seed).permutation(n)
@@ -231,5 +281,6 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             "discretization": {"class_path": d.name, "init_args": d.options},
             "normalize": self.normalize,
             "dataset": type(self).__name__,
+            "train_shapes": train,
         }
 

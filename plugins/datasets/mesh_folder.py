@@ -75,4 +75,5 @@ class MeshFolder(ShapeDataModule):
         return Collection(
             faces=first.faces, train=verts[~test], test=verts[test],
             train_points=points[~test], test_points=points[test],
+            names={"train": [str(f) for f, t in zip(files, test) if not t], "test": [str(f) for f, t in zip(files, test) if t]},
         )

@@ -58,8 +58,12 @@ class SyntheticShapes(ShapeDataModule):
 
     Parameters
     ----------
-    template : None for the unit icosphere, or a mesh file (centred and scaled to unit RMS radius;
-        no remeshed copies then, and points are random vertex subsets)
+    template : None for the unit icosphere, or a mesh file (deformed after centring and scaling to
+        unit RMS radius; its remeshed copies come from the data module's ``remesh``, and points are
+        random vertex subsets)
+    units : ``"unit"`` (shapes at the normalized template's scale) or ``"template"`` (moved back to the
+        template file's own position and units, metres for CoMA, so that errors compare with the
+        paper's)
     subdivisions : icosphere subdivisions (3: 642 vertices)
     n_train, n_test : shapes in each split
     n_points : points per point-cloud sample
@@ -74,6 +78,7 @@ class SyntheticShapes(ShapeDataModule):
         n_test: int = 64,
         n_points: int = 500,
         test_radius: float = 0.12,
+        units: str = "unit",
         **kwargs,
     ):
         super().__init__(**kwargs)
@@ -83,6 +88,10 @@ class SyntheticShapes(ShapeDataModule):
         self.subdivisions = int(subdivisions)
         self.n_train, self.n_test, self.n_points = int(n_train), int(n_test), int(n_points)
         self.test_radius = float(test_radius)
+        if units not in ("unit", "template"):
+            raise InvalidOptionError(f"units should be 'unit' or 'template', got {units!r}")
+        self.units = units
+        self._offset, self._scale = np.zeros(3), 1.0
         self._template: Mesh | None = None
 
     def template_mesh(self) -> Mesh:
@@ -98,7 +107,10 @@ class SyntheticShapes(ShapeDataModule):
                 if not isinstance(mesh, Mesh):
                     raise InvalidOptionError(f"{self.template}: the template should be a mesh, got a {mesh.kind}")
                 v = mesh.verts - mesh.verts.mean(axis=0)
-                self._template = Mesh(v / np.sqrt((v**2).sum(axis=1).mean()), mesh.faces)
+                rms = np.sqrt((v**2).sum(axis=1).mean())
+                if self.units == "template":
+                    self._offset, self._scale = mesh.verts.mean(axis=0), rms
+                self._template = Mesh(v / rms, mesh.faces)
         return self._template
 
     @property
@@ -157,4 +169,8 @@ class SyntheticShapes(ShapeDataModule):
             return np.stack(out)
 
         c.train_points, c.test_points = points(train_t), points(test_t)
+        if self.units == "template":
+            back = lambda a: a * self._scale + self._offset  # noqa: E731
+            c.train, c.test = back(c.train), back(c.test)
+            c.train_points, c.test_points = back(c.train_points), back(c.test_points)
         return c

@@ -1,0 +1,358 @@
+"""The dataset plugins on small files the tests write: CoMA's layout, a SMAL model, ShapeNet folders, remeshing."""
+
+import pickle
+import sys
+import types
+
+import numpy as np
+import pytest
+from scipy import sparse
+from scipy.spatial import ConvexHull, Delaunay
+
+import hearshape
+from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError
+from hearshape.remesh import decimate
+from hearshape.shapes import Mesh, mesh_problems
+from hearshape.testing import icosphere
+
+from conftest import data_file
+
+SMALL = dict(discretization="LinearFEM", k=6, spectra_workers=1, cache=False, batch_size=4)
+
+
+# -- remeshing -------------------------------------------------------------------------------------
+
+
+def test_decimate_gives_a_clean_coarse_mesh_on_the_template_surface():
+    sphere = icosphere(4)  # 2562 vertices
+    r = decimate(sphere, 500)
+    assert abs(r.n_vertices - 500) <= 50
+    coarse = r.apply(sphere.verts)
+    assert not mesh_problems(coarse)
+    assert np.allclose(np.linalg.norm(coarse.verts, axis=1), 1, atol=0.01)  # on the (unit) template surface
+    # the same barycentric coordinates follow any shape in the template's connectivity
+    stretched = r.apply(sphere.verts * [2, 1, 1])
+    assert np.allclose(stretched.verts, coarse.verts * [2, 1, 1])
+    with pytest.raises(InvalidOptionError, match="between 4 and 2561"):
+        decimate(sphere, 3000)
+
+
+def test_decimate_the_coma_face_to_the_papers_resolutions():
+    face = hearshape.load(data_file("coma/pose.mat"))
+    for n in (1000, 500, 200):
+        coarse = decimate(face, n).apply(face.verts)
+        assert abs(len(coarse.verts) - n) <= 0.1 * n and not mesh_problems(coarse)
+
+
+def test_template_datasets_get_remeshed_copies_below_their_vertex_count(tmp_path):
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    hearshape.save(tmp_path / "t.ply", icosphere(3))  # 642 vertices: copies at 500 and 200, none at 1000
+    data = SyntheticShapes(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, n_train_remeshes=2, **SMALL)
+    c = data.collection
+    assert sorted(c.test_remeshed) == ["200", "500"]
+    assert all(len(m) == 2 for m in c.test_remeshed.values())
+    assert len(c.train_alt) == 6 and all(200 <= len(m.verts) < 642 for m in c.train_alt)
+    off = SyntheticShapes(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, remesh=False, **SMALL)
+    assert not off.collection.test_remeshed and not off.collection.train_alt
+
+
+def test_synthetic_template_units(tmp_path):
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    small = Mesh(icosphere(2).verts * 0.1 + [1, 2, 3], icosphere(2).faces)
+    hearshape.save(tmp_path / "t.ply", small)
+    kw = dict(template=str(tmp_path / "t.ply"), n_train=4, n_test=2, remesh=False, **SMALL)
+    unit = SyntheticShapes(units="unit", **kw).collection.train
+    metres = SyntheticShapes(units="template", **kw).collection.train
+    assert np.allclose(metres, unit * 0.1 + [1, 2, 3])
+    with pytest.raises(InvalidOptionError, match="units should be"):
+        SyntheticShapes(units="cm", **kw)
+
+
+# -- CoMA ------------------------------------------------------------------------------------------
+
+
+def flame_like(rng) -> Mesh:
+    """5023 vertices like FLAME: an open 3931-vertex face (one component) and two 546-vertex eyeballs."""
+    from hearshape.plugins.datasets.synthetic import fibonacci_sphere
+
+    xy = rng.uniform(-1, 1, (3931, 2))
+    face = Delaunay(xy).simplices
+    verts = [np.c_[xy, 0.2 * np.cos(xy[:, 0])]]
+    faces = [face]
+    for cx in (-0.4, 0.4):
+        p = fibonacci_sphere(546)
+        verts.append(0.1 * p + [cx, 0.3, 0.5])
+        faces.append(ConvexHull(p).simplices + sum(len(v) for v in verts[:-1]))
+    return Mesh(np.concatenate(verts), np.concatenate(faces))
+
+
+def write_coma(root, subjects=("FaceTalk_A", "FaceTalk_B", "FaceTalk_C"), expressions=("bareteeth", "cheeks_in"), frames=12):
+    """The official layout: root/<subject>/<expression>/<expression>.<frame>.ply."""
+    rng = np.random.default_rng(0)
+    base = flame_like(rng)
+    for s, subject in enumerate(subjects):
+        for e, expression in enumerate(expressions):
+            folder = root / subject / expression
+            folder.mkdir(parents=True)
+            for f in range(frames):
+                v = base.verts.copy()
+                v[:, 2] += 0.05 * (s + 1) * np.sin((f + 3 * e) / 4 + v[:, 0])
+                hearshape.save(folder / f"{expression}.{f:06d}.ply", Mesh(v, base.faces))
+    return base
+
+
+def test_coma_reads_the_official_layout(tmp_path):
+    from hearshape.plugins.datasets.coma import EYELESS_VERTICES, CoMA
+
+    base = write_coma(tmp_path / "coma")
+    data = CoMA(str(tmp_path / "coma"), remesh=False, **SMALL)
+    assert data.n_vertices == EYELESS_VERTICES == 3931
+    c = data.collection
+    # every 10th of 12 frames: frames 0 and 10 of 2 expressions, per subject; the last subject held out
+    assert c.train.shape == (8, 3931, 3) and c.test.shape == (4, 3931, 3)
+    assert all("FaceTalk_C" in n for n in c.names["test"]) and not any("FaceTalk_C" in n for n in c.names["train"])
+    assert np.array_equal(c.faces, base.faces[(base.faces < 3931).all(axis=1)])
+    assert c.train_points.shape == (8, 786, 3)  # 20% of the vertices
+    held = CoMA(str(tmp_path / "coma"), test_subject="FaceTalk_A", frame_step=5, remesh=False, **SMALL).collection
+    assert held.test.shape[0] == 2 * 3 and held.train.shape[0] == 2 * 2 * 3
+    data.setup("fit")
+    assert data.evals["train"].shape == (8, 6)
+    with pytest.raises(InvalidOptionError, match="test_subject 'nobody' is not among"):
+        CoMA(str(tmp_path / "coma"), test_subject="nobody", **SMALL).collection
+
+
+def test_coma_eye_removal_matches_the_papers_topology():
+    from hearshape.plugins.datasets.coma import remove_eyes
+
+    paper = hearshape.load(data_file("coma/pose.mat"))
+    for name in ("coma/flame_template.obj", "coma/flame_sample.ply"):
+        eyeless = remove_eyes(hearshape.load(data_file(name)))
+        assert len(eyeless.verts) == 3931 and np.array_equal(eyeless.faces, paper.faces)
+        assert eyeless.components().max() == 0 and len(eyeless.boundary_edges()) == 62
+
+
+def test_coma_errors_name_the_file(tmp_path):
+    from hearshape.plugins.datasets.coma import CoMA
+
+    base = write_coma(tmp_path / "coma", frames=1)
+    bad = tmp_path / "coma" / "FaceTalk_B" / "bareteeth" / "bareteeth.000000.ply"
+    hearshape.save(bad, icosphere(2), overwrite=True)
+    with pytest.raises(InvalidShapeError, match=r"bareteeth.000000.ply: a CoMA/FLAME mesh has 5023 vertices, got 162"):
+        CoMA(str(tmp_path / "coma"), **SMALL).collection
+    v = base.verts.copy()
+    v[7] = np.nan
+    lines = ["ply", "format ascii 1.0", f"element vertex {len(v)}", "property float x", "property float y",
+             "property float z", f"element face {len(base.faces)}", "property list uchar int vertex_indices", "end_header"]
+    lines += [" ".join(map(str, p)) for p in v] + ["3 " + " ".join(map(str, f)) for f in base.faces]
+    bad.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InvalidShapeError, match=r"bareteeth.000000.ply: .*(NaN|finite)"):
+        CoMA(str(tmp_path / "coma"), **SMALL).collection
+    with pytest.raises(ShapeIOError, match="expected at least 2"):
+        CoMA(str(tmp_path / "coma" / "FaceTalk_A"), **SMALL).collection
+    with pytest.raises(ShapeIOError, match="is not a folder"):
+        CoMA(str(tmp_path / "nowhere"), **SMALL).collection
+
+
+# -- SMAL ------------------------------------------------------------------------------------------
+
+
+def smal_arrays(V_mesh: Mesh, n_joints: int = 4, n_betas: int = 5, seed: int = 0) -> dict:
+    """A small model with the real file's keys and layouts: a chain of joints along x."""
+    rng = np.random.default_rng(seed)
+    V = len(V_mesh.verts)
+    x = V_mesh.verts[:, 0]
+    centres = np.linspace(x.min(), x.max(), n_joints)
+    w = np.exp(-((x[:, None] - centres) ** 2) / 0.1)
+    J_reg = np.exp(-((x[None] - centres[:, None]) ** 2) / 0.01)
+    return {
+        "v_template": V_mesh.verts,
+        "f": V_mesh.faces.astype(np.uint32),
+        "shapedirs": 0.05 * rng.standard_normal((V, 3, n_betas)),
+        "posedirs": 0.001 * rng.standard_normal((V, 3, 9 * (n_joints - 1))),
+        "J_regressor": sparse.csc_matrix(J_reg / J_reg.sum(axis=1, keepdims=True)),
+        "kintree_table": np.array([[4294967295] + list(range(n_joints - 1)), list(range(n_joints))], dtype=np.uint32),
+        "weights": w / w.sum(axis=1, keepdims=True),
+        "bs_style": "lbs",
+        "bs_type": "lrotmin",
+    }
+
+
+def _write_chumpy_pickle(path, arrays):
+    """Pickle like the published file: chumpy arrays (a stand-in class from module 'chumpy.ch')."""
+    module = types.ModuleType("chumpy.ch")
+
+    class Ch:
+        def __init__(self, x):
+            self.x = np.asarray(x)
+
+        def __getstate__(self):
+            return {"x": self.x}
+
+    Ch.__module__, Ch.__qualname__ = "chumpy.ch", "Ch"
+    module.Ch = Ch
+    sys.modules["chumpy"], sys.modules["chumpy.ch"] = types.ModuleType("chumpy"), module
+    try:
+        wrapped = {k: Ch(v) if k in ("v_template", "shapedirs", "posedirs", "weights") else v for k, v in arrays.items()}
+        path.write_bytes(pickle.dumps(wrapped, protocol=2))
+    finally:
+        del sys.modules["chumpy"], sys.modules["chumpy.ch"]
+
+
+def test_smal_linear_blend_skinning():
+    from hearshape.plugins.datasets.smal import SMALModel
+
+    sphere = icosphere(2)
+    a = smal_arrays(sphere)
+    a["J_regressor"] = a["J_regressor"].toarray()
+    model = SMALModel({k: np.asarray(v, dtype=float) for k, v in a.items() if k not in ("bs_style", "bs_type")})
+    J = model.n_joints
+    assert np.allclose(model(np.zeros(5), np.zeros((J, 3))), sphere.verts)  # rest shape
+    betas = np.array([1.0, 0, 0, 0, 0])
+    assert np.allclose(model(betas, np.zeros((J, 3))), sphere.verts + a["shapedirs"][:, :, 0])
+    # a root rotation turns the whole animal rigidly about the root joint
+    pose = np.zeros((J, 3))
+    pose[0] = [0, 0, np.pi / 2]
+    out = model(np.zeros(5), pose)
+    root = a["J_regressor"][0] @ sphere.verts
+    R = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])
+    assert np.allclose(out, (sphere.verts - root) @ R.T + root, atol=1e-9)
+
+
+def test_smal_samples_families_from_published_style_files(tmp_path):
+    from hearshape.plugins.datasets.smal import SMAL
+
+    a = smal_arrays(icosphere(2))
+    _write_chumpy_pickle(tmp_path / "smal_CVPR2017.pkl", a)
+    rng = np.random.default_rng(1)
+    means = rng.standard_normal((5, 5))
+    cov = np.stack([0.01 * np.eye(5)] * 5)
+    (tmp_path / "smal_CVPR2017_data.pkl").write_bytes(pickle.dumps({"cluster_means": means, "cluster_cov": cov, "toys_betas": means}, protocol=2))
+    data = SMAL(str(tmp_path / "smal_CVPR2017.pkl"), data_path=str(tmp_path / "smal_CVPR2017_data.pkl"),
+                n_shapes=20, test_fraction=0.25, remesh=False, **SMALL)
+    assert data.n_vertices == 162
+    c = data.collection
+    assert c.train.shape == (15, 162, 3) and c.test.shape == (5, 162, 3)  # one test animal per family
+    assert np.isfinite(c.train).all() and np.array_equal(c.faces, icosphere(2).faces)
+    # the same model from an .npz with the same keys gives the same animals
+    np.savez(tmp_path / "smal.npz", **{k: (v.toarray() if sparse.issparse(v) else v) for k, v in a.items() if k in
+                                       ("v_template", "f", "shapedirs", "posedirs", "J_regressor", "kintree_table", "weights")})
+    same = SMAL(str(tmp_path / "smal.npz"), data_path=str(tmp_path / "smal_CVPR2017_data.pkl"), n_shapes=20,
+                test_fraction=0.25, remesh=False, **SMALL).collection
+    assert np.allclose(same.train, c.train)
+    data.setup("fit")
+    assert data.evals["train"].shape == (15, 6)
+
+
+def test_smal_errors_name_the_file_and_key(tmp_path):
+    from hearshape.plugins.datasets.smal import SMAL
+
+    a = smal_arrays(icosphere(2))
+    del a["posedirs"]
+    (tmp_path / "m.pkl").write_bytes(pickle.dumps(a))
+    with pytest.raises(ShapeIOError, match=r"m.pkl lacks \['posedirs'\]"):
+        SMAL(str(tmp_path / "m.pkl"), **SMALL).n_vertices
+    a = smal_arrays(icosphere(2))
+    a["weights"] = a["weights"][:100]
+    (tmp_path / "w.pkl").write_bytes(pickle.dumps(a))
+    with pytest.raises(InvalidShapeError, match=r"w.pkl: 'weights' should have shape \(162, 4\)"):
+        SMAL(str(tmp_path / "w.pkl"), **SMALL).n_vertices
+    a = smal_arrays(icosphere(2))
+    a["v_template"] = a["v_template"].copy()
+    a["v_template"][3] = np.inf
+    (tmp_path / "n.pkl").write_bytes(pickle.dumps(a))
+    with pytest.raises(InvalidShapeError, match=r"n.pkl: 'v_template' holds NaN or inf"):
+        SMAL(str(tmp_path / "n.pkl"), **SMALL).n_vertices
+    with pytest.raises(ShapeIOError, match="is not a file"):
+        SMAL(str(tmp_path / "missing.pkl"), **SMALL).n_vertices
+    (tmp_path / "junk.pkl").write_bytes(b"not a pickle")
+    with pytest.raises(ShapeIOError, match="could not read"):
+        SMAL(str(tmp_path / "junk.pkl"), **SMALL).n_vertices
+
+
+# -- ShapeNet --------------------------------------------------------------------------------------
+
+
+def write_shapenet(root):
+    """Two categories of closed shapes, each mesh in its own connectivity."""
+    from hearshape.plugins.datasets.synthetic import fibonacci_sphere, sphere_mesh
+
+    for c, (category, stretch) in enumerate((("bottle", [0.5, 0.5, 1.5]), ("bowl", [1.2, 1.2, 0.5]))):
+        (root / category).mkdir(parents=True)
+        for i in range(4):
+            m = sphere_mesh(fibonacci_sphere(150 + 20 * i + c))
+            hearshape.save(root / category / f"model_{i}.off", Mesh(m.verts * stretch * (1 + 0.1 * i), m.faces))
+
+
+def test_shapenet_folder_gives_point_samples_and_per_mesh_spectra(tmp_path):
+    from hearshape.plugins.datasets.shapenet import ShapeNet
+
+    write_shapenet(tmp_path / "sn")
+    data = ShapeNet(str(tmp_path / "sn"), n_points=64, n_target=128, test_fraction=0.25, **SMALL)
+    assert data.n_vertices == 128
+    c = data.collection
+    assert c.train.shape == (6, 128, 3) and c.test.shape == (2, 128, 3) and c.test_points.shape == (2, 64, 3)
+    assert len(c.faces) == 0 and len({len(m.verts) for m in c.train_meshes}) == 6  # every mesh its own connectivity
+    data.setup("fit")
+    own = hearshape.spectrum(c.test_meshes[0], "LinearFEM", k=6).eigenvalues
+    assert np.allclose(data.evals["test"][0], own)
+    only = ShapeNet(str(tmp_path / "sn"), categories=["bowl"], n_points=64, n_target=128, **SMALL).collection
+    assert len(only.train) + len(only.test) == 4
+    with pytest.raises(InvalidOptionError, match=r"categories \['chair'\] are not under"):
+        ShapeNet(str(tmp_path / "sn"), categories=["chair"], **SMALL).collection
+
+
+def test_shapenet_bad_mesh_is_named(tmp_path):
+    from hearshape.plugins.datasets.shapenet import ShapeNet
+
+    write_shapenet(tmp_path / "sn")
+    s = icosphere(1)
+    hearshape.save(tmp_path / "sn" / "bowl" / "broken.off", Mesh(np.r_[s.verts, [[5.0, 5, 5]]], s.faces))
+    data = ShapeNet(str(tmp_path / "sn"), n_points=64, n_target=128, **SMALL)
+    with pytest.raises(InvalidShapeError, match=r"broken.off.*unreferenced"):
+        data.setup("fit")
+
+
+# -- spectra under DDP -----------------------------------------------------------------------------
+
+
+def test_spectra_precompute_splits_across_ranks(tmp_path, monkeypatch):
+    """Each rank computes every world-th spectrum into the shared cache, waits, then reads them all."""
+    import hearshape.data as data_module
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    calls = []
+    real = data_module.spectra
+
+    def recording(shapes, *args, **kwargs):
+        calls.append([s.digest() for s in shapes])
+        return real(shapes, *args, **kwargs)
+
+    monkeypatch.setattr(data_module, "spectra", recording)
+    cache = str(tmp_path / "shared-cache")
+    events = []
+
+    class Strategy:
+        def barrier(self, name):
+            events.append(("barrier", name))
+
+    class Trainer:
+        world_size, strategy = 2, Strategy()
+
+        def __init__(self, rank):
+            self.global_rank = rank
+
+    shares = []
+    for rank in (0, 1):
+        calls.clear()
+        data = SyntheticShapes(n_train=10, n_test=3, discretization="LinearFEM", k=5, spectra_workers=1, cache=cache)
+        data.trainer = Trainer(rank)
+        data.setup("fit")
+        shares.append(calls[0])  # the first call is this rank's share, before the barrier
+        jobs = data._jobs()
+        flat = [s.digest() for shapes in jobs.values() for s in shapes]
+        assert calls[0] == flat[rank::2]
+        assert sum(len(c) for c in calls[1:]) == len(flat)  # then every spectrum, read from the cache
+    assert events == [("barrier", "hearshape-spectra")] * 2
+    assert not set(shares[0]) & set(shares[1]) and len(shares[0]) + len(shares[1]) == len(flat)
