@@ -1,8 +1,10 @@
 # hearshape's registry of named configurations. Data, not wiring: each preset's `config` is a valid
 # `--config` for its `command`, written in LightningCLI's class_path / init_args form, and
-# `hearshape spectrum --preset NAME FILE...` uses one. tests/test_docs.py parses and instantiates
-# every preset with the CLI's own parser. Trained models will be listed under `models` (name, file,
-# sha256, discretization, k, dataset).
+# `hearshape spectrum --preset NAME FILE...` uses one. A training preset's `config` names a file of
+# configs/ (relative to this file): `hearshape fit --preset coma-dense --data.init_args.path ...`.
+# tests/test_docs.py parses every spectrum preset with the CLI's own parser, and
+# tests/test_training_cli.py runs a fast_dev_run of every training preset. Trained models are listed
+# under `models` (file, sha256, dataset, discretization, k); `hearshape register` adds one.
 presets:
   paper-cubic-k30:
     command: spectrum
@@ -65,4 +67,28 @@ presets:
         init_args:
           order: 3
       k: 30
+  synthetic:
+    command: fit
+    summary: the embedded default - deformed spheres generated in code, dense and PointNet models
+    config: configs/synthetic.yaml
+  coma-dense:
+    command: fit
+    summary: the paper's CoMA setup - eyeless faces, every 10th frame, held-out subject, MLP autoencoder
+    config: configs/coma-dense.yaml
+  coma-pointnet:
+    command: fit
+    summary: the paper's CoMA point-cloud model - PointNet on 20% of the vertices, Chamfer loss
+    config: configs/coma-pointnet.yaml
+  smal-dense:
+    command: fit
+    summary: the paper's SMAL setup - 4430 animals of 5 families from a SMAL model file, MLP autoencoder
+    config: configs/smal-dense.yaml
+  smal-pointnet:
+    command: fit
+    summary: the paper's SMAL point-cloud model - PointNet on 20% of the vertices, Chamfer loss
+    config: configs/smal-pointnet.yaml
+  shapenet-pointnet:
+    command: fit
+    summary: the paper's ShapeNet setup - meshes of many connectivities, PointNet on 500 points
+    config: configs/shapenet-pointnet.yaml
 models: {}

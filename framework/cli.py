@@ -89,11 +89,21 @@ def _recover_parser() -> ArgumentParser:
     return p
 
 
+def _register_parser() -> ArgumentParser:
+    p = _parser(description="Add a trained model to registry.yaml: its file, sha256, dataset, discretization and k.")
+    p.add_argument("name", type=str, help="the name hearshape recover --model NAME will use")
+    p.add_argument("checkpoint", type=str, help="a checkpoint written by hearshape fit or hearshape demo")
+    p.add_argument("--registry", type=Optional[str], default=None, help="the registry file (default: $HEARSHAPE_REGISTRY, else the project's)")
+    p.add_argument("--overwrite", type=bool, default=False, help="replace a model registered under the same name")
+    return p
+
+
 SUBCOMMANDS = {
     "list": (_list_parser, "list registered components"),
     "spectrum": (_spectrum_parser, "compute Laplace-Beltrami spectra of shape files"),
     "recover": (_recover_parser, "recover a shape from a spectrum or from a shape of any resolution"),
     "demo": (_demo_parser, "the main job on built-in data"),
+    "register": (_register_parser, "add a trained model to registry.yaml"),
 }
 
 LIGHTNING = {
@@ -246,8 +256,9 @@ def cmd_recover(cfg) -> int:
         else:
             evals = spectrum(shape, disc, k=model.hparams.k, normalize=model.info.get("normalize", "none")).eigenvalues
             verts = model.recover(evals)[0]
-    save(out, Mesh(verts, model.faces), overwrite=cfg.overwrite)
-    print(f"recovered {out} (V={len(verts)}, F={len(model.faces)})")
+    faces = model.faces
+    save(out, Mesh(verts, faces) if len(faces) else PointCloud(verts), overwrite=cfg.overwrite)
+    print(f"recovered {out} (V={len(verts)}, F={len(faces)})")
     return 0
 
 
@@ -289,6 +300,12 @@ def _check_names(args: list[str]) -> None:
                 default_registry().get(COMPONENT_FLAGS[key], value)
 
 
+def _preset_command(name: str) -> str:
+    from hearshape.registry import load_presets
+
+    return load_presets()[name]["command"]
+
+
 def _expand_presets(args: list[str]) -> list[str]:
     """``--preset NAME`` becomes ``--config <its YAML>`` in place, so later options still override it."""
     import yaml
@@ -296,14 +313,17 @@ def _expand_presets(args: list[str]) -> list[str]:
     from hearshape.registry import get_preset
 
     out, i = [], 0
-    command = next((a for a in args if a in SUBCOMMANDS), None)
+    command = next((a for a in args if a in SUBCOMMANDS or a in LIGHTNING), None)
     while i < len(args):
         key, eq, value = args[i].partition("=")
         if key == "--preset":
             if not eq:
                 i += 1
                 value = args[i] if i < len(args) else ""
-            out += ["--config", yaml.safe_dump(get_preset(value, command))]
+            config = get_preset(value, command if command not in LIGHTNING else None)
+            if command in LIGHTNING and isinstance(config, dict):
+                raise HearshapeError(f"preset {value!r} is for 'hearshape {_preset_command(value)}', not 'hearshape {command}'")
+            out += ["--config", str(config) if not isinstance(config, dict) else yaml.safe_dump(config)]
         else:
             out.append(args[i])
         i += 1
@@ -316,7 +336,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         if args and args[0] in LIGHTNING:
             _check_names(args)
-            return run_lightning(args)
+            return run_lightning(_expand_presets(args))
         parser = build_parser()
         if not args:
             parser.print_help()
@@ -333,6 +353,13 @@ def main(args: list[str] | None = None) -> int:
             return cmd_spectrum(sub, init[name].discretization)
         if name == "recover":
             return cmd_recover(sub)
+        if name == "register":
+            from hearshape.training import register_model
+
+            entry = register_model(sub.name, sub.checkpoint, registry_path=sub.registry, overwrite=sub.overwrite)
+            print(f"registered {sub.name}: {entry['file']} (sha256 {entry['sha256'][:12]}..., {entry['dataset']}, "
+                  f"{entry['discretization']['class_path']}, k={entry['k']})")
+            return 0
         return cmd_demo(sub)
     except HearshapeError as exc:
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)

@@ -181,7 +181,7 @@ def registry_file() -> Path:
 
 
 def load_presets(path: str | os.PathLike | None = None) -> dict[str, dict[str, Any]]:
-    """The ``presets`` table of registry.yaml: name -> {command, summary, config}."""
+    """The ``presets`` table of registry.yaml: name -> {command, summary, config (a dict or a file)}."""
     import yaml
 
     file = Path(path) if path else registry_file()
@@ -196,8 +196,9 @@ def load_presets(path: str | os.PathLike | None = None) -> dict[str, dict[str, A
     return presets
 
 
-def get_preset(name: str, command: str | None = None, path: str | os.PathLike | None = None) -> dict[str, Any]:
-    """One preset's ``config``; an unknown name raises with the close matches."""
+def get_preset(name: str, command: str | None = None, path: str | os.PathLike | None = None) -> dict[str, Any] | Path:
+    """One preset's ``config``: a dict, or the path of a config file (a string in registry.yaml,
+    relative to the registry file). An unknown name raises with the close matches."""
     presets = load_presets(path)
     if name not in presets:
         close = difflib.get_close_matches(name, list(presets), n=3)
@@ -206,7 +207,13 @@ def get_preset(name: str, command: str | None = None, path: str | os.PathLike | 
     preset = presets[name]
     if command and preset["command"] != command:
         raise HearshapeError(f"preset {name!r} is for 'hearshape {preset['command']}', not 'hearshape {command}'")
-    return preset["config"]
+    config = preset["config"]
+    if isinstance(config, str):
+        file = Path(path) if path else registry_file()
+        config = (file.parent / config).resolve()
+        if not config.exists():
+            raise HearshapeError(f"{file}: preset {name!r} names {config}, which does not exist")
+    return config
 
 
 @cache

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from hearshape.errors import HearshapeError, ShapeIOError, UnknownComponentError
 
-__all__ = ["make_cli", "load_model", "sha256"]
+__all__ = ["make_cli", "load_model", "register_model", "sha256"]
 
 NETWORK_KINDS = ("encoder", "decoder", "mapper", "dataset")
 
@@ -132,3 +132,54 @@ def load_model(name_or_path: str | os.PathLike, *, registry_path: str | os.PathL
     except Exception as exc:
         raise ShapeIOError(f"{path}: not a readable hearshape checkpoint ({type(exc).__name__}: {exc})") from None
     return model.eval()
+
+
+def register_model(name: str, checkpoint: str | os.PathLike, *, registry_path: str | os.PathLike | None = None,
+                   overwrite: bool = False) -> dict:
+    """Add a trained model to registry.yaml's ``models``: its file, sha256, dataset, discretization and k.
+
+    The file is stored relative to the registry when it lies under the registry's folder. An existing
+    name is replaced only with ``overwrite``; the rest of the file, comments included, is kept.
+    """
+    import yaml
+
+    from hearshape.io import atomic_path
+    from hearshape.registry import registry_file
+
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+        raise HearshapeError(f"a model name should be letters, digits, '_', '.' or '-', got {name!r}")
+    model = load_model(checkpoint)  # a clear error for anything that is not a hearshape checkpoint
+    if "discretization" not in model.info:
+        raise HearshapeError(f"{checkpoint}: this checkpoint carries no dataset or discretization (not trained on a hearshape dataset)")
+    reg_file = Path(registry_path) if registry_path else registry_file()
+    text = reg_file.read_text() if reg_file.exists() else ""
+    models = dict((yaml.safe_load(text) or {}).get("models") or {})
+    if name in models and not overwrite:
+        raise HearshapeError(f"{reg_file}: a model named {name!r} is registered already; pass --overwrite true to replace it")
+    ckpt = Path(checkpoint).resolve()
+    try:
+        file = str(ckpt.relative_to(reg_file.resolve().parent))
+    except ValueError:
+        file = str(ckpt)
+    entry = {
+        "file": file,
+        "sha256": sha256(ckpt),
+        "dataset": model.info.get("dataset"),
+        "discretization": model.info["discretization"],
+        "normalize": model.info.get("normalize", "none"),
+        "k": int(model.hparams.k),
+        "n_vertices": int(model.hparams.n_vertices),
+        "encoder": type(model.encoder).__name__,
+    }
+    models[name] = entry
+    block = yaml.safe_dump({"models": models}, sort_keys=False)
+    lines = text.splitlines(keepends=True)
+    start = next((i for i, line in enumerate(lines) if re.match(r"models\s*:", line)), None)
+    if start is None:
+        new = text + ("" if not text or text.endswith("\n") else "\n") + block
+    else:
+        end = next((j for j in range(start + 1, len(lines)) if lines[j][:1] not in (" ", "\t", "\n", "#", "")), len(lines))
+        new = "".join(lines[:start]) + block + "".join(lines[end:])
+    with atomic_path(reg_file, overwrite=True) as tmp:
+        tmp.write_text(new)
+    return entry

@@ -12,6 +12,7 @@ import yaml
 
 import hearshape
 from hearshape.cli import main
+from hearshape.registry import get_preset, load_presets
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
@@ -19,10 +20,62 @@ SMALL = ["--data.init_args.n_train", "24", "--data.init_args.n_test", "4", "--da
          "--data.init_args.k", "8", "--data.init_args.spectra_workers", "1"]
 
 
+COMMON = ["--data.init_args.discretization", "LinearFEM", "--data.init_args.k", "8", "--data.init_args.spectra_workers", "1"]
+
+
+def small_data_args(dataset: str, tmp_path: Path) -> list[str]:
+    """Options that point a config's dataset at small files written here (the real data is the user's)."""
+    from test_datasets import smal_arrays, write_coma, write_shapenet, _write_chumpy_pickle
+
+    if dataset == "SyntheticShapes":
+        return SMALL
+    if dataset == "CoMA":
+        write_coma(tmp_path / "coma", frames=1)
+        return ["--data.init_args.path", str(tmp_path / "coma"), "--data.init_args.remesh", "false", *COMMON]
+    if dataset == "SMAL":
+        from hearshape.testing import icosphere
+
+        _write_chumpy_pickle(tmp_path / "smal.pkl", smal_arrays(icosphere(2)))
+        fam = {"cluster_means": np.zeros((5, 5)), "cluster_cov": np.stack([0.01 * np.eye(5)] * 5)}
+        import pickle
+
+        (tmp_path / "smal_data.pkl").write_bytes(pickle.dumps(fam))
+        return ["--data.init_args.model_path", str(tmp_path / "smal.pkl"), "--data.init_args.data_path",
+                str(tmp_path / "smal_data.pkl"), "--data.init_args.n_shapes", "20", "--data.init_args.remesh", "false", *COMMON]
+    if dataset == "ShapeNet":
+        write_shapenet(tmp_path / "sn")
+        return ["--data.init_args.path", str(tmp_path / "sn"), "--data.init_args.n_points", "64",
+                "--data.init_args.n_target", "128", *COMMON]
+    raise AssertionError(f"no small data for {dataset}: add it here when adding a config")
+
+
 @pytest.mark.parametrize("config", CONFIGS, ids=lambda p: p.name)
 def test_fast_dev_run_of_every_config(config, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert main(["fit", "--config", str(config), "--trainer.fast_dev_run", "true", *SMALL]) == 0
+    dataset = yaml.safe_load(config.read_text())["data"]["class_path"]
+    assert main(["fit", "--config", str(config), "--trainer.fast_dev_run", "true", *small_data_args(dataset, tmp_path)]) == 0
+
+
+TRAINING_PRESETS = sorted(n for n, p in load_presets().items() if p["command"] == "fit")
+
+
+def test_every_config_is_a_preset():
+    named = {str((ROOT / load_presets()[n]["config"]).resolve()) for n in TRAINING_PRESETS}
+    assert named == {str(c.resolve()) for c in CONFIGS}
+
+
+@pytest.mark.parametrize("name", TRAINING_PRESETS)
+def test_fast_dev_run_of_every_training_preset(name, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    dataset = yaml.safe_load(Path(get_preset(name)).read_text())["data"]["class_path"]
+    args = ["fit", "--preset", name, "--trainer.fast_dev_run", "true", *small_data_args(dataset, tmp_path)]
+    assert main(args) == 0
+    assert f"`{name}`" in (ROOT / "docs" / "registry.md").read_text(), f"docs/registry.md does not list preset {name}"
+
+
+def test_spectrum_preset_on_fit_is_a_clear_error(capsys):
+    assert main(["fit", "--preset", "paper-cubic-k30"]) == 2
+    assert "is for 'hearshape spectrum', not 'hearshape fit'" in capsys.readouterr().err
 
 
 def test_print_config_and_component_swap(tmp_path, monkeypatch, capsys):
@@ -163,3 +216,33 @@ def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, caps
     cached = sorted((tmp_path / "cache").rglob("*.npz"))
     assert main(args + ["--overwrite", "true"]) == 0
     assert sorted((tmp_path / "cache").rglob("*.npz")) == cached
+
+
+def test_register_a_trained_model_and_recover_by_name(trained, tmp_path, monkeypatch, capsys):
+    _, ckpt = trained
+    reg = tmp_path / "registry.yaml"
+    reg.write_text("# my registry\npresets: {}\nmodels: {}\n")
+    local = tmp_path / "models" / "face.ckpt"
+    local.parent.mkdir()
+    local.write_bytes(ckpt.read_bytes())
+    assert main(["register", "face", str(local), "--registry", str(reg)]) == 0
+    text = reg.read_text()
+    assert text.startswith("# my registry\npresets: {}\n")
+    entry = yaml.safe_load(text)["models"]["face"]
+    from hearshape.training import sha256
+
+    assert entry["file"] == "models/face.ckpt" and entry["sha256"] == sha256(local)
+    assert entry["dataset"] == "SyntheticShapes" and entry["discretization"]["class_path"] == "LinearFEM" and entry["k"] == 8
+    assert main(["register", "face", str(local), "--registry", str(reg)]) == 2
+    assert "registered already" in capsys.readouterr().err
+    assert main(["register", "face", str(local), "--registry", str(reg), "--overwrite", "true"]) == 0
+    monkeypatch.setenv("HEARSHAPE_REGISTRY", str(reg))
+    spec = tmp_path / "s.npz"
+    np.savez(spec, eigenvalues=np.linspace(1, 30, 8))
+    assert main(["recover", "--model", "face", "--spectrum", str(spec), "--out", str(tmp_path / "r.ply")]) == 0
+    assert len(hearshape.load(tmp_path / "r.ply").verts) == 642
+    local.write_bytes(local.read_bytes() + b"x")  # the file changed after registration
+    assert main(["recover", "--model", "face", "--spectrum", str(spec), "--out", str(tmp_path / "r2.ply")]) == 2
+    assert "does not match the registry" in capsys.readouterr().err and not (tmp_path / "r2.ply").exists()
+    assert main(["register", "face2", str(tmp_path / "nothing.ckpt"), "--registry", str(reg)]) == 2
+    assert "no such checkpoint" in capsys.readouterr().err

@@ -1,0 +1,28 @@
+# The paper's point-cloud model on CoMA: PointNet reads 20% of the vertices, Chamfer reconstruction;
+# otherwise as coma-dense.yaml.
+# hearshape fit --config configs/coma-pointnet.yaml --data.init_args.path /path/to/COMA
+seed_everything: 0
+trainer:
+  max_epochs: 2000
+  check_val_every_n_epoch: 20
+  log_every_n_steps: 50
+  accelerator: auto
+  devices: 1
+model:
+  latent_dim: 30
+  lr: 1.0e-4
+  encoder: PointNetEncoder
+  decoder: MLPDecoder
+  pi: MLPMapper
+  rho: MLPMapper
+  spectrum_transform: raw
+data:
+  class_path: CoMA
+  init_args:
+    path: data/COMA          # the official layout: <subject>/<expression>/<expression>.<frame>.ply
+    frame_step: 10
+    point_fraction: 0.2
+    test_subject: null       # the last subject in sorted order
+    discretization: CubicFEM
+    k: 30
+    batch_size: 16

@@ -1,0 +1,31 @@
+# The paper's point-cloud model on SMAL: PointNet reads 20% of the vertices, Chamfer reconstruction;
+# otherwise as smal-dense.yaml.
+# hearshape fit --config configs/smal-pointnet.yaml \
+#   --data.init_args.model_path /path/to/smal_CVPR2017.pkl --data.init_args.data_path /path/to/smal_CVPR2017_data.pkl
+seed_everything: 0
+trainer:
+  max_epochs: 2000
+  check_val_every_n_epoch: 20
+  log_every_n_steps: 50
+  accelerator: auto
+  devices: 1
+model:
+  latent_dim: 30
+  lr: 1.0e-4
+  encoder: PointNetEncoder
+  decoder: MLPDecoder
+  pi: MLPMapper
+  rho: MLPMapper
+  spectrum_transform: raw
+data:
+  class_path: SMAL
+  init_args:
+    model_path: data/smal/smal_CVPR2017.pkl
+    data_path: data/smal/smal_CVPR2017_data.pkl
+    n_shapes: 4430
+    pose_std: 0.2
+    point_fraction: 0.2
+    test_fraction: 0.1
+    discretization: CubicFEM
+    k: 30
+    batch_size: 16
