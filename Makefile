@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.hearshape-installed
 
-.PHONY: install demo test bench clean
+.PHONY: install demo test bench bench-coma clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -23,6 +23,11 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/spectra.py
+	$(BIN)/python benchmarks/learning.py
+
+# the paper's model on a CoMA-like family: about 20 minutes of spectra and 25 of training
+bench-coma: $(STAMP)
+	$(BIN)/python benchmarks/coma_like.py --minutes 25
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis build *.egg-info
