@@ -114,6 +114,18 @@ LIGHTNING = {
 }
 
 
+def tasks() -> dict:
+    """Subcommand name -> registered Task class."""
+    reg = default_registry()
+    out = {}
+    for name in reg.names("task"):
+        cls = reg.get("task", name)
+        if cls.command in SUBCOMMANDS or cls.command in LIGHTNING or cls.command in out:
+            raise HearshapeError(f"task {name} takes the subcommand name {cls.command!r}, which is taken")
+        out[cls.command] = cls
+    return out
+
+
 def build_parser() -> ArgumentParser:
     default_registry().names("discretization")  # imports the discretizations, so their names resolve
     parser = _parser(prog=PROG, description="hearshape: shapes from spectra, spectra from shapes.")
@@ -125,6 +137,10 @@ def build_parser() -> ArgumentParser:
         sub.add_subcommand(name, _parser(description=help_, add_help=False), help=help_)
     for name, (make, help_) in SUBCOMMANDS.items():
         sub.add_subcommand(name, make(), help=help_)
+    for name, task in tasks().items():
+        p = _parser(description=(task.__doc__ or "").strip())
+        task.add_arguments(p)
+        sub.add_subcommand(name, p, help=task.summary())
     return parser
 
 
@@ -353,6 +369,8 @@ def main(args: list[str] | None = None) -> int:
             return cmd_spectrum(sub, init[name].discretization)
         if name == "recover":
             return cmd_recover(sub)
+        if name in tasks():
+            return tasks()[name].run(sub)
         if name == "register":
             from hearshape.training import register_model
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["recovered_beside_truth", "render_meshes"]
+__all__ = ["recovered_beside_truth", "render_meshes", "shape_grid", "spectra_plot"]
 
 
 def render_meshes(ax_row, meshes, faces, colors=None, vmax=None, cmap="Reds", view=(20, -60)):
@@ -55,6 +55,71 @@ def recovered_beside_truth(recovered: np.ndarray, truth: np.ndarray, faces: np.n
     fig.subplots_adjust(left=0.01, right=0.88, top=0.95, bottom=0.02, wspace=0.0, hspace=0.05)
     cax = fig.add_axes([0.9, 0.1, 0.015, 0.35])
     fig.colorbar(sm, cax=cax, label="vertex error")
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+def shape_grid(shapes, path: str | Path, titles=None, view=(20, -60), cell: float = 2.4) -> Path:
+    """Shapes (a list, or a list of rows) of any connectivity, meshes or point clouds, one camera and
+    one scale for all, written as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    from hearshape.shapes import Mesh
+
+    rows = [list(r) for r in shapes] if shapes and isinstance(shapes[0], (list, tuple)) else [list(shapes)]
+    flat_titles = None
+    if titles is not None:
+        flat_titles = [t for r in titles for t in r] if titles and isinstance(titles[0], (list, tuple)) else list(titles)
+    n_rows, n_cols = len(rows), max(len(r) for r in rows)
+    allv = np.concatenate([s.points for r in rows for s in r])
+    lo, hi = allv.min(0), allv.max(0)
+    centre, half = (lo + hi) / 2, (hi - lo).max() / 2
+    fig = plt.figure(figsize=(cell * n_cols, cell * n_rows), dpi=110)
+    i = 0
+    for r, row in enumerate(rows):
+        for c, shape in enumerate(row):
+            ax = fig.add_subplot(n_rows, n_cols, r * n_cols + c + 1, projection="3d")
+            if isinstance(shape, Mesh):
+                ax.add_collection3d(Poly3DCollection(shape.verts[shape.faces], facecolors=(0.8, 0.8, 0.85, 1.0),
+                                                     edgecolors=(0, 0, 0, 0.08), linewidths=0.2))
+            else:
+                p = shape.points
+                ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=2, c="0.3", depthshade=True)
+            for axis, set_lim in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
+                set_lim(centre[axis] - half, centre[axis] + half)
+            ax.view_init(*view)
+            ax.set_box_aspect((1, 1, 1), zoom=1.4)
+            ax.set_axis_off()
+            if flat_titles is not None and i < len(flat_titles) and flat_titles[i]:
+                ax.set_title(flat_titles[i], fontsize=8)
+            i += 1
+    fig.subplots_adjust(left=0, right=1, top=0.93, bottom=0, wspace=0, hspace=0.05)
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+def spectra_plot(spectra: dict, path: str | Path, title: str = "spectra") -> Path:
+    """Eigenvalues against their index, one line per named spectrum, as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
+    for name, evals in spectra.items():
+        e = np.asarray(evals, dtype=float).ravel()
+        ax.plot(np.arange(1, len(e) + 1), e, "o-" if name == "truth" else ".-", ms=3, label=name.replace("_", " "))
+    ax.set_xlabel("index")
+    ax.set_ylabel("eigenvalue")
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
     return Path(path)

@@ -15,6 +15,7 @@ if TYPE_CHECKING:
     from hearshape.discretization import Discretization
     from hearshape.data import ShapeDataModule
     from hearshape.nn import Decoder, Encoder, Mapper
+    from hearshape.task import Task
 
 PROJECT = "hearshape"
 
@@ -62,4 +63,12 @@ def hearshape_register_datasets() -> list[type[ShapeDataModule]]:
     their discretization and compute every spectrum once, cached.
 
     Selected with ``--data NAME`` or ``data: {class_path: NAME}``.
+    """
+
+
+@hookspec
+def hearshape_register_tasks() -> list[type[Task]]:
+    """Tasks: subclasses of :class:`hearshape.task.Task`, the applications of a trained model.
+
+    Each is a callable in Python and the ``hearshape`` subcommand named by its ``command``.
     """

@@ -48,6 +48,7 @@ KINDS: dict[str, Kind] = {
         Kind("decoder", "hearshape_register_decoders", "hearshape.nn:Decoder"),
         Kind("mapper", "hearshape_register_mappers", "hearshape.nn:Mapper"),
         Kind("dataset", "hearshape_register_datasets", "hearshape.data:ShapeDataModule"),
+        Kind("task", "hearshape_register_tasks", "hearshape.task:Task"),
     ]
 }
 
@@ -57,6 +58,7 @@ BUILTIN_PLUGINS = (
     "hearshape.plugins.decoders",
     "hearshape.plugins.mappers",
     "hearshape.plugins.datasets",
+    "hearshape.plugins.tasks",
 )
 
 

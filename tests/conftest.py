@@ -58,3 +58,34 @@ def square_eigenvalues(k: int) -> np.ndarray:
     """pi^2 (m^2 + n^2), (m, n) != (0, 0): the Neumann unit square."""
     vals = sorted(np.pi**2 * (m * m + n * n) for m in range(12) for n in range(12) if m or n)
     return np.array(vals[:k])
+
+
+def _train_tiny(out: Path, encoder: str = "MLPEncoder", steps: int = 400):
+    import lightning as L
+
+    from hearshape.model import SpectralAutoencoder
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+    from hearshape.registry import default_registry
+
+    data = SyntheticShapes(n_train=160, n_test=12, discretization="LinearFEM", k=12, batch_size=16,
+                           cache=str(out / "cache"), spectra_workers=1)
+    L.seed_everything(0, verbose=False)
+    model = SpectralAutoencoder(data.n_vertices, k=data.k, lr=1e-3, encoder=default_registry().get("encoder", encoder))
+    trainer = L.Trainer(max_steps=steps, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                        enable_model_summary=False, accelerator="cpu", devices=1, check_val_every_n_epoch=50)
+    trainer.fit(model, datamodule=data)
+    ckpt = out / f"tiny-{encoder}.ckpt"
+    trainer.save_checkpoint(ckpt)
+    return data, model.eval(), ckpt
+
+
+@pytest.fixture(scope="session")
+def tiny(tmp_path_factory):
+    """A small dense model trained on the synthetic family (LinearFEM, k = 12): data, model, checkpoint."""
+    return _train_tiny(tmp_path_factory.mktemp("tiny"))
+
+
+@pytest.fixture(scope="session")
+def tiny_points(tmp_path_factory):
+    """The same with a PointNet encoder."""
+    return _train_tiny(tmp_path_factory.mktemp("tiny-points"), encoder="PointNetEncoder", steps=300)

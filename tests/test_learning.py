@@ -127,23 +127,6 @@ def test_fibonacci_remesh_is_a_clean_sphere():
 # -- a tiny model, trained once for the tests below ---------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    import lightning as L
-
-    out = tmp_path_factory.mktemp("tiny")
-    data = SyntheticShapes(n_train=160, n_test=12, discretization="LinearFEM", k=12, batch_size=16,
-                           cache=str(out / "cache"), spectra_workers=1)
-    L.seed_everything(0, verbose=False)
-    model = SpectralAutoencoder(data.n_vertices, k=data.k, lr=1e-3)
-    trainer = L.Trainer(max_steps=400, logger=False, enable_checkpointing=False, enable_progress_bar=False,
-                        enable_model_summary=False, accelerator="cpu", devices=1, check_val_every_n_epoch=50)
-    trainer.fit(model, datamodule=data)
-    ckpt = out / "tiny.ckpt"
-    trainer.save_checkpoint(ckpt)
-    return data, model.eval(), ckpt
-
-
 def test_tiny_model_beats_the_nearest_neighbour_on_held_out_shapes(tiny):
     data, model, _ = tiny
     m = evaluate(model, data)

@@ -1,0 +1,89 @@
+"""Edit a spectrum and get the shape back: the function behind an interactive explorer."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from hearshape.errors import InvalidOptionError
+from hearshape.task import Task, model_spectrum
+from hearshape.plugins.tasks.common import add_model, add_out, check_free, load_model, parse_index_values, template_mesh, write_npz
+
+
+class EditSpectrum(Task):
+    """Scale bands of eigenvalues or set single ones, then ``D(pi(lam))``: milliseconds per edit.
+
+    ``scale={(lo, hi): factor}`` multiplies eigenvalues ``lo..hi-1`` (0-based, the zero eigenvalue
+    already dropped); ``set={i: value}`` replaces one. The edited spectrum must stay positive and
+    ascending. Returns ``(shape, edited eigenvalues)``.
+    """
+
+    command = "edit-spectrum"
+
+    def __init__(self, model):
+        self.model = model
+
+    def edit(self, evals, scale: dict | None = None, set: dict | None = None) -> np.ndarray:  # noqa: A002
+        lam = np.array(self.model.check_spectrum(evals)[0], dtype=np.float64)
+        k = len(lam)
+        for (lo, hi), factor in (scale or {}).items():
+            if not 0 <= lo < hi <= k:
+                raise InvalidOptionError(f"a band should be lo:hi with 0 <= lo < hi <= {k}, got {lo}:{hi}")
+            lam[lo:hi] *= float(factor)
+        for i, value in (set or {}).items():
+            if not 0 <= i < k:
+                raise InvalidOptionError(f"eigenvalue index should be in 0..{k - 1}, got {i}")
+            lam[i] = float(value)
+        self.model.check_spectrum(lam)  # still positive and ascending, or a clear error
+        return lam
+
+    def __call__(self, source, scale: dict | None = None, set: dict | None = None):  # noqa: A002
+        evals = source if isinstance(source, np.ndarray) and source.ndim == 1 else model_spectrum(self.model, source)
+        lam = self.edit(evals, scale, set)
+        return template_mesh(self.model, self.model.recover(lam)[0]), lam
+
+    @classmethod
+    def add_arguments(cls, parser) -> None:
+        add_model(parser)
+        parser.add_argument("--mesh", type=Optional[str], default=None, help="the shape whose spectrum to edit")
+        parser.add_argument("--spectrum", type=Optional[str], default=None, help="or a spectrum file (JSON or NPZ)")
+        parser.add_argument("--scale", nargs="+", type=str, default=None, help="bands LO:HI*FACTOR, e.g. '0:10*1.1'")
+        parser.add_argument("--set", nargs="+", type=str, default=None, help="single eigenvalues I=VALUE, e.g. '3=12.5'")
+        add_out(parser, "the shape (.ply); its edited spectrum goes beside it (.npz)")
+
+    @classmethod
+    def run(cls, cfg) -> int:
+        from pathlib import Path
+
+        from hearshape.cli import read_spectrum
+        from hearshape.io import save
+
+        if (cfg.mesh is None) == (cfg.spectrum is None):
+            raise InvalidOptionError("give exactly one of --mesh FILE and --spectrum FILE")
+        scale = {}
+        for band, factor in parse_index_values(cfg.scale, "--scale", "*"):
+            lo, colon, hi = band.partition(":")
+            if not (colon and lo.strip().isdigit() and hi.strip().isdigit()):
+                raise InvalidOptionError(f"--scale: expected 'LO:HI*FACTOR', got {band!r}")
+            scale[(int(lo), int(hi))] = factor
+        set_ = {}
+        for i, value in parse_index_values(cfg.set, "--set", "="):
+            if not i.isdigit():
+                raise InvalidOptionError(f"--set: expected 'INDEX=VALUE', got {i!r}")
+            set_[int(i)] = value
+        npz = Path(cfg.out).with_suffix(".npz")
+        check_free(cfg.out, str(npz), cfg.figure, overwrite=cfg.overwrite)
+        task = cls(load_model(cfg.model))
+        source = read_spectrum(cfg.spectrum)[0] if cfg.spectrum else cfg.mesh
+        original = source if cfg.spectrum else model_spectrum(task.model, source)
+        shape, lam = task(np.asarray(original, dtype=np.float64), scale, set_)
+        write_npz(npz, overwrite=cfg.overwrite, eigenvalues=lam, original=original)
+        save(cfg.out, shape, overwrite=cfg.overwrite)
+        if cfg.figure:
+            from hearshape.figures import shape_grid
+
+            before = template_mesh(task.model, task.model.recover(original)[0])
+            shape_grid([before, shape], cfg.figure, titles=["before the edit", "after"])
+        print(f"{cfg.out}: edited {len(scale)} bands and {len(set_)} eigenvalues; spectrum in {npz}")
+        return 0

@@ -1,0 +1,187 @@
+"""Isospectralization (Cosmo et al., CVPR 2019): deform a shape until its spectrum matches a target."""
+
+from __future__ import annotations
+
+import time
+from typing import Literal, Optional
+
+import numpy as np
+
+from hearshape.errors import InvalidOptionError, InvalidShapeError
+from hearshape.task import Task, as_shape, check_positive
+from hearshape.plugins.tasks.common import add_out, check_free, load_model, template_mesh
+
+ORDERS = {"LinearFEM": 1, "CubicFEM": 3}
+
+
+class Isospectralize(Task):
+    """Deform an initial mesh until its spectrum matches a target: the optimization baseline, or a polish of a recovery.
+
+    Per-vertex displacements optimized with Adam against the eigenvalue error weighted by 1/i
+    (relative errors), plus smoothness (``|L d|^2`` with the graph Laplacian of the mesh), volume
+    (relative change of the enclosed volume) and displacement (``|d|^2``) regularizers, all
+    measured relative to the shape's size; k in stages (``stages=(10, 20, 30)``, ``steps`` each).
+    Eigenvalues and their gradients come from :mod:`hearshape.eigen_grad` (sparse, never dense).
+
+    Parameters
+    ----------
+    discretization : ``"CubicFEM"`` or ``"LinearFEM"`` (consistent mass): where the target and the
+        iterates' spectra come from; a model's own when refining its answer
+    stages, steps : the k of each stage, and Adam steps per stage
+    lr : Adam's step, as a fraction of the shape's RMS radius
+    """
+
+    command = "isospectralize"
+
+    def __init__(self, discretization: str = "CubicFEM", stages=(10, 20, 30), steps: int = 100, lr: float = 2e-3,
+                 w_smooth: float = 1.0, w_volume: float = 1.0, w_displacement: float = 0.1):
+        if discretization not in ORDERS:
+            raise InvalidOptionError(f"isospectralize differentiates {sorted(ORDERS)}, got {discretization!r}")
+        self.discretization = discretization
+        self.stages = tuple(check_positive("a stage's k", k) for k in stages)
+        if not self.stages or list(self.stages) != sorted(self.stages):
+            raise InvalidOptionError(f"stages should be ascending values of k, got {stages}")
+        self.steps = check_positive("steps", steps)
+        self.lr = float(lr)
+        self.w = {"smooth": float(w_smooth), "volume": float(w_volume), "displacement": float(w_displacement)}
+
+    def __call__(self, target, init):
+        """``target``: a spectrum (k,) or a shape whose spectrum to match; ``init``: the Mesh to deform
+        (its connectivity is kept). Returns ``(Mesh, info)``: spectral errors before and after, seconds."""
+        import torch
+
+        from hearshape.eigen_grad import fem_eigenvalues
+        from hearshape.evaluate import spectrum_error
+        from hearshape.shapes import Mesh
+        from hearshape.spectrum import spectrum
+
+        init = as_shape(init)
+        if not isinstance(init, Mesh):
+            raise InvalidShapeError(f"isospectralize deforms a mesh, got a {init.kind} as the initial shape")
+        k_max = self.stages[-1]
+        if isinstance(target, np.ndarray) and target.ndim == 1:
+            lam_t = np.asarray(target, dtype=np.float64)
+        else:
+            lam_t = spectrum(as_shape(target), self.discretization, k=k_max).eigenvalues
+        if len(lam_t) < k_max:
+            raise InvalidOptionError(f"the target has {len(lam_t)} eigenvalues; the last stage needs {k_max}")
+        if not np.all(np.isfinite(lam_t)) or np.any(lam_t <= 0):
+            raise InvalidOptionError("the target spectrum should be finite and positive (the zero eigenvalue dropped)")
+        t0 = time.perf_counter()
+        order = ORDERS[self.discretization]
+        faces = init.faces
+        x0 = torch.tensor(np.array(init.verts))
+        size = float(((x0 - x0.mean(0)) ** 2).sum(1).mean().sqrt())
+        lap = _graph_laplacian(faces, len(x0))
+        vol0 = _volume(x0, faces)
+        lam_full = torch.tensor(np.array(lam_t[:k_max]))
+        before = fem_eigenvalues(x0, faces, order, k_max).numpy()
+        d = torch.zeros_like(x0, requires_grad=True)
+        opt = torch.optim.Adam([d], lr=self.lr * size)
+        history = []
+        for k in self.stages:
+            weight = 1.0 / torch.arange(1, k + 1, dtype=torch.float64)
+            weight = weight / weight.sum()
+            for _ in range(self.steps):
+                opt.zero_grad()
+                x = x0 + d
+                lam = fem_eigenvalues(x, faces, order, k)
+                loss_spec = (weight * ((lam - lam_full[:k]) / lam_full[:k]) ** 2).sum()
+                loss = loss_spec + self.w["smooth"] * (torch.sparse.mm(lap, d) ** 2).sum(1).mean() / size**2
+                loss = loss + self.w["displacement"] * (d**2).sum(1).mean() / size**2
+                if abs(float(vol0)) > 0:
+                    loss = loss + self.w["volume"] * ((_volume(x, faces) - vol0) / vol0) ** 2
+                loss.backward()
+                opt.step()
+                history.append(float(loss_spec.detach()))
+        out = Mesh((x0 + d).detach().numpy(), faces)
+        after = fem_eigenvalues(torch.tensor(np.array(out.verts)), faces, order, k_max).numpy()
+        info = {
+            "spectral_error_before": spectrum_error(before[None], lam_t[None, :k_max]),
+            "spectral_error_after": spectrum_error(after[None], lam_t[None, :k_max]),
+            "steps": len(history),
+            "seconds": time.perf_counter() - t0,
+        }
+        return out, info
+
+    @classmethod
+    def add_arguments(cls, parser) -> None:
+        parser.add_argument("--target", type=str, required=True, help="a shape (any connectivity) or a spectrum file (.json or .npz) to match")
+        parser.add_argument("--init", type=Optional[str], default=None, help="the mesh to deform (the classic setting: a template)")
+        parser.add_argument("--model", type=Optional[str], default=None,
+                            help="start from this model's recovery of the target instead (refinement), in its discretization")
+        parser.add_argument("--discretization", type=Literal["CubicFEM", "LinearFEM"], default="CubicFEM", help="without --model")
+        parser.add_argument("--stages", type=list[int], default=[10, 20, 30], help="k of each stage")
+        parser.add_argument("--steps", type=int, default=100, help="Adam steps per stage")
+        parser.add_argument("--lr", type=float, default=2e-3, help="Adam's step, a fraction of the shape's RMS radius")
+        add_out(parser, "the deformed mesh (.ply)")
+
+    @classmethod
+    def run(cls, cfg) -> int:
+        from pathlib import Path
+
+        from hearshape.io import save
+        from hearshape.task import model_spectrum
+
+        if (cfg.init is None) == (cfg.model is None):
+            raise InvalidOptionError("give exactly one of --init MESH (classic) and --model NAME_OR_CKPT (refine its recovery)")
+        check_free(cfg.out, cfg.figure, overwrite=cfg.overwrite)
+        disc = cfg.discretization
+        suffix = Path(cfg.target).suffix.lower()
+        if suffix in (".json", ".jsonl") or (suffix == ".npz" and _is_spectrum_npz(cfg.target)):
+            from hearshape.cli import read_spectrum
+
+            target = read_spectrum(cfg.target)[0]
+        else:
+            target = as_shape(cfg.target)
+        if cfg.model is not None:
+            model = load_model(cfg.model)
+            disc = model.discretization.name
+            if model.info.get("normalize", "none") != "none":
+                raise InvalidOptionError("refinement matches raw eigenvalues; this model reads area-normalized spectra")
+            lam = target if isinstance(target, np.ndarray) else model_spectrum(model, target)
+            init = template_mesh(model, model.recover(lam)[0])
+            target = lam
+        else:
+            init = as_shape(cfg.init)
+        task = cls(disc, stages=cfg.stages, steps=cfg.steps, lr=cfg.lr)
+        out, info = task(target, init)
+        save(cfg.out, out, overwrite=cfg.overwrite)
+        if cfg.figure:
+            from hearshape.figures import shape_grid
+
+            shape_grid([init, out], cfg.figure, titles=["initial", "isospectralized"])
+        print(f"{cfg.out}: spectral error {info['spectral_error_before']:.4g} -> {info['spectral_error_after']:.4g} "
+              f"in {info['steps']} steps, {info['seconds']:.1f} s")
+        return 0
+
+
+def _is_spectrum_npz(path: str) -> bool:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return "eigenvalues" in z.files
+    except (OSError, ValueError):
+        return False
+
+
+def _graph_laplacian(faces: np.ndarray, n: int):
+    """The uniform graph Laplacian I - D^-1 A of a mesh, as a sparse torch tensor."""
+    import torch
+    from scipy import sparse
+
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    A = sparse.coo_array((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    A = ((A + A.T) > 0).astype(np.float64)
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    L = (sparse.eye_array(n) - sparse.diags_array(1 / np.maximum(deg, 1)) @ A).tocoo()
+    idx = torch.as_tensor(np.vstack([L.row, L.col]), dtype=torch.long)
+    return torch.sparse_coo_tensor(idx, torch.as_tensor(L.data), (n, n), check_invariants=False).coalesce()
+
+
+def _volume(x, faces):
+    """Signed enclosed volume (the divergence theorem); meaningful for closed meshes."""
+    import torch
+
+    f = torch.as_tensor(np.array(faces), dtype=torch.long)
+    a, b, c = x[f[:, 0]], x[f[:, 1]], x[f[:, 2]]
+    return (a * torch.cross(b, c, dim=1)).sum() / 6.0
