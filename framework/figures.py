@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["recovered_beside_truth", "render_meshes", "shape_grid", "spectra_plot"]
+__all__ = ["recovered_beside_truth", "render_meshes", "shape_grid", "spectra_plot", "correspondence_figure"]
 
 
 def render_meshes(ax_row, meshes, faces, colors=None, vmax=None, cmap="Reds", view=(20, -60)):
@@ -120,6 +120,36 @@ def spectra_plot(spectra: dict, path: str | Path, title: str = "spectra") -> Pat
     ax.set_title(title)
     ax.legend()
     fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+def correspondence_figure(a, b, p2p: np.ndarray, path: str | Path, view=(20, -60)) -> Path:
+    """Two meshes side by side: the second coloured by its own coordinates, the first by the colour of
+    each vertex's match, so a good map shows the same colours at the same places."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    lo, hi = b.verts.min(0), b.verts.max(0)
+    colour_b = (b.verts - lo) / np.where(hi > lo, hi - lo, 1)
+    colour_a = colour_b[np.asarray(p2p)]
+    fig = plt.figure(figsize=(5.2, 2.8), dpi=110)
+    for i, (m, c, title) in enumerate(((a, colour_a, "first, coloured through the map"), (b, colour_b, "second"))):
+        ax = fig.add_subplot(1, 2, i + 1, projection="3d")
+        fc = np.clip(c[m.faces].mean(axis=1), 0, 1)
+        ax.add_collection3d(Poly3DCollection(m.verts[m.faces], facecolors=fc, edgecolors=(0, 0, 0, 0.05), linewidths=0.2))
+        centre, half = (m.verts.min(0) + m.verts.max(0)) / 2, np.ptp(m.verts, axis=0).max() / 2
+        for axis, set_lim in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
+            set_lim(centre[axis] - half, centre[axis] + half)
+        ax.view_init(*view)
+        ax.set_box_aspect((1, 1, 1), zoom=1.4)
+        ax.set_axis_off()
+        ax.set_title(title, fontsize=8)
+    fig.subplots_adjust(left=0, right=1, top=0.9, bottom=0, wspace=0)
     fig.savefig(path)
     plt.close(fig)
     return Path(path)

@@ -75,7 +75,7 @@ def _convert(shape: Shape, force: str | None, p: Path) -> Shape:
             return boundary_contour(shape)
         except InvalidShapeError as exc:
             raise InvalidShapeError(f"{p}: {exc}") from None
-    raise InvalidShapeError(f"{p}: holds a {shape.kind}, which cannot be read as a {force}")
+    raise InvalidShapeError(f"{p}: holds a {shape.noun}, which cannot be read as a {force}")
 
 
 def _trimesh(p: Path) -> Shape:
@@ -206,7 +206,7 @@ def save(path: str | os.PathLike, shape: Shape, *, overwrite: bool = False) -> P
             elif isinstance(shape, PointCloud) and ext == ".ply":
                 geom = trimesh.PointCloud(shape.points)
             else:
-                raise ShapeIOError(f"a {shape.kind} cannot be written as {ext}; use .npz")
+                raise ShapeIOError(f"a {shape.noun} cannot be written as {ext}; use .npz")
             geom.export(str(tmp), file_type=ext[1:])
         else:
             raise ShapeIOError(f"{dest}: unknown format {ext or '(no extension)'} for writing; use .ply or .npz")

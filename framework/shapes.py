@@ -61,6 +61,7 @@ class Shape:
     """Base of every shape. ``points`` holds the positions the shape's degrees of freedom start from."""
 
     kind: ClassVar[str] = "shape"
+    noun: ClassVar[str] = "shape"  # for messages: "a point cloud"
     points: np.ndarray
 
     @property
@@ -88,6 +89,7 @@ class Mesh(Shape):
     verts: np.ndarray
     faces: np.ndarray
     kind: ClassVar[str] = "mesh"
+    noun: ClassVar[str] = "mesh"
 
     def __post_init__(self):
         verts = _as_points(self.verts, "verts", (3, 2))
@@ -180,6 +182,7 @@ class PointCloud(Shape):
 
     points: np.ndarray
     kind: ClassVar[str] = "points"
+    noun: ClassVar[str] = "point cloud"
 
     def __post_init__(self):
         object.__setattr__(self, "points", _as_points(self.points, "points", (3,)))
@@ -199,6 +202,7 @@ class Contour(Shape):
 
     points: np.ndarray
     kind: ClassVar[str] = "contour"
+    noun: ClassVar[str] = "contour"
     closed: bool = field(default=True, init=False)
 
     def __post_init__(self):

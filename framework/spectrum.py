@@ -140,7 +140,7 @@ def spectrum(
     if k + 1 > D:
         raise SpectrumError(
             f"k={k} needs {k + 1} eigenvalues (with the zero one), but {disc.name} gives only {D} degrees "
-            f"of freedom on this {shape.kind} of {shape.n_points} points; ask for k <= {D - 1} or refine it"
+            f"of freedom on this {shape.noun} of {shape.n_points} points; ask for k <= {D - 1} or refine it"
         )
     area = float(M.sum())
     scale = area ** (-2.0 / disc.dim)  # eigenvalues of a unit-measure shape are O(1)
@@ -150,7 +150,7 @@ def spectrum(
     zeros = int(np.sum(w <= 1e-8 * w[-1]))
     if zeros != 1:
         raise SpectrumError(
-            f"{disc.name} has {zeros} zero eigenvalues on this {shape.kind}; expected one. The operator "
+            f"{disc.name} has {zeros} zero eigenvalues on this {shape.noun}; expected one. The operator "
             "is disconnected (several components, or points too far apart for their neighbourhoods)"
         )
     evals = w[1:]

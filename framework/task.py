@@ -82,7 +82,7 @@ def model_spectrum(model, shape) -> np.ndarray:
             )
         return model.estimate_spectrum(shape)
     if not isinstance(shape, Mesh):
-        raise InvalidShapeError(f"expected a mesh or a point cloud, got a {shape.kind}")
+        raise InvalidShapeError(f"expected a mesh or a point cloud, got a {shape.noun}")
     return spectrum(shape, model.discretization, k=model.hparams.k, normalize=model.info.get("normalize", "none")).eigenvalues
 
 

@@ -59,7 +59,7 @@ def test_force_turns_a_mesh_into_points_or_its_boundary(tmp_path):
     with pytest.raises(InvalidShapeError, match="no boundary"):
         hearshape.load(data_file("smal/horse.off"), force="contour")
     np.save(tmp_path / "p.npy", np.zeros((5, 3)) + np.arange(5)[:, None])
-    with pytest.raises(InvalidShapeError, match="holds a points, which cannot be read as a mesh"):
+    with pytest.raises(InvalidShapeError, match="holds a point cloud, which cannot be read as a mesh"):
         hearshape.load(tmp_path / "p.npy", force="mesh")
 
 

@@ -19,8 +19,10 @@ def test_every_task_is_registered_with_a_subcommand():
     from hearshape.cli import tasks
 
     reg = hearshape.default_registry()
-    assert {"SuperResolution", "EstimateSpectrum", "Interpolate", "EditSpectrum", "StyleTransfer"} <= set(reg.names("task"))
-    assert {"superres", "estimate-spectrum", "interpolate", "edit-spectrum", "style-transfer"} <= set(tasks())
+    assert {"SuperResolution", "EstimateSpectrum", "Interpolate", "EditSpectrum", "StyleTransfer", "Match",
+            "Isospectralize"} <= set(reg.names("task"))
+    assert {"superres", "estimate-spectrum", "interpolate", "edit-spectrum", "style-transfer", "match",
+            "isospectralize"} <= set(tasks())
 
 
 def test_superres_gives_the_template_resolution_in_correspondence(tiny):
@@ -212,3 +214,50 @@ def test_isospectral_refinement_of_a_recovery(tiny, tmp_path, capsys):
     assert "spectral error" in capsys.readouterr().out and len(hearshape.load(tmp_path / "refined.ply").verts) == 642
     assert main(["isospectralize", "--target", str(target), "--out", str(tmp_path / "x.ply")]) == 2
     assert "exactly one of --init" in capsys.readouterr().err
+
+
+# -- matching --------------------------------------------------------------------------------------
+
+
+def _remesh_pair(data, i=0, j=1):
+    """Two held-out shapes remeshed to 1000 and 500 vertices, and the true map between them."""
+    from scipy.spatial import cKDTree
+
+    from hearshape.plugins.datasets.synthetic import fibonacci_sphere
+
+    c = data.collection
+    truth = cKDTree(fibonacci_sphere(500)).query(fibonacci_sphere(1000))[1]  # the same point of the sphere
+    return c.test_remeshed["1000"][i], c.test_remeshed["500"][j], truth
+
+
+def test_match_through_the_template_beats_descriptors(tiny):
+    from hearshape.plugins.tasks.match import Match, cumulative_curve, geodesic_errors
+
+    data, model, _ = tiny
+    a, b, truth = _remesh_pair(data)
+    ours = geodesic_errors(Match(model, refine=False)(a, b), truth, b)
+    refined = geodesic_errors(Match(model)(a, b), truth, b)
+    descriptors = geodesic_errors(Match(method="descriptors")(a, b), truth, b)
+    assert ours.shape == (1000,) and refined.mean() < 0.05
+    assert refined.mean() < descriptors.mean() / 3, (refined.mean(), descriptors.mean())
+    t, frac = cumulative_curve(refined)
+    assert t[-1] == 0.25 and np.all(np.diff(frac) >= 0) and frac[-1] > 0.95
+    exact = geodesic_errors(truth, truth, b)
+    assert np.allclose(exact, 0)
+    with pytest.raises(InvalidOptionError, match="needs a model"):
+        Match(method="hearshape")
+    with pytest.raises(InvalidShapeError, match="the second is a point cloud"):
+        Match(model)(a, PointCloud(b.verts))
+
+
+def test_match_subcommand(tiny, tmp_path, capsys):
+    data, _, ckpt = tiny
+    a, b, _ = _remesh_pair(data)
+    fa, fb = hearshape.save(tmp_path / "a.ply", a), hearshape.save(tmp_path / "b.ply", b)
+    assert main(["match", str(fa), str(fb), "--model", str(ckpt), "--out", str(tmp_path / "m.npz"),
+                 "--figure", str(tmp_path / "m.png")]) == 0
+    with np.load(tmp_path / "m.npz") as z:
+        assert z["p2p"].shape == (1000,) and z["p2p"].max() < 500
+    assert (tmp_path / "m.png").exists()
+    assert main(["match", str(fa), str(fb), "--out", str(tmp_path / "m2.npz")]) == 2
+    assert "needs a model" in capsys.readouterr().err and not (tmp_path / "m2.npz").exists()

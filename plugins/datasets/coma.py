@@ -89,7 +89,7 @@ class CoMA(ShapeDataModule):
         except InvalidShapeError as exc:  # non-finite or malformed arrays: say which file
             raise InvalidShapeError(f"{f}: {exc}") from None
         if not isinstance(mesh, Mesh):
-            raise InvalidShapeError(f"{f}: expected a mesh, got a {mesh.kind}")
+            raise InvalidShapeError(f"{f}: expected a mesh, got a {mesh.noun}")
         return remove_eyes(mesh, str(f)) if self.remove_eyes else mesh
 
     def build(self) -> Collection:

@@ -48,7 +48,7 @@ class MeshFolder(ShapeDataModule):
     def _load(f: Path) -> Mesh:
         mesh = load(f)
         if not isinstance(mesh, Mesh):
-            raise InvalidShapeError(f"{f}: expected a mesh, got a {mesh.kind}")
+            raise InvalidShapeError(f"{f}: expected a mesh, got a {mesh.noun}")
         return mesh
 
     def build(self) -> Collection:

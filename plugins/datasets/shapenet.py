@@ -89,7 +89,7 @@ class ShapeNet(ShapeDataModule):
                 except InvalidShapeError as exc:
                     raise InvalidShapeError(f"{f}: {exc}") from None
                 if not isinstance(mesh, Mesh):
-                    raise InvalidShapeError(f"{f}: expected a mesh, got a {mesh.kind}")
+                    raise InvalidShapeError(f"{f}: expected a mesh, got a {mesh.noun}")
                 split["test" if i in test else "train"].append(mesh)
                 names["test" if i in test else "train"].append(str(f))
         if not split["test"]:

@@ -105,7 +105,7 @@ class SyntheticShapes(ShapeDataModule):
 
                 mesh = load(self.template)
                 if not isinstance(mesh, Mesh):
-                    raise InvalidOptionError(f"{self.template}: the template should be a mesh, got a {mesh.kind}")
+                    raise InvalidOptionError(f"{self.template}: the template should be a mesh, got a {mesh.noun}")
                 v = mesh.verts - mesh.verts.mean(axis=0)
                 rms = np.sqrt((v**2).sum(axis=1).mean())
                 if self.units == "template":
@@ -136,11 +136,25 @@ class SyntheticShapes(ShapeDataModule):
         test = np.hstack([np.array(test_id), expr[self.n_train :]])
         return train, test
 
+    def _centers(self, rng: np.random.Generator) -> np.ndarray:
+        centers = rng.standard_normal((5, 3))
+        return centers / np.linalg.norm(centers, axis=1, keepdims=True)
+
+    def generate(self, thetas) -> np.ndarray:
+        """(n, V, 3) shapes of the family in the template's connectivity for parameters (n, 10) in [0, 1]
+        (identity first, expression last, as :meth:`parameters`), in the dataset's units."""
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
+        if thetas.shape[1] != N_PARAMS:
+            raise InvalidOptionError(f"parameters should have shape (n, {N_PARAMS}), got {thetas.shape}")
+        template = self.template_mesh()
+        centers = self._centers(np.random.default_rng(self.seed + 1))
+        out = np.stack([deform(template.verts, t, centers) for t in thetas])
+        return out * self._scale + self._offset if self.units == "template" else out
+
     def build(self) -> Collection:
         template = self.template_mesh()
         rng = np.random.default_rng(self.seed + 1)
-        centers = rng.standard_normal((5, 3))
-        centers /= np.linalg.norm(centers, axis=1, keepdims=True)
+        centers = self._centers(rng)
         train_t, test_t = self.parameters()
         make = lambda pts, thetas: np.stack([deform(pts, t, centers) for t in thetas])  # noqa: E731
         c = Collection(faces=template.faces, train=make(template.verts, train_t), test=make(template.verts, test_t))

@@ -34,7 +34,7 @@ class EstimateSpectrum(Task):
         if isinstance(shape, Mesh):
             shape = PointCloud(shape.verts)
         if not isinstance(shape, PointCloud):
-            raise InvalidShapeError(f"EstimateSpectrum takes a point cloud, got a {shape.kind}")
+            raise InvalidShapeError(f"EstimateSpectrum takes a point cloud, got a {shape.noun}")
         k = self.model.hparams.k
         disc = {"class_path": "PointCloudLaplacian", "init_args": {"n_neighbors": self.n_neighbors}}
         pcl = spectrum(shape, disc, k=k, normalize=self.model.info.get("normalize", "none")).eigenvalues
@@ -60,7 +60,7 @@ class EstimateSpectrum(Task):
 
             truth_mesh = as_shape(cfg.truth)
             if not isinstance(truth_mesh, Mesh):
-                raise InvalidShapeError(f"{cfg.truth}: the true surface should be a mesh, got a {truth_mesh.kind}")
+                raise InvalidShapeError(f"{cfg.truth}: the true surface should be a mesh, got a {truth_mesh.noun}")
             from hearshape.spectrum import spectrum
 
             est["truth"] = spectrum(truth_mesh, model.discretization, k=model.hparams.k,

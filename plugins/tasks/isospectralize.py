@@ -57,7 +57,7 @@ class Isospectralize(Task):
 
         init = as_shape(init)
         if not isinstance(init, Mesh):
-            raise InvalidShapeError(f"isospectralize deforms a mesh, got a {init.kind} as the initial shape")
+            raise InvalidShapeError(f"isospectralize deforms a mesh, got a {init.noun} as the initial shape")
         k_max = self.stages[-1]
         if isinstance(target, np.ndarray) and target.ndim == 1:
             lam_t = np.asarray(target, dtype=np.float64)

@@ -1,0 +1,66 @@
+"""Run docs/tasks.md's worked examples on the demo model and write their figures into docs/images/.
+
+    python docs/make_task_examples.py [--demo runs/demo]
+
+Needs ``make demo`` first (``runs/demo/model.ckpt``, ``pointcloud.ckpt`` and ``test/*.ply``). The
+inputs (a 200-vertex remesh, a point cloud, four held-out shapes, the mean shape) go to
+``runs/demo/tasks/``; every command is the one docs/tasks.md shows, run through ``hearshape.cli.main``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--demo", default=str(ROOT / "runs" / "demo"))
+    args = ap.parse_args(argv)
+    demo = Path(args.demo)
+    if not (demo / "model.ckpt").exists():
+        print(f"{demo}/model.ckpt is missing: run make demo first", file=sys.stderr)
+        return 2
+    import numpy as np
+
+    import hearshape
+    from hearshape.cli import main as cli
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    inputs = demo / "tasks"
+    inputs.mkdir(exist_ok=True)
+    data = SyntheticShapes(n_train=600, n_test=48)  # the demo's dataset; its shapes are cheap to rebuild
+    c = data.collection
+    hearshape.save(inputs / "low_200.ply", c.test_remeshed["200"][0], overwrite=True)
+    np.savetxt(inputs / "points.xyz", c.test_points[0])
+    for name, i in zip("abcd", (0, 5, 10, 15)):
+        hearshape.save(inputs / f"{name}.ply", c.test_remeshed["1000"][i], overwrite=True)
+    hearshape.save(inputs / "b_500.ply", c.test_remeshed["500"][5], overwrite=True)
+    hearshape.save(inputs / "mean.ply", hearshape.Mesh(c.train.mean(axis=0), c.faces), overwrite=True)
+    hearshape.save(inputs / "truth_000.ply", hearshape.Mesh(c.test[0], c.faces), overwrite=True)
+    img = ROOT / "docs" / "images"
+    t, m, p = inputs, demo / "model.ckpt", demo / "pointcloud.ckpt"
+    commands = [
+        f"superres --model {m} --mesh {t}/low_200.ply --out {t}/high.ply --figure {img}/task_superres.png",
+        f"estimate-spectrum --model {p} --points {t}/points.xyz --truth {t}/truth_000.ply --out {t}/spectra.npz "
+        f"--figure {img}/task_estimate_spectrum.png",
+        f"interpolate --model {m} {t}/a.ply {t}/b.ply {t}/c.ply {t}/d.ply --steps 4 --out {t}/grid --figure {img}/task_interpolate.png",
+        f"edit-spectrum --model {m} --mesh {t}/truth_000.ply --scale 0:10*1.15 --out {t}/edited.ply --figure {img}/task_edit_spectrum.png",
+        f"style-transfer --model {m} --pose {t}/a.ply --style {t}/b_500.ply --out {t}/styled.ply --figure {img}/task_style_transfer.png",
+        f"match {t}/a.ply {t}/b_500.ply --model {m} --out {t}/match.npz --figure {img}/task_match.png",
+        f"isospectralize --target {t}/truth_000.ply --model {m} --steps 30 --out {t}/refined.ply --figure {img}/task_isospectralize.png",
+    ]
+    for command in commands:
+        print(f"$ hearshape {command}", flush=True)
+        code = cli([*shlex.split(command), "--overwrite", "true"])
+        if code:
+            return code
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,175 @@
+"""Dense correspondence between two shapes of different connectivity, through the model's template."""
+
+from __future__ import annotations
+
+from typing import Callable, Literal, Optional
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from hearshape.errors import InvalidOptionError, InvalidShapeError
+from hearshape.task import Task, as_shape, check_positive, model_spectrum
+from hearshape.plugins.tasks.common import add_model, check_free, load_model, write_npz
+
+METHODS = ("hearshape", "descriptors", "fmap")
+
+
+def laplacian_basis(mesh, k: int):
+    """The first k eigenpairs (constant included) of hearshape's LinearFEM on a mesh's vertices, with its mass matrix."""
+    from hearshape import eigen
+    from hearshape.plugins.discretizations.linear_fem import LinearFEM
+
+    L, M = LinearFEM().assemble(mesh)
+    k = min(k, len(mesh.verts) - 1)
+    w, U = eigen.smallest_eigenpairs(L, M, k, sigma=-1e-3 / float(M.sum()), vectors=True)
+    return w, U, M
+
+
+def spectral_descriptors(evals: np.ndarray, evecs: np.ndarray, n: int = 16) -> np.ndarray:
+    """Heat and wave kernel signatures (pyfmaps) on hearshape's eigenpairs, (V, 2n), each column of unit RMS."""
+    from pyFM.signatures import auto_HKS, auto_WKS
+
+    d = np.hstack([auto_HKS(evals, evecs, n, scaled=True), auto_WKS(evals, evecs, n, scaled=True)])
+    return d / np.sqrt((d**2).mean(axis=0, keepdims=True)).clip(1e-12)
+
+
+def fmap_from_descriptors(basis_src, basis_dst, desc_src, desc_dst, k: int, alpha: float = 1e-3) -> np.ndarray:
+    """The (k, k) functional map from src to dst preserving descriptors and commuting with the Laplacians.
+
+    Row by row in closed form: ``min |C a - b|^2 + alpha sum_j (mu_i - lam_j)^2 C_ij^2``.
+    """
+    lam, U, M = basis_src
+    mu, W, N = basis_dst
+    a = U[:, :k].T @ (M @ desc_src)  # (k, p) descriptor coefficients
+    b = W[:, :k].T @ (N @ desc_dst)
+    scale = max(lam[k - 1], mu[k - 1]) ** 2
+    C = np.empty((k, k))
+    AAT = a @ a.T
+    for i in range(k):
+        reg = alpha * np.diag((mu[i] - lam[:k]) ** 2) / scale * np.trace(AAT) / k
+        C[i] = np.linalg.solve(AAT + reg, a @ b[i])
+    return C
+
+
+def zoomout(p2p_ab: np.ndarray, basis_a, basis_b, k_init: int, k_final: int) -> np.ndarray:
+    """ZoomOut (spectral upsampling, pyfmaps) of a vertex map a -> b, from k_init to k_final eigenfunctions."""
+    from pyFM.refine.zoomout import zoomout_refine
+    from pyFM.spectral import p2p_to_FM
+
+    _, U_a, M_a = basis_a
+    _, U_b, _ = basis_b
+    k_final = min(k_final, U_a.shape[1], U_b.shape[1])
+    k_init = min(k_init, k_final)
+    fm_ba = p2p_to_FM(p2p_ab, U_b[:, :k_init], U_a[:, :k_init], A2=M_a)  # functions on b to functions on a
+    if k_final == k_init:
+        from pyFM.spectral import FM_to_p2p
+
+        return FM_to_p2p(fm_ba, U_b[:, :k_init], U_a[:, :k_init])
+    _, p2p = zoomout_refine(fm_ba, U_b[:, :k_final], U_a[:, :k_final], nit=k_final - k_init, step=1, A2=M_a,
+                            return_p2p=True)
+    return np.asarray(p2p, dtype=np.int64)
+
+
+class Match(Task):
+    """A dense map between two meshes of any connectivity and resolution: each vertex of the first to a vertex of the second.
+
+    ``method="hearshape"``: each shape is recovered in the template's connectivity from its spectrum
+    (``recover``, default ``D(pi(lam))``), which puts the two in correspondence through the template;
+    each vertex of A goes to the nearest vertex of its recovery, across to the same template vertex of
+    B's recovery, and to the nearest vertex of B; then ZoomOut refines the map (``refine``, k from
+    ``k_init`` to ``k_final``). Baselines: ``"descriptors"`` (nearest neighbours in heat and wave
+    kernel signatures) and ``"fmap"`` (a functional map from those descriptors, then ZoomOut).
+    Eigenpairs come from hearshape's LinearFEM, descriptors and ZoomOut from pyfmaps.
+    """
+
+    command = "match"
+
+    def __init__(self, model=None, method: str = "hearshape", refine: bool = True, k_init: int = 20, k_final: int = 60,
+                 recover: Optional[Callable] = None):
+        if method not in METHODS:
+            raise InvalidOptionError(f"method should be one of {METHODS}, got {method!r}")
+        if method == "hearshape" and model is None and recover is None:
+            raise InvalidOptionError("method 'hearshape' needs a model (or a recover function)")
+        self.model, self.method, self.refine = model, method, bool(refine)
+        self.k_init = check_positive("k_init", k_init, 2)
+        self.k_final = check_positive("k_final", k_final, self.k_init)
+        self._recover = recover
+
+    def recover(self, mesh) -> np.ndarray:
+        if self._recover is not None:
+            return np.asarray(self._recover(mesh))
+        return self.model.recover(model_spectrum(self.model, mesh))[0]
+
+    def __call__(self, a, b) -> np.ndarray:
+        """(V_a,) int64: for each vertex of ``a``, its match among the vertices of ``b``."""
+        from hearshape.shapes import Mesh
+
+        a, b = as_shape(a), as_shape(b)
+        for name, s in (("first", a), ("second", b)):
+            if not isinstance(s, Mesh):
+                raise InvalidShapeError(f"match takes two meshes; the {name} is a {s.noun}")
+        basis_a = laplacian_basis(a, self.k_final)
+        basis_b = laplacian_basis(b, self.k_final)
+        if self.method == "hearshape":
+            ra, rb = self.recover(a), self.recover(b)
+            to_template = cKDTree(ra).query(a.verts)[1]  # a's vertex -> template vertex
+            p2p = cKDTree(b.verts).query(rb[to_template])[1]  # -> the same template vertex on b's recovery -> b
+        else:
+            da = spectral_descriptors(basis_a[0], basis_a[1])
+            db = spectral_descriptors(basis_b[0], basis_b[1])
+            if self.method == "descriptors":
+                return cKDTree(db).query(da)[1].astype(np.int64)
+            from pyFM.spectral import FM_to_p2p
+
+            C_ab = fmap_from_descriptors(basis_a, basis_b, da, db, self.k_init)  # a -> b on coefficients
+            # a vertex map a -> b comes from the map of functions b -> a: its transpose, for an isometry-like pair
+            p2p = FM_to_p2p(C_ab.T, basis_b[1][:, : self.k_init], basis_a[1][:, : self.k_init])
+        p2p = np.asarray(p2p, dtype=np.int64)
+        if self.refine:
+            p2p = zoomout(p2p, basis_a, basis_b, self.k_init, self.k_final)
+        return p2p
+
+    @classmethod
+    def add_arguments(cls, parser) -> None:
+        parser.add_argument("first", help="the mesh whose vertices are matched")
+        parser.add_argument("second", help="the mesh they are matched to")
+        parser.add_argument("--model", type=Optional[str], default=None, help="a checkpoint or registered model (method hearshape)")
+        parser.add_argument("--method", type=Literal["hearshape", "descriptors", "fmap"], default="hearshape", help="or a baseline")
+        parser.add_argument("--refine", type=bool, default=True, help="ZoomOut refinement of the map")
+        parser.add_argument("--k_init", type=int, default=20, help="eigenfunctions where ZoomOut starts")
+        parser.add_argument("--k_final", type=int, default=60, help="eigenfunctions where it ends")
+        parser.add_argument("--out", type=str, required=True, help="the map (.npz: p2p, for each vertex of the first, its match on the second)")
+        parser.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")
+        parser.add_argument("--figure", type=Optional[str], default=None, help="also draw both shapes coloured by the map")
+
+    @classmethod
+    def run(cls, cfg) -> int:
+        check_free(cfg.out, cfg.figure, overwrite=cfg.overwrite)
+        model = load_model(cfg.model) if cfg.model else None
+        a, b = as_shape(cfg.first), as_shape(cfg.second)
+        p2p = cls(model, method=cfg.method, refine=cfg.refine, k_init=cfg.k_init, k_final=cfg.k_final)(a, b)
+        write_npz(cfg.out, overwrite=cfg.overwrite, p2p=p2p)
+        if cfg.figure:
+            from hearshape.figures import correspondence_figure
+
+            correspondence_figure(a, b, p2p, cfg.figure)
+        print(f"{cfg.out}: {len(p2p)} vertices of {cfg.first} matched to {cfg.second} ({cfg.method})")
+        return 0
+
+
+def geodesic_errors(p2p: np.ndarray, truth: np.ndarray, mesh) -> np.ndarray:
+    """Princeton protocol: geodesic distance on ``mesh`` between matched and true vertices, over sqrt(area)."""
+    import potpourri3d as pp3d
+
+    solver = pp3d.MeshHeatMethodDistanceSolver(np.asarray(mesh.verts), np.asarray(mesh.faces))
+    out = np.empty(len(p2p))
+    for t in np.unique(truth):
+        rows = np.flatnonzero(truth == t)
+        out[rows] = solver.compute_distance(int(t))[p2p[rows]]
+    return out / np.sqrt(mesh.area)
+
+
+def cumulative_curve(errors: np.ndarray, upto: float = 0.25, n: int = 26) -> tuple[np.ndarray, np.ndarray]:
+    """The fraction of matches within each geodesic error threshold from 0 to ``upto``."""
+    t = np.linspace(0, upto, n)
+    return t, (errors[None] <= t[:, None]).mean(axis=1)
