@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from spectra import DATA, DOC, machine, medians  # noqa: E402
+from spectra import DATA, machine, medians, write_section  # noqa: E402
 
 BEGIN, END = "<!-- learning:begin -->", "<!-- learning:end -->"
 SIZES = (642, 2562, 3931, 10242)
@@ -129,13 +129,7 @@ def write_doc(rows, eig, args, threads: int) -> None:
             "step for thousands of steps (PAPER.md: isospectralization's own code, 22.9 s per step at 3931 vertices)."
         )
     lines.append(END)
-    text = DOC.read_text()
-    block = "\n".join(lines)
-    if BEGIN in text:
-        text = text[: text.index(BEGIN)] + block + text[text.index(END) + len(END):]
-    else:
-        text = text.rstrip() + "\n\n## Training throughput and recovery latency\n\n" + block + "\n"
-    DOC.write_text(text)
+    write_section("\n".join(lines), BEGIN, END, heading="Training throughput and recovery latency")
 
 
 if __name__ == "__main__":

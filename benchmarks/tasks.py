@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from spectra import DOC, ROOT, machine  # noqa: E402
+from spectra import ROOT, machine, write_section  # noqa: E402
 
 BEGIN, END = "<!-- tasks:begin -->", "<!-- tasks:end -->"
 
@@ -232,13 +232,7 @@ def write_doc(r: dict, args) -> None:
         + ", ".join(f"{k.replace('_', ' ')} {v:.3f}" for k, v in r["spectrum_error"].items()) + ".",
         END,
     ]
-    text = DOC.read_text()
-    block = "\n".join(lines)
-    if BEGIN in text:
-        text = text[: text.index(BEGIN)] + block + text[text.index(END) + len(END):]
-    else:
-        text = text.rstrip() + "\n\n## Tasks against their baselines\n\n" + block + "\n"
-    DOC.write_text(text)
+    write_section("\n".join(lines), BEGIN, END, heading="Tasks against their baselines")
 
 
 if __name__ == "__main__":
