@@ -149,6 +149,17 @@ def main(argv=None) -> int:
         st["style donor's recovery"].append(shape_error(dense.recover(data.evals["train"][j])[0][None], want))
     res["style_transfer"] = {k: float(np.mean(v)) for k, v in st.items()}
 
+    # -- an edit of the spectrum, as an explorer makes one per slider move ------------------------------------
+    from hearshape.plugins.tasks.edit_spectrum import EditSpectrum
+
+    edit = EditSpectrum(dense)
+    times = []
+    for r in range(50):
+        t = time.perf_counter()
+        edit(lam[0], scale={(0, 10): 1 + 0.002 * r})
+        times.append(time.perf_counter() - t)
+    res["edit_ms"] = 1e3 * float(np.median(times))
+
     # -- super-resolution and point clouds, as hearshape test reports them ----------------------------------------
     m = evaluate(dense, data, point_model=points)
     res["superres"], res["spectrum_error"] = m["shape_error"], m["spectrum_error"]
@@ -230,6 +241,8 @@ def write_doc(r: dict, args) -> None:
         "",
         "**Point-cloud spectra** (sum over k of relative errors): "
         + ", ".join(f"{k.replace('_', ' ')} {v:.3f}" for k, v in r["spectrum_error"].items()) + ".",
+        "",
+        f"**Edit a spectrum** (`EditSpectrum`: check, scale a band, one forward pass): {r['edit_ms']:.2f} ms per edit, median of 50.",
         END,
     ]
     write_section("\n".join(lines), BEGIN, END, heading="Tasks against their baselines")

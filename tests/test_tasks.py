@@ -51,6 +51,8 @@ def test_estimate_spectrum_from_points(tiny_points, tiny):
     assert np.abs(est["model"] - truth).sum() < np.abs(data.evals["train"].mean(0) * 3 - truth).sum()
     with pytest.raises(InvalidShapeError, match="needs a point-cloud model"):
         EstimateSpectrum(tiny[1])
+    with pytest.raises(InvalidShapeError, match="too few points for a spectrum estimate: 5"):
+        EstimateSpectrum(model)(PointCloud(c.test_points[0][:5]))
 
 
 def test_interpolation_ends_are_the_inputs_recoveries(tiny):

@@ -35,6 +35,8 @@ class EstimateSpectrum(Task):
             shape = PointCloud(shape.verts)
         if not isinstance(shape, PointCloud):
             raise InvalidShapeError(f"EstimateSpectrum takes a point cloud, got a {shape.noun}")
+        if shape.n_points < 16:
+            raise InvalidShapeError(f"too few points for a spectrum estimate: {shape.n_points} (at least 16)")
         k = self.model.hparams.k
         disc = {"class_path": "PointCloudLaplacian", "init_args": {"n_neighbors": self.n_neighbors}}
         pcl = spectrum(shape, disc, k=k, normalize=self.model.info.get("normalize", "none")).eigenvalues
