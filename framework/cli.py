@@ -98,12 +98,23 @@ def _register_parser() -> ArgumentParser:
     return p
 
 
+def _explore_parser() -> ArgumentParser:
+    p = _parser(description="A spectrum-driven shape explorer in the browser: one slider per eigenvalue, the shape follows.")
+    p.add_argument("--model", type=str, required=True, help="a checkpoint (.ckpt) or a model named in registry.yaml")
+    p.add_argument("--shape", type=Optional[str], default=None, help="a mesh (any connectivity) or spectrum file to start from")
+    p.add_argument("--host", type=str, default="127.0.0.1", help="the address to bind (127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8080, help="the port")
+    p.add_argument("--out", type=str, default="explored", help="the folder 'save as PLY' writes to")
+    return p
+
+
 SUBCOMMANDS = {
     "list": (_list_parser, "list registered components"),
     "spectrum": (_spectrum_parser, "compute Laplace-Beltrami spectra of shape files"),
     "recover": (_recover_parser, "recover a shape from a spectrum or from a shape of any resolution"),
     "demo": (_demo_parser, "the main job on built-in data"),
     "register": (_register_parser, "add a trained model to registry.yaml"),
+    "explore": (_explore_parser, "explore shapes by editing their spectrum, in the browser"),
 }
 
 LIGHTNING = {
@@ -278,6 +289,43 @@ def cmd_recover(cfg) -> int:
     return 0
 
 
+def cmd_explore(cfg) -> int:
+    import time as _time
+
+    from hearshape.explorer import Explorer
+    from hearshape.task import model_spectrum
+    from hearshape.training import load_model
+
+    model = load_model(cfg.model)
+    seeds = {}
+    if cfg.shape:
+        p = Path(cfg.shape)
+        is_spectrum = p.suffix.lower() in (".json", ".jsonl") or (p.suffix.lower() == ".npz" and _has_eigenvalues(p))
+        seeds[p.name] = read_spectrum(cfg.shape)[0] if is_spectrum else model_spectrum(model, cfg.shape)
+    seeds.update({name: np.asarray(ev) for name, ev in model.info.get("examples", {}).items()})
+    explorer = Explorer(model, seeds, out_dir=cfg.out)
+    try:
+        server = explorer.serve(cfg.host, cfg.port)
+    except OSError as exc:
+        raise CLIError(f"cannot serve on {cfg.host}:{cfg.port}: {exc}") from None
+    print(f"hearshape explorer: http://{cfg.host}:{server.get_port()}  (Ctrl-C to stop; first update {explorer.latency_ms:.1f} ms)",
+          flush=True)
+    try:
+        while True:
+            _time.sleep(3600)
+    except KeyboardInterrupt:
+        server.stop()
+    return 0
+
+
+def _has_eigenvalues(path: Path) -> bool:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return "eigenvalues" in z.files
+    except (OSError, ValueError):
+        return False
+
+
 def run_lightning(args: list[str]) -> int:
     from hearshape.training import make_cli
 
@@ -371,6 +419,8 @@ def main(args: list[str] | None = None) -> int:
             return cmd_recover(sub)
         if name in tasks():
             return tasks()[name].run(sub)
+        if name == "explore":
+            return cmd_explore(sub)
         if name == "register":
             from hearshape.training import register_model
 

@@ -282,5 +282,9 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             "normalize": self.normalize,
             "dataset": type(self).__name__,
             "train_shapes": train,
+            # a few spectra to start from, for the explorer: names are the split and the index
+            "examples": {f"{part} {i}": self.evals[part][i].tolist()
+                         for part, idx in (("train", self._train_idx[:16]), ("test", np.arange(min(16, len(c.test)))))
+                         for i in idx},
         }
 

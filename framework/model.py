@@ -118,7 +118,7 @@ class SpectralAutoencoder(L.LightningModule):
             self.attach(**dm.model_info())
 
     def attach(self, *, mean_shape, spectra, faces, discretization: dict, normalize: str, dataset: str,
-               train_shapes=None) -> None:
+               train_shapes=None, examples: dict | None = None) -> None:
         """Record what the model needs to run without its data: template, centring and scale, spectrum statistics."""
         mean_shape = torch.as_tensor(np.asarray(mean_shape), dtype=torch.float32)
         if mean_shape.shape != (self.hparams.n_vertices, 3):
@@ -140,6 +140,7 @@ class SpectralAutoencoder(L.LightningModule):
             "discretization": discretization,
             "normalize": normalize,
             "dataset": dataset,
+            "examples": dict(examples or {}),
         }
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:

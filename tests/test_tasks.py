@@ -263,3 +263,50 @@ def test_match_subcommand(tiny, tmp_path, capsys):
     assert (tmp_path / "m.png").exists()
     assert main(["match", str(fa), str(fb), "--out", str(tmp_path / "m2.npz")]) == 2
     assert "needs a model" in capsys.readouterr().err and not (tmp_path / "m2.npz").exists()
+
+
+# -- the explorer ----------------------------------------------------------------------------------
+
+
+def test_explorer_state_follows_the_sliders(tiny, tmp_path):
+    from hearshape.explorer import Explorer
+
+    data, model, _ = tiny
+    seeds = {"a": data.evals["test"][0], "b": data.evals["test"][1]}
+    ex = Explorer(model, seeds, out_dir=tmp_path / "saved")
+    start = ex.verts.copy()
+    assert np.allclose(start, model.recover(seeds["a"])[0], atol=1e-6)
+    moved = ex.set_factor(0, 1.2)
+    assert not np.allclose(moved, start) and np.isclose(ex.spectrum()[0], 1.2 * seeds["a"][0])
+    ex.set_factor(3, 1.3)
+    assert np.all(np.diff(ex.spectrum()) >= 0)  # kept ascending whatever the sliders say
+    assert np.allclose(ex.reset(), start, atol=1e-6)
+    assert np.allclose(ex.interpolate("b", 1.0), model.recover(seeds["b"])[0], atol=1e-5)
+    ex.pick("b")
+    assert ex.toward == 0 and np.allclose(ex.verts, model.recover(seeds["b"])[0], atol=1e-5)
+    first, second = ex.save(), ex.save()
+    assert first != second and first.exists() and len(hearshape.load(second).verts) == 642
+    assert ex.latency_ms < 1000
+    with pytest.raises(InvalidOptionError, match="no shape named 'c'"):
+        ex.pick("c")
+    with pytest.raises(InvalidOptionError, match="needs a shape to start from"):
+        Explorer(model, {})
+
+
+def test_explorer_serves_a_page_on_localhost(tiny, tmp_path):
+    import socket
+    import urllib.request
+
+    from hearshape.explorer import Explorer
+
+    data, model, _ = tiny
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    ex = Explorer(model, {"a": data.evals["test"][0]}, out_dir=tmp_path)
+    server = ex.serve("127.0.0.1", port)
+    try:
+        html = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10).read().decode()
+        assert "<html" in html.lower()
+    finally:
+        server.stop()
