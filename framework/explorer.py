@@ -112,6 +112,8 @@ class Explorer:
         import viser
 
         server = viser.ViserServer(host=host, port=port, verbose=False)
+        server.initial_camera.position = (2.2, -2.2, 1.4)  # the shape is drawn inside the unit cube
+        server.initial_camera.look_at = (0.0, 0.0, 0.0)
         faces = self.model.faces
         scale = float(np.abs(self.verts).max()) or 1.0
 
