@@ -141,22 +141,8 @@ def write_report(metrics: dict[str, Any], out_dir: str | Path, title: str = "hea
 
 
 def _plot_resolution(metrics: dict[str, Any], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from hearshape.figures import error_plot
 
     se = metrics["shape_error"]
-    cols = list(se["model"])
-    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
-    for who, label, style in (("model", "hearshape", "o-"), ("nearest_neighbour", "nearest neighbour", "s--")):
-        ax.plot(cols, [se[who][c] for c in cols], style, label=label)
-    ax.set_xlabel("spectrum computed from (vertices)")
-    ax.set_ylabel("mean squared vertex error")
-    ax.set_yscale("log")
-    ax.legend()
-    ax.set_title("Shape from spectrum, held-out subject")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
+    error_plot({"hearshape": se["model"], "nearest neighbour": se["nearest_neighbour"]}, path,
+               xlabel="spectrum computed from (vertices)", title="Shape from spectrum, held-out subject")

@@ -1,4 +1,10 @@
-"""Figures, rendered headless with matplotlib: meshes with per-vertex colour maps."""
+"""Figures, rendered headless with matplotlib (no display, no GPU): shapes, colour maps, grids, plots.
+
+One drawing core serves every figure: :func:`shape_grid` draws meshes (of any connectivity) and
+point clouds in a grid with one camera and one scale for all, optionally coloured by a per-vertex
+value with a shared colour bar (``"Reds"``: white for no error to dark red, as in the paper). The
+demo, ``hearshape test`` and every task's ``--figure`` use these functions.
+"""
 
 from __future__ import annotations
 
@@ -6,111 +12,112 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["recovered_beside_truth", "render_meshes", "shape_grid", "spectra_plot", "correspondence_figure"]
+__all__ = ["shape_grid", "recovered_beside_truth", "spectra_plot", "error_plot", "correspondence_figure"]
+
+LIGHT = (0.8, 0.8, 0.85, 1.0)
+VIEW = (20, -60)
 
 
-def render_meshes(ax_row, meshes, faces, colors=None, vmax=None, cmap="Reds", view=(20, -60)):
-    """Draw meshes (list of (V, 3)) on a row of 3D axes, one camera and one scale for all."""
-    allv = np.concatenate(meshes)
-    lo, hi = allv.min(0), allv.max(0)
-    centre, half = (lo + hi) / 2, (hi - lo).max() / 2
-    import matplotlib
-
-    colormap = matplotlib.colormaps[cmap]
-    for ax, v, i in zip(ax_row, meshes, range(len(meshes))):
-        tri = v[faces]
-        if colors is not None and colors[i] is not None:
-            c = colors[i][faces].mean(axis=1) / (vmax or 1.0)
-            fc = colormap(np.clip(c, 0, 1))
-        else:
-            fc = (0.8, 0.8, 0.85, 1.0)
-        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-        ax.add_collection3d(Poly3DCollection(tri, facecolors=fc, edgecolors=(0, 0, 0, 0.08), linewidths=0.2))
-        ax.set_xlim(centre[0] - half, centre[0] + half)
-        ax.set_ylim(centre[1] - half, centre[1] + half)
-        ax.set_zlim(centre[2] - half, centre[2] + half)
-        ax.view_init(*view)
-        ax.set_box_aspect((1, 1, 1), zoom=1.5)
-        ax.set_axis_off()
-
-
-def recovered_beside_truth(recovered: np.ndarray, truth: np.ndarray, faces: np.ndarray, path: str | Path) -> Path:
-    """Ground truth above, recovered shape below, coloured by per-vertex error (white to dark red)."""
+def _plt():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = len(recovered)
-    err = np.linalg.norm(recovered - truth, axis=-1)  # (n, V)
-    vmax = float(err.max()) or 1.0
-    fig = plt.figure(figsize=(2.6 * n + 1, 5.4), dpi=110)
-    top = [fig.add_subplot(2, n, i + 1, projection="3d") for i in range(n)]
-    bottom = [fig.add_subplot(2, n, n + i + 1, projection="3d") for i in range(n)]
-    render_meshes(top + bottom, list(truth) + list(recovered), faces, colors=[None] * n + list(err), vmax=vmax)
-    top[0].set_title("ground truth", loc="left")
-    bottom[0].set_title("recovered from its spectrum", loc="left")
-    sm = plt.cm.ScalarMappable(cmap="Reds", norm=plt.Normalize(0, vmax))
-    fig.subplots_adjust(left=0.01, right=0.88, top=0.95, bottom=0.02, wspace=0.0, hspace=0.05)
-    cax = fig.add_axes([0.9, 0.1, 0.015, 0.35])
-    fig.colorbar(sm, cax=cax, label="vertex error")
-    fig.savefig(path)
-    plt.close(fig)
-    return Path(path)
+    return plt
 
 
-def shape_grid(shapes, path: str | Path, titles=None, view=(20, -60), cell: float = 2.4) -> Path:
-    """Shapes (a list, or a list of rows) of any connectivity, meshes or point clouds, one camera and
-    one scale for all, written as a PNG."""
-    import matplotlib
+def _rows(items):
+    if items is None:
+        return None
+    return [list(r) for r in items] if len(items) and isinstance(items[0], (list, tuple)) else [list(items)]
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def _draw(ax, shape, values=None, *, cmap=None, norm=None, face_colors=None, centre, half, view=VIEW) -> None:
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     from hearshape.shapes import Mesh
 
-    rows = [list(r) for r in shapes] if shapes and isinstance(shapes[0], (list, tuple)) else [list(shapes)]
-    flat_titles = None
-    if titles is not None:
-        flat_titles = [t for r in titles for t in r] if titles and isinstance(titles[0], (list, tuple)) else list(titles)
+    if isinstance(shape, Mesh):
+        if face_colors is not None:
+            fc = face_colors
+        elif values is not None:
+            fc = cmap(norm(np.asarray(values)[shape.faces].mean(axis=1)))
+        else:
+            fc = LIGHT
+        from matplotlib.colors import LightSource
+
+        plain = face_colors is None and values is None  # colour maps stay true to their bar: no shading on them
+        ax.add_collection3d(Poly3DCollection(shape.verts[shape.faces], facecolors=fc, edgecolors=(0, 0, 0, 0.06), linewidths=0.2,
+                                             shade=plain, lightsource=LightSource(azdeg=300, altdeg=35) if plain else None))
+    else:
+        p = shape.points
+        c = cmap(norm(np.asarray(values))) if values is not None else "0.3"
+        ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=3, c=c, depthshade=True)
+    for axis, set_lim in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
+        set_lim(centre[axis] - half, centre[axis] + half)
+    ax.view_init(*view)
+    ax.set_box_aspect((1, 1, 1), zoom=1.4)
+    ax.set_axis_off()
+
+
+def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: float | None = None, cmap: str = "Reds",
+               label: str = "vertex error", row_titles=None, view=VIEW, cell: float = 2.4) -> Path:
+    """Shapes (a list, or a list of rows) as one PNG, one camera and one scale for all.
+
+    ``values``: per shape (same nesting), a per-vertex array or None; coloured with ``cmap`` from 0
+    to ``vmax`` (default: the largest value) with one colour bar labelled ``label``.
+    """
+    plt = _plt()
+    import matplotlib
+
+    rows, titles, values = _rows(shapes), _rows(titles), _rows(values)
     n_rows, n_cols = len(rows), max(len(r) for r in rows)
     allv = np.concatenate([s.points for r in rows for s in r])
     lo, hi = allv.min(0), allv.max(0)
     centre, half = (lo + hi) / 2, (hi - lo).max() / 2
-    fig = plt.figure(figsize=(cell * n_cols, cell * n_rows), dpi=110)
-    i = 0
+    coloured = values is not None and any(v is not None for r in values for v in r)
+    norm = colormap = None
+    if coloured:
+        top = vmax if vmax is not None else max(float(np.max(v)) for r in values for v in r if v is not None)
+        norm, colormap = matplotlib.colors.Normalize(0, top or 1.0), matplotlib.colormaps[cmap]
+    width = cell * n_cols + (0.9 if coloured else 0)
+    fig = plt.figure(figsize=(width, cell * n_rows + (0.3 if titles else 0)), dpi=110)
     for r, row in enumerate(rows):
         for c, shape in enumerate(row):
             ax = fig.add_subplot(n_rows, n_cols, r * n_cols + c + 1, projection="3d")
-            if isinstance(shape, Mesh):
-                ax.add_collection3d(Poly3DCollection(shape.verts[shape.faces], facecolors=(0.8, 0.8, 0.85, 1.0),
-                                                     edgecolors=(0, 0, 0, 0.08), linewidths=0.2))
-            else:
-                p = shape.points
-                ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=2, c="0.3", depthshade=True)
-            for axis, set_lim in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
-                set_lim(centre[axis] - half, centre[axis] + half)
-            ax.view_init(*view)
-            ax.set_box_aspect((1, 1, 1), zoom=1.4)
-            ax.set_axis_off()
-            if flat_titles is not None and i < len(flat_titles) and flat_titles[i]:
-                ax.set_title(flat_titles[i], fontsize=8)
-            i += 1
-    fig.subplots_adjust(left=0, right=1, top=0.93, bottom=0, wspace=0, hspace=0.05)
+            v = values[r][c] if coloured and c < len(values[r]) else None
+            _draw(ax, shape, v, cmap=colormap, norm=norm, centre=centre, half=half, view=view)
+            if titles is not None and r < len(titles) and c < len(titles[r]) and titles[r][c]:
+                ax.set_title(titles[r][c], fontsize=8)
+            if row_titles is not None and c == 0:
+                ax.text2D(0.0, 0.5, row_titles[r], transform=ax.transAxes, rotation=90, va="center", fontsize=8)
+    right = 1 - 0.9 / width if coloured else 1
+    fig.subplots_adjust(left=0, right=right, top=0.93 if titles else 1, bottom=0, wspace=0, hspace=0.05)
+    if coloured:
+        cax = fig.add_axes([right + 0.15 * (1 - right), 0.15, 0.2 * (1 - right), 0.7])
+        fig.colorbar(plt.cm.ScalarMappable(cmap=colormap, norm=norm), cax=cax, label=label)
     fig.savefig(path)
     plt.close(fig)
     return Path(path)
 
 
+def recovered_beside_truth(recovered: np.ndarray, truth: np.ndarray, faces: np.ndarray, path: str | Path) -> Path:
+    """Ground truth above, recovered shape below, coloured by per-vertex error (white to dark red)."""
+    from hearshape.shapes import Mesh
+
+    err = np.linalg.norm(np.asarray(recovered) - truth, axis=-1)  # (n, V)
+    n = len(recovered)
+    return shape_grid(
+        [[Mesh(v, faces) for v in truth], [Mesh(v, faces) for v in recovered]], path,
+        titles=[["ground truth"] + [""] * (n - 1), ["recovered from its spectrum"] + [""] * (n - 1)],
+        values=[[None] * n, list(err)],
+    )
+
+
 def spectra_plot(spectra: dict, path: str | Path, title: str = "spectra") -> Path:
-    """Eigenvalues against their index, one line per named spectrum, as a PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """Eigenvalues against their index, one line per named spectrum (``truth`` drawn with markers)."""
+    plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
     for name, evals in spectra.items():
         e = np.asarray(evals, dtype=float).ravel()
@@ -125,29 +132,38 @@ def spectra_plot(spectra: dict, path: str | Path, title: str = "spectra") -> Pat
     return Path(path)
 
 
-def correspondence_figure(a, b, p2p: np.ndarray, path: str | Path, view=(20, -60)) -> Path:
+def error_plot(series: dict, path: str | Path, xlabel: str, ylabel: str = "mean squared vertex error",
+               title: str = "", log: bool = True) -> Path:
+    """Errors against resolution, k, or anything else: ``{label: {x: error}}``, one line each."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
+    for (label, points), style in zip(series.items(), ("o-", "s--", "^:", "d-.")):
+        xs = list(points)
+        ax.plot([str(x) for x in xs], [points[x] for x in xs], style, label=label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if log:
+        ax.set_yscale("log")
+    ax.legend()
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+def correspondence_figure(a, b, p2p: np.ndarray, path: str | Path, view=VIEW) -> Path:
     """Two meshes side by side: the second coloured by its own coordinates, the first by the colour of
     each vertex's match, so a good map shows the same colours at the same places."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
+    plt = _plt()
     lo, hi = b.verts.min(0), b.verts.max(0)
     colour_b = (b.verts - lo) / np.where(hi > lo, hi - lo, 1)
     colour_a = colour_b[np.asarray(p2p)]
     fig = plt.figure(figsize=(5.2, 2.8), dpi=110)
     for i, (m, c, title) in enumerate(((a, colour_a, "first, coloured through the map"), (b, colour_b, "second"))):
         ax = fig.add_subplot(1, 2, i + 1, projection="3d")
-        fc = np.clip(c[m.faces].mean(axis=1), 0, 1)
-        ax.add_collection3d(Poly3DCollection(m.verts[m.faces], facecolors=fc, edgecolors=(0, 0, 0, 0.05), linewidths=0.2))
         centre, half = (m.verts.min(0) + m.verts.max(0)) / 2, np.ptp(m.verts, axis=0).max() / 2
-        for axis, set_lim in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
-            set_lim(centre[axis] - half, centre[axis] + half)
-        ax.view_init(*view)
-        ax.set_box_aspect((1, 1, 1), zoom=1.4)
-        ax.set_axis_off()
+        _draw(ax, m, face_colors=np.clip(c[m.faces].mean(axis=1), 0, 1), centre=centre, half=half, view=view)
         ax.set_title(title, fontsize=8)
     fig.subplots_adjust(left=0, right=1, top=0.9, bottom=0, wspace=0)
     fig.savefig(path)

@@ -1,0 +1,72 @@
+"""Figures are checked as images: their size, that shapes fill their cells, that colours sit where the values are."""
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from hearshape.figures import correspondence_figure, error_plot, recovered_beside_truth, shape_grid, spectra_plot
+from hearshape.shapes import PointCloud
+from hearshape.testing import icosphere
+
+
+def ink(img: np.ndarray) -> np.ndarray:
+    """Pixels that are not (near) white."""
+    return img[..., :3].min(axis=-1) < 0.9
+
+
+def test_a_mesh_fills_its_cell_and_the_png_has_the_asked_size(tmp_path):
+    path = shape_grid([icosphere(2)], tmp_path / "one.png", cell=2.0)
+    img = imread(path)
+    assert img.shape[:2] == (220, 220)  # 2 inches at 110 dpi
+    assert 0.15 < ink(img).mean() < 0.9
+
+
+def test_grid_cells_each_hold_a_shape_at_one_scale(tmp_path):
+    s = icosphere(2)
+    small = type(s)(s.verts * 0.5, s.faces)
+    img = imread(shape_grid([[s, small, PointCloud(s.verts)], [s, s, s]], tmp_path / "grid.png", cell=2.0))
+    assert img.shape[:2] == (440, 660)
+    cells = [ink(img[r * 220:(r + 1) * 220, c * 220:(c + 1) * 220]).mean() for r in range(2) for c in range(3)]
+    assert min(cells) > 0.02, cells
+    assert cells[1] < 0.5 * cells[0]  # one camera and scale: the half-size sphere covers about a quarter
+
+
+def test_the_colour_maps_extreme_is_where_the_value_is_largest(tmp_path):
+    s = icosphere(3)
+    err = np.clip(s.verts[:, 2], 0, None) ** 4  # zero on the lower half, largest at the top pole
+    img = imread(shape_grid([s], tmp_path / "err.png", values=[err], cell=3.0))[..., :3]
+    h, w = img.shape[:2]
+    scene = img[:, : int(0.75 * w)]
+    dark_red = (scene[..., 0] > 0.35) & (scene[..., 1] < 0.15) & (scene[..., 2] < 0.15)
+    rows = np.nonzero(dark_red)[0]
+    assert rows.size > 20 and rows.mean() < 0.45 * h  # the darkest red sits high, at the top pole
+    bar = img[:, int(0.85 * w):]
+    assert ((bar[..., 0] > 0.35) & (bar[..., 1] < 0.15)).any() and (bar.min(axis=-1) > 0.95).any()  # a colour bar, red to white
+
+
+def test_recovered_beside_truth_colours_only_the_recovered_row(tmp_path):
+    s = icosphere(2)
+    truth = np.stack([s.verts, s.verts * 1.1])
+    rec = truth + np.array([0, 0, 0.2]) * (s.verts[:, 2:] > 0.5)
+    img = imread(recovered_beside_truth(rec, truth, s.faces, tmp_path / "f.png"))[..., :3]
+    h, w = img.shape[:2]
+    img = img[:, : int(w * 4.8 / 5.7)]  # the two columns of shapes, left of the colour bar
+    red = (img[..., 0] - img[..., 2]) > 0.3
+    assert red[h // 2:].sum() > 10 * max(1, red[: h // 2].sum())
+
+
+def test_plots_of_spectra_errors_and_maps(tmp_path):
+    p = spectra_plot({"truth": np.arange(1, 31.0), "model": np.arange(1, 31.0) * 1.02}, tmp_path / "s.png")
+    assert ink(imread(p)).mean() > 0.02
+    p = error_plot({"hearshape": {"full": 1.0, "200": 1.3}, "baseline": {"full": 3.0, "200": 2.0}}, tmp_path / "e.png", "vertices")
+    assert ink(imread(p)).mean() > 0.02
+    s = icosphere(2)
+    p = correspondence_figure(s, s, np.arange(len(s.verts)), tmp_path / "m.png")
+    img = imread(p)[..., :3]
+    half = img.shape[1] // 2
+    assert np.abs(img[:, :half].mean((0, 1)) - img[:, half:].mean((0, 1))).max() < 0.02  # the identity map: same colours
+
+
+def test_shape_grid_needs_shapes(tmp_path):
+    with pytest.raises((ValueError, IndexError, TypeError)):
+        shape_grid([], tmp_path / "none.png")
