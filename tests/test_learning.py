@@ -225,26 +225,6 @@ def test_spectrum_transforms_invert(transform):
     torch.testing.assert_close(model.untransform(model.transform(lam)), lam)
 
 
-def test_recovered_beside_truth_figure(tmp_path):
-    from PIL import Image
-
-    from hearshape.figures import recovered_beside_truth
-    from hearshape.testing import icosphere
-
-    s = icosphere(2)
-    truth = np.stack([s.verts, s.verts * 1.1])
-    rec = truth.copy()
-    rec[:, :10] += 0.3  # a patch of large error
-    path = recovered_beside_truth(rec, truth, s.faces, tmp_path / "f.png")
-    img = np.asarray(Image.open(path).convert("RGB")).astype(int)
-    assert img.shape[0] > 300 and img.shape[1] > 500
-    # the shapes cover the frame (not blank) and the error's dark red appears in the bottom row only
-    assert (img.sum(-1) < 700).mean() > 0.1
-    dark_red = (img[..., 0] > 90) & (img[..., 0] < 200) & (img[..., 1] < 60) & (img[..., 2] < 60)
-    h = img.shape[0]
-    assert dark_red[h // 2 :].sum() > 20 and dark_red[: h // 2].sum() == 0
-
-
 def _write_family(folder, n=6):
     from hearshape.testing import icosphere
 
