@@ -25,6 +25,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/spectra.py
 	$(BIN)/python benchmarks/learning.py
 	$(BIN)/python benchmarks/tasks.py
+	$(BIN)/python benchmarks/explorer.py
 
 # the paper's model on a CoMA-like family: about 20 minutes of spectra and 25 of training
 bench-coma: $(STAMP)
