@@ -1,4 +1,4 @@
-"""Run docs/tasks.md's worked examples on the demo model and write their figures into docs/images/.
+"""Run docs/tasks.md's worked examples on the demo model and write their figures (and the demo's) into docs/images/.
 
     python docs/make_task_examples.py [--demo runs/demo]
 
@@ -59,6 +59,11 @@ def main(argv=None) -> int:
         code = cli([*shlex.split(command), "--overwrite", "true"])
         if code:
             return code
+    import shutil
+
+    for name in ("recovered.png", "error_vs_resolution.png"):  # the demo's own figures, for the README
+        if (demo / name).exists():
+            shutil.copyfile(demo / name, img / f"demo_{name}")
     return 0
 
 

@@ -183,7 +183,7 @@ def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch):
     assert reports, list(tmp_path.rglob("*"))
     metrics = json.loads((reports[0].parent / "metrics.json").read_text())
     assert set(metrics["shape_error"]["model"]) == {"full", "1000", "500", "200"}
-    assert (reports[0].parent / "error_vs_resolution.png").exists()
+    assert (reports[0].parent / "error_vs_resolution.png").exists() and (reports[0].parent / "recovered.png").exists()
 
 
 @pytest.mark.slow

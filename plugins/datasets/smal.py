@@ -41,11 +41,10 @@ class _Unpickler(pickle.Unpickler):
 def _array(value) -> np.ndarray | object:
     """numpy arrays from chumpy stubs (their ``x``) and scipy sparse matrices; anything else unchanged."""
     if isinstance(value, _Stub):
+        # chumpy's Ch pickles its __dict__, whose "x" holds the array (itself a Ch, at times)
         state = getattr(value, "state", None)
         if isinstance(state, dict) and "x" in state:
-            return np.asarray(state["x"])
-        if isinstance(state, dict) and "a" in state:  # chumpy's array wrapper
-            return np.asarray(state["a"])
+            return _array(state["x"])
         return value
     if hasattr(value, "toarray"):
         return value.toarray()
