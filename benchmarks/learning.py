@@ -120,7 +120,8 @@ def write_doc(rows, eig, args, threads: int) -> None:
     lines.append(
         f"From V = {first['V']} to {last['V']} ({grow:.0f}x the vertices): training throughput at batch 16 falls "
         f"{first['train16'] / last['train16']:.1f}x, recovery at batch 256 costs {last['recover256'] / first['recover256']:.1f}x "
-        "per shape: both dominated by the first encoder and last decoder layers, linear in V."
+        "per shape: less than linear, since fixed costs (pi, rho, the small layers, the optimizer's step) weigh in at "
+        "small V; the first encoder and last decoder layers, linear in V, take over as V grows."
     )
     if eig is not None:
         lines.append(

@@ -37,8 +37,11 @@ def main(argv=None) -> int:
     c = data.collection
     hearshape.save(inputs / "low_200.ply", c.test_remeshed["200"][0], overwrite=True)
     np.savetxt(inputs / "points.xyz", c.test_points[0])
-    for name, i in zip("abcd", (0, 5, 10, 15)):
-        hearshape.save(inputs / f"{name}.ply", c.test_remeshed["1000"][i], overwrite=True)
+    # four corners far apart in the family (the extremes of the first and third scale), each in its own random mesh
+    train_t, _ = data.parameters()
+    corners = [int(np.argmin(np.abs(train_t[:, 0] - u) + np.abs(train_t[:, 2] - v))) for u, v in ((0, 0), (1, 0), (0, 1), (1, 1))]
+    for name, i in zip("abcd", corners):
+        hearshape.save(inputs / f"{name}.ply", c.train_alt[i], overwrite=True)
     hearshape.save(inputs / "b_500.ply", c.test_remeshed["500"][5], overwrite=True)
     hearshape.save(inputs / "mean.ply", hearshape.Mesh(c.train.mean(axis=0), c.faces), overwrite=True)
     hearshape.save(inputs / "truth_000.ply", hearshape.Mesh(c.test[0], c.faces), overwrite=True)

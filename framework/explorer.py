@@ -111,7 +111,11 @@ class Explorer:
         """Start the viser server with the page's controls; returns it (``server.stop()`` ends it)."""
         import viser
 
-        server = viser.ViserServer(host=host, port=port, verbose=False)
+        import contextlib
+        import io
+
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner; the caller prints the address
+            server = viser.ViserServer(host=host, port=port, verbose=False)
         server.initial_camera.position = (2.2, -2.2, 1.4)  # the shape is drawn inside the unit cube
         server.initial_camera.look_at = (0.0, 0.0, 0.0)
         faces = self.model.faces

@@ -310,3 +310,25 @@ def test_explorer_serves_a_page_on_localhost(tiny, tmp_path):
         assert "<html" in html.lower()
     finally:
         server.stop()
+
+
+def test_explore_command_prints_its_address_and_serves(tiny, tmp_path):
+    import socket
+    import subprocess
+    import sys
+    import urllib.request
+
+    _, _, ckpt = tiny
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, "-m", "hearshape", "explore", "--model", str(ckpt), "--port", str(port),
+                             "--out", str(tmp_path / "saved")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert f"http://127.0.0.1:{port}" in line, (line, proc.stderr.read() if proc.poll() is not None else "")
+        assert "<html" in urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10).read().decode().lower()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+    assert main(["explore", "--model", str(tmp_path / "missing.ckpt")]) == 2

@@ -23,8 +23,12 @@ def fibonacci_sphere(n: int) -> np.ndarray:
 
 
 def sphere_mesh(points: np.ndarray) -> Mesh:
-    """The Delaunay triangulation of points on the unit sphere (their convex hull)."""
-    return Mesh(points, ConvexHull(points).simplices)
+    """The Delaunay triangulation of points on the unit sphere (their convex hull), faces oriented outward."""
+    faces = ConvexHull(points).simplices
+    a, b, c = (points[faces[:, i]] for i in range(3))
+    inward = (np.cross(b - a, c - a) * (a + b + c)).sum(axis=1) < 0
+    faces[inward] = faces[inward][:, ::-1]
+    return Mesh(points, faces)
 
 
 def deform(x: np.ndarray, theta: np.ndarray, centers: np.ndarray) -> np.ndarray:
