@@ -64,6 +64,10 @@ def main(argv=None) -> int:
             return code
     import shutil
 
+    from hearshape.figures import superres_figure
+    from hearshape.training import load_model
+
+    superres_figure(load_model(m), [c.test_remeshed[r][0] for r in ("1000", "500", "200")], c.test[0], img / "demo_superres.png")
     for name in ("recovered.png", "error_vs_resolution.png"):  # the demo's own figures, for the README
         if (demo / name).exists():
             shutil.copyfile(demo / name, img / f"demo_{name}")

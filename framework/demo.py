@@ -3,7 +3,7 @@
 Everything lands in one folder (``runs/demo`` by default):
 ``model.ckpt`` (the dense model, usable by ``hearshape recover --model``), ``pointcloud.ckpt``,
 ``report.md``, ``metrics.json``, ``test/*.ply`` (held-out ground truths, template connectivity),
-``recovered/*.ply``, ``recovered.png`` and ``error_vs_resolution.png``. A second run reuses the
+``recovered/*.ply``, ``recovered.png``, ``superres.png`` and ``error_vs_resolution.png``. A second run reuses the
 cached spectra.
 """
 
@@ -78,9 +78,12 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
         save(out / "test" / f"{i:03d}.ply", Mesh(c.test[i], c.faces), overwrite=True)
         save(out / "recovered" / f"{i:03d}.ply", Mesh(recovered[i], c.faces), overwrite=True)
     try:
-        from hearshape.figures import recovered_beside_truth
+        from hearshape.figures import recovered_beside_truth, superres_figure
 
         recovered_beside_truth(recovered, c.test[:shown], c.faces, out / "recovered.png")
+        # super-resolution of one held-out shape: its remeshes above, the template-resolution answers below
+        res = [r for r in ("1000", "500", "200") if r in c.test_remeshed]
+        superres_figure(dense, [c.test_remeshed[r][0] for r in res], c.test[0], out / "superres.png")
     except ImportError:
         pass
     write_report(metrics, out, title="hearshape demo: the synthetic family's held-out subject")

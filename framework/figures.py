@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["shape_grid", "recovered_beside_truth", "spectra_plot", "error_plot", "correspondence_figure"]
+__all__ = ["shape_grid", "recovered_beside_truth", "superres_figure", "spectra_plot", "error_plot", "correspondence_figure"]
 
 LIGHT = (0.8, 0.8, 0.85, 1.0)
 VIEW = (20, -60)
@@ -112,6 +112,20 @@ def recovered_beside_truth(recovered: np.ndarray, truth: np.ndarray, faces: np.n
         [[Mesh(v, faces) for v in truth], [Mesh(v, faces) for v in recovered]], path,
         titles=[["ground truth"] + [""] * (n - 1), ["recovered from its spectrum"] + [""] * (n - 1)],
         values=[[None] * n, list(err)],
+    )
+
+
+def superres_figure(model, inputs: list, truth: np.ndarray, path: str | Path) -> Path:
+    """Super-resolution of one shape: its low-resolution inputs above, the model's template-resolution
+    answers below, coloured by their per-vertex error against ``truth`` (V, 3)."""
+    from hearshape.shapes import Mesh
+    from hearshape.task import model_spectrum
+
+    ups = [model.recover(model_spectrum(model, m))[0] for m in inputs]
+    return shape_grid(
+        [list(inputs), [Mesh(u, model.faces) for u in ups]], path,
+        titles=[[f"input, {len(m.verts)} vertices" for m in inputs], [f"output, {len(u)} vertices" for u in ups]],
+        values=[[None] * len(inputs), [np.linalg.norm(u - truth, axis=1) for u in ups]],
     )
 
 

@@ -70,3 +70,15 @@ def test_plots_of_spectra_errors_and_maps(tmp_path):
 def test_shape_grid_needs_shapes(tmp_path):
     with pytest.raises((ValueError, IndexError, TypeError)):
         shape_grid([], tmp_path / "none.png")
+
+
+def test_superres_figure_colours_the_answers(tiny, tmp_path):
+    from hearshape.figures import superres_figure
+
+    data, model, _ = tiny
+    c = data.collection
+    img = imread(superres_figure(model, [c.test_remeshed[r][0] for r in ("1000", "200")], c.test[0], tmp_path / "sr.png"))[..., :3]
+    h, w = img.shape[:2]
+    shapes = img[:, : int(w * 4.8 / 5.7)]
+    red = (shapes[..., 0] - shapes[..., 2]) > 0.2
+    assert red[h // 2:].sum() > 100 and red[: h // 2].sum() < 0.05 * red[h // 2:].sum()  # inputs grey, answers coloured

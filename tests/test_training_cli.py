@@ -200,7 +200,7 @@ def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, caps
     out = tmp_path / "demo"
     args = ["demo", "--out", str(out), "--n_train", "24", "--n_test", "4", "--steps", "20"]
     assert main(args) == 0
-    for name in ["model.ckpt", "pointcloud.ckpt", "report.md", "metrics.json", "recovered.png", "error_vs_resolution.png"]:
+    for name in ["model.ckpt", "pointcloud.ckpt", "report.md", "metrics.json", "recovered.png", "superres.png", "error_vs_resolution.png"]:
         assert (out / name).exists(), name
     assert len(list((out / "test").glob("*.ply"))) == 4 and len(list((out / "recovered").glob("*.ply"))) == 4
     m = json.loads((out / "metrics.json").read_text())
