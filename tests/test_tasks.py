@@ -88,7 +88,7 @@ def test_edit_spectrum(tiny):
     assert not np.allclose(scaled.verts, same.verts)
     _, lam2 = task(lam, set={3: (lam[2] + lam[4]) / 2})
     assert lam2[3] == (lam[2] + lam[4]) / 2
-    with pytest.raises(InvalidOptionError, match="should ascend"):
+    with pytest.raises(InvalidOptionError, match="should still ascend, but eigenvalue 0 .* now exceeds eigenvalue 1"):
         task(lam, set={0: lam[-1] * 2})
     with pytest.raises(InvalidOptionError, match="index should be in 0..11"):
         task(lam, set={12: 1.0})

@@ -35,7 +35,14 @@ class EditSpectrum(Task):
             if not 0 <= i < k:
                 raise InvalidOptionError(f"eigenvalue index should be in 0..{k - 1}, got {i}")
             lam[i] = float(value)
-        self.model.check_spectrum(lam)  # still positive and ascending, or a clear error
+        bad = np.flatnonzero(np.diff(lam) < 0)
+        if bad.size:
+            i = int(bad[0])
+            raise InvalidOptionError(
+                f"the edited spectrum should still ascend, but eigenvalue {i} ({lam[i]:.4g}) now exceeds eigenvalue "
+                f"{i + 1} ({lam[i + 1]:.4g}); edit them together or choose a value between their neighbours"
+            )
+        self.model.check_spectrum(lam)  # still positive and finite, or a clear error
         return lam
 
     def __call__(self, source, scale: dict | None = None, set: dict | None = None):  # noqa: A002
