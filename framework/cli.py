@@ -248,6 +248,14 @@ def read_spectrum(path: str, index: int = 0) -> tuple[np.ndarray, dict]:
     return np.asarray(evals[index], dtype=float), info
 
 
+def check_spectrum_info(info: dict, model, source) -> None:
+    """A spectrum file made with another discretization, k or normalization than the model's is an error."""
+    want = {"discretization": model.discretization.name, "k": model.hparams.k, "normalize": model.info.get("normalize", "none")}
+    for key, value in want.items():
+        if key in info and info[key] != value:
+            raise CLIError(f"{source}: the spectrum's {key} is {info[key]!r}, the model was trained on {value!r}")
+
+
 def cmd_recover(cfg) -> int:
     from hearshape.io import save
     from hearshape.shapes import Mesh, PointCloud
@@ -263,9 +271,7 @@ def cmd_recover(cfg) -> int:
     disc = model.discretization
     if cfg.spectrum is not None:
         evals, info = read_spectrum(cfg.spectrum, cfg.index)
-        for key, want in (("discretization", disc.name), ("k", model.hparams.k), ("normalize", model.info.get("normalize", "none"))):
-            if key in info and info[key] != want:
-                raise CLIError(f"{cfg.spectrum}: the spectrum's {key} is {info[key]!r}, the model was trained on {want!r}")
+        check_spectrum_info(info, model, cfg.spectrum)
         verts = model.recover(evals)[0]
     else:
         shape = load(cfg.mesh)
@@ -301,7 +307,12 @@ def cmd_explore(cfg) -> int:
     if cfg.shape:
         p = Path(cfg.shape)
         is_spectrum = p.suffix.lower() in (".json", ".jsonl") or (p.suffix.lower() == ".npz" and _has_eigenvalues(p))
-        seeds[p.name] = read_spectrum(cfg.shape)[0] if is_spectrum else model_spectrum(model, cfg.shape)
+        if is_spectrum:
+            evals, info = read_spectrum(cfg.shape)
+            check_spectrum_info(info, model, cfg.shape)
+            seeds[p.name] = evals
+        else:
+            seeds[p.name] = model_spectrum(model, cfg.shape)
     seeds.update({name: np.asarray(ev) for name, ev in model.info.get("examples", {}).items()})
     explorer = Explorer(model, seeds, out_dir=cfg.out)
     try:
@@ -377,14 +388,14 @@ def _expand_presets(args: list[str]) -> list[str]:
     from hearshape.registry import get_preset
 
     out, i = [], 0
-    command = next((a for a in args if a in SUBCOMMANDS or a in LIGHTNING), None)
+    command = next((a for a in args if a in SUBCOMMANDS or a in LIGHTNING or a in tasks()), None)
     while i < len(args):
         key, eq, value = args[i].partition("=")
         if key == "--preset":
             if not eq:
                 i += 1
                 value = args[i] if i < len(args) else ""
-            config = get_preset(value, command if command not in LIGHTNING else None)
+            config = get_preset(value, command if command not in LIGHTNING else None)  # a task has no presets: an error
             if command in LIGHTNING and isinstance(config, dict):
                 raise HearshapeError(f"preset {value!r} is for 'hearshape {_preset_command(value)}', not 'hearshape {command}'")
             out += ["--config", str(config) if not isinstance(config, dict) else yaml.safe_dump(config)]

@@ -40,6 +40,9 @@ class FEMEigenvalues(torch.autograd.Function):
             raise SpectrumError(f"k={k} needs {k + 1} eigenvalues, but this mesh has only {D} degrees of freedom")
         scale = float(M.sum()) ** -1.0
         w, U = eigen.smallest_eigenpairs(L, M, k + 1, sigma=-1e-3 * scale, vectors=True)
+        zeros = int(np.sum(w <= 1e-8 * w[-1]))
+        if zeros != 1:
+            raise SpectrumError(f"the mesh has {zeros} zero eigenvalues; expected one (several components?)")
         dofs, _ = fem.dof_map(faces, len(x), order)
         ctx.save_for_backward(verts)
         ctx.faces, ctx.order, ctx.dofs = faces, order, dofs
@@ -57,9 +60,10 @@ class FEMEigenvalues(torch.autograd.Function):
         m = np.einsum("cik,ij,cjk,k->c", u, mass_ref, u, g * ctx.w, optimize=True)
         with torch.enable_grad():
             x = verts.detach().double().requires_grad_(True)
-            cells = torch.as_tensor(np.array(ctx.faces), dtype=torch.long)
+            dev = x.device
+            cells = torch.as_tensor(np.array(ctx.faces), dtype=torch.long, device=dev)
             vol_Ginv, vol = _cell_geometry(x, cells)
-            energy = (vol_Ginv * torch.as_tensor(S)).sum() - (vol * torch.as_tensor(m)).sum()
+            energy = (vol_Ginv * torch.as_tensor(S, device=dev)).sum() - (vol * torch.as_tensor(m, device=dev)).sum()
             (grad,) = torch.autograd.grad(energy, x)
         return grad.to(verts.dtype), None, None, None
 

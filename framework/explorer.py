@@ -52,11 +52,13 @@ class Explorer:
 
     # -- state ----------------------------------------------------------------------------------------
 
+    def _base(self) -> np.ndarray:
+        return (1 - self.toward) * self.seeds[self.seed_name] + self.toward * self.seeds[self.target_name]
+
     def spectrum(self) -> np.ndarray:
         """The current spectrum: the seed interpolated toward the target, times the sliders' factors,
-        kept ascending (a factor that would reorder eigenvalues stops at its neighbour)."""
-        base = (1 - self.toward) * self.seeds[self.seed_name] + self.toward * self.seeds[self.target_name]
-        return np.maximum.accumulate(base * self.factors)
+        kept ascending."""
+        return np.maximum.accumulate(self._base() * self.factors)
 
     def _recover(self) -> np.ndarray:
         t = time.perf_counter()
@@ -70,7 +72,11 @@ class Explorer:
         lo, hi = self.factor_range
         if not 0 <= i < self.k:
             raise InvalidOptionError(f"eigenvalue index should be in 0..{self.k - 1}, got {i}")
-        self.factors[i] = float(np.clip(value, lo, hi))
+        # a factor that would reorder the eigenvalues stops at its neighbour's value
+        lam, base = self.spectrum(), self._base()
+        below = lam[i - 1] if i > 0 else 0.0
+        above = lam[i + 1] if i + 1 < self.k else np.inf
+        self.factors[i] = float(np.clip(np.clip(value, lo, hi) * base[i], below, above) / base[i])
         self.verts = self._recover()
         return self.verts
 

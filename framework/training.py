@@ -184,7 +184,7 @@ def register_model(name: str, checkpoint: str | os.PathLike, *, registry_path: s
     if start is None:
         new = text + ("" if not text or text.endswith("\n") else "\n") + block
     else:
-        end = next((j for j in range(start + 1, len(lines)) if lines[j][:1] not in (" ", "\t", "\n", "#", "")), len(lines))
+        end = next((j for j in range(start + 1, len(lines)) if lines[j][:1] not in (" ", "\t", "\n", "")), len(lines))
         new = "".join(lines[:start]) + block + "".join(lines[end:])
     with atomic_path(reg_file, overwrite=True) as tmp:
         tmp.write_text(new)

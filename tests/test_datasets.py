@@ -266,6 +266,9 @@ def test_smal_errors_name_the_file_and_key(tmp_path):
         SMAL(str(tmp_path / "n.pkl"), **SMALL).n_vertices
     with pytest.raises(ShapeIOError, match="is not a file"):
         SMAL(str(tmp_path / "missing.pkl"), **SMALL).n_vertices
+    (tmp_path / "ok.pkl").write_bytes(pickle.dumps(smal_arrays(icosphere(2))))
+    with pytest.raises(InvalidOptionError, match="n_betas should be between 1 and the model's 5, got 9"):
+        SMAL(str(tmp_path / "ok.pkl"), n_betas=9, **SMALL).collection
     (tmp_path / "junk.pkl").write_bytes(b"not a pickle")
     with pytest.raises(ShapeIOError, match="could not read"):
         SMAL(str(tmp_path / "junk.pkl"), **SMALL).n_vertices

@@ -132,10 +132,20 @@ def test_task_subcommands_write_their_files(tiny, tmp_path, capsys):
     assert "2 shapes (a sequence) or 4" in capsys.readouterr().err and not (tmp_path / "bad").exists()
     assert main(["edit-spectrum", "--model", str(ckpt), "--mesh", str(low), "--scale", "0:6*1.1", "--set", "11=500",
                  "--out", str(tmp_path / "edit.ply")]) == 0
-    with np.load(tmp_path / "edit.npz") as z:
+    with np.load(tmp_path / "edit.spectrum.npz") as z:
         assert np.isclose(z["eigenvalues"][11], 500) and np.allclose(z["eigenvalues"][:6], 1.1 * z["original"][:6])
     assert main(["edit-spectrum", "--model", str(ckpt), "--mesh", str(low), "--set", "three=2", "--out", str(tmp_path / "e2.ply")]) == 2
     assert "expected 'INDEX=VALUE'" in capsys.readouterr().err and not (tmp_path / "e2.ply").exists()
+    assert main(["edit-spectrum", "--model", str(ckpt), "--mesh", str(low), "--out", str(tmp_path / "e3.npz")]) == 2
+    assert "should be a mesh file" in capsys.readouterr().err and not (tmp_path / "e3.npz").exists()
+    keep = tmp_path / "mine"
+    keep.mkdir()
+    (keep / "notes.txt").write_text("mine")
+    assert main(["interpolate", "--model", str(ckpt), str(low), str(other), "--out", str(keep), "--overwrite", "true"]) == 2
+    assert "holds other files" in capsys.readouterr().err and (keep / "notes.txt").read_text() == "mine"
+    assert main(["interpolate", "--model", str(ckpt), str(low), str(other), "--steps", "2", "--out", str(tmp_path / "seq"),
+                 "--overwrite", "true"]) == 0  # an earlier interpolation's folder may be replaced
+    assert sorted(p.name for p in (tmp_path / "seq").iterdir()) == ["step_000.ply", "step_001.ply"]
     assert main(["style-transfer", "--model", str(ckpt), "--pose", str(low), "--style", str(other), "--steps", "50",
                  "--out", str(tmp_path / "st.ply")]) == 0
     assert "spectral distance" in capsys.readouterr().out
@@ -280,6 +290,7 @@ def test_explorer_state_follows_the_sliders(tiny, tmp_path):
     assert not np.allclose(moved, start) and np.isclose(ex.spectrum()[0], 1.2 * seeds["a"][0])
     ex.set_factor(3, 1.3)
     assert np.all(np.diff(ex.spectrum()) >= 0)  # kept ascending whatever the sliders say
+    assert ex.spectrum()[3] <= ex.spectrum()[4] and np.isclose(ex.factors[3] * seeds["a"][3], ex.spectrum()[3])  # stopped at its neighbour
     assert np.allclose(ex.reset(), start, atol=1e-6)
     assert np.allclose(ex.interpolate("b", 1.0), model.recover(seeds["b"])[0], atol=1e-5)
     ex.pick("b")
@@ -332,3 +343,21 @@ def test_explore_command_prints_its_address_and_serves(tiny, tmp_path):
         proc.terminate()
         proc.wait(timeout=30)
     assert main(["explore", "--model", str(tmp_path / "missing.ckpt")]) == 2
+
+
+def test_eigenvalues_of_a_disconnected_mesh_are_an_error():
+    import torch
+
+    from hearshape.eigen_grad import fem_eigenvalues
+    from hearshape.errors import SpectrumError
+    from hearshape.testing import icosphere
+
+    s = icosphere(1)
+    two = Mesh(np.vstack([s.verts, s.verts + 3]), np.vstack([s.faces, s.faces + len(s.verts)]))
+    with pytest.raises(SpectrumError, match="2 zero eigenvalues"):
+        fem_eigenvalues(torch.tensor(np.array(two.verts)), two.faces, 1, 4)
+
+
+def test_a_preset_on_a_task_subcommand_is_a_clear_error(capsys):
+    assert main(["superres", "--preset", "coma-dense", "--model", "m.ckpt", "--mesh", "a.ply", "--out", "b.ply"]) == 2
+    assert "is for 'hearshape fit', not 'hearshape superres'" in capsys.readouterr().err

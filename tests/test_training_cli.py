@@ -221,13 +221,13 @@ def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, caps
 def test_register_a_trained_model_and_recover_by_name(trained, tmp_path, monkeypatch, capsys):
     _, ckpt = trained
     reg = tmp_path / "registry.yaml"
-    reg.write_text("# my registry\npresets: {}\nmodels: {}\n")
+    reg.write_text("# my registry\npresets: {}\nmodels: {}\n# kept, too\n")
     local = tmp_path / "models" / "face.ckpt"
     local.parent.mkdir()
     local.write_bytes(ckpt.read_bytes())
     assert main(["register", "face", str(local), "--registry", str(reg)]) == 0
     text = reg.read_text()
-    assert text.startswith("# my registry\npresets: {}\n")
+    assert text.startswith("# my registry\npresets: {}\n") and text.endswith("# kept, too\n")
     entry = yaml.safe_load(text)["models"]["face"]
     from hearshape.training import sha256
 

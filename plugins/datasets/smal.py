@@ -193,6 +193,8 @@ class SMAL(ShapeDataModule):
     def families(self) -> tuple[np.ndarray, np.ndarray]:
         """(n_families, n_betas) means and (n_families, n_betas, n_betas) covariances of the coefficients."""
         model = self.model
+        if self.n_betas is not None and not 1 <= self.n_betas <= model.n_betas:
+            raise InvalidOptionError(f"SMAL: n_betas should be between 1 and the model's {model.n_betas}, got {self.n_betas}")
         if self.data_path is None:
             n = self.n_betas or model.n_betas
             return np.zeros((1, n)), np.eye(n)[None]

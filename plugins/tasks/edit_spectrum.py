@@ -57,7 +57,7 @@ class EditSpectrum(Task):
         parser.add_argument("--spectrum", type=Optional[str], default=None, help="or a spectrum file (JSON or NPZ)")
         parser.add_argument("--scale", nargs="+", type=str, default=None, help="bands LO:HI*FACTOR, e.g. '0:10*1.1'")
         parser.add_argument("--set", nargs="+", type=str, default=None, help="single eigenvalues I=VALUE, e.g. '3=12.5'")
-        add_out(parser, "the shape (.ply); its edited spectrum goes beside it (.npz)")
+        add_out(parser, "the shape (.ply); its edited spectrum goes beside it (NAME.spectrum.npz)")
 
     @classmethod
     def run(cls, cfg) -> int:
@@ -79,14 +79,21 @@ class EditSpectrum(Task):
             if not i.isdigit():
                 raise InvalidOptionError(f"--set: expected 'INDEX=VALUE', got {i!r}")
             set_[int(i)] = value
-        npz = Path(cfg.out).with_suffix(".npz")
+        if Path(cfg.out).suffix.lower() not in (".ply", ".obj", ".off", ".stl"):
+            raise InvalidOptionError(f"--out should be a mesh file (.ply, .obj, .off, .stl), got {cfg.out!r}; the spectrum goes beside it")
+        npz = Path(cfg.out).with_suffix(".spectrum.npz")
         check_free(cfg.out, str(npz), cfg.figure, overwrite=cfg.overwrite)
         task = cls(load_model(cfg.model))
-        source = read_spectrum(cfg.spectrum)[0] if cfg.spectrum else cfg.mesh
-        original = source if cfg.spectrum else model_spectrum(task.model, source)
+        if cfg.spectrum:
+            from hearshape.cli import check_spectrum_info
+
+            original, info = read_spectrum(cfg.spectrum)
+            check_spectrum_info(info, task.model, cfg.spectrum)
+        else:
+            original = model_spectrum(task.model, cfg.mesh)
         shape, lam = task(np.asarray(original, dtype=np.float64), scale, set_)
-        write_npz(npz, overwrite=cfg.overwrite, eigenvalues=lam, original=original)
         save(cfg.out, shape, overwrite=cfg.overwrite)
+        write_npz(npz, overwrite=cfg.overwrite, eigenvalues=lam, original=original)
         if cfg.figure:
             from hearshape.figures import shape_grid
 

@@ -80,9 +80,12 @@ class Interpolate(Task):
 
     @classmethod
     def run(cls, cfg) -> int:
+        import re
         import shutil
         import tempfile
         from pathlib import Path
+
+        from hearshape.errors import ShapeIOError
 
         from hearshape.io import save
 
@@ -90,6 +93,10 @@ class Interpolate(Task):
             raise InvalidOptionError(f"interpolate takes 2 shapes (a sequence) or 4 (a grid), got {len(cfg.shapes)}")
         out = Path(cfg.out)
         check_free(cfg.out, cfg.figure, overwrite=cfg.overwrite)
+        if out.exists():  # replaced only when it is an earlier result of this command
+            ours = re.compile(r"(step_\d+|row_\d+_col_\d+)\.ply")
+            if not out.is_dir() or out.resolve() == Path.cwd().resolve() or any(not ours.fullmatch(f.name) for f in out.iterdir()):
+                raise ShapeIOError(f"{out} holds other files than an earlier interpolation's; give a new folder as --out")
         task = cls(load_model(cfg.model), steps=cfg.steps, space=cfg.space)
         result = task(*cfg.shapes)
         grid = len(cfg.shapes) == 4

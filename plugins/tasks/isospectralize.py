@@ -73,7 +73,8 @@ class Isospectralize(Task):
         x0 = torch.tensor(np.array(init.verts))
         size = float(((x0 - x0.mean(0)) ** 2).sum(1).mean().sqrt())
         lap = _graph_laplacian(faces, len(x0))
-        vol0 = _volume(x0, faces)
+        # the enclosed volume means something only for a closed mesh
+        vol0 = _volume(x0, faces) if len(init.boundary_edges()) == 0 else torch.tensor(0.0, dtype=torch.float64)
         lam_full = torch.tensor(np.array(lam_t[:k_max]))
         before = fem_eigenvalues(x0, faces, order, k_max).numpy()
         d = torch.zeros_like(x0, requires_grad=True)
@@ -89,7 +90,7 @@ class Isospectralize(Task):
                 loss_spec = (weight * ((lam - lam_full[:k]) / lam_full[:k]) ** 2).sum()
                 loss = loss_spec + self.w["smooth"] * (torch.sparse.mm(lap, d) ** 2).sum(1).mean() / size**2
                 loss = loss + self.w["displacement"] * (d**2).sum(1).mean() / size**2
-                if abs(float(vol0)) > 0:
+                if abs(float(vol0)) > 1e-12 * size**3:
                     loss = loss + self.w["volume"] * ((_volume(x, faces) - vol0) / vol0) ** 2
                 loss.backward()
                 opt.step()
@@ -131,12 +132,19 @@ class Isospectralize(Task):
         if suffix in (".json", ".jsonl") or (suffix == ".npz" and _is_spectrum_npz(cfg.target)):
             from hearshape.cli import read_spectrum
 
-            target = read_spectrum(cfg.target)[0]
+            target, info = read_spectrum(cfg.target)
+            if info.get("normalize", "none") != "none":
+                raise InvalidOptionError(f"{cfg.target}: isospectralization matches raw eigenvalues; this spectrum is {info['normalize']}-normalized")
         else:
             target = as_shape(cfg.target)
         if cfg.model is not None:
             model = load_model(cfg.model)
             disc = model.discretization.name
+            opts = model.discretization.options
+            if disc not in ORDERS or opts.get("mass", "consistent") != "consistent" or opts.get("nonmanifold", "error") != "error":
+                raise InvalidOptionError(
+                    f"refinement differentiates CubicFEM and LinearFEM with consistent mass; this model reads {disc} {opts} spectra"
+                )
             if model.info.get("normalize", "none") != "none":
                 raise InvalidOptionError("refinement matches raw eigenvalues; this model reads area-normalized spectra")
             lam = target if isinstance(target, np.ndarray) else model_spectrum(model, target)
