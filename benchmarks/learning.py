@@ -17,10 +17,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from spectra import DATA, machine, medians, write_section  # noqa: E402

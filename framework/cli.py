@@ -306,8 +306,7 @@ def cmd_explore(cfg) -> int:
     seeds = {}
     if cfg.shape:
         p = Path(cfg.shape)
-        is_spectrum = p.suffix.lower() in (".json", ".jsonl") or (p.suffix.lower() == ".npz" and _has_eigenvalues(p))
-        if is_spectrum:
+        if is_spectrum_file(p):
             evals, info = read_spectrum(cfg.shape)
             check_spectrum_info(info, model, cfg.shape)
             seeds[p.name] = evals
@@ -329,9 +328,15 @@ def cmd_explore(cfg) -> int:
     return 0
 
 
-def _has_eigenvalues(path: Path) -> bool:
+def is_spectrum_file(path) -> bool:
+    """Whether a file holds spectra (JSON lines, or an NPZ with 'eigenvalues') rather than a shape."""
+    p = Path(path)
+    if p.suffix.lower() in (".json", ".jsonl"):
+        return True
+    if p.suffix.lower() != ".npz":
+        return False
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with np.load(p, allow_pickle=False) as z:
             return "eigenvalues" in z.files
     except (OSError, ValueError):
         return False

@@ -1,8 +1,6 @@
 """The learning stack: networks, the spectral autoencoder, the synthetic data, recovery and evaluation."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np

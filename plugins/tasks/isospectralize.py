@@ -119,7 +119,6 @@ class Isospectralize(Task):
 
     @classmethod
     def run(cls, cfg) -> int:
-        from pathlib import Path
 
         from hearshape.io import save
         from hearshape.task import model_spectrum
@@ -128,10 +127,9 @@ class Isospectralize(Task):
             raise InvalidOptionError("give exactly one of --init MESH (classic) and --model NAME_OR_CKPT (refine its recovery)")
         check_free(cfg.out, cfg.figure, overwrite=cfg.overwrite)
         disc = cfg.discretization
-        suffix = Path(cfg.target).suffix.lower()
-        if suffix in (".json", ".jsonl") or (suffix == ".npz" and _is_spectrum_npz(cfg.target)):
-            from hearshape.cli import read_spectrum
+        from hearshape.cli import is_spectrum_file, read_spectrum
 
+        if is_spectrum_file(cfg.target):
             target, info = read_spectrum(cfg.target)
             if info.get("normalize", "none") != "none":
                 raise InvalidOptionError(f"{cfg.target}: isospectralization matches raw eigenvalues; this spectrum is {info['normalize']}-normalized")
@@ -162,14 +160,6 @@ class Isospectralize(Task):
         print(f"{cfg.out}: spectral error {info['spectral_error_before']:.4g} -> {info['spectral_error_after']:.4g} "
               f"in {info['steps']} steps, {info['seconds']:.1f} s")
         return 0
-
-
-def _is_spectrum_npz(path: str) -> bool:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return "eigenvalues" in z.files
-    except (OSError, ValueError):
-        return False
 
 
 def _graph_laplacian(faces: np.ndarray, n: int):

@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.task import Task, as_shape, check_positive, model_spectrum
-from hearshape.plugins.tasks.common import add_model, check_free, load_model, write_npz
+from hearshape.plugins.tasks.common import check_free, load_model, write_npz
 
 METHODS = ("hearshape", "descriptors", "fmap")
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from hearshape.task import Task, as_shape, model_spectrum
 from hearshape.plugins.tasks.common import add_model, add_out, check_free, load_model, template_mesh
 
