@@ -17,6 +17,7 @@ from jsonargparse import ActionConfigFile, ArgumentParser
 
 from hearshape.discretization import Discretization
 from hearshape.errors import HearshapeError
+from hearshape.task import add_model, check_spectrum_info, is_spectrum_file, model_spectrum, read_spectrum
 from hearshape.io import FORCE, atomic_path, load
 from hearshape.registry import KINDS, default_registry
 from hearshape.spectrum import DEFAULT_DISCRETIZATION, spectra
@@ -80,7 +81,7 @@ def _demo_parser() -> ArgumentParser:
 
 def _recover_parser() -> ArgumentParser:
     p = _parser(description="Recover a shape from a spectrum, or from a mesh or point cloud of any resolution.")
-    p.add_argument("--model", type=str, required=True, help="a checkpoint (.ckpt) or a model named in registry.yaml")
+    add_model(p)
     p.add_argument("--spectrum", type=Optional[str], default=None, help="JSON (as hearshape spectrum writes) or NPZ")
     p.add_argument("--index", type=int, default=0, help="which spectrum of a file that holds several")
     p.add_argument("--mesh", type=Optional[str], default=None, help="a mesh or point cloud whose spectrum to recover from")
@@ -100,7 +101,7 @@ def _register_parser() -> ArgumentParser:
 
 def _explore_parser() -> ArgumentParser:
     p = _parser(description="A spectrum-driven shape explorer in the browser: one slider per eigenvalue, the shape follows.")
-    p.add_argument("--model", type=str, required=True, help="a checkpoint (.ckpt) or a model named in registry.yaml")
+    add_model(p)
     p.add_argument("--shape", type=Optional[str], default=None, help="a mesh (any connectivity) or spectrum file to start from")
     p.add_argument("--host", type=str, default="127.0.0.1", help="the address to bind (127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8080, help="the port")
@@ -223,43 +224,9 @@ def cmd_demo(cfg) -> int:
     return 0
 
 
-def read_spectrum(path: str, index: int = 0) -> tuple[np.ndarray, dict]:
-    """Eigenvalues and what is known of their making, from ``hearshape spectrum``'s JSON lines or NPZ."""
-    p = Path(path)
-    if not p.exists():
-        raise CLIError(f"{p}: no such file")
-    if p.suffix.lower() == ".npz":
-        with np.load(p, allow_pickle=False) as z:
-            if "eigenvalues" not in z.files:
-                raise CLIError(f"{p}: expected an array 'eigenvalues', got {sorted(z.files)}")
-            evals = np.atleast_2d(z["eigenvalues"])
-            info = json.loads(str(z["config"])) if "config" in z.files else {}
-    else:
-        try:
-            records = [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
-        except json.JSONDecodeError as exc:
-            raise CLIError(f"{p}: not JSON lines as hearshape spectrum --format json writes ({exc})") from None
-        if not records or not all(isinstance(r, dict) and "eigenvalues" in r for r in records):
-            raise CLIError(f"{p}: expected JSON objects with 'eigenvalues', one per line")
-        evals = np.array([r["eigenvalues"] for r in records], dtype=float)
-        info = records[min(index, len(records) - 1)]
-    if not 0 <= index < len(evals):
-        raise CLIError(f"{p}: holds {len(evals)} spectra, --index {index} is out of range")
-    return np.asarray(evals[index], dtype=float), info
-
-
-def check_spectrum_info(info: dict, model, source) -> None:
-    """A spectrum file made with another discretization, k or normalization than the model's is an error."""
-    want = {"discretization": model.discretization.name, "k": model.hparams.k, "normalize": model.info.get("normalize", "none")}
-    for key, value in want.items():
-        if key in info and info[key] != value:
-            raise CLIError(f"{source}: the spectrum's {key} is {info[key]!r}, the model was trained on {value!r}")
-
-
 def cmd_recover(cfg) -> int:
     from hearshape.io import save
     from hearshape.shapes import Mesh, PointCloud
-    from hearshape.spectrum import spectrum
     from hearshape.training import load_model
 
     if (cfg.spectrum is None) == (cfg.mesh is None):
@@ -287,8 +254,7 @@ def cmd_recover(cfg) -> int:
                 x = torch.tensor(np.array(shape.points), dtype=torch.float32)[None]
                 verts = model.decode(model.encode(x))[0].numpy().astype(float)
         else:
-            evals = spectrum(shape, disc, k=model.hparams.k, normalize=model.info.get("normalize", "none")).eigenvalues
-            verts = model.recover(evals)[0]
+            verts = model.recover(model_spectrum(model, shape))[0]
     faces = model.faces
     save(out, Mesh(verts, faces) if len(faces) else PointCloud(verts), overwrite=cfg.overwrite)
     print(f"recovered {out} (V={len(verts)}, F={len(faces)})")
@@ -299,7 +265,6 @@ def cmd_explore(cfg) -> int:
     import time as _time
 
     from hearshape.explorer import Explorer
-    from hearshape.task import model_spectrum
     from hearshape.training import load_model
 
     model = load_model(cfg.model)
@@ -326,20 +291,6 @@ def cmd_explore(cfg) -> int:
     except KeyboardInterrupt:
         server.stop()
     return 0
-
-
-def is_spectrum_file(path) -> bool:
-    """Whether a file holds spectra (JSON lines, or an NPZ with 'eigenvalues') rather than a shape."""
-    p = Path(path)
-    if p.suffix.lower() in (".json", ".jsonl"):
-        return True
-    if p.suffix.lower() != ".npz":
-        return False
-    try:
-        with np.load(p, allow_pickle=False) as z:
-            return "eigenvalues" in z.files
-    except (OSError, ValueError):
-        return False
 
 
 def run_lightning(args: list[str]) -> int:

@@ -101,7 +101,7 @@ class Explorer:
 
     def save(self) -> Path:
         from hearshape.io import save
-        from hearshape.plugins.tasks.common import template_mesh
+        from hearshape.task import template_mesh
 
         self.out_dir.mkdir(parents=True, exist_ok=True)
         i = 0

@@ -71,7 +71,11 @@ def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: floa
     plt = _plt()
     import matplotlib
 
-    rows, titles, values = _rows(shapes), _rows(titles), _rows(values)
+    rows, titles, values = _rows(shapes) or [], _rows(titles), _rows(values)
+    if not rows or not any(rows):
+        from hearshape.errors import InvalidOptionError
+
+        raise InvalidOptionError("shape_grid needs at least one shape, got none")
     n_rows, n_cols = len(rows), max(len(r) for r in rows)
     allv = np.concatenate([s.points for r in rows for s in r])
     lo, hi = allv.min(0), allv.max(0)

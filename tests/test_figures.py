@@ -68,8 +68,9 @@ def test_plots_of_spectra_errors_and_maps(tmp_path):
 
 
 def test_shape_grid_needs_shapes(tmp_path):
-    with pytest.raises((ValueError, IndexError, TypeError)):
+    with pytest.raises(ValueError, match="needs at least one shape, got none"):
         shape_grid([], tmp_path / "none.png")
+    assert not (tmp_path / "none.png").exists()
 
 
 def test_superres_figure_colours_the_answers(tiny, tmp_path):

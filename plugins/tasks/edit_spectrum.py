@@ -7,8 +7,8 @@ from typing import Optional
 import numpy as np
 
 from hearshape.errors import InvalidOptionError
-from hearshape.task import Task, model_spectrum
-from hearshape.plugins.tasks.common import add_model, add_out, check_free, load_model, parse_index_values, template_mesh, write_npz
+from hearshape.task import Task, model_spectrum, add_model, add_out, check_free, template_mesh, write_npz
+from hearshape.training import load_model
 
 
 class EditSpectrum(Task):
@@ -63,7 +63,7 @@ class EditSpectrum(Task):
     def run(cls, cfg) -> int:
         from pathlib import Path
 
-        from hearshape.cli import read_spectrum
+        from hearshape.task import read_spectrum
         from hearshape.io import save
 
         if (cfg.mesh is None) == (cfg.spectrum is None):
@@ -85,7 +85,7 @@ class EditSpectrum(Task):
         check_free(cfg.out, str(npz), cfg.figure, overwrite=cfg.overwrite)
         task = cls(load_model(cfg.model))
         if cfg.spectrum:
-            from hearshape.cli import check_spectrum_info
+            from hearshape.task import check_spectrum_info
 
             original, info = read_spectrum(cfg.spectrum)
             check_spectrum_info(info, task.model, cfg.spectrum)
@@ -101,3 +101,17 @@ class EditSpectrum(Task):
             shape_grid([before, shape], cfg.figure, titles=["before the edit", "after"])
         print(f"{cfg.out}: edited {len(scale)} bands and {len(set_)} eigenvalues; spectrum in {npz}")
         return 0
+
+
+def parse_index_values(items: list[str] | None, what: str, sep: str) -> list[tuple[str, float]]:
+    """``["3=12.5", "0:10*1.1"]``-style options to (left, value) pairs, with a clear error."""
+    out = []
+    for item in items or []:
+        left, s, right = str(item).partition(sep)
+        try:
+            if not s:
+                raise ValueError
+            out.append((left.strip(), float(right)))
+        except ValueError:
+            raise InvalidOptionError(f"{what}: expected 'INDEX{sep}VALUE', got {item!r}") from None
+    return out

@@ -7,8 +7,8 @@ from typing import Optional
 import numpy as np
 
 from hearshape.errors import InvalidShapeError
-from hearshape.task import Task, as_shape
-from hearshape.plugins.tasks.common import add_model, add_out, check_free, load_model, write_npz
+from hearshape.task import Task, as_shape, add_model, add_out, check_free, write_npz
+from hearshape.training import load_model
 
 
 class EstimateSpectrum(Task):

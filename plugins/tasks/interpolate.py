@@ -7,8 +7,8 @@ from typing import Literal, Optional
 import numpy as np
 
 from hearshape.errors import InvalidOptionError
-from hearshape.task import Task, check_positive, model_spectrum
-from hearshape.plugins.tasks.common import add_model, check_free, load_model, template_mesh
+from hearshape.task import Task, check_positive, model_spectrum, add_model, check_free, template_mesh
+from hearshape.training import load_model
 
 SPACES = ("latent", "spectrum")
 

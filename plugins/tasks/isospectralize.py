@@ -8,8 +8,8 @@ from typing import Literal, Optional
 import numpy as np
 
 from hearshape.errors import InvalidOptionError, InvalidShapeError
-from hearshape.task import Task, as_shape, check_positive
-from hearshape.plugins.tasks.common import add_out, check_free, load_model, template_mesh
+from hearshape.task import Task, as_shape, check_positive, add_out, check_free, template_mesh
+from hearshape.training import load_model
 
 ORDERS = {"LinearFEM": 1, "CubicFEM": 3}
 
@@ -127,7 +127,7 @@ class Isospectralize(Task):
             raise InvalidOptionError("give exactly one of --init MESH (classic) and --model NAME_OR_CKPT (refine its recovery)")
         check_free(cfg.out, cfg.figure, overwrite=cfg.overwrite)
         disc = cfg.discretization
-        from hearshape.cli import is_spectrum_file, read_spectrum
+        from hearshape.task import is_spectrum_file, read_spectrum
 
         if is_spectrum_file(cfg.target):
             target, info = read_spectrum(cfg.target)

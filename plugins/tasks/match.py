@@ -8,8 +8,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from hearshape.errors import InvalidOptionError, InvalidShapeError
-from hearshape.task import Task, as_shape, check_positive, model_spectrum
-from hearshape.plugins.tasks.common import check_free, load_model, write_npz
+from hearshape.task import Task, as_shape, check_positive, model_spectrum, check_free, write_npz
+from hearshape.training import load_model
 
 METHODS = ("hearshape", "descriptors", "fmap")
 

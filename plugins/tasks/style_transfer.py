@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from hearshape.errors import InvalidOptionError
-from hearshape.task import Task, as_shape, check_positive, model_spectrum
-from hearshape.plugins.tasks.common import add_model, add_out, check_free, load_model, template_mesh
+from hearshape.task import Task, as_shape, check_positive, model_spectrum, add_model, add_out, check_free, template_mesh
+from hearshape.training import load_model
 
 
 class StyleTransfer(Task):

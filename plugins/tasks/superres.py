@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from hearshape.task import Task, as_shape, model_spectrum
-from hearshape.plugins.tasks.common import add_model, add_out, check_free, load_model, template_mesh
+from hearshape.task import Task, as_shape, model_spectrum, add_model, add_out, check_free, template_mesh
+from hearshape.training import load_model
 
 
 class SuperResolution(Task):
