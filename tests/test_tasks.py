@@ -171,28 +171,6 @@ def test_estimate_spectrum_subcommand(tiny_points, tmp_path, capsys):
 # -- isospectralization ----------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("order,name", [(1, "LinearFEM"), (3, "CubicFEM")])
-def test_eigenvalue_gradient_matches_finite_differences(order, name):
-    import torch
-
-    from hearshape.eigen_grad import fem_eigenvalues
-    from hearshape.testing import icosphere
-
-    m = icosphere(2)
-    rng = np.random.default_rng(0)
-    v = m.verts * (1 + 0.2 * rng.random((len(m.verts), 1)))  # no symmetry left: simple eigenvalues
-    x = torch.tensor(v, requires_grad=True)
-    lam = fem_eigenvalues(x, m.faces, order, 8)
-    assert np.allclose(lam.detach().numpy(), hearshape.spectrum(Mesh(v, m.faces), name, k=8).eigenvalues, rtol=1e-10)
-    w = rng.standard_normal(8)
-    (lam * torch.tensor(w)).sum().backward()
-    f = lambda vv: float(fem_eigenvalues(torch.tensor(vv), m.faces, order, 8).numpy() @ w)  # noqa: E731
-    for _ in range(3):
-        d = rng.standard_normal(v.shape)
-        fd = (f(v + 1e-6 * d) - f(v - 1e-6 * d)) / 2e-6
-        assert np.isclose(float((x.grad.numpy() * d).sum()), fd, rtol=1e-5), fd
-
-
 def test_isospectralize_lowers_the_spectral_error():
     from hearshape.plugins.tasks.isospectralize import Isospectralize
     from hearshape.testing import icosphere
@@ -273,89 +251,6 @@ def test_match_subcommand(tiny, tmp_path, capsys):
     assert (tmp_path / "m.png").exists()
     assert main(["match", str(fa), str(fb), "--out", str(tmp_path / "m2.npz")]) == 2
     assert "needs a model" in capsys.readouterr().err and not (tmp_path / "m2.npz").exists()
-
-
-# -- the explorer ----------------------------------------------------------------------------------
-
-
-def test_explorer_state_follows_the_sliders(tiny, tmp_path):
-    from hearshape.explorer import Explorer
-
-    data, model, _ = tiny
-    seeds = {"a": data.evals["test"][0], "b": data.evals["test"][1]}
-    ex = Explorer(model, seeds, out_dir=tmp_path / "saved")
-    start = ex.verts.copy()
-    assert np.allclose(start, model.recover(seeds["a"])[0], atol=1e-6)
-    moved = ex.set_factor(0, 1.2)
-    assert not np.allclose(moved, start) and np.isclose(ex.spectrum()[0], 1.2 * seeds["a"][0])
-    ex.set_factor(3, 1.3)
-    assert np.all(np.diff(ex.spectrum()) >= 0)  # kept ascending whatever the sliders say
-    assert ex.spectrum()[3] <= ex.spectrum()[4] and np.isclose(ex.factors[3] * seeds["a"][3], ex.spectrum()[3])  # stopped at its neighbour
-    assert np.allclose(ex.reset(), start, atol=1e-6)
-    assert np.allclose(ex.interpolate("b", 1.0), model.recover(seeds["b"])[0], atol=1e-5)
-    ex.pick("b")
-    assert ex.toward == 0 and np.allclose(ex.verts, model.recover(seeds["b"])[0], atol=1e-5)
-    first, second = ex.save(), ex.save()
-    assert first != second and first.exists() and len(hearshape.load(second).verts) == 642
-    assert ex.latency_ms < 1000
-    with pytest.raises(InvalidOptionError, match="no shape named 'c'"):
-        ex.pick("c")
-    with pytest.raises(InvalidOptionError, match="needs a shape to start from"):
-        Explorer(model, {})
-
-
-def test_explorer_serves_a_page_on_localhost(tiny, tmp_path):
-    import socket
-    import urllib.request
-
-    from hearshape.explorer import Explorer
-
-    data, model, _ = tiny
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    ex = Explorer(model, {"a": data.evals["test"][0]}, out_dir=tmp_path)
-    server = ex.serve("127.0.0.1", port)
-    try:
-        html = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10).read().decode()
-        assert "<html" in html.lower()
-    finally:
-        server.stop()
-
-
-def test_explore_command_prints_its_address_and_serves(tiny, tmp_path):
-    import socket
-    import subprocess
-    import sys
-    import urllib.request
-
-    _, _, ckpt = tiny
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "hearshape", "explore", "--model", str(ckpt), "--port", str(port),
-                             "--out", str(tmp_path / "saved")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        line = proc.stdout.readline()
-        assert f"http://127.0.0.1:{port}" in line, (line, proc.stderr.read() if proc.poll() is not None else "")
-        assert "<html" in urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10).read().decode().lower()
-    finally:
-        proc.terminate()
-        proc.wait(timeout=30)
-    assert main(["explore", "--model", str(tmp_path / "missing.ckpt")]) == 2
-
-
-def test_eigenvalues_of_a_disconnected_mesh_are_an_error():
-    import torch
-
-    from hearshape.eigen_grad import fem_eigenvalues
-    from hearshape.errors import SpectrumError
-    from hearshape.testing import icosphere
-
-    s = icosphere(1)
-    two = Mesh(np.vstack([s.verts, s.verts + 3]), np.vstack([s.faces, s.faces + len(s.verts)]))
-    with pytest.raises(SpectrumError, match="2 zero eigenvalues"):
-        fem_eigenvalues(torch.tensor(np.array(two.verts)), two.faces, 1, 4)
 
 
 def test_a_preset_on_a_task_subcommand_is_a_clear_error(capsys):

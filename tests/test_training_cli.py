@@ -25,7 +25,7 @@ COMMON = ["--data.init_args.discretization", "LinearFEM", "--data.init_args.k", 
 
 def small_data_args(dataset: str, tmp_path: Path) -> list[str]:
     """Options that point a config's dataset at small files written here (the real data is the user's)."""
-    from test_datasets import smal_arrays, write_coma, write_shapenet, _write_chumpy_pickle
+    from helpers import smal_arrays, write_coma, write_shapenet, _write_chumpy_pickle
 
     if dataset == "SyntheticShapes":
         return SMALL
