@@ -177,9 +177,27 @@ class Registry:
 REGISTRY_ENV = "HEARSHAPE_REGISTRY"
 
 
-def registry_file() -> Path:
-    """The registry.yaml in use: ``$HEARSHAPE_REGISTRY``, else the one at the project root."""
-    return Path(os.environ.get(REGISTRY_ENV) or Path(__file__).resolve().parents[1] / "registry.yaml")
+PACKAGED_REGISTRY = Path(__file__).resolve().parent / "_data" / "registry.yaml"  # a wheel's copy, see setup.py
+
+
+def registry_file(*, writing: bool = False) -> Path:
+    """The registry.yaml in use: ``$HEARSHAPE_REGISTRY``; else, installed from a wheel, the copy
+    shipped in the package (``hearshape/_data``, with ``configs/`` beside it); else, in a source
+    checkout or an editable install, the one at the project root.
+
+    With ``writing`` (``hearshape register``) the packaged copy raises: nothing is written into
+    site-packages.
+    """
+    if os.environ.get(REGISTRY_ENV):
+        return Path(os.environ[REGISTRY_ENV])
+    if not PACKAGED_REGISTRY.exists():
+        return Path(__file__).resolve().parents[1] / "registry.yaml"
+    if writing:
+        raise HearshapeError(
+            f"registering a model needs a registry file of your own, got the copy installed with the package "
+            f"({PACKAGED_REGISTRY}); pass --registry FILE (registry_path= in Python) or set {REGISTRY_ENV}"
+        )
+    return PACKAGED_REGISTRY
 
 
 def load_presets(path: str | os.PathLike | None = None) -> dict[str, dict[str, Any]]:
