@@ -45,7 +45,7 @@ def main(argv=None) -> int:
     from lightning.pytorch.loggers import CSVLogger
 
     from hearshape.evaluate import evaluate, write_report
-    from hearshape.model import SpectralAutoencoder
+    from hearshape.autoencoder import SpectralAutoencoder
     from hearshape.plugins.datasets.synthetic import SyntheticShapes
 
     out = Path(args.out)

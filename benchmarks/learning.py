@@ -30,7 +30,7 @@ SIZES = (642, 2562, 3931, 10242)
 def build(V: int, k: int = 30):
     import torch
 
-    from hearshape.model import SpectralAutoencoder
+    from hearshape.autoencoder import SpectralAutoencoder
 
     torch.manual_seed(0)
     model = SpectralAutoencoder(V, k=k, latent_dim=30, lr=1e-4)

@@ -18,6 +18,7 @@ import torch
 
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidShapeError
+from hearshape.model import SpectrumSpec
 from hearshape.shapes import Mesh, Shape
 from hearshape.spectrum import resolve_discretization, spectra
 
@@ -278,8 +279,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             "mean_shape": train.mean(axis=0),
             "spectra": self.evals["train"][self._train_idx],
             "faces": c.faces,
-            "discretization": {"class_path": d.name, "init_args": d.options},
-            "normalize": self.normalize,
+            "spectrum": SpectrumSpec(d.name, dict(d.options), self.k, self.normalize),
             "dataset": type(self).__name__,
             "train_shapes": train,
             # a few spectra to start from, for the explorer: names are the split and the index

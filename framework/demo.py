@@ -24,7 +24,8 @@ def train(data, *, encoder: str = "MLPEncoder", max_steps: int = 2000, lr: float
     import lightning as L
     from lightning.pytorch.loggers import CSVLogger
 
-    from hearshape.model import SpectralAutoencoder
+    from hearshape.autoencoder import SpectralAutoencoder
+    from hearshape.progress import progress_bar
     from hearshape.registry import default_registry
 
     enc = default_registry().get("encoder", encoder)
@@ -35,6 +36,7 @@ def train(data, *, encoder: str = "MLPEncoder", max_steps: int = 2000, lr: float
         logger=CSVLogger(out / "logs", name=name),
         enable_checkpointing=False,
         enable_progress_bar=progress,
+        callbacks=[progress_bar()] if progress else None,  # steps against max_steps, not "Epoch 9/-2"
         enable_model_summary=False,
         check_val_every_n_epoch=10,
         accelerator="cpu",
@@ -50,8 +52,9 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
     """Run the whole job; returns the metrics (also in ``out/metrics.json``)."""
     from hearshape.evaluate import evaluate, write_report
     from hearshape.io import save
-    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+    from hearshape.registry import default_registry
     from hearshape.shapes import Mesh
+    from hearshape.tasks import SuperResolution
 
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not overwrite:
@@ -59,7 +62,7 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
     out.mkdir(parents=True, exist_ok=True)
     seconds = {}
     t = time.perf_counter()
-    data = SyntheticShapes(n_train=n_train, n_test=n_test, batch_size=16)
+    data = default_registry().create("dataset", "SyntheticShapes", n_train=n_train, n_test=n_test, batch_size=16)
     data.setup("fit")
     seconds["spectra"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -82,7 +85,8 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
         recovered_beside_truth(recovered, c.test[:shown], c.faces, out / "recovered.png")
         # super-resolution of one held-out shape: its remeshes above, the template-resolution answers below
         res = [r for r in ("1000", "500", "200") if r in c.test_remeshed]
-        superres_figure(dense, [c.test_remeshed[r][0] for r in res], c.test[0], out / "superres.png")
+        lows = [c.test_remeshed[r][0] for r in res]
+        superres_figure(lows, [SuperResolution()(dense, m).shape for m in lows], c.test[0], out / "superres.png")
     except ImportError:
         pass
     write_report(metrics, out, title="hearshape demo: the synthetic family's held-out subject")

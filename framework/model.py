@@ -1,49 +1,42 @@
-"""The spectral autoencoder: encoder E, decoder D, and the latent-spectrum connections pi and rho.
+"""The trained shape model for inference: encoder E, decoder D, pi and rho, in plain PyTorch.
 
-Losses (the reference implementation's, PAPER.md), weights in config:
+:class:`SpectralModel` holds the networks and everything a trained model needs to answer without its
+data: the template's faces, the centring and scale of the training shapes, the spectrum statistics
+and the typed :class:`SpectrumSpec` of the spectra it reads. :func:`read_checkpoint` builds one from
+a checkpoint with plain ``torch.load``, so recovering a shape never imports Lightning. Training is
+:class:`hearshape.autoencoder.SpectralAutoencoder`, the LightningModule built on this class.
 
-- reconstruction ``||D(E(X)) - X||^2`` summed over vertices, averaged over the 3 coordinates (Chamfer
-  distance instead for point encoders, whose input has no vertex order);
-- ``w_rho * mean_k (rho(E(X)) - lam)^2`` and ``w_pi * mean_d (pi(lam) - E(X))^2``, both 1e-4;
-- optionally ``w_decode_pi * ||D(pi(lam)) - X||^2``, off by default.
+The one rule for inputs, the same in every task (:meth:`SpectralModel.code_of`):
 
-The reference sums each term over the batch; hearshape averages over the batch instead, which Adam
-does not see (a constant factor) and which keeps logged losses comparable across batch sizes.
+- a spectrum (k,) goes through pi: ``z = pi(lam)``;
+- a mesh of any connectivity goes through its spectrum, computed as the model's spec says:
+  ``z = pi(lam(mesh))``;
+- a point cloud goes through the point encoder: ``z = E(P)`` (a model with a point encoder only).
+
+Shapes then come out as ``D(z)`` in the template's connectivity, spectra as ``rho(z)``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import os
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
-import lightning as L
 import numpy as np
 import torch
 
-from hearshape.errors import InvalidOptionError
+from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError
 from hearshape.nn import Decoder, Encoder, Mapper
 
-__all__ = ["SpectralAutoencoder", "chamfer", "SPECTRUM_TRANSFORMS"]
+__all__ = ["SpectralModel", "SpectrumSpec", "read_checkpoint", "chamfer", "SPECTRUM_TRANSFORMS", "DEFAULT_COMPONENTS"]
 
 SPECTRUM_TRANSFORMS = ("raw", "log", "standardize")
+MIN_POINTS = 16
 
-
-def _default_encoder(n_vertices: int, latent_dim: int) -> Encoder:
-    from hearshape.plugins.encoders.mlp import MLPEncoder
-
-    return MLPEncoder(n_vertices, latent_dim)
-
-
-def _default_decoder(n_vertices: int, latent_dim: int) -> Decoder:
-    from hearshape.plugins.decoders.mlp import MLPDecoder
-
-    return MLPDecoder(n_vertices, latent_dim)
-
-
-def _default_mapper(in_features: int, out_features: int) -> Mapper:
-    from hearshape.plugins.mappers.mlp import MLPMapper
-
-    return MLPMapper(in_features, out_features)
+# the built-in components a model is made of unless told otherwise: names resolved by the registry
+DEFAULT_COMPONENTS = {"encoder": "MLPEncoder", "decoder": "MLPDecoder", "pi": "MLPMapper", "rho": "MLPMapper"}
+_KIND = {"encoder": "encoder", "decoder": "decoder", "pi": "mapper", "rho": "mapper"}
 
 
 def chamfer(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -52,7 +45,79 @@ def chamfer(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return d.min(dim=2).values.mean(dim=1) + d.min(dim=1).values.mean(dim=1)
 
 
-class SpectralAutoencoder(L.LightningModule):
+@dataclass(frozen=True)
+class SpectrumSpec:
+    """What spectra a model reads: the discretization with its options, k and the normalization.
+
+    ``spec.compute(shape)`` is the spectrum of any mesh as the model wants it; ``spec.check(info)``
+    refuses a spectrum file made otherwise.
+    """
+
+    discretization: str = "CubicFEM"
+    options: Mapping[str, Any] = field(default_factory=dict)
+    k: int = 30
+    normalize: Literal["none", "area"] = "none"
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> SpectrumSpec:
+        disc = d.get("discretization", "CubicFEM")
+        if isinstance(disc, Mapping):  # {"class_path": ..., "init_args": ...}
+            return cls(str(disc["class_path"]).rsplit(".", 1)[-1], dict(disc.get("init_args") or {}),
+                       int(d.get("k", 30)), d.get("normalize", "none"))
+        return cls(str(disc), dict(d.get("options") or {}), int(d.get("k", 30)), d.get("normalize", "none"))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"discretization": self.discretization, "options": dict(self.options), "k": self.k, "normalize": self.normalize}
+
+    def config(self) -> dict[str, Any]:
+        """The discretization as a ``class_path``/``init_args`` dict, as configs and the registry write it."""
+        return {"class_path": self.discretization, "init_args": dict(self.options)}
+
+    def build(self):
+        """The Discretization instance."""
+        from hearshape.spectrum import resolve_discretization
+
+        return resolve_discretization(self.config())
+
+    def compute(self, shape, **kwargs) -> np.ndarray:
+        """The (k,) spectrum of a shape, as this spec says (``kwargs`` go to :func:`hearshape.spectrum`)."""
+        from hearshape.spectrum import spectrum
+
+        return spectrum(shape, self.build(), k=self.k, normalize=self.normalize, **kwargs).eigenvalues
+
+    def check(self, info: Mapping[str, Any], source: str) -> None:
+        """A spectrum made with another discretization, options, k or normalization than this is an error."""
+        theirs = {"discretization": info.get("discretization"), "k": info.get("k"), "normalize": info.get("normalize")}
+        if "options" in info:
+            theirs["options"] = dict(info["options"] or {})
+        ours = {"discretization": self.discretization, "k": self.k, "normalize": self.normalize, "options": dict(self.options)}
+        for key, value in theirs.items():
+            if value is not None and value != ours[key]:
+                raise InvalidOptionError(f"{source}: the spectrum's {key} is {value!r}, the model was trained on {ours[key]!r}")
+
+    def describe(self) -> str:
+        opts = ", ".join(f"{k}={v}" for k, v in self.options.items())
+        return f"{self.discretization}({opts}) k={self.k} normalize={self.normalize}"
+
+
+def _component(role: str, value) -> Callable[[int, int], torch.nn.Module]:
+    """A constructor ``(size, size) -> module`` from a class, a partial, a registered name or a class_path dict."""
+    if value is None:
+        value = DEFAULT_COMPONENTS[role]
+    if isinstance(value, Mapping) and "class_path" in value:
+        cls = _component(role, value["class_path"])
+        init = dict(value.get("init_args") or {})
+        return lambda a, b: cls(a, b, **init)
+    if isinstance(value, str):
+        from hearshape.registry import default_registry
+
+        return default_registry().get(_KIND[role], value.rsplit(".", 1)[-1])
+    if callable(value):
+        return value
+    raise InvalidOptionError(f"{role} should be a class, a registered name or a class_path dict, got {type(value).__name__}")
+
+
+class SpectralModel(torch.nn.Module):
     """Autoencoder over a shape collection with pi (spectrum -> latent) and rho (latent -> spectrum).
 
     Parameters
@@ -60,16 +125,15 @@ class SpectralAutoencoder(L.LightningModule):
     n_vertices : V of the template (the command line links it from the data)
     k : eigenvalues per spectrum; the input size of pi and the output size of rho
     latent_dim : d
-    encoder, decoder : ``(n_vertices, latent_dim) -> module``: a class or a partial of one
-    pi, rho : ``(in_features, out_features) -> Mapper``
-    lr : Adam's learning rate
-    w_recon, w_rho, w_pi, w_decode_pi : loss weights
+    encoder, decoder : ``(n_vertices, latent_dim) -> module``: a class, a partial of one, or a registered
+        name; None: the built-in MLPEncoder / MLPDecoder
+    pi, rho : ``(in_features, out_features) -> Mapper``; None: the built-in MLPMapper
+    spectrum_transform : what pi sees and rho predicts: ``"raw"`` eigenvalues (the paper: batch norm at
+        pi's input is the only normalization), ``"log"`` eigenvalues (compresses the growth with the
+        index), or ``"standardize"`` (z-scores with the training set's mean and deviation)
     scale_shapes : the networks see shapes centred on the training mean and divided by the training
         set's RMS deviation from it (a scalar), so that the same learning rate suits shapes in metres
         and in unit sizes; losses stay in the data's own units. False: centred only
-    spectrum_transform : what pi sees and rho predicts: ``"raw"`` eigenvalues (the paper: batch norm at
-        pi's input is the only normalization), ``"log"`` eigenvalues (compresses the growth with
-        the index), or ``"standardize"`` (z-scores with the training set's mean and deviation)
     """
 
     def __init__(
@@ -77,15 +141,10 @@ class SpectralAutoencoder(L.LightningModule):
         n_vertices: int,
         k: int = 30,
         latent_dim: int = 30,
-        encoder: Callable[[int, int], Encoder] = _default_encoder,
-        decoder: Callable[[int, int], Decoder] = _default_decoder,
-        pi: Callable[[int, int], Mapper] = _default_mapper,
-        rho: Callable[[int, int], Mapper] = _default_mapper,
-        lr: float = 1e-4,
-        w_recon: float = 1.0,
-        w_rho: float = 1e-4,
-        w_pi: float = 1e-4,
-        w_decode_pi: float = 0.0,
+        encoder: Callable[[int, int], Encoder] | None = None,
+        decoder: Callable[[int, int], Decoder] | None = None,
+        pi: Callable[[int, int], Mapper] | None = None,
+        rho: Callable[[int, int], Mapper] | None = None,
         spectrum_transform: Literal["raw", "log", "standardize"] = "raw",
         scale_shapes: bool = True,
     ):
@@ -93,78 +152,108 @@ class SpectralAutoencoder(L.LightningModule):
         if spectrum_transform not in SPECTRUM_TRANSFORMS:
             raise InvalidOptionError(f"spectrum_transform should be one of {SPECTRUM_TRANSFORMS}, got {spectrum_transform!r}")
         for name, value in dict(n_vertices=n_vertices, k=k, latent_dim=latent_dim).items():
-            if int(value) != value or value < 1:
+            if isinstance(value, bool) or int(value) != value or value < 1:
                 raise InvalidOptionError(f"{name} should be a positive integer, got {value!r}")
-        self.save_hyperparameters()
-        self.encoder = encoder(n_vertices, latent_dim)
-        self.decoder = decoder(n_vertices, latent_dim)
-        self.pi = pi(k, latent_dim)
-        self.rho = rho(latent_dim, k)
-        self.register_buffer("mean_shape", torch.zeros(n_vertices, 3))
+        self.n_vertices, self.k, self.latent_dim = int(n_vertices), int(k), int(latent_dim)
+        self.spectrum_transform, self.scale_shapes = spectrum_transform, bool(scale_shapes)
+        self.encoder = _component("encoder", encoder)(self.n_vertices, self.latent_dim)
+        self.decoder = _component("decoder", decoder)(self.n_vertices, self.latent_dim)
+        self.pi = _component("pi", pi)(self.k, self.latent_dim)
+        self.rho = _component("rho", rho)(self.latent_dim, self.k)
+        self.register_buffer("mean_shape", torch.zeros(self.n_vertices, 3))
         self.register_buffer("shape_scale", torch.ones(()))
-        self.register_buffer("spectrum_mean", torch.zeros(k))
-        self.register_buffer("spectrum_std", torch.ones(k))
-        self.info: dict[str, Any] = {}  # faces, discretization, dataset: saved in the checkpoint
+        self.register_buffer("spectrum_mean", torch.zeros(self.k))
+        self.register_buffer("spectrum_std", torch.ones(self.k))
+        # what the data says, saved in the checkpoint (attach fills it from the training data)
+        self.spec: SpectrumSpec | None = None
+        self.template_faces: np.ndarray = np.zeros((0, 3), dtype=np.int64)
+        self.dataset: str | None = None
+        self.examples: dict[str, list[float]] = {}
 
     @property
     def point_input(self) -> bool:
+        """Whether the encoder reads unordered points (a point-cloud model)."""
         return getattr(self.encoder, "input", "dense") == "points"
 
-    # -- data statistics, from the datamodule ---------------------------------------------------------
+    # -- what the model carries -----------------------------------------------------------------------
 
-    def setup(self, stage: str) -> None:
-        dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
-        if dm is not None and hasattr(dm, "model_info") and stage == "fit":
-            self.attach(**dm.model_info())
-
-    def attach(self, *, mean_shape, spectra, faces, discretization: dict, normalize: str, dataset: str,
+    def attach(self, *, mean_shape, spectra, faces, spectrum: SpectrumSpec, dataset: str,
                train_shapes=None, examples: dict | None = None) -> None:
         """Record what the model needs to run without its data: template, centring and scale, spectrum statistics."""
         mean_shape = torch.as_tensor(np.asarray(mean_shape), dtype=torch.float32)
-        if mean_shape.shape != (self.hparams.n_vertices, 3):
-            raise InvalidOptionError(
-                f"the data's template has {mean_shape.shape[0]} vertices, the model was built for {self.hparams.n_vertices}"
-            )
+        if mean_shape.shape != (self.n_vertices, 3):
+            raise InvalidOptionError(f"the data's template has {mean_shape.shape[0]} vertices, the model was built for {self.n_vertices}")
         spectra = torch.as_tensor(np.asarray(spectra), dtype=torch.float32)
-        if spectra.ndim != 2 or spectra.shape[1] != self.hparams.k:
-            raise InvalidOptionError(f"the data's spectra have shape {tuple(spectra.shape)}, the model expects (n, {self.hparams.k})")
+        if spectra.ndim != 2 or spectra.shape[1] != self.k:
+            raise InvalidOptionError(f"the data's spectra have shape {tuple(spectra.shape)}, the model expects (n, {self.k})")
+        if spectrum.k != self.k:
+            raise InvalidOptionError(f"the data's spectra have k={spectrum.k}, the model was built for k={self.k}")
         self.mean_shape.copy_(mean_shape)
-        if self.hparams.get("scale_shapes", True) and train_shapes is not None:
+        if self.scale_shapes and train_shapes is not None:
             x = torch.as_tensor(np.asarray(train_shapes), dtype=torch.float32)
             self.shape_scale.copy_(((x - mean_shape) ** 2).sum(-1).mean().sqrt().clamp_min(1e-12))
         t = self._raw_transform(spectra)
         self.spectrum_mean.copy_(t.mean(0))
         self.spectrum_std.copy_(t.std(0).clamp_min(1e-8))
-        self.info = {
-            "faces": np.asarray(faces, dtype=np.int64).tolist(),
-            "discretization": discretization,
-            "normalize": normalize,
-            "dataset": dataset,
-            "examples": dict(examples or {}),
+        self.spec = spectrum
+        self.template_faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+        self.dataset = dataset
+        self.examples = {name: list(map(float, ev)) for name, ev in (examples or {}).items()}
+
+    def metadata(self) -> dict[str, Any]:
+        """What the checkpoint stores beside the weights (plain Python, readable without hearshape's classes)."""
+        return {
+            "spectrum": self.spec.to_dict() if self.spec else None,
+            "faces": self.template_faces.tolist(),
+            "dataset": self.dataset,
+            "examples": dict(self.examples),
         }
 
-    def on_save_checkpoint(self, checkpoint: dict) -> None:
-        checkpoint["hearshape"] = self.info
+    def load_metadata(self, meta: Mapping[str, Any]) -> None:
+        meta = dict(meta or {})
+        if meta.get("spectrum"):
+            self.spec = SpectrumSpec.from_dict(meta["spectrum"])
+        elif "discretization" in meta:  # the layout of checkpoints before the typed spec
+            self.spec = SpectrumSpec.from_dict({"discretization": meta["discretization"], "k": self.k,
+                                                "normalize": meta.get("normalize", "none")})
+        self.template_faces = np.asarray(meta.get("faces") or np.zeros((0, 3)), dtype=np.int64).reshape(-1, 3)
+        self.dataset = meta.get("dataset")
+        self.examples = dict(meta.get("examples") or {})
 
-    def on_load_checkpoint(self, checkpoint: dict) -> None:
-        self.info = checkpoint.get("hearshape", {})
+    @property
+    def faces(self) -> np.ndarray:
+        """(F, 3) the template's faces, in which every recovered shape comes; (0, 3) for a model without a template."""
+        if self.spec is None:
+            raise InvalidOptionError("this model carries no template: it was not trained on a hearshape dataset")
+        return self.template_faces
+
+    @property
+    def spectrum_spec(self) -> SpectrumSpec:
+        if self.spec is None:
+            raise InvalidOptionError("this model carries no spectrum specification: it was not trained on a hearshape dataset")
+        return self.spec
+
+    @property
+    def discretization(self):
+        """The Discretization the model's spectra come from (recovery must use the same)."""
+        return self.spectrum_spec.build()
 
     # -- spectrum transform ---------------------------------------------------------------------------
 
     def _raw_transform(self, evals: torch.Tensor) -> torch.Tensor:
-        return torch.log(evals.clamp_min(1e-12)) if self.hparams.spectrum_transform == "log" else evals
+        return torch.log(evals.clamp_min(1e-12)) if self.spectrum_transform == "log" else evals
 
     def transform(self, evals: torch.Tensor) -> torch.Tensor:
         """Eigenvalues (B, k) to what pi takes and rho gives."""
         t = self._raw_transform(evals)
-        if self.hparams.spectrum_transform == "standardize":
+        if self.spectrum_transform == "standardize":
             t = (t - self.spectrum_mean) / self.spectrum_std
         return t
 
     def untransform(self, t: torch.Tensor) -> torch.Tensor:
-        if self.hparams.spectrum_transform == "standardize":
+        if self.spectrum_transform == "standardize":
             t = t * self.spectrum_std + self.spectrum_mean
-        return torch.exp(t) if self.hparams.spectrum_transform == "log" else t
+        return torch.exp(t) if self.spectrum_transform == "log" else t
 
     # -- the networks ---------------------------------------------------------------------------------
 
@@ -182,75 +271,15 @@ class SpectralAutoencoder(L.LightningModule):
         """Shapes from spectra: ``D(pi(lam))``, (B, k) -> (B, V, 3)."""
         return self.decode(self.pi(self.transform(evals)))
 
-    # -- training -------------------------------------------------------------------------------------
-
-    def _recon(self, pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        return ((pred - target) ** 2).mean(dim=2).sum(dim=1)  # (B,): sum over vertices, mean over xyz
-
-    def _shared_step(self, batch: dict, stage: str) -> torch.Tensor:
-        x = batch["verts"]  # (B, V, 3)
-        z = self.encode(batch["points"] if self.point_input else x)  # (B, d)
-        x_hat = self.decode(z)
-        recon = chamfer(x_hat, x) if self.point_input else self._recon(x_hat, x)
-        lam_in = self.transform(batch["evals_in"])  # what pi reads (sometimes from a remeshed copy)
-        lam = self.transform(batch["evals"])  # the shape's own spectrum, rho's target
-        loss_rho = ((self.rho(z) - lam) ** 2).mean(dim=1)
-        z_pi = self.pi(lam_in)
-        loss_pi = ((z_pi - z) ** 2).mean(dim=1)
-        hp = self.hparams
-        loss = hp.w_recon * recon.mean() + hp.w_rho * loss_rho.mean() + hp.w_pi * loss_pi.mean()
-        logs = {"loss_recon": recon.mean(), "loss_rho": loss_rho.mean(), "loss_pi": loss_pi.mean()}
-        if hp.w_decode_pi:
-            loss_dpi = self._recon(self.decode(z_pi), x)
-            loss = loss + hp.w_decode_pi * loss_dpi.mean()
-            logs["loss_decode_pi"] = loss_dpi.mean()
-        if stage != "train":
-            logs["shape_error"] = ((self.decode(z_pi) - x) ** 2).sum(dim=2).mean()
-        logs["loss"] = loss
-        B = x.shape[0]
-        self.log_dict({f"{stage}/{k}": v for k, v in logs.items()}, prog_bar=False, batch_size=B, sync_dist=stage != "train")
-        if stage == "train":
-            self.log("loss", loss, prog_bar=True, logger=False, batch_size=B)
-        return loss
-
-    def training_step(self, batch, batch_idx):
-        return self._shared_step(batch, "train")
-
-    def validation_step(self, batch, batch_idx):
-        return self._shared_step(batch, "val")
-
-    def test_step(self, batch, batch_idx):
-        return self._shared_step(batch, "test")
-
-    def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.hparams.lr)
-
     # -- use ------------------------------------------------------------------------------------------
-
-    @property
-    def faces(self) -> np.ndarray:
-        """(F, 3) the template's faces, in which every recovered shape comes."""
-        if "faces" not in self.info:
-            raise InvalidOptionError("this model carries no template faces: it was not trained on a hearshape dataset")
-        return np.asarray(self.info["faces"], dtype=np.int64)
-
-    @property
-    def discretization(self):
-        """The discretization the model's spectra come from (recovery must use the same)."""
-        from hearshape.spectrum import resolve_discretization
-
-        if "discretization" not in self.info:
-            raise InvalidOptionError("this model carries no discretization: it was not trained on a hearshape dataset")
-        return resolve_discretization(self.info["discretization"])
 
     def check_spectrum(self, evals) -> np.ndarray:
         """(k,) or (B, k) eigenvalues as float32 (B, k); anything else is a clear error."""
         a = np.asarray(evals, dtype=np.float64)
         if a.ndim == 1:
             a = a[None]
-        k = self.hparams.k
-        if a.ndim != 2 or a.shape[1] != k:
-            raise InvalidOptionError(f"this model takes spectra of k={k} eigenvalues, got shape {np.shape(evals)}")
+        if a.ndim != 2 or a.shape[1] != self.k:
+            raise InvalidOptionError(f"this model takes spectra of k={self.k} eigenvalues, got shape {np.shape(evals)}")
         if not np.all(np.isfinite(a)):
             raise InvalidOptionError("the spectrum should be finite, got NaN or inf")
         if np.any(a <= 0):
@@ -259,20 +288,72 @@ class SpectralAutoencoder(L.LightningModule):
             raise InvalidOptionError("eigenvalues should ascend, got an unsorted spectrum")
         return a.astype(np.float32)
 
-    @torch.no_grad()
-    def recover(self, evals) -> np.ndarray:
-        """Shapes from spectra in one forward pass: (k,) or (B, k) eigenvalues to (B, V, 3) vertices."""
-        a = torch.from_numpy(self.check_spectrum(evals)).to(self.device)
+    def _eval(self, fn):
         was = self.training
         self.eval()
         try:
-            return self(a).cpu().numpy().astype(np.float64)
+            with torch.no_grad():
+                return fn()
         finally:
             self.train(was)
 
-    @torch.no_grad()
+    def _tensor_device(self) -> torch.device:
+        return self.mean_shape.device
+
+    def recover(self, evals) -> np.ndarray:
+        """Shapes from spectra in one forward pass: (k,) or (B, k) eigenvalues to (B, V, 3) vertices."""
+        a = torch.from_numpy(self.check_spectrum(evals)).to(self._tensor_device())
+        return self._eval(lambda: self(a).cpu().numpy().astype(np.float64))
+
+    def _points(self, shape) -> torch.Tensor:
+        """(1, N, 3) points of a point cloud (or a mesh's vertices) for the point encoder."""
+        if not self.point_input:
+            raise InvalidShapeError(
+                f"the input is a point cloud ({shape.n_points} points) and this model reads {self.spectrum_spec.discretization} "
+                "spectra of meshes (a dense model); use a point-cloud model (trained with PointNetEncoder), or a mesh"
+            )
+        if shape.n_points < MIN_POINTS:
+            raise InvalidShapeError(f"too few points for this point-cloud model: {shape.n_points} (at least {MIN_POINTS})")
+        return torch.tensor(np.array(shape.points), dtype=torch.float32, device=self._tensor_device())[None]
+
+    def code_of(self, x) -> torch.Tensor:
+        """The latent code (1, d) of an input, by the one rule of every task (see the module docstring):
+        a spectrum (k,) or a mesh of any connectivity through pi, a point cloud through the point encoder."""
+        from hearshape.shapes import Mesh, PointCloud
+        from hearshape.task import as_input
+
+        x = as_input(x)
+        if isinstance(x, PointCloud):
+            return self._eval(lambda: self.encode(self._points(x)))
+        if isinstance(x, Mesh):
+            x = self.spectrum_spec.compute(x)
+        if not isinstance(x, np.ndarray):
+            raise InvalidShapeError(f"expected a spectrum, a mesh or a point cloud, got a {getattr(x, 'noun', type(x).__name__)}")
+        lam = torch.from_numpy(self.check_spectrum(x)).to(self._tensor_device())
+        return self._eval(lambda: self.pi(self.transform(lam)))
+
+    def shape_of(self, x) -> np.ndarray:
+        """``D(code_of(x))``: the (V, 3) vertices the model answers for an input, in the template's connectivity."""
+        z = self.code_of(x)
+        return self._eval(lambda: self.decode(z)[0].cpu().numpy().astype(np.float64))
+
+    def spectrum_of(self, x) -> np.ndarray:
+        """The (k,) spectrum the model reads for an input: a mesh's own spectrum as the spec says
+        (any connectivity), a point cloud's estimate ``rho(E(P))``, or a spectrum checked as it is."""
+        from hearshape.shapes import Mesh, PointCloud
+        from hearshape.task import as_input
+
+        x = as_input(x)
+        if isinstance(x, Mesh):
+            return self.spectrum_spec.compute(x)
+        if isinstance(x, PointCloud):
+            return self.estimate_spectrum(x)
+        if isinstance(x, np.ndarray):
+            return self.check_spectrum(x)[0].astype(np.float64)
+        raise InvalidShapeError(f"expected a spectrum, a mesh or a point cloud, got a {getattr(x, 'noun', type(x).__name__)}")
+
     def estimate_spectrum(self, shape) -> np.ndarray:
-        """``rho(E(X))``: the spectrum of a shape from the network, (k,).
+        """``rho(E(X))``, sorted ascending: the network's spectrum of a shape, (k,).
 
         A dense model takes a Mesh in the template's connectivity; a point model takes a PointCloud
         (or a mesh's vertices).
@@ -281,21 +362,49 @@ class SpectralAutoencoder(L.LightningModule):
 
         if self.point_input:
             if not isinstance(shape, (PointCloud, Mesh)):
-                raise InvalidOptionError(f"this point-cloud model takes a PointCloud, got {type(shape).__name__}")
-            if shape.n_points < 16:
-                raise InvalidOptionError(f"too few points for a spectrum estimate: {shape.n_points} (at least 16)")
+                raise InvalidShapeError(f"this point-cloud model takes a PointCloud, got {type(shape).__name__}")
+            x = self._points(shape)
         else:
             if not isinstance(shape, Mesh):
-                raise InvalidOptionError(f"this dense model takes a Mesh in its template's connectivity, got {type(shape).__name__}")
-            if len(shape.verts) != self.hparams.n_vertices:
-                raise InvalidOptionError(
-                    f"this dense model takes meshes of its template's {self.hparams.n_vertices} vertices, got "
+                raise InvalidShapeError(f"this dense model takes a Mesh in its template's connectivity, got {type(shape).__name__}")
+            if len(shape.verts) != self.n_vertices:
+                raise InvalidShapeError(
+                    f"this dense model takes meshes of its template's {self.n_vertices} vertices, got "
                     f"{len(shape.verts)}; recover from its spectrum instead (hearshape recover --mesh)"
                 )
-        x = torch.tensor(np.array(shape.points), dtype=torch.float32, device=self.device)[None]
-        was = self.training
-        self.eval()
-        try:
-            return self.untransform(self.rho(self.encode(x)))[0].cpu().numpy().astype(np.float64)
-        finally:
-            self.train(was)
+            x = torch.tensor(np.array(shape.verts), dtype=torch.float32, device=self._tensor_device())[None]
+        est = self._eval(lambda: self.untransform(self.rho(self.encode(x)))[0].cpu().numpy().astype(np.float64))
+        return np.sort(est)  # rho's outputs need not ascend; a spectrum does, and pi was trained on ascending ones
+
+
+def read_checkpoint(path: str | os.PathLike) -> SpectralModel:
+    """A SpectralModel, in eval mode, from a checkpoint that training wrote: plain ``torch.load``, no Lightning.
+
+    The networks are rebuilt from the checkpoint's hyperparameters (classes, registered names or
+    ``class_path``/``init_args``), the weights loaded, and the metadata (spec, template, examples) read.
+    """
+    import inspect
+
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+        hp = dict(ckpt["hyper_parameters"])
+        state = ckpt["state_dict"]
+    except Exception as exc:
+        raise ShapeIOError(f"{path}: not a readable hearshape checkpoint ({type(exc).__name__}: {exc})") from None
+    params = inspect.signature(SpectralModel).parameters
+    try:
+        model = SpectralModel(**{k: v for k, v in hp.items() if k in params})
+        model.load_state_dict(state)
+    except Exception as exc:
+        raise ShapeIOError(f"{path}: its networks do not fit this hearshape ({type(exc).__name__}: {exc})") from None
+    model.load_metadata(ckpt.get("hearshape") or {})
+    return model.eval()
+
+
+def __getattr__(name: str):
+    # SpectralAutoencoder is the training module; it imports Lightning, so it loads only when asked for
+    if name == "SpectralAutoencoder":
+        from hearshape.autoencoder import SpectralAutoencoder
+
+        return SpectralAutoencoder
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

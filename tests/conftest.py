@@ -63,7 +63,7 @@ def square_eigenvalues(k: int) -> np.ndarray:
 def _train_tiny(out: Path, encoder: str = "MLPEncoder", steps: int = 400):
     import lightning as L
 
-    from hearshape.model import SpectralAutoencoder
+    from hearshape.autoencoder import SpectralAutoencoder
     from hearshape.plugins.datasets.synthetic import SyntheticShapes
     from hearshape.registry import default_registry
 

@@ -11,7 +11,8 @@ import hearshape
 from hearshape import InvalidOptionError
 from hearshape.data import RESOLUTIONS
 from hearshape.evaluate import NearestNeighbour, evaluate, shape_error, spectrum_error, write_report
-from hearshape.model import SpectralAutoencoder, chamfer
+from hearshape.autoencoder import SpectralAutoencoder
+from hearshape.model import chamfer
 from hearshape.plugins.datasets.synthetic import SyntheticShapes, deform, fibonacci_sphere
 
 REG = hearshape.default_registry()
@@ -139,7 +140,7 @@ def test_checkpoint_round_trip(tiny, tmp_path):
     evals = data.evals["test"][:3]
     np.testing.assert_allclose(loaded.recover(evals), model.recover(evals), atol=1e-6)
     np.testing.assert_array_equal(loaded.faces, data.collection.faces)
-    assert loaded.discretization.name == "LinearFEM" and loaded.hparams.k == 12
+    assert loaded.discretization.name == "LinearFEM" and loaded.k == 12
     # recover from a mesh of another connectivity: its spectrum comes from the model's own discretization
     remesh = data.collection.test_remeshed["500"][0]
     spec = hearshape.spectrum(remesh, loaded.discretization, k=12)
@@ -163,7 +164,7 @@ def test_corrupted_checkpoint_and_checksum_mismatch(tiny, tmp_path):
     from hearshape.training import sha256
 
     reg.write_text(f"models:\n  tiny:\n    file: {ckpt}\n    sha256: {sha256(ckpt)}\n")
-    assert hearshape.load_model("tiny", registry_path=reg).hparams.k == 12
+    assert hearshape.load_model("tiny", registry_path=reg).k == 12
     with pytest.raises(hearshape.UnknownComponentError, match="no model named 'nope'.*registered models: tiny"):
         hearshape.load_model("nope", registry_path=reg)
 

@@ -1,0 +1,114 @@
+"""Training the spectral autoencoder: the LightningModule over :class:`hearshape.model.SpectralModel`.
+
+Losses (the reference implementation's, PAPER.md), weights in config:
+
+- reconstruction ``||D(E(X)) - X||^2`` summed over vertices, averaged over the 3 coordinates (Chamfer
+  distance instead for point encoders, whose input has no vertex order);
+- ``w_rho * mean_k (rho(E(X)) - lam)^2`` and ``w_pi * mean_d (pi(lam) - E(X))^2``, both 1e-4;
+- optionally ``w_decode_pi * ||D(pi(lam)) - X||^2``, off by default.
+
+The reference sums each term over the batch; hearshape averages over the batch instead, which Adam
+does not see (a constant factor) and which keeps logged losses comparable across batch sizes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Literal
+
+import lightning as L
+import torch
+
+from hearshape.model import SpectralModel, chamfer
+from hearshape.nn import Decoder, Encoder, Mapper
+
+__all__ = ["SpectralAutoencoder"]
+
+
+class SpectralAutoencoder(SpectralModel, L.LightningModule):
+    """The spectral autoencoder with pi and rho, trained jointly (the paper's networks and losses).
+
+    Parameters
+    ----------
+    n_vertices, k, latent_dim, encoder, decoder, pi, rho, spectrum_transform, scale_shapes : as
+        :class:`hearshape.model.SpectralModel`
+    lr : Adam's learning rate
+    w_recon, w_rho, w_pi, w_decode_pi : loss weights
+    """
+
+    def __init__(
+        self,
+        n_vertices: int,
+        k: int = 30,
+        latent_dim: int = 30,
+        encoder: Callable[[int, int], Encoder] | None = None,
+        decoder: Callable[[int, int], Decoder] | None = None,
+        pi: Callable[[int, int], Mapper] | None = None,
+        rho: Callable[[int, int], Mapper] | None = None,
+        lr: float = 1e-4,
+        w_recon: float = 1.0,
+        w_rho: float = 1e-4,
+        w_pi: float = 1e-4,
+        w_decode_pi: float = 0.0,
+        spectrum_transform: Literal["raw", "log", "standardize"] = "raw",
+        scale_shapes: bool = True,
+    ):
+        super().__init__(n_vertices, k, latent_dim, encoder, decoder, pi, rho,
+                         spectrum_transform=spectrum_transform, scale_shapes=scale_shapes)
+        self.save_hyperparameters()
+
+    # -- data statistics, from the datamodule, and the checkpoint -------------------------------------
+
+    def setup(self, stage: str) -> None:
+        dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        if dm is not None and hasattr(dm, "model_info") and stage == "fit":
+            self.attach(**dm.model_info())
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["hearshape"] = self.metadata()
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        self.load_metadata(checkpoint.get("hearshape") or {})
+
+    # -- training -------------------------------------------------------------------------------------
+
+    def _recon(self, pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        return ((pred - target) ** 2).mean(dim=2).sum(dim=1)  # (B,): sum over vertices, mean over xyz
+
+    def _shared_step(self, batch: dict, stage: str) -> torch.Tensor:
+        x = batch["verts"]  # (B, V, 3)
+        z = self.encode(batch["points"] if self.point_input else x)  # (B, d)
+        x_hat = self.decode(z)
+        recon = chamfer(x_hat, x) if self.point_input else self._recon(x_hat, x)
+        lam_in = self.transform(batch["evals_in"])  # what pi reads (sometimes from a remeshed copy)
+        lam = self.transform(batch["evals"])  # the shape's own spectrum, rho's target
+        loss_rho = ((self.rho(z) - lam) ** 2).mean(dim=1)
+        z_pi = self.pi(lam_in)
+        loss_pi = ((z_pi - z) ** 2).mean(dim=1)
+        hp = self.hparams
+        loss = hp.w_recon * recon.mean() + hp.w_rho * loss_rho.mean() + hp.w_pi * loss_pi.mean()
+        logs = {"loss_recon": recon.mean(), "loss_rho": loss_rho.mean(), "loss_pi": loss_pi.mean()}
+        if hp.w_decode_pi:
+            loss_dpi = self._recon(self.decode(z_pi), x)
+            loss = loss + hp.w_decode_pi * loss_dpi.mean()
+            logs["loss_decode_pi"] = loss_dpi.mean()
+        if stage != "train":
+            logs["shape_error"] = ((self.decode(z_pi) - x) ** 2).sum(dim=2).mean()
+        logs["loss"] = loss
+        B = x.shape[0]
+        self.log_dict({f"{stage}/{k}": v for k, v in logs.items()}, prog_bar=False, batch_size=B, sync_dist=stage != "train")
+        if stage == "train":
+            self.log("loss", loss, prog_bar=True, logger=False, batch_size=B)
+        return loss
+
+    def training_step(self, batch, batch_idx):
+        return self._shared_step(batch, "train")
+
+    def validation_step(self, batch, batch_idx):
+        return self._shared_step(batch, "val")
+
+    def test_step(self, batch, batch_idx):
+        return self._shared_step(batch, "test")
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(self.parameters(), lr=self.hparams.lr)
