@@ -45,7 +45,7 @@ def main(argv=None) -> int:
     from hearshape.training import load_model
 
     model = load_model(args.model)
-    seeds = {name: np.asarray(ev) for name, ev in model.info.get("examples", {}).items()}
+    seeds = {name: np.asarray(ev) for name, ev in model.examples.items()}
     ex = Explorer(model, seeds, out_dir=ROOT / "benchmarks" / "results" / "explored")
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -84,8 +84,8 @@ def main(argv=None) -> int:
     print(f"slider to updated shape: {rt:.1f} ms (median of {args.moves}); recovery on the server: {ss:.2f} ms")
     lines = [
         BEGIN,
-        f"`python benchmarks/explorer.py --moves {args.moves}` on {machine()}; the demo model (V = {model.hparams.n_vertices}, "
-        f"k = {model.hparams.k}), headless chromium on the same machine.",
+        f"`python benchmarks/explorer.py --moves {args.moves}` on {machine()}; the demo model (V = {model.n_vertices}, "
+        f"k = {model.k}), headless chromium on the same machine.",
         "",
         f"From an arrow key on an eigenvalue's slider to the server's new shape, sent: **{rt:.1f} ms** (median of "
         f"{args.moves} moves); of that, recovering the shape (check, pi, D): {ss:.2f} ms. The browser's redraw comes "

@@ -66,9 +66,8 @@ def main(argv=None) -> int:
 
     from hearshape.evaluate import NearestNeighbour, evaluate, shape_error, spectrum_error
     from hearshape.plugins.datasets.synthetic import N_IDENTITY, SyntheticShapes, fibonacci_sphere
-    from hearshape.plugins.tasks.isospectralize import Isospectralize
-    from hearshape.plugins.tasks.match import Match, cumulative_curve, geodesic_errors
-    from hearshape.plugins.tasks.style_transfer import StyleTransfer
+    from hearshape.plugins.tasks.match import cumulative_curve, geodesic_errors
+    from hearshape.tasks import EditSpectrum, Isospectralize, Match, StyleTransfer
     from hearshape.shapes import Mesh
     from hearshape.spectrum import spectrum
 
@@ -93,9 +92,11 @@ def main(argv=None) -> int:
             rec = dense.recover(lam[i])[0]
         t_net = (time.perf_counter() - t) / 20
         rows["hearshape"].append((shape_error(rec[None], c.test[i:i + 1]), spectrum_error(own(rec)[None], lam[i:i + 1]), t_net))
-        iso, info = Isospectralize("CubicFEM", stages=(10, 20, 30), steps=args.iso_steps)(lam[i], template)
+        r = Isospectralize("CubicFEM", stages=[10, 20, 30], steps=args.iso_steps)(None, lam[i], template)
+        iso, info = r.shape, r.info
         rows["isospectralization"].append((shape_error(iso.verts[None], c.test[i:i + 1]), info["spectral_error_after"], info["seconds"]))
-        pol, info = Isospectralize("CubicFEM", stages=(30,), steps=30)(lam[i], Mesh(rec, faces))
+        r = Isospectralize("CubicFEM", stages=[30], steps=30)(None, lam[i], Mesh(rec, faces))
+        pol, info = r.shape, r.info
         rows["hearshape + polish"].append((shape_error(pol.verts[None], c.test[i:i + 1]), info["spectral_error_after"],
                                            t_net + info["seconds"]))
         print(i, {k: v[-1] for k, v in rows.items()}, flush=True)
@@ -107,22 +108,24 @@ def main(argv=None) -> int:
     # -- matching -------------------------------------------------------------------------------------------
     truth = cKDTree(fibonacci_sphere(500)).query(fibonacci_sphere(1000))[1]
     nn = NearestNeighbour(data.evals["train"][data._train_idx], c.train[data._train_idx])
-    from hearshape.task import model_spectrum
+    class NearestAnswer:  # the nearest neighbour answers shape_of(mesh) as the model would
+        def shape_of(self, mesh):
+            return nn.recover(dense.spectrum_of(mesh)[None])[0]
 
     methods = {
-        "hearshape": Match(dense, refine=False),
-        "hearshape + ZoomOut": Match(dense),
-        "nearest-neighbour model + ZoomOut": Match(recover=lambda m: nn.recover(model_spectrum(dense, m)[None])[0]),
-        "descriptors (HKS + WKS)": Match(method="descriptors"),
-        "functional map + ZoomOut": Match(method="fmap"),
+        "hearshape": (Match(refine=False), dense),
+        "hearshape + ZoomOut": (Match(), dense),
+        "nearest-neighbour model + ZoomOut": (Match(), NearestAnswer()),
+        "descriptors (HKS + WKS)": (Match(method="descriptors"), None),
+        "functional map + ZoomOut": (Match(method="fmap"), None),
     }
     errs = {name: [] for name in methods}
     seconds = {name: 0.0 for name in methods}
     for p in range(args.pairs):
         a, b = c.test_remeshed["1000"][p], c.test_remeshed["500"][(p + 1) % len(c.test)]
-        for name, m in methods.items():
+        for name, (m, model) in methods.items():
             t = time.perf_counter()
-            p2p = m(a, b)
+            p2p = m(model, a, b)["p2p"]
             seconds[name] += time.perf_counter() - t
             errs[name].append(geodesic_errors(p2p, truth, b))
     res["matching"] = {}
@@ -137,26 +140,23 @@ def main(argv=None) -> int:
     # -- style transfer ---------------------------------------------------------------------------------------
     train_t, test_t = data.parameters()
     st = {"style transfer": [], "pose donor's recovery": [], "style donor's recovery": []}
-    transfer = StyleTransfer(dense)
+    transfer = StyleTransfer()
     for p in range(args.pairs):
         # pose donor: a held-out shape at 1000 vertices; style donor: a training identity, in its own random mesh
         i, j = p, int(data._train_idx[(7 * p) % len(data._train_idx)])
         want = data.generate(np.concatenate([train_t[j][:N_IDENTITY], test_t[i][N_IDENTITY:]])[None])
         pose, style = c.test_remeshed["1000"][i], c.train_alt[j]
-        shape, info = transfer(pose, style)
+        shape = transfer(dense, pose, style).shape
         st["style transfer"].append(shape_error(shape.verts[None], want))
         st["pose donor's recovery"].append(shape_error(dense.recover(lam[i])[0][None], want))
         st["style donor's recovery"].append(shape_error(dense.recover(data.evals["train"][j])[0][None], want))
     res["style_transfer"] = {k: float(np.mean(v)) for k, v in st.items()}
 
     # -- an edit of the spectrum, as an explorer makes one per slider move ------------------------------------
-    from hearshape.plugins.tasks.edit_spectrum import EditSpectrum
-
-    edit = EditSpectrum(dense)
     times = []
     for r in range(50):
         t = time.perf_counter()
-        edit(lam[0], scale={(0, 10): 1 + 0.002 * r})
+        EditSpectrum(scale=[f"0:10*{1 + 0.002 * r}"])(dense, lam[0])
         times.append(time.perf_counter() - t)
     res["edit_ms"] = 1e3 * float(np.median(times))
 

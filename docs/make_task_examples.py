@@ -64,10 +64,13 @@ def main(argv=None) -> int:
             return code
     import shutil
 
+    from hearshape.checkpoints import load_model
     from hearshape.figures import superres_figure
-    from hearshape.training import load_model
+    from hearshape.tasks import SuperResolution
 
-    superres_figure(load_model(m), [c.test_remeshed[r][0] for r in ("1000", "500", "200")], c.test[0], img / "demo_superres.png")
+    model = load_model(m)
+    lows = [c.test_remeshed[r][0] for r in ("1000", "500", "200")]
+    superres_figure(lows, [SuperResolution()(model, low).shape for low in lows], c.test[0], img / "demo_superres.png")
     for name in ("recovered.png", "error_vs_resolution.png"):  # the demo's own figures, for the README
         if (demo / name).exists():
             shutil.copyfile(demo / name, img / f"demo_{name}")

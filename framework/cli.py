@@ -17,10 +17,10 @@ from jsonargparse import ActionConfigFile, ArgumentParser
 
 from hearshape.discretization import Discretization
 from hearshape.errors import HearshapeError
-from hearshape.task import add_model, check_spectrum_info, is_spectrum_file, model_spectrum, read_spectrum
-from hearshape.io import FORCE, atomic_path, load
+from hearshape.io import FORCE, load
 from hearshape.registry import KINDS, default_registry
 from hearshape.spectrum import DEFAULT_DISCRETIZATION, spectra
+from hearshape.spectrum_files import write_spectra
 
 __all__ = ["main", "run", "build_parser"]
 
@@ -79,17 +79,6 @@ def _demo_parser() -> ArgumentParser:
     return p
 
 
-def _recover_parser() -> ArgumentParser:
-    p = _parser(description="Recover a shape from a spectrum, or from a mesh or point cloud of any resolution.")
-    add_model(p)
-    p.add_argument("--spectrum", type=Optional[str], default=None, help="JSON (as hearshape spectrum writes) or NPZ")
-    p.add_argument("--index", type=int, default=0, help="which spectrum of a file that holds several")
-    p.add_argument("--mesh", type=Optional[str], default=None, help="a mesh or point cloud whose spectrum to recover from")
-    p.add_argument("--out", type=str, required=True, help="the recovered mesh (.ply, .obj, .off, .npz)")
-    p.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")
-    return p
-
-
 def _register_parser() -> ArgumentParser:
     p = _parser(description="Add a trained model to registry.yaml: its file, sha256, dataset, discretization and k.")
     p.add_argument("name", type=str, help="the name hearshape recover --model NAME will use")
@@ -101,7 +90,7 @@ def _register_parser() -> ArgumentParser:
 
 def _explore_parser() -> ArgumentParser:
     p = _parser(description="A spectrum-driven shape explorer in the browser: one slider per eigenvalue, the shape follows.")
-    add_model(p)
+    p.add_argument("--model", type=str, required=True, help="a checkpoint (.ckpt) or a model named in registry.yaml")
     p.add_argument("--shape", type=Optional[str], default=None, help="a mesh (any connectivity) or spectrum file to start from")
     p.add_argument("--host", type=str, default="127.0.0.1", help="the address to bind (127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8080, help="the port")
@@ -112,7 +101,6 @@ def _explore_parser() -> ArgumentParser:
 SUBCOMMANDS = {
     "list": (_list_parser, "list registered components"),
     "spectrum": (_spectrum_parser, "compute Laplace-Beltrami spectra of shape files"),
-    "recover": (_recover_parser, "recover a shape from a spectrum or from a shape of any resolution"),
     "demo": (_demo_parser, "the main job on built-in data"),
     "register": (_register_parser, "add a trained model to registry.yaml"),
     "explore": (_explore_parser, "explore shapes by editing their spectrum, in the browser"),
@@ -150,9 +138,7 @@ def build_parser() -> ArgumentParser:
     for name, (make, help_) in SUBCOMMANDS.items():
         sub.add_subcommand(name, make(), help=help_)
     for name, task in tasks().items():
-        p = _parser(description=(task.__doc__ or "").strip())
-        task.add_arguments(p)
-        sub.add_subcommand(name, p, help=task.summary())
+        sub.add_subcommand(name, task.parser(), help=task.summary())
     return parser
 
 
@@ -181,19 +167,8 @@ def cmd_spectrum(cfg, disc: Discretization) -> int:
         workers=cfg.workers, cache=cfg.cache, progress=sys.stderr.isatty(), factorization=cfg.factorization, names=cfg.paths,
     )
     if out is not None:
-        with atomic_path(out, overwrite=cfg.overwrite) as tmp:
-            np.savez(
-                tmp,
-                paths=np.array(cfg.paths),
-                eigenvalues=np.stack([r.eigenvalues for r in results]),
-                n_vertices=np.array([r.n_vertices for r in results]),
-                n_dofs=np.array([r.n_dofs for r in results]),
-                area=np.array([r.area for r in results]),
-                seconds=np.array([r.seconds for r in results]),
-                config=json.dumps(
-                    {"discretization": disc.name, "options": disc.options, "k": cfg.k, "normalize": cfg.normalize}
-                ),
-            )
+        config = {"discretization": disc.name, "options": disc.options, "k": cfg.k, "normalize": cfg.normalize}
+        write_spectra(out, results, cfg.paths, config, overwrite=cfg.overwrite)
     if cfg.format == "json":
         for path, r in zip(cfg.paths, results):
             print(json.dumps(r.to_json(path=path)))
@@ -224,60 +199,18 @@ def cmd_demo(cfg) -> int:
     return 0
 
 
-def cmd_recover(cfg) -> int:
-    from hearshape.io import save
-    from hearshape.shapes import Mesh, PointCloud
-    from hearshape.training import load_model
-
-    if (cfg.spectrum is None) == (cfg.mesh is None):
-        raise CLIError("give exactly one of --spectrum FILE and --mesh FILE")
-    out = Path(cfg.out)
-    if out.exists() and not cfg.overwrite:
-        raise CLIError(f"{out} exists; pass --overwrite true to replace it")
-    model = load_model(cfg.model)
-    disc = model.discretization
-    if cfg.spectrum is not None:
-        evals, info = read_spectrum(cfg.spectrum, cfg.index)
-        check_spectrum_info(info, model, cfg.spectrum)
-        verts = model.recover(evals)[0]
-    else:
-        shape = load(cfg.mesh)
-        if isinstance(shape, PointCloud) or (model.point_input and not isinstance(shape, Mesh)):
-            if not model.point_input:
-                raise CLIError(
-                    f"{cfg.mesh} is a point cloud and this model reads {disc.name} spectra of meshes; "
-                    "use a point-cloud model (trained with PointNetEncoder)"
-                )
-            import torch
-
-            with torch.no_grad():
-                x = torch.tensor(np.array(shape.points), dtype=torch.float32)[None]
-                verts = model.decode(model.encode(x))[0].numpy().astype(float)
-        else:
-            verts = model.recover(model_spectrum(model, shape))[0]
-    faces = model.faces
-    save(out, Mesh(verts, faces) if len(faces) else PointCloud(verts), overwrite=cfg.overwrite)
-    print(f"recovered {out} (V={len(verts)}, F={len(faces)})")
-    return 0
-
-
 def cmd_explore(cfg) -> int:
     import time as _time
 
+    from hearshape.checkpoints import load_model
     from hearshape.explorer import Explorer
-    from hearshape.training import load_model
+    from hearshape.task import read_input
 
     model = load_model(cfg.model)
     seeds = {}
     if cfg.shape:
-        p = Path(cfg.shape)
-        if is_spectrum_file(p):
-            evals, info = read_spectrum(cfg.shape)
-            check_spectrum_info(info, model, cfg.shape)
-            seeds[p.name] = evals
-        else:
-            seeds[p.name] = model_spectrum(model, cfg.shape)
-    seeds.update({name: np.asarray(ev) for name, ev in model.info.get("examples", {}).items()})
+        seeds[Path(cfg.shape).name] = model.spectrum_of(read_input(cfg.shape, model))
+    seeds.update({name: np.asarray(ev) for name, ev in model.examples.items()})
     explorer = Explorer(model, seeds, out_dir=cfg.out)
     try:
         server = explorer.serve(cfg.host, cfg.port)
@@ -374,6 +307,8 @@ def main(args: list[str] | None = None) -> int:
             return 0
         _check_names(args)
         args = _expand_presets(args)
+        if args and args[0] in tasks():  # a list option takes one or more values, as it always did
+            args = [args[0], *tasks()[args[0]].normalize_args(args[1:])]
         cfg = parser.parse_args(args)
         name = cfg.subcommand
         sub = cfg[name]
@@ -382,10 +317,8 @@ def main(args: list[str] | None = None) -> int:
         if name == "spectrum":
             init = parser.instantiate(cfg)
             return cmd_spectrum(sub, init[name].discretization)
-        if name == "recover":
-            return cmd_recover(sub)
         if name in tasks():
-            return tasks()[name].run(sub)
+            return tasks()[name].main(sub)
         if name == "explore":
             return cmd_explore(sub)
         if name == "register":

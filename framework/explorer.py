@@ -2,7 +2,7 @@
 
 The page shows the shape recovered from the current spectrum and one slider per eigenvalue (a
 factor on the seed spectrum's value), seeded from a training or held-out shape or from a file.
-Moving a slider re-runs pi and D (:class:`~hearshape.plugins.tasks.edit_spectrum.EditSpectrum`) and
+Moving a slider re-runs pi and D (the registered task ``EditSpectrum``, :mod:`hearshape.tasks`) and
 updates the mesh; buttons reset the sliders, pick another shape, interpolate toward a second
 shape, and save the current shape as PLY. The state lives in :class:`Explorer`, so tests and
 scripts can drive it without a browser.
@@ -32,16 +32,16 @@ class Explorer:
     """
 
     def __init__(self, model, seeds: dict[str, np.ndarray], out_dir: str | Path = ".", factor_range=(0.7, 1.3)):
-        from hearshape.plugins.tasks.edit_spectrum import EditSpectrum
+        from hearshape.tasks import EditSpectrum
 
         if not seeds:
             raise InvalidOptionError("the explorer needs a shape to start from: pass --shape FILE (this model carries no examples)")
         self.model = model
-        self.edit = EditSpectrum(model)
+        self.edit = EditSpectrum()
         self.seeds = {name: model.check_spectrum(ev)[0].astype(np.float64) for name, ev in seeds.items()}
         self.out_dir = Path(out_dir)
         self.factor_range = tuple(float(x) for x in factor_range)
-        self.k = int(model.hparams.k)
+        self.k = int(model.k)
         self.seed_name = next(iter(self.seeds))
         self.target_name = self.seed_name
         self.factors = np.ones(self.k)
@@ -62,7 +62,7 @@ class Explorer:
 
     def _recover(self) -> np.ndarray:
         t = time.perf_counter()
-        shape, _ = self.edit(self.spectrum())
+        shape = self.edit(self.model, self.spectrum()).shape
         self.latency_ms = 1e3 * (time.perf_counter() - t)
         return shape.points
 
@@ -101,13 +101,13 @@ class Explorer:
 
     def save(self) -> Path:
         from hearshape.io import save
-        from hearshape.task import template_mesh
+        from hearshape.task import template_shape
 
         self.out_dir.mkdir(parents=True, exist_ok=True)
         i = 0
         while (self.out_dir / f"explored_{i:03d}.ply").exists():
             i += 1
-        path = save(self.out_dir / f"explored_{i:03d}.ply", template_mesh(self.model, self.verts))
+        path = save(self.out_dir / f"explored_{i:03d}.ply", template_shape(self.model, self.verts))
         self.saved.append(path)
         return path
 

@@ -119,17 +119,13 @@ def recovered_beside_truth(recovered: np.ndarray, truth: np.ndarray, faces: np.n
     )
 
 
-def superres_figure(model, inputs: list, truth: np.ndarray, path: str | Path) -> Path:
-    """Super-resolution of one shape: its low-resolution inputs above, the model's template-resolution
-    answers below, coloured by their per-vertex error against ``truth`` (V, 3)."""
-    from hearshape.shapes import Mesh
-    from hearshape.task import model_spectrum
-
-    ups = [model.recover(model_spectrum(model, m))[0] for m in inputs]
+def superres_figure(inputs: list, outputs: list, truth: np.ndarray, path: str | Path) -> Path:
+    """Super-resolution of one shape: its low-resolution inputs above, the template-resolution answers
+    (Meshes) below, coloured by their per-vertex error against ``truth`` (V, 3)."""
     return shape_grid(
-        [list(inputs), [Mesh(u, model.faces) for u in ups]], path,
-        titles=[[f"input, {len(m.verts)} vertices" for m in inputs], [f"output, {len(u)} vertices" for u in ups]],
-        values=[[None] * len(inputs), [np.linalg.norm(u - truth, axis=1) for u in ups]],
+        [list(inputs), list(outputs)], path,
+        titles=[[f"input, {m.n_points} vertices" for m in inputs], [f"output, {m.n_points} vertices" for m in outputs]],
+        values=[[None] * len(inputs), [np.linalg.norm(m.verts - truth, axis=1) for m in outputs]],
     )
 
 

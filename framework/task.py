@@ -1,22 +1,40 @@
-"""Tasks: the paper's applications, each a plain callable in Python and a subcommand of ``hearshape``.
+"""Tasks: the applications of a trained model, each a plain callable in Python and a ``hearshape`` subcommand.
 
-A task is built with what it needs once (a trained model, options) and then called on shapes,
-spectra or latent codes; what it returns is the input of the next task, so composing tasks is plain
-Python::
+The contract, the same for every task:
+
+- the constructor takes only options (no model, no data), so a task can be written in YAML
+  (``class_path``/``init_args``) and printed with ``--print_config``;
+- ``task(model, *inputs)`` runs it and returns a :class:`Result` (shapes, arrays, metadata,
+  ``.save(path)`` and ``.figure(path)``); inputs are meshes of any connectivity, point clouds, spectra
+  (k,), file paths, or the Result of another task;
+- an input reaches the model by one rule, :meth:`hearshape.model.SpectralModel.code_of`: spectra and
+  meshes through pi (a mesh through its spectrum), point clouds through the point encoder.
+
+Composing tasks is plain Python::
+
+    from hearshape.tasks import Interpolate, SuperResolution
 
     model = hearshape.load_model("runs/demo/model.ckpt")
-    high = SuperResolution(model)(hearshape.load("low.ply"))
-    frames = Interpolate(model, steps=5)(high, hearshape.load("other.ply"))
+    high = SuperResolution()(model, "low.ply")
+    frames = Interpolate(steps=5)(model, high, "other.ply")
+    frames.save("frames/")
 
-On the command line each registered task is the subcommand ``Task.command``: its options come from
-:meth:`Task.add_arguments` and :meth:`Task.run` turns parsed options into files (PLY meshes, NPZ
-arrays and, with ``--figure``, a PNG). Registered through ``hearshape_register_tasks``.
+On the command line, each registered task is the subcommand ``Task.command``: its options are
+generated from the constructor's signature and docstring (jsonargparse), its inputs come from
+:meth:`Task.add_inputs`, and :meth:`Task.main` is the one outline: refuse existing outputs, load the
+model, read the inputs, call, save atomically, draw ``--figure``, print the summary.
 """
 
 from __future__ import annotations
 
 import abc
+import inspect
 import json
+import shutil
+import tempfile
+import typing
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Optional
 
@@ -24,146 +42,185 @@ import numpy as np
 
 from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError
 
-__all__ = [
-    "Task", "model_spectrum", "as_shape", "read_spectrum", "check_spectrum_info", "is_spectrum_file",
-    "add_model", "add_out", "check_free", "template_mesh", "write_npz",
-]
+__all__ = ["Task", "Result", "as_input", "as_shape", "read_input", "check_free", "check_positive", "template_shape", "RESULT_MARKER"]
+
+RESULT_MARKER = ".hearshape-result"  # in every folder a Result writes; only such a folder is ever replaced
+SHAPE_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".npz", ".xyz", ".pcd")
 
 
-class Task(abc.ABC):
-    """One application of a trained model (or of none, for baselines).
+@dataclass
+class Result:
+    """What a task produced: shapes, arrays and metadata, with one way to save and draw them.
 
-    Subclasses set ``command`` (the subcommand's name) and implement ``__call__``,
-    :meth:`add_arguments` and :meth:`run`.
+    Attributes
+    ----------
+    task : the task's class name
+    shapes : name -> Mesh or PointCloud, in order (``result.shape`` is the first)
+    arrays : name -> array (spectra, maps, ...)
+    info : name -> JSON-ready value (errors, distances, timings)
+    message : the one-line summary the command line prints
+    sidecar : the word in ``NAME.<sidecar>.npz``, where the arrays of a one-shape result go
     """
 
-    command: ClassVar[str]
+    task: str
+    shapes: dict[str, Any] = field(default_factory=dict)
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+    message: str = ""
+    sidecar: str = "result"
+    draw: Optional[Callable[[Path], Any]] = field(default=None, repr=False, compare=False)
 
-    @abc.abstractmethod
-    def __call__(self, *args, **kwargs) -> Any:
-        """Run the task on shapes, spectra or codes; returns shapes, arrays or dicts of them."""
+    @property
+    def shape(self):
+        """The first (often the only) shape."""
+        if not self.shapes:
+            raise InvalidOptionError(f"the result of {self.task} holds no shape, only {sorted(self.arrays)}")
+        return next(iter(self.shapes.values()))
 
-    @classmethod
-    @abc.abstractmethod
-    def add_arguments(cls, parser) -> None:
-        """Add the subcommand's options to a jsonargparse parser (``--out`` and ``--overwrite`` come from the base)."""
+    def __getitem__(self, name: str):
+        if name in self.shapes:
+            return self.shapes[name]
+        if name in self.arrays:
+            return self.arrays[name]
+        if name in self.info:
+            return self.info[name]
+        raise KeyError(f"{self.task} result has no {name!r}; it has {sorted({**self.shapes, **self.arrays, **self.info})}")
 
-    @classmethod
-    @abc.abstractmethod
-    def run(cls, cfg) -> int:
-        """Run from parsed options, writing the outputs; return the exit code."""
+    def layout(self, path: str | Path) -> list[Path]:
+        """The files :meth:`save` writes for ``path``: one shape file (and its sidecar when there are
+        arrays), one ``.npz`` when there are no shapes, else a folder."""
+        p = Path(path)
+        if len(self.shapes) == 1:
+            return [p] + ([sidecar_path(p, self.sidecar)] if self.arrays else [])
+        return [p]
 
-    @classmethod
-    def summary(cls) -> str:
-        doc = (cls.__doc__ or "").strip().splitlines()
-        return doc[0] if doc else cls.command
+    def save(self, path: str | Path, *, overwrite: bool = False) -> list[Path]:
+        """Write the result; nothing half-written, nothing replaced without ``overwrite``.
+
+        One shape: a shape file at ``path`` (PLY, OBJ, OFF, ...), the arrays and info beside it in
+        ``NAME.<sidecar>.npz``. No shapes: an ``.npz`` of the arrays and info at ``path``. Several
+        shapes: a new folder ``path`` with ``NAME.ply`` per shape and ``result.npz``; an existing
+        folder is replaced only with ``overwrite`` and only when an earlier Result wrote it.
+        """
+        from hearshape.io import atomic_path, save
+
+        p = Path(path)
+        if len(self.shapes) == 1:
+            if p.suffix.lower() not in SHAPE_SUFFIXES:
+                raise ShapeIOError(f"{p}: expected a shape file ({', '.join(SHAPE_SUFFIXES)}) for the {self.task} result")
+            check_free(*self.layout(p), overwrite=overwrite)
+            written = [save(p, self.shape, overwrite=overwrite)]
+            if self.arrays:
+                written.append(write_npz(sidecar_path(p, self.sidecar), overwrite=overwrite, **self._npz()))
+            return written
+        if not self.shapes:
+            if p.suffix.lower() != ".npz":
+                raise ShapeIOError(f"{p}: the {self.task} result is arrays ({', '.join(self.arrays)}); expected an .npz path")
+            return [write_npz(p, overwrite=overwrite, **self._npz())]
+        check_free(p, overwrite=overwrite)
+        if p.exists() and not (p.is_dir() and ((p / RESULT_MARKER).exists() or not any(p.iterdir()))):
+            raise ShapeIOError(f"{p} holds other files than an earlier hearshape result's; give a new folder")
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=p.parent, prefix=f".{p.name}."))
+        try:  # a new folder beside the old, which replaces it only when every file is there
+            for name, shape in self.shapes.items():
+                save(tmp / f"{name}.ply", shape)
+            if self.arrays or self.info:
+                with atomic_path(tmp / "result.npz") as t:
+                    _savez(t, self._npz())
+            (tmp / RESULT_MARKER).write_text(json.dumps({"task": self.task, "shapes": list(self.shapes)}) + "\n")
+            if p.exists():
+                shutil.rmtree(p)
+            tmp.rename(p)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp)
+        return [p / f"{name}.ply" for name in self.shapes]
+
+    def _npz(self) -> dict[str, Any]:
+        return {**self.arrays, **({"info": self.info} if self.info else {})}
+
+    def figure(self, path: str | Path) -> Path:
+        """Draw the result to a PNG (headless matplotlib)."""
+        if self.draw is None:
+            raise InvalidOptionError(f"the {self.task} result has no figure")
+        self.draw(Path(path))
+        return Path(path)
 
 
-def as_shape(shape):
-    """A Shape from a Shape or a file path."""
-    from hearshape.io import load
+def sidecar_path(path: Path, word: str) -> Path:
+    return path.with_name(f"{path.stem}.{word}.npz")
+
+
+def _savez(path: Path, arrays: dict[str, Any]) -> None:
+    with open(path, "wb") as f:
+        np.savez(f, **{k: (json.dumps(v) if isinstance(v, dict) else np.asarray(v)) for k, v in arrays.items()})
+
+
+def write_npz(path: str | Path, *, overwrite: bool, **arrays) -> Path:
+    """Arrays (and dicts, as JSON strings) to an .npz, atomically."""
+    from hearshape.io import atomic_path
+
+    with atomic_path(path, overwrite=overwrite) as tmp:
+        _savez(tmp, arrays)
+    return Path(path)
+
+
+def as_input(x):
+    """A task's input as a Shape or a (k,) spectrum: Shapes and arrays pass, a Result gives its shape,
+    a path is read (a spectrum file as its first spectrum, anything else as a shape)."""
     from hearshape.shapes import Shape
 
-    if isinstance(shape, Shape):
-        return shape
-    if isinstance(shape, (str, Path)):
-        return load(shape)
-    raise InvalidShapeError(f"expected a Mesh, PointCloud or a file path, got {type(shape).__name__}")
+    if isinstance(x, (Shape, np.ndarray)):
+        return x
+    if isinstance(x, Result):
+        return x.shape
+    if isinstance(x, (list, tuple)) and x and all(isinstance(v, (int, float, np.floating)) for v in x):
+        return np.asarray(x, dtype=np.float64)
+    if isinstance(x, (str, Path)):
+        return read_input(x)
+    raise InvalidShapeError(f"expected a Mesh, PointCloud, spectrum, Result or file path, got {type(x).__name__}")
 
 
-def model_spectrum(model, shape) -> np.ndarray:
-    """The spectrum that ``model`` reads, of a shape of any connectivity: the model's own discretization, k
-    and normalization. A point cloud needs a point-cloud model, whose estimate rho(E(P)) is used."""
-    from hearshape.shapes import Mesh, PointCloud
-    from hearshape.spectrum import spectrum
+def read_input(path, model=None, *, spectrum: bool = False, index: int = 0):
+    """A task's input file: a spectrum file (checked against ``model.spectrum_spec`` when a model is
+    given) as its spectrum number ``index``, anything else as a shape; ``spectrum=True`` reads it
+    as a spectrum whatever it looks like (``--spectrum FILE``)."""
+    from hearshape.io import load
+    from hearshape.spectrum_files import is_spectrum_file, read_spectrum
 
-    shape = as_shape(shape)
-    if isinstance(shape, PointCloud):
-        if not model.point_input:
-            raise InvalidShapeError(
-                f"got a point cloud ({shape.n_points} points) and a dense model, which reads "
-                f"{model.discretization.name} spectra of meshes; use a point-cloud model (PointNetEncoder)"
-            )
-        return model.estimate_spectrum(shape)
-    if not isinstance(shape, Mesh):
-        raise InvalidShapeError(f"expected a mesh or a point cloud, got a {shape.noun}")
-    return spectrum(shape, model.discretization, k=model.hparams.k, normalize=model.info.get("normalize", "none")).eigenvalues
+    if spectrum or is_spectrum_file(path):
+        evals, info = read_spectrum(path, index)
+        if model is not None:
+            model.spectrum_spec.check(info, str(path))
+        return evals
+    return load(path)
+
+
+def as_shape(x):
+    """A task's input that must be a shape (not a spectrum)."""
+    from hearshape.shapes import Shape
+
+    s = as_input(x)
+    if not isinstance(s, Shape):
+        raise InvalidShapeError(f"expected a shape here, got a spectrum of {len(s)} eigenvalues")
+    return s
 
 
 def check_positive(name: str, value, minimum: int = 1) -> int:
-    if int(value) != value or value < minimum:
+    if isinstance(value, bool) or int(value) != value or value < minimum:
         raise InvalidOptionError(f"{name} should be an integer of at least {minimum}, got {value!r}")
     return int(value)
 
 
-# -- inputs and outputs shared by recover, explore and the tasks' subcommands -----------------------
-
-
-def read_spectrum(path: str, index: int = 0) -> tuple[np.ndarray, dict]:
-    """Eigenvalues and what is known of their making, from ``hearshape spectrum``'s JSON lines or NPZ."""
-    p = Path(path)
-    if not p.exists():
-        raise ShapeIOError(f"{p}: no such file")
-    if p.suffix.lower() == ".npz":
-        with np.load(p, allow_pickle=False) as z:
-            if "eigenvalues" not in z.files:
-                raise ShapeIOError(f"{p}: expected an array 'eigenvalues', got {sorted(z.files)}")
-            evals = np.atleast_2d(z["eigenvalues"])
-            info = json.loads(str(z["config"])) if "config" in z.files else {}
-    else:
-        try:
-            records = [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
-        except json.JSONDecodeError as exc:
-            raise ShapeIOError(f"{p}: not JSON lines as hearshape spectrum --format json writes ({exc})") from None
-        if not records or not all(isinstance(r, dict) and "eigenvalues" in r for r in records):
-            raise ShapeIOError(f"{p}: expected JSON objects with 'eigenvalues', one per line")
-        evals = np.array([r["eigenvalues"] for r in records], dtype=float)
-        info = records[min(index, len(records) - 1)]
-    if not 0 <= index < len(evals):
-        raise ShapeIOError(f"{p}: holds {len(evals)} spectra, --index {index} is out of range")
-    return np.asarray(evals[index], dtype=float), info
-
-
-def check_spectrum_info(info: dict, model, source) -> None:
-    """A spectrum file made with another discretization, k or normalization than the model's is an error."""
-    want = {"discretization": model.discretization.name, "k": model.hparams.k, "normalize": model.info.get("normalize", "none")}
-    for key, value in want.items():
-        if key in info and info[key] != value:
-            raise InvalidOptionError(f"{source}: the spectrum's {key} is {info[key]!r}, the model was trained on {value!r}")
-
-
-def is_spectrum_file(path) -> bool:
-    """Whether a file holds spectra (JSON lines, or an NPZ with 'eigenvalues') rather than a shape."""
-    p = Path(path)
-    if p.suffix.lower() in (".json", ".jsonl"):
-        return True
-    if p.suffix.lower() != ".npz":
-        return False
-    try:
-        with np.load(p, allow_pickle=False) as z:
-            return "eigenvalues" in z.files
-    except (OSError, ValueError):
-        return False
-
-
-def add_model(parser) -> None:
-    parser.add_argument("--model", type=str, required=True, help="a checkpoint (.ckpt) or a model named in registry.yaml")
-
-
-def add_out(parser, what: str = "the result (.ply)") -> None:
-    parser.add_argument("--out", type=str, required=True, help=what)
-    parser.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")
-    parser.add_argument("--figure", type=Optional[str], default=None, help="also draw the result to this PNG")
-
-
-def check_free(*paths: Optional[str], overwrite: bool) -> None:
+def check_free(*paths, overwrite: bool) -> None:
     """Refuse before any work when an output exists and may not be replaced."""
     for p in paths:
         if p is not None and Path(p).exists() and not overwrite:
             raise ShapeIOError(f"{p} exists; pass --overwrite true to replace it")
 
 
-def template_mesh(model, verts: np.ndarray):
+def template_shape(model, verts: np.ndarray):
     """The model's output as a shape: a mesh in the template's connectivity, or points without a template."""
     from hearshape.shapes import Mesh, PointCloud
 
@@ -171,10 +228,117 @@ def template_mesh(model, verts: np.ndarray):
     return Mesh(verts, faces) if len(faces) else PointCloud(verts)
 
 
-def write_npz(path: str | Path, *, overwrite: bool, **arrays) -> Path:
-    from hearshape.io import atomic_path
+def _list_options(cls) -> set[str]:
+    """Constructor options typed as lists: on the command line they take one or more values."""
+    out = set()
+    for name, hint in typing.get_type_hints(cls.__init__).items():
+        args = (hint,) + typing.get_args(hint)
+        if any(typing.get_origin(a) in (list, tuple) for a in args):
+            out.add(name)
+    return out
 
-    with atomic_path(path, overwrite=overwrite) as tmp:
-        with open(tmp, "wb") as f:
-            np.savez(f, **{k: (np.asarray(v) if not isinstance(v, dict) else json.dumps(v)) for k, v in arrays.items()})
-    return Path(path)
+
+class Task(abc.ABC):
+    """One application of a trained model (or of none, for baselines).
+
+    Subclasses set ``command`` (the subcommand's name), ``needs_model`` (``"required"``, ``"optional"`` or
+    ``"none"``) and ``out_help``, take their options in ``__init__`` (typed, documented in the
+    NumPy docstring: the subcommand's options come from there), and implement ``__call__`` and
+    :meth:`add_inputs` / :meth:`inputs`.
+    """
+
+    command: ClassVar[str]
+    needs_model: ClassVar[str] = "required"
+    out_help: ClassVar[str] = "the result (.ply)"
+
+    @abc.abstractmethod
+    def __call__(self, model, *inputs) -> Result:
+        """Run the task on shapes, spectra or codes; returns a Result."""
+
+    @classmethod
+    @abc.abstractmethod
+    def add_inputs(cls, parser) -> None:
+        """Add the subcommand's inputs (files) to a jsonargparse parser."""
+
+    @classmethod
+    @abc.abstractmethod
+    def inputs(cls, cfg, model) -> tuple:
+        """The parsed inputs, read, as the positional arguments of ``__call__`` after the model (None for
+        a task run without one); spectrum files are checked against ``model.spectrum_spec`` here."""
+
+    @classmethod
+    def input_options(cls, cfg) -> dict:
+        """Keyword arguments of ``__call__`` that come from the inputs (names of files, ...)."""
+        return {}
+
+    @classmethod
+    def summary(cls) -> str:
+        doc = (cls.__doc__ or "").strip().splitlines()
+        return doc[0] if doc else cls.command
+
+    # -- the command line -----------------------------------------------------------------------------
+
+    @classmethod
+    def options(cls) -> list[str]:
+        return [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
+
+    @classmethod
+    def parser(cls):
+        """The subcommand's parser: ``--config``, the inputs, ``--model``, the constructor's options, ``--out``."""
+        from jsonargparse import ActionConfigFile, ArgumentParser
+
+        p = ArgumentParser(exit_on_error=False, description=(cls.__doc__ or "").strip())
+        p.add_argument("--config", action=ActionConfigFile, help="a YAML file (or string) of these options")
+        cls.add_inputs(p)
+        if cls.needs_model != "none":
+            p.add_argument("--model", type=str if cls.needs_model == "required" else Optional[str], required=cls.needs_model == "required",
+                           default=None, help="a checkpoint (.ckpt) or a model named in registry.yaml")
+        p.add_class_arguments(cls, nested_key=None, fail_untyped=True)
+        p.add_argument("--out", type=str, required=True, help=cls.out_help)
+        p.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")
+        p.add_argument("--figure", type=Optional[str], default=None, help="also draw the result to this PNG")
+        return p
+
+    @classmethod
+    def normalize_args(cls, args: list[str]) -> list[str]:
+        """``--name a b c`` for a list option becomes ``--name [a, b, c]``, so lists read as they always did."""
+        lists = {f"--{n}" for n in _list_options(cls)}
+        out, i = [], 0
+        while i < len(args):
+            out.append(args[i])
+            if args[i] in lists and i + 1 < len(args) and not args[i + 1].lstrip().startswith("["):
+                j = i + 1
+                while j < len(args) and not args[j].startswith("--"):
+                    j += 1
+                out.append(json.dumps(args[i + 1:j]))
+                i = j
+                continue
+            i += 1
+        return out
+
+    @classmethod
+    def from_config(cls, cfg) -> Task:
+        """The task built from parsed options (its constructor's arguments)."""
+        return cls(**{name: cfg[name] for name in cls.options() if name in cfg})
+
+    @classmethod
+    def outputs(cls, cfg) -> list:
+        """The paths the command writes, refused before any work when they exist."""
+        return [cfg.out, cfg.figure]
+
+    @classmethod
+    def main(cls, cfg) -> int:
+        """The command: refuse existing outputs, load the model, read the inputs, call, save, draw, print."""
+        check_free(*cls.outputs(cfg), overwrite=cfg.overwrite)
+        task = cls.from_config(cfg)
+        model = None
+        if cls.needs_model != "none" and cfg.model:
+            from hearshape.checkpoints import load_model
+
+            model = load_model(cfg.model)
+        result = task(model, *cls.inputs(cfg, model), **cls.input_options(cfg))
+        result.save(cfg.out, overwrite=cfg.overwrite)
+        if cfg.figure:
+            result.figure(cfg.figure)
+        print(result.message or f"{cfg.out}: {result.task} done")
+        return 0

@@ -78,7 +78,10 @@ def test_superres_figure_colours_the_answers(tiny, tmp_path):
 
     data, model, _ = tiny
     c = data.collection
-    img = imread(superres_figure(model, [c.test_remeshed[r][0] for r in ("1000", "200")], c.test[0], tmp_path / "sr.png"))[..., :3]
+    from hearshape.tasks import SuperResolution
+
+    lows = [c.test_remeshed[r][0] for r in ("1000", "200")]
+    img = imread(superres_figure(lows, [SuperResolution()(model, m).shape for m in lows], c.test[0], tmp_path / "sr.png"))[..., :3]
     h, w = img.shape[:2]
     shapes = img[:, : int(w * 4.8 / 5.7)]
     red = (shapes[..., 0] - shapes[..., 2]) > 0.2

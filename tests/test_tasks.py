@@ -1,119 +1,196 @@
-"""The tasks on a tiny trained model: in Python, composed, and from the command line."""
+"""The tasks on a tiny trained model: the one contract, in Python, composed, and from the command line."""
+
+import inspect
 
 import numpy as np
 import pytest
+import yaml
 
 import hearshape
 from hearshape.cli import main
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.evaluate import NearestNeighbour, shape_error
-from hearshape.plugins.tasks.edit_spectrum import EditSpectrum
-from hearshape.plugins.tasks.estimate_spectrum import EstimateSpectrum
-from hearshape.plugins.tasks.interpolate import Interpolate
-from hearshape.plugins.tasks.style_transfer import StyleTransfer
-from hearshape.plugins.tasks.superres import SuperResolution
 from hearshape.shapes import Mesh, PointCloud
+from hearshape.task import Result, Task
+from hearshape.tasks import EditSpectrum, EstimateSpectrum, Interpolate, Recover, StyleTransfer, SuperResolution
+
+TASKS = hearshape.default_registry().names("task")
 
 
 def test_every_task_is_registered_with_a_subcommand():
     from hearshape.cli import tasks
 
-    reg = hearshape.default_registry()
-    assert {"SuperResolution", "EstimateSpectrum", "Interpolate", "EditSpectrum", "StyleTransfer", "Match",
-            "Isospectralize"} <= set(reg.names("task"))
-    assert {"superres", "estimate-spectrum", "interpolate", "edit-spectrum", "style-transfer", "match",
+    assert {"Recover", "SuperResolution", "EstimateSpectrum", "Interpolate", "EditSpectrum", "StyleTransfer", "Match",
+            "Isospectralize"} <= set(TASKS)
+    assert {"recover", "superres", "estimate-spectrum", "interpolate", "edit-spectrum", "style-transfer", "match",
             "isospectralize"} <= set(tasks())
+    import hearshape.tasks
+
+    assert set(dir(hearshape.tasks)) == set(TASKS) and hearshape.tasks.Match is hearshape.default_registry().get("task", "Match")
+    with pytest.raises(ImportError):
+        from hearshape.tasks import NoSuchTask  # noqa: F401
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_task_contract_options_in_the_constructor_and_a_parser_from_its_signature(name, tmp_path):
+    """Options only in __init__ (every one typed and documented), defaults written once: the
+    subcommand's defaults are the signature's, and a YAML config of class_path/init_args builds it."""
+    from jsonargparse import ArgumentParser
+
+    cls = hearshape.default_registry().get("task", name)
+    params = [p for p in inspect.signature(cls.__init__).parameters.values() if p.name != "self"]
+    assert all(p.annotation is not inspect.Parameter.empty for p in params), name
+    assert "model" not in [p.name for p in params], "a task's constructor takes only options"
+    parser = cls.parser()
+    defaults = parser.get_defaults()
+    for p in params:
+        assert defaults[p.name] == p.default, (name, p.name)
+        assert p.name in (cls.__doc__ or ""), f"{name}: option {p.name} is not documented in the docstring"
+    # the same options as a class_path/init_args config, as YAML users write them
+    cfg_parser = ArgumentParser(exit_on_error=False)
+    cfg_parser.add_argument("--task", type=Task)
+    init = {p.name: p.default for p in params}
+    text = yaml.safe_dump({"task": {"class_path": name, "init_args": init}})
+    cfg = cfg_parser.parse_string(text)
+    task = cfg_parser.instantiate(cfg).task
+    assert type(task) is cls
+    again = cfg_parser.parse_string(cfg_parser.dump(cfg))
+    assert again.task == cfg.task
 
 
 def test_superres_gives_the_template_resolution_in_correspondence(tiny):
     data, model, _ = tiny
     c = data.collection
-    task = SuperResolution(model)
+    task = SuperResolution()
     low = c.test_remeshed["1000"]
-    out = [task(m) for m in low]
-    assert all(isinstance(o, Mesh) and len(o.verts) == 642 and np.array_equal(o.faces, c.faces) for o in out)
-    assert np.allclose(out[0].verts, model.recover(data.evals["test_1000"][0])[0], atol=1e-5)
-    err = shape_error(np.stack([o.verts for o in out]), c.test)
+    out = [task(model, m) for m in low]
+    assert all(isinstance(o, Result) and isinstance(o.shape, Mesh) for o in out)
+    assert all(len(o.shape.verts) == 642 and np.array_equal(o.shape.faces, c.faces) for o in out)
+    assert np.allclose(out[0].shape.verts, model.recover(data.evals["test_1000"][0])[0], atol=1e-5)
+    err = shape_error(np.stack([o.shape.verts for o in out]), c.test)
     nn = NearestNeighbour(data.evals["train"][data._train_idx], c.train[data._train_idx])
     nn_err = shape_error(nn.recover(data.evals["test_1000"]), c.test)
     assert err < nn_err, (err, nn_err)
     with pytest.raises(InvalidShapeError, match="point cloud .* dense model"):
-        task(PointCloud(c.test_points[0]))
+        task(model, PointCloud(c.test_points[0]))
+
+
+def test_one_rule_for_point_clouds_in_every_task(tiny_points):
+    """A point cloud enters through the point encoder, z = E(P), in recover, superres, interpolate,
+    style transfer and edit-spectrum alike; a mesh through pi of its spectrum."""
+    import torch
+
+    data, model, _ = tiny_points
+    c = data.collection
+    P = PointCloud(c.test_points[0])
+    with torch.no_grad():
+        z = model.encode(torch.tensor(np.array(P.points), dtype=torch.float32)[None])
+        expected = model.decode(z)[0].numpy()
+        rho = np.sort(model.untransform(model.rho(z))[0].numpy())
+    assert np.allclose(Recover()(model, P).shape.verts, expected, atol=1e-5)
+    assert np.allclose(SuperResolution()(model, P).shape.verts, expected, atol=1e-5)
+    assert np.allclose(Interpolate(steps=2)(model, P, c.test_remeshed["500"][0])["step_000"].verts, expected, atol=1e-5)
+    assert np.allclose(model.spectrum_of(P), rho, atol=1e-5)
+    edited = EditSpectrum()(model, P)
+    assert np.allclose(edited.arrays["original"], rho, atol=1e-5)
+    mesh = c.test_remeshed["500"][0]
+    assert np.allclose(Recover()(model, mesh).shape.verts, model.recover(model.spectrum_spec.compute(mesh))[0], atol=1e-5)
+
+
+def test_recover_many_inputs_in_one_batch(tiny, tmp_path):
+    data, model, _ = tiny
+    c = data.collection
+    inputs = [c.test_remeshed["500"][0], c.test_remeshed["200"][1], data.evals["test"][2]]
+    many = Recover()(model, *inputs, names=["a", "b", "c"])
+    assert list(many.shapes) == ["a", "b", "c"]
+    for name, x in zip("abc", inputs):
+        assert np.allclose(many[name].verts, Recover()(model, x).shape.verts, atol=1e-5)
+    written = many.save(tmp_path / "out")
+    assert sorted(p.name for p in written) == ["a.ply", "b.ply", "c.ply"] and all(p.exists() for p in written)
+    with pytest.raises(hearshape.ShapeIOError, match="exists"):
+        many.save(tmp_path / "out")
+    assert len(many.save(tmp_path / "out", overwrite=True)) == 3  # an earlier result's folder may be replaced
 
 
 def test_estimate_spectrum_from_points(tiny_points, tiny):
     data, model, _ = tiny_points
     c = data.collection
-    est = EstimateSpectrum(model)(PointCloud(c.test_points[0]))
-    assert set(est) == {"model", "point_cloud_laplacian"}
+    est = EstimateSpectrum()(model, PointCloud(c.test_points[0]))
+    assert set(est.arrays) == {"model", "point_cloud_laplacian"} and not est.shapes
     assert est["model"].shape == (12,) and est["point_cloud_laplacian"].shape == (12,)
     truth = data.evals["test"][0]
     assert np.abs(est["model"] - truth).sum() < np.abs(data.evals["train"].mean(0) * 3 - truth).sum()
+    scored = EstimateSpectrum()(model, PointCloud(c.test_points[0]), Mesh(c.test[0], c.faces))
+    assert np.allclose(scored["truth"], truth, rtol=1e-6) and scored["error_model"] < scored["error_point_cloud_laplacian"]
     with pytest.raises(InvalidShapeError, match="needs a point-cloud model"):
-        EstimateSpectrum(tiny[1])
-    with pytest.raises(InvalidShapeError, match="too few points for a spectrum estimate: 5"):
-        EstimateSpectrum(model)(PointCloud(c.test_points[0][:5]))
+        EstimateSpectrum()(tiny[1], PointCloud(c.test_points[0]))
+    with pytest.raises(InvalidShapeError, match="too few points for this point-cloud model: 5"):
+        EstimateSpectrum()(model, PointCloud(c.test_points[0][:5]))
 
 
 def test_interpolation_ends_are_the_inputs_recoveries(tiny):
     data, model, _ = tiny
     c = data.collection
     a, b, d = c.test_remeshed["500"][0], c.test_remeshed["1000"][1], data.evals["test"][2]
-    rec = lambda s: SuperResolution(model)(s).verts  # noqa: E731
+    rec = lambda s: SuperResolution()(model, s).shape.verts  # noqa: E731
     for space in ("latent", "spectrum"):
-        seq = Interpolate(model, steps=4, space=space)(a, b)
-        assert len(seq) == 4
-        assert np.allclose(seq[0].verts, rec(a), atol=1e-5) and np.allclose(seq[-1].verts, rec(b), atol=1e-5)
-        assert not np.allclose(seq[1].verts, seq[2].verts)
-        grid = Interpolate(model, steps=3, space=space)(a, b, a, d)
-        assert len(grid) == 3 and all(len(r) == 3 for r in grid)
-        assert np.allclose(grid[0][2].verts, rec(b), atol=1e-5)
-        assert np.allclose(grid[2][2].verts, model.recover(d)[0], atol=1e-5)
-    with pytest.raises(InvalidOptionError, match="got three"):
-        Interpolate(model)(a, b, a)
+        seq = Interpolate(steps=4, space=space)(model, a, b)
+        assert list(seq.shapes) == ["step_000", "step_001", "step_002", "step_003"]
+        assert np.allclose(seq["step_000"].verts, rec(a), atol=1e-5) and np.allclose(seq["step_003"].verts, rec(b), atol=1e-5)
+        assert not np.allclose(seq["step_001"].verts, seq["step_002"].verts)
+        grid = Interpolate(steps=3, space=space)(model, a, b, a, d)
+        assert len(grid.shapes) == 9
+        assert np.allclose(grid["row_0_col_2"].verts, rec(b), atol=1e-5)
+        assert np.allclose(grid["row_2_col_2"].verts, model.recover(d)[0], atol=1e-5)
+    with pytest.raises(InvalidOptionError, match="got 3"):
+        Interpolate()(model, a, b, a)
     with pytest.raises(InvalidOptionError, match="steps should be"):
-        Interpolate(model, steps=1)
+        Interpolate(steps=1)
     with pytest.raises(InvalidOptionError, match="space should be"):
-        Interpolate(model, space="pixels")
+        Interpolate(space="pixels")
 
 
 def test_edit_spectrum(tiny):
     data, model, _ = tiny
     lam = data.evals["test"][0]
-    task = EditSpectrum(model)
-    same, lam0 = task(lam)
-    assert np.allclose(same.verts, model.recover(lam)[0]) and np.allclose(lam0, lam)
-    scaled, lam1 = task(lam, scale={(0, 4): 1.1})
-    assert np.allclose(lam1[:4], 1.1 * lam[:4]) and np.allclose(lam1[4:], lam[4:])
-    assert not np.allclose(scaled.verts, same.verts)
-    _, lam2 = task(lam, set={3: (lam[2] + lam[4]) / 2})
-    assert lam2[3] == (lam[2] + lam[4]) / 2
+    same = EditSpectrum()(model, lam)
+    assert np.allclose(same.shape.verts, model.recover(lam)[0]) and np.allclose(same["eigenvalues"], lam)
+    scaled = EditSpectrum(scale=["0:4*1.1"])(model, lam)
+    assert np.allclose(scaled["eigenvalues"][:4], 1.1 * lam[:4]) and np.allclose(scaled["eigenvalues"][4:], lam[4:])
+    assert not np.allclose(scaled.shape.verts, same.shape.verts)
+    mid = (lam[2] + lam[4]) / 2
+    assert EditSpectrum(set=[f"3={mid!r}"])(model, lam)["eigenvalues"][3] == mid
     with pytest.raises(InvalidOptionError, match="should still ascend, but eigenvalue 0 .* now exceeds eigenvalue 1"):
-        task(lam, set={0: lam[-1] * 2})
+        EditSpectrum(set=[f"0={lam[-1] * 2}"])(model, lam)
     with pytest.raises(InvalidOptionError, match="index should be in 0..11"):
-        task(lam, set={12: 1.0})
+        EditSpectrum(set=["12=1.0"])(model, lam)
     with pytest.raises(InvalidOptionError, match="a band should be"):
-        task(lam, scale={(5, 2): 1.1})
+        EditSpectrum(scale=["5:2*1.1"])(model, lam)
+    with pytest.raises(InvalidOptionError, match="expected 'LO:HI\\*FACTOR'"):
+        EditSpectrum(scale=["5*1.1"])
 
 
 def test_style_transfer_moves_toward_the_style_donor(tiny):
     data, model, _ = tiny
     c = data.collection
     pose, style = c.test_remeshed["1000"][0], c.test_remeshed["500"][5]
-    shape, info = StyleTransfer(model, steps=150)(pose, style)
-    assert isinstance(shape, Mesh) and len(shape.verts) == 642
-    assert info["spectral_distance_after"] < 0.5 * info["spectral_distance_before"]
+    result = StyleTransfer(steps=150)(model, pose, style)
+    assert isinstance(result.shape, Mesh) and len(result.shape.verts) == 642
+    assert result["spectral_distance_after"] < 0.5 * result["spectral_distance_before"]
     with pytest.raises(InvalidOptionError, match="lr should be positive"):
-        StyleTransfer(model, lr=0)
+        StyleTransfer(lr=0)
 
 
-def test_tasks_compose_as_plain_python(tiny):
+def test_tasks_compose_as_plain_python(tiny, tmp_path):
     data, model, _ = tiny
     low = data.collection.test_remeshed["200"][0]
-    high = SuperResolution(model)(low)
-    edited, _ = EditSpectrum(model)(high, scale={(0, 12): 1.05})
-    frames = Interpolate(model, steps=3)(high, edited)
-    assert len(frames) == 3 and all(len(f.verts) == 642 for f in frames)
+    high = SuperResolution()(model, low)
+    edited = EditSpectrum(scale=["0:12*1.05"])(model, high)
+    frames = Interpolate(steps=3)(model, high, edited)
+    assert len(frames.shapes) == 3 and all(len(f.verts) == 642 for f in frames.shapes.values())
+    assert np.allclose(frames["step_000"].verts, Recover()(model, high.shape).shape.verts, atol=1e-5)
+    frames.figure(tmp_path / "frames.png")
+    assert (tmp_path / "frames.png").stat().st_size > 10_000
 
 
 def test_task_subcommands_write_their_files(tiny, tmp_path, capsys):
@@ -127,7 +204,7 @@ def test_task_subcommands_write_their_files(tiny, tmp_path, capsys):
     assert main(["superres", "--model", str(ckpt), "--mesh", str(low), "--out", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
     assert main(["interpolate", "--model", str(ckpt), str(low), str(other), "--steps", "3", "--out", str(tmp_path / "seq")]) == 0
-    assert sorted(p.name for p in (tmp_path / "seq").iterdir()) == ["step_000.ply", "step_001.ply", "step_002.ply"]
+    assert sorted(p.name for p in (tmp_path / "seq").glob("*.ply")) == ["step_000.ply", "step_001.ply", "step_002.ply"]
     assert main(["interpolate", "--model", str(ckpt), str(low), str(other), str(low), "--out", str(tmp_path / "bad")]) == 2
     assert "2 shapes (a sequence) or 4" in capsys.readouterr().err and not (tmp_path / "bad").exists()
     assert main(["edit-spectrum", "--model", str(ckpt), "--mesh", str(low), "--scale", "0:6*1.1", "--set", "11=500",
@@ -145,7 +222,7 @@ def test_task_subcommands_write_their_files(tiny, tmp_path, capsys):
     assert "holds other files" in capsys.readouterr().err and (keep / "notes.txt").read_text() == "mine"
     assert main(["interpolate", "--model", str(ckpt), str(low), str(other), "--steps", "2", "--out", str(tmp_path / "seq"),
                  "--overwrite", "true"]) == 0  # an earlier interpolation's folder may be replaced
-    assert sorted(p.name for p in (tmp_path / "seq").iterdir()) == ["step_000.ply", "step_001.ply"]
+    assert sorted(p.name for p in (tmp_path / "seq").glob("*.ply")) == ["step_000.ply", "step_001.ply"]
     assert main(["style-transfer", "--model", str(ckpt), "--pose", str(low), "--style", str(other), "--steps", "50",
                  "--out", str(tmp_path / "st.ply")]) == 0
     assert "spectral distance" in capsys.readouterr().out
@@ -172,31 +249,32 @@ def test_estimate_spectrum_subcommand(tiny_points, tmp_path, capsys):
 
 
 def test_isospectralize_lowers_the_spectral_error():
-    from hearshape.plugins.tasks.isospectralize import Isospectralize
+    from hearshape.tasks import Isospectralize
     from hearshape.testing import icosphere
 
     m = icosphere(2)
     target = Mesh(m.verts * [1.3, 1.0, 0.8], m.faces)
-    out, info = Isospectralize("LinearFEM", stages=(4, 8), steps=25, lr=5e-3)(target, m)
+    result = Isospectralize("LinearFEM", stages=[4, 8], steps=25, lr=5e-3)(None, target, m)
+    out, info = result.shape, result.info
     assert info["spectral_error_after"] < 0.5 * info["spectral_error_before"], info
     assert np.array_equal(out.faces, m.faces) and info["steps"] == 50
     with pytest.raises(InvalidOptionError, match="ascending"):
-        Isospectralize(stages=(20, 10))
+        Isospectralize(stages=[20, 10])
     with pytest.raises(InvalidOptionError, match="differentiates"):
         Isospectralize("PointCloudLaplacian")
     with pytest.raises(InvalidShapeError, match="deforms a mesh"):
-        Isospectralize("LinearFEM", stages=(4,), steps=1)(target, PointCloud(m.verts))
+        Isospectralize("LinearFEM", stages=[4], steps=1)(None, target, PointCloud(m.verts))
     with pytest.raises(InvalidOptionError, match="the last stage needs 8"):
-        Isospectralize("LinearFEM", stages=(4, 8), steps=1)(np.arange(1.0, 5.0), m)
+        Isospectralize("LinearFEM", stages=[4, 8], steps=1)(None, np.arange(1.0, 5.0), m)
 
 
 def test_isospectral_refinement_of_a_recovery(tiny, tmp_path, capsys):
     data, model, ckpt = tiny  # LinearFEM, k = 12
     lam = data.evals["test"][0]
-    from hearshape.plugins.tasks.isospectralize import Isospectralize
+    from hearshape.tasks import Isospectralize
 
-    start = SuperResolution(model)(data.collection.test_remeshed["1000"][0])
-    out, info = Isospectralize("LinearFEM", stages=(12,), steps=30, lr=2e-3)(lam, start)
+    start = SuperResolution()(model, data.collection.test_remeshed["1000"][0])
+    info = Isospectralize("LinearFEM", stages=[12], steps=30, lr=2e-3)(None, lam, start).info
     assert info["spectral_error_after"] < info["spectral_error_before"], info
     target = hearshape.save(tmp_path / "target.ply", data.collection.test_remeshed["1000"][0])
     assert main(["isospectralize", "--model", str(ckpt), "--target", str(target), "--stages", "[12]", "--steps", "5",
@@ -221,13 +299,14 @@ def _remesh_pair(data, i=0, j=1):
 
 
 def test_match_through_the_template_beats_descriptors(tiny):
-    from hearshape.plugins.tasks.match import Match, cumulative_curve, geodesic_errors
+    from hearshape.plugins.tasks.match import cumulative_curve, geodesic_errors
+    from hearshape.tasks import Match
 
     data, model, _ = tiny
     a, b, truth = _remesh_pair(data)
-    ours = geodesic_errors(Match(model, refine=False)(a, b), truth, b)
-    refined = geodesic_errors(Match(model)(a, b), truth, b)
-    descriptors = geodesic_errors(Match(method="descriptors")(a, b), truth, b)
+    ours = geodesic_errors(Match(refine=False)(model, a, b)["p2p"], truth, b)
+    refined = geodesic_errors(Match()(model, a, b)["p2p"], truth, b)
+    descriptors = geodesic_errors(Match(method="descriptors")(None, a, b)["p2p"], truth, b)
     assert ours.shape == (1000,) and refined.mean() < 0.05
     assert refined.mean() < descriptors.mean() / 3, (refined.mean(), descriptors.mean())
     t, frac = cumulative_curve(refined)
@@ -235,9 +314,9 @@ def test_match_through_the_template_beats_descriptors(tiny):
     exact = geodesic_errors(truth, truth, b)
     assert np.allclose(exact, 0)
     with pytest.raises(InvalidOptionError, match="needs a model"):
-        Match(method="hearshape")
+        Match(method="hearshape")(None, a, b)
     with pytest.raises(InvalidShapeError, match="the second is a point cloud"):
-        Match(model)(a, PointCloud(b.verts))
+        Match()(model, a, PointCloud(b.verts))
 
 
 def test_match_subcommand(tiny, tmp_path, capsys):

@@ -1,40 +1,58 @@
-"""Edit a spectrum and get the shape back: the function behind an interactive explorer."""
+"""Edit a spectrum and get the shape back: the function behind the interactive explorer."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
 from hearshape.errors import InvalidOptionError
-from hearshape.task import Task, model_spectrum, add_model, add_out, check_free, template_mesh, write_npz
-from hearshape.training import load_model
+from hearshape.task import Result, Task, as_input, read_input, sidecar_path, template_shape
 
 
 class EditSpectrum(Task):
     """Scale bands of eigenvalues or set single ones, then ``D(pi(lam))``: milliseconds per edit.
 
-    ``scale={(lo, hi): factor}`` multiplies eigenvalues ``lo..hi-1`` (0-based, the zero eigenvalue
-    already dropped); ``set={i: value}`` replaces one. The edited spectrum must stay positive and
-    ascending. Returns ``(shape, edited eigenvalues)``.
+    The input's spectrum (a mesh's own, a point cloud's rho(E(P)), or a spectrum as given) is edited
+    and recovered. The edited spectrum must stay positive and ascending. The result holds the shape
+    (``edited``) and the arrays ``eigenvalues`` (edited) and ``original``, written beside the mesh as
+    ``NAME.spectrum.npz``.
+
+    Parameters
+    ----------
+    scale : bands ``LO:HI*FACTOR`` (0-based, HI excluded, the zero eigenvalue already dropped), e.g. ``0:10*1.1``
+    set : single eigenvalues ``INDEX=VALUE``, e.g. ``3=12.5``
     """
 
     command = "edit-spectrum"
+    out_help = "the shape (.ply, .obj, .off, .stl); its edited spectrum goes beside it (NAME.spectrum.npz)"
 
-    def __init__(self, model):
-        self.model = model
+    def __init__(self, scale: Optional[list[str]] = None, set: Optional[list[str]] = None):  # noqa: A002
+        self.scale = []
+        for band, factor in parse_index_values(scale, "scale", "*"):
+            lo, colon, hi = band.partition(":")
+            if not (colon and lo.strip().isdigit() and hi.strip().isdigit()):
+                raise InvalidOptionError(f"scale: expected 'LO:HI*FACTOR', got {band!r}")
+            self.scale.append((int(lo), int(hi), factor))
+        self.set = []
+        for i, value in parse_index_values(set, "set", "="):
+            if not i.isdigit():
+                raise InvalidOptionError(f"set: expected 'INDEX=VALUE', got {i!r}")
+            self.set.append((int(i), value))
 
-    def edit(self, evals, scale: dict | None = None, set: dict | None = None) -> np.ndarray:  # noqa: A002
-        lam = np.array(self.model.check_spectrum(evals)[0], dtype=np.float64)
+    def edit(self, evals: np.ndarray) -> np.ndarray:
+        """The edited copy of a (k,) spectrum; an edit that breaks the order names the two eigenvalues."""
+        lam = np.array(evals, dtype=np.float64)
         k = len(lam)
-        for (lo, hi), factor in (scale or {}).items():
+        for lo, hi, factor in self.scale:
             if not 0 <= lo < hi <= k:
                 raise InvalidOptionError(f"a band should be lo:hi with 0 <= lo < hi <= {k}, got {lo}:{hi}")
-            lam[lo:hi] *= float(factor)
-        for i, value in (set or {}).items():
+            lam[lo:hi] *= factor
+        for i, value in self.set:
             if not 0 <= i < k:
                 raise InvalidOptionError(f"eigenvalue index should be in 0..{k - 1}, got {i}")
-            lam[i] = float(value)
+            lam[i] = value
         bad = np.flatnonzero(np.diff(lam) < 0)
         if bad.size:
             i = int(bad[0])
@@ -42,69 +60,45 @@ class EditSpectrum(Task):
                 f"the edited spectrum should still ascend, but eigenvalue {i} ({lam[i]:.4g}) now exceeds eigenvalue "
                 f"{i + 1} ({lam[i + 1]:.4g}); edit them together or choose a value between their neighbours"
             )
-        self.model.check_spectrum(lam)  # still positive and finite, or a clear error
         return lam
 
-    def __call__(self, source, scale: dict | None = None, set: dict | None = None):  # noqa: A002
-        evals = source if isinstance(source, np.ndarray) and source.ndim == 1 else model_spectrum(self.model, source)
-        lam = self.edit(evals, scale, set)
-        return template_mesh(self.model, self.model.recover(lam)[0]), lam
+    def __call__(self, model, source) -> Result:
+        original = model.spectrum_of(as_input(source))
+        lam = self.edit(original)
+        shape = template_shape(model, model.recover(lam)[0])
 
-    @classmethod
-    def add_arguments(cls, parser) -> None:
-        add_model(parser)
-        parser.add_argument("--mesh", type=Optional[str], default=None, help="the shape whose spectrum to edit")
-        parser.add_argument("--spectrum", type=Optional[str], default=None, help="or a spectrum file (JSON or NPZ)")
-        parser.add_argument("--scale", nargs="+", type=str, default=None, help="bands LO:HI*FACTOR, e.g. '0:10*1.1'")
-        parser.add_argument("--set", nargs="+", type=str, default=None, help="single eigenvalues I=VALUE, e.g. '3=12.5'")
-        add_out(parser, "the shape (.ply); its edited spectrum goes beside it (NAME.spectrum.npz)")
-
-    @classmethod
-    def run(cls, cfg) -> int:
-        from pathlib import Path
-
-        from hearshape.task import read_spectrum
-        from hearshape.io import save
-
-        if (cfg.mesh is None) == (cfg.spectrum is None):
-            raise InvalidOptionError("give exactly one of --mesh FILE and --spectrum FILE")
-        scale = {}
-        for band, factor in parse_index_values(cfg.scale, "--scale", "*"):
-            lo, colon, hi = band.partition(":")
-            if not (colon and lo.strip().isdigit() and hi.strip().isdigit()):
-                raise InvalidOptionError(f"--scale: expected 'LO:HI*FACTOR', got {band!r}")
-            scale[(int(lo), int(hi))] = factor
-        set_ = {}
-        for i, value in parse_index_values(cfg.set, "--set", "="):
-            if not i.isdigit():
-                raise InvalidOptionError(f"--set: expected 'INDEX=VALUE', got {i!r}")
-            set_[int(i)] = value
-        if Path(cfg.out).suffix.lower() not in (".ply", ".obj", ".off", ".stl"):
-            raise InvalidOptionError(f"--out should be a mesh file (.ply, .obj, .off, .stl), got {cfg.out!r}; the spectrum goes beside it")
-        npz = Path(cfg.out).with_suffix(".spectrum.npz")
-        check_free(cfg.out, str(npz), cfg.figure, overwrite=cfg.overwrite)
-        task = cls(load_model(cfg.model))
-        if cfg.spectrum:
-            from hearshape.task import check_spectrum_info
-
-            original, info = read_spectrum(cfg.spectrum)
-            check_spectrum_info(info, task.model, cfg.spectrum)
-        else:
-            original = model_spectrum(task.model, cfg.mesh)
-        shape, lam = task(np.asarray(original, dtype=np.float64), scale, set_)
-        save(cfg.out, shape, overwrite=cfg.overwrite)
-        write_npz(npz, overwrite=cfg.overwrite, eigenvalues=lam, original=original)
-        if cfg.figure:
+        def draw(path):
             from hearshape.figures import shape_grid
 
-            before = template_mesh(task.model, task.model.recover(original)[0])
-            shape_grid([before, shape], cfg.figure, titles=["before the edit", "after"])
-        print(f"{cfg.out}: edited {len(scale)} bands and {len(set_)} eigenvalues; spectrum in {npz}")
-        return 0
+            before = template_shape(model, model.recover(original)[0])
+            shape_grid([before, shape], path, titles=["before the edit", "after"])
+
+        return Result("EditSpectrum", shapes={"edited": shape}, arrays={"eigenvalues": lam, "original": original},
+                      sidecar="spectrum", draw=draw,
+                      message=f"edited {len(self.scale)} bands and {len(self.set)} eigenvalues")
+
+    @classmethod
+    def add_inputs(cls, parser) -> None:
+        parser.add_argument("--mesh", type=Optional[str], default=None, help="the shape whose spectrum to edit")
+        parser.add_argument("--spectrum", type=Optional[str], default=None, help="or a spectrum file (.npy, .npz, .json, .txt)")
+
+    @classmethod
+    def outputs(cls, cfg) -> list:
+        if Path(cfg.out).suffix.lower() not in (".ply", ".obj", ".off", ".stl"):
+            raise InvalidOptionError(f"--out should be a mesh file (.ply, .obj, .off, .stl), got {cfg.out!r}; the spectrum goes beside it")
+        return [cfg.out, sidecar_path(Path(cfg.out), "spectrum"), cfg.figure]
+
+    @classmethod
+    def inputs(cls, cfg, model) -> tuple:
+        if (cfg.mesh is None) == (cfg.spectrum is None):
+            raise InvalidOptionError("give exactly one of --mesh FILE and --spectrum FILE")
+        return (read_input(cfg.spectrum, model, spectrum=True) if cfg.spectrum else read_input(cfg.mesh, model),)
 
 
-def parse_index_values(items: list[str] | None, what: str, sep: str) -> list[tuple[str, float]]:
+def parse_index_values(items, what: str, sep: str) -> list[tuple[str, float]]:
     """``["3=12.5", "0:10*1.1"]``-style options to (left, value) pairs, with a clear error."""
+    if isinstance(items, str):
+        items = [items]
     out = []
     for item in items or []:
         left, s, right = str(item).partition(sep)

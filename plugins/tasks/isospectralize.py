@@ -8,8 +8,7 @@ from typing import Literal, Optional
 import numpy as np
 
 from hearshape.errors import InvalidOptionError, InvalidShapeError
-from hearshape.task import Task, as_shape, check_positive, add_out, check_free, template_mesh
-from hearshape.training import load_model
+from hearshape.task import Result, Task, as_input, as_shape, check_positive, template_shape
 
 ORDERS = {"LinearFEM": 1, "CubicFEM": 3}
 
@@ -20,34 +19,70 @@ class Isospectralize(Task):
     Per-vertex displacements optimized with Adam against the eigenvalue error weighted by 1/i
     (relative errors), plus smoothness (``|L d|^2`` with the graph Laplacian of the mesh), volume
     (relative change of the enclosed volume) and displacement (``|d|^2``) regularizers, all
-    measured relative to the shape's size; k in stages (``stages=(10, 20, 30)``, ``steps`` each).
-    Eigenvalues and their gradients come from :mod:`hearshape.eigen_grad` (sparse, never dense).
+    measured relative to the shape's size; k in stages, ``steps`` each. Eigenvalues and their
+    gradients come from :mod:`hearshape.eigen_grad` (sparse, never dense). ``task(None, target,
+    init)`` deforms ``init``; ``task(model, target)`` starts from the model's recovery of the target
+    and uses the model's own discretization (refinement). ``info``: spectral errors before and
+    after, steps, seconds.
 
     Parameters
     ----------
-    discretization : ``"CubicFEM"`` or ``"LinearFEM"`` (consistent mass): where the target and the
-        iterates' spectra come from; a model's own when refining its answer
-    stages, steps : the k of each stage, and Adam steps per stage
+    discretization : where the target's and the iterates' spectra come from, without a model
+    stages : the k of each stage, ascending
+    steps : Adam steps per stage
     lr : Adam's step, as a fraction of the shape's RMS radius
+    w_smooth : weight of the smoothness term
+    w_volume : weight of the volume term (closed meshes)
+    w_displacement : weight of the displacement term
     """
 
     command = "isospectralize"
+    needs_model = "optional"
+    out_help = "the deformed mesh (.ply)"
 
-    def __init__(self, discretization: str = "CubicFEM", stages=(10, 20, 30), steps: int = 100, lr: float = 2e-3,
-                 w_smooth: float = 1.0, w_volume: float = 1.0, w_displacement: float = 0.1):
+    def __init__(self, discretization: Literal["CubicFEM", "LinearFEM"] = "CubicFEM", stages: list[int] = [10, 20, 30],  # noqa: B006
+                 steps: int = 100, lr: float = 2e-3, w_smooth: float = 1.0, w_volume: float = 1.0, w_displacement: float = 0.1):
         if discretization not in ORDERS:
             raise InvalidOptionError(f"isospectralize differentiates {sorted(ORDERS)}, got {discretization!r}")
         self.discretization = discretization
         self.stages = tuple(check_positive("a stage's k", k) for k in stages)
         if not self.stages or list(self.stages) != sorted(self.stages):
-            raise InvalidOptionError(f"stages should be ascending values of k, got {stages}")
+            raise InvalidOptionError(f"stages should be ascending values of k, got {list(stages)}")
         self.steps = check_positive("steps", steps)
         self.lr = float(lr)
         self.w = {"smooth": float(w_smooth), "volume": float(w_volume), "displacement": float(w_displacement)}
 
-    def __call__(self, target, init):
+    def __call__(self, model, target, init=None) -> Result:
         """``target``: a spectrum (k,) or a shape whose spectrum to match; ``init``: the Mesh to deform
-        (its connectivity is kept). Returns ``(Mesh, info)``: spectral errors before and after, seconds."""
+        (its connectivity is kept), or None to start from ``model``'s recovery of the target."""
+        target = as_input(target)
+        disc = self.discretization
+        if init is None:
+            if model is None:
+                raise InvalidOptionError("give exactly one of --init MESH (classic) and --model NAME_OR_CKPT (refine its recovery)")
+            spec = model.spectrum_spec
+            opts = dict(spec.options)
+            if spec.discretization not in ORDERS or opts.get("mass", "consistent") != "consistent" or opts.get("nonmanifold", "error") != "error":
+                raise InvalidOptionError(
+                    f"refinement differentiates CubicFEM and LinearFEM with consistent mass; this model reads {spec.describe()} spectra"
+                )
+            if spec.normalize != "none":
+                raise InvalidOptionError("refinement matches raw eigenvalues; this model reads area-normalized spectra")
+            disc = spec.discretization
+            target = model.spectrum_of(target)
+            init = template_shape(model, model.recover(target)[0])
+        out, info = self._deform(disc, target, as_shape(init))
+
+        def draw(path):
+            from hearshape.figures import shape_grid
+
+            shape_grid([init, out], path, titles=["initial", "isospectralized"])
+
+        return Result("Isospectralize", shapes={"deformed": out}, info=info, draw=draw,
+                      message=f"spectral error {info['spectral_error_before']:.4g} -> {info['spectral_error_after']:.4g} "
+                              f"in {info['steps']} steps, {info['seconds']:.1f} s")
+
+    def _deform(self, disc: str, target, init):
         import torch
 
         from hearshape.eigen_grad import fem_eigenvalues
@@ -55,20 +90,19 @@ class Isospectralize(Task):
         from hearshape.shapes import Mesh
         from hearshape.spectrum import spectrum
 
-        init = as_shape(init)
         if not isinstance(init, Mesh):
             raise InvalidShapeError(f"isospectralize deforms a mesh, got a {init.noun} as the initial shape")
         k_max = self.stages[-1]
-        if isinstance(target, np.ndarray) and target.ndim == 1:
+        if isinstance(target, np.ndarray):
             lam_t = np.asarray(target, dtype=np.float64)
         else:
-            lam_t = spectrum(as_shape(target), self.discretization, k=k_max).eigenvalues
+            lam_t = spectrum(target, disc, k=k_max).eigenvalues
         if len(lam_t) < k_max:
             raise InvalidOptionError(f"the target has {len(lam_t)} eigenvalues; the last stage needs {k_max}")
         if not np.all(np.isfinite(lam_t)) or np.any(lam_t <= 0):
             raise InvalidOptionError("the target spectrum should be finite and positive (the zero eigenvalue dropped)")
         t0 = time.perf_counter()
-        order = ORDERS[self.discretization]
+        order = ORDERS[disc]
         faces = init.faces
         x0 = torch.tensor(np.array(init.verts))
         size = float(((x0 - x0.mean(0)) ** 2).sum(1).mean().sqrt())
@@ -106,60 +140,25 @@ class Isospectralize(Task):
         return out, info
 
     @classmethod
-    def add_arguments(cls, parser) -> None:
-        parser.add_argument("--target", type=str, required=True, help="a shape (any connectivity) or a spectrum file (.json or .npz) to match")
+    def add_inputs(cls, parser) -> None:
+        parser.add_argument("--target", type=str, required=True, help="a shape (any connectivity) or a spectrum file to match")
         parser.add_argument("--init", type=Optional[str], default=None, help="the mesh to deform (the classic setting: a template)")
-        parser.add_argument("--model", type=Optional[str], default=None,
-                            help="start from this model's recovery of the target instead (refinement), in its discretization")
-        parser.add_argument("--discretization", type=Literal["CubicFEM", "LinearFEM"], default="CubicFEM", help="without --model")
-        parser.add_argument("--stages", type=list[int], default=[10, 20, 30], help="k of each stage")
-        parser.add_argument("--steps", type=int, default=100, help="Adam steps per stage")
-        parser.add_argument("--lr", type=float, default=2e-3, help="Adam's step, a fraction of the shape's RMS radius")
-        add_out(parser, "the deformed mesh (.ply)")
 
     @classmethod
-    def run(cls, cfg) -> int:
+    def inputs(cls, cfg, model) -> tuple:
+        from hearshape.spectrum_files import is_spectrum_file, read_spectrum
 
-        from hearshape.io import save
-        from hearshape.task import model_spectrum
-
-        if (cfg.init is None) == (cfg.model is None):
+        if (cfg.init is None) == (model is None):
             raise InvalidOptionError("give exactly one of --init MESH (classic) and --model NAME_OR_CKPT (refine its recovery)")
-        check_free(cfg.out, cfg.figure, overwrite=cfg.overwrite)
-        disc = cfg.discretization
-        from hearshape.task import is_spectrum_file, read_spectrum
-
         if is_spectrum_file(cfg.target):
             target, info = read_spectrum(cfg.target)
             if info.get("normalize", "none") != "none":
                 raise InvalidOptionError(f"{cfg.target}: isospectralization matches raw eigenvalues; this spectrum is {info['normalize']}-normalized")
+            if model is not None:
+                model.spectrum_spec.check(info, cfg.target)
         else:
             target = as_shape(cfg.target)
-        if cfg.model is not None:
-            model = load_model(cfg.model)
-            disc = model.discretization.name
-            opts = model.discretization.options
-            if disc not in ORDERS or opts.get("mass", "consistent") != "consistent" or opts.get("nonmanifold", "error") != "error":
-                raise InvalidOptionError(
-                    f"refinement differentiates CubicFEM and LinearFEM with consistent mass; this model reads {disc} {opts} spectra"
-                )
-            if model.info.get("normalize", "none") != "none":
-                raise InvalidOptionError("refinement matches raw eigenvalues; this model reads area-normalized spectra")
-            lam = target if isinstance(target, np.ndarray) else model_spectrum(model, target)
-            init = template_mesh(model, model.recover(lam)[0])
-            target = lam
-        else:
-            init = as_shape(cfg.init)
-        task = cls(disc, stages=cfg.stages, steps=cfg.steps, lr=cfg.lr)
-        out, info = task(target, init)
-        save(cfg.out, out, overwrite=cfg.overwrite)
-        if cfg.figure:
-            from hearshape.figures import shape_grid
-
-            shape_grid([init, out], cfg.figure, titles=["initial", "isospectralized"])
-        print(f"{cfg.out}: spectral error {info['spectral_error_before']:.4g} -> {info['spectral_error_after']:.4g} "
-              f"in {info['steps']} steps, {info['seconds']:.1f} s")
-        return 0
+        return (target, as_shape(cfg.init) if cfg.init else None)
 
 
 def _graph_laplacian(faces: np.ndarray, n: int):

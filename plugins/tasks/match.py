@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Callable, Literal, Optional
+from typing import Literal
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from hearshape.errors import InvalidOptionError, InvalidShapeError
-from hearshape.task import Task, as_shape, check_positive, model_spectrum, check_free, write_npz
-from hearshape.training import load_model
+from hearshape.task import Result, Task, as_shape, check_positive
 
 METHODS = ("hearshape", "descriptors", "fmap")
 
@@ -74,36 +73,40 @@ class Match(Task):
     """A dense map between two meshes of any connectivity and resolution: each vertex of the first to a vertex of the second.
 
     ``method="hearshape"``: each shape is recovered in the template's connectivity from its spectrum
-    (``recover``, default ``D(pi(lam))``), which puts the two in correspondence through the template;
-    each vertex of A goes to the nearest vertex of its recovery, across to the same template vertex of
-    B's recovery, and to the nearest vertex of B; then ZoomOut refines the map (``refine``, k from
-    ``k_init`` to ``k_final``). Baselines: ``"descriptors"`` (nearest neighbours in heat and wave
-    kernel signatures) and ``"fmap"`` (a functional map from those descriptors, then ZoomOut).
-    Eigenpairs come from hearshape's LinearFEM, descriptors and ZoomOut from pyfmaps.
+    (``model.shape_of``), which puts the two in correspondence through the template; each vertex of
+    A goes to the nearest vertex of its recovery, across to the same template vertex of B's
+    recovery, and to the nearest vertex of B; then ZoomOut refines the map. Baselines, without a
+    model: ``"descriptors"`` (nearest neighbours in heat and wave kernel signatures) and ``"fmap"``
+    (a functional map from those descriptors, then ZoomOut). Eigenpairs come from hearshape's
+    LinearFEM, descriptors and ZoomOut from pyfmaps. The result's array ``p2p`` (V_a,) holds, for
+    each vertex of the first mesh, its match on the second.
+
+    Parameters
+    ----------
+    method : ``hearshape`` (through the model's template) or a baseline
+    refine : ZoomOut refinement of the map
+    k_init : eigenfunctions where ZoomOut starts
+    k_final : eigenfunctions where it ends
     """
 
     command = "match"
+    needs_model = "optional"
+    out_help = "the map (.npz: p2p, for each vertex of the first, its match on the second)"
 
-    def __init__(self, model=None, method: str = "hearshape", refine: bool = True, k_init: int = 20, k_final: int = 60,
-                 recover: Optional[Callable] = None):
+    def __init__(self, method: Literal["hearshape", "descriptors", "fmap"] = "hearshape", refine: bool = True,
+                 k_init: int = 20, k_final: int = 60):
         if method not in METHODS:
             raise InvalidOptionError(f"method should be one of {METHODS}, got {method!r}")
-        if method == "hearshape" and model is None and recover is None:
-            raise InvalidOptionError("method 'hearshape' needs a model (or a recover function)")
-        self.model, self.method, self.refine = model, method, bool(refine)
+        self.method, self.refine = method, bool(refine)
         self.k_init = check_positive("k_init", k_init, 2)
         self.k_final = check_positive("k_final", k_final, self.k_init)
-        self._recover = recover
 
-    def recover(self, mesh) -> np.ndarray:
-        if self._recover is not None:
-            return np.asarray(self._recover(mesh))
-        return self.model.recover(model_spectrum(self.model, mesh))[0]
-
-    def __call__(self, a, b) -> np.ndarray:
-        """(V_a,) int64: for each vertex of ``a``, its match among the vertices of ``b``."""
+    def __call__(self, model, a, b) -> Result:
+        """``model``: anything with ``shape_of(mesh) -> (V, 3)`` (a trained model), or None for a baseline."""
         from hearshape.shapes import Mesh
 
+        if self.method == "hearshape" and model is None:
+            raise InvalidOptionError("method 'hearshape' needs a model (--model NAME_OR_CKPT); the baselines need none")
         a, b = as_shape(a), as_shape(b)
         for name, s in (("first", a), ("second", b)):
             if not isinstance(s, Mesh):
@@ -111,50 +114,40 @@ class Match(Task):
         basis_a = laplacian_basis(a, self.k_final)
         basis_b = laplacian_basis(b, self.k_final)
         if self.method == "hearshape":
-            ra, rb = self.recover(a), self.recover(b)
+            ra, rb = model.shape_of(a), model.shape_of(b)
             to_template = cKDTree(ra).query(a.verts)[1]  # a's vertex -> template vertex
             p2p = cKDTree(b.verts).query(rb[to_template])[1]  # -> the same template vertex on b's recovery -> b
         else:
             da = spectral_descriptors(basis_a[0], basis_a[1])
             db = spectral_descriptors(basis_b[0], basis_b[1])
             if self.method == "descriptors":
-                return cKDTree(db).query(da)[1].astype(np.int64)
-            from pyFM.spectral import FM_to_p2p
+                p2p = cKDTree(db).query(da)[1]
+            else:
+                from pyFM.spectral import FM_to_p2p
 
-            C_ab = fmap_from_descriptors(basis_a, basis_b, da, db, self.k_init)  # a -> b on coefficients
-            # a vertex map a -> b comes from the map of functions b -> a: its transpose, for an isometry-like pair
-            p2p = FM_to_p2p(C_ab.T, basis_b[1][:, : self.k_init], basis_a[1][:, : self.k_init])
+                C_ab = fmap_from_descriptors(basis_a, basis_b, da, db, self.k_init)  # a -> b on coefficients
+                # a vertex map a -> b comes from the map of functions b -> a: its transpose, for an isometry-like pair
+                p2p = FM_to_p2p(C_ab.T, basis_b[1][:, : self.k_init], basis_a[1][:, : self.k_init])
         p2p = np.asarray(p2p, dtype=np.int64)
-        if self.refine:
+        if self.refine and self.method != "descriptors":
             p2p = zoomout(p2p, basis_a, basis_b, self.k_init, self.k_final)
-        return p2p
 
-    @classmethod
-    def add_arguments(cls, parser) -> None:
-        parser.add_argument("first", help="the mesh whose vertices are matched")
-        parser.add_argument("second", help="the mesh they are matched to")
-        parser.add_argument("--model", type=Optional[str], default=None, help="a checkpoint or registered model (method hearshape)")
-        parser.add_argument("--method", type=Literal["hearshape", "descriptors", "fmap"], default="hearshape", help="or a baseline")
-        parser.add_argument("--refine", type=bool, default=True, help="ZoomOut refinement of the map")
-        parser.add_argument("--k_init", type=int, default=20, help="eigenfunctions where ZoomOut starts")
-        parser.add_argument("--k_final", type=int, default=60, help="eigenfunctions where it ends")
-        parser.add_argument("--out", type=str, required=True, help="the map (.npz: p2p, for each vertex of the first, its match on the second)")
-        parser.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")
-        parser.add_argument("--figure", type=Optional[str], default=None, help="also draw both shapes coloured by the map")
-
-    @classmethod
-    def run(cls, cfg) -> int:
-        check_free(cfg.out, cfg.figure, overwrite=cfg.overwrite)
-        model = load_model(cfg.model) if cfg.model else None
-        a, b = as_shape(cfg.first), as_shape(cfg.second)
-        p2p = cls(model, method=cfg.method, refine=cfg.refine, k_init=cfg.k_init, k_final=cfg.k_final)(a, b)
-        write_npz(cfg.out, overwrite=cfg.overwrite, p2p=p2p)
-        if cfg.figure:
+        def draw(path):
             from hearshape.figures import correspondence_figure
 
-            correspondence_figure(a, b, p2p, cfg.figure)
-        print(f"{cfg.out}: {len(p2p)} vertices of {cfg.first} matched to {cfg.second} ({cfg.method})")
-        return 0
+            correspondence_figure(a, b, p2p, path)
+
+        return Result("Match", arrays={"p2p": p2p}, draw=draw,
+                      message=f"{len(p2p)} vertices matched to {len(b.verts)} ({self.method})")
+
+    @classmethod
+    def add_inputs(cls, parser) -> None:
+        parser.add_argument("first", help="the mesh whose vertices are matched")
+        parser.add_argument("second", help="the mesh they are matched to")
+
+    @classmethod
+    def inputs(cls, cfg, model) -> tuple:
+        return (as_shape(cfg.first), as_shape(cfg.second))
 
 
 def geodesic_errors(p2p: np.ndarray, truth: np.ndarray, mesh) -> np.ndarray:

@@ -2,41 +2,38 @@
 
 from __future__ import annotations
 
-from hearshape.task import Task, as_shape, model_spectrum, add_model, add_out, check_free, template_mesh
-from hearshape.training import load_model
+from hearshape.task import Result, Task, as_shape, template_shape
 
 
 class SuperResolution(Task):
     """A mesh of any resolution or connectivity in, the template-resolution mesh out, in correspondence with the training set.
 
-    Its spectrum (the model's discretization, k and normalization), then ``D(pi(lam))``.
+    Its spectrum (the model's discretization, k and normalization), then ``D(pi(lam))``; a point
+    cloud goes through the point encoder, ``D(E(P))``, as in every task.
     """
 
     command = "superres"
+    out_help = "the template-resolution mesh (.ply)"
 
-    def __init__(self, model):
-        self.model = model
+    def __init__(self):
+        pass
 
-    def __call__(self, shape):
-        return template_mesh(self.model, self.model.recover(model_spectrum(self.model, as_shape(shape)))[0])
+    def __call__(self, model, shape) -> Result:
+        low = as_shape(shape)
+        high = template_shape(model, model.shape_of(low))
 
-    @classmethod
-    def add_arguments(cls, parser) -> None:
-        add_model(parser)
-        parser.add_argument("--mesh", type=str, required=True, help="the low-resolution mesh")
-        add_out(parser, "the template-resolution mesh (.ply)")
-
-    @classmethod
-    def run(cls, cfg) -> int:
-        from hearshape.io import save
-
-        check_free(cfg.out, cfg.figure, overwrite=cfg.overwrite)
-        low = as_shape(cfg.mesh)
-        high = cls(load_model(cfg.model))(low)
-        save(cfg.out, high, overwrite=cfg.overwrite)
-        if cfg.figure:
+        def draw(path):
             from hearshape.figures import shape_grid
 
-            shape_grid([low, high], cfg.figure, titles=[f"input, {low.n_points} vertices", f"output, {high.n_points} vertices"])
-        print(f"{cfg.out}: {high.n_points} vertices from {low.n_points}")
-        return 0
+            shape_grid([low, high], path, titles=[f"input, {low.n_points} vertices", f"output, {high.n_points} vertices"])
+
+        return Result("SuperResolution", shapes={"high": high}, draw=draw,
+                      message=f"{high.n_points} vertices from {low.n_points}")
+
+    @classmethod
+    def add_inputs(cls, parser) -> None:
+        parser.add_argument("--mesh", type=str, required=True, help="the low-resolution mesh (or a point cloud, for a point-cloud model)")
+
+    @classmethod
+    def inputs(cls, cfg, model) -> tuple:
+        return (as_shape(cfg.mesh),)

@@ -1,0 +1,97 @@
+"""Shape from spectrum: spectra, meshes of any resolution, or point clouds in; template-resolution shapes out."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from hearshape.errors import InvalidOptionError
+from hearshape.task import Result, Task, as_input, check_positive, read_input, template_shape
+
+
+class Recover(Task):
+    """Recover shapes in one forward pass: from spectra, from meshes of any connectivity, or from point clouds.
+
+    Every input reaches the model by the one rule of every task: a spectrum (k,) through pi, a mesh
+    through its spectrum (the model's discretization, k and normalization) and pi, a point cloud
+    through the point encoder; D then decodes them all in one batch. One input gives one shape
+    (``recovered``); several give one each, named after their files (``names=``).
+
+    Parameters
+    ----------
+    workers : processes computing the spectra of several meshes (cached, with a progress bar)
+    """
+
+    command = "recover"
+    out_help = "the recovered shape (.ply, .obj, .off, .npz); with several inputs, a new folder of them"
+
+    def __init__(self, workers: int = 1):
+        self.workers = check_positive("workers", workers)
+
+    def __call__(self, model, *inputs, names: Optional[list[str]] = None) -> Result:
+        import torch
+
+        from hearshape.shapes import Mesh, Shape
+        from hearshape.spectrum import spectra
+
+        if not inputs:
+            raise InvalidOptionError("recover takes at least one spectrum, mesh or point cloud")
+        if names is None:
+            names = [Path(x).stem if isinstance(x, (str, Path)) else f"shape_{i:03d}" for i, x in enumerate(inputs)]
+        if len(names) != len(inputs) or len(set(names)) < len(names):
+            names = [f"{i:03d}_{n}" for i, n in enumerate(names)]
+        inputs = [as_input(x) for x in inputs]
+        shown = [x for x in inputs[:4] if isinstance(x, Shape)]  # drawn above the answers
+        meshes = [i for i, x in enumerate(inputs) if isinstance(x, Mesh)]
+        if len(meshes) > 1:  # many meshes: their spectra in parallel, cached, with a progress bar
+            spec = model.spectrum_spec
+            found = spectra([inputs[i] for i in meshes], spec.build(), k=spec.k, normalize=spec.normalize,
+                            workers=self.workers, names=[names[i] for i in meshes], progress=True)
+            for i, s in zip(meshes, found):
+                inputs[i] = s.eigenvalues
+        codes = torch.cat([model.code_of(x) for x in inputs])  # (B, d)
+        verts = model._eval(lambda: model.decode(codes).cpu().numpy().astype(np.float64))  # (B, V, 3)
+        if len(inputs) == 1:
+            names = ["recovered"]
+        shapes = {n: template_shape(model, v) for n, v in zip(names, verts)}
+        first = next(iter(shapes.values()))
+
+        def draw(path):
+            from hearshape.figures import shape_grid
+
+            out = list(shapes.values())[:4]
+            rows = [shown, out] if len(shown) == len(out) else [out]
+            titles = [["input"] + [""] * (len(shown) - 1), ["recovered"] + [""] * (len(out) - 1)]
+            shape_grid(rows, path, titles=titles[-len(rows):])
+
+        plural = "s" if len(shapes) > 1 else ""
+        return Result("Recover", shapes=shapes, draw=draw,
+                      message=f"recovered {len(shapes)} shape{plural} (V={first.n_points}, F={len(model.faces)})")
+
+    @classmethod
+    def add_inputs(cls, parser) -> None:
+        parser.add_argument("--spectrum", type=Optional[str], default=None,
+                            help="a spectrum file (.npy, .npz, .json, .jsonl, .txt; see docs/tasks.md)")
+        parser.add_argument("--index", type=int, default=0, help="which spectrum of a file that holds several")
+        parser.add_argument("--mesh", nargs="+", type=str, default=None, help="meshes of any connectivity, recovered from their spectra")
+        parser.add_argument("--points", nargs="+", type=str, default=None,
+                            help="point clouds (a mesh file gives its vertices), through the point encoder")
+
+    @classmethod
+    def inputs(cls, cfg, model) -> tuple:
+        from hearshape.io import load
+
+        if sum([cfg.spectrum is not None, bool(cfg.mesh), bool(cfg.points)]) != 1:
+            raise InvalidOptionError("give exactly one of --spectrum FILE, --mesh FILE... and --points FILE...")
+        if cfg.spectrum is not None:
+            return (read_input(cfg.spectrum, model, spectrum=True, index=cfg.index),)
+        if cfg.mesh:
+            return tuple(load(p) for p in cfg.mesh)
+        return tuple(load(p, force="points") for p in cfg.points)
+
+    @classmethod
+    def input_options(cls, cfg) -> dict:
+        files = cfg.mesh or cfg.points or [cfg.spectrum]
+        return {"names": [Path(f).stem for f in files]}
