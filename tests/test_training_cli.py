@@ -1,9 +1,11 @@
 """hearshape fit / test / recover from the command line, as a user runs them."""
 
+import csv
 import json
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -49,11 +51,37 @@ def small_data_args(dataset: str, tmp_path: Path) -> list[str]:
     raise AssertionError(f"no small data for {dataset}: add it here when adding a config")
 
 
+def print_config(args: list[str], capsys) -> str:
+    """``hearshape fit ARGS --print_config``: the printed YAML, checked to come with no warning at all."""
+    capsys.readouterr()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(SystemExit) as exit_:  # jsonargparse exits 0 after printing
+            main(["fit", *args, "--print_config"])
+    out, err = capsys.readouterr()
+    assert exit_.value.code == 0, err
+    assert not caught and not err, ([str(w.message) for w in caught], err)
+    return out
+
+
+def round_trip(args: list[str], tmp_path: Path, capsys) -> dict:
+    """Print the config of ``hearshape fit ARGS``, then run a fast_dev_run of exactly that file."""
+    printed = tmp_path / "printed.yaml"
+    printed.write_text(print_config(args, capsys))
+    cfg = yaml.safe_load(printed.read_text())
+    # every component as class_path/init_args: a logger or a callback is never "Unable to serialize"
+    for item in [*cfg["trainer"]["logger"], *cfg["trainer"]["callbacks"]]:
+        assert set(item) == {"class_path", "init_args"}, item
+    assert main(["fit", "--config", str(printed), "--trainer.fast_dev_run", "true"]) == 0
+    return cfg
+
+
 @pytest.mark.parametrize("config", CONFIGS, ids=lambda p: p.name)
-def test_fast_dev_run_of_every_config(config, tmp_path, monkeypatch):
+def test_print_config_of_every_config_reruns(config, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     dataset = yaml.safe_load(config.read_text())["data"]["class_path"]
-    assert main(["fit", "--config", str(config), "--trainer.fast_dev_run", "true", *small_data_args(dataset, tmp_path)]) == 0
+    cfg = round_trip(["--config", str(config), *small_data_args(dataset, tmp_path)], tmp_path, capsys)
+    assert cfg["model"]["encoder"]["class_path"].endswith(yaml.safe_load(config.read_text())["model"]["encoder"])
 
 
 TRAINING_PRESETS = sorted(n for n, p in load_presets().items() if p["command"] == "fit")
@@ -65,11 +93,10 @@ def test_every_config_is_a_preset():
 
 
 @pytest.mark.parametrize("name", TRAINING_PRESETS)
-def test_fast_dev_run_of_every_training_preset(name, tmp_path, monkeypatch, capsys):
+def test_print_config_of_every_training_preset_reruns(name, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     dataset = yaml.safe_load(Path(get_preset(name)).read_text())["data"]["class_path"]
-    args = ["fit", "--preset", name, "--trainer.fast_dev_run", "true", *small_data_args(dataset, tmp_path)]
-    assert main(args) == 0
+    round_trip(["--preset", name, *small_data_args(dataset, tmp_path)], tmp_path, capsys)
     assert f"`{name}`" in (ROOT / "docs" / "registry.md").read_text(), f"docs/registry.md does not list preset {name}"
 
 
@@ -80,11 +107,18 @@ def test_spectrum_preset_on_fit_is_a_clear_error(capsys):
 
 def test_print_config_and_component_swap(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    with pytest.raises(SystemExit) as exit_:  # jsonargparse exits 0 after printing
-        main(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--model.encoder", "PointNetEncoder", "--print_config"])
-    assert exit_.value.code == 0
-    cfg = yaml.safe_load(capsys.readouterr().out)
-    assert cfg["model"]["encoder"]["class_path"].endswith("PointNetEncoder")
+    # with no config: the default networks, loggers and checkpointing, each as class_path with its options
+    cfg = yaml.safe_load(print_config(["--model.decoder.init_args.hidden", "[64]"], capsys))
+    assert cfg["model"]["encoder"]["class_path"] == "hearshape.plugins.encoders.mlp.MLPEncoder"
+    assert cfg["model"]["encoder"]["init_args"]["hidden"] == [300, 200]
+    assert cfg["model"]["decoder"]["init_args"]["hidden"] == [64]
+    assert cfg["model"]["pi"]["class_path"].endswith("MLPMapper") and cfg["model"]["rho"]["class_path"].endswith("MLPMapper")
+    assert cfg["trainer"]["logger"][0]["class_path"].endswith("CSVLogger") and cfg["trainer"]["logger"][0]["init_args"]["save_dir"] == "runs"
+    checkpoint = cfg["trainer"]["callbacks"][0]
+    assert checkpoint["class_path"].endswith("ModelCheckpoint") and checkpoint["init_args"]["save_last"] is True
+    args = ["--config", str(ROOT / "configs" / "synthetic.yaml"), "--model.encoder", "PointNetEncoder", "--model.encoder.init_args.head", "[32]"]
+    cfg = yaml.safe_load(print_config(args, capsys))
+    assert cfg["model"]["encoder"]["class_path"].endswith("PointNetEncoder") and cfg["model"]["encoder"]["init_args"]["head"] == [32]
     # k is defined once, on the data; the model's k is a link target, so the config has no second copy
     assert cfg["data"]["init_args"]["k"] == 30 and "k" not in cfg["model"] and "n_vertices" not in cfg["model"]
 
@@ -113,6 +147,26 @@ def test_fit_writes_checkpoint_csv_logs_and_its_config(trained):
     assert "train/loss_recon" in (run / "metrics.csv").read_text()
     saved = yaml.safe_load((run / "config.yaml").read_text())
     assert saved["data"]["init_args"]["n_train"] == 24
+
+
+def test_a_saved_config_reruns_and_resumes_the_step_count(trained, tmp_path, monkeypatch, capsys):
+    import torch
+
+    old, ckpt = trained
+    saved = ckpt.parent.parent / "config.yaml"
+    monkeypatch.chdir(tmp_path)
+    last = old / "runs" / "lightning_logs" / "version_0" / "checkpoints" / "last.ckpt"
+    assert torch.load(last, weights_only=False)["global_step"] == 30
+    capsys.readouterr()
+    assert main(["fit", "--config", str(saved), "--trainer.max_steps", "34", "--ckpt_path", str(last),
+                 "--trainer.log_every_n_steps", "1", "--trainer.enable_progress_bar", "true"]) == 0
+    run = tmp_path / "runs" / "lightning_logs" / "version_0"
+    assert torch.load(run / "checkpoints" / "last.ckpt", weights_only=False)["global_step"] == 34
+    steps = [int(row["step"]) for row in csv.DictReader((run / "metrics.csv").open()) if row["step"]]
+    assert steps == [31, 32, 33, 34], steps  # the four steps after the checkpoint's 30, none from 0
+    # the bar counts steps against max_steps, from the checkpoint's step, never "Epoch 33/-2"
+    out = capsys.readouterr().out
+    assert "34/34" in out and "/-" not in out, out[-2000:]
 
 
 def test_recover_from_a_mesh_and_from_a_spectrum_file(trained, tmp_path, capsys):
