@@ -126,7 +126,9 @@ def tasks() -> dict:
     return out
 
 
-def build_parser() -> ArgumentParser:
+def build_parser(only: str | None = None) -> ArgumentParser:
+    """The whole ``hearshape`` parser, or with ``only`` just that subcommand's (a command builds no
+    parser it does not run: generating every task's options from its signature costs time)."""
     default_registry().names("discretization")  # imports the discretizations, so their names resolve
     parser = _parser(prog=PROG, description="hearshape: shapes from spectra, spectra from shapes.")
     from hearshape import __version__
@@ -134,11 +136,14 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subcommands(dest="subcommand")
     for name, help_ in LIGHTNING.items():  # listed for --help; parsed by LightningCLI itself
-        sub.add_subcommand(name, _parser(description=help_, add_help=False), help=help_)
+        if only is None:
+            sub.add_subcommand(name, _parser(description=help_, add_help=False), help=help_)
     for name, (make, help_) in SUBCOMMANDS.items():
-        sub.add_subcommand(name, make(), help=help_)
+        if only in (None, name):
+            sub.add_subcommand(name, make(), help=help_)
     for name, task in tasks().items():
-        sub.add_subcommand(name, task.parser(), help=task.summary())
+        if only in (None, name):
+            sub.add_subcommand(name, task.parser(), help=task.summary())
     return parser
 
 
@@ -301,7 +306,7 @@ def main(args: list[str] | None = None) -> int:
         if args and args[0] in LIGHTNING:
             _check_names(args)
             return run_lightning(_expand_presets(args))
-        parser = build_parser()
+        parser = build_parser(only=args[0] if args and (args[0] in SUBCOMMANDS or args[0] in tasks()) else None)
         if not args:
             parser.print_help()
             return 0

@@ -95,6 +95,78 @@ def _trimesh(p: Path) -> Shape:
     return Mesh(np.asarray(loaded.vertices), np.asarray(loaded.faces))
 
 
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+
+
+def _ply(p: Path) -> Shape:
+    """Binary PLY of vertices and triangles read with NumPy alone (trimesh's import costs a CLI call
+    about 0.4 s); any other PLY (ASCII, polygons, extra list properties) goes to trimesh."""
+    with open(p, "rb") as f:
+        if f.readline().strip() != b"ply":
+            return _trimesh(p)
+        fmt, elements = None, []
+        for raw in iter(f.readline, b""):
+            words = raw.decode("ascii", "replace").split()
+            if not words or words[0] in ("comment", "obj_info"):
+                continue
+            if words[0] == "end_header":
+                break
+            if words[0] == "format":
+                fmt = words[1]
+            elif words[0] == "element":
+                elements.append((words[1], int(words[2]), []))
+            elif words[0] == "property" and elements:
+                elements[-1][2].append(words[1:])
+        else:
+            return _trimesh(p)
+        order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
+        names = [e[0] for e in elements]
+        if order is None or names[:1] != ["vertex"] or names[1:] not in ([], ["face"]):
+            return _trimesh(p)
+        _, n_verts, props = elements[0]
+        if any(pr[0] == "list" or pr[0] not in _PLY_TYPES for pr in props):
+            return _trimesh(p)
+        vdt = np.dtype([(pr[1], order + _PLY_TYPES[pr[0]]) for pr in props])
+        if not {"x", "y", "z"} <= set(vdt.names):
+            return _trimesh(p)
+        v = np.fromfile(f, dtype=vdt, count=n_verts)
+        if len(v) != n_verts:
+            raise ShapeIOError(f"file ends inside its vertices: {len(v)} of {n_verts}")
+        verts = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64)
+        if len(elements) == 1 or elements[1][1] == 0:
+            if n_verts == 0:
+                raise ShapeIOError("file holds no vertices")
+            return PointCloud(verts)
+        _, n_faces, fprops = elements[1]
+        if len(fprops) != 1 or fprops[0][0] != "list" or fprops[0][1] not in _PLY_TYPES or fprops[0][2] not in _PLY_TYPES:
+            return _trimesh(p)
+        fdt = np.dtype([("n", order + _PLY_TYPES[fprops[0][1]]), ("v", order + _PLY_TYPES[fprops[0][2]], 3)])
+        start = f.tell()
+        faces = np.fromfile(f, dtype=fdt, count=n_faces)
+        if len(faces) != n_faces or np.any(faces["n"] != 3):
+            f.seek(start)
+            return _trimesh(p)  # polygons other than triangles, or a short file: trimesh says what it makes of it
+    return Mesh(verts, faces["v"].astype(np.int64))
+
+
+def _write_ply(path: Path, verts: np.ndarray, faces: np.ndarray | None) -> None:
+    """Binary little-endian PLY: double x, y, z and, for a mesh, triangles as ``list uchar int``."""
+    verts = np.ascontiguousarray(verts, dtype="<f8")
+    header = ["ply", "format binary_little_endian 1.0", "comment written by hearshape", f"element vertex {len(verts)}",
+              "property double x", "property double y", "property double z"]
+    if faces is not None:
+        header += [f"element face {len(faces)}", "property list uchar int vertex_indices"]
+    with open(path, "wb") as f:
+        f.write(("\n".join(header + ["end_header"]) + "\n").encode("ascii"))
+        f.write(verts.tobytes())
+        if faces is not None:
+            rec = np.empty(len(faces), dtype=[("n", "u1"), ("v", "<i4", 3)])
+            rec["n"], rec["v"] = 3, faces
+            f.write(rec.tobytes())
+
+
 def _points_array(a: np.ndarray) -> Shape:
     if a.ndim != 2 or a.shape[1] < 2:
         raise InvalidShapeError(f"expected an (N, 3) point array or an (N, 2) contour, got shape {a.shape}")
@@ -152,7 +224,7 @@ def _mat(p: Path) -> Shape:
 
 
 READERS = {
-    ".ply": _trimesh,
+    ".ply": _ply,
     ".obj": _trimesh,
     ".off": _trimesh,
     ".stl": _trimesh,
@@ -198,6 +270,9 @@ def save(path: str | os.PathLike, shape: Shape, *, overwrite: bool = False) -> P
                 np.savez(tmp, contour=shape.points)
             else:
                 np.savez(tmp, points=shape.points)
+        elif ext == ".ply" and isinstance(shape, (Mesh, PointCloud)):
+            _write_ply(tmp, shape.verts if isinstance(shape, Mesh) else shape.points,
+                       shape.faces if isinstance(shape, Mesh) else None)
         elif ext in (".ply", ".obj", ".off", ".stl"):
             import trimesh
 

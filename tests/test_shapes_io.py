@@ -209,3 +209,36 @@ def test_npz_with_wrong_keys(tmp_path):
     np.savez(tmp_path / "w.npz", vertices=np.eye(3))
     with pytest.raises(InvalidShapeError, match=r"got \['vertices'\]"):
         hearshape.load(tmp_path / "w.npz")
+
+
+def test_ply_reader_and_writer_agree_with_trimesh(tmp_path):
+    """hearshape reads and writes binary PLY with NumPy alone; trimesh reads what it writes, and every
+    other PLY (ASCII, float vertices, polygons) reads as trimesh reads it."""
+    import trimesh
+
+    from hearshape.io import _trimesh
+    from hearshape.shapes import icosphere
+
+    m = icosphere(2)
+    hearshape.save(tmp_path / "ours.ply", m)
+    t = trimesh.load(str(tmp_path / "ours.ply"), process=False)
+    assert np.array_equal(t.vertices, m.verts) and np.array_equal(t.faces, m.faces)  # float64, exactly
+    back = hearshape.load(tmp_path / "ours.ply")
+    assert np.array_equal(back.verts, m.verts) and np.array_equal(back.faces, m.faces)
+    tm = trimesh.Trimesh(m.verts, m.faces, process=False)
+    tm.export(str(tmp_path / "binary.ply"))
+    tm.export(str(tmp_path / "ascii.ply"), encoding="ascii")
+    for name in ("binary.ply", "ascii.ply"):
+        ours, theirs = hearshape.load(tmp_path / name), _trimesh(tmp_path / name)
+        assert np.array_equal(ours.verts, theirs.verts) and np.array_equal(ours.faces, theirs.faces), name
+    hearshape.save(tmp_path / "cloud.ply", hearshape.PointCloud(m.verts))
+    cloud = hearshape.load(tmp_path / "cloud.ply")
+    assert isinstance(cloud, hearshape.PointCloud) and np.array_equal(cloud.points, m.verts)
+    # a quad face: not ours to read, trimesh triangulates it
+    quad = b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n" \
+           b"element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n"
+    (tmp_path / "quad.ply").write_bytes(quad)
+    assert hearshape.load(tmp_path / "quad.ply").faces.shape == (2, 3)
+    (tmp_path / "short.ply").write_bytes((tmp_path / "ours.ply").read_bytes()[:400])
+    with pytest.raises(hearshape.ShapeIOError, match="ends inside its vertices"):
+        hearshape.load(tmp_path / "short.ply")

@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.task import Result, Task, as_shape, check_positive
@@ -103,6 +102,8 @@ class Match(Task):
 
     def __call__(self, model, a, b) -> Result:
         """``model``: anything with ``shape_of(mesh) -> (V, 3)`` (a trained model), or None for a baseline."""
+        from scipy.spatial import cKDTree
+
         from hearshape.shapes import Mesh
 
         if self.method == "hearshape" and model is None:
