@@ -75,7 +75,7 @@ def medians(fns: dict, repeats: int, slow: dict | None = None) -> dict[str, floa
 
 def shapes(quick: bool):
     import hearshape
-    from hearshape.testing import icosphere
+    from hearshape.shapes import icosphere
 
     out = [("icosphere 2562", icosphere(4)), ("icosphere 10242", icosphere(5))]
     if not quick:
@@ -131,7 +131,7 @@ def peak_memory() -> dict:
     import tempfile
 
     import hearshape
-    from hearshape.testing import icosphere
+    from hearshape.shapes import icosphere
 
     with tempfile.TemporaryDirectory() as tmp:
         path = hearshape.save(Path(tmp) / "sphere.npz", icosphere(6))
@@ -151,7 +151,7 @@ def peak_memory() -> dict:
 
 def throughput(repeats: int) -> dict:
     import hearshape
-    from hearshape.testing import icosphere
+    from hearshape.shapes import icosphere
 
     base = icosphere(4)
     rng = np.random.default_rng(0)

@@ -1,9 +1,11 @@
 """A content-addressed cache of spectra on disk, beside the math rather than inside it.
 
-One ``.npz`` file per entry, named by the sha256 of the shape's content and the full configuration.
-Each entry carries a checksum of its arrays; an entry that cannot be read or whose checksum does not
-match is treated as missing (and replaced when recomputed). Writes go to a temporary file that is
-renamed into place, so a reader never sees half an entry.
+One ``.npz`` file per entry, named by the sha256 of the shape's content and the full configuration,
+holding named arrays and a JSON metadata dict; what they mean (a :class:`hearshape.spectrum.Spectrum`)
+is the caller's business, so the cache knows nothing of spectra. Each entry carries a checksum of
+its arrays and metadata; an entry that cannot be read or whose checksum does not match is treated as
+missing (and replaced when recomputed). Writes go through :func:`hearshape.io.atomic_path`, a
+temporary file renamed into place, so a reader never sees half an entry.
 """
 
 from __future__ import annotations
@@ -12,14 +14,13 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from hearshape.io import atomic_path
 from hearshape.shapes import Shape
-from hearshape.spectrum import Spectrum
 
 __all__ = ["SpectrumCache", "spectrum_key", "CACHE_VERSION"]
 
@@ -49,7 +50,7 @@ def _checksum(arrays: dict[str, np.ndarray], meta: str) -> str:
 
 
 class SpectrumCache:
-    """Spectra stored under ``root``, one file per key."""
+    """Entries stored under ``root``, one file per key: named arrays and a JSON-ready metadata dict."""
 
     def __init__(self, root: str | os.PathLike):
         self.root = Path(root)
@@ -57,7 +58,8 @@ class SpectrumCache:
     def path(self, key: str) -> Path:
         return self.root / key[:2] / f"{key}.npz"
 
-    def get(self, key: str) -> Spectrum | None:
+    def get(self, key: str) -> tuple[dict[str, np.ndarray], dict[str, Any]] | None:
+        """The arrays and metadata stored under ``key``, or None when missing, unreadable or corrupt."""
         path = self.path(key)
         if not path.exists():
             return None
@@ -71,33 +73,16 @@ class SpectrumCache:
         except Exception as exc:  # a truncated, corrupt or foreign file: compute again
             log.warning("ignoring corrupt cache entry %s (%s)", path, exc)
             return None
-        arrays["eigenvalues"].setflags(write=False)
-        return Spectrum(
-            eigenvalues=arrays["eigenvalues"],
-            eigenvectors=arrays.get("eigenvectors"),
-            vertices=arrays.get("vertices"),
-            **info,
-        )
+        return arrays, info
 
-    def put(self, key: str, spec: Spectrum) -> Path:
+    def put(self, key: str, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
+        """Store ``arrays`` (names other than ``meta`` and ``checksum``) and ``meta`` under ``key``,
+        replacing what was there."""
+        if {"meta", "checksum"} & set(arrays):
+            raise ValueError(f"array names 'meta' and 'checksum' are the cache's own, got {sorted(arrays)}")
         path = self.path(key)
         path.parent.mkdir(parents=True, exist_ok=True)
-        arrays = {"eigenvalues": spec.eigenvalues}
-        if spec.eigenvectors is not None:
-            arrays["eigenvectors"] = spec.eigenvectors
-        if spec.vertices is not None:
-            arrays["vertices"] = spec.vertices
-        info = {
-            k: getattr(spec, k)
-            for k in ("discretization", "options", "k", "normalize", "n_vertices", "n_dofs", "area", "seconds")
-        }
-        meta = json.dumps(info, default=str)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
-        os.close(fd)
-        try:
-            np.savez(tmp, meta=meta, checksum=_checksum(arrays, meta), **arrays)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        text = json.dumps(meta, default=str)
+        with atomic_path(path, overwrite=True) as tmp:
+            np.savez(tmp, meta=text, checksum=_checksum(arrays, text), **arrays)
         return path

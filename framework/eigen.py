@@ -8,11 +8,15 @@ from a fixed start vector, so results repeat exactly run to run.
 Factorizations, fastest first as measured in docs/benchmarks.md: ``"cholespy"`` (CHOLMOD bundled in
 a wheel), ``"cholmod"`` (scikit-sparse over the system's SuiteSparse), ``"superlu"`` (scipy,
 always present). ``"auto"`` takes the first one importable. Small problems are solved densely.
+
+:func:`laplace_eigenpairs` is the one recipe every spectrum in hearshape goes through: ``k + 1``
+eigenpairs at a shift scaled by the shape's measure, exactly one zero eigenvalue, that one dropped.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -21,9 +25,14 @@ from scipy.sparse import linalg as splinalg
 
 from hearshape.errors import InvalidOptionError, SpectrumError
 
-__all__ = ["FACTORIZATIONS", "available_factorizations", "smallest_eigenpairs"]
+__all__ = ["FACTORIZATIONS", "Eigenpairs", "available_factorizations", "laplace_eigenpairs", "smallest_eigenpairs"]
 
 DENSE_LIMIT = 600  # below this many degrees of freedom a dense solver is faster and exact
+# Lanczos sees one direction of each eigenspace; the other copies of a repeated eigenvalue (symmetric
+# shapes: 3 and 5 on an icosphere) only surface through rounding, and a cluster at the end of the
+# window can come back short, the next eigenvalue in its place (icosphere(3), LinearFEM, k=30). So
+# ARPACK is asked for GUARD more eigenpairs than wanted and the extra ones are dropped.
+GUARD = 10
 
 Solve = Callable[[np.ndarray], np.ndarray]
 
@@ -161,6 +170,7 @@ def smallest_eigenpairs(
     -------
     evals : (n,) float64 ascending
     evecs : (D, n) float64 M-orthonormal, or None
+        On the sparse path ARPACK is asked for :data:`GUARD` more pairs, dropped here.
     """
     D = L.shape[0]
     if n > D:
@@ -176,9 +186,96 @@ def smallest_eigenpairs(
     M = sparse.csr_array(M)
     mass = splinalg.LinearOperator((D, D), matvec=M.dot, dtype=np.float64)  # lean: ARPACK calls it ~3x per step
     v0 = np.random.default_rng(0).standard_normal(D)  # fixed: the same answer on every run
-    result = splinalg.eigsh(L, n, mass, sigma=sigma, OPinv=op, v0=v0, return_eigenvectors=vectors)
+    m = min(n + GUARD, D - 2)
+    result = splinalg.eigsh(L, m, mass, sigma=sigma, OPinv=op, v0=v0, return_eigenvectors=vectors)
     if vectors:
         w, U = result
-        order = np.argsort(w)
+        order = np.argsort(w)[:n]
         return w[order], U[:, order]
-    return np.sort(result), None
+    return np.sort(result)[:n], None
+
+
+class Eigenpairs(NamedTuple):
+    """What :func:`laplace_eigenpairs` returns.
+
+    Attributes
+    ----------
+    eigenvalues : (k,) float64 ascending, read-only
+    eigenvectors : (D, k) float64 M-orthonormal, or None
+    M : (D, D) sparse, the mass matrix the eigenvectors are orthonormal in
+    area : the shape's measure ``1 @ M @ 1`` (surface area; length for contours)
+    """
+
+    eigenvalues: np.ndarray
+    eigenvectors: np.ndarray | None
+    M: sparse.sparray
+    area: float
+
+
+ZERO_RTOL = 1e-8  # an eigenvalue below this fraction of the largest one computed counts as zero
+
+
+def laplace_eigenpairs(
+    L: sparse.sparray,
+    M: sparse.sparray,
+    k: int,
+    *,
+    dim: int = 2,
+    vectors: bool = False,
+    include_zero: bool = False,
+    factorization: str = "auto",
+    what: str = "the operator",
+    where: str = "",
+) -> Eigenpairs:
+    """The ``k`` smallest non-zero eigenpairs of a Laplace-Beltrami operator ``L u = lam M u``.
+
+    The one recipe of hearshape: ``k + 1`` eigenpairs with a negative shift of
+    ``-1e-3 * area ** (-2 / dim)`` (so the shift is small against the eigenvalues at every scale),
+    a check that exactly one of them is zero (the constants: one connected component), and that
+    zero eigenpair dropped.
+
+    Parameters
+    ----------
+    L : (D, D) sparse, symmetric positive semi-definite, ``L @ 1 = 0``
+    M : (D, D) sparse, symmetric positive definite
+    k : how many eigenpairs to return, ``k + 1 <= D``
+    dim : intrinsic dimension of the shape, 2 for surfaces, 1 for curves
+    vectors : also return the eigenvectors
+    include_zero : return the first ``k`` eigenpairs, the zero one (the constant) included, instead;
+        ``k + 1`` are still computed, so that the zero one is checked to be the only one
+    factorization : see :func:`smallest_eigenpairs`
+    what, where : for messages: the operator's name (``"CubicFEM"``) and the shape it is on
+        (``"on this mesh of 642 points"``)
+
+    Raises
+    ------
+    SpectrumError : ``k + 1 > D``, or not exactly one zero eigenvalue
+    """
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise InvalidOptionError(f"k should be a positive integer, got {k!r}")
+    on = f" {where}" if where else ""
+    D = L.shape[0]
+    if k + 1 > D:
+        why = "the zero one and one more to check it is the only zero" if include_zero else "with the zero one"
+        raise SpectrumError(
+            f"k={k} needs {k + 1} eigenvalues ({why}), but {what} gives only {D} degrees "
+            f"of freedom{on}; ask for k <= {D - 1} or refine it"
+        )
+    area = float(M.sum())
+    scale = area ** (-2.0 / dim)  # eigenvalues of a unit-measure shape are O(1)
+    w, U = smallest_eigenpairs(L, M, k + 1, sigma=-1e-3 * scale, vectors=vectors, factorization=factorization)
+    zeros = int(np.sum(w <= ZERO_RTOL * w[-1]))
+    if zeros == 0:
+        raise SpectrumError(
+            f"{what} has no zero eigenvalue{on}; expected one, the constants' (L @ 1 should be 0); "
+            f"smallest eigenvalue {w[0]:.3g}"
+        )
+    if zeros != 1:
+        raise SpectrumError(
+            f"{what} has {zeros} zero eigenvalues{on}; expected one. The operator is disconnected "
+            "(several components, or points too far apart for their neighbourhoods)"
+        )
+    keep = slice(0, k) if include_zero else slice(1, k + 1)
+    evals = w[keep]
+    evals.setflags(write=False)
+    return Eigenpairs(evals, None if U is None else U[:, keep], M, area)

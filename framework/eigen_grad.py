@@ -13,7 +13,6 @@ import numpy as np
 import torch
 
 from hearshape import eigen, fem
-from hearshape.errors import SpectrumError
 
 __all__ = ["FEMEigenvalues", "fem_eigenvalues"]
 
@@ -35,19 +34,15 @@ class FEMEigenvalues(torch.autograd.Function):
     @staticmethod
     def forward(ctx, verts: torch.Tensor, faces: np.ndarray, order: int, k: int) -> torch.Tensor:
         x = verts.detach().cpu().double().numpy()
-        L, M, D = fem.assemble(x, faces, order)
-        if k + 1 > D:
-            raise SpectrumError(f"k={k} needs {k + 1} eigenvalues, but this mesh has only {D} degrees of freedom")
-        scale = float(M.sum()) ** -1.0
-        w, U = eigen.smallest_eigenpairs(L, M, k + 1, sigma=-1e-3 * scale, vectors=True)
-        zeros = int(np.sum(w <= 1e-8 * w[-1]))
-        if zeros != 1:
-            raise SpectrumError(f"the mesh has {zeros} zero eigenvalues; expected one (several components?)")
+        L, M, _ = fem.assemble(x, faces, order)
+        pairs = eigen.laplace_eigenpairs(
+            L, M, k, vectors=True, what=f"the order-{order} FEM Laplacian", where=f"on this mesh of {len(x)} vertices"
+        )
         dofs, _ = fem.dof_map(faces, len(x), order)
         ctx.save_for_backward(verts)
         ctx.faces, ctx.order, ctx.dofs = faces, order, dofs
-        ctx.w, ctx.U = w[1:], U[:, 1:]
-        return torch.as_tensor(w[1:], dtype=verts.dtype, device=verts.device)
+        ctx.w, ctx.U = pairs.eigenvalues, pairs.eigenvectors
+        return torch.tensor(pairs.eigenvalues, dtype=verts.dtype, device=verts.device)  # a copy: ours is read-only
 
     @staticmethod
     def backward(ctx, grad_w: torch.Tensor):

@@ -24,6 +24,7 @@ __all__ = [
     "PointCloud",
     "Contour",
     "boundary_contour",
+    "icosphere",
     "largest_component",
     "repair",
 ]
@@ -226,6 +227,14 @@ class Contour(Shape):
 
     def __repr__(self) -> str:
         return f"Contour(N={len(self.points)})"
+
+
+def icosphere(subdivisions: int = 2) -> Mesh:
+    """Unit icosphere: 12, 42, 162, 642, 2562, 10242 vertices for 0..5 subdivisions."""
+    import trimesh
+
+    ico = trimesh.creation.icosphere(subdivisions=subdivisions)
+    return Mesh(np.asarray(ico.vertices), np.asarray(ico.faces))
 
 
 # -- helpers that change a mesh on request, never on their own ------------------------------------

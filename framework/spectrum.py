@@ -14,7 +14,7 @@ import numpy as np
 
 from hearshape import eigen
 from hearshape.discretization import Discretization
-from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeError, SpectrumError
+from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeError
 from hearshape.shapes import Mesh, Shape, largest_component, repair as repair_mesh
 
 __all__ = ["Spectrum", "spectrum", "spectra", "resolve_discretization"]
@@ -137,29 +137,18 @@ def spectrum(
     shape, kept = _prepare(shape, components, repair)
     L, M = disc.assemble(shape)
     D = L.shape[0]
-    if k + 1 > D:
-        raise SpectrumError(
-            f"k={k} needs {k + 1} eigenvalues (with the zero one), but {disc.name} gives only {D} degrees "
-            f"of freedom on this {shape.noun} of {shape.n_points} points; ask for k <= {D - 1} or refine it"
-        )
-    area = float(M.sum())
-    scale = area ** (-2.0 / disc.dim)  # eigenvalues of a unit-measure shape are O(1)
-    w, U = eigen.smallest_eigenpairs(
-        L, M, k + 1, sigma=-1e-3 * scale, vectors=eigenvectors, factorization=factorization
+    pairs = eigen.laplace_eigenpairs(
+        L, M, k, dim=disc.dim, vectors=eigenvectors, factorization=factorization,
+        what=disc.name, where=f"on this {shape.noun} of {shape.n_points} points",
     )
-    zeros = int(np.sum(w <= 1e-8 * w[-1]))
-    if zeros != 1:
-        raise SpectrumError(
-            f"{disc.name} has {zeros} zero eigenvalues on this {shape.noun}; expected one. The operator "
-            "is disconnected (several components, or points too far apart for their neighbourhoods)"
-        )
-    evals = w[1:]
+    area = pairs.area
+    evals = pairs.eigenvalues
     if normalize == "area":
         evals = evals * area ** (2.0 / disc.dim)
-    evals.setflags(write=False)
+        evals.setflags(write=False)
     vecs = None
-    if U is not None:
-        vecs = np.ascontiguousarray(U[: shape.n_points, 1:])
+    if pairs.eigenvectors is not None:
+        vecs = np.ascontiguousarray(pairs.eigenvectors[: shape.n_points])
     return Spectrum(
         eigenvalues=evals,
         discretization=disc.name,
@@ -252,7 +241,7 @@ def spectra(
             except HearshapeError as exc:
                 raise type(exc)(str(exc)) from None
             keys[i] = spectrum_key(shape, disc, config)
-            results[i] = store.get(keys[i])
+            results[i] = _cached(store, keys[i])
             items[i] = shape
         if results[i] is None:
             todo.append(i)
@@ -285,9 +274,25 @@ def _named(name: str, fn, *args):
         raise type(exc)(f"{name}: {exc}" if not str(exc).startswith(name) else str(exc)) from None
 
 
-def _store(store, key, result) -> None:
+_CACHED_FIELDS = ("discretization", "options", "k", "normalize", "n_vertices", "n_dofs", "area", "seconds")
+_CACHED_ARRAYS = ("eigenvalues", "eigenvectors", "vertices")
+
+
+def _store(store, key, result: Spectrum) -> None:
     if store is not None and key is not None:
-        store.put(key, result)
+        arrays = {n: getattr(result, n) for n in _CACHED_ARRAYS if getattr(result, n) is not None}
+        store.put(key, arrays, {n: getattr(result, n) for n in _CACHED_FIELDS})
+
+
+def _cached(store, key) -> Spectrum | None:
+    entry = store.get(key)
+    if entry is None:
+        return None
+    arrays, meta = entry
+    if "eigenvalues" not in arrays or set(meta) != set(_CACHED_FIELDS):  # not an entry of ours: compute again
+        return None
+    arrays["eigenvalues"].setflags(write=False)
+    return Spectrum(**{n: arrays.get(n) for n in _CACHED_ARRAYS}, **meta)
 
 
 def _progress(total: int, enabled: bool):

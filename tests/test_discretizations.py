@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 import hearshape
-from hearshape import Contour, InvalidShapeError, Mesh, PointCloud
-from hearshape.testing import check_discretization, icosphere
+from hearshape import Contour, InvalidShapeError, PointCloud
+from hearshape.plugins.discretizations.linear_fem import LinearFEM
+from hearshape.testing import check_discretization, check_invariances, check_matrices, check_spectrum, icosphere
 
 from conftest import data_file, grid_square, sphere_eigenvalues, square_eigenvalues
 
@@ -20,6 +21,56 @@ VARIANTS = [(name, {}) for name in REGISTRY.names("discretization")] + [
 @pytest.mark.parametrize("name,options", VARIANTS, ids=lambda v: str(v))
 def test_contract(name, options):
     check_discretization(REGISTRY.create("discretization", name, **options))
+
+
+class NegatedFEM(LinearFEM):
+    """Symmetric, L @ 1 = 0, but negative semi-definite."""
+
+    def assemble(self, shape):
+        L, M = super().assemble(shape)
+        return -L, M
+
+
+class ChiralFEM(LinearFEM):
+    """Stiffer when the faces wind clockwise seen from outside: not invariant under a mirror."""
+
+    def assemble(self, shape):
+        L, M = super().assemble(shape)
+        v = shape.verts[shape.faces]
+        volume = np.einsum("fi,fi->f", v[:, 0], np.cross(v[:, 1], v[:, 2])).sum()
+        return (L * 2.0 if volume < 0 else L), M
+
+
+def _drop_one(solve):
+    def wrapped(L, M, n, **kw):  # the solver "misses" the third eigenpair
+        w, U = solve(L, M, n + 1, **kw)
+        keep = np.r_[0:3, 4 : n + 1]
+        return w[keep], (None if U is None else U[:, keep])
+
+    return wrapped
+
+
+def _swap_vectors(solve):
+    def wrapped(L, M, n, **kw):  # right eigenvalues, eigenvectors of the wrong ones
+        w, U = solve(L, M, n, **kw)
+        return w, (None if U is None else U[:, ::-1])
+
+    return wrapped
+
+
+@pytest.mark.parametrize("broken,patch,check,message", [
+    (NegatedFEM, None, check_matrices, "L should be positive semi-definite"),
+    (LinearFEM, _drop_one, check_spectrum, "differs from a dense solve"),
+    (LinearFEM, _swap_vectors, check_spectrum, "are not in their eigenspace"),
+    (ChiralFEM, None, check_invariances, "a reflection changed the spectrum"),
+], ids=["not-PSD", "missed-eigenvalue", "wrong-eigenvectors", "chiral"])
+def test_the_contract_checks_catch_what_they_promise_to(broken, patch, check, message, monkeypatch):
+    from hearshape import eigen
+
+    if patch is not None:
+        monkeypatch.setattr(eigen, "smallest_eigenpairs", patch(eigen.smallest_eigenpairs))
+    with pytest.raises(AssertionError, match=message):
+        check(broken())
 
 
 def mean_rel(got, want):

@@ -154,7 +154,7 @@ def test_spectra_cache_hit_miss_and_corrupt_entry(tmp_path):
     for a, b in zip(first, fixed):
         np.testing.assert_array_equal(a.eigenvalues, b.eigenvalues)
     assert SpectrumCache(cache).get(files[0].stem) is not None
-    assert not list(cache.rglob(".tmp-*"))
+    assert not list(cache.rglob(".*"))  # no temporary file left behind
 
 
 def test_spectra_names_the_shape_that_failed(tmp_path):

@@ -101,7 +101,7 @@ class SyntheticShapes(ShapeDataModule):
     def template_mesh(self) -> Mesh:
         if self._template is None:
             if self.template is None:
-                from hearshape.testing import icosphere
+                from hearshape.shapes import icosphere
 
                 self._template = icosphere(self.subdivisions)
             else:

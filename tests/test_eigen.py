@@ -1,0 +1,77 @@
+"""hearshape.eigen: the one eigen recipe (laplace_eigenpairs) and the shift-invert solver under it."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+import hearshape
+from hearshape import Mesh, SpectrumError, eigen, fem
+from hearshape.testing import example_shape, icosphere
+
+REGISTRY = hearshape.default_registry()
+
+
+@pytest.fixture(scope="module")
+def cubic():
+    """CubicFEM on the bumpy 162-vertex sphere: D = 1442, the sparse path over the condensed solver."""
+    mesh = example_shape(Mesh)
+    disc = REGISTRY.create("discretization", "CubicFEM")
+    return mesh, disc, *disc.assemble(mesh)
+
+
+def test_laplace_eigenpairs_is_the_recipe_of_spectrum(cubic):
+    mesh, disc, L, M = cubic
+    pairs = eigen.laplace_eigenpairs(L, M, 8, vectors=True)
+    spec = hearshape.spectrum(mesh, disc, k=8, eigenvectors=True)
+    assert pairs.eigenvalues.tobytes() == spec.eigenvalues.tobytes()
+    np.testing.assert_array_equal(pairs.eigenvectors[: len(mesh.verts)], spec.eigenvectors)
+    assert pairs.M is M and pairs.area == float(M.sum()) == spec.area
+    U, w = pairs.eigenvectors, pairs.eigenvalues
+    assert U.shape == (L.shape[0], 8) and not w.flags.writeable
+    np.testing.assert_allclose(U.T @ (M @ U), np.eye(8), atol=1e-9)
+    assert np.abs(L @ U - (M @ U) * w).max() <= 1e-9 * w[-1] * np.abs(M @ U).max()
+
+
+def test_include_zero_keeps_the_constant_and_nothing_else_changes(cubic):
+    _, _, L, M = cubic
+    nonzero = eigen.laplace_eigenpairs(L, M, 8, vectors=True)
+    both = eigen.laplace_eigenpairs(L, M, 8, vectors=True, include_zero=True)
+    assert abs(both.eigenvalues[0]) <= 1e-10 * both.eigenvalues[-1]
+    np.testing.assert_array_equal(both.eigenvalues[1:], nonzero.eigenvalues[:7])  # one solve of k + 1 pairs
+    np.testing.assert_allclose(np.abs(both.eigenvectors[:, 0]), 1 / np.sqrt(both.area), rtol=1e-8)  # M-unit constant
+
+
+def tetra_and_two_spheres():
+    tetra = Mesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]), np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]]))
+    s = icosphere(1)
+    two = Mesh(np.vstack([s.verts, s.verts + 3]), np.vstack([s.faces, s.faces + len(s.verts)]))
+    return tetra, two
+
+
+def test_errors_say_what_was_asked_what_the_operator_gives_and_what_to_do():
+    tetra, two = tetra_and_two_spheres()
+    lin = REGISTRY.create("discretization", "LinearFEM")
+    L, M = lin.assemble(tetra)
+    where = "on this mesh of 4 points"
+    with pytest.raises(SpectrumError, match=r"k=4 needs 5 eigenvalues \(with the zero one\), but LinearFEM gives only 4 "
+                       r"degrees of freedom on this mesh of 4 points; ask for k <= 3"):
+        eigen.laplace_eigenpairs(L, M, 4, what="LinearFEM", where=where)
+    with pytest.raises(SpectrumError, match=r"k=4 needs 5 eigenvalues \(the zero one and one more"):
+        eigen.laplace_eigenpairs(L, M, 4, include_zero=True, what="LinearFEM", where=where)
+    L2, M2, _ = fem.assemble(two.verts, two.faces, 1)  # the discretization itself refuses two components
+    with pytest.raises(SpectrumError, match="LinearFEM has 2 zero eigenvalues; expected one. The operator is disconnected"):
+        eigen.laplace_eigenpairs(L2, M2, 5, what="LinearFEM")
+    with pytest.raises(SpectrumError, match=r"the operator has no zero eigenvalue; expected one, the constants' \(L @ 1"):
+        eigen.laplace_eigenpairs(L + M, M, 2)
+    with pytest.raises(hearshape.InvalidOptionError, match="k should be a positive integer, got 0"):
+        eigen.laplace_eigenpairs(L, M, 0)
+
+
+@pytest.mark.parametrize("k", [21, 23, 30, 45])
+def test_every_copy_of_a_repeated_eigenvalue_is_found(k):
+    """Regression: on the exact icosphere (eigenvalues repeated 3, 4 and 5 times), ARPACK asked for
+    exactly k + 1 pairs came back one copy short at these k, the next eigenvalue in its place."""
+    mesh = icosphere(3)  # 642 vertices: the sparse path
+    L, M = REGISTRY.create("discretization", "LinearFEM").assemble(mesh)
+    dense = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[1, k])
+    np.testing.assert_allclose(hearshape.spectrum(mesh, "LinearFEM", k=k).eigenvalues, dense, rtol=1e-9)
