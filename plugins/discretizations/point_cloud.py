@@ -50,7 +50,9 @@ class PointCloudLaplacian(Discretization):
                 f"{self.name}: {len(points) - n_distinct} points repeat another point's position; "
                 "remove the duplicates (numpy.unique(points, axis=0))"
             )
+        # centred first: far from the origin, the local triangulations lose digits (2% off at a shift of
+        # the shape's size), and a Laplacian cannot depend on where the shape stands
         L, M = robust_laplacian.point_cloud_laplacian(
-            np.array(points), mollify_factor=self.mollify_factor, n_neighbors=self.n_neighbors
+            np.array(points) - points.mean(axis=0), mollify_factor=self.mollify_factor, n_neighbors=self.n_neighbors
         )
         return sparse.csr_array(L), sparse.csr_array(M)

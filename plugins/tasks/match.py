@@ -18,9 +18,9 @@ def laplacian_basis(mesh, k: int):
     from hearshape.plugins.discretizations.linear_fem import LinearFEM
 
     L, M = LinearFEM().assemble(mesh)
-    k = min(k, len(mesh.verts) - 1)
-    w, U = eigen.smallest_eigenpairs(L, M, k, sigma=-1e-3 / float(M.sum()), vectors=True)
-    return w, U, M
+    pairs = eigen.laplace_eigenpairs(L, M, min(k, L.shape[0] - 1), vectors=True, include_zero=True,
+                                     what="LinearFEM", where=f"on this mesh of {len(mesh.verts)} points")
+    return pairs.eigenvalues, pairs.eigenvectors, pairs.M
 
 
 def spectral_descriptors(evals: np.ndarray, evecs: np.ndarray, n: int = 16) -> np.ndarray:
