@@ -309,8 +309,8 @@ class SpectralModel(torch.nn.Module):
         """(1, N, 3) points of a point cloud (or a mesh's vertices) for the point encoder."""
         if not self.point_input:
             raise InvalidShapeError(
-                f"the input is a point cloud ({shape.n_points} points) and this model reads {self.spectrum_spec.discretization} "
-                "spectra of meshes (a dense model); use a point-cloud model (trained with PointNetEncoder), or a mesh"
+                f"the input is a point cloud and this model reads {self.spectrum_spec.discretization} spectra of meshes "
+                f"(a dense model, given {shape.n_points} points); use a point-cloud model (trained with PointNetEncoder), or a mesh"
             )
         if shape.n_points < MIN_POINTS:
             raise InvalidShapeError(f"too few points for this point-cloud model: {shape.n_points} (at least {MIN_POINTS})")

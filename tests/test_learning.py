@@ -12,7 +12,7 @@ from hearshape import InvalidOptionError
 from hearshape.data import RESOLUTIONS
 from hearshape.evaluate import NearestNeighbour, evaluate, shape_error, spectrum_error, write_report
 from hearshape.autoencoder import SpectralAutoencoder
-from hearshape.model import chamfer
+from hearshape.model import SpectrumSpec, chamfer
 from hearshape.plugins.datasets.synthetic import SyntheticShapes, deform, fibonacci_sphere
 
 REG = hearshape.default_registry()
@@ -186,9 +186,9 @@ def test_recover_refuses_bad_spectra(tiny, evals, message):
 
 def test_estimate_spectrum_refuses_what_does_not_fit(tiny):
     data, model, _ = tiny
-    with pytest.raises(InvalidOptionError, match="takes a Mesh in its template's connectivity, got PointCloud"):
+    with pytest.raises(hearshape.InvalidShapeError, match="takes a Mesh in its template's connectivity, got PointCloud"):
         model.estimate_spectrum(hearshape.PointCloud(data.collection.test_points[0]))
-    with pytest.raises(InvalidOptionError, match="642 vertices, got 200"):
+    with pytest.raises(hearshape.InvalidShapeError, match="642 vertices, got 200"):
         model.estimate_spectrum(data.collection.test_remeshed["200"][0])
     est = model.estimate_spectrum(hearshape.Mesh(data.collection.test[0], data.collection.faces))
     assert est.shape == (12,)
@@ -219,7 +219,7 @@ def test_bad_model_options():
 def test_spectrum_transforms_invert(transform):
     model = SpectralAutoencoder(10, k=4, spectrum_transform=transform)
     model.attach(mean_shape=np.zeros((10, 3)), spectra=np.array([[1.0, 2, 3, 4], [2, 3, 5, 8]]), faces=[[0, 1, 2]],
-                 discretization={"class_path": "LinearFEM"}, normalize="none", dataset="x")
+                 spectrum=SpectrumSpec("LinearFEM", {}, 4, "none"), dataset="x")
     lam = torch.tensor([[1.5, 2.5, 4.0, 6.0]])
     torch.testing.assert_close(model.untransform(model.transform(lam)), lam)
 

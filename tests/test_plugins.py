@@ -69,3 +69,22 @@ def test_passes_the_contract_checks(installed, monkeypatch):
     L, _ = disc.assemble(example_shape(Mesh))
     off = L.toarray()[~np.eye(L.shape[0], dtype=bool)]
     assert set(np.unique(off)) <= {0.0, -1.5}
+
+
+def test_a_third_party_task_is_a_subcommand_and_in_hearshape_tasks(installed, tiny, tmp_path):
+    import hearshape
+
+    data, model, ckpt = tiny
+    low = hearshape.save(tmp_path / "low.ply", data.collection.test_remeshed["500"][0])
+    helped = run_cli(["reflect", "--help"], installed)
+    assert helped.returncode == 0 and "the coordinate to flip" in helped.stdout, helped.stderr
+    out = run_cli(["reflect", "--model", str(ckpt), "--mesh", str(low), "--axis", "1", "--out", str(tmp_path / "r.ply")], installed)
+    assert out.returncode == 0 and "mirrored along axis 1" in out.stdout, out.stderr
+    mirrored = hearshape.load(tmp_path / "r.ply").verts
+    assert np.allclose(mirrored * [1, -1, 1], model.shape_of(hearshape.load(low)), atol=1e-5)
+    code = "from hearshape.tasks import Reflect; print(Reflect.__module__, Reflect(axis=2).axis)"
+    env = dict(os.environ, PYTHONPATH=str(installed))
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert proc.stdout.split() == ["hearshape_umbrella", "2"], proc.stderr
+    bad = run_cli(["reflect", "--model", str(ckpt), "--mesh", str(low), "--axis", "5", "--out", str(tmp_path / "x.ply")], installed)
+    assert bad.returncode == 2 and "axis should be 0, 1 or 2" in bad.stderr and not (tmp_path / "x.ply").exists()

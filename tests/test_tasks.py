@@ -1,6 +1,7 @@
 """The tasks on a tiny trained model: the one contract, in Python, composed, and from the command line."""
 
 import inspect
+import json
 
 import numpy as np
 import pytest
@@ -159,7 +160,7 @@ def test_edit_spectrum(tiny):
     assert np.allclose(scaled["eigenvalues"][:4], 1.1 * lam[:4]) and np.allclose(scaled["eigenvalues"][4:], lam[4:])
     assert not np.allclose(scaled.shape.verts, same.shape.verts)
     mid = (lam[2] + lam[4]) / 2
-    assert EditSpectrum(set=[f"3={mid!r}"])(model, lam)["eigenvalues"][3] == mid
+    assert EditSpectrum(set=[f"3={float(mid)!r}"])(model, lam)["eigenvalues"][3] == mid
     with pytest.raises(InvalidOptionError, match="should still ascend, but eigenvalue 0 .* now exceeds eigenvalue 1"):
         EditSpectrum(set=[f"0={lam[-1] * 2}"])(model, lam)
     with pytest.raises(InvalidOptionError, match="index should be in 0..11"):
@@ -241,7 +242,9 @@ def test_estimate_spectrum_subcommand(tiny_points, tmp_path, capsys):
     assert main(["estimate-spectrum", "--model", str(ckpt), "--points", str(pts), "--truth", str(truth),
                  "--out", str(tmp_path / "s.npz"), "--figure", str(tmp_path / "s.png")]) == 0
     with np.load(tmp_path / "s.npz") as z:
-        assert set(z.files) == {"model", "point_cloud_laplacian", "truth"}
+        assert set(z.files) == {"model", "point_cloud_laplacian", "truth", "info"}
+        scores = json.loads(str(z["info"]))
+        assert scores["error_model"] < scores["error_point_cloud_laplacian"], scores
     assert "error" in capsys.readouterr().out and (tmp_path / "s.png").exists()
 
 
