@@ -70,6 +70,9 @@ def read_spectra(path: str | os.PathLike) -> tuple[np.ndarray, list[dict[str, An
                 if "eigenvalues" in z.files:
                     evals = _check(p, z["eigenvalues"], "'eigenvalues'")
                     info = json.loads(str(z["config"])) if "config" in z.files else {}
+                    paths = [str(x) for x in np.atleast_1d(z["paths"])] if "paths" in z.files else []
+                    if len(paths) == len(evals):
+                        return evals, [{**info, "path": path} for path in paths]
                     return evals, [info] * len(evals)
                 if len(z.files) == 1:
                     return _check(p, z[z.files[0]], f"{z.files[0]!r}"), []

@@ -117,6 +117,8 @@ class Result:
             if p.suffix.lower() != ".npz":
                 raise ShapeIOError(f"{p}: the {self.task} result is arrays ({', '.join(self.arrays)}); expected an .npz path")
             return [write_npz(p, overwrite=overwrite, **self._npz())]
+        if p.suffix.lower() in SHAPE_SUFFIXES:
+            raise ShapeIOError(f"{p}: the {self.task} result holds {len(self.shapes)} shapes; give a folder, not a file name")
         check_free(p, overwrite=overwrite)
         if p.exists() and not (p.is_dir() and ((p / RESULT_MARKER).exists() or not any(p.iterdir()))):
             raise ShapeIOError(f"{p} holds other files than an earlier hearshape result's; give a new folder")

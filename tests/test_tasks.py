@@ -338,3 +338,27 @@ def test_match_subcommand(tiny, tmp_path, capsys):
 def test_a_preset_on_a_task_subcommand_is_a_clear_error(capsys):
     assert main(["superres", "--preset", "coma-dense", "--model", "m.ckpt", "--mesh", "a.ply", "--out", "b.ply"]) == 2
     assert "is for 'hearshape fit', not 'hearshape superres'" in capsys.readouterr().err
+
+
+def test_recover_every_spectrum_of_a_file_into_a_folder(tiny, tmp_path, capsys):
+    data, _, ckpt = tiny
+    c = data.collection
+    meshes = [hearshape.save(tmp_path / f"{n}.ply", c.test_remeshed["500"][i]) for i, n in enumerate(("left", "right"))]
+    assert main(["spectrum", *map(str, meshes), "--discretization", "LinearFEM", "-k", "12", "--out", str(tmp_path / "s.npz")]) == 0
+    assert main(["recover", "--model", str(ckpt), "--spectrum", str(tmp_path / "s.npz"), "--out", str(tmp_path / "r.ply")]) == 2
+    assert "holds 2 shapes; give a folder" in capsys.readouterr().err and not (tmp_path / "r.ply").exists()
+    assert main(["recover", "--model", str(ckpt), "--spectrum", str(tmp_path / "s.npz"), "--out", str(tmp_path / "both")]) == 0
+    assert sorted(p.name for p in (tmp_path / "both").glob("*.ply")) == ["left.ply", "right.ply"]
+    assert main(["recover", "--model", str(ckpt), "--mesh", *map(str, meshes), "--out", str(tmp_path / "again")]) == 0
+    for name in ("left", "right"):
+        np.testing.assert_allclose(hearshape.load(tmp_path / "both" / f"{name}.ply").verts,
+                                   hearshape.load(tmp_path / "again" / f"{name}.ply").verts, atol=1e-6)
+    assert main(["recover", "--model", str(ckpt), "--spectrum", str(tmp_path / "s.npz"), "--index", "1",
+                 "--out", str(tmp_path / "one.ply")]) == 0
+    np.testing.assert_allclose(hearshape.load(tmp_path / "one.ply").verts, hearshape.load(tmp_path / "both" / "right.ply").verts, atol=1e-6)
+    np.save(tmp_path / "plain.npy", data.evals["test"][0])  # a plain NumPy array, the most common way to keep eigenvalues
+    assert main(["recover", "--model", str(ckpt), "--spectrum", str(tmp_path / "plain.npy"), "--out", str(tmp_path / "p.ply")]) == 0
+    (tmp_path / "bad.npy").write_bytes(b"not numpy")
+    assert main(["recover", "--model", str(ckpt), "--spectrum", str(tmp_path / "bad.npy"), "--out", str(tmp_path / "b.ply")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot read as a npy spectrum file" in err[0] and not (tmp_path / "b.ply").exists()

@@ -74,7 +74,8 @@ class Recover(Task):
     def add_inputs(cls, parser) -> None:
         parser.add_argument("--spectrum", type=Optional[str], default=None,
                             help="a spectrum file (.npy, .npz, .json, .jsonl, .txt; see docs/tasks.md)")
-        parser.add_argument("--index", type=int, default=0, help="which spectrum of a file that holds several")
+        parser.add_argument("--index", type=Optional[int], default=None,
+                            help="which spectrum of a file that holds several (default: every one, into a folder)")
         parser.add_argument("--mesh", nargs="+", type=str, default=None, help="meshes of any connectivity, recovered from their spectra")
         parser.add_argument("--points", nargs="+", type=str, default=None,
                             help="point clouds (a mesh file gives its vertices), through the point encoder")
@@ -86,12 +87,28 @@ class Recover(Task):
         if sum([cfg.spectrum is not None, bool(cfg.mesh), bool(cfg.points)]) != 1:
             raise InvalidOptionError("give exactly one of --spectrum FILE, --mesh FILE... and --points FILE...")
         if cfg.spectrum is not None:
-            return (read_input(cfg.spectrum, model, spectrum=True, index=cfg.index),)
+            if cfg.index is not None:
+                return (read_input(cfg.spectrum, model, spectrum=True, index=cfg.index),)
+            from hearshape.spectrum_files import read_spectra
+
+            evals, infos = read_spectra(cfg.spectrum)
+            for info in infos:
+                model.spectrum_spec.check(info, cfg.spectrum)
+            return tuple(evals)
         if cfg.mesh:
             return tuple(load(p) for p in cfg.mesh)
         return tuple(load(p, force="points") for p in cfg.points)
 
     @classmethod
     def input_options(cls, cfg) -> dict:
-        files = cfg.mesh or cfg.points or [cfg.spectrum]
-        return {"names": [Path(f).stem for f in files]}
+        if cfg.spectrum is not None:
+            from hearshape.spectrum_files import read_spectra
+
+            evals, infos = read_spectra(cfg.spectrum)
+            if cfg.index is not None or len(evals) == 1:
+                return {"names": [Path(cfg.spectrum).stem]}
+            paths = [info.get("path") for info in infos] if infos else []
+            if len(paths) == len(evals) and all(paths):
+                return {"names": [Path(p).stem for p in paths]}  # hearshape spectrum's own files name their shapes
+            return {"names": [f"{Path(cfg.spectrum).stem}_{i:03d}" for i in range(len(evals))]}
+        return {"names": [Path(f).stem for f in cfg.mesh or cfg.points]}
