@@ -9,7 +9,6 @@ The public API::
     hearshape.default_registry().names("discretization")
 """
 
-from hearshape.discretization import Discretization
 from hearshape.errors import (
     DuplicateComponentError,
     HearshapeError,
@@ -20,17 +19,42 @@ from hearshape.errors import (
     UnknownComponentError,
 )
 from hearshape.hookspecs import hookimpl
-from hearshape.io import load, save
-from hearshape.registry import Registry, build_plugin_manager, default_registry
-from hearshape.shapes import Contour, Mesh, PointCloud, Shape, boundary_contour, largest_component, repair
-from hearshape.spectrum import Spectrum, spectra, spectrum
 
 __version__ = "0.1.0"
 
+# the rest of the public API loads on first use (PEP 562), so `import hearshape` and every command
+# pay only for what they touch: a recovery from a spectrum file never imports scipy.sparse
+_LAZY = {
+    "Discretization": "hearshape.discretization",
+    "load": "hearshape.io",
+    "save": "hearshape.io",
+    "Registry": "hearshape.registry",
+    "build_plugin_manager": "hearshape.registry",
+    "default_registry": "hearshape.registry",
+    **{name: "hearshape.shapes" for name in ("Contour", "Mesh", "PointCloud", "Shape", "boundary_contour",
+                                             "largest_component", "repair")},
+}
+# eager: importing the submodule hearshape.spectrum would otherwise shadow the function of that name
+from hearshape.spectrum import Spectrum, spectra, spectrum  # noqa: E402
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'hearshape' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 def load_model(name_or_path, **kwargs):
-    """A trained model from a checkpoint path or a name in registry.yaml (see hearshape.training.load_model)."""
-    from hearshape.training import load_model as _load
+    """A trained model from a checkpoint path or a name in registry.yaml (see hearshape.checkpoints.load_model)."""
+    from hearshape.checkpoints import load_model as _load
 
     return _load(name_or_path, **kwargs)
 

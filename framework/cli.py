@@ -15,12 +15,8 @@ from typing import Literal, Optional
 import numpy as np
 from jsonargparse import ActionConfigFile, ArgumentParser
 
-from hearshape.discretization import Discretization
 from hearshape.errors import HearshapeError
-from hearshape.io import FORCE, load
 from hearshape.registry import KINDS, default_registry
-from hearshape.spectrum import DEFAULT_DISCRETIZATION, spectra
-from hearshape.spectrum_files import write_spectra
 
 __all__ = ["main", "run", "build_parser"]
 
@@ -36,6 +32,10 @@ def _parser(**kwargs) -> ArgumentParser:
 
 
 def _spectrum_parser() -> ArgumentParser:
+    from hearshape.discretization import Discretization
+    from hearshape.io import FORCE
+    from hearshape.spectrum import DEFAULT_DISCRETIZATION
+
     p = _parser(description="Laplace-Beltrami spectra of meshes, point clouds and contours.")
     p.add_argument("--config", action=ActionConfigFile, help="a YAML file (or string) of these options")
     p.add_argument("--preset", type=Optional[str], default=None, help="a named config of registry.yaml (see --help)")
@@ -129,7 +129,8 @@ def tasks() -> dict:
 def build_parser(only: str | None = None) -> ArgumentParser:
     """The whole ``hearshape`` parser, or with ``only`` just that subcommand's (a command builds no
     parser it does not run: generating every task's options from its signature costs time)."""
-    default_registry().names("discretization")  # imports the discretizations, so their names resolve
+    if only in (None, "spectrum"):
+        default_registry().names("discretization")  # imports the discretizations, so their names resolve
     parser = _parser(prog=PROG, description="hearshape: shapes from spectra, spectra from shapes.")
     from hearshape import __version__
 
@@ -159,7 +160,11 @@ def cmd_list(cfg) -> int:
     return 0
 
 
-def cmd_spectrum(cfg, disc: Discretization) -> int:
+def cmd_spectrum(cfg, disc) -> int:
+    from hearshape.io import load
+    from hearshape.spectrum import spectra
+    from hearshape.spectrum_files import write_spectra
+
     out = Path(cfg.out) if cfg.out else None
     if out is not None:
         if out.suffix.lower() != ".npz":

@@ -13,8 +13,6 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
-from scipy import sparse
-from scipy.sparse import csgraph
 
 from hearshape.errors import InvalidShapeError
 
@@ -159,6 +157,9 @@ class Mesh(Shape):
         rows = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
         cols = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
         n = len(self.verts)
+        from scipy import sparse
+        from scipy.sparse import csgraph
+
         graph = sparse.coo_array((np.ones(rows.size, dtype=np.int8), (rows, cols)), shape=(n, n))
         _, labels = csgraph.connected_components(graph, directed=False)
         return labels.astype(np.int64)

@@ -8,14 +8,15 @@ from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hearshape import eigen
-from hearshape.discretization import Discretization
 from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeError
 from hearshape.shapes import Mesh, Shape, largest_component, repair as repair_mesh
+
+if TYPE_CHECKING:
+    from hearshape.discretization import Discretization
 
 __all__ = ["Spectrum", "spectrum", "spectra", "resolve_discretization"]
 
@@ -66,6 +67,8 @@ class Spectrum:
 
 def resolve_discretization(discretization: str | Discretization | type | dict, registry=None) -> Discretization:
     """A Discretization from a registered name, a class, an instance, or a ``class_path``/``init_args`` dict."""
+    from hearshape.discretization import Discretization
+
     if isinstance(discretization, Discretization):
         return discretization
     if isinstance(discretization, type) and issubclass(discretization, Discretization):
@@ -137,6 +140,8 @@ def spectrum(
     shape, kept = _prepare(shape, components, repair)
     L, M = disc.assemble(shape)
     D = L.shape[0]
+    from hearshape import eigen  # scipy's solvers load with the first spectrum, not with hearshape
+
     pairs = eigen.laplace_eigenpairs(
         L, M, k, dim=disc.dim, vectors=eigenvectors, factorization=factorization,
         what=disc.name, where=f"on this {shape.noun} of {shape.n_points} points",

@@ -7,7 +7,8 @@ import pytest
 
 import hearshape
 from hearshape import DuplicateComponentError, HearshapeError, UnknownComponentError, hookimpl
-from hearshape.plugins.discretizations import CubicFEM, LinearFEM
+from hearshape.plugins.discretizations.cubic_fem import CubicFEM
+from hearshape.plugins.discretizations.linear_fem import LinearFEM
 from hearshape.registry import Registry, build_plugin_manager
 
 

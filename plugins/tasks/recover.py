@@ -34,7 +34,6 @@ class Recover(Task):
         import torch
 
         from hearshape.shapes import Mesh, Shape
-        from hearshape.spectrum import spectra
 
         if not inputs:
             raise InvalidOptionError("recover takes at least one spectrum, mesh or point cloud")
@@ -46,6 +45,8 @@ class Recover(Task):
         shown = [x for x in inputs[:4] if isinstance(x, Shape)]  # drawn above the answers
         meshes = [i for i, x in enumerate(inputs) if isinstance(x, Mesh)]
         if len(meshes) > 1:  # many meshes: their spectra in parallel, cached, with a progress bar
+            from hearshape.spectrum import spectra
+
             spec = model.spectrum_spec
             found = spectra([inputs[i] for i in meshes], spec.build(), k=spec.k, normalize=spec.normalize,
                             workers=self.workers, names=[names[i] for i in meshes], progress=True)
