@@ -26,6 +26,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/learning.py
 	$(BIN)/python benchmarks/tasks.py
 	$(BIN)/python benchmarks/explorer.py
+	$(BIN)/python benchmarks/cli.py
 
 # the paper's model on a CoMA-like family: about 20 minutes of spectra and 25 of training
 bench-coma: $(STAMP)

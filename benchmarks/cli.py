@@ -76,37 +76,33 @@ def main() -> None:
         ckpt, meshes = make_model(tmp, args.n)
         env = {**os.environ, "HEARSHAPE_CACHE_DIR": str(tmp / "cache")}
         rec = [py, "-m", "hearshape", "recover", "--model", str(ckpt), "--overwrite", "true"]
-        nocache = {**env}
-
-        def fresh_cache(cmd, repeats=args.repeats):  # every run computes its spectra anew
-            times = []
-            for r in range(repeats):
-                e = {**nocache, "HEARSHAPE_CACHE_DIR": str(tmp / f"cache{time.perf_counter_ns()}")}
-                times.append(timed(cmd, e, 1))
-            return sorted(times)[len(times) // 2]
-
-        res = {
-            "one spectrum (.npy)": timed(rec + ["--spectrum", str(tmp / "lam.npy"), "--out", str(tmp / "r.ply")], env, args.repeats),
-            f"{args.n} spectra (one (n, k) .npy)": timed(rec + ["--spectrum", str(tmp / "many.npy"), "--out", str(tmp / "manyspec")],
-                                                         env, args.repeats),
-            "one 500-vertex mesh": fresh_cache(rec + ["--mesh", str(meshes[0]), "--out", str(tmp / "r.ply")]),
-            f"{args.n} meshes, --workers 2": fresh_cache(rec + ["--mesh", *map(str, meshes), "--workers", "2", "--out", str(tmp / "many")]),
-            f"{args.n} meshes, --workers 1": fresh_cache(rec + ["--mesh", *map(str, meshes), "--out", str(tmp / "many")]),
-        }
         lightning_load = (
             "from hearshape.autoencoder import SpectralAutoencoder; import numpy as np; "
             f"m = SpectralAutoencoder.load_from_checkpoint({str(ckpt)!r}, map_location='cpu', weights_only=False); "
             f"m.recover(np.load({str(tmp / 'lam.npy')!r}))"
         )
-        res["one spectrum through Lightning's load_from_checkpoint"] = timed([py, "-c", lightning_load], env, args.repeats)
-        res["`import lightning` alone"] = timed([py, "-c", "import lightning"], env, args.repeats)
-        res["`import torch` alone"] = timed([py, "-c", "import torch"], env, args.repeats)
+        commands = {
+            "one spectrum (.npy)": rec + ["--spectrum", str(tmp / "lam.npy"), "--out", str(tmp / "r.ply")],
+            f"{args.n} spectra (one (n, k) .npy)": rec + ["--spectrum", str(tmp / "many.npy"), "--out", str(tmp / "manyspec")],
+            "one 500-vertex mesh": rec + ["--mesh", str(meshes[0]), "--out", str(tmp / "r.ply")],
+            f"{args.n} meshes, --workers 2": rec + ["--mesh", *map(str, meshes), "--workers", "2", "--out", str(tmp / "many")],
+            f"{args.n} meshes, --workers 1": rec + ["--mesh", *map(str, meshes), "--out", str(tmp / "many")],
+            "one spectrum through Lightning's load_from_checkpoint": [py, "-c", lightning_load],
+            "`import lightning` alone": [py, "-c", "import lightning"],
+            "`import torch` alone": [py, "-c", "import torch"],
+        }
+        # round robin, so that the machine's noise falls on every command alike; a fresh spectrum cache each run
+        times = {name: [] for name in commands}
+        for r in range(args.repeats):
+            for name, cmd in commands.items():
+                times[name].append(timed(cmd, {**env, "HEARSHAPE_CACHE_DIR": str(tmp / f"cache{r}-{len(times[name])}-{hash(name)}")}, 1))
+        res = {name: sorted(t)[len(t) // 2] for name, t in times.items()}
     one, one_mesh = res["one spectrum (.npy)"], res["one 500-vertex mesh"]
     many, many_meshes = res[f"{args.n} spectra (one (n, k) .npy)"], res[f"{args.n} meshes, --workers 2"]
     rows = "\n".join(f"| {k} | {v:.2f} |" for k, v in res.items())
     section = f"""{BEGIN}
 `python benchmarks/cli.py --repeats {args.repeats} --n {args.n}` on {machine()}: wall time of a fresh
-`hearshape recover` process, median of {args.repeats} runs, each computing its cubic FEM spectra anew.
+`hearshape recover` process, median of {args.repeats} runs taken round robin, each computing its cubic FEM spectra anew.
 
 | command | seconds |
 |---|---|
@@ -116,8 +112,8 @@ One shape from its spectrum in **{one:.2f} s** (goal < 2 s), from a 500-vertex m
 {args.n} shapes from their spectra in one call in **{many:.2f} s**, **{many / one:.2f}x** the one-shape time
 (goal < 2x). From {args.n} meshes the call takes {many_meshes:.2f} s ({many_meshes / one_mesh:.1f}x one mesh): there the
 time is the {args.n} cubic FEM eigensolves, not the recovery. Recovery loads the checkpoint with plain
-`torch.load` and never imports Lightning, which alone takes longer than the whole command; most of
-what is left is starting Python and importing torch.
+`torch.load` and never imports Lightning, which alone takes longer than the whole command; of the
+one-shape time, {res["`import torch` alone"]:.2f} s is starting Python and importing torch.
 {END}"""
     write_section(section, BEGIN, END, heading="Recovery from the command line")
     print(section)
