@@ -8,6 +8,12 @@ STAMP  := $(VENV)/.hearshape-installed
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@# open3d (point clouds, scans) loads Debian's libusb-1.0: installed here when missing and we are root
+	@if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing Debian's libusb-1.0-0 (open3d needs it)"; \
+	    apt-get install -y -qq libusb-1.0-0 >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq libusb-1.0-0; }; \
+	  else echo "open3d needs libusb-1.0: run 'sudo apt-get install -y libusb-1.0-0', then make again"; exit 1; fi; fi
 	@echo "installing hearshape and its dependencies into $(VENV) (about a minute on a fresh machine)"
 	# torch==2.13.0 stands in the same command as everything that depends on it: the CPU build
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt torch==2.13.0 -e ".[dev]"

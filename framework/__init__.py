@@ -31,6 +31,7 @@ _LAZY = {
     "Registry": "hearshape.registry",
     "build_plugin_manager": "hearshape.registry",
     "default_registry": "hearshape.registry",
+    **{name: "hearshape.pointclouds" for name in ("sample", "scan", "reconstruct")},
     **{name: "hearshape.shapes" for name in ("Contour", "Mesh", "PointCloud", "Shape", "boundary_contour",
                                              "largest_component", "repair")},
 }
@@ -80,8 +81,11 @@ __all__ = [
     "largest_component",
     "load",
     "load_model",
+    "reconstruct",
     "repair",
+    "sample",
     "save",
+    "scan",
     "spectra",
     "spectrum",
 ]

@@ -4,7 +4,9 @@
 |---|---|
 | .ply | Mesh, or PointCloud when the file has no faces |
 | .obj .off .stl | Mesh (trimesh, with ``process=False``: vertices kept as they are, in order) |
-| .xyz .txt .pts | PointCloud from the first three columns, or Contour from two columns |
+| .xyz .txt | PointCloud from the first three columns, or Contour from two columns |
+| .xyzn .xyzrgb .pts | PointCloud from the first three columns (normals, colours, intensities dropped); a .pts count line is skipped |
+| .pcd | PointCloud (open3d: ASCII, binary or compressed); written as binary PCD |
 | .npy | PointCloud from (N, 3), Contour from (N, 2) |
 | .npz | Mesh from ``verts`` and ``faces``; PointCloud from ``points``; Contour from ``contour`` |
 | .mat | Mesh from a MATLAB struct (or top-level variables) with ``VERT`` and 1-based ``TRIV`` |
@@ -167,6 +169,17 @@ def _write_ply(path: Path, verts: np.ndarray, faces: np.ndarray | None) -> None:
             f.write(rec.tobytes())
 
 
+def _open3d_points(p: Path) -> Shape:
+    from hearshape.pointclouds import open3d
+
+    o3d = open3d()
+    pcd = o3d.io.read_point_cloud(str(p), format="auto", remove_nan_points=True, remove_infinite_points=True)
+    points = np.asarray(pcd.points, dtype=np.float64)
+    if len(points) == 0:
+        raise ShapeIOError(f"open3d read no points from it (not a {p.suffix[1:].upper()} point cloud, or an empty one)")
+    return PointCloud(points)
+
+
 def _points_array(a: np.ndarray) -> Shape:
     if a.ndim != 2 or a.shape[1] < 2:
         raise InvalidShapeError(f"expected an (N, 3) point array or an (N, 2) contour, got shape {a.shape}")
@@ -177,6 +190,17 @@ def _points_array(a: np.ndarray) -> Shape:
 
 def _text(p: Path) -> Shape:
     a = np.loadtxt(p, ndmin=2, comments=("#", "//"))
+    if a.size == 0:
+        raise ShapeIOError("file holds no points")
+    return _points_array(a)
+
+
+def _pts(p: Path) -> Shape:
+    """Columns x y z [...], after an optional first line that holds the number of points (open3d's PTS)."""
+    with open(p) as f:
+        first = f.readline().split()
+    skip = 1 if len(first) == 1 and first[0].isdigit() else 0
+    a = np.loadtxt(p, ndmin=2, comments=("#", "//"), skiprows=skip)
     if a.size == 0:
         raise ShapeIOError("file holds no points")
     return _points_array(a)
@@ -230,7 +254,10 @@ READERS = {
     ".stl": _trimesh,
     ".xyz": _text,
     ".txt": _text,
-    ".pts": _text,
+    ".pts": _pts,
+    ".xyzn": _text,
+    ".xyzrgb": _text,
+    ".pcd": _open3d_points,
     ".npy": _npy,
     ".npz": _npz,
     ".mat": _mat,
@@ -259,7 +286,8 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator
 
 
 def save(path: str | os.PathLike, shape: Shape, *, overwrite: bool = False) -> Path:
-    """Write a shape: meshes and point clouds as PLY, OBJ, OFF or STL (trimesh), any shape as NPZ."""
+    """Write a shape: meshes and point clouds as PLY (binary, NumPy), OBJ, OFF or STL (trimesh), point
+    clouds as PCD (open3d), point clouds and contours as XYZ/TXT columns, any shape as NPZ."""
     dest = Path(path)
     ext = dest.suffix.lower()
     with atomic_path(dest, overwrite=overwrite) as tmp:
@@ -270,6 +298,17 @@ def save(path: str | os.PathLike, shape: Shape, *, overwrite: bool = False) -> P
                 np.savez(tmp, contour=shape.points)
             else:
                 np.savez(tmp, points=shape.points)
+        elif ext in (".xyz", ".txt") and isinstance(shape, (PointCloud, Contour)):
+            np.savetxt(tmp, shape.points, fmt="%.17g")
+        elif ext == ".pcd":
+            if isinstance(shape, Mesh) or not isinstance(shape, PointCloud):
+                raise ShapeIOError(f"{dest}: a PCD file holds a point cloud, got a {shape.noun}; write .ply or .npz")
+            from hearshape.pointclouds import open3d
+
+            o3d = open3d()
+            pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.array(shape.points, dtype=np.float64)))
+            if not o3d.io.write_point_cloud(str(tmp), pcd, write_ascii=False):
+                raise ShapeIOError(f"{dest}: open3d could not write it")
         elif ext == ".ply" and isinstance(shape, (Mesh, PointCloud)):
             _write_ply(tmp, shape.verts if isinstance(shape, Mesh) else shape.points,
                        shape.faces if isinstance(shape, Mesh) else None)

@@ -230,6 +230,24 @@ def template_shape(model, verts: np.ndarray):
     return Mesh(verts, faces) if len(faces) else PointCloud(verts)
 
 
+def _docstring_parts(cls) -> tuple[str, dict[str, str]]:
+    """A class docstring's text before its ``Parameters`` section, and each ``name : text`` entry of it
+    (hearshape's one-line NumPy style, continuation lines indented)."""
+    doc = inspect.getdoc(cls) or ""
+    head, _, params = doc.partition("\nParameters\n----------\n")
+    out: dict[str, str] = {}
+    name = None
+    for line in params.splitlines():
+        if not line.strip():
+            break
+        if not line.startswith((" ", "\t")) and " : " in line:
+            name, _, text = line.partition(" : ")
+            out[name.strip()] = text.strip()
+        elif name is not None:
+            out[name] += " " + line.strip()
+    return head.strip(), out
+
+
 def _list_options(cls) -> set[str]:
     """Constructor options typed as lists: on the command line they take one or more values."""
     out = set()
@@ -289,13 +307,17 @@ class Task(abc.ABC):
         """The subcommand's parser: ``--config``, the inputs, ``--model``, the constructor's options, ``--out``."""
         from jsonargparse import ActionConfigFile, ArgumentParser
 
-        p = ArgumentParser(exit_on_error=False, description=(cls.__doc__ or "").strip())
+        description, documented = _docstring_parts(cls)
+        p = ArgumentParser(exit_on_error=False, description=description)
         p.add_argument("--config", action=ActionConfigFile, help="a YAML file (or string) of these options")
         cls.add_inputs(p)
         if cls.needs_model != "none":
             p.add_argument("--model", type=str if cls.needs_model == "required" else Optional[str], required=cls.needs_model == "required",
                            default=None, help="a checkpoint (.ckpt) or a model named in registry.yaml")
         p.add_class_arguments(cls, nested_key=None, fail_untyped=True)
+        for action in p._actions:  # the options' help, from the docstring's Parameters
+            if action.dest in documented and not action.help:
+                action.help = documented[action.dest]
         p.add_argument("--out", type=str, required=True, help=cls.out_help)
         p.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")
         p.add_argument("--figure", type=Optional[str], default=None, help="also draw the result to this PNG")

@@ -44,9 +44,10 @@ def test_task_contract_options_in_the_constructor_and_a_parser_from_its_signatur
     assert "model" not in [p.name for p in params], "a task's constructor takes only options"
     parser = cls.parser()
     defaults = parser.get_defaults()
+    helps = {a.dest: a.help for a in parser._actions}
     for p in params:
         assert defaults[p.name] == p.default, (name, p.name)
-        assert p.name in (cls.__doc__ or ""), f"{name}: option {p.name} is not documented in the docstring"
+        assert helps.get(p.name), f"{name}: option {p.name} has no help: document it in the docstring's Parameters"
     # the same options as a class_path/init_args config, as YAML users write them
     cfg_parser = ArgumentParser(exit_on_error=False)
     cfg_parser.add_argument("--task", type=Task)

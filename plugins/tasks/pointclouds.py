@@ -1,0 +1,135 @@
+"""Point clouds from meshes and meshes from point clouds, without a model: sampling, depth scans, reconstruction."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from hearshape.task import Result, Task, as_shape
+
+
+def _draw(before, after, titles):
+    def draw(path):
+        from hearshape.figures import shape_grid
+
+        shape_grid([before, after], path, titles=titles)
+
+    return draw
+
+
+class Sample(Task):
+    """Points on a mesh's surface (open3d): Poisson-disk or uniform by area, seeded.
+
+    Parameters
+    ----------
+    n : the number of points
+    method : even spacing (poisson_disk) or random by area (uniform)
+    seed : the random seed
+    """
+
+    command = "sample"
+    needs_model = "none"
+    out_help = "the points (.pcd, .ply, .xyz, .npz)"
+
+    def __init__(self, n: int = 2048, method: Literal["poisson_disk", "uniform"] = "poisson_disk", seed: int = 0):
+        self.n, self.method, self.seed = n, method, seed
+
+    def __call__(self, model, mesh) -> Result:
+        from hearshape.pointclouds import sample
+
+        mesh = as_shape(mesh)
+        points = sample(mesh, self.n, self.method, seed=self.seed)
+        return Result("Sample", shapes={"points": points}, draw=_draw(mesh, points, ["mesh", f"{points.n_points} points"]),
+                      message=f"{points.n_points} points ({self.method}) on a mesh of {mesh.n_points} vertices")
+
+    @classmethod
+    def add_inputs(cls, parser) -> None:
+        parser.add_argument("mesh", help="the mesh to sample")
+
+    @classmethod
+    def inputs(cls, cfg, model) -> tuple:
+        return (as_shape(cfg.mesh),)
+
+
+class Scan(Task):
+    """What virtual depth cameras around a mesh see (open3d's RaycastingScene): a partial, noisy point cloud.
+
+    One view sees the near side of a closed surface; ``views`` cameras spread evenly around it see
+    more. ``noise`` moves each point along its ray (a fraction of the shape's size).
+
+    Parameters
+    ----------
+    views : how many cameras (1 looks down from +z)
+    resolution : rays per side of each camera's image
+    noise : depth noise, a fraction of the shape's size
+    distance : the cameras' distance from the centre, in bounding radii
+    seed : the noise's random seed
+    """
+
+    command = "scan"
+    needs_model = "none"
+    out_help = "the scan (.pcd, .ply, .xyz, .npz)"
+
+    def __init__(self, views: int = 1, resolution: int = 64, noise: float = 0.0, distance: float = 6.0, seed: int = 0):
+        self.views, self.resolution, self.noise, self.distance, self.seed = views, resolution, noise, distance, seed
+
+    def __call__(self, model, mesh) -> Result:
+        from hearshape.pointclouds import scan
+
+        mesh = as_shape(mesh)
+        points = scan(mesh, self.views, self.resolution, self.noise, distance=self.distance, seed=self.seed)
+        plural = "s" if self.views != 1 else ""
+        return Result("Scan", shapes={"scan": points},
+                      draw=_draw(mesh, points, ["mesh", f"{self.views} view{plural}, {points.n_points} points"]),
+                      message=f"{points.n_points} points seen by {self.views} view{plural} (noise {self.noise:g})")
+
+    @classmethod
+    def add_inputs(cls, parser) -> None:
+        parser.add_argument("mesh", help="the mesh to scan")
+
+    @classmethod
+    def inputs(cls, cfg, model) -> tuple:
+        return (as_shape(cfg.mesh),)
+
+
+class Reconstruct(Task):
+    """A mesh from a point cloud (open3d): normals estimated and oriented, then screened Poisson reconstruction.
+
+    So a scan can take the mesh route too: its FEM spectrum, then pi (``hearshape recover --mesh``).
+
+    Parameters
+    ----------
+    depth : octree depth of the reconstruction
+    n_neighbors : neighbours for the normals
+    trim : fraction of the lowest-density vertices cut away
+    """
+
+    command = "reconstruct"
+    needs_model = "none"
+    out_help = "the mesh (.ply, .obj, .off)"
+
+    def __init__(self, depth: int = 8, n_neighbors: int = 30, trim: float = 0.02):
+        self.depth, self.n_neighbors, self.trim = depth, n_neighbors, trim
+
+    def __call__(self, model, points) -> Result:
+        from hearshape.pointclouds import reconstruct
+        from hearshape.shapes import PointCloud
+
+        points = as_shape(points)
+        if not isinstance(points, PointCloud):
+            points = PointCloud(np.asarray(points.points))
+        mesh = reconstruct(points, self.depth, n_neighbors=self.n_neighbors, trim=self.trim)
+        return Result("Reconstruct", shapes={"mesh": mesh},
+                      draw=_draw(points, mesh, [f"{points.n_points} points", f"reconstruction, {mesh.n_points} vertices"]),
+                      message=f"a mesh of {mesh.n_points} vertices and {len(mesh.faces)} triangles from {points.n_points} points")
+
+    @classmethod
+    def add_inputs(cls, parser) -> None:
+        parser.add_argument("points", help="the point cloud (.pcd, .ply, .xyz, ...; a mesh gives its vertices)")
+
+    @classmethod
+    def inputs(cls, cfg, model) -> tuple:
+        from hearshape.io import load
+
+        return (load(cfg.points, force="points"),)
