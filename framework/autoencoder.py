@@ -5,7 +5,12 @@ Losses (the reference implementation's, PAPER.md), weights in config:
 - reconstruction ``||D(E(X)) - X||^2`` summed over vertices, averaged over the 3 coordinates (Chamfer
   distance instead for point encoders, whose input has no vertex order);
 - ``w_rho * mean_k (rho(E(X)) - lam)^2`` and ``w_pi * mean_d (pi(lam) - E(X))^2``, both 1e-4;
-- optionally ``w_decode_pi * ||D(pi(lam)) - X||^2``, off by default.
+- optionally ``w_decode_pi * ||D(pi(lam)) - X||^2`` and the IJCV paper's cycle term
+  ``w_cycle * mean_k (rho(pi(lam)) - lam)^2``, both off by default.
+
+Every checkpoint also records the training codes and the held-out (validation) spectra's cycle
+residuals and latent distances, so a loaded model can say how far an input lies from what it knows
+(:meth:`hearshape.model.SpectralModel.confidence`).
 
 The reference sums each term over the batch; hearshape averages over the batch instead, which Adam
 does not see (a constant factor) and which keeps logged losses comparable across batch sizes.
@@ -34,6 +39,7 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
         :class:`hearshape.model.SpectralModel`
     lr : Adam's learning rate
     w_recon, w_rho, w_pi, w_decode_pi : loss weights
+    w_cycle : weight of the IJCV paper's optional cycle term ``mean_k (rho(pi(lam)) - lam)^2`` (off by default)
     """
 
     def __init__(
@@ -50,6 +56,7 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
         w_rho: float = 1e-4,
         w_pi: float = 1e-4,
         w_decode_pi: float = 0.0,
+        w_cycle: float = 0.0,
         spectrum_transform: Literal["raw", "log", "standardize"] = "raw",
         scale_shapes: bool = True,
     ):
@@ -65,6 +72,9 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
             self.attach(**dm.model_info())
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
+        dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        if dm is not None and hasattr(dm, "calibration_data") and self.spec is not None:
+            self.calibrate(**dm.calibration_data(point_input=self.point_input))  # every checkpoint ranks inputs as it stands
         checkpoint["hearshape"] = self.metadata()
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
@@ -88,6 +98,10 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
         hp = self.hparams
         loss = hp.w_recon * recon.mean() + hp.w_rho * loss_rho.mean() + hp.w_pi * loss_pi.mean()
         logs = {"loss_recon": recon.mean(), "loss_rho": loss_rho.mean(), "loss_pi": loss_pi.mean()}
+        if hp.get("w_cycle", 0.0):
+            loss_cycle = ((self.rho(z_pi) - lam) ** 2).mean(dim=1)
+            loss = loss + hp.w_cycle * loss_cycle.mean()
+            logs["loss_cycle"] = loss_cycle.mean()
         if hp.w_decode_pi:
             loss_dpi = self._recon(self.decode(z_pi), x)
             loss = loss + hp.w_decode_pi * loss_dpi.mean()

@@ -270,6 +270,13 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
     def predict_dataloader(self):
         return self.test_dataloader()
 
+    def calibration_data(self, point_input: bool = False) -> dict[str, np.ndarray]:
+        """What a model ranks later inputs against: the training shapes it encodes (points for a
+        point encoder) and the validation split's spectra, held out from training."""
+        c = self.collection
+        inputs = (c.train_points if point_input and c.train_points is not None else c.train)[self._train_idx]
+        return {"train_inputs": inputs, "heldout_spectra": self.evals["train"][self._val_idx]}
+
     def model_info(self) -> dict[str, Any]:
         """What a model trained on this data records: template, centring, spectra, discretization."""
         c = self.collection

@@ -169,6 +169,8 @@ class SpectralModel(torch.nn.Module):
         self.template_faces: np.ndarray = np.zeros((0, 3), dtype=np.int64)
         self.dataset: str | None = None
         self.examples: dict[str, list[float]] = {}
+        # what confidence() compares an input with: the training codes and the held-out spectra's values
+        self.calibration: dict[str, np.ndarray] = {}
 
     @property
     def point_input(self) -> bool:
@@ -207,6 +209,7 @@ class SpectralModel(torch.nn.Module):
             "faces": self.template_faces.tolist(),
             "dataset": self.dataset,
             "examples": dict(self.examples),
+            "calibration": {k: np.asarray(v) for k, v in self.calibration.items()},
         }
 
     def load_metadata(self, meta: Mapping[str, Any]) -> None:
@@ -219,6 +222,7 @@ class SpectralModel(torch.nn.Module):
         self.template_faces = np.asarray(meta.get("faces") or np.zeros((0, 3)), dtype=np.int64).reshape(-1, 3)
         self.dataset = meta.get("dataset")
         self.examples = dict(meta.get("examples") or {})
+        self.calibration = {k: np.asarray(v) for k, v in (meta.get("calibration") or {}).items()}
 
     @property
     def faces(self) -> np.ndarray:
@@ -351,6 +355,60 @@ class SpectralModel(torch.nn.Module):
         if isinstance(x, np.ndarray):
             return self.check_spectrum(x)[0].astype(np.float64)
         raise InvalidShapeError(f"expected a spectrum, a mesh or a point cloud, got a {getattr(x, 'noun', type(x).__name__)}")
+
+    # -- how far an input lies from what the model knows ----------------------------------------------
+
+    def cycle_residual(self, evals) -> np.ndarray:
+        """``|rho(pi(lam)) - lam| / |lam|`` per spectrum, (B,): small where pi and rho agree, as on the
+        training family; large for spectra the model never learned."""
+        lam = torch.from_numpy(self.check_spectrum(evals)).to(self._tensor_device())  # (B, k)
+        back = self._eval(lambda: self.untransform(self.rho(self.pi(self.transform(lam)))))
+        return ((back - lam).norm(dim=1) / lam.norm(dim=1)).cpu().numpy().astype(np.float64)
+
+    def latent_distance(self, z: torch.Tensor) -> np.ndarray | None:
+        """Distance of each code (B, d) to the nearest training code, (B,); None without a calibration."""
+        codes = self.calibration.get("train_codes")
+        if codes is None or len(codes) == 0:
+            return None
+        ref = torch.as_tensor(np.asarray(codes), dtype=z.dtype, device=z.device)
+        return torch.cdist(z.detach(), ref).min(dim=1).values.cpu().numpy().astype(np.float64)
+
+    def calibrate(self, train_inputs, heldout_spectra, batch_size: int = 256) -> None:
+        """Record the training codes E(X) and the held-out spectra's cycle residuals and latent
+        distances (sorted), against which :meth:`confidence` ranks every later input."""
+        x = torch.as_tensor(np.asarray(train_inputs), dtype=torch.float32, device=self._tensor_device())
+        codes = self._eval(lambda: torch.cat([self.encode(x[i:i + batch_size]) for i in range(0, len(x), batch_size)]))
+        self.calibration = {"train_codes": codes.cpu().numpy()}
+        held = np.asarray(heldout_spectra, dtype=np.float64)
+        if len(held):
+            lam = torch.from_numpy(self.check_spectrum(held)).to(self._tensor_device())
+            z = self._eval(lambda: self.pi(self.transform(lam)))
+            self.calibration["heldout_cycle_residual"] = np.sort(self.cycle_residual(held))
+            self.calibration["heldout_latent_distance"] = np.sort(self.latent_distance(z))
+
+    def confidence(self, x) -> dict[str, Any]:
+        """How far an input (spectrum, mesh or point cloud, by the one rule) lies from what the model knows.
+
+        Returns ``cycle_residual`` and ``latent_distance`` (see :meth:`cycle_residual`,
+        :meth:`latent_distance`), each with its percentile among the held-out spectra of training
+        (``*_percentile``, 0-100, None without a calibration), and ``beyond_99th``: whether either
+        lies beyond the 99th percentile.
+        """
+        z = self.code_of(x)
+        lam = self.spectrum_of(x)
+        out: dict[str, Any] = {"cycle_residual": float(self.cycle_residual(lam)[0])}
+        dist = self.latent_distance(z)
+        out["latent_distance"] = None if dist is None else float(dist[0])
+        beyond = False
+        for name in ("cycle_residual", "latent_distance"):
+            ref = self.calibration.get(f"heldout_{name}")
+            if ref is None or len(ref) == 0 or out[name] is None:
+                out[f"{name}_percentile"] = None
+                continue
+            out[f"{name}_percentile"] = float(100.0 * np.searchsorted(ref, out[name], side="right") / len(ref))
+            beyond |= out[name] > float(np.quantile(ref, 0.99))
+        out["beyond_99th"] = bool(beyond)
+        return out
 
     def estimate_spectrum(self, shape) -> np.ndarray:
         """``rho(E(X))``, sorted ascending: the network's spectrum of a shape, (k,).

@@ -31,6 +31,7 @@ import abc
 import inspect
 import json
 import shutil
+import sys
 import tempfile
 import typing
 from collections.abc import Callable
@@ -58,8 +59,9 @@ class Result:
     shapes : name -> Mesh or PointCloud, in order (``result.shape`` is the first)
     arrays : name -> array (spectra, maps, ...)
     info : name -> JSON-ready value (errors, distances, timings)
-    message : the one-line summary the command line prints
-    sidecar : the word in ``NAME.<sidecar>.npz``, where the arrays of a one-shape result go
+    message : the summary the command line prints
+    warnings : one line each, printed to stderr (an input beyond what the model knows, ...)
+    sidecar : the word in ``NAME.<sidecar>.npz``, where the arrays and info of a one-shape result go
     """
 
     task: str
@@ -67,6 +69,7 @@ class Result:
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
     message: str = ""
+    warnings: list[str] = field(default_factory=list)
     sidecar: str = "result"
     draw: Optional[Callable[[Path], Any]] = field(default=None, repr=False, compare=False)
 
@@ -91,7 +94,7 @@ class Result:
         arrays), one ``.npz`` when there are no shapes, else a folder."""
         p = Path(path)
         if len(self.shapes) == 1:
-            return [p] + ([sidecar_path(p, self.sidecar)] if self.arrays else [])
+            return [p] + ([sidecar_path(p, self.sidecar)] if self.arrays or self.info else [])
         return [p]
 
     def save(self, path: str | Path, *, overwrite: bool = False) -> list[Path]:
@@ -110,7 +113,7 @@ class Result:
                 raise ShapeIOError(f"{p}: expected a shape file ({', '.join(SHAPE_SUFFIXES)}) for the {self.task} result")
             check_free(*self.layout(p), overwrite=overwrite)
             written = [save(p, self.shape, overwrite=overwrite)]
-            if self.arrays:
+            if self.arrays or self.info:
                 written.append(write_npz(sidecar_path(p, self.sidecar), overwrite=overwrite, **self._npz()))
             return written
         if not self.shapes:
@@ -228,6 +231,26 @@ def template_shape(model, verts: np.ndarray):
 
     faces = model.faces
     return Mesh(verts, faces) if len(faces) else PointCloud(verts)
+
+
+def confidence_report(model, inputs: list, names: list[str]) -> tuple[dict, str, list[str]]:
+    """Each input's :meth:`~hearshape.model.SpectralModel.confidence`: the info to save, a summary line
+    and a warning for each input beyond the 99th percentile of the held-out spectra."""
+    found = [model.confidence(x) for x in inputs]
+    info = {"confidence": found[0] if len(found) == 1 else dict(zip(names, found))}
+
+    def pct(v):
+        return "" if v is None else f" ({v:.0f}th percentile of held-out)"
+
+    c = found[0]
+    dist = "" if c["latent_distance"] is None else f", latent distance {c['latent_distance']:.3g}{pct(c['latent_distance_percentile'])}"
+    line = f"confidence: cycle residual {c['cycle_residual']:.3g}{pct(c['cycle_residual_percentile'])}{dist}"
+    if len(found) > 1:
+        line = f"confidence: {sum(not f['beyond_99th'] for f in found)} of {len(found)} inputs within the held-out spectra's 99th percentile"
+    warnings = [f"{n}: its spectrum lies beyond the 99th percentile of what the model was trained on "
+                f"(cycle residual {f['cycle_residual']:.3g}, latent distance {f['latent_distance'] or float('nan'):.3g}); "
+                "the answer may be far from the shape" for n, f in zip(names, found) if f["beyond_99th"]]
+    return info, line, warnings
 
 
 def _docstring_parts(cls) -> tuple[str, dict[str, str]]:
@@ -365,4 +388,6 @@ class Task(abc.ABC):
         if cfg.figure:
             result.figure(cfg.figure)
         print(result.message or f"{cfg.out}: {result.task} done")
+        for line in result.warnings:
+            print(f"hearshape: warning: {line}", file=sys.stderr)
         return 0

@@ -363,3 +363,36 @@ def test_recover_every_spectrum_of_a_file_into_a_folder(tiny, tmp_path, capsys):
     assert main(["recover", "--model", str(ckpt), "--spectrum", str(tmp_path / "bad.npy"), "--out", str(tmp_path / "b.ply")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot read as a npy spectrum file" in err[0] and not (tmp_path / "b.ply").exists()
+
+
+def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, capsys):
+    """Every checkpoint carries the training codes and the held-out spectra's cycle residuals and latent
+    distances; a spectrum of the training family ranks among them, a shape the model never saw lies
+    beyond their 99th percentile and the command says so in one line."""
+    from hearshape.checkpoints import load_model
+    from hearshape.shapes import icosphere
+
+    data, _, ckpt = tiny
+    model = load_model(ckpt)
+    cal = model.calibration
+    assert cal["train_codes"].shape == (len(data._train_idx), model.latent_dim)
+    assert len(cal["heldout_cycle_residual"]) == len(data._val_idx) and np.all(np.diff(cal["heldout_cycle_residual"]) >= 0)
+    familiar = [model.confidence(lam) for lam in data.evals["test"]]
+    assert np.mean([c["beyond_99th"] for c in familiar]) <= 0.25, familiar
+    s = icosphere(3)
+    needle = Mesh(s.verts * [3.0, 0.25, 0.25], s.faces)  # a needle: nothing like a deformed sphere
+    far = model.confidence(needle)
+    assert far["beyond_99th"] and far["cycle_residual"] > np.max(cal["heldout_cycle_residual"]), far
+    assert far["latent_distance"] > np.median([c["latent_distance"] for c in familiar])
+    path = hearshape.save(tmp_path / "needle.ply", needle)
+    capsys.readouterr()
+    assert main(["recover", "--model", str(ckpt), "--mesh", str(path), "--out", str(tmp_path / "r.ply")]) == 0
+    out, err = capsys.readouterr()
+    assert "confidence: cycle residual" in out and "percentile of held-out" in out
+    warning = [line for line in err.splitlines() if "warning" in line]
+    assert len(warning) == 1 and "beyond the 99th percentile" in warning[0], err
+    with np.load(tmp_path / "r.result.npz") as z:
+        assert json.loads(str(z["info"]))["confidence"]["beyond_99th"] is True
+    low = hearshape.save(tmp_path / "low.ply", data.collection.test_remeshed["1000"][0])
+    assert main(["superres", "--model", str(ckpt), "--mesh", str(low), "--out", str(tmp_path / "h.ply")]) == 0
+    assert "confidence: cycle residual" in capsys.readouterr().out

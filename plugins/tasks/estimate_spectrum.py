@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Optional
 
 from hearshape.errors import InvalidShapeError
-from hearshape.task import Result, Task, as_shape
+from hearshape.task import Result, Task, as_shape, confidence_report
 
 
 class EstimateSpectrum(Task):
@@ -50,6 +50,8 @@ class EstimateSpectrum(Task):
                 raise InvalidShapeError(f"the true surface should be a mesh, got a {truth.noun}")
             est["truth"] = spec.compute(truth)
             info = {f"error_{name}": spectrum_error(est[name][None], est["truth"][None]) for name in ("model", "point_cloud_laplacian")}
+        conf, line, warnings = confidence_report(model, [shape], ["points"])
+        info.update(conf)
         lines = []
         for name in ("model", "point_cloud_laplacian"):
             score = f"  error {info[f'error_{name}']:.3f}" if info else ""
@@ -60,7 +62,7 @@ class EstimateSpectrum(Task):
 
             spectra_plot(est, path)
 
-        return Result("EstimateSpectrum", arrays=est, info=info, message="\n".join(lines), draw=draw)
+        return Result("EstimateSpectrum", arrays=est, info=info, message="\n".join(lines + [line]), draw=draw, warnings=warnings)
 
     @classmethod
     def add_inputs(cls, parser) -> None:

@@ -8,7 +8,7 @@ from typing import Optional
 import numpy as np
 
 from hearshape.errors import InvalidOptionError
-from hearshape.task import Result, Task, as_input, check_positive, read_input, template_shape
+from hearshape.task import Result, Task, as_input, check_positive, confidence_report, read_input, template_shape
 
 
 class Recover(Task):
@@ -67,9 +67,10 @@ class Recover(Task):
             titles = [["input"] + [""] * (len(shown) - 1), ["recovered"] + [""] * (len(out) - 1)]
             shape_grid(rows, path, titles=titles[-len(rows):])
 
+        info, line, warnings = confidence_report(model, inputs, list(shapes))
         plural = "s" if len(shapes) > 1 else ""
-        return Result("Recover", shapes=shapes, draw=draw,
-                      message=f"recovered {len(shapes)} shape{plural} (V={first.n_points}, F={len(model.faces)})")
+        return Result("Recover", shapes=shapes, draw=draw, info=info, warnings=warnings,
+                      message=f"recovered {len(shapes)} shape{plural} (V={first.n_points}, F={len(model.faces)})\n{line}")
 
     @classmethod
     def add_inputs(cls, parser) -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hearshape.task import Result, Task, as_shape, template_shape
+from hearshape.task import Result, Task, as_shape, confidence_report, template_shape
 
 
 class SuperResolution(Task):
@@ -27,8 +27,9 @@ class SuperResolution(Task):
 
             shape_grid([low, high], path, titles=[f"input, {low.n_points} vertices", f"output, {high.n_points} vertices"])
 
-        return Result("SuperResolution", shapes={"high": high}, draw=draw,
-                      message=f"{high.n_points} vertices from {low.n_points}")
+        info, line, warnings = confidence_report(model, [low], ["input"])
+        return Result("SuperResolution", shapes={"high": high}, draw=draw, info=info, warnings=warnings,
+                      message=f"{high.n_points} vertices from {low.n_points}\n{line}")
 
     @classmethod
     def add_inputs(cls, parser) -> None:
