@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import lightning as L
 import numpy as np
 import torch
 
 from hearshape.discretization import Discretization
-from hearshape.errors import InvalidShapeError
+from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.model import SpectrumSpec
 from hearshape.shapes import Mesh, Shape
 from hearshape.spectrum import resolve_discretization, spectra
@@ -80,11 +80,26 @@ class Collection:
                 raise InvalidShapeError(f"{source}: {len(meshes)} remeshed copies at {res} for {len(self.test)} test shapes")
 
 
+ROTATE = ("none", "z", "so3")
+
+
+def random_rotation(rng: np.random.Generator, mode: str) -> np.ndarray:
+    """A (3, 3) rotation: about z by a uniform angle, or uniform over SO(3) (QR of a Gaussian matrix)."""
+    if mode == "z":
+        a = rng.uniform(0, 2 * np.pi)
+        return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
+    q, r = np.linalg.qr(rng.standard_normal((3, 3)))
+    q = q * np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q
+
+
 class _Split(torch.utils.data.Dataset):
-    def __init__(self, tensors: dict[str, torch.Tensor], alt: torch.Tensor | None, alt_fraction: float, seed: int):
+    def __init__(self, tensors: dict[str, torch.Tensor], alt: torch.Tensor | None, alt_fraction: float, seed: int,
+                 rotate: str = "none"):
         self.t = tensors
         self.alt = alt
         self.alt_fraction = alt_fraction
+        self.rotate = rotate
         self.rng = np.random.default_rng(seed)
 
     def __len__(self) -> int:
@@ -94,6 +109,10 @@ class _Split(torch.utils.data.Dataset):
         item = {k: v[i] for k, v in self.t.items()}
         use_alt = self.alt is not None and self.rng.random() < self.alt_fraction
         item["evals_in"] = self.alt[i] if use_alt else item["evals"]
+        if self.rotate != "none" and "points" in item:  # the point encoder sees any pose; targets stay aligned
+            R = torch.as_tensor(random_rotation(self.rng, self.rotate), dtype=item["points"].dtype)
+            centre = item["points"].mean(0)
+            item["points"] = (item["points"] - centre) @ R.T + centre
         return item
 
 
@@ -115,6 +134,11 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         (those below the template's count) and, for the training shapes, copies in one of
         ``n_train_remeshes`` connectivities of 200 to 1000 vertices, drawn at random
     n_train_remeshes : coarse connectivities the training copies are spread over
+    align : template collections only: ``"translation"``, ``"rigid"`` or ``"similarity"`` Procrustes
+        to the mean, iterated (:mod:`hearshape.align`), before anything else; the shapes, their point
+        samples and copies, and so every recovery, are in that aligned frame (centroid at the origin)
+    rotate : the point encoder's training inputs turned at random, ``"z"`` (about the vertical) or
+        ``"so3"`` (any rotation), for scans in any pose; the reconstruction targets stay aligned
     seed : every random choice of the dataset
     """
 
@@ -130,6 +154,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         alt_fraction: float = 0.5,
         remesh: bool = True,
         n_train_remeshes: int = 6,
+        align: Literal["none", "translation", "rigid", "similarity"] = "none",
+        rotate: Literal["none", "z", "so3"] = "none",
         seed: int = 0,
     ):
         super().__init__()
@@ -143,6 +169,13 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self.alt_fraction = float(alt_fraction)
         self.remesh = bool(remesh)
         self.n_train_remeshes = int(n_train_remeshes)
+        from hearshape.align import ALIGN
+
+        if align not in ALIGN:
+            raise InvalidOptionError(f"align should be one of {ALIGN}, got {align!r}")
+        if rotate not in ROTATE:
+            raise InvalidOptionError(f"rotate should be one of {ROTATE}, got {rotate!r}")
+        self.align, self.rotate = align, rotate
         self.seed = int(seed)
         self._collection: Collection | None = None
         self.evals: dict[str, np.ndarray] = {}
@@ -165,10 +198,26 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         if self._collection is None:
             c = self.build()
             c.check(type(self).__name__)
+            if self.align != "none" and len(c.faces):
+                self._align(c)
             if self.remesh and len(c.faces):
                 self._add_remeshed(c)
             self._collection = c
         return self._collection
+
+    def _align(self, c: Collection) -> None:
+        """Procrustes of the training shapes to their mean, the test shapes to that mean; everything that
+        belongs to a shape (its points, its copies) moves with it."""
+        from hearshape.align import align_collection
+
+        c.train, moves, mean = align_collection(c.train, self.align)
+        c.test, test_moves, _ = align_collection(c.test, self.align, reference=mean)
+        for name, ts in (("train_points", moves), ("test_points", test_moves)):
+            pts = getattr(c, name)
+            if pts is not None:
+                setattr(c, name, np.stack([t(p) for t, p in zip(ts, pts)]))
+        c.train_alt = [Mesh(t(m.verts), m.faces) for t, m in zip(moves, c.train_alt)]
+        c.test_remeshed = {res: [Mesh(t(m.verts), m.faces) for t, m in zip(test_moves, ms)] for res, ms in c.test_remeshed.items()}
 
     def _add_remeshed(self, c: Collection) -> None:
         from hearshape.remesh import decimate
@@ -249,7 +298,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         alt_evals = None
         if alt and "train_alt" in self.evals:
             alt_evals = torch.as_tensor(self.evals["train_alt"][idx], dtype=torch.float32)
-        return _Split(t, alt_evals, self.alt_fraction, self.seed)
+        return _Split(t, alt_evals, self.alt_fraction, self.seed, rotate=self.rotate if alt else "none")
 
     def _loader(self, ds, shuffle: bool):
         trainer = getattr(self, "trainer", None)

@@ -274,3 +274,75 @@ def test_spectra_precompute_splits_across_ranks(tmp_path, monkeypatch):
         assert sum(len(c) for c in calls[1:]) == len(flat)  # then every spectrum, read from the cache
     assert events == [("barrier", "hearshape-spectra")] * 2
     assert not set(shares[0]) & set(shares[1]) and len(shares[0]) + len(shares[1]) == len(flat)
+
+
+def test_procrustes_undoes_rigid_and_similarity_motions():
+    from hearshape.align import align_collection, procrustes
+    from hearshape.data import random_rotation
+
+    rng = np.random.default_rng(0)
+    s = icosphere(2).verts
+    family = np.stack([s * (1 + 0.2 * rng.random(3)) for _ in range(8)])
+    moved = np.stack([3.0 * x @ random_rotation(rng, "so3").T + rng.normal(size=3) for x in family])
+    a, _, _ = align_collection(family, "rigid")
+    b, _, _ = align_collection(moved / 3.0, "rigid")
+    t = procrustes(b[0], a[0], "rigid")  # the two aligned collections differ by one rigid motion at most
+    assert np.abs(np.stack([t(x) for x in b]) - a).max() < 1e-8
+    a_sim, _, _ = align_collection(family, "similarity")
+    c, _, _ = align_collection(moved, "similarity")  # the factor 3 too is undone, up to one similarity
+    t = procrustes(c[0], a_sim[0], "similarity")
+    assert np.abs(np.stack([t(x) for x in c]) - a_sim).max() < 1e-8
+    mirrored = family[0] * [-1, 1, 1]
+    assert np.abs(procrustes(mirrored, family[0], "rigid")(mirrored) - family[0]).max() > 0.1  # no reflections
+    with pytest.raises(InvalidOptionError, match="align should be one of"):
+        procrustes(s, s, "affine")
+
+
+def test_mesh_folder_aligns_a_collection_in_any_pose(tmp_path):
+    """The same shapes under random rigid motions give, after align='rigid', the aligned collection of the
+    unmoved folder (up to one rigid motion), and the same spectra; align='none' keeps the motions."""
+    from hearshape.align import procrustes
+    from hearshape.data import random_rotation
+    from hearshape.plugins.datasets.mesh_folder import MeshFolder
+
+    rng = np.random.default_rng(1)
+    s = icosphere(2)
+    for folder, move in (("still", False), ("moved", True)):
+        (tmp_path / folder).mkdir()
+        for i in range(6):
+            v = s.verts * (1 + 0.15 * np.sin(i + 2 * s.verts[:, :1]))
+            if move:
+                v = v @ random_rotation(rng, "so3").T + rng.normal(size=3)
+            hearshape.save(tmp_path / folder / f"shape_{i}{'_test' if i >= 4 else ''}.ply", Mesh(v, s.faces))
+    kw = dict(SMALL, remesh=False)
+    still = MeshFolder(str(tmp_path / "still"), n_points=50, **kw).collection
+    moved = MeshFolder(str(tmp_path / "moved"), n_points=50, **kw).collection
+    t = procrustes(moved.train[0], still.train[0], "rigid")
+    for part in ("train", "test"):
+        a, b = getattr(still, part), getattr(moved, part)
+        assert np.abs(np.stack([t(x) for x in b]) - a).max() < 1e-6, part
+    assert np.allclose(moved.train.mean((0, 1)), 0, atol=1e-9)  # the aligned frame: centroid at the origin
+    raw = MeshFolder(str(tmp_path / "moved"), n_points=50, align="none", **kw).collection
+    assert np.abs(raw.train - moved.train).max() > 0.5
+    data = MeshFolder(str(tmp_path / "moved"), n_points=50, **kw)
+    data.setup("fit")
+    own = hearshape.spectrum(hearshape.load(tmp_path / "moved" / "shape_0.ply"), "LinearFEM", k=6).eigenvalues
+    assert np.allclose(data.evals["train"][0], own, rtol=1e-8)  # rigid alignment leaves spectra as they were
+
+
+def test_point_inputs_turn_at_random_when_asked(tmp_path):
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    data = SyntheticShapes(n_train=24, n_test=4, rotate="so3", **SMALL)
+    data.setup("fit")
+    item = data.train_dataloader().dataset[0]
+    pts = data.collection.train_points[data._train_idx[0]]
+    assert not np.allclose(item["points"].numpy(), pts, atol=1e-4)
+    # turned about their centre: the distances between points are kept
+    d0 = np.linalg.norm(pts[:10, None] - pts[None, :10], axis=-1)
+    d1 = np.linalg.norm(item["points"].numpy()[:10, None] - item["points"].numpy()[None, :10], axis=-1)
+    assert np.allclose(d0, d1, atol=1e-4)
+    val = data.val_dataloader().dataset[0]
+    assert np.allclose(val["points"].numpy(), data.collection.train_points[data._val_idx[0]], atol=1e-6)
+    with pytest.raises(InvalidOptionError, match="rotate should be one of"):
+        SyntheticShapes(rotate="x", **SMALL)

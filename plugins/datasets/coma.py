@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pathlib import Path
 
 import numpy as np
@@ -40,11 +42,13 @@ class CoMA(ShapeDataModule):
     remove_eyes : False keeps the full 5023-vertex FLAME topology (3 components: cubic FEM then needs
         ``components="largest"``-style handling, so the paper removes them)
     point_fraction : share of the vertices in each point sample
+    align : Procrustes of the collection to its mean before anything else (default rigid); every shape,
+        and so every recovery, comes in that aligned frame, centroid at the origin
     """
 
     def __init__(self, path: str, test_subject: str | None = None, frame_step: int = 10, remove_eyes: bool = True,
-                 point_fraction: float = 0.2, **kwargs):
-        super().__init__(**kwargs)
+                 point_fraction: float = 0.2, align: Literal["none", "translation", "rigid", "similarity"] = "rigid", **kwargs):
+        super().__init__(align=align, **kwargs)
         if frame_step < 1:
             raise InvalidOptionError(f"frame_step should be at least 1, got {frame_step}")
         if not 0 < point_fraction <= 1:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import fnmatch
 import glob
 from pathlib import Path
@@ -22,10 +24,13 @@ class MeshFolder(ShapeDataModule):
     path : a folder (every mesh file in it) or a glob such as ``"scans/*.off"``
     test_pattern : files whose name matches this ``fnmatch`` pattern form the test split
     n_points : points per point-cloud sample (random vertices of each shape)
+    align : Procrustes of the collection to its mean before anything else (default rigid); every shape,
+        and so every recovery, comes in that aligned frame, centroid at the origin
     """
 
-    def __init__(self, path: str, test_pattern: str = "*test*", n_points: int = 500, **kwargs):
-        super().__init__(**kwargs)
+    def __init__(self, path: str, test_pattern: str = "*test*", n_points: int = 500,
+                 align: Literal["none", "translation", "rigid", "similarity"] = "rigid", **kwargs):
+        super().__init__(align=align, **kwargs)
         self.path = str(path)
         self.test_pattern = test_pattern
         self.n_points = int(n_points)

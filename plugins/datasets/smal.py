@@ -7,6 +7,8 @@ per-family sampling the path of ``smal_CVPR2017_data.pkl`` (``cluster_means``, `
 
 from __future__ import annotations
 
+from typing import Literal
+
 import pickle
 from pathlib import Path
 
@@ -165,11 +167,14 @@ class SMAL(ShapeDataModule):
     pose_std : standard deviation of each joint rotation (radians)
     test_fraction : share of each family in the test split
     point_fraction : share of the vertices in each point sample
+    align : Procrustes of the collection to its mean before anything else (default rigid); every shape,
+        and so every recovery, comes in that aligned frame, centroid at the origin
     """
 
     def __init__(self, model_path: str, data_path: str | None = None, n_shapes: int = 4430, n_betas: int | None = None,
-                 pose_std: float = 0.2, test_fraction: float = 0.1, point_fraction: float = 0.2, **kwargs):
-        super().__init__(**kwargs)
+                 pose_std: float = 0.2, test_fraction: float = 0.1, point_fraction: float = 0.2,
+                 align: Literal["none", "translation", "rigid", "similarity"] = "rigid", **kwargs):
+        super().__init__(align=align, **kwargs)
         if n_shapes < 2:
             raise InvalidOptionError(f"n_shapes should be at least 2, got {n_shapes}")
         if not 0 < test_fraction < 1:
