@@ -321,10 +321,14 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
 
     def calibration_data(self, point_input: bool = False) -> dict[str, np.ndarray]:
         """What a model ranks later inputs against: the training shapes it encodes (points for a
-        point encoder) and the validation split's spectra, held out from training."""
+        point encoder) and the validation split's spectra, held out from training, with those of
+        their remeshed copies (what a low-resolution input of the family looks like)."""
         c = self.collection
         inputs = (c.train_points if point_input and c.train_points is not None else c.train)[self._train_idx]
-        return {"train_inputs": inputs, "heldout_spectra": self.evals["train"][self._val_idx]}
+        held = [self.evals["train"][self._val_idx]]
+        if "train_alt" in self.evals:
+            held.append(self.evals["train_alt"][self._val_idx])
+        return {"train_inputs": inputs, "heldout_spectra": np.concatenate(held)}
 
     def model_info(self) -> dict[str, Any]:
         """What a model trained on this data records: template, centring, spectra, discretization."""

@@ -376,7 +376,7 @@ def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, ca
     model = load_model(ckpt)
     cal = model.calibration
     assert cal["train_codes"].shape == (len(data._train_idx), model.latent_dim)
-    assert len(cal["heldout_cycle_residual"]) == len(data._val_idx) and np.all(np.diff(cal["heldout_cycle_residual"]) >= 0)
+    assert len(cal["heldout_cycle_residual"]) == 2 * len(data._val_idx) and np.all(np.diff(cal["heldout_cycle_residual"]) >= 0)
     familiar = [model.confidence(lam) for lam in data.evals["test"]]
     assert np.mean([c["beyond_99th"] for c in familiar]) <= 0.25, familiar
     s = icosphere(3)
