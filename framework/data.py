@@ -81,6 +81,7 @@ class Collection:
 
 
 ROTATE = ("none", "z", "so3")
+POINT_SAMPLING = ("dataset", "poisson_disk", "uniform", "scan")
 
 
 def random_rotation(rng: np.random.Generator, mode: str) -> np.ndarray:
@@ -139,6 +140,11 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         samples and copies, and so every recovery, are in that aligned frame (centroid at the origin)
     rotate : the point encoder's training inputs turned at random, ``"z"`` (about the vertical) or
         ``"so3"`` (any rotation), for scans in any pose; the reconstruction targets stay aligned
+    point_sampling : where the point encoder's inputs come from: ``"dataset"`` (the dataset's own,
+        e.g. random vertices), ``"poisson_disk"`` or ``"uniform"`` surface samples, or ``"scan"``:
+        what ``scan_views`` depth cameras in random directions see (open3d), with ``scan_noise``;
+        every sample has the dataset's point count (scans are resampled to it)
+    scan_views, scan_noise : the cameras and the depth noise of ``point_sampling="scan"``
     seed : every random choice of the dataset
     """
 
@@ -156,6 +162,9 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         n_train_remeshes: int = 6,
         align: Literal["none", "translation", "rigid", "similarity"] = "none",
         rotate: Literal["none", "z", "so3"] = "none",
+        point_sampling: Literal["dataset", "poisson_disk", "uniform", "scan"] = "dataset",
+        scan_views: int = 1,
+        scan_noise: float = 0.0,
         seed: int = 0,
     ):
         super().__init__()
@@ -176,6 +185,9 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         if rotate not in ROTATE:
             raise InvalidOptionError(f"rotate should be one of {ROTATE}, got {rotate!r}")
         self.align, self.rotate = align, rotate
+        if point_sampling not in POINT_SAMPLING:
+            raise InvalidOptionError(f"point_sampling should be one of {POINT_SAMPLING}, got {point_sampling!r}")
+        self.point_sampling, self.scan_views, self.scan_noise = point_sampling, int(scan_views), float(scan_noise)
         self.seed = int(seed)
         self._collection: Collection | None = None
         self.evals: dict[str, np.ndarray] = {}
@@ -200,6 +212,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             c.check(type(self).__name__)
             if self.align != "none" and len(c.faces):
                 self._align(c)
+            if self.point_sampling != "dataset" and c.train_points is not None:
+                self._sample_points(c)
             if self.remesh and len(c.faces):
                 self._add_remeshed(c)
             self._collection = c
@@ -218,6 +232,25 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                 setattr(c, name, np.stack([t(p) for t, p in zip(ts, pts)]))
         c.train_alt = [Mesh(t(m.verts), m.faces) for t, m in zip(moves, c.train_alt)]
         c.test_remeshed = {res: [Mesh(t(m.verts), m.faces) for t, m in zip(test_moves, ms)] for res, ms in c.test_remeshed.items()}
+
+    def _sample_points(self, c: Collection) -> None:
+        """The point encoder's inputs as surface samples or depth scans of each shape (open3d), seeded."""
+        from hearshape.pointclouds import sample, scan
+
+        rng = np.random.default_rng(self.seed + 3)
+        for part in ("train", "test"):
+            n = getattr(c, f"{part}_points").shape[1]
+            meshes = list(getattr(c, f"{part}_meshes")) or [Mesh(v, c.faces) for v in getattr(c, part)]
+            out = []
+            for i, m in enumerate(meshes):
+                if self.point_sampling == "scan":
+                    views = rng.standard_normal((self.scan_views, 3))
+                    pts = scan(m, views, resolution=96, noise=self.scan_noise, seed=self.seed + i).points
+                    pts = pts[rng.choice(len(pts), n, replace=len(pts) < n)]
+                else:
+                    pts = sample(m, n, self.point_sampling, seed=self.seed + i).points
+                out.append(pts)
+            setattr(c, f"{part}_points", np.stack(out))
 
     def _add_remeshed(self, c: Collection) -> None:
         from hearshape.remesh import decimate

@@ -346,3 +346,25 @@ def test_point_inputs_turn_at_random_when_asked(tmp_path):
     assert np.allclose(val["points"].numpy(), data.collection.train_points[data._val_idx[0]], atol=1e-6)
     with pytest.raises(InvalidOptionError, match="rotate should be one of"):
         SyntheticShapes(rotate="x", **SMALL)
+
+
+def test_point_inputs_from_surface_samples_or_scans():
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    kw = dict(SMALL, n_train=10, n_test=3, remesh=False)
+    own = SyntheticShapes(**kw).collection
+    n = own.train_points.shape[1]
+    for how in ("poisson_disk", "scan"):
+        c = SyntheticShapes(point_sampling=how, scan_views=1, scan_noise=0.002, **kw).collection
+        assert c.train_points.shape == own.train_points.shape and c.test_points.shape == own.test_points.shape
+        assert not np.allclose(c.train_points, own.train_points)
+        from scipy.spatial import cKDTree
+
+        shape = own.train[0]
+        near = cKDTree(c.train_points[0]).query(shape)[0] < 0.15 * np.ptp(shape, axis=0).max()
+        if how == "scan":  # one view sees one side of the closed shape; samples cover all of it
+            assert 0.2 < near.mean() < 0.7, near.mean()
+        else:
+            assert near.mean() > 0.95, near.mean()
+    with pytest.raises(InvalidOptionError, match="point_sampling should be one of"):
+        SyntheticShapes(point_sampling="lidar", **kw)
