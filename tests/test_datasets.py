@@ -353,7 +353,6 @@ def test_point_inputs_from_surface_samples_or_scans():
 
     kw = dict(SMALL, n_train=10, n_test=3, remesh=False)
     own = SyntheticShapes(**kw).collection
-    n = own.train_points.shape[1]
     for how in ("poisson_disk", "scan"):
         c = SyntheticShapes(point_sampling=how, scan_views=1, scan_noise=0.002, **kw).collection
         assert c.train_points.shape == own.train_points.shape and c.test_points.shape == own.test_points.shape
