@@ -79,7 +79,7 @@ def main() -> None:
         for folder, align in (("aligned", "none"), ("aligned", "rigid"), ("moved", "rigid"), ("moved", "none")):
             res[(folder, align)] = run(root / folder, align, args.steps)
             print(folder, align, res[(folder, align)], flush=True)
-    base = res[("aligned", "none")]["model"]
+    base = res[("aligned", "rigid")]["model"]
     rows = "\n".join(f"| {f} | {a} | {r['model']:.4g} | {r['model'] / base:.2f}x | {r['nearest_neighbour']:.4g} |"
                      for (f, a), r in res.items())
     moved = res[("moved", "rigid")]["model"] / base
@@ -89,11 +89,12 @@ family as a MeshFolder of PLY files ({args.n_train} training and {args.n_test} h
 k = 20, {args.steps} steps), as it is and with every shape moved by a random rotation and translation.
 Shape error of D(pi(lam)) on the held-out shapes, in each dataset's own frame.
 
-| folder | align | shape error | against the aligned folder | nearest neighbour |
+| folder | align | shape error | against the aligned folder, align rigid | nearest neighbour |
 |---|---|---|---|---|
 {rows}
 
-The moved folder with `align: rigid` errs {moved:.2f}x the aligned folder's error (goal: within 10%).
+The moved folder with `align: rigid` errs {moved:.2f}x the aligned folder's error with the same setting
+(goal: within 10%).
 Without alignment the model must learn the poses too, which a spectrum cannot tell apart: a rigid
 motion leaves it unchanged.
 {END}"""

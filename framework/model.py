@@ -391,8 +391,11 @@ class SpectralModel(torch.nn.Module):
 
         Returns ``cycle_residual`` and ``latent_distance`` (see :meth:`cycle_residual`,
         :meth:`latent_distance`), each with its percentile among the held-out spectra of training
-        (``*_percentile``, 0-100, None without a calibration), and ``beyond_99th``: whether either
-        lies beyond the 99th percentile.
+        (``*_percentile``, 0-100, None without a calibration), and ``beyond_99th``: whether the cycle
+        residual lies beyond the held-out spectra's 99th percentile. The latent distance is reported
+        but does not decide it: on the demo family it flagged a fifth of a held-out subject's spectra
+        and told other shapes apart with an AUROC of 0.60 to 0.78, where the cycle residual flagged none
+        of them and reached 0.98 to 1.00 (docs/benchmarks.md).
         """
         z = self.code_of(x)
         lam = self.spectrum_of(x)
@@ -406,7 +409,8 @@ class SpectralModel(torch.nn.Module):
                 out[f"{name}_percentile"] = None
                 continue
             out[f"{name}_percentile"] = float(100.0 * np.searchsorted(ref, out[name], side="right") / len(ref))
-            beyond |= out[name] > float(np.quantile(ref, 0.99))
+            if name == "cycle_residual":
+                beyond = out[name] > float(np.quantile(ref, 0.99))
         out["beyond_99th"] = bool(beyond)
         return out
 

@@ -240,16 +240,16 @@ def confidence_report(model, inputs: list, names: list[str]) -> tuple[dict, str,
     info = {"confidence": found[0] if len(found) == 1 else dict(zip(names, found))}
 
     def pct(v):
-        return "" if v is None else f" ({v:.0f}th percentile of held-out)"
+        return "" if v is None else f" (percentile {v:.0f} of held-out)"
 
     c = found[0]
     dist = "" if c["latent_distance"] is None else f", latent distance {c['latent_distance']:.3g}{pct(c['latent_distance_percentile'])}"
     line = f"confidence: cycle residual {c['cycle_residual']:.3g}{pct(c['cycle_residual_percentile'])}{dist}"
     if len(found) > 1:
         line = f"confidence: {sum(not f['beyond_99th'] for f in found)} of {len(found)} inputs within the held-out spectra's 99th percentile"
-    warnings = [f"{n}: its spectrum lies beyond the 99th percentile of what the model was trained on "
-                f"(cycle residual {f['cycle_residual']:.3g}, latent distance {f['latent_distance'] or float('nan'):.3g}); "
-                "the answer may be far from the shape" for n, f in zip(names, found) if f["beyond_99th"]]
+    warnings = [f"{n}: pi and rho disagree on its spectrum beyond the 99th percentile of the held-out spectra "
+                f"(cycle residual {f['cycle_residual']:.3g}): it lies outside what the model was trained on, and the "
+                "answer may be far from the shape" for n, f in zip(names, found) if f["beyond_99th"]]
     return info, line, warnings
 
 

@@ -378,7 +378,7 @@ def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, ca
     assert cal["train_codes"].shape == (len(data._train_idx), model.latent_dim)
     assert len(cal["heldout_cycle_residual"]) == 2 * len(data._val_idx) and np.all(np.diff(cal["heldout_cycle_residual"]) >= 0)
     familiar = [model.confidence(lam) for lam in data.evals["test"]]
-    assert np.mean([c["beyond_99th"] for c in familiar]) <= 0.25, familiar
+    assert np.mean([c["beyond_99th"] for c in familiar]) <= 0.2, familiar
     s = icosphere(3)
     needle = Mesh(s.verts * [3.0, 0.25, 0.25], s.faces)  # a needle: nothing like a deformed sphere
     far = model.confidence(needle)
@@ -388,9 +388,9 @@ def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, ca
     capsys.readouterr()
     assert main(["recover", "--model", str(ckpt), "--mesh", str(path), "--out", str(tmp_path / "r.ply")]) == 0
     out, err = capsys.readouterr()
-    assert "confidence: cycle residual" in out and "percentile of held-out" in out
+    assert "confidence: cycle residual" in out and "of held-out)" in out
     warning = [line for line in err.splitlines() if "warning" in line]
-    assert len(warning) == 1 and "beyond the 99th percentile" in warning[0], err
+    assert len(warning) == 1 and "beyond the 99th percentile of the held-out spectra" in warning[0], err
     with np.load(tmp_path / "r.result.npz") as z:
         assert json.loads(str(z["info"]))["confidence"]["beyond_99th"] is True
     low = hearshape.save(tmp_path / "low.ply", data.collection.test_remeshed["1000"][0])

@@ -54,9 +54,8 @@ class Recover(Task):
                 inputs[i] = s.eigenvalues
         codes = torch.cat([model.code_of(x) for x in inputs])  # (B, d)
         verts = model._eval(lambda: model.decode(codes).cpu().numpy().astype(np.float64))  # (B, V, 3)
-        if len(inputs) == 1:
-            names = ["recovered"]
-        shapes = {n: template_shape(model, v) for n, v in zip(names, verts)}
+        info, line, warnings = confidence_report(model, inputs, names)
+        shapes = {n: template_shape(model, v) for n, v in zip(["recovered"] if len(inputs) == 1 else names, verts)}
         first = next(iter(shapes.values()))
 
         def draw(path):
@@ -67,7 +66,6 @@ class Recover(Task):
             titles = [["input"] + [""] * (len(shown) - 1), ["recovered"] + [""] * (len(out) - 1)]
             shape_grid(rows, path, titles=titles[-len(rows):])
 
-        info, line, warnings = confidence_report(model, inputs, list(shapes))
         plural = "s" if len(shapes) > 1 else ""
         return Result("Recover", shapes=shapes, draw=draw, info=info, warnings=warnings,
                       message=f"recovered {len(shapes)} shape{plural} (V={first.n_points}, F={len(model.faces)})\n{line}")
