@@ -18,7 +18,21 @@ def _draw(before, after, titles):
     return draw
 
 
-class Sample(Task):
+class _FromMesh(Task):
+    """A task that takes one mesh file and no model."""
+
+    needs_model = "none"
+
+    @classmethod
+    def add_inputs(cls, parser) -> None:
+        parser.add_argument("mesh", help="the mesh")
+
+    @classmethod
+    def inputs(cls, cfg, model) -> tuple:
+        return (as_shape(cfg.mesh),)
+
+
+class Sample(_FromMesh):
     """Points on a mesh's surface (open3d): Poisson-disk or uniform by area, seeded.
 
     Parameters
@@ -29,7 +43,6 @@ class Sample(Task):
     """
 
     command = "sample"
-    needs_model = "none"
     out_help = "the points (.pcd, .ply, .xyz, .npz)"
 
     def __init__(self, n: int = 2048, method: Literal["poisson_disk", "uniform"] = "poisson_disk", seed: int = 0):
@@ -43,16 +56,8 @@ class Sample(Task):
         return Result("Sample", shapes={"points": points}, draw=_draw(mesh, points, ["mesh", f"{points.n_points} points"]),
                       message=f"{points.n_points} points ({self.method}) on a mesh of {mesh.n_points} vertices")
 
-    @classmethod
-    def add_inputs(cls, parser) -> None:
-        parser.add_argument("mesh", help="the mesh to sample")
 
-    @classmethod
-    def inputs(cls, cfg, model) -> tuple:
-        return (as_shape(cfg.mesh),)
-
-
-class Scan(Task):
+class Scan(_FromMesh):
     """What virtual depth cameras around a mesh see (open3d's RaycastingScene): a partial, noisy point cloud.
 
     One view sees the near side of a closed surface; ``views`` cameras spread evenly around it see
@@ -68,7 +73,6 @@ class Scan(Task):
     """
 
     command = "scan"
-    needs_model = "none"
     out_help = "the scan (.pcd, .ply, .xyz, .npz)"
 
     def __init__(self, views: int = 1, resolution: int = 64, noise: float = 0.0, distance: float = 6.0, seed: int = 0):
@@ -83,14 +87,6 @@ class Scan(Task):
         return Result("Scan", shapes={"scan": points},
                       draw=_draw(mesh, points, ["mesh", f"{self.views} view{plural}, {points.n_points} points"]),
                       message=f"{points.n_points} points seen by {self.views} view{plural} (noise {self.noise:g})")
-
-    @classmethod
-    def add_inputs(cls, parser) -> None:
-        parser.add_argument("mesh", help="the mesh to scan")
-
-    @classmethod
-    def inputs(cls, cfg, model) -> tuple:
-        return (as_shape(cfg.mesh),)
 
 
 class Reconstruct(Task):
