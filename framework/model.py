@@ -209,7 +209,8 @@ class SpectralModel(torch.nn.Module):
             "faces": self.template_faces.tolist(),
             "dataset": self.dataset,
             "examples": dict(self.examples),
-            "calibration": {k: np.asarray(v) for k, v in self.calibration.items()},
+            # tensors, not NumPy arrays: Lightning resumes with torch.load(weights_only=True), which refuses NumPy
+            "calibration": {k: torch.as_tensor(np.asarray(v)) for k, v in self.calibration.items()},
         }
 
     def load_metadata(self, meta: Mapping[str, Any]) -> None:
@@ -222,7 +223,8 @@ class SpectralModel(torch.nn.Module):
         self.template_faces = np.asarray(meta.get("faces") or np.zeros((0, 3)), dtype=np.int64).reshape(-1, 3)
         self.dataset = meta.get("dataset")
         self.examples = dict(meta.get("examples") or {})
-        self.calibration = {k: np.asarray(v) for k, v in (meta.get("calibration") or {}).items()}
+        self.calibration = {k: (v.numpy() if isinstance(v, torch.Tensor) else np.asarray(v))
+                            for k, v in (meta.get("calibration") or {}).items()}
 
     @property
     def faces(self) -> np.ndarray:

@@ -54,7 +54,7 @@ class EstimateSpectrum(Task):
         info.update(conf)
         lines = []
         for name in ("model", "point_cloud_laplacian"):
-            score = f"  error {info[f'error_{name}']:.3f}" if info else ""
+            score = f"  error {info[f'error_{name}']:.3f}" if "truth" in est else ""
             lines.append(f"{name:22s} " + " ".join(f"{x:.4g}" for x in est[name][:6]) + f" ...{score}")
 
         def draw(path):
