@@ -81,7 +81,7 @@ class Collection:
 
 
 ROTATE = ("none", "z", "so3")
-POINT_SAMPLING = ("dataset", "poisson_disk", "uniform", "scan")
+POINT_SAMPLING = ("dataset", "poisson_disk", "uniform", "scan", "mixed")
 
 
 def random_rotation(rng: np.random.Generator, mode: str) -> np.ndarray:
@@ -142,7 +142,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         ``"so3"`` (any rotation), for scans in any pose; the reconstruction targets stay aligned
     point_sampling : where the point encoder's inputs come from: ``"dataset"`` (the dataset's own,
         e.g. random vertices), ``"poisson_disk"`` or ``"uniform"`` surface samples, or ``"scan"``:
-        what ``scan_views`` depth cameras in random directions see (open3d), with ``scan_noise``;
+        what ``scan_views`` depth cameras in random directions see (open3d), with ``scan_noise``; or
+        ``"mixed"``: per shape at random, Poisson-disk samples or a scan of 1 to ``scan_views`` views;
         every sample has the dataset's point count (scans are resampled to it)
     scan_views, scan_noise : the cameras and the depth noise of ``point_sampling="scan"``
     seed : every random choice of the dataset
@@ -162,7 +163,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         n_train_remeshes: int = 6,
         align: Literal["none", "translation", "rigid", "similarity"] = "none",
         rotate: Literal["none", "z", "so3"] = "none",
-        point_sampling: Literal["dataset", "poisson_disk", "uniform", "scan"] = "dataset",
+        point_sampling: Literal["dataset", "poisson_disk", "uniform", "scan", "mixed"] = "dataset",
         scan_views: int = 1,
         scan_noise: float = 0.0,
         seed: int = 0,
@@ -243,12 +244,16 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             meshes = list(getattr(c, f"{part}_meshes")) or [Mesh(v, c.faces) for v in getattr(c, part)]
             out = []
             for i, m in enumerate(meshes):
-                if self.point_sampling == "scan":
-                    views = rng.standard_normal((self.scan_views, 3))
+                how = self.point_sampling
+                if how == "mixed":
+                    how = "poisson_disk" if rng.random() < 1 / (self.scan_views + 1) else "scan"
+                if how == "scan":
+                    n_views = self.scan_views if self.point_sampling == "scan" else int(rng.integers(1, self.scan_views + 1))
+                    views = rng.standard_normal((n_views, 3))
                     pts = scan(m, views, resolution=96, noise=self.scan_noise, seed=self.seed + i).points
                     pts = pts[rng.choice(len(pts), n, replace=len(pts) < n)]
                 else:
-                    pts = sample(m, n, self.point_sampling, seed=self.seed + i).points
+                    pts = sample(m, n, how, seed=self.seed + i).points
                 out.append(pts)
             setattr(c, f"{part}_points", np.stack(out))
 

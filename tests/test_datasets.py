@@ -365,5 +365,7 @@ def test_point_inputs_from_surface_samples_or_scans():
             assert 0.2 < near.mean() < 0.7, near.mean()
         else:
             assert near.mean() > 0.95, near.mean()
+    mixed = SyntheticShapes(point_sampling="mixed", scan_views=3, **kw).collection
+    assert mixed.train_points.shape == own.train_points.shape and np.all(np.isfinite(mixed.train_points))
     with pytest.raises(InvalidOptionError, match="point_sampling should be one of"):
         SyntheticShapes(point_sampling="lidar", **kw)
