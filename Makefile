@@ -34,6 +34,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/explorer.py
 	$(BIN)/python benchmarks/cli.py
 	$(BIN)/python benchmarks/alignment.py
+	$(BIN)/python benchmarks/scans.py
 	$(BIN)/python benchmarks/confidence.py  # after make demo: it reads runs/demo/model.ckpt
 
 # the paper's model on a CoMA-like family: about 20 minutes of spectra and 25 of training

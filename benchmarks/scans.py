@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +38,6 @@ def main() -> None:
     from hearshape.registry import default_registry
     from hearshape.shapes import Mesh, PointCloud
 
-    t0 = time.perf_counter()
     data = default_registry().create("dataset", "SyntheticShapes", n_train=600, n_test=48, batch_size=16,
                                      point_sampling="mixed", scan_views=3, scan_noise=0.005)
     data.setup("fit")
@@ -78,8 +76,7 @@ def main() -> None:
         for name, r in rows.items())
     one = float(np.mean(rows["1-view scan, noise 0%"]["model"])) / base
     section = f"""{BEGIN}
-`python benchmarks/scans.py --n-eval {args.n_eval} --steps {args.steps}` on {machine()}
-({time.perf_counter() - t0:.0f} s): a PointNet model of the demo family trained on a mix of Poisson-disk
+`python benchmarks/scans.py --n-eval {args.n_eval} --steps {args.steps}` on {machine()}: a PointNet model of the demo family trained on a mix of Poisson-disk
 samples and 1- to 3-view scans with 0.5% depth noise; the sum over k = {k} of relative eigenvalue errors on {args.n_eval} held-out shapes, mean,
 {n_points} points per input.
 
