@@ -399,8 +399,17 @@ class SpectralModel(torch.nn.Module):
         and told other shapes apart with an AUROC of 0.60 to 0.78, where the cycle residual flagged none
         of them and reached 0.98 to 1.00 (docs/benchmarks.md).
         """
+        from hearshape.shapes import Mesh
+        from hearshape.task import as_input
+
+        x = as_input(x)
+        if isinstance(x, Mesh):  # one eigensolve, shared by the code and the residual
+            x = self.spectrum_spec.compute(x)
         z = self.code_of(x)
-        lam = self.spectrum_of(x)
+        if isinstance(x, np.ndarray):
+            lam = x
+        else:  # a point cloud: its spectrum is rho of the code just computed, as estimate_spectrum gives it
+            lam = np.sort(self._eval(lambda: self.untransform(self.rho(z)))[0].cpu().numpy().astype(np.float64))
         out: dict[str, Any] = {"cycle_residual": float(self.cycle_residual(lam)[0])}
         dist = self.latent_distance(z)
         out["latent_distance"] = None if dist is None else float(dist[0])

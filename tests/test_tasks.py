@@ -396,3 +396,18 @@ def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, ca
     low = hearshape.save(tmp_path / "low.ply", data.collection.test_remeshed["1000"][0])
     assert main(["superres", "--model", str(ckpt), "--mesh", str(low), "--out", str(tmp_path / "h.ply")]) == 0
     assert "confidence: cycle residual" in capsys.readouterr().out
+
+
+def test_a_mesh_input_costs_one_eigensolve(tiny, monkeypatch):
+    """recover and superres answer and report their confidence from one spectrum of each mesh."""
+    from hearshape import eigen
+
+    data, model, _ = tiny
+    calls = []
+    real = eigen.laplace_eigenpairs
+    monkeypatch.setattr(eigen, "laplace_eigenpairs", lambda *a, **kw: calls.append(1) or real(*a, **kw))
+    low = data.collection.test_remeshed["500"][3]
+    Recover()(model, low)
+    assert len(calls) == 1, len(calls)
+    SuperResolution()(model, data.collection.test_remeshed["200"][3])
+    assert len(calls) == 2, len(calls)

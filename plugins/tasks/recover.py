@@ -44,7 +44,7 @@ class Recover(Task):
         inputs = [as_input(x) for x in inputs]
         shown = [x for x in inputs[:4] if isinstance(x, Shape)]  # drawn above the answers
         meshes = [i for i, x in enumerate(inputs) if isinstance(x, Mesh)]
-        if len(meshes) > 1:  # many meshes: their spectra in parallel, cached, with a progress bar
+        if meshes:  # their spectra once, in parallel, cached, with a progress bar; the code and the confidence share them
             from hearshape.spectrum import spectra
 
             spec = model.spectrum_spec

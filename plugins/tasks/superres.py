@@ -19,15 +19,18 @@ class SuperResolution(Task):
         pass
 
     def __call__(self, model, shape) -> Result:
+        from hearshape.shapes import Mesh
+
         low = as_shape(shape)
-        high = template_shape(model, model.shape_of(low))
+        given = model.spectrum_of(low) if isinstance(low, Mesh) else low  # one eigensolve, for the answer and its confidence
+        high = template_shape(model, model.shape_of(given))
 
         def draw(path):
             from hearshape.figures import shape_grid
 
             shape_grid([low, high], path, titles=[f"input, {low.n_points} vertices", f"output, {high.n_points} vertices"])
 
-        info, line, warnings = confidence_report(model, [low], ["input"])
+        info, line, warnings = confidence_report(model, [given], ["input"])
         return Result("SuperResolution", shapes={"high": high}, draw=draw, info=info, warnings=warnings,
                       message=f"{high.n_points} vertices from {low.n_points}\n{line}")
 
