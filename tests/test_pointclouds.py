@@ -125,3 +125,18 @@ def test_sample_scan_reconstruct_subcommands(tmp_path, sphere, capsys):
     with pytest.raises(SystemExit) as done:  # jsonargparse prints the config and exits
         main(["scan", str(mesh), "--print_config"])
     assert done.value.code in (0, None) and "views: 1" in capsys.readouterr().out
+
+
+def test_remesh_subcommand_writes_the_other_librarys_remesh_and_refuses_bad_targets(tmp_path, capsys):
+    from hearshape.cli import main
+    from hearshape.testing import icosphere
+
+    mesh = hearshape.save(tmp_path / "sphere.ply", icosphere(4))
+    assert main(["remesh", str(mesh), "--vertices", "300", "--method", "open3d-clustering", "--out", str(tmp_path / "r.ply"),
+                 "--figure", str(tmp_path / "r.png")]) == 0
+    assert "open3d-clustering: " in capsys.readouterr().out and (tmp_path / "r.png").stat().st_size > 10_000
+    out = hearshape.load(tmp_path / "r.ply")
+    assert abs(out.n_points - 300) <= 9 and out.area == pytest.approx(4 * np.pi, rel=0.1)
+    assert main(["remesh", str(mesh), "--vertices", "5000", "--out", str(tmp_path / "big.ply")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "between 4 and 2561" in err[0] and not (tmp_path / "big.ply").exists()

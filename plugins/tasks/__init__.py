@@ -12,10 +12,10 @@ def hearshape_register_tasks():
     from hearshape.plugins.tasks.interpolate import Interpolate
     from hearshape.plugins.tasks.isospectralize import Isospectralize
     from hearshape.plugins.tasks.match import Match
-    from hearshape.plugins.tasks.pointclouds import Reconstruct, Sample, Scan
+    from hearshape.plugins.tasks.pointclouds import Reconstruct, Remesh, Sample, Scan
     from hearshape.plugins.tasks.recover import Recover
     from hearshape.plugins.tasks.style_transfer import StyleTransfer
     from hearshape.plugins.tasks.superres import SuperResolution
 
     return [Recover, SuperResolution, EstimateSpectrum, Interpolate, EditSpectrum, StyleTransfer, Isospectralize, Match,
-            Sample, Scan, Reconstruct]
+            Sample, Scan, Reconstruct, Remesh]

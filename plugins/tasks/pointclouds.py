@@ -89,6 +89,38 @@ class Scan(_FromMesh):
                       message=f"{points.n_points} points seen by {self.views} view{plural} (noise {self.noise:g})")
 
 
+class Remesh(_FromMesh):
+    """A mesh remeshed to fewer vertices: hearshape's decimation or another library's (open3d).
+
+    Test what a model does with meshes from remeshers it never saw: ``open3d-quadric`` (quadric
+    error decimation) and ``open3d-clustering`` (vertex clustering, repaired to a manifold) are
+    the remeshers no part of training uses; ``hearshape`` is the one the training copies come from.
+
+    Parameters
+    ----------
+    vertices : the target vertex count (reached within 3%, or the closest the remesher gets)
+    method : the remesher (:data:`hearshape.remesh.REMESHERS`)
+    """
+
+    command = "remesh"
+    out_help = "the remeshed mesh (.ply, .obj, .off)"
+
+    def __init__(self, vertices: int = 500,
+                 method: Literal["hearshape", "open3d-quadric", "open3d-clustering"] = "open3d-quadric"):
+        self.vertices, self.method = vertices, method
+
+    def __call__(self, model, mesh) -> Result:
+        from hearshape.remesh import remesh, surface_gap
+
+        mesh = as_shape(mesh)
+        out = remesh(mesh, self.vertices, self.method)
+        gap = surface_gap(out, mesh)
+        return Result("Remesh", shapes={"mesh": out}, info={"method": self.method, **gap},
+                      draw=_draw(mesh, out, [f"{mesh.n_points} vertices", f"{self.method}, {out.n_points} vertices"]),
+                      message=f"{self.method}: {out.n_points} vertices from {mesh.n_points}; area {gap['area_ratio']:.3f}x, "
+                              f"boundary {gap['boundary_ratio']:.2f}x the input's")
+
+
 class Reconstruct(Task):
     """A mesh from a point cloud (open3d): normals estimated and oriented, then screened Poisson reconstruction.
 
