@@ -22,9 +22,16 @@ from hearshape.model import SpectrumSpec
 from hearshape.shapes import Mesh, Shape
 from hearshape.spectrum import resolve_discretization, spectra
 
-__all__ = ["ShapeDataModule", "Collection", "RESOLUTIONS"]
+__all__ = ["ShapeDataModule", "Collection", "RESOLUTIONS", "PAPER_RECIPE"]
 
 RESOLUTIONS = ("1000", "500", "200")
+
+#: the paper's recipe: pi reads every shape's own spectrum, nothing else (the data module's defaults
+#: are hearshape's recipe, which also reads remeshed, jittered copies and noisy spectra)
+#: ``spectrum_noise`` is the noise level of a copy of this many vertices; finer copies get less, as 1/V
+NOISE_VERTICES = 200
+
+PAPER_RECIPE = {"alt_fraction": 0.0, "n_train_remeshes": 0, "remesh_jitter": 0.0, "spectrum_noise": 0.0}
 
 
 @dataclass
@@ -39,6 +46,12 @@ class Collection:
     train_alt : per training shape, the same surface in another connectivity (pi is trained on
         their spectra part of the time, for resolution robustness), or empty
     test_remeshed : resolution name -> per test shape, a remeshed copy with its own connectivity
+        (the dataset's own remesher)
+    test_remeshed_by : what made ``test_remeshed``, and whether training saw it (the report's label)
+    test_unseen : remesher name -> resolution name -> per test shape, a copy remeshed by another
+        library's algorithm that no part of training uses, vertices permuted and moved rigidly
+    unseen_surface : remesher name -> resolution name -> how far those copies lie from the surface
+        (:func:`hearshape.remesh.surface_gap`, mean over up to 8 shapes, measured before the move)
     train_points, test_points : (n, N, 3) point samples of each surface (the point encoder's input)
     train_meshes, test_meshes : the surfaces whose spectra are computed, when they are not
         ``Mesh(train[i], faces)`` (a collection of many connectivities)
@@ -50,6 +63,9 @@ class Collection:
     test: np.ndarray
     train_alt: list[Mesh] = field(default_factory=list)
     test_remeshed: dict[str, list[Mesh]] = field(default_factory=dict)
+    test_remeshed_by: str = "hearshape decimation (seen: the training copies' remesher)"
+    test_unseen: dict[str, dict[str, list[Mesh]]] = field(default_factory=dict)
+    unseen_surface: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     train_points: np.ndarray | None = None
     test_points: np.ndarray | None = None
     train_meshes: list[Mesh] = field(default_factory=list)
@@ -78,6 +94,10 @@ class Collection:
         for res, meshes in self.test_remeshed.items():
             if len(meshes) != len(self.test):
                 raise InvalidShapeError(f"{source}: {len(meshes)} remeshed copies at {res} for {len(self.test)} test shapes")
+        for name, copies in self.test_unseen.items():
+            for res, meshes in copies.items():
+                if len(meshes) != len(self.test):
+                    raise InvalidShapeError(f"{source}: {len(meshes)} {name} copies at {res} for {len(self.test)} test shapes")
 
 
 ROTATE = ("none", "z", "so3")
@@ -94,13 +114,28 @@ def random_rotation(rng: np.random.Generator, mode: str) -> np.ndarray:
     return q if np.linalg.det(q) > 0 else -q
 
 
+def _jitter(mesh: Mesh, amount: float, rng: np.random.Generator) -> Mesh:
+    """``mesh`` with each vertex moved in a random direction by up to ``amount`` times the mean edge length;
+    the unmoved mesh when a move would leave a face degenerate."""
+    from hearshape.shapes import mesh_problems
+
+    edges, _ = mesh.edges()
+    h = float(np.linalg.norm(mesh.verts[edges[:, 0]] - mesh.verts[edges[:, 1]], axis=1).mean())
+    d = rng.standard_normal(mesh.verts.shape)
+    d *= (amount * h * rng.random(len(d)) / np.linalg.norm(d, axis=1).clip(1e-12))[:, None]
+    moved = Mesh(mesh.verts + d, mesh.faces)
+    return mesh if mesh_problems(moved, manifold=False) else moved
+
+
 class _Split(torch.utils.data.Dataset):
     def __init__(self, tensors: dict[str, torch.Tensor], alt: torch.Tensor | None, alt_fraction: float, seed: int,
-                 rotate: str = "none"):
+                 rotate: str = "none", noise: float = 0.0, alt_vertices: torch.Tensor | None = None):
         self.t = tensors
         self.alt = alt
         self.alt_fraction = alt_fraction
         self.rotate = rotate
+        self.noise = noise
+        self.alt_vertices = alt_vertices
         self.rng = np.random.default_rng(seed)
 
     def __len__(self) -> int:
@@ -110,6 +145,11 @@ class _Split(torch.utils.data.Dataset):
         item = {k: v[i] for k, v in self.t.items()}
         use_alt = self.alt is not None and self.rng.random() < self.alt_fraction
         item["evals_in"] = self.alt[i] if use_alt else item["evals"]
+        item["vertices_in"] = self.alt_vertices[i] if use_alt else torch.tensor(float(item["verts"].shape[0]))
+        if use_alt and self.noise > 0:  # a coarse copy's spectrum is a noisy one; the shape's own stays exact
+            level = self.noise * self.rng.random() * min(1.0, NOISE_VERTICES / float(self.alt_vertices[i]))
+            g = torch.as_tensor(self.rng.standard_normal(len(item["evals_in"])), dtype=item["evals_in"].dtype)
+            item["evals_in"] = item["evals_in"] * (1 + level * g).clamp_min(0.5)
         if self.rotate != "none" and "points" in item:  # the point encoder sees any pose; targets stay aligned
             R = torch.as_tensor(random_rotation(self.rng, self.rotate), dtype=item["points"].dtype)
             centre = item["points"].mean(0)
@@ -135,6 +175,19 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         (those below the template's count) and, for the training shapes, copies in one of
         ``n_train_remeshes`` connectivities of 200 to 1000 vertices, drawn at random
     n_train_remeshes : coarse connectivities the training copies are spread over
+    remesh_max : the training copies' vertex counts are drawn log-uniformly from 200 to this (at most
+        the template's count less one)
+    remesh_jitter : each training copy's vertices moved at random, by up to this fraction of the copy's
+        mean edge length (the fraction drawn per copy, the directions per vertex): copies whose
+        vertices do not sit exactly where one remesher puts them, so that pi learns to ignore how a
+        surface was discretized rather than one remesher's bias (0: no jitter)
+    spectrum_noise : each remeshed copy's spectrum that pi reads multiplied by ``1 + s * g``, ``g`` a
+        standard normal per eigenvalue and ``s`` drawn per sample up to this value for a copy of 200
+        vertices (:data:`NOISE_VERTICES`), as 1/V for finer ones; the shape's own spectrum stays exact (0: none)
+    test_remeshers : remeshers of other libraries (names of :data:`hearshape.remesh.REMESHERS`) that
+        make further test copies at 1000, 500 and 200 vertices, each vertex order permuted and the
+        copy moved rigidly at random; no part of training uses them, and the evaluation reports them
+        apart, as unseen (``[]``: none)
     align : template collections only: ``"translation"``, ``"rigid"`` or ``"similarity"`` Procrustes
         to the mean, iterated (:mod:`hearshape.align`), before anything else; the shapes, their point
         samples and copies, and so every recovery, are in that aligned frame (centroid at the origin)
@@ -161,6 +214,10 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         alt_fraction: float = 0.5,
         remesh: bool = True,
         n_train_remeshes: int = 6,
+        remesh_max: int = 1000,
+        remesh_jitter: float = 0.0,
+        spectrum_noise: float = 0.0,
+        test_remeshers: tuple[str, ...] | list[str] = ("open3d-quadric", "open3d-clustering"),
         align: Literal["none", "translation", "rigid", "similarity"] = "none",
         rotate: Literal["none", "z", "so3"] = "none",
         point_sampling: Literal["dataset", "poisson_disk", "uniform", "scan", "mixed"] = "dataset",
@@ -179,6 +236,16 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self.alt_fraction = float(alt_fraction)
         self.remesh = bool(remesh)
         self.n_train_remeshes = int(n_train_remeshes)
+        self.remesh_jitter, self.spectrum_noise = float(remesh_jitter), float(spectrum_noise)
+        self.remesh_max = int(remesh_max)
+        if self.remesh_jitter < 0 or self.spectrum_noise < 0:
+            raise InvalidOptionError(f"remesh_jitter and spectrum_noise should be at least 0, got {remesh_jitter} and {spectrum_noise}")
+        from hearshape.remesh import REMESHERS
+
+        self.test_remeshers = tuple(test_remeshers)
+        unknown = [r for r in self.test_remeshers if r not in REMESHERS or r == "hearshape"]
+        if unknown:
+            raise InvalidOptionError(f"test_remeshers should name remeshers of {sorted(set(REMESHERS) - {'hearshape'})}, got {unknown}")
         from hearshape.align import ALIGN
 
         if align not in ALIGN:
@@ -217,6 +284,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                 self._sample_points(c)
             if self.remesh and len(c.faces):
                 self._add_remeshed(c)
+            if self.test_remeshers:
+                self._add_unseen(c)
             self._collection = c
         return self._collection
 
@@ -267,7 +336,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                 if int(res) < V:
                     r = decimate(template, int(res))
                     c.test_remeshed[res] = [r.apply(v) for v in c.test]
-        hi = min(1000, V - 1)
+        hi = min(self.remesh_max, V - 1)
         if not c.train_alt and self.n_train_remeshes > 0 and hi > 200:
             rng = np.random.default_rng(self.seed + 2)
             # log-uniform targets, off the test resolutions' exact counts
@@ -275,6 +344,32 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             remeshings = [decimate(template, int(n)) for n in targets]
             which = rng.integers(0, len(remeshings), len(c.train))
             c.train_alt = [remeshings[j].apply(v) for j, v in zip(which, c.train)]
+            if self.remesh_jitter > 0:
+                c.train_alt = [_jitter(m, self.remesh_jitter * rng.random(), rng) for m in c.train_alt]
+
+    def _add_unseen(self, c: Collection) -> None:
+        """Test copies by other libraries' remeshers, permuted and moved: what a user's own meshes look like."""
+        from hearshape.align import Similarity
+        from hearshape.remesh import remesh_family, surface_gap
+
+        meshes = list(c.test_meshes) or [Mesh(v, c.faces) for v in c.test]
+        template = Mesh(c.train.mean(axis=0), c.faces) if len(c.faces) else None
+        rng = np.random.default_rng(self.seed + 4)
+        for name in self.test_remeshers:
+            copies = {}
+            for res in RESOLUTIONS:
+                if all(int(res) < len(m.verts) for m in meshes):
+                    out = []
+                    coarse = remesh_family(meshes, int(res), name, template=template)
+                    # how far the copies lie from the surface, before they move (8 shapes are enough to say)
+                    gaps = [surface_gap(m, f, n_samples=1000) for m, f in zip(coarse[:8], meshes[:8])]
+                    c.unseen_surface.setdefault(name, {})[res] = {k: float(np.mean([g[k] for g in gaps])) for k in gaps[0]}
+                    for m in coarse:
+                        order = rng.permutation(len(m.verts))
+                        move = Similarity(random_rotation(rng, "so3"), 1.0, rng.normal(0, 1, 3) * np.sqrt(m.area))
+                        out.append(Mesh(move(m.verts[order]), np.argsort(order)[m.faces]))
+                    copies[res] = out
+            c.test_unseen[name] = copies
 
     def _names(self, job: str, n: int) -> list[str]:
         given = self.collection.names.get(job.split("_")[0], [])
@@ -287,10 +382,13 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             "train": list(c.train_meshes) or [Mesh(v, c.faces) for v in c.train],
             "test": list(c.test_meshes) or [Mesh(v, c.faces) for v in c.test],
         }
-        if c.train_alt:
+        if c.train_alt and self.alt_fraction > 0:
             jobs["train_alt"] = list(c.train_alt)
         for res, meshes in c.test_remeshed.items():
             jobs[f"test_{res}"] = list(meshes)
+        for name, copies in c.test_unseen.items():
+            for res, meshes in copies.items():
+                jobs[f"test_{name}@{res}"] = list(meshes)
         return jobs
 
     def _spectra(self, shapes: list[Shape], names: list[str], progress: bool = True) -> np.ndarray:
@@ -333,10 +431,12 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         pts = c.train_points if part == "train" else c.test_points
         if pts is not None:
             t["points"] = torch.as_tensor(pts[idx], dtype=torch.float32)
-        alt_evals = None
+        alt_evals = alt_vertices = None
         if alt and "train_alt" in self.evals:
             alt_evals = torch.as_tensor(self.evals["train_alt"][idx], dtype=torch.float32)
-        return _Split(t, alt_evals, self.alt_fraction, self.seed, rotate=self.rotate if alt else "none")
+            alt_vertices = torch.tensor([float(len(c.train_alt[i].verts)) for i in idx])
+        return _Split(t, alt_evals, self.alt_fraction, self.seed, rotate=self.rotate if alt else "none",
+                      noise=self.spectrum_noise if alt else 0.0, alt_vertices=alt_vertices)
 
     def _loader(self, ds, shuffle: bool):
         trainer = getattr(self, "trainer", None)
@@ -364,9 +464,11 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         c = self.collection
         inputs = (c.train_points if point_input and c.train_points is not None else c.train)[self._train_idx]
         held = [self.evals["train"][self._val_idx]]
+        vertices = [np.full(len(self._val_idx), float(c.train.shape[1]))]
         if "train_alt" in self.evals:
             held.append(self.evals["train_alt"][self._val_idx])
-        return {"train_inputs": inputs, "heldout_spectra": np.concatenate(held)}
+            vertices.append(np.array([float(len(c.train_alt[i].verts)) for i in self._val_idx]))
+        return {"train_inputs": inputs, "heldout_spectra": np.concatenate(held), "heldout_vertices": np.concatenate(vertices)}
 
     def model_info(self) -> dict[str, Any]:
         """What a model trained on this data records: template, centring, spectra, discretization."""

@@ -67,19 +67,33 @@ def evaluate(model, data, point_model=None) -> dict[str, Any]:
     """Table-1 metrics of ``model`` (and spectrum estimation of ``point_model``) on ``data``'s test split.
 
     Returns the dict written as metrics.json (see docs/learning.md): ``shape_error`` for the model
-    and the baseline at ``full`` and every remeshed resolution, ``spectrum_error`` when a point model
-    and point samples are given, and ``n_test``.
+    and the baseline at ``full`` and every resolution of the dataset's own remesher (seen in
+    training), ``unseen`` (per remesher that training never used: the errors at each resolution,
+    the copies' mean vertex count and how far they lie from the surface, :func:`hearshape.remesh.surface_gap`),
+    ``spectrum_error`` when a point model and point samples are given, and ``n_test``.
     """
     data.setup("test")
     c = data.collection
     train_idx = data._train_idx
     nn = NearestNeighbour(data.evals["train"][train_idx], c.train[train_idx])
     true = c.test
-    out: dict[str, Any] = {"shape_error": {"model": {}, "nearest_neighbour": {}}, "n_test": int(len(true))}
-    sources = {"full": data.evals["test"]} | {r: data.evals[f"test_{r}"] for r in RESOLUTIONS if f"test_{r}" in data.evals}
-    for name, evals in sources.items():
-        out["shape_error"]["model"][name] = shape_error(model.recover(evals), true)
+    out: dict[str, Any] = {"shape_error": {"model": {}, "nearest_neighbour": {}}, "n_test": int(len(true)),
+                           "remeshed_by": c.test_remeshed_by}
+    sources = {"full": (data.evals["test"], None)} | {
+        r: (data.evals[f"test_{r}"], [len(m.verts) for m in c.test_remeshed[r]]) for r in RESOLUTIONS if f"test_{r}" in data.evals}
+    for name, (evals, vertices) in sources.items():
+        out["shape_error"]["model"][name] = shape_error(model.recover(evals, vertices), true)
         out["shape_error"]["nearest_neighbour"][name] = shape_error(nn.recover(evals), true)
+    if c.test_unseen:
+        out["unseen"] = {}
+        for remesher, copies in c.test_unseen.items():
+            row = {"model": {}, "nearest_neighbour": {}, "vertices": {}, "surface": dict(c.unseen_surface.get(remesher, {}))}
+            for res, meshes in copies.items():
+                evals, vertices = data.evals[f"test_{remesher}@{res}"], [len(m.verts) for m in meshes]
+                row["model"][res] = shape_error(model.recover(evals, vertices), true)
+                row["nearest_neighbour"][res] = shape_error(nn.recover(evals), true)
+                row["vertices"][res] = float(np.mean(vertices))
+            out["unseen"][remesher] = row
     if point_model is not None and c.test_points is not None:
         from hearshape.shapes import PointCloud
         from hearshape.spectrum import spectrum
@@ -118,6 +132,8 @@ def write_report(metrics: dict[str, Any], out_dir: str | Path, title: str = "hea
     lines.append("| hearshape / nearest neighbour | " + " | ".join(f"{se['model'][c] / se['nearest_neighbour'][c]:.2f}" for c in cols) + " |")
     if "200" in se["model"]:
         lines += ["", f"Error from 200-vertex remeshes over the full-resolution error: {se['model']['200'] / se['model']['full']:.2f}x."]
+    if metrics.get("unseen"):
+        lines += _unseen_table(metrics)
     if "spectrum_error" in metrics:
         sp = metrics["spectrum_error"]
         lines += [
@@ -140,9 +156,42 @@ def write_report(metrics: dict[str, Any], out_dir: str | Path, title: str = "hea
     return report
 
 
+def _unseen_table(metrics: dict[str, Any]) -> list[str]:
+    """Seen and unseen remeshers in separate rows: each error, and over the model's own full-resolution error."""
+    se, unseen = metrics["shape_error"], metrics["unseen"]
+    res = [r for r in RESOLUTIONS if r in se["model"] or any(r in u["model"] for u in unseen.values())]
+    full = se["model"]["full"]
+    lines = [
+        "",
+        "By remesher: **seen** is the dataset's own remesher, whose copies training reads; **unseen** are",
+        "other libraries' algorithms that no part of training uses (vertices permuted, shape moved",
+        "rigidly). Each cell: the model's error, its ratio to the model's full-resolution error, and the",
+        "nearest neighbour's error; the last column says how far the copies lie from the surface (area",
+        "and boundary length over the full mesh's, at the coarsest resolution).",
+        "",
+        "| remesher | " + " | ".join(f"{r} vertices" for r in res) + " | surface at the coarsest |",
+        "|---|" + "---|" * (len(res) + 1),
+    ]
+
+    def cell(model, nn, r):
+        return f"{model[r]:.4g} ({model[r] / full:.2f}x; NN {nn[r]:.4g})" if r in model else "-"
+
+    own = metrics.get("remeshed_by", "the dataset's own remesher (seen)")
+    lines.append(f"| {own} | " + " | ".join(cell(se["model"], se["nearest_neighbour"], r) for r in res) + " | |")
+    for name, u in unseen.items():
+        last = list(u["surface"])[-1] if u["surface"] else None
+        gap = (f"area {u['surface'][last]['area_ratio']:.3f}, boundary {u['surface'][last]['boundary_ratio']:.2f}"
+               if last else "")
+        lines.append(f"| {name} (unseen) | " + " | ".join(cell(u["model"], u["nearest_neighbour"], r) for r in res) + f" | {gap} |")
+    return lines
+
+
 def _plot_resolution(metrics: dict[str, Any], path: Path) -> None:
     from hearshape.figures import error_plot
 
     se = metrics["shape_error"]
-    error_plot({"hearshape": se["model"], "nearest neighbour": se["nearest_neighbour"]}, path,
+    series = {"hearshape (seen remesher)": se["model"], "nearest neighbour": se["nearest_neighbour"]}
+    for name, u in (metrics.get("unseen") or {}).items():
+        series[f"hearshape ({name}, unseen)"] = {"full": se["model"]["full"], **u["model"]}
+    error_plot(series, path,
                xlabel="spectrum computed from (vertices)", title="Shape from spectrum, held-out subject")

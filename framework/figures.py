@@ -8,6 +8,7 @@ demo, ``hearshape test`` and every task's ``--figure`` use these functions.
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -151,7 +152,7 @@ def error_plot(series: dict, path: str | Path, xlabel: str, ylabel: str = "mean 
     """Errors against resolution, k, or anything else: ``{label: {x: error}}``, one line each."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
-    for (label, points), style in zip(series.items(), ("o-", "s--", "^:", "d-.")):
+    for (label, points), style in zip(series.items(), itertools.cycle(("o-", "s--", "^:", "d-.", "v-", "x--"))):
         xs = list(points)
         ax.plot([str(x) for x in xs], [points[x] for x in xs], style, label=label)
     ax.set_xlabel(xlabel)

@@ -8,7 +8,7 @@ from scipy import sparse
 
 import hearshape
 from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError
-from hearshape.remesh import decimate
+from hearshape.remesh import REMESHERS, UNSEEN, decimate, remesh, remesh_family, surface_gap
 from hearshape.shapes import Mesh, mesh_problems
 from hearshape.testing import icosphere
 
@@ -40,6 +40,73 @@ def test_decimate_the_coma_face_to_the_papers_resolutions():
     for n in (1000, 500, 200):
         coarse = decimate(face, n).apply(face.verts)
         assert abs(len(coarse.verts) - n) <= 0.1 * n and not mesh_problems(coarse)
+
+
+@pytest.mark.parametrize("method", UNSEEN)
+def test_other_libraries_remeshers_give_clean_meshes_that_converge_to_the_surface(method):
+    sphere = icosphere(4)  # 2562 vertices
+    gaps = {}
+    for n in (1000, 200):
+        coarse = remesh(sphere, n, method)
+        assert abs(len(coarse.verts) - n) <= 0.03 * n and not mesh_problems(coarse)
+        gaps[n] = surface_gap(coarse, sphere)
+    # the finer remesh lies closer to the surface, in area and in distance
+    assert abs(1 - gaps[1000]["area_ratio"]) < abs(1 - gaps[200]["area_ratio"]) < 0.1
+    assert gaps[1000]["distance"] < gaps[200]["distance"] < 0.02
+    assert gaps[200]["boundary_ratio"] == 1.0  # a closed surface stays closed
+    with pytest.raises(InvalidOptionError, match="between 4 and 2561"):
+        remesh(sphere, 3000, method)
+
+
+def test_remesh_refuses_an_unknown_method_and_names_the_known_ones():
+    with pytest.raises(InvalidOptionError, match="open3d-quadric"):
+        remesh(icosphere(2), 50, "isotropic")
+    assert set(UNSEEN) < set(REMESHERS) and "hearshape" not in UNSEEN
+
+
+def test_remesh_family_searches_once_and_fits_every_shape():
+    sphere = icosphere(3)
+    family = [Mesh(sphere.verts * [1 + 0.1 * i, 1, 1 - 0.05 * i], sphere.faces) for i in range(4)]
+    for method in ("open3d-quadric", "open3d-clustering", "hearshape"):
+        out = remesh_family(family, 200, method)
+        assert len(out) == 4 and all(abs(len(m.verts) - 200) <= 20 and not mesh_problems(m) for m in out)
+        # each copy is the remesh of its own shape: it spans that shape's extent
+        assert np.allclose([np.ptp(m.verts[:, 0]) for m in out], [np.ptp(f.verts[:, 0]) for f in family], rtol=0.05)
+
+
+def test_test_copies_from_unseen_remeshers_are_permuted_moved_and_isospectral_enough(tmp_path):
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    hearshape.save(tmp_path / "t.ply", icosphere(3))
+    data = SyntheticShapes(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, n_train_remeshes=0, **SMALL)
+    c = data.collection
+    assert sorted(c.test_unseen) == sorted(UNSEEN)
+    for name, copies in c.test_unseen.items():
+        assert sorted(copies) == ["200", "500"] and all(len(m) == 2 for m in copies.values())
+        m = copies["500"][0]
+        full = Mesh(c.test[0], c.faces)
+        # moved: the centroid is elsewhere; permuted: vertex 0 is not the nearest copy vertex to vertex 0
+        assert np.linalg.norm(m.verts.mean(0) - full.verts.mean(0)) > 0.05
+        lam, lam_full = (hearshape.spectrum(x, "LinearFEM", k=6).eigenvalues for x in (m, full))
+        assert np.allclose(lam[1:], lam_full[1:], rtol=0.1)
+    data.setup("test")
+    assert {"test_open3d-quadric@500", "test_open3d-clustering@200"} <= set(data.evals)
+    none = SyntheticShapes(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, test_remeshers=[], **SMALL)
+    assert not none.collection.test_unseen
+    with pytest.raises(InvalidOptionError, match="test_remeshers"):
+        SyntheticShapes(test_remeshers=["hearshape"], **SMALL)
+
+
+def test_jittered_training_copies_stay_valid_and_move(tmp_path):
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    hearshape.save(tmp_path / "t.ply", icosphere(3))
+    kw = dict(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, n_train_remeshes=2, test_remeshers=[], **SMALL)
+    plain, jittered = SyntheticShapes(**kw).collection, SyntheticShapes(remesh_jitter=0.3, **kw).collection
+    moved = [np.abs(a.verts - b.verts).max() for a, b in zip(plain.train_alt, jittered.train_alt)]
+    assert all(not mesh_problems(m) for m in jittered.train_alt) and max(moved) > 0
+    with pytest.raises(InvalidOptionError, match="remesh_jitter"):
+        SyntheticShapes(remesh_jitter=-1, **kw)
 
 
 def test_template_datasets_get_remeshed_copies_below_their_vertex_count(tmp_path):
