@@ -59,9 +59,10 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
         w_cycle: float = 0.0,
         spectrum_transform: Literal["raw", "log", "standardize"] = "raw",
         scale_shapes: bool = True,
+        resolution_input: bool = False,
     ):
         super().__init__(n_vertices, k, latent_dim, encoder, decoder, pi, rho,
-                         spectrum_transform=spectrum_transform, scale_shapes=scale_shapes)
+                         spectrum_transform=spectrum_transform, scale_shapes=scale_shapes, resolution_input=resolution_input)
         self.save_hyperparameters()
 
     # -- data statistics, from the datamodule, and the checkpoint -------------------------------------
@@ -90,10 +91,10 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
         z = self.encode(batch["points"] if self.point_input else x)  # (B, d)
         x_hat = self.decode(z)
         recon = chamfer(x_hat, x) if self.point_input else self._recon(x_hat, x)
-        lam_in = self.transform(batch["evals_in"])  # what pi reads (sometimes from a remeshed copy)
         lam = self.transform(batch["evals"])  # the shape's own spectrum, rho's target
         loss_rho = ((self.rho(z) - lam) ** 2).mean(dim=1)
-        z_pi = self.pi(lam_in)
+        # what pi reads: sometimes a remeshed copy's spectrum, with that copy's vertex count
+        z_pi = self.pi_of(batch["evals_in"], batch.get("vertices_in"))
         loss_pi = ((z_pi - z) ** 2).mean(dim=1)
         hp = self.hparams
         loss = hp.w_recon * recon.mean() + hp.w_rho * loss_rho.mean() + hp.w_pi * loss_pi.mean()

@@ -134,6 +134,10 @@ class SpectralModel(torch.nn.Module):
     scale_shapes : the networks see shapes centred on the training mean and divided by the training
         set's RMS deviation from it (a scalar), so that the same learning rate suits shapes in metres
         and in unit sizes; losses stay in the data's own units. False: centred only
+    resolution_input : pi also reads how much coarser than the template the input mesh is,
+        ``log(max(1, V_template / V_input))`` (0 for a spectrum given without a vertex count), so that
+        it can trust a full-resolution spectrum fully and a coarse mesh's spectrum as far as coarse
+        meshes deserve (hearshape's recipe; the paper's pi reads the eigenvalues only)
     """
 
     def __init__(
@@ -147,6 +151,7 @@ class SpectralModel(torch.nn.Module):
         rho: Callable[[int, int], Mapper] | None = None,
         spectrum_transform: Literal["raw", "log", "standardize"] = "raw",
         scale_shapes: bool = True,
+        resolution_input: bool = False,
     ):
         super().__init__()
         if spectrum_transform not in SPECTRUM_TRANSFORMS:
@@ -158,7 +163,8 @@ class SpectralModel(torch.nn.Module):
         self.spectrum_transform, self.scale_shapes = spectrum_transform, bool(scale_shapes)
         self.encoder = _component("encoder", encoder)(self.n_vertices, self.latent_dim)
         self.decoder = _component("decoder", decoder)(self.n_vertices, self.latent_dim)
-        self.pi = _component("pi", pi)(self.k, self.latent_dim)
+        self.resolution_input = bool(resolution_input)
+        self.pi = _component("pi", pi)(self.k + self.resolution_input, self.latent_dim)
         self.rho = _component("rho", rho)(self.latent_dim, self.k)
         self.register_buffer("mean_shape", torch.zeros(self.n_vertices, 3))
         self.register_buffer("shape_scale", torch.ones(()))
@@ -273,9 +279,26 @@ class SpectralModel(torch.nn.Module):
         """Latent codes (B, d) to vertices (B, V, 3) in input coordinates."""
         return self.decoder(z) * self.shape_scale + self.mean_shape
 
-    def forward(self, evals: torch.Tensor) -> torch.Tensor:
+    def resolution(self, vertices, batch: int) -> torch.Tensor:
+        """(B,) what pi reads of the input's resolution: ``log(max(1, V_template / vertices))``; zeros
+        (the template's resolution) where ``vertices`` is None."""
+        if vertices is None:
+            return torch.zeros(batch, device=self._tensor_device())
+        v = torch.as_tensor(vertices, dtype=torch.float32, device=self._tensor_device()).reshape(-1).expand(batch)
+        return torch.log((self.n_vertices / v.clamp_min(1.0)).clamp_min(1.0))
+
+    def pi_of(self, evals: torch.Tensor, vertices=None) -> torch.Tensor:
+        """Latent codes (B, d) from eigenvalues (B, k): pi of the transformed spectrum, with the
+        resolution of the mesh it came from (``vertices``: a count, or one per spectrum) when the
+        model reads it."""
+        t = self.transform(evals)
+        if self.resolution_input:
+            t = torch.cat([t, self.resolution(vertices, len(t)).to(t)[:, None]], dim=1)
+        return self.pi(t)
+
+    def forward(self, evals: torch.Tensor, vertices=None) -> torch.Tensor:
         """Shapes from spectra: ``D(pi(lam))``, (B, k) -> (B, V, 3)."""
-        return self.decode(self.pi(self.transform(evals)))
+        return self.decode(self.pi_of(evals, vertices))
 
     # -- use ------------------------------------------------------------------------------------------
 
@@ -306,10 +329,14 @@ class SpectralModel(torch.nn.Module):
     def _tensor_device(self) -> torch.device:
         return self.mean_shape.device
 
-    def recover(self, evals) -> np.ndarray:
-        """Shapes from spectra in one forward pass: (k,) or (B, k) eigenvalues to (B, V, 3) vertices."""
+    def recover(self, evals, vertices=None) -> np.ndarray:
+        """Shapes from spectra in one forward pass: (k,) or (B, k) eigenvalues to (B, V, 3) vertices.
+
+        ``vertices``: the vertex count of the mesh each spectrum came from (one, or one per spectrum),
+        for a model that reads the resolution; None: the template's.
+        """
         a = torch.from_numpy(self.check_spectrum(evals)).to(self._tensor_device())
-        return self._eval(lambda: self(a).cpu().numpy().astype(np.float64))
+        return self._eval(lambda: self(a, vertices).cpu().numpy().astype(np.float64))
 
     def _points(self, shape) -> torch.Tensor:
         """(1, N, 3) points of a point cloud (or a mesh's vertices) for the point encoder."""
@@ -322,9 +349,10 @@ class SpectralModel(torch.nn.Module):
             raise InvalidShapeError(f"too few points for this point-cloud model: {shape.n_points} (at least {MIN_POINTS})")
         return torch.tensor(np.array(shape.points), dtype=torch.float32, device=self._tensor_device())[None]
 
-    def code_of(self, x) -> torch.Tensor:
+    def code_of(self, x, vertices=None) -> torch.Tensor:
         """The latent code (1, d) of an input, by the one rule of every task (see the module docstring):
-        a spectrum (k,) or a mesh of any connectivity through pi, a point cloud through the point encoder."""
+        a spectrum (k,) or a mesh of any connectivity through pi, a point cloud through the point encoder.
+        A mesh gives pi its own vertex count; a spectrum the ``vertices`` given (None: the template's)."""
         from hearshape.shapes import Mesh, PointCloud
         from hearshape.task import as_input
 
@@ -332,15 +360,15 @@ class SpectralModel(torch.nn.Module):
         if isinstance(x, PointCloud):
             return self._eval(lambda: self.encode(self._points(x)))
         if isinstance(x, Mesh):
-            x = self.spectrum_spec.compute(x)
+            x, vertices = self.spectrum_spec.compute(x), len(x.verts)
         if not isinstance(x, np.ndarray):
             raise InvalidShapeError(f"expected a spectrum, a mesh or a point cloud, got a {getattr(x, 'noun', type(x).__name__)}")
         lam = torch.from_numpy(self.check_spectrum(x)).to(self._tensor_device())
-        return self._eval(lambda: self.pi(self.transform(lam)))
+        return self._eval(lambda: self.pi_of(lam, vertices))
 
-    def shape_of(self, x) -> np.ndarray:
+    def shape_of(self, x, vertices=None) -> np.ndarray:
         """``D(code_of(x))``: the (V, 3) vertices the model answers for an input, in the template's connectivity."""
-        z = self.code_of(x)
+        z = self.code_of(x, vertices)
         return self._eval(lambda: self.decode(z)[0].cpu().numpy().astype(np.float64))
 
     def spectrum_of(self, x) -> np.ndarray:
@@ -360,11 +388,11 @@ class SpectralModel(torch.nn.Module):
 
     # -- how far an input lies from what the model knows ----------------------------------------------
 
-    def cycle_residual(self, evals) -> np.ndarray:
+    def cycle_residual(self, evals, vertices=None) -> np.ndarray:
         """``|rho(pi(lam)) - lam| / |lam|`` per spectrum, (B,): small where pi and rho agree, as on the
         training family; large for spectra the model never learned."""
         lam = torch.from_numpy(self.check_spectrum(evals)).to(self._tensor_device())  # (B, k)
-        back = self._eval(lambda: self.untransform(self.rho(self.pi(self.transform(lam)))))
+        back = self._eval(lambda: self.untransform(self.rho(self.pi_of(lam, vertices))))
         return ((back - lam).norm(dim=1) / lam.norm(dim=1)).cpu().numpy().astype(np.float64)
 
     def latent_distance(self, z: torch.Tensor) -> np.ndarray | None:
@@ -375,20 +403,21 @@ class SpectralModel(torch.nn.Module):
         ref = torch.as_tensor(np.asarray(codes), dtype=z.dtype, device=z.device)
         return torch.cdist(z.detach(), ref).min(dim=1).values.cpu().numpy().astype(np.float64)
 
-    def calibrate(self, train_inputs, heldout_spectra, batch_size: int = 256) -> None:
+    def calibrate(self, train_inputs, heldout_spectra, batch_size: int = 256, heldout_vertices=None) -> None:
         """Record the training codes E(X) and the held-out spectra's cycle residuals and latent
-        distances (sorted), against which :meth:`confidence` ranks every later input."""
+        distances (sorted), against which :meth:`confidence` ranks every later input
+        (``heldout_vertices``: the vertex count of each held-out spectrum's mesh)."""
         x = torch.as_tensor(np.asarray(train_inputs), dtype=torch.float32, device=self._tensor_device())
         codes = self._eval(lambda: torch.cat([self.encode(x[i:i + batch_size]) for i in range(0, len(x), batch_size)]))
         self.calibration = {"train_codes": codes.cpu().numpy()}
         held = np.asarray(heldout_spectra, dtype=np.float64)
         if len(held):
             lam = torch.from_numpy(self.check_spectrum(held)).to(self._tensor_device())
-            z = self._eval(lambda: self.pi(self.transform(lam)))
-            self.calibration["heldout_cycle_residual"] = np.sort(self.cycle_residual(held))
+            z = self._eval(lambda: self.pi_of(lam, heldout_vertices))
+            self.calibration["heldout_cycle_residual"] = np.sort(self.cycle_residual(held, heldout_vertices))
             self.calibration["heldout_latent_distance"] = np.sort(self.latent_distance(z))
 
-    def confidence(self, x) -> dict[str, Any]:
+    def confidence(self, x, vertices=None) -> dict[str, Any]:
         """How far an input (spectrum, mesh or point cloud, by the one rule) lies from what the model knows.
 
         Returns ``cycle_residual`` and ``latent_distance`` (see :meth:`cycle_residual`,
@@ -404,13 +433,13 @@ class SpectralModel(torch.nn.Module):
 
         x = as_input(x)
         if isinstance(x, Mesh):  # one eigensolve, shared by the code and the residual
-            x = self.spectrum_spec.compute(x)
-        z = self.code_of(x)
+            x, vertices = self.spectrum_spec.compute(x), len(x.verts)
+        z = self.code_of(x, vertices)
         if isinstance(x, np.ndarray):
             lam = x
         else:  # a point cloud: its spectrum is rho of the code just computed, as estimate_spectrum gives it
             lam = np.sort(self._eval(lambda: self.untransform(self.rho(z)))[0].cpu().numpy().astype(np.float64))
-        out: dict[str, Any] = {"cycle_residual": float(self.cycle_residual(lam)[0])}
+        out: dict[str, Any] = {"cycle_residual": float(self.cycle_residual(lam, vertices)[0])}
         dist = self.latent_distance(z)
         out["latent_distance"] = None if dist is None else float(dist[0])
         beyond = False

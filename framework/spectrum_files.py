@@ -71,9 +71,12 @@ def read_spectra(path: str | os.PathLike) -> tuple[np.ndarray, list[dict[str, An
                     evals = _check(p, z["eigenvalues"], "'eigenvalues'")
                     info = json.loads(str(z["config"])) if "config" in z.files else {}
                     paths = [str(x) for x in np.atleast_1d(z["paths"])] if "paths" in z.files else []
+                    infos = [dict(info) for _ in evals]
                     if len(paths) == len(evals):
-                        return evals, [{**info, "path": path} for path in paths]
-                    return evals, [info] * len(evals)
+                        infos = [{**i, "path": path} for i, path in zip(infos, paths)]
+                    if "n_vertices" in z.files and len(np.atleast_1d(z["n_vertices"])) == len(evals):
+                        infos = [{**i, "n_vertices": int(n)} for i, n in zip(infos, np.atleast_1d(z["n_vertices"]))]
+                    return evals, infos
                 if len(z.files) == 1:
                     return _check(p, z[z.files[0]], f"{z.files[0]!r}"), []
                 raise ShapeIOError(f"{p}: expected an array 'eigenvalues' (or a single array), got {sorted(z.files)}")

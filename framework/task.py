@@ -233,10 +233,11 @@ def template_shape(model, verts: np.ndarray):
     return Mesh(verts, faces) if len(faces) else PointCloud(verts)
 
 
-def confidence_report(model, inputs: list, names: list[str]) -> tuple[dict, str, list[str]]:
-    """Each input's :meth:`~hearshape.model.SpectralModel.confidence`: the info to save, a summary line
-    and a warning for each input beyond the 99th percentile of the held-out spectra."""
-    found = [model.confidence(x) for x in inputs]
+def confidence_report(model, inputs: list, names: list[str], vertices: list | None = None) -> tuple[dict, str, list[str]]:
+    """Each input's :meth:`~hearshape.model.SpectralModel.confidence` (``vertices``: each spectrum's
+    mesh's vertex count, or None): the info to save, a summary line and a warning for each input
+    beyond the 99th percentile of the held-out spectra."""
+    found = [model.confidence(x, v) for x, v in zip(inputs, vertices or [None] * len(inputs))]
     info = {"confidence": found[0] if len(found) == 1 else dict(zip(names, found))}
 
     def pct(v):

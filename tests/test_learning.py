@@ -14,6 +14,7 @@ from hearshape.evaluate import NearestNeighbour, evaluate, shape_error, spectrum
 from hearshape.autoencoder import SpectralAutoencoder
 from hearshape.model import SpectrumSpec, chamfer
 from hearshape.plugins.datasets.synthetic import SyntheticShapes, deform, fibonacci_sphere
+from hearshape.remesh import UNSEEN
 
 REG = hearshape.default_registry()
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,6 +133,11 @@ def test_tiny_model_beats_the_nearest_neighbour_on_held_out_shapes(tiny):
     se = m["shape_error"]
     assert set(se["model"]) == {"full", *RESOLUTIONS}
     assert se["model"]["full"] < 0.7 * se["nearest_neighbour"]["full"], se
+    # the unseen remeshers' copies are evaluated apart, each against the same ground truth
+    assert set(m["unseen"]) == set(UNSEEN)
+    for row in m["unseen"].values():
+        assert set(row["model"]) == set(row["nearest_neighbour"]) == {"500", "200"}
+        assert all(0.8 < row["surface"][r]["area_ratio"] <= 1.01 for r in row["surface"])
 
 
 def test_checkpoint_round_trip(tiny, tmp_path):
@@ -146,6 +152,44 @@ def test_checkpoint_round_trip(tiny, tmp_path):
     spec = hearshape.spectrum(remesh, loaded.discretization, k=12)
     out = loaded.recover(spec.eigenvalues)
     assert out.shape == (1, data.n_vertices, 3)
+
+
+def test_a_model_that_reads_the_resolution_takes_it_from_each_mesh(tmp_path):
+    import lightning as L
+
+    data = SyntheticShapes(n_train=24, n_test=3, discretization="LinearFEM", k=6, spectra_workers=1, cache=False,
+                           batch_size=8, spectrum_noise=0.1, test_remeshers=[])
+    model = SpectralAutoencoder(data.n_vertices, k=6, latent_dim=6, resolution_input=True)
+    assert model.pi(torch.zeros(2, 7)).shape == (2, 6)  # k eigenvalues and the resolution
+    trainer = L.Trainer(max_steps=3, logger=False, enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False)
+    trainer.fit(model, datamodule=data)
+    V = data.n_vertices
+    np.testing.assert_allclose(model.resolution([V, V // 2, 2 * V], 3).numpy(), [0, np.log(V / (V // 2)), 0], rtol=1e-6)
+    coarse = data.collection.test_remeshed["200"][0]
+    lam = data.evals["test_200"][:1]
+    # a mesh gives pi its own vertex count; a bare spectrum is read as the template's resolution
+    np.testing.assert_allclose(model.shape_of(coarse), model.recover(lam, len(coarse.verts))[0], atol=1e-5)
+    assert not np.allclose(model.recover(lam)[0], model.recover(lam, len(coarse.verts))[0], atol=1e-6)
+    trainer.save_checkpoint(tmp_path / "r.ckpt")
+    loaded = hearshape.load_model(tmp_path / "r.ckpt")
+    assert loaded.resolution_input
+    np.testing.assert_allclose(loaded.recover(lam, 200), model.recover(lam, 200), atol=1e-6)
+    # the calibration ranks held-out copies at their own resolutions
+    assert len(loaded.calibration["heldout_cycle_residual"]) == 2 * len(data._val_idx)
+
+
+def test_training_copies_carry_their_vertex_count_and_only_they_get_noise():
+    data = SyntheticShapes(n_train=24, n_test=3, discretization="LinearFEM", k=6, spectra_workers=1, cache=False,
+                           alt_fraction=1.0, spectrum_noise=0.2, test_remeshers=[])
+    data.setup("fit")
+    batch = next(iter(data.train_dataloader()))
+    counts = {float(len(m.verts)) for m in data.collection.train_alt}
+    assert set(batch["vertices_in"].tolist()) <= counts
+    own = torch.as_tensor(data.evals["train_alt"][data._train_idx], dtype=torch.float32)
+    assert not any(torch.allclose(b, o) for b in batch["evals_in"] for o in own)  # noisy copies
+    data.alt_fraction = 0.0
+    clean = next(iter(data.train_dataloader()))
+    assert clean["vertices_in"].eq(data.n_vertices).all() and torch.equal(clean["evals_in"], clean["evals"])
 
 
 def test_corrupted_checkpoint_and_checksum_mismatch(tiny, tmp_path):
@@ -206,6 +250,16 @@ def test_metrics_and_report(tmp_path):
     assert "| hearshape | 1 | 1.2 |" in text and "| hearshape / nearest neighbour | 0.25 | 0.30 |" in text
     assert json.loads((tmp_path / "metrics.json").read_text()) == metrics
     assert (tmp_path / "error_vs_resolution.png").stat().st_size > 1000
+
+
+def test_report_shows_seen_and_unseen_remeshers_in_separate_rows(tmp_path):
+    surface = {"200": {"area_ratio": 0.95, "boundary_ratio": 1.0, "distance": 0.004}}
+    metrics = {"shape_error": {"model": {"full": 1.0, "200": 1.2}, "nearest_neighbour": {"full": 4.0, "200": 4.0}}, "n_test": 2,
+               "unseen": {"open3d-quadric": {"model": {"200": 3.0}, "nearest_neighbour": {"200": 5.0},
+                                             "vertices": {"200": 201.0}, "surface": surface}}}
+    text = write_report(metrics, tmp_path).read_text()
+    assert "| the dataset's own remesher (seen) | 1.2 (1.20x; NN 4) |" in text
+    assert "| open3d-quadric (unseen) | 3 (3.00x; NN 5) | area 0.950, boundary 1.00 |" in text
 
 
 def test_bad_model_options():

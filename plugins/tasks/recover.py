@@ -30,7 +30,7 @@ class Recover(Task):
     def __init__(self, workers: int = 1):
         self.workers = check_positive("workers", workers)
 
-    def __call__(self, model, *inputs, names: Optional[list[str]] = None) -> Result:
+    def __call__(self, model, *inputs, names: Optional[list[str]] = None, vertices: Optional[list] = None) -> Result:
         import torch
 
         from hearshape.shapes import Mesh, Shape
@@ -42,6 +42,9 @@ class Recover(Task):
         if len(names) != len(inputs) or len(set(names)) < len(names):
             names = [f"{i:03d}_{n}" for i, n in enumerate(names)]
         inputs = [as_input(x) for x in inputs]
+        # each input's resolution, for a model that reads it: a mesh's own vertex count, else as given
+        vertices = list(vertices) if vertices is not None else [None] * len(inputs)
+        vertices = [len(x.verts) if isinstance(x, Mesh) else v for x, v in zip(inputs, vertices)]
         shown = [x for x in inputs[:4] if isinstance(x, Shape)]  # drawn above the answers
         meshes = [i for i, x in enumerate(inputs) if isinstance(x, Mesh)]
         if meshes:  # their spectra once, in parallel, cached, with a progress bar; the code and the confidence share them
@@ -52,9 +55,9 @@ class Recover(Task):
                             workers=self.workers, names=[names[i] for i in meshes], progress=True)
             for i, s in zip(meshes, found):
                 inputs[i] = s.eigenvalues
-        codes = torch.cat([model.code_of(x) for x in inputs])  # (B, d)
+        codes = torch.cat([model.code_of(x, v) for x, v in zip(inputs, vertices)])  # (B, d)
         verts = model._eval(lambda: model.decode(codes).cpu().numpy().astype(np.float64))  # (B, V, 3)
-        info, line, warnings = confidence_report(model, inputs, names)
+        info, line, warnings = confidence_report(model, inputs, names, vertices)
         shapes = {n: template_shape(model, v) for n, v in zip(["recovered"] if len(inputs) == 1 else names, verts)}
         first = next(iter(shapes.values()))
 
@@ -105,10 +108,12 @@ class Recover(Task):
             from hearshape.spectrum_files import read_spectra
 
             evals, infos = read_spectra(cfg.spectrum)
+            # hearshape spectrum's own files say how many vertices each mesh had (a model that reads the resolution uses it)
+            counts = [info.get("n_vertices") for info in infos] if len(infos) == len(evals) else [None] * len(evals)
             if cfg.index is not None or len(evals) == 1:
-                return {"names": [Path(cfg.spectrum).stem]}
+                return {"names": [Path(cfg.spectrum).stem], "vertices": [counts[cfg.index or 0]]}
             paths = [info.get("path") for info in infos] if infos else []
             if len(paths) == len(evals) and all(paths):
-                return {"names": [Path(p).stem for p in paths]}  # hearshape spectrum's own files name their shapes
-            return {"names": [f"{Path(cfg.spectrum).stem}_{i:03d}" for i in range(len(evals))]}
+                return {"names": [Path(p).stem for p in paths], "vertices": counts}  # hearshape spectrum's own files name their shapes
+            return {"names": [f"{Path(cfg.spectrum).stem}_{i:03d}" for i in range(len(evals))], "vertices": counts}
         return {"names": [Path(f).stem for f in cfg.mesh or cfg.points]}

@@ -23,14 +23,15 @@ class SuperResolution(Task):
 
         low = as_shape(shape)
         given = model.spectrum_of(low) if isinstance(low, Mesh) else low  # one eigensolve, for the answer and its confidence
-        high = template_shape(model, model.shape_of(given))
+        vertices = len(low.verts) if isinstance(low, Mesh) else None  # how coarse it is, for a model that reads it
+        high = template_shape(model, model.shape_of(given, vertices))
 
         def draw(path):
             from hearshape.figures import shape_grid
 
             shape_grid([low, high], path, titles=[f"input, {low.n_points} vertices", f"output, {high.n_points} vertices"])
 
-        info, line, warnings = confidence_report(model, [given], ["input"])
+        info, line, warnings = confidence_report(model, [given], ["input"], [vertices])
         return Result("SuperResolution", shapes={"high": high}, draw=draw, info=info, warnings=warnings,
                       message=f"{high.n_points} vertices from {low.n_points}\n{line}")
 
