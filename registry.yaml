@@ -73,16 +73,24 @@ presets:
     config: configs/synthetic.yaml
   coma-dense:
     command: fit
-    summary: the paper's CoMA setup - eyeless faces, every 10th frame, held-out subject, MLP autoencoder
+    summary: the paper's CoMA setup, exactly - eyeless faces, every 10th frame, held-out subject, MLP autoencoder, no remeshed copies
     config: configs/coma-dense.yaml
+  coma-hearshape:
+    command: fit
+    summary: hearshape's recipe on CoMA - the paper's network, training copies that generalize to other remeshers
+    config: configs/coma-hearshape.yaml
   coma-pointnet:
     command: fit
     summary: the paper's CoMA point-cloud model - PointNet on 20% of the vertices, Chamfer loss
     config: configs/coma-pointnet.yaml
   smal-dense:
     command: fit
-    summary: the paper's SMAL setup - 4430 animals of 5 families from a SMAL model file, MLP autoencoder
+    summary: the paper's SMAL setup, exactly - 4430 animals of 5 families from a SMAL model file, MLP autoencoder, no remeshed copies
     config: configs/smal-dense.yaml
+  smal-hearshape:
+    command: fit
+    summary: hearshape's recipe on SMAL - the paper's network, training copies that generalize to other remeshers
+    config: configs/smal-hearshape.yaml
   smal-pointnet:
     command: fit
     summary: the paper's SMAL point-cloud model - PointNet on 20% of the vertices, Chamfer loss

@@ -26,3 +26,8 @@ data:
     discretization: CubicFEM
     k: 30
     batch_size: 16
+    # exactly the paper's recipe: no remeshed training copies, no alignment, no augmentation
+    # (hearshape's own recipe, which generalizes to other remeshers, is the *-hearshape configs)
+    alt_fraction: 0.0
+    n_train_remeshes: 0
+    align: none

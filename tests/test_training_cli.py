@@ -300,3 +300,17 @@ def test_register_a_trained_model_and_recover_by_name(trained, tmp_path, monkeyp
     assert "does not match the registry" in capsys.readouterr().err and not (tmp_path / "r2.ply").exists()
     assert main(["register", "face2", str(tmp_path / "nothing.ckpt"), "--registry", str(reg)]) == 2
     assert "no such checkpoint" in capsys.readouterr().err
+
+
+def test_the_papers_configs_are_exactly_the_papers_recipe_and_hearshapes_have_their_own_names():
+    from hearshape.data import PAPER_RECIPE
+
+    for config in CONFIGS:
+        text = config.read_text()
+        data = yaml.safe_load(text)["data"]["init_args"]
+        if text.startswith("# The paper's") and yaml.safe_load(text)["data"]["class_path"] in ("CoMA", "SMAL"):
+            # no remeshed training copies, no augmentation: what the paper trains on
+            assert all(data.get(k) == v for k, v in PAPER_RECIPE.items()), (config.name, data)
+        if config.stem.endswith("-hearshape"):
+            assert data["spectrum_noise"] > 0 and data["n_train_remeshes"] > 0, config.name
+    assert {c.stem for c in CONFIGS} >= {"coma-dense", "coma-hearshape", "smal-dense", "smal-hearshape"}

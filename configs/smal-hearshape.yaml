@@ -1,0 +1,38 @@
+# hearshape's recipe on SMAL: the paper's network and data, and training copies that make pi robust
+# to meshes from remeshers it never saw (docs/benchmarks.md, "The paper's model on a CoMA-like family").
+# The paper's own recipe is configs/smal-dense.yaml.
+# hearshape fit --config configs/smal-hearshape.yaml \
+#   --data.init_args.model_path /path/to/smal_CVPR2017.pkl --data.init_args.data_path /path/to/smal_CVPR2017_data.pkl
+seed_everything: 0
+trainer:
+  max_epochs: 2000
+  check_val_every_n_epoch: 20
+  log_every_n_steps: 50
+  accelerator: auto
+  devices: 1
+model:
+  latent_dim: 30
+  lr: 1.0e-4
+  encoder: MLPEncoder
+  decoder: MLPDecoder
+  pi: MLPMapper
+  rho: MLPMapper
+  spectrum_transform: raw
+data:
+  class_path: SMAL
+  init_args:
+    model_path: data/smal/smal_CVPR2017.pkl
+    data_path: data/smal/smal_CVPR2017_data.pkl
+    n_shapes: 4430
+    pose_std: 0.2
+    test_fraction: 0.1
+    discretization: CubicFEM
+    k: 30
+    batch_size: 16
+    # hearshape's recipe (the data module's defaults, written out): pi reads, half the time, the
+    # spectrum of a remeshed, jittered copy of the shape with multiplicative noise on it
+    alt_fraction: 0.5
+    n_train_remeshes: 24
+    remesh_jitter: 0.3
+    spectrum_noise: 0.05
+    align: rigid
