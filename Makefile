@@ -37,7 +37,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/scans.py
 	$(BIN)/python benchmarks/confidence.py  # after make demo: it reads runs/demo/model.ckpt
 
-# the paper's model on a CoMA-like family: about 20 minutes of spectra and 25 of training
+# the paper's model on a CoMA-like family, the paper's recipe and hearshape's, seen and unseen remeshers:
+# about 20 minutes of spectra and 2 x 25 of training; benchmarks/recipes.py is the table of recipes tried
 bench-coma: $(STAMP)
 	$(BIN)/python benchmarks/coma_like.py --minutes 25
 

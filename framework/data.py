@@ -28,9 +28,6 @@ RESOLUTIONS = ("1000", "500", "200")
 
 #: the paper's recipe: pi reads every shape's own spectrum, nothing else (the data module's defaults
 #: are hearshape's recipe, which also reads remeshed, jittered copies and noisy spectra)
-#: ``spectrum_noise`` is the noise level of a copy of this many vertices; finer copies get less, as 1/V
-NOISE_VERTICES = 200
-
 PAPER_RECIPE = {"alt_fraction": 0.0, "n_train_remeshes": 0, "remesh_jitter": 0.0, "spectrum_noise": 0.0}
 
 
@@ -147,7 +144,7 @@ class _Split(torch.utils.data.Dataset):
         item["evals_in"] = self.alt[i] if use_alt else item["evals"]
         item["vertices_in"] = self.alt_vertices[i] if use_alt else torch.tensor(float(item["verts"].shape[0]))
         if use_alt and self.noise > 0:  # a coarse copy's spectrum is a noisy one; the shape's own stays exact
-            level = self.noise * self.rng.random() * min(1.0, NOISE_VERTICES / float(self.alt_vertices[i]))
+            level = self.noise * self.rng.random()
             g = torch.as_tensor(self.rng.standard_normal(len(item["evals_in"])), dtype=item["evals_in"].dtype)
             item["evals_in"] = item["evals_in"] * (1 + level * g).clamp_min(0.5)
         if self.rotate != "none" and "points" in item:  # the point encoder sees any pose; targets stay aligned
@@ -182,8 +179,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         vertices do not sit exactly where one remesher puts them, so that pi learns to ignore how a
         surface was discretized rather than one remesher's bias (0: no jitter)
     spectrum_noise : each remeshed copy's spectrum that pi reads multiplied by ``1 + s * g``, ``g`` a
-        standard normal per eigenvalue and ``s`` drawn per sample up to this value for a copy of 200
-        vertices (:data:`NOISE_VERTICES`), as 1/V for finer ones; the shape's own spectrum stays exact (0: none)
+        standard normal per eigenvalue and ``s`` drawn per sample up to this value; the shape's own
+        spectrum stays exact (0: none)
     test_remeshers : remeshers of other libraries (names of :data:`hearshape.remesh.REMESHERS`) that
         make further test copies at 1000, 500 and 200 vertices, each vertex order permuted and the
         copy moved rigidly at random; no part of training uses them, and the evaluation reports them
@@ -213,10 +210,10 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         val_fraction: float = 0.05,
         alt_fraction: float = 0.5,
         remesh: bool = True,
-        n_train_remeshes: int = 6,
+        n_train_remeshes: int = 24,
         remesh_max: int = 1000,
-        remesh_jitter: float = 0.0,
-        spectrum_noise: float = 0.0,
+        remesh_jitter: float = 0.3,
+        spectrum_noise: float = 0.05,
         test_remeshers: tuple[str, ...] | list[str] = ("open3d-quadric", "open3d-clustering"),
         align: Literal["none", "translation", "rigid", "similarity"] = "none",
         rotate: Literal["none", "z", "so3"] = "none",
@@ -286,6 +283,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                 self._add_remeshed(c)
             if self.test_remeshers:
                 self._add_unseen(c)
+            if not (c.train_alt and self.alt_fraction > 0):  # then no remesher is seen in training
+                c.test_remeshed_by = c.test_remeshed_by.split(" (")[0] + " (training reads no remeshed copies)"
             self._collection = c
         return self._collection
 

@@ -102,7 +102,7 @@ def test_jittered_training_copies_stay_valid_and_move(tmp_path):
 
     hearshape.save(tmp_path / "t.ply", icosphere(3))
     kw = dict(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, n_train_remeshes=2, test_remeshers=[], **SMALL)
-    plain, jittered = SyntheticShapes(**kw).collection, SyntheticShapes(remesh_jitter=0.3, **kw).collection
+    plain, jittered = SyntheticShapes(remesh_jitter=0.0, **kw).collection, SyntheticShapes(remesh_jitter=0.3, **kw).collection
     moved = [np.abs(a.verts - b.verts).max() for a, b in zip(plain.train_alt, jittered.train_alt)]
     assert all(not mesh_problems(m) for m in jittered.train_alt) and max(moved) > 0
     with pytest.raises(InvalidOptionError, match="remesh_jitter"):

@@ -1,0 +1,89 @@
+"""Training recipes against unseen remeshers on the CoMA-like face: the table "What was tried for
+unseen remeshers" of docs/benchmarks.md (printed, not written there).
+
+    python benchmarks/recipes.py [--steps 6000] [--recipes earlier jitter noise hearshape resolution] [--threads 1]
+
+Each recipe trains the paper's network (Adam 1e-4, batch 16) for ``--steps`` on 600 training shapes of
+the CoMA-like family and reports its full-resolution error and, over it, the errors from hearshape's
+own 500- and 200-vertex remeshes (seen) and from open3d's quadric decimation and vertex clustering
+(unseen). Run two at a time with ``--threads 1`` to use both cores of a 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from spectra import DATA, ROOT  # noqa: E402
+
+JITTERED = {"n_train_remeshes": 24, "remesh_jitter": 0.3}
+RECIPES = {  # data module options, model options
+    "paper": ({"alt_fraction": 0.0, "n_train_remeshes": 0, "remesh_jitter": 0.0, "spectrum_noise": 0.0}, {}),
+    "earlier": ({"n_train_remeshes": 6, "remesh_jitter": 0.0, "spectrum_noise": 0.0}, {}),
+    "jitter": ({**JITTERED, "spectrum_noise": 0.0}, {}),
+    "noise": ({"n_train_remeshes": 6, "remesh_jitter": 0.0, "spectrum_noise": 0.05}, {}),
+    "hearshape": ({}, {}),  # the data module's defaults: 24 jittered copies, noise 0.05 on them
+    "resolution": ({**JITTERED, "spectrum_noise": 0.05, "remesh_max": 3930}, {"resolution_input": True}),
+}
+
+
+def run(name: str, steps: int) -> dict:
+    import lightning as L
+
+    from hearshape.autoencoder import SpectralAutoencoder
+    from hearshape.evaluate import evaluate
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    data_options, model_options = RECIPES[name]
+    data = SyntheticShapes(template=str(DATA / "coma" / "pose.mat"), units="template", n_train=600, n_test=40,
+                           discretization="CubicFEM", k=30, batch_size=16, **data_options)
+    data.setup("fit")
+    L.seed_everything(0, verbose=False)
+    model = SpectralAutoencoder(data.n_vertices, k=30, latent_dim=30, lr=1e-4, **model_options)
+    trainer = L.Trainer(max_steps=steps, max_epochs=-1, logger=False, enable_checkpointing=False, enable_model_summary=False,
+                        check_val_every_n_epoch=10**6, accelerator="cpu", devices=1)
+    t = time.perf_counter()
+    trainer.fit(model, datamodule=data)
+    m = evaluate(model.eval(), data)
+    m["train_seconds"] = time.perf_counter() - t
+    return m
+
+
+def row(name: str, m: dict) -> str:
+    full = m["shape_error"]["model"]["full"]
+    cells = [f"{m['shape_error']['model']['500'] / full:.2f} / {m['shape_error']['model']['200'] / full:.2f}"]
+    for u in m.get("unseen", {}).values():
+        cells.append(f"{u['model']['500'] / full:.2f} / {u['model']['200'] / full:.2f}")
+    return f"| {name} | {full * 1e5:.2f} | " + " | ".join(cells) + " |"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument("--recipes", nargs="+", choices=sorted(RECIPES), default=["earlier", "jitter", "noise", "hearshape", "resolution"])
+    ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "recipes"))
+    args = ap.parse_args(argv)
+    if not (DATA / "coma" / "pose.mat").exists():
+        print(f"skipped: {DATA / 'coma' / 'pose.mat'} is not here", file=sys.stderr)
+        return 0
+    import torch
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print("| recipe | full, x 1e-5 | seen 500 / 200 | open3d quadric | open3d clustering |\n|---|---|---|---|---|")
+    for name in args.recipes:
+        m = run(name, args.steps)
+        (out / f"{name}.json").write_text(json.dumps(m, indent=1))
+        print(row(name, m), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
