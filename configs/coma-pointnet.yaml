@@ -30,4 +30,6 @@ data:
     # (hearshape's own recipe, which generalizes to other remeshers, is the *-hearshape configs)
     alt_fraction: 0.0
     n_train_remeshes: 0
+    remesh_jitter: 0.0
+    spectrum_noise: 0.0
     align: none

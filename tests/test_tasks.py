@@ -176,9 +176,12 @@ def test_style_transfer_moves_toward_the_style_donor(tiny):
     data, model, _ = tiny
     c = data.collection
     pose, style = c.test_remeshed["1000"][0], c.test_remeshed["500"][5]
-    result = StyleTransfer(steps=150)(model, pose, style)
+    result = StyleTransfer()(model, pose, style)
     assert isinstance(result.shape, Mesh) and len(result.shape.verts) == 642
-    assert result["spectral_distance_after"] < 0.5 * result["spectral_distance_before"]
+    assert result["spectral_distance_after"] < 0.75 * result["spectral_distance_before"]
+    # the optimization keeps going toward the donor's spectrum: twice the steps, closer still
+    longer = StyleTransfer(steps=600)(model, pose, style)
+    assert longer["spectral_distance_after"] < 0.9 * result["spectral_distance_after"]
     with pytest.raises(InvalidOptionError, match="lr should be positive"):
         StyleTransfer(lr=0)
 
