@@ -44,7 +44,8 @@ class Collection:
         their spectra part of the time, for resolution robustness), or empty
     test_remeshed : resolution name -> per test shape, a remeshed copy with its own connectivity
         (the dataset's own remesher)
-    test_remeshed_by : what made ``test_remeshed``, and whether training saw it (the report's label)
+    test_remeshed_by, test_remeshed_seen : what made ``test_remeshed``, and whether training reads
+        copies by the same remesher (the report's label)
     test_unseen : remesher name -> resolution name -> per test shape, a copy remeshed by another
         library's algorithm that no part of training uses, vertices permuted and moved rigidly
     unseen_surface : remesher name -> resolution name -> how far those copies lie from the surface
@@ -60,7 +61,8 @@ class Collection:
     test: np.ndarray
     train_alt: list[Mesh] = field(default_factory=list)
     test_remeshed: dict[str, list[Mesh]] = field(default_factory=dict)
-    test_remeshed_by: str = "hearshape decimation (seen: the training copies' remesher)"
+    test_remeshed_by: str = "hearshape decimation"
+    test_remeshed_seen: bool = True
     test_unseen: dict[str, dict[str, list[Mesh]]] = field(default_factory=dict)
     unseen_surface: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     train_points: np.ndarray | None = None
@@ -99,6 +101,11 @@ class Collection:
 
 ROTATE = ("none", "z", "so3")
 POINT_SAMPLING = ("dataset", "poisson_disk", "uniform", "scan", "mixed")
+
+
+def unseen_job(remesher: str, res: str) -> str:
+    """The key of the spectra of ``remesher``'s test copies at ``res`` in :attr:`ShapeDataModule.evals`."""
+    return f"test_{remesher}@{res}"
 
 
 def random_rotation(rng: np.random.Generator, mode: str) -> np.ndarray:
@@ -284,7 +291,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             if self.test_remeshers:
                 self._add_unseen(c)
             if not (c.train_alt and self.alt_fraction > 0):  # then no remesher is seen in training
-                c.test_remeshed_by = c.test_remeshed_by.split(" (")[0] + " (training reads no remeshed copies)"
+                c.test_remeshed_seen = False
             self._collection = c
         return self._collection
 
@@ -387,7 +394,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             jobs[f"test_{res}"] = list(meshes)
         for name, copies in c.test_unseen.items():
             for res, meshes in copies.items():
-                jobs[f"test_{name}@{res}"] = list(meshes)
+                jobs[unseen_job(name, res)] = list(meshes)
         return jobs
 
     def _spectra(self, shapes: list[Shape], names: list[str], progress: bool = True) -> np.ndarray:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from hearshape.data import RESOLUTIONS
+from hearshape.data import RESOLUTIONS, unseen_job
 
 __all__ = ["NearestNeighbour", "shape_error", "spectrum_error", "evaluate", "write_report"]
 
@@ -78,7 +78,7 @@ def evaluate(model, data, point_model=None) -> dict[str, Any]:
     nn = NearestNeighbour(data.evals["train"][train_idx], c.train[train_idx])
     true = c.test
     out: dict[str, Any] = {"shape_error": {"model": {}, "nearest_neighbour": {}}, "n_test": int(len(true)),
-                           "remeshed_by": c.test_remeshed_by}
+                           "remeshed_by": f"{c.test_remeshed_by} ({'seen' if c.test_remeshed_seen else 'unseen'})"}
     sources = {"full": (data.evals["test"], None)} | {
         r: (data.evals[f"test_{r}"], [len(m.verts) for m in c.test_remeshed[r]]) for r in RESOLUTIONS if f"test_{r}" in data.evals}
     for name, (evals, vertices) in sources.items():
@@ -89,7 +89,7 @@ def evaluate(model, data, point_model=None) -> dict[str, Any]:
         for remesher, copies in c.test_unseen.items():
             row = {"model": {}, "nearest_neighbour": {}, "vertices": {}, "surface": dict(c.unseen_surface.get(remesher, {}))}
             for res, meshes in copies.items():
-                evals, vertices = data.evals[f"test_{remesher}@{res}"], [len(m.verts) for m in meshes]
+                evals, vertices = data.evals[unseen_job(remesher, res)], [len(m.verts) for m in meshes]
                 row["model"][res] = shape_error(model.recover(evals, vertices), true)
                 row["nearest_neighbour"][res] = shape_error(nn.recover(evals), true)
                 row["vertices"][res] = float(np.mean(vertices))

@@ -153,7 +153,10 @@ def _clean(o3d_mesh, name: str, n_components: int) -> Mesh:
 
 
 def _boundary_loops(faces: np.ndarray) -> list[list[int]]:
-    """The boundary loops of a manifold triangle mesh, each as its vertices in order (oriented by the faces)."""
+    """The boundary loops of a triangle mesh, each as its vertices in order: walks of half-edges whose
+    reverse no face has (so, unlike :meth:`Mesh.boundary_edges`, a side that two faces traverse the
+    same way counts, as vertex clustering's flipped faces leave them); a vertex where two loops touch
+    ends the walk."""
     half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     key = {tuple(e) for e in half.tolist()}
     nxt: dict[int, int] = {}
@@ -177,9 +180,7 @@ def _boundary_loops(faces: np.ndarray) -> list[list[int]]:
 def _close_opened_holes(v: np.ndarray, f: np.ndarray, before: Mesh) -> tuple[np.ndarray, np.ndarray]:
     """Fill the boundary loops of (v, f) that no boundary of ``before`` runs along (the holes that
     removing faces opened): one new vertex at each loop's centroid, a fan of faces to it."""
-    edges, face_edges = before.edges()
-    count = np.bincount(face_edges.ravel(), minlength=len(edges))
-    old_boundary = {tuple(sorted(e)) for e in edges[count == 1].tolist()}
+    old_boundary = {tuple(sorted(e)) for e in before.boundary_edges().tolist()}
     uses = {}
     for a, b in np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]).tolist():
         e = (min(a, b), max(a, b))
@@ -236,17 +237,23 @@ class _Open3dRemesher:
     def bounds(self, mesh: Mesh, n_vertices: int) -> tuple[float, float]:
         raise NotImplementedError
 
-    def make(self, mesh: Mesh, param: float) -> Mesh:
+    def _source(self, mesh: Mesh):
+        """open3d's copy of ``mesh`` and its number of connected pieces, made once per mesh."""
         from hearshape.pointclouds import open3d
 
         o3d = open3d()
         src = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.array(mesh.verts, dtype=np.float64)),
                                         o3d.utility.Vector3iVector(np.array(mesh.faces, dtype=np.int32)))
-        return _clean(self.simplify(o3d, src, param), self.name, int(mesh.components().max()) + 1)
+        return o3d, src, int(mesh.components().max()) + 1
+
+    def make(self, mesh: Mesh, param: float, source=None) -> Mesh:
+        o3d, src, n_components = source or self._source(mesh)
+        return _clean(self.simplify(o3d, src, param), self.name, n_components)
 
     def fit(self, mesh: Mesh, n_vertices: int) -> tuple[Mesh, float]:
         lo, hi = self.bounds(mesh, n_vertices)
-        return _search(lambda p: self.make(mesh, p), n_vertices, lo, hi, self.increasing, self.name)
+        source = self._source(mesh)
+        return _search(lambda p: self.make(mesh, p, source), n_vertices, lo, hi, self.increasing, self.name)
 
     def __call__(self, mesh: Mesh, n_vertices: int) -> Mesh:
         return self.fit(mesh, n_vertices)[0]
@@ -296,8 +303,7 @@ def remesh_family(meshes: list[Mesh], n_vertices: int, method: str, template: Me
     ``"hearshape"`` gives every mesh the template's coarse connectivity (:func:`decimate`), which
     needs the meshes in one connectivity.
     """
-    if method not in REMESHERS:
-        raise InvalidOptionError(f"remesh: method should be one of {sorted(REMESHERS)}, got {method!r}")
+    _check_method(method)
     template = meshes[0] if template is None else template
     if method == "hearshape":
         r = decimate(template, n_vertices)
@@ -324,26 +330,20 @@ def surface_gap(coarse: Mesh, full: Mesh, n_samples: int = 4000, seed: int = 0) 
     """
     from scipy.spatial import cKDTree
 
+    from hearshape.pointclouds import sample
+
     def boundary_length(m: Mesh) -> float:
-        edges, face_edges = m.edges()
-        b = edges[np.bincount(face_edges.ravel(), minlength=len(edges)) == 1]
+        b = m.boundary_edges()
         return float(np.linalg.norm(m.verts[b[:, 0]] - m.verts[b[:, 1]], axis=1).sum())
 
-    def samples(m: Mesh, rng) -> np.ndarray:
-        a = m.face_areas()
-        f = rng.choice(len(a), n_samples, p=a / a.sum())
-        u, v = rng.random((2, n_samples))
-        flip = u + v > 1
-        u, v = np.where(flip, 1 - u, u), np.where(flip, 1 - v, v)
-        t = m.verts[m.faces[f]]
-        return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    def samples(m: Mesh, seed: int) -> np.ndarray:
+        return np.asarray(sample(m, n_samples, "uniform", seed=seed).points)
 
     def to_surface(points: np.ndarray, m: Mesh) -> np.ndarray:
         _, near = _closest_faces(m, cKDTree(m.verts[m.faces].mean(axis=1)), points)
         return np.linalg.norm(near - points, axis=1)
 
-    rng = np.random.default_rng(seed)
-    d = (to_surface(samples(coarse, rng), full).mean() + to_surface(samples(full, rng), coarse).mean()) / 2
+    d = (to_surface(samples(coarse, seed), full).mean() + to_surface(samples(full, seed + 1), coarse).mean()) / 2
     bl = boundary_length(full)
     return {
         "area_ratio": float(coarse.area / full.area),
@@ -357,6 +357,13 @@ REMESHERS = {
     "open3d-quadric": open3d_quadric,
     "open3d-clustering": open3d_clustering,
 }
+
+
+def _check_method(method: str) -> None:
+    if method not in REMESHERS:
+        raise InvalidOptionError(f"remesh: method should be one of {sorted(REMESHERS)}, got {method!r}")
+
+
 #: the remeshers that no part of training uses: the evaluation's unseen test copies
 UNSEEN = ("open3d-quadric", "open3d-clustering")
 
@@ -370,8 +377,7 @@ def remesh(mesh: Mesh, n_vertices: int, method: str = "hearshape") -> Mesh:
     remeshers of :func:`hearshape.evaluate.evaluate`). The output is cleaned into a FEM domain
     (manifold, no degenerate faces, one connected piece when the input has one).
     """
-    if method not in REMESHERS:
-        raise InvalidOptionError(f"remesh: method should be one of {sorted(REMESHERS)}, got {method!r}")
+    _check_method(method)
     if not 4 <= int(n_vertices) < len(mesh.verts):
         raise InvalidOptionError(f"remesh: the target should be between 4 and {len(mesh.verts) - 1} vertices (the mesh has {len(mesh.verts)}), got {n_vertices}")
     return REMESHERS[method](mesh, int(n_vertices))

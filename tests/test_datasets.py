@@ -85,7 +85,7 @@ def test_test_copies_from_unseen_remeshers_are_permuted_moved_and_isospectral_en
         assert sorted(copies) == ["200", "500"] and all(len(m) == 2 for m in copies.values())
         m = copies["500"][0]
         full = Mesh(c.test[0], c.faces)
-        # moved: the centroid is elsewhere; permuted: vertex 0 is not the nearest copy vertex to vertex 0
+        # moved: the centroid is elsewhere (the spectrum, below, cannot see the move)
         assert np.linalg.norm(m.verts.mean(0) - full.verts.mean(0)) > 0.05
         lam, lam_full = (hearshape.spectrum(x, "LinearFEM", k=6).eigenvalues for x in (m, full))
         assert np.allclose(lam[1:], lam_full[1:], rtol=0.1)

@@ -171,7 +171,7 @@ class SyntheticShapes(ShapeDataModule):
                 m = sphere_mesh(p / np.linalg.norm(p, axis=1, keepdims=True))
                 alt.append(Mesh(deform(m.verts, t, centers), m.faces))
             c.train_alt = alt
-            c.test_remeshed_by = "Fibonacci lattices (unseen: the training copies are random Delaunay meshes)"
+            c.test_remeshed_by, c.test_remeshed_seen = "Fibonacci lattices", False  # the training copies are random Delaunay meshes
             for res in RESOLUTIONS:
                 m = sphere_mesh(fibonacci_sphere(int(res)))
                 c.test_remeshed[res] = [Mesh(deform(m.verts, t, centers), m.faces) for t in test_t]
