@@ -32,6 +32,17 @@ PAPER = {"model": {"full": 1.61, "1000": 1.62, "500": 1.71, "200": 2.13},
          "nearest_neighbour": {"full": 4.47, "1000": 4.63, "500": 4.01, "200": 2.65}}
 
 
+def face_family(n_train: int, n_test: int, **options):
+    """The CoMA-like family on the real face, its cubic FEM spectra computed (cached); ``options``
+    are the data module's (a recipe)."""
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    data = SyntheticShapes(template=str(DATA / "coma" / "pose.mat"), units="template", n_train=n_train, n_test=n_test,
+                           discretization="CubicFEM", k=30, batch_size=16, spectra_workers=2, **options)
+    data.setup("fit")
+    return data
+
+
 def run(recipe: str, args, out: Path) -> dict:
     import lightning as L
     from lightning.pytorch.loggers import CSVLogger
@@ -39,14 +50,10 @@ def run(recipe: str, args, out: Path) -> dict:
     from hearshape.autoencoder import SpectralAutoencoder
     from hearshape.data import PAPER_RECIPE
     from hearshape.evaluate import evaluate, write_report
-    from hearshape.plugins.datasets.synthetic import SyntheticShapes
 
     seconds = {}
     t = time.perf_counter()
-    options = PAPER_RECIPE if recipe == "paper" else {}
-    data = SyntheticShapes(template=str(DATA / "coma" / "pose.mat"), units="template", n_train=args.n_train, n_test=args.n_test,
-                           discretization="CubicFEM", k=30, batch_size=16, spectra_workers=2, **options)
-    data.setup("fit")
+    data = face_family(args.n_train, args.n_test, **(PAPER_RECIPE if recipe == "paper" else {}))
     seconds["spectra"] = time.perf_counter() - t
     L.seed_everything(0, verbose=False)
     model = SpectralAutoencoder(data.n_vertices, k=30, latent_dim=30, lr=1e-4)

@@ -18,11 +18,14 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from coma_like import face_family  # noqa: E402
 from spectra import DATA, ROOT  # noqa: E402
+
+from hearshape.data import PAPER_RECIPE  # noqa: E402
 
 JITTERED = {"n_train_remeshes": 24, "remesh_jitter": 0.3}
 RECIPES = {  # data module options, model options
-    "paper": ({"alt_fraction": 0.0, "n_train_remeshes": 0, "remesh_jitter": 0.0, "spectrum_noise": 0.0}, {}),
+    "paper": (PAPER_RECIPE, {}),
     "earlier": ({"n_train_remeshes": 6, "remesh_jitter": 0.0, "spectrum_noise": 0.0}, {}),
     "jitter": ({**JITTERED, "spectrum_noise": 0.0}, {}),
     "noise": ({"n_train_remeshes": 6, "remesh_jitter": 0.0, "spectrum_noise": 0.05}, {}),
@@ -36,12 +39,9 @@ def run(name: str, steps: int) -> dict:
 
     from hearshape.autoencoder import SpectralAutoencoder
     from hearshape.evaluate import evaluate
-    from hearshape.plugins.datasets.synthetic import SyntheticShapes
 
     data_options, model_options = RECIPES[name]
-    data = SyntheticShapes(template=str(DATA / "coma" / "pose.mat"), units="template", n_train=600, n_test=40,
-                           discretization="CubicFEM", k=30, batch_size=16, **data_options)
-    data.setup("fit")
+    data = face_family(600, 40, **data_options)
     L.seed_everything(0, verbose=False)
     model = SpectralAutoencoder(data.n_vertices, k=30, latent_dim=30, lr=1e-4, **model_options)
     trainer = L.Trainer(max_steps=steps, max_epochs=-1, logger=False, enable_checkpointing=False, enable_model_summary=False,
