@@ -239,12 +239,9 @@ class _Open3dRemesher:
 
     def _source(self, mesh: Mesh):
         """open3d's copy of ``mesh`` and its number of connected pieces, made once per mesh."""
-        from hearshape.pointclouds import open3d
+        from hearshape.pointclouds import _legacy_mesh, open3d
 
-        o3d = open3d()
-        src = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.array(mesh.verts, dtype=np.float64)),
-                                        o3d.utility.Vector3iVector(np.array(mesh.faces, dtype=np.int32)))
-        return o3d, src, int(mesh.components().max()) + 1
+        return open3d(), _legacy_mesh(mesh), int(mesh.components().max()) + 1
 
     def make(self, mesh: Mesh, param: float, source=None) -> Mesh:
         o3d, src, n_components = source or self._source(mesh)
