@@ -67,27 +67,28 @@ def other_families(n: int = 12) -> list:
     return out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", default=str(ROOT / "runs" / "demo" / "model.ckpt"))
-    args = ap.parse_args()
-    import hearshape
+def demo_family():
+    """The demo's synthetic family (its spectra cached)."""
     from hearshape.registry import default_registry
+
+    data = default_registry().create("dataset", "SyntheticShapes", n_train=600, n_test=48, batch_size=16)
+    data.setup("fit")
+    return data
+
+
+def measure(model, data, outside: list) -> tuple[list, dict]:
+    """The in-family rows (name, n, median cycle residual, fraction beyond the 99th percentile) and, for
+    the out-of-family shapes as they are and scaled to the family's area, their scores
+    ``{how: {"cycle": [...], "latent": [...], "in_cycle": [...], "in_latent": [...]}}``."""
+    import hearshape
     from hearshape.shapes import Mesh
 
-    if not Path(args.model).exists():
-        raise SystemExit(f"{args.model}: no model; run make demo first")
-    model = hearshape.load_model(args.model)
-    data = default_registry().create("dataset", "SyntheticShapes", n_train=600, n_test=48, batch_size=16)  # the demo's family
-    data.setup("fit")
     inside = {"held-out, full": data.evals["test"]}
     for res in ("500", "200"):
         inside[f"held-out, {res} vertices"] = data.evals[f"test_{res}"]
     family_area = float(np.mean([Mesh(v, data.collection.faces).area for v in data.collection.train[:50]]))
-    real = real_meshes()
-    outside = real + other_families()
-    rows, scores_in, scores_out = [], {"cycle": [], "latent": []}, {"as it is": {"cycle": [], "latent": []},
-                                                                    "scaled to the family's area": {"cycle": [], "latent": []}}
+    rows, scores_in = [], {"cycle": [], "latent": []}
+    scores_out = {"as it is": {"cycle": [], "latent": []}, "scaled to the family's area": {"cycle": [], "latent": []}}
     for name, evals in inside.items():
         conf = [model.confidence(lam) for lam in evals]
         scores_in["cycle"] += [c["cycle_residual"] for c in conf]
@@ -103,9 +104,27 @@ def main() -> None:
                 continue
             scores_out[how]["cycle"].append(c["cycle_residual"])
             scores_out[how]["latent"].append(c["latent_distance"])
+    for s in scores_out.values():
+        s["in_cycle"], s["in_latent"] = scores_in["cycle"], scores_in["latent"]
+    return rows, scores_out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", default=str(ROOT / "runs" / "demo" / "model.ckpt"))
+    args = ap.parse_args()
+    import hearshape
+
+    if not Path(args.model).exists():
+        raise SystemExit(f"{args.model}: no model; run make demo first")
+    model = hearshape.load_model(args.model)
+    data = demo_family()
+    real = real_meshes()
+    outside = real + other_families()
+    rows, scores_out = measure(model, data, outside)
     table = "\n".join(f"| {n} | {k} | {r:.3g} | {100 * b:.0f}% |" for n, k, r, b in rows)
     aurocs = "\n".join(
-        f"| {how} | {len(s['cycle'])} | {auroc(scores_in['cycle'], s['cycle']):.3f} | {auroc(scores_in['latent'], s['latent']):.3f} | "
+        f"| {how} | {len(s['cycle'])} | {auroc(s['in_cycle'], s['cycle']):.3f} | {auroc(s['in_latent'], s['latent']):.3f} | "
         f"{np.median(s['cycle']):.3g} |"
         for how, s in scores_out.items())
     section = f"""{BEGIN}

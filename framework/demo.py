@@ -19,8 +19,9 @@ __all__ = ["run_demo", "train"]
 
 
 def train(data, *, encoder: str = "MLPEncoder", max_steps: int = 2000, lr: float = 1e-3, out: Path, name: str,
-          spectrum_transform: str = "raw", progress: bool = True):
-    """Fit a SpectralAutoencoder on ``data`` with Lightning; returns the trained model (eval mode)."""
+          spectrum_transform: str = "raw", progress: bool = True, **model_options):
+    """Fit a SpectralAutoencoder on ``data`` with Lightning; returns the trained model (eval mode).
+    ``model_options`` go to the model (``w_cycle=...``, ...)."""
     import lightning as L
     from lightning.pytorch.loggers import CSVLogger
 
@@ -30,7 +31,8 @@ def train(data, *, encoder: str = "MLPEncoder", max_steps: int = 2000, lr: float
 
     enc = default_registry().get("encoder", encoder)
     L.seed_everything(data.seed, verbose=False)
-    model = SpectralAutoencoder(data.n_vertices, k=data.k, encoder=enc, lr=lr, spectrum_transform=spectrum_transform)
+    model = SpectralAutoencoder(data.n_vertices, k=data.k, encoder=enc, lr=lr, spectrum_transform=spectrum_transform,
+                                **model_options)
     trainer = L.Trainer(
         max_steps=max_steps,
         logger=CSVLogger(out / "logs", name=name),
