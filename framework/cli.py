@@ -129,7 +129,7 @@ def tasks() -> dict:
 def build_parser(only: str | None = None) -> ArgumentParser:
     """The whole ``hearshape`` parser, or with ``only`` just that subcommand's (a command builds no
     parser it does not run: generating every task's options from its signature costs time)."""
-    if only in (None, "spectrum"):
+    if only is None or only == "spectrum" or only in tasks():
         default_registry().names("discretization")  # imports the discretizations, so their names resolve
     parser = _parser(prog=PROG, description="hearshape: shapes from spectra, spectra from shapes.")
     from hearshape import __version__

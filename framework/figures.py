@@ -167,6 +167,23 @@ def error_plot(series: dict, path: str | Path, xlabel: str, ylabel: str = "mean 
     return Path(path)
 
 
+def matching_curves_figure(curves: dict, path: str | Path, title: str = "Matching") -> Path:
+    """Princeton curves: for each method ``name -> (thresholds, fraction of matches within each)``
+    (``hearshape.plugins.tasks.match.cumulative_curve``), one line."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.4), dpi=120)
+    for name, (t, frac) in curves.items():
+        ax.plot(t, frac, label=name)
+    ax.set_xlabel("geodesic error / sqrt(area)")
+    ax.set_ylabel("fraction of matches")
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
 def correspondence_figure(a, b, p2p: np.ndarray, path: str | Path, view=VIEW) -> Path:
     """Two meshes side by side: the second coloured by its own coordinates, the first by the colour of
     each vertex's match, so a good map shows the same colours at the same places."""

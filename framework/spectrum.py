@@ -79,6 +79,8 @@ def resolve_discretization(discretization: str | Discretization | type | dict, r
         registry = default_registry()
     if isinstance(discretization, str):
         return registry.create("discretization", discretization)
+    if hasattr(discretization, "as_dict") and not isinstance(discretization, dict):  # a parsed jsonargparse Namespace
+        discretization = discretization.as_dict()
     if isinstance(discretization, dict) and "class_path" in discretization:
         name = str(discretization["class_path"]).rsplit(".", 1)[-1]
         return registry.create("discretization", name, **dict(discretization.get("init_args") or {}))

@@ -28,6 +28,8 @@ model, read the inputs, call, save atomically, draw ``--figure``, print the summ
 from __future__ import annotations
 
 import abc
+import contextlib
+import functools
 import inspect
 import json
 import shutil
@@ -43,7 +45,8 @@ import numpy as np
 
 from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError
 
-__all__ = ["Task", "Result", "as_input", "as_shape", "read_input", "check_free", "check_positive", "template_shape", "RESULT_MARKER"]
+__all__ = ["Task", "Result", "as_input", "as_shape", "read_input", "check_free", "check_positive", "template_shape",
+           "model_discretization", "reads_spectra", "RESULT_MARKER"]
 
 RESULT_MARKER = ".hearshape-result"  # in every folder a Result writes; only such a folder is ever replaced
 SHAPE_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".npz", ".xyz", ".pcd")
@@ -233,6 +236,59 @@ def template_shape(model, verts: np.ndarray):
     return Mesh(verts, faces) if len(faces) else PointCloud(verts)
 
 
+def resolve_optional_discretization(discretization):
+    """A task's ``discretization`` option: None (the model's own) or a Discretization from a name,
+    class, instance or ``class_path``/``init_args`` dict."""
+    if discretization is None:
+        return None
+    from hearshape.spectrum import resolve_discretization
+
+    return resolve_discretization(discretization)
+
+
+@contextlib.contextmanager
+def model_discretization(model, discretization):
+    """Within the block, ``model`` computes the spectra of meshes with ``discretization`` (its own k
+    and normalization kept), and spectrum files are checked against it; yields the warning to report
+    when that differs from the discretization the model was trained on (else None)."""
+    if model is None or discretization is None:
+        yield None
+        return
+    from dataclasses import replace
+
+    own = model.spectrum_spec
+    use = replace(own, discretization=discretization.name, options=dict(discretization.options))
+    warning = None
+    if use != own:
+        warning = (f"the model was trained on {own.discretization}({_opts(own.options)}) spectra and reads "
+                   f"{use.discretization}({_opts(use.options)}) ones here: its answers may be off (see the confidence)")
+    model.spec = use
+    try:
+        yield warning
+    finally:
+        model.spec = own
+
+
+def _opts(options) -> str:
+    return ", ".join(f"{k}={v}" for k, v in dict(options).items())
+
+
+def reads_spectra(call):
+    """Decorate a task's ``__call__``: the model computes mesh spectra with the task's ``discretization``
+    option (when it is not None), and the result warns when that is not the model's own."""
+
+    @functools.wraps(call)
+    def wrapper(self, model, *inputs, **kwargs):
+        with model_discretization(model, self.discretization) as warning:
+            result = call(self, model, *inputs, **kwargs)
+        if warning:
+            result.warnings.insert(0, warning)
+        return result
+
+    wrapper.reads_spectra = True
+    return wrapper
+
+
 def confidence_report(model, inputs: list, names: list[str], vertices: list | None = None) -> tuple[dict, str, list[str]]:
     """Each input's :meth:`~hearshape.model.SpectralModel.confidence` (``vertices``: each spectrum's
     mesh's vertex count, or None): the info to save, a summary line and a warning for each input
@@ -294,6 +350,9 @@ class Task(abc.ABC):
     command: ClassVar[str]
     needs_model: ClassVar[str] = "required"
     out_help: ClassVar[str] = "the result (.ply)"
+    #: the command line's default of a ``discretization`` option whose Python default is None, as a
+    #: ``class_path``/``init_args`` dict, so that ``--discretization.OPTION VALUE`` alone refines it
+    discretization_default: ClassVar[Optional[dict]] = None
 
     @abc.abstractmethod
     def __call__(self, model, *inputs) -> Result:
@@ -339,6 +398,8 @@ class Task(abc.ABC):
             p.add_argument("--model", type=str if cls.needs_model == "required" else Optional[str], required=cls.needs_model == "required",
                            default=None, help="a checkpoint (.ckpt) or a model named in registry.yaml")
         p.add_class_arguments(cls, nested_key=None, fail_untyped=True)
+        if cls.discretization_default is not None:
+            p.set_defaults(discretization=cls.discretization_default)
         for action in p._actions:  # the options' help, from the docstring's Parameters
             if action.dest in documented and not action.help:
                 action.help = documented[action.dest]
@@ -349,7 +410,15 @@ class Task(abc.ABC):
 
     @classmethod
     def normalize_args(cls, args: list[str]) -> list[str]:
-        """``--name a b c`` for a list option becomes ``--name [a, b, c]``, so lists read as they always did."""
+        """``--name a b c`` for a list option becomes ``--name [a, b, c]``, so lists read as they always did;
+        ``--discretization.OPTION`` without ``--discretization NAME`` is refused in words where there is no
+        default to refine (the model's own is known only once it is loaded)."""
+        if "discretization" in cls.options() and cls.discretization_default is None:
+            named = any(a == "--discretization" or a.startswith("--discretization=") for a in args)
+            nested = [a for a in args if a.startswith("--discretization.") and not a.startswith("--discretization.help")]
+            if nested and not named:
+                raise InvalidOptionError(f"{nested[0].split('=')[0]} refines a discretization: name it first, "
+                                         "--discretization NAME (hearshape list discretization)")
         lists = {f"--{n}" for n in _list_options(cls)}
         out, i = [], 0
         while i < len(args):
@@ -384,7 +453,10 @@ class Task(abc.ABC):
             from hearshape.checkpoints import load_model
 
             model = load_model(cfg.model)
-        result = task(model, *cls.inputs(cfg, model), **cls.input_options(cfg))
+        # spectrum files are checked against the discretization the task reads with
+        with model_discretization(model, task.discretization if getattr(cls.__call__, "reads_spectra", False) else None):
+            inputs, options = cls.inputs(cfg, model), cls.input_options(cfg)
+        result = task(model, *inputs, **options)
         result.save(cfg.out, overwrite=cfg.overwrite)
         if cfg.figure:
             result.figure(cfg.figure)

@@ -8,6 +8,7 @@ import pytest
 import yaml
 
 import hearshape
+from conftest import data_file
 from hearshape.cli import main
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.evaluate import NearestNeighbour, shape_error
@@ -46,7 +47,14 @@ def test_task_contract_options_in_the_constructor_and_a_parser_from_its_signatur
     defaults = parser.get_defaults()
     helps = {a.dest: a.help for a in parser._actions}
     for p in params:
-        assert defaults[p.name] == p.default, (name, p.name)
+        if p.name == "discretization" and cls.discretization_default is not None:
+            # None in Python means this discretization; the command line spells it out, so that
+            # --discretization.OPTION alone refines it
+            got = defaults[p.name].as_dict()
+            assert p.default is None and got["class_path"] == cls.discretization_default["class_path"], name
+            assert cls(discretization=got).discretization.options == cls().basis_discretization().options, name
+        else:
+            assert defaults[p.name] == p.default, (name, p.name)
         assert helps.get(p.name), f"{name}: option {p.name} has no help: document it in the docstring's Parameters"
     # the same options as a class_path/init_args config, as YAML users write them
     cfg_parser = ArgumentParser(exit_on_error=False)
@@ -328,15 +336,128 @@ def test_match_through_the_template_beats_descriptors(tiny):
 
 def test_match_subcommand(tiny, tmp_path, capsys):
     data, _, ckpt = tiny
-    a, b, _ = _remesh_pair(data)
+    a, b, truth = _remesh_pair(data)
     fa, fb = hearshape.save(tmp_path / "a.ply", a), hearshape.save(tmp_path / "b.ply", b)
     assert main(["match", str(fa), str(fb), "--model", str(ckpt), "--out", str(tmp_path / "m.npz"),
                  "--figure", str(tmp_path / "m.png")]) == 0
+    assert "(hearshape)" in capsys.readouterr().out  # auto: through the template when a model is given
     with np.load(tmp_path / "m.npz") as z:
         assert z["p2p"].shape == (1000,) and z["p2p"].max() < 500
     assert (tmp_path / "m.png").exists()
-    assert main(["match", str(fa), str(fb), "--out", str(tmp_path / "m2.npz")]) == 2
+    assert main(["match", str(fa), str(fb), "--out", str(tmp_path / "f.npz")]) == 0  # no model: functional maps
+    assert "(fmap)" in capsys.readouterr().out
+    assert main(["match", str(fa), str(fb), "--method", "hearshape", "--out", str(tmp_path / "m2.npz")]) == 2
     assert "needs a model" in capsys.readouterr().err and not (tmp_path / "m2.npz").exists()
+
+
+def test_fmap_on_a_remeshed_pair_beats_descriptors_and_keeps_its_landmarks(tiny, tmp_path, capsys):
+    from hearshape.plugins.tasks.match import geodesic_errors
+    from hearshape.tasks import Match
+
+    data, _, _ = tiny
+    a, b, truth = _remesh_pair(data)
+    fmap = Match(method="fmap")(None, a, b)
+    descriptors = geodesic_errors(Match(method="descriptors")(None, a, b)["p2p"], truth, b)
+    e = geodesic_errors(fmap["p2p"], truth, b)
+    assert e.mean() < descriptors.mean() / 2 and e.mean() < 0.1, (e.mean(), descriptors.mean())
+    assert fmap.info["k_init"] in Match().k_init and fmap.info["k_final"] == 100
+    lm = np.array([[0, truth[0]], [500, truth[500]], [999, (truth[999] + 7) % 500]])  # the last one deliberately off
+    guided = Match(method="fmap")(None, a, b, landmarks=lm)["p2p"]
+    assert np.array_equal(guided[lm[:, 0]], lm[:, 1])  # a user's landmarks are kept as given
+    # the command line reads them from a file: first mesh, second mesh, one pair a line
+    fa, fb = hearshape.save(tmp_path / "a.ply", a), hearshape.save(tmp_path / "b.ply", b)
+    (tmp_path / "lm.txt").write_text("# first second\n" + "".join(f"{i}, {j}\n" for i, j in lm))
+    assert main(["match", str(fa), str(fb), "--landmarks", str(tmp_path / "lm.txt"), "--out", str(tmp_path / "g.npz")]) == 0
+    assert "3 landmarks" in capsys.readouterr().out
+    with np.load(tmp_path / "g.npz") as z:
+        assert np.array_equal(z["p2p"], guided)
+
+
+def test_match_refuses_bad_landmarks_and_names_the_mesh_it_cannot_discretize(tiny, tmp_path, capsys):
+    from hearshape.tasks import Match
+
+    data, _, _ = tiny
+    a, b, _ = _remesh_pair(data)
+    fa, fb = hearshape.save(tmp_path / "a.ply", a), hearshape.save(tmp_path / "b.ply", b)
+    out = tmp_path / "m.npz"
+    cases = {
+        "0 10\n1000 20\n": "landmark 2 names vertex 1000 of the first mesh, which has 1000 vertices",
+        "0 10\n5 500\n": "landmark 2 names vertex 500 of the second mesh, which has 500 vertices",
+        "0\n1\n": "line 1: expected two vertex indices (first mesh, second mesh), got 1 values",
+        "0 1 2\n": "line 1: expected two vertex indices (first mesh, second mesh), got 3 values",
+        "0 x\n": "expected two integer vertex indices",
+        "# nothing\n": "no landmark pairs",
+    }
+    for text, message in cases.items():
+        (tmp_path / "lm.txt").write_text(text)
+        assert main(["match", str(fa), str(fb), "--landmarks", str(tmp_path / "lm.txt"), "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err and not out.exists(), (text, err)
+    with pytest.raises(InvalidOptionError, match="shape \\(3,\\)"):
+        Match()(None, a, b, landmarks=np.array([1, 2, 3]))
+    with pytest.raises(InvalidOptionError, match="method 'descriptors' does not read them"):
+        Match(method="descriptors")(None, a, b, landmarks=np.array([[1, 2]]))
+    # a fin on one edge: a non-manifold mesh, refused by default, accepted by the tufted Laplacian
+    v = np.vstack([b.verts, b.verts[b.faces[0, :2]].mean(axis=0) + 0.3 * b.verts[b.faces[0, 0]]])
+    fin = Mesh(v, np.vstack([b.faces, [[b.faces[0, 0], b.faces[0, 1], len(b.verts)]]]))
+    ff = hearshape.save(tmp_path / "fin.ply", fin)
+    assert main(["match", str(fa), str(ff), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"the second mesh, {ff}: LinearFEM: mesh has 1 non-manifold edges" in err and not out.exists(), err
+    assert "--discretization.nonmanifold tufted" in err
+    assert main(["match", str(fa), str(ff), "--discretization.nonmanifold", "tufted", "--out", str(out)]) == 0
+    with np.load(out) as z:
+        assert z["p2p"].shape == (1000,) and z["p2p"].max() <= len(b.verts)
+    assert main(["match", str(ff), str(fa), "--out", str(tmp_path / "n.npz")]) == 2
+    assert f"the first mesh, {ff}" in capsys.readouterr().err
+
+
+def test_fmap_on_a_real_faust_pair_from_two_remeshers():
+    """Two FAUST bodies (one connectivity, so the truth is known), remeshed by different remeshers."""
+    from scipy.spatial import cKDTree
+
+    from hearshape.plugins.tasks.match import geodesic_errors
+    from hearshape.remesh import remesh
+    from hearshape.tasks import Match
+
+    A, B = (hearshape.load(data_file(f"faust/tr_reg_{n}.off")) for n in ("000", "043"))
+    a, b = remesh(A, 1000, "open3d-quadric"), remesh(B, 800, "hearshape")
+    truth = cKDTree(b.verts).query(B.verts[cKDTree(A.verts).query(a.verts)[1]])[1]
+    e = geodesic_errors(Match(method="fmap")(None, a, b)["p2p"], truth, b)
+    base = geodesic_errors(Match(method="descriptors")(None, a, b)["p2p"], truth, b)
+    assert e.mean() < 0.06 and base.mean() > 3 * e.mean(), (e.mean(), base.mean())
+
+
+def test_every_task_that_computes_spectra_takes_a_discretization(tiny, tmp_path, capsys):
+    from hearshape.cli import tasks
+
+    for name, cls in tasks().items():
+        if getattr(cls.__call__, "reads_spectra", False) or name in ("match", "isospectralize"):
+            assert "discretization" in cls.options(), name
+    assert {n for n, c in tasks().items() if getattr(c.__call__, "reads_spectra", False)} >= {
+        "recover", "superres", "interpolate", "style-transfer", "edit-spectrum", "estimate-spectrum"}
+    data, model, ckpt = tiny  # trained on LinearFEM spectra
+    low = data.collection.test_remeshed["500"][0]
+    own = SuperResolution()(model, low)
+    same = SuperResolution(discretization={"class_path": "LinearFEM"})(model, low)
+    other = SuperResolution(discretization="CubicFEM")(model, low)
+    assert not own.warnings and not same.warnings and np.allclose(own.shape.verts, same.shape.verts)
+    assert "trained on LinearFEM(mass=consistent, nonmanifold=error) spectra and reads CubicFEM() ones" in other.warnings[0]
+    assert not np.allclose(own.shape.verts, other.shape.verts)
+    assert model.spectrum_spec.discretization == "LinearFEM"  # the model is as it was
+    f = hearshape.save(tmp_path / "low.ply", low)
+    assert main(["superres", "--model", str(ckpt), "--mesh", str(f), "--discretization", "CubicFEM",
+                 "--out", str(tmp_path / "hi.ply")]) == 0
+    assert "reads CubicFEM() ones" in capsys.readouterr().err
+    assert main(["superres", "--model", str(ckpt), "--mesh", str(f), "--discretization.mass", "lumped",
+                 "--out", str(tmp_path / "x.ply")]) == 2
+    assert "--discretization.mass refines a discretization: name it first" in capsys.readouterr().err
+    # a spectrum file made with the discretization the task is told to read passes its check
+    assert main(["spectrum", str(f), "--discretization", "CubicFEM", "-k", "12", "--out", str(tmp_path / "s.npz")]) == 0
+    assert main(["recover", "--model", str(ckpt), "--spectrum", str(tmp_path / "s.npz"), "--out", str(tmp_path / "r.ply")]) == 2
+    assert "the model was trained on 'LinearFEM'" in capsys.readouterr().err
+    assert main(["recover", "--model", str(ckpt), "--spectrum", str(tmp_path / "s.npz"), "--discretization", "CubicFEM",
+                 "--out", str(tmp_path / "r.ply")]) == 0
 
 
 def test_a_preset_on_a_task_subcommand_is_a_clear_error(capsys):

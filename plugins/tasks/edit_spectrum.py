@@ -7,8 +7,12 @@ from typing import Optional
 
 import numpy as np
 
+from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
-from hearshape.task import Result, Task, as_input, read_input, sidecar_path, template_shape
+from hearshape.task import (
+    Result, Task, as_input, read_input, reads_spectra, resolve_optional_discretization, sidecar_path,
+    template_shape,
+)
 
 
 class EditSpectrum(Task):
@@ -23,12 +27,15 @@ class EditSpectrum(Task):
     ----------
     scale : bands ``LO:HI*FACTOR`` (0-based, HI excluded, the zero eigenvalue already dropped), e.g. ``0:10*1.1``
     set : single eigenvalues ``INDEX=VALUE``, e.g. ``3=12.5``
+    discretization : where the spectra of meshes come from (default: the model's own, with which it was trained); a different one is warned of
     """
 
     command = "edit-spectrum"
     out_help = "the shape (.ply, .obj, .off, .stl); its edited spectrum goes beside it (NAME.spectrum.npz)"
 
-    def __init__(self, scale: Optional[list[str]] = None, set: Optional[list[str]] = None):  # noqa: A002
+    def __init__(self, scale: Optional[list[str]] = None, set: Optional[list[str]] = None,  # noqa: A002
+                 discretization: Optional[Discretization] = None):
+        self.discretization = resolve_optional_discretization(discretization)
         self.scale = []
         for band, factor in parse_index_values(scale, "scale", "*"):
             lo, colon, hi = band.partition(":")
@@ -62,6 +69,7 @@ class EditSpectrum(Task):
             )
         return lam
 
+    @reads_spectra
     def __call__(self, model, source) -> Result:
         original = model.spectrum_of(as_input(source))
         lam = self.edit(original)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Optional
 
+from hearshape.discretization import Discretization
 from hearshape.errors import InvalidShapeError
-from hearshape.task import Result, Task, as_shape, confidence_report
+from hearshape.task import Result, Task, as_shape, confidence_report, reads_spectra, resolve_optional_discretization
 
 
 class EstimateSpectrum(Task):
@@ -19,14 +20,17 @@ class EstimateSpectrum(Task):
     Parameters
     ----------
     n_neighbors : neighbours of the point-cloud Laplacian computed beside the model
+    discretization : where the spectra of meshes come from (default: the model's own, with which it was trained); a different one is warned of
     """
 
     command = "estimate-spectrum"
     out_help = "the spectra (.npz: model, point_cloud_laplacian[, truth])"
 
-    def __init__(self, n_neighbors: int = 30):
+    def __init__(self, n_neighbors: int = 30, discretization: Optional[Discretization] = None):
         self.n_neighbors = int(n_neighbors)
+        self.discretization = resolve_optional_discretization(discretization)
 
+    @reads_spectra
     def __call__(self, model, points, truth=None) -> Result:
         from hearshape.evaluate import spectrum_error
         from hearshape.shapes import Mesh, PointCloud

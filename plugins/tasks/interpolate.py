@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, Optional
 
 import numpy as np
 
+from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
-from hearshape.task import Result, Task, as_input, check_positive, read_input, template_shape
+from hearshape.task import (
+    Result, Task, as_input, check_positive, read_input, reads_spectra, resolve_optional_discretization,
+    template_shape,
+)
 
 SPACES = ("latent", "spectrum")
 
@@ -26,12 +30,15 @@ class Interpolate(Task):
     ----------
     steps : shapes along each side, ends included
     space : interpolate latent codes or eigenvalues
+    discretization : where the spectra of meshes come from (default: the model's own, with which it was trained); a different one is warned of
     """
 
     command = "interpolate"
     out_help = "a new folder for the shapes (step_000.ply, ... or row_0_col_0.ply, ...)"
 
-    def __init__(self, steps: int = 5, space: Literal["latent", "spectrum"] = "latent"):
+    def __init__(self, steps: int = 5, space: Literal["latent", "spectrum"] = "latent",
+                 discretization: Optional[Discretization] = None):
+        self.discretization = resolve_optional_discretization(discretization)
         if space not in SPACES:
             raise InvalidOptionError(f"space should be one of {SPACES}, got {space!r}")
         self.steps = check_positive("steps", steps, 2)
@@ -48,6 +55,7 @@ class Interpolate(Task):
         out = model._eval(lambda: model.decode(torch.as_tensor(weights, dtype=z.dtype) @ z).cpu().numpy())
         return [template_shape(model, v.astype(np.float64)) for v in out]
 
+    @reads_spectra
     def __call__(self, model, a, b, c=None, d=None) -> Result:
         inputs = [as_input(x) for x in (a, b, c, d) if x is not None]
         t = np.linspace(0, 1, self.steps)

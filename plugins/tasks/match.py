@@ -1,26 +1,87 @@
-"""Dense correspondence between two shapes of different connectivity, through the model's template."""
+"""Dense correspondence between two shapes of different connectivity: functional maps (pyfmaps) on
+hearshape's eigenpairs, or through the model's template."""
 
 from __future__ import annotations
 
-from typing import Literal
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal, Optional
 
 import numpy as np
 
-from hearshape.errors import InvalidOptionError, InvalidShapeError
+from hearshape.discretization import Discretization
+from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeError, ShapeIOError
 from hearshape.task import Result, Task, as_shape, check_positive
 
-METHODS = ("hearshape", "descriptors", "fmap")
+METHODS = ("auto", "fmap", "hearshape", "descriptors")
+SELECT_POINTS = 1000  # the candidate maps are refined on this many farthest-point samples of each mesh,
+LANDMARK_CHECK_AT = 50  # with landmarks, the map refined this far and to k_final: the one that misses them less
+SELECT_STEPS = None  # in this many ZoomOut steps (None: one eigenfunction a step), then compared
+DESCRIPTORS = ("WKS", "HKS")
 
 
-def laplacian_basis(mesh, k: int):
-    """The first k eigenpairs (constant included) of hearshape's LinearFEM on a mesh's vertices, with its mass matrix."""
-    from hearshape import eigen
+@dataclass
+class Basis:
+    """A mesh's first eigenpairs at its vertices, on the mesh moved to its centroid and scaled to unit area.
+
+    Attributes
+    ----------
+    mesh : that unit-area mesh (the geometry pyfmaps' orientation term reads)
+    evals : (k,) eigenvalues, the zero one first
+    evecs : (V, k) eigenfunctions at the vertices (the first V degrees of freedom of the discretization)
+    mass : (V, V) sparse vertex mass: the discretization's own when its degrees of freedom are the
+        vertices, else LinearFEM's lumped mass
+    """
+
+    mesh: object
+    evals: np.ndarray
+    evecs: np.ndarray
+    mass: object
+
+    def trimesh(self):
+        """The pyfmaps TriMesh holding these eigenpairs (pyfmaps computes none of its own)."""
+        from pyFM.mesh import TriMesh
+
+        t = TriMesh(np.asarray(self.mesh.verts, dtype=np.float64), np.asarray(self.mesh.faces))
+        t.mass, t.eigenvalues, t.eigenvectors = self.mass, self.evals, self.evecs
+        return t
+
+
+def default_discretization() -> Discretization:
+    """Matching's default: cotangent stiffness with lumped mass (the usual functional-map basis)."""
     from hearshape.plugins.discretizations.linear_fem import LinearFEM
 
-    L, M = LinearFEM().assemble(mesh)
-    pairs = eigen.laplace_eigenpairs(L, M, min(k, L.shape[0] - 1), vectors=True, include_zero=True,
-                                     what="LinearFEM", where=f"on this mesh of {len(mesh.verts)} points")
-    return pairs.eigenvalues, pairs.eigenvectors, pairs.M
+    return LinearFEM(mass="lumped")
+
+
+def spectral_basis(mesh, k: int, discretization: Discretization | None = None, name: str = "the mesh") -> Basis:
+    """The first ``k`` eigenpairs (the constant included) of ``discretization`` (default
+    :func:`default_discretization`) on ``mesh`` scaled to unit area. Errors name the mesh (``name``)."""
+    from scipy import sparse
+
+    from hearshape import eigen, fem
+    from hearshape.shapes import Mesh
+
+    disc = discretization or default_discretization()
+    try:
+        if not isinstance(mesh, Mesh):
+            raise InvalidShapeError(f"expected a mesh, got a {mesh.noun}")
+        if not mesh.area > 0:
+            raise InvalidShapeError("the mesh has no area")
+        verts = (mesh.verts - mesh.verts.mean(axis=0)) / np.sqrt(mesh.area)
+        unit = Mesh(verts, mesh.faces)
+        L, M = disc.assemble(unit)
+        pairs = eigen.laplace_eigenpairs(L, M, min(k, L.shape[0] - 1), vectors=True, include_zero=True,
+                                         what=disc.name, where=f"on this mesh of {len(verts)} points")
+    except HearshapeError as exc:
+        raise type(exc)(f"{name}: {exc}") from None
+    V = len(verts)
+    if L.shape[0] == V:
+        mass = sparse.csr_array(pairs.M)
+    else:
+        _, M1, _ = fem.assemble(unit.verts, unit.faces, 1)
+        mass = sparse.diags_array(np.asarray(M1.sum(axis=1)).ravel(), format="csr")
+    return Basis(unit, pairs.eigenvalues, np.ascontiguousarray(pairs.eigenvectors[:V]), mass)
 
 
 def spectral_descriptors(evals: np.ndarray, evecs: np.ndarray, n: int = 16) -> np.ndarray:
@@ -31,124 +92,265 @@ def spectral_descriptors(evals: np.ndarray, evecs: np.ndarray, n: int = 16) -> n
     return d / np.sqrt((d**2).mean(axis=0, keepdims=True)).clip(1e-12)
 
 
-def fmap_from_descriptors(basis_src, basis_dst, desc_src, desc_dst, k: int, alpha: float = 1e-3) -> np.ndarray:
-    """The (k, k) functional map from src to dst preserving descriptors and commuting with the Laplacians.
-
-    Row by row in closed form: ``min |C a - b|^2 + alpha sum_j (mu_i - lam_j)^2 C_ij^2``.
-    """
-    lam, U, M = basis_src
-    mu, W, N = basis_dst
-    a = U[:, :k].T @ (M @ desc_src)  # (k, p) descriptor coefficients
-    b = W[:, :k].T @ (N @ desc_dst)
-    scale = max(lam[k - 1], mu[k - 1]) ** 2
-    C = np.empty((k, k))
-    AAT = a @ a.T
-    for i in range(k):
-        reg = alpha * np.diag((mu[i] - lam[:k]) ** 2) / scale * np.trace(AAT) / k
-        C[i] = np.linalg.solve(AAT + reg, a @ b[i])
-    return C
-
-
-def zoomout(p2p_ab: np.ndarray, basis_a, basis_b, k_init: int, k_final: int) -> np.ndarray:
-    """ZoomOut (spectral upsampling, pyfmaps) of a vertex map a -> b, from k_init to k_final eigenfunctions."""
-    from pyFM.refine.zoomout import zoomout_refine
+def orientation_residual(fm, p2p: np.ndarray, k: int = 20, n_descriptors: int | None = None) -> float:
+    """How far the point map ``p2p`` (pyfmaps' p2p_21) is from preserving orientation: with ``C`` its
+    (k, k) functional map and ``O_i`` each descriptor's orientation operator ``<n x grad d_i, grad .>``
+    in each basis, ``sum_i |C O1_i - O2_i C|^2 / sum_i (|C O1_i|^2 + |O2_i C|^2)``; 0 for a map that
+    carries every operator over, higher for an orientation-reversing (mirrored) one. Over the
+    first ``n_descriptors`` descriptors (default all)."""
     from pyFM.spectral import p2p_to_FM
 
-    _, U_a, M_a = basis_a
-    _, U_b, _ = basis_b
-    k_final = min(k_final, U_a.shape[1], U_b.shape[1])
-    k_init = min(k_init, k_final)
-    fm_ba = p2p_to_FM(p2p_ab, U_b[:, :k_init], U_a[:, :k_init], A2=M_a)  # functions on b to functions on a
-    if k_final == k_init:
-        from pyFM.spectral import FM_to_p2p
+    m1, m2 = fm.mesh1, fm.mesh2
+    k = min(k, m1.eigenvectors.shape[1], m2.eigenvectors.shape[1])
+    C = p2p_to_FM(p2p, m1.eigenvectors[:, :k], m2.eigenvectors[:, :k], A2=m2.mass)
+    num = den = 0.0
+    for i in range(min(fm.descr1.shape[1], n_descriptors or fm.descr1.shape[1])):
+        ops = []
+        for m, d in ((m1, fm.descr1[:, i]), (m2, fm.descr2[:, i])):
+            U = m.eigenvectors[:, :k]
+            ops.append(U.T @ (m.mass @ (m.orientation_op(m.gradient(d)) @ U)))
+        num += np.square(C @ ops[0] - ops[1] @ C).sum()
+        den += np.square(C @ ops[0]).sum() + np.square(ops[1] @ C).sum()
+    return float(num / max(den, 1e-300))
 
-        return FM_to_p2p(fm_ba, U_b[:, :k_init], U_a[:, :k_init])
-    _, p2p = zoomout_refine(fm_ba, U_b[:, :k_final], U_a[:, :k_final], nit=k_final - k_init, step=1, A2=M_a,
-                            return_p2p=True)
-    return np.asarray(p2p, dtype=np.int64)
+
+def landmark_miss(b, p2p: np.ndarray, landmarks: np.ndarray) -> float:
+    """Mean geodesic distance on ``b`` between where ``p2p`` sends each landmark of the first mesh and
+    its given match, over sqrt(area)."""
+    import potpourri3d as pp3d
+
+    solver = pp3d.MeshHeatMethodDistanceSolver(np.asarray(b.verts), np.asarray(b.faces))
+    d = [solver.compute_distance(int(j))[p2p[i]] for i, j in landmarks]
+    return float(np.mean(d) / np.sqrt(b.area))
+
+
+def read_landmarks(path: str | Path, n_first: int | None = None, n_second: int | None = None) -> np.ndarray:
+    """A landmarks file: one pair of vertex indices per line (first mesh, then second), whitespace or
+    commas between; ``#`` starts a comment. Returns (p, 2) int64, checked with :func:`check_landmarks`."""
+    p = Path(path)
+    if not p.is_file():
+        raise ShapeIOError(f"{p}: no such landmarks file")
+    rows = []
+    for i, line in enumerate(p.read_text().splitlines(), 1):
+        line = line.split("#", 1)[0].replace(",", " ").split()
+        if not line:
+            continue
+        if len(line) != 2:
+            raise ShapeIOError(f"{p}, line {i}: expected two vertex indices (first mesh, second mesh), got {len(line)} values")
+        try:
+            rows.append([int(v) for v in line])
+        except ValueError:
+            raise ShapeIOError(f"{p}, line {i}: expected two integer vertex indices, got {' '.join(line)!r}") from None
+    if not rows:
+        raise ShapeIOError(f"{p}: no landmark pairs in the file")
+    return check_landmarks(np.asarray(rows), n_first, n_second, where=str(p))
+
+
+def check_landmarks(landmarks, n_first: int | None = None, n_second: int | None = None, where: str = "landmarks") -> np.ndarray:
+    """(p, 2) vertex indices, first mesh then second, each within its mesh's vertex count."""
+    lm = np.asarray(landmarks)
+    if lm.ndim != 2 or lm.shape[1] != 2 or len(lm) == 0:
+        raise InvalidOptionError(f"{where}: expected pairs of vertex indices, shape (p, 2) (first mesh, second mesh), "
+                                 f"got shape {lm.shape}")
+    if not np.issubdtype(lm.dtype, np.integer):
+        if not np.all(np.isfinite(lm)) or not np.all(lm == np.round(lm)):
+            raise InvalidOptionError(f"{where}: vertex indices should be integers")
+        lm = lm.astype(np.int64)
+    for col, n, which in ((0, n_first, "first"), (1, n_second, "second")):
+        if n is None:
+            continue
+        bad = np.flatnonzero((lm[:, col] < 0) | (lm[:, col] >= n))
+        if len(bad):
+            raise InvalidOptionError(f"{where}: landmark {bad[0] + 1} names vertex {lm[bad[0], col]} of the {which} mesh, "
+                                     f"which has {n} vertices (indices 0 to {n - 1})")
+    return lm.astype(np.int64)
 
 
 class Match(Task):
     """A dense map between two meshes of any connectivity and resolution: each vertex of the first to a vertex of the second.
 
-    ``method="hearshape"``: each shape is recovered in the template's connectivity from its spectrum
-    (``model.shape_of``), which puts the two in correspondence through the template; each vertex of
-    A goes to the nearest vertex of its recovery, across to the same template vertex of B's
-    recovery, and to the nearest vertex of B; then ZoomOut refines the map. Baselines, without a
-    model: ``"descriptors"`` (nearest neighbours in heat and wave kernel signatures) and ``"fmap"``
-    (a functional map from those descriptors, then ZoomOut). Eigenpairs come from hearshape's
-    LinearFEM, descriptors and ZoomOut from pyfmaps. The result's array ``p2p`` (V_a,) holds, for
-    each vertex of the first mesh, its match on the second.
+    ``method="fmap"``: a functional map (pyfmaps' pipeline, Ovsjanikov et al. 2012, on hearshape's
+    eigenpairs of both meshes scaled to unit area): wave or heat kernel signatures (and, with
+    landmarks, the signatures of each landmark), solved for the ``k_init``-sized map that preserves
+    them, commutes with both Laplacians and with the descriptors, and preserves orientation (Ren et
+    al. 2018); then ZoomOut (Melzi et al. 2019) to ``k_final``. One map size is a gamble on
+    near-symmetric shapes (a left-right flip preserves every intrinsic descriptor), so a map is solved
+    at each size of ``k_init``, each is refined, and the one whose point map best commutes with the
+    descriptors' orientation operators is kept (each refined by ZoomOut on 1000 farthest-point
+    samples of each mesh and compared at 20 eigenfunctions; the chosen one is then refined on every
+    vertex). ``"hearshape"``: each shape is recovered in the template's connectivity from its
+    spectrum (``model.shape_of``), which puts the two in correspondence through the template; then
+    ZoomOut. ``"descriptors"``: nearest neighbours in heat and wave kernel signatures (a baseline).
+    ``"auto"``: ``hearshape`` when a model is given, else ``fmap``. Landmarks (``--landmarks FILE``:
+    pairs of vertex indices, first mesh then second) guide ``fmap`` and are kept exactly in the map;
+    with them, the map refined to 50 eigenfunctions and the one refined to ``k_final`` are compared,
+    and the one nearer the landmarks is kept. The result's array ``p2p`` (V_a,) holds, for each
+    vertex of the first mesh, its match on the second.
 
     Parameters
     ----------
-    method : ``hearshape`` (through the model's template) or a baseline
+    method : ``fmap``, ``hearshape`` (through the model's template), ``descriptors`` or ``auto``
+    discretization : the Laplacian of both meshes, default LinearFEM with lumped mass (CubicFEM: its eigenfunctions at the vertices)
     refine : ZoomOut refinement of the map
-    k_init : eigenfunctions where ZoomOut starts
-    k_final : eigenfunctions where it ends
+    k_init : sizes of the initial functional maps tried (``fmap``; each refined by ZoomOut, the one that best commutes with the orientation operators is kept); ``hearshape`` starts ZoomOut at the smallest
+    k_final : eigenfunctions where ZoomOut ends
+    descriptor : ``WKS`` (wave kernel signature) or ``HKS`` (heat kernel signature), for ``fmap``
+    n_descriptors : energies (or times) of the signature, of which every ``subsample_step``-th is kept
+    subsample_step : keep every this-many-th descriptor
+    w_descr : weight of descriptor preservation
+    w_lap : weight of Laplacian commutativity
+    w_dcomm : weight of descriptor commutativity
+    w_orient : weight of the orientation-preserving term (0 turns it off)
     """
 
     command = "match"
     needs_model = "optional"
+    discretization_default = {"class_path": "hearshape.plugins.discretizations.linear_fem.LinearFEM", "init_args": {"mass": "lumped"}}
     out_help = "the map (.npz: p2p, for each vertex of the first, its match on the second)"
 
-    def __init__(self, method: Literal["hearshape", "descriptors", "fmap"] = "hearshape", refine: bool = True,
-                 k_init: int = 20, k_final: int = 60):
+    def __init__(self, method: Literal["auto", "fmap", "hearshape", "descriptors"] = "auto",
+                 discretization: Optional[Discretization] = None, refine: bool = True,
+                 k_init: list[int] = [10, 15, 20, 25, 35], k_final: int = 100,  # noqa: B006
+                 descriptor: Literal["WKS", "HKS"] = "WKS", n_descriptors: int = 100, subsample_step: int = 5,
+                 w_descr: float = 1.0, w_lap: float = 1e-2, w_dcomm: float = 1e-1, w_orient: float = 1.0):
         if method not in METHODS:
             raise InvalidOptionError(f"method should be one of {METHODS}, got {method!r}")
-        self.method, self.refine = method, bool(refine)
-        self.k_init = check_positive("k_init", k_init, 2)
-        self.k_final = check_positive("k_final", k_final, self.k_init)
+        if descriptor not in DESCRIPTORS:
+            raise InvalidOptionError(f"descriptor should be one of {DESCRIPTORS}, got {descriptor!r}")
+        if discretization is not None:
+            from hearshape.spectrum import resolve_discretization
 
-    def __call__(self, model, a, b) -> Result:
-        """``model``: anything with ``shape_of(mesh) -> (V, 3)`` (a trained model), or None for a baseline."""
-        from scipy.spatial import cKDTree
+            discretization = resolve_discretization(discretization)
+        self.method, self.discretization, self.refine, self.descriptor = method, discretization, bool(refine), descriptor
+        k_init = [k_init] if isinstance(k_init, int) else list(k_init)
+        if not k_init:
+            raise InvalidOptionError("k_init should name at least one size of the initial map, got []")
+        self.k_init = [check_positive("k_init", k, 2) for k in k_init]
+        self.k_final = check_positive("k_final", k_final, max(self.k_init))
+        self.n_descriptors = check_positive("n_descriptors", n_descriptors)
+        self.subsample_step = check_positive("subsample_step", subsample_step)
+        for name, w in (("w_descr", w_descr), ("w_lap", w_lap), ("w_dcomm", w_dcomm), ("w_orient", w_orient)):
+            if not np.isfinite(w) or w < 0:
+                raise InvalidOptionError(f"{name} should be a number of at least 0, got {w!r}")
+        if w_descr + w_lap + w_dcomm + w_orient <= 0:
+            raise InvalidOptionError("at least one of w_descr, w_lap, w_dcomm and w_orient should be positive")
+        self.w_descr, self.w_lap, self.w_dcomm, self.w_orient = float(w_descr), float(w_lap), float(w_dcomm), float(w_orient)
 
+    def _refine(self, fm, C, k_final: int, subsample=None, steps: int | None = None):
+        """ZoomOut of the (k, k) map ``C`` to ``k_final`` when ``refine`` is on: one eigenfunction a step, or
+        in ``steps`` steps; on the vertices ``subsample`` of each mesh, when given."""
+        from pyFM.refine import mesh_zoomout_refine
+
+        k = C.shape[1]
+        if not (self.refine and k_final > k):
+            return C
+        step = 1 if steps is None else max(1, -(-(k_final - k) // steps))
+        return mesh_zoomout_refine(C, fm.mesh1, fm.mesh2, (k_final - k) // step, step=step, subsample=subsample)
+
+    def basis_discretization(self) -> Discretization:
+        """The discretization of both meshes' eigenpairs: the option, or :func:`default_discretization`."""
+        return self.discretization or default_discretization()
+
+    def __call__(self, model, a, b, landmarks=None, names: tuple[str, str] = ("the first mesh", "the second mesh")) -> Result:
+        """``model``: anything with ``shape_of(mesh) -> (V, 3)`` (a trained model), or None;
+        ``landmarks``: (p, 2) vertex indices, first mesh then second, or None."""
         from hearshape.shapes import Mesh
 
-        if self.method == "hearshape" and model is None:
-            raise InvalidOptionError("method 'hearshape' needs a model (--model NAME_OR_CKPT); the baselines need none")
+        method = self.method if self.method != "auto" else ("hearshape" if model is not None else "fmap")
+        if method == "hearshape" and model is None:
+            raise InvalidOptionError("method 'hearshape' needs a model (--model NAME_OR_CKPT); 'fmap' and 'descriptors' need none")
         a, b = as_shape(a), as_shape(b)
-        for name, s in (("first", a), ("second", b)):
+        for which, s in (("first", a), ("second", b)):
             if not isinstance(s, Mesh):
-                raise InvalidShapeError(f"match takes two meshes; the {name} is a {s.noun}")
-        basis_a = laplacian_basis(a, self.k_final)
-        basis_b = laplacian_basis(b, self.k_final)
-        if self.method == "hearshape":
-            ra, rb = model.shape_of(a), model.shape_of(b)
-            to_template = cKDTree(ra).query(a.verts)[1]  # a's vertex -> template vertex
-            p2p = cKDTree(b.verts).query(rb[to_template])[1]  # -> the same template vertex on b's recovery -> b
-        else:
-            da = spectral_descriptors(basis_a[0], basis_a[1])
-            db = spectral_descriptors(basis_b[0], basis_b[1])
-            if self.method == "descriptors":
-                p2p = cKDTree(db).query(da)[1]
-            else:
-                from pyFM.spectral import FM_to_p2p
+                raise InvalidShapeError(f"match takes two meshes; the {which} is a {s.noun}")
+        if landmarks is not None:
+            landmarks = check_landmarks(landmarks, len(a.verts), len(b.verts))
+            if method != "fmap":
+                raise InvalidOptionError(f"landmarks guide method 'fmap'; method {method!r} does not read them")
+        k = max(self.k_final, 128 if method == "fmap" else 0)  # pyfmaps' signatures read up to 128 eigenpairs
+        basis_a = spectral_basis(a, k, self.basis_discretization(), names[0])
+        basis_b = spectral_basis(b, k, self.basis_discretization(), names[1])
+        k_final = min(self.k_final, basis_a.evecs.shape[1], basis_b.evecs.shape[1])
+        if method == "descriptors":
+            from scipy.spatial import cKDTree
 
-                C_ab = fmap_from_descriptors(basis_a, basis_b, da, db, self.k_init)  # a -> b on coefficients
-                # a vertex map a -> b comes from the map of functions b -> a: its transpose, for an isometry-like pair
-                p2p = FM_to_p2p(C_ab.T, basis_b[1][:, : self.k_init], basis_a[1][:, : self.k_init])
+            da = spectral_descriptors(basis_a.evals, basis_a.evecs)
+            db = spectral_descriptors(basis_b.evals, basis_b.evecs)
+            p2p = cKDTree(db).query(da)[1]
+            chosen = None
+        else:
+            from pyFM.functional import FunctionalMapping
+            from pyFM.spectral import p2p_to_FM
+
+            fm = FunctionalMapping(basis_b.trimesh(), basis_a.trimesh())  # pyfmaps' p2p_21: each vertex of a to b
+            if method == "fmap":
+                k_descr = min(128, basis_a.evecs.shape[1], basis_b.evecs.shape[1])
+                fm.preprocess(n_descr=self.n_descriptors, descr_type=self.descriptor, subsample_step=self.subsample_step,
+                              landmarks=None if landmarks is None else landmarks[:, ::-1], k_process=k_descr, k_descr=k_descr)
+                candidates = []
+                for k in sorted({min(k, k_final) for k in self.k_init}):
+                    fm.fit(K=(k, k), w_descr=self.w_descr, w_lap=self.w_lap, w_dcomm=self.w_dcomm, w_orient=self.w_orient)
+                    candidates.append((k, fm.FM_12))
+            else:
+                from scipy.spatial import cKDTree
+
+                ra, rb = model.shape_of(a), model.shape_of(b)
+                to_template = cKDTree(ra).query(a.verts)[1]  # a's vertex -> template vertex
+                p2p = cKDTree(b.verts).query(rb[to_template])[1]  # -> the same template vertex on b's recovery -> b
+                k = min(min(self.k_init), k_final)
+                candidates = [(k, p2p_to_FM(p2p, basis_b.evecs[:, :k], basis_a.evecs[:, :k], A2=basis_a.mass))]
+            chosen, C = candidates[0]
+            if len(candidates) > 1:  # a symmetric flip commutes with the Laplacians, not with the orientation
+                n_own = -(-self.n_descriptors // self.subsample_step)  # the shapes' own signatures, not the landmarks'
+                sub = None
+                if max(len(a.verts), len(b.verts)) > SELECT_POINTS:  # candidates refined on farthest-point samples
+                    sub = (fm.mesh1.farthest_point_sampling(SELECT_POINTS), fm.mesh2.farthest_point_sampling(SELECT_POINTS))
+                residuals = [orientation_residual(fm, fm.get_p2p(FM=self._refine(fm, C, k_final, sub, SELECT_STEPS)),
+                                                  n_descriptors=n_own) for _, C in candidates]
+                chosen, C = candidates[int(np.argmin(residuals))]
+            if landmarks is not None and self.refine and k_final > max(LANDMARK_CHECK_AT, C.shape[1]):
+                # ZoomOut's last eigenfunctions can drift from the user's landmarks on shapes far from
+                # isometric: stop where the map agrees with them best (ties go to more eigenfunctions)
+                early = self._refine(fm, C, LANDMARK_CHECK_AT)
+                maps = [fm.get_p2p(FM=early), fm.get_p2p(FM=self._refine(fm, early, k_final))]
+                misses = [landmark_miss(b, m, landmarks) for m in maps]
+                p2p = maps[int(misses[1] > misses[0])]
+            else:
+                p2p = fm.get_p2p(FM=self._refine(fm, C, k_final))
         p2p = np.asarray(p2p, dtype=np.int64)
-        if self.refine and self.method != "descriptors":
-            p2p = zoomout(p2p, basis_a, basis_b, self.k_init, self.k_final)
+        if landmarks is not None:
+            p2p[landmarks[:, 0]] = landmarks[:, 1]
 
         def draw(path):
             from hearshape.figures import correspondence_figure
 
             correspondence_figure(a, b, p2p, path)
 
-        return Result("Match", arrays={"p2p": p2p}, draw=draw,
-                      message=f"{len(p2p)} vertices matched to {len(b.verts)} ({self.method})")
+        extra = "" if landmarks is None else f", {len(landmarks)} landmarks"
+        return Result("Match", arrays={"p2p": p2p}, draw=draw, info={"method": method, "k_init": chosen, "k_final": k_final},
+                      message=f"{len(p2p)} vertices matched to {len(b.verts)} ({method}{extra})")
 
     @classmethod
     def add_inputs(cls, parser) -> None:
         parser.add_argument("first", help="the mesh whose vertices are matched")
         parser.add_argument("second", help="the mesh they are matched to")
+        parser.add_argument("--landmarks", type=Optional[str], default=None,
+                            help="a text file of vertex index pairs, one per line: first mesh, then second")
 
     @classmethod
     def inputs(cls, cfg, model) -> tuple:
-        return (as_shape(cfg.first), as_shape(cfg.second))
+        out = []
+        for which, path in (("first", cfg.first), ("second", cfg.second)):
+            try:
+                out.append(as_shape(path))
+            except HearshapeError as exc:
+                raise type(exc)(f"the {which} mesh, {path}: {exc}") from None
+        return tuple(out)
+
+    @classmethod
+    def input_options(cls, cfg) -> dict:
+        return {"names": (f"the first mesh, {cfg.first}", f"the second mesh, {cfg.second}"),
+                "landmarks": None if cfg.landmarks is None else read_landmarks(cfg.landmarks)}
 
 
 def geodesic_errors(p2p: np.ndarray, truth: np.ndarray, mesh) -> np.ndarray:

@@ -7,8 +7,12 @@ from typing import Optional
 
 import numpy as np
 
+from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
-from hearshape.task import Result, Task, as_input, check_positive, confidence_report, read_input, template_shape
+from hearshape.task import (
+    Result, Task, as_input, check_positive, confidence_report, read_input, reads_spectra,
+    resolve_optional_discretization, template_shape,
+)
 
 
 class Recover(Task):
@@ -22,14 +26,17 @@ class Recover(Task):
     Parameters
     ----------
     workers : processes computing the spectra of several meshes (cached, with a progress bar)
+    discretization : where the spectra of meshes come from (default: the model's own, with which it was trained); a different one is warned of
     """
 
     command = "recover"
     out_help = "the recovered shape (.ply, .obj, .off, .npz); with several inputs, a new folder of them"
 
-    def __init__(self, workers: int = 1):
+    def __init__(self, workers: int = 1, discretization: Optional[Discretization] = None):
         self.workers = check_positive("workers", workers)
+        self.discretization = resolve_optional_discretization(discretization)
 
+    @reads_spectra
     def __call__(self, model, *inputs, names: Optional[list[str]] = None, vertices: Optional[list] = None) -> Result:
         import torch
 

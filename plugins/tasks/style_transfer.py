@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+from typing import Optional
+
+from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
-from hearshape.task import Result, Task, as_input, check_positive, template_shape
+from hearshape.task import (
+    Result, Task, as_input, check_positive, reads_spectra, resolve_optional_discretization, template_shape,
+)
 
 
 class StyleTransfer(Task):
@@ -18,16 +23,19 @@ class StyleTransfer(Task):
     ----------
     steps : Adam steps on the latent code
     lr : Adam's learning rate
+    discretization : where the spectra of meshes come from (default: the model's own, with which it was trained); a different one is warned of
     """
 
     command = "style-transfer"
 
-    def __init__(self, steps: int = 300, lr: float = 1e-2):
+    def __init__(self, steps: int = 300, lr: float = 1e-2, discretization: Optional[Discretization] = None):
+        self.discretization = resolve_optional_discretization(discretization)
         self.steps = check_positive("steps", steps)
         if not lr > 0:
             raise InvalidOptionError(f"lr should be positive, got {lr}")
         self.lr = float(lr)
 
+    @reads_spectra
     def __call__(self, model, pose, style) -> Result:
         import torch
 

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from hearshape.task import Result, Task, as_shape, confidence_report, template_shape
+from typing import Optional
+
+from hearshape.discretization import Discretization
+from hearshape.task import (
+    Result, Task, as_shape, confidence_report, reads_spectra, resolve_optional_discretization,
+    template_shape,
+)
 
 
 class SuperResolution(Task):
@@ -10,14 +16,19 @@ class SuperResolution(Task):
 
     Its spectrum (the model's discretization, k and normalization), then ``D(pi(lam))``; a point
     cloud goes through the point encoder, ``D(E(P))``, as in every task.
+
+    Parameters
+    ----------
+    discretization : where the spectra of meshes come from (default: the model's own, with which it was trained); a different one is warned of
     """
 
     command = "superres"
     out_help = "the template-resolution mesh (.ply)"
 
-    def __init__(self):
-        pass
+    def __init__(self, discretization: Optional[Discretization] = None):
+        self.discretization = resolve_optional_discretization(discretization)
 
+    @reads_spectra
     def __call__(self, model, shape) -> Result:
         from hearshape.shapes import Mesh
 
