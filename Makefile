@@ -36,6 +36,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/alignment.py
 	$(BIN)/python benchmarks/scans.py
 	$(BIN)/python benchmarks/confidence.py  # after make demo: it reads runs/demo/model.ckpt
+	$(BIN)/python benchmarks/cycle.py
+	$(BIN)/python benchmarks/matching.py  # add --pyfm-landmarks PATH for the lion-to-cat row
 
 # the paper's model on a CoMA-like family, the paper's recipe and hearshape's, seen and unseen remeshers:
 # about 20 minutes of spectra and 2 x 25 of training; benchmarks/recipes.py is the table of recipes tried

@@ -2,14 +2,17 @@
 reconstruction + cubic FEM, from full samples and from one- and three-view scans with and without
 depth noise; writes its section of docs/benchmarks.md.
 
-    python benchmarks/scans.py [--n-eval 12] [--steps 2000]
+    python benchmarks/scans.py [--family demo|coma] [--n-eval 12] [--steps 2000]
 
-The demo's synthetic family (600 training shapes); a PointNet model trained with
+``--family demo``: the demo's synthetic family (600 training shapes); ``--family coma``: the
+CoMA-like family on the real face (600 training shapes, 40 held out, cubic FEM, as in
+benchmarks/coma_like.py). A PointNet model trained with
 ``point_sampling="mixed"`` (per shape, Poisson-disk samples or a scan of 1 to 3 random views with
 0.5% depth noise) for ``--steps`` steps. On ``--n-eval`` held-out shapes, each input (500 Poisson-disk samples; a
 one-view and a three-view scan, at noise 0 and 0.5% of the shape's size) gets a spectrum by three
 routes: the model's rho(E(P)), the PointCloudLaplacian of the same points, and CubicFEM of the
-mesh that ``hearshape.reconstruct`` rebuilds from them. Error: the sum over k of relative errors
+mesh that ``hearshape.reconstruct`` rebuilds from them, beside the nearest neighbour (the spectrum
+of the training shape nearest to the points in Chamfer distance). Error: the sum over k of relative errors
 against the true surface's cubic FEM spectrum.
 """
 
@@ -24,27 +27,36 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from spectra import machine, write_section  # noqa: E402
 
-BEGIN, END = "<!-- scans:begin -->", "<!-- scans:end -->"
+MARKERS = {"demo": ("<!-- scans:begin -->", "<!-- scans:end -->"),
+           "coma": ("<!-- scans-coma:begin -->", "<!-- scans-coma:end -->")}
+FAMILY = {"demo": "the demo family", "coma": "the CoMA-like face"}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--family", choices=sorted(MARKERS), default="demo")
     ap.add_argument("--n-eval", type=int, default=12)
     ap.add_argument("--steps", type=int, default=2000)
     args = ap.parse_args()
     import hearshape
     from hearshape.demo import train
-    from hearshape.evaluate import spectrum_error
+    from hearshape.evaluate import NearestNeighbour, spectrum_error
     from hearshape.registry import default_registry
     from hearshape.shapes import Mesh, PointCloud
 
-    data = default_registry().create("dataset", "SyntheticShapes", n_train=600, n_test=48, batch_size=16,
-                                     point_sampling="mixed", scan_views=3, scan_noise=0.005)
-    data.setup("fit")
-    out = Path("runs/bench-scans")
+    points = {"point_sampling": "mixed", "scan_views": 3, "scan_noise": 0.005}
+    if args.family == "coma":
+        from coma_like import face_family
+
+        data = face_family(600, 40, **points)
+    else:
+        data = default_registry().create("dataset", "SyntheticShapes", n_train=600, n_test=48, batch_size=16, **points)
+        data.setup("fit")
+    out = Path(f"runs/bench-scans-{args.family}")
     out.mkdir(parents=True, exist_ok=True)
     model = train(data, encoder="PointNetEncoder", max_steps=args.steps, out=out, name="scans", progress=False)
     c = data.collection
+    nn = NearestNeighbour(data.evals["train"], c.train)
     n_points = c.train_points.shape[1]
     k = data.k
     rows: dict[str, dict[str, list[float]]] = {}
@@ -59,8 +71,10 @@ def main() -> None:
                 idx = np.random.default_rng(i).choice(s.n_points, n_points, replace=s.n_points < n_points)
                 inputs[f"{views}-view scan, noise {100 * noise:g}%"] = PointCloud(s.points[idx])
         for name, pts in inputs.items():
-            r = rows.setdefault(name, {"model": [], "point-cloud Laplacian": [], "reconstruction + CubicFEM": []})
+            r = rows.setdefault(name, {"model": [], "point-cloud Laplacian": [], "reconstruction + CubicFEM": [],
+                                       "nearest neighbour": []})
             r["model"].append(spectrum_error(model.spectrum_of(pts)[None], truth[None]))
+            r["nearest neighbour"].append(spectrum_error(nn.estimate_spectrum(pts.points[None]), truth[None]))
             pcl = hearshape.spectrum(pts, "PointCloudLaplacian", k=k).eigenvalues
             r["point-cloud Laplacian"].append(spectrum_error(pcl[None], truth[None]))
             try:
@@ -75,18 +89,19 @@ def main() -> None:
         f"| {name} | " + " | ".join(f"{np.mean(v):.3g}" for v in r.values()) + f" | {np.mean(r['model']) / base:.2f}x |"
         for name, r in rows.items())
     one = float(np.mean(rows["1-view scan, noise 0%"]["model"])) / base
-    section = f"""{BEGIN}
-`python benchmarks/scans.py --n-eval {args.n_eval} --steps {args.steps}` on {machine()}: a PointNet model of the demo family trained on a mix of Poisson-disk
+    begin, end = MARKERS[args.family]
+    section = f"""{begin}
+`python benchmarks/scans.py --family {args.family} --n-eval {args.n_eval} --steps {args.steps}` on {machine()}: a PointNet model of {FAMILY[args.family]} trained on a mix of Poisson-disk
 samples and 1- to 3-view scans with 0.5% depth noise; the sum over k = {k} of relative eigenvalue errors on {args.n_eval} held-out shapes, mean,
 {n_points} points per input.
 
-| input | model rho(E(P)) | point-cloud Laplacian | reconstruction + CubicFEM | model against full samples |
-|---|---|---|---|---|
+| input | model rho(E(P)) | point-cloud Laplacian | reconstruction + CubicFEM | nearest neighbour | model against full samples |
+|---|---|---|---|---|---|
 {table}
 
 The model errs {one:.2f}x on one-view scans what it errs on full samples (goal at most 1.2x).
-{END}"""
-    write_section(section, BEGIN, END, heading="Spectra from scans")
+{end}"""
+    write_section(section, begin, end, heading=f"Spectra from scans, {FAMILY[args.family]}")
     print(section)
 
 

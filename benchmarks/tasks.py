@@ -171,21 +171,9 @@ def main(argv=None) -> int:
 
 
 def _plot_curves(curves, path) -> None:
-    import matplotlib
+    from hearshape.figures import matching_curves_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 3.4), dpi=120)
-    for name, (t, frac) in curves.items():
-        ax.plot(t, frac, label=name)
-    ax.set_xlabel("geodesic error / sqrt(area)")
-    ax.set_ylabel("fraction of matches")
-    ax.set_title("Matching 1000- to 500-vertex remeshes")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    matching_curves_figure(curves, path, title="Matching 1000- to 500-vertex remeshes")
 
 
 def write_doc(r: dict, args) -> None:
