@@ -14,9 +14,7 @@ from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeErr
 from hearshape.task import Result, Task, as_shape, check_positive
 
 METHODS = ("auto", "fmap", "hearshape", "descriptors")
-SELECT_POINTS = 1000  # the candidate maps are refined on this many farthest-point samples of each mesh,
-LANDMARK_CHECK_AT = 50  # with landmarks, the map refined this far and to k_final: the one that misses them less
-SELECT_STEPS = None  # in this many ZoomOut steps (None: one eigenfunction a step), then compared
+SELECT_POINTS = 1000  # the candidate maps are refined on this many farthest-point samples of each mesh, then compared
 DESCRIPTORS = ("WKS", "HKS")
 
 
@@ -114,16 +112,6 @@ def orientation_residual(fm, p2p: np.ndarray, k: int = 20, n_descriptors: int | 
     return float(num / max(den, 1e-300))
 
 
-def landmark_miss(b, p2p: np.ndarray, landmarks: np.ndarray) -> float:
-    """Mean geodesic distance on ``b`` between where ``p2p`` sends each landmark of the first mesh and
-    its given match, over sqrt(area)."""
-    import potpourri3d as pp3d
-
-    solver = pp3d.MeshHeatMethodDistanceSolver(np.asarray(b.verts), np.asarray(b.faces))
-    d = [solver.compute_distance(int(j))[p2p[i]] for i, j in landmarks]
-    return float(np.mean(d) / np.sqrt(b.area))
-
-
 def read_landmarks(path: str | Path, n_first: int | None = None, n_second: int | None = None) -> np.ndarray:
     """A landmarks file: one pair of vertex indices per line (first mesh, then second), whitespace or
     commas between; ``#`` starts a comment. Returns (p, 2) int64, checked with :func:`check_landmarks`."""
@@ -182,10 +170,8 @@ class Match(Task):
     spectrum (``model.shape_of``), which puts the two in correspondence through the template; then
     ZoomOut. ``"descriptors"``: nearest neighbours in heat and wave kernel signatures (a baseline).
     ``"auto"``: ``hearshape`` when a model is given, else ``fmap``. Landmarks (``--landmarks FILE``:
-    pairs of vertex indices, first mesh then second) guide ``fmap`` and are kept exactly in the map;
-    with them, the map refined to 50 eigenfunctions and the one refined to ``k_final`` are compared,
-    and the one nearer the landmarks is kept. The result's array ``p2p`` (V_a,) holds, for each
-    vertex of the first mesh, its match on the second.
+    pairs of vertex indices, first mesh then second) guide ``fmap`` and are kept exactly in the map.
+    The result's array ``p2p`` (V_a,) holds, for each vertex of the first mesh, its match on the second.
 
     Parameters
     ----------
@@ -236,16 +222,15 @@ class Match(Task):
             raise InvalidOptionError("at least one of w_descr, w_lap, w_dcomm and w_orient should be positive")
         self.w_descr, self.w_lap, self.w_dcomm, self.w_orient = float(w_descr), float(w_lap), float(w_dcomm), float(w_orient)
 
-    def _refine(self, fm, C, k_final: int, subsample=None, steps: int | None = None):
-        """ZoomOut of the (k, k) map ``C`` to ``k_final`` when ``refine`` is on: one eigenfunction a step, or
-        in ``steps`` steps; on the vertices ``subsample`` of each mesh, when given."""
+    def _refine(self, fm, C, k_final: int, subsample=None):
+        """ZoomOut of the (k, k) map ``C`` to ``k_final``, one eigenfunction a step, when ``refine`` is on;
+        on the vertices ``subsample`` of each mesh, when given."""
         from pyFM.refine import mesh_zoomout_refine
 
         k = C.shape[1]
         if not (self.refine and k_final > k):
             return C
-        step = 1 if steps is None else max(1, -(-(k_final - k) // steps))
-        return mesh_zoomout_refine(C, fm.mesh1, fm.mesh2, (k_final - k) // step, step=step, subsample=subsample)
+        return mesh_zoomout_refine(C, fm.mesh1, fm.mesh2, k_final - k, step=1, subsample=subsample)
 
     def basis_discretization(self) -> Discretization:
         """The discretization of both meshes' eigenpairs: the option, or :func:`default_discretization`."""
@@ -288,35 +273,27 @@ class Match(Task):
                 fm.preprocess(n_descr=self.n_descriptors, descr_type=self.descriptor, subsample_step=self.subsample_step,
                               landmarks=None if landmarks is None else landmarks[:, ::-1], k_process=k_descr, k_descr=k_descr)
                 candidates = []
-                for k in sorted({min(k, k_final) for k in self.k_init}):
-                    fm.fit(K=(k, k), w_descr=self.w_descr, w_lap=self.w_lap, w_dcomm=self.w_dcomm, w_orient=self.w_orient)
-                    candidates.append((k, fm.FM_12))
+                for size in sorted({min(size, k_final) for size in self.k_init}):
+                    fm.fit(K=(size, size), w_descr=self.w_descr, w_lap=self.w_lap, w_dcomm=self.w_dcomm, w_orient=self.w_orient)
+                    candidates.append((size, fm.FM_12))
             else:
                 from scipy.spatial import cKDTree
 
                 ra, rb = model.shape_of(a), model.shape_of(b)
                 to_template = cKDTree(ra).query(a.verts)[1]  # a's vertex -> template vertex
                 p2p = cKDTree(b.verts).query(rb[to_template])[1]  # -> the same template vertex on b's recovery -> b
-                k = min(min(self.k_init), k_final)
-                candidates = [(k, p2p_to_FM(p2p, basis_b.evecs[:, :k], basis_a.evecs[:, :k], A2=basis_a.mass))]
+                size = min(min(self.k_init), k_final)
+                candidates = [(size, p2p_to_FM(p2p, basis_b.evecs[:, :size], basis_a.evecs[:, :size], A2=basis_a.mass))]
             chosen, C = candidates[0]
             if len(candidates) > 1:  # a symmetric flip commutes with the Laplacians, not with the orientation
                 n_own = -(-self.n_descriptors // self.subsample_step)  # the shapes' own signatures, not the landmarks'
                 sub = None
                 if max(len(a.verts), len(b.verts)) > SELECT_POINTS:  # candidates refined on farthest-point samples
                     sub = (fm.mesh1.farthest_point_sampling(SELECT_POINTS), fm.mesh2.farthest_point_sampling(SELECT_POINTS))
-                residuals = [orientation_residual(fm, fm.get_p2p(FM=self._refine(fm, C, k_final, sub, SELECT_STEPS)),
+                residuals = [orientation_residual(fm, fm.get_p2p(FM=self._refine(fm, C, k_final, sub)),
                                                   n_descriptors=n_own) for _, C in candidates]
                 chosen, C = candidates[int(np.argmin(residuals))]
-            if landmarks is not None and self.refine and k_final > max(LANDMARK_CHECK_AT, C.shape[1]):
-                # ZoomOut's last eigenfunctions can drift from the user's landmarks on shapes far from
-                # isometric: stop where the map agrees with them best (ties go to more eigenfunctions)
-                early = self._refine(fm, C, LANDMARK_CHECK_AT)
-                maps = [fm.get_p2p(FM=early), fm.get_p2p(FM=self._refine(fm, early, k_final))]
-                misses = [landmark_miss(b, m, landmarks) for m in maps]
-                p2p = maps[int(misses[1] > misses[0])]
-            else:
-                p2p = fm.get_p2p(FM=self._refine(fm, C, k_final))
+            p2p = fm.get_p2p(FM=self._refine(fm, C, k_final))
         p2p = np.asarray(p2p, dtype=np.int64)
         if landmarks is not None:
             p2p[landmarks[:, 0]] = landmarks[:, 1]
