@@ -67,11 +67,11 @@ def other_families(n: int = 12) -> list:
     return out
 
 
-def demo_family():
-    """The demo's synthetic family (its spectra cached)."""
+def demo_family(**options):
+    """The demo's synthetic family (its spectra cached); ``options`` go to the data module."""
     from hearshape.registry import default_registry
 
-    data = default_registry().create("dataset", "SyntheticShapes", n_train=600, n_test=48, batch_size=16)
+    data = default_registry().create("dataset", "SyntheticShapes", n_train=600, n_test=48, batch_size=16, **options)
     data.setup("fit")
     return data
 

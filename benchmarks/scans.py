@@ -41,7 +41,6 @@ def main() -> None:
     import hearshape
     from hearshape.demo import train
     from hearshape.evaluate import NearestNeighbour, spectrum_error
-    from hearshape.registry import default_registry
     from hearshape.shapes import Mesh, PointCloud
 
     points = {"point_sampling": "mixed", "scan_views": 3, "scan_noise": 0.005}
@@ -50,8 +49,9 @@ def main() -> None:
 
         data = face_family(600, 40, **points)
     else:
-        data = default_registry().create("dataset", "SyntheticShapes", n_train=600, n_test=48, batch_size=16, **points)
-        data.setup("fit")
+        from confidence import demo_family
+
+        data = demo_family(**points)
     out = Path(f"runs/bench-scans-{args.family}")
     out.mkdir(parents=True, exist_ok=True)
     model = train(data, encoder="PointNetEncoder", max_steps=args.steps, out=out, name="scans", progress=False)

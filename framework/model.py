@@ -95,9 +95,13 @@ class SpectrumSpec:
             if value is not None and value != ours[key]:
                 raise InvalidOptionError(f"{source}: the spectrum's {key} is {value!r}, the model was trained on {ours[key]!r}")
 
-    def describe(self) -> str:
+    def label(self) -> str:
+        """The discretization with its options, ``LinearFEM(mass=consistent, nonmanifold=error)``."""
         opts = ", ".join(f"{k}={v}" for k, v in self.options.items())
-        return f"{self.discretization}({opts}) k={self.k} normalize={self.normalize}"
+        return f"{self.discretization}({opts})"
+
+    def describe(self) -> str:
+        return f"{self.label()} k={self.k} normalize={self.normalize}"
 
 
 def _component(role: str, value) -> Callable[[int, int], torch.nn.Module]:

@@ -260,17 +260,13 @@ def model_discretization(model, discretization):
     use = replace(own, discretization=discretization.name, options=dict(discretization.options))
     warning = None
     if use != own:
-        warning = (f"the model was trained on {own.discretization}({_opts(own.options)}) spectra and reads "
-                   f"{use.discretization}({_opts(use.options)}) ones here: its answers may be off (see the confidence)")
+        warning = (f"the model was trained on {own.label()} spectra and reads {use.label()} ones here: "
+                   "its answers may be off (see the confidence)")
     model.spec = use
     try:
         yield warning
     finally:
         model.spec = own
-
-
-def _opts(options) -> str:
-    return ", ".join(f"{k}={v}" for k, v in dict(options).items())
 
 
 def reads_spectra(call):

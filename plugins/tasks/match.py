@@ -11,7 +11,7 @@ import numpy as np
 
 from hearshape.discretization import Discretization
 from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeError, ShapeIOError
-from hearshape.task import Result, Task, as_shape, check_positive
+from hearshape.task import Result, Task, as_shape, check_positive, resolve_optional_discretization
 
 METHODS = ("auto", "fmap", "hearshape", "descriptors")
 SELECT_POINTS = 1000  # the candidate maps are refined on this many farthest-point samples of each mesh, then compared
@@ -57,13 +57,12 @@ def spectral_basis(mesh, k: int, discretization: Discretization | None = None, n
     :func:`default_discretization`) on ``mesh`` scaled to unit area. Errors name the mesh (``name``)."""
     from scipy import sparse
 
-    from hearshape import eigen, fem
+    from hearshape import eigen
     from hearshape.shapes import Mesh
 
     disc = discretization or default_discretization()
     try:
-        if not isinstance(mesh, Mesh):
-            raise InvalidShapeError(f"expected a mesh, got a {mesh.noun}")
+        disc.check_type(mesh)
         if not mesh.area > 0:
             raise InvalidShapeError("the mesh has no area")
         verts = (mesh.verts - mesh.verts.mean(axis=0)) / np.sqrt(mesh.area)
@@ -74,11 +73,7 @@ def spectral_basis(mesh, k: int, discretization: Discretization | None = None, n
     except HearshapeError as exc:
         raise type(exc)(f"{name}: {exc}") from None
     V = len(verts)
-    if L.shape[0] == V:
-        mass = sparse.csr_array(pairs.M)
-    else:
-        _, M1, _ = fem.assemble(unit.verts, unit.faces, 1)
-        mass = sparse.diags_array(np.asarray(M1.sum(axis=1)).ravel(), format="csr")
+    mass = sparse.csr_array(pairs.M) if L.shape[0] == V else default_discretization().assemble(unit)[1]
     return Basis(unit, pairs.eigenvalues, np.ascontiguousarray(pairs.eigenvectors[:V]), mass)
 
 
@@ -90,25 +85,32 @@ def spectral_descriptors(evals: np.ndarray, evecs: np.ndarray, n: int = 16) -> n
     return d / np.sqrt((d**2).mean(axis=0, keepdims=True)).clip(1e-12)
 
 
-def orientation_residual(fm, p2p: np.ndarray, k: int = 20, n_descriptors: int | None = None) -> float:
+def orientation_operators(fm, k: int = 20, n_descriptors: int | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each descriptor's orientation operator ``<n x grad d_i, grad .>`` in the first ``k`` eigenfunctions
+    of each mesh of the pyfmaps ``FunctionalMapping`` ``fm``: one (k, k) pair per descriptor, over the
+    first ``n_descriptors`` (default all). They depend on the meshes and descriptors only, not on a map."""
+    k = min(k, fm.mesh1.eigenvectors.shape[1], fm.mesh2.eigenvectors.shape[1])
+    out = []
+    for i in range(min(fm.descr1.shape[1], n_descriptors or fm.descr1.shape[1])):
+        pair = []
+        for m, d in ((fm.mesh1, fm.descr1[:, i]), (fm.mesh2, fm.descr2[:, i])):
+            U = m.eigenvectors[:, :k]
+            pair.append(U.T @ (m.mass @ (m.orientation_op(m.gradient(d)) @ U)))
+        out.append(tuple(pair))
+    return out
+
+
+def orientation_residual(fm, p2p: np.ndarray, operators: list[tuple[np.ndarray, np.ndarray]]) -> float:
     """How far the point map ``p2p`` (pyfmaps' p2p_21) is from preserving orientation: with ``C`` its
-    (k, k) functional map and ``O_i`` each descriptor's orientation operator ``<n x grad d_i, grad .>``
-    in each basis, ``sum_i |C O1_i - O2_i C|^2 / sum_i (|C O1_i|^2 + |O2_i C|^2)``; 0 for a map that
-    carries every operator over, higher for an orientation-reversing (mirrored) one. Over the
-    first ``n_descriptors`` descriptors (default all)."""
+    (k, k) functional map and ``(O1_i, O2_i)`` the :func:`orientation_operators`,
+    ``sum_i |C O1_i - O2_i C|^2 / sum_i (|C O1_i|^2 + |O2_i C|^2)``; 0 for a map that carries every
+    operator over, higher for an orientation-reversing (mirrored) one."""
     from pyFM.spectral import p2p_to_FM
 
-    m1, m2 = fm.mesh1, fm.mesh2
-    k = min(k, m1.eigenvectors.shape[1], m2.eigenvectors.shape[1])
-    C = p2p_to_FM(p2p, m1.eigenvectors[:, :k], m2.eigenvectors[:, :k], A2=m2.mass)
-    num = den = 0.0
-    for i in range(min(fm.descr1.shape[1], n_descriptors or fm.descr1.shape[1])):
-        ops = []
-        for m, d in ((m1, fm.descr1[:, i]), (m2, fm.descr2[:, i])):
-            U = m.eigenvectors[:, :k]
-            ops.append(U.T @ (m.mass @ (m.orientation_op(m.gradient(d)) @ U)))
-        num += np.square(C @ ops[0] - ops[1] @ C).sum()
-        den += np.square(C @ ops[0]).sum() + np.square(ops[1] @ C).sum()
+    k = operators[0][0].shape[0]
+    C = p2p_to_FM(p2p, fm.mesh1.eigenvectors[:, :k], fm.mesh2.eigenvectors[:, :k], A2=fm.mesh2.mass)
+    num = sum(np.square(C @ o1 - o2 @ C).sum() for o1, o2 in operators)
+    den = sum(np.square(C @ o1).sum() + np.square(o2 @ C).sum() for o1, o2 in operators)
     return float(num / max(den, 1e-300))
 
 
@@ -203,10 +205,7 @@ class Match(Task):
             raise InvalidOptionError(f"method should be one of {METHODS}, got {method!r}")
         if descriptor not in DESCRIPTORS:
             raise InvalidOptionError(f"descriptor should be one of {DESCRIPTORS}, got {descriptor!r}")
-        if discretization is not None:
-            from hearshape.spectrum import resolve_discretization
-
-            discretization = resolve_discretization(discretization)
+        discretization = resolve_optional_discretization(discretization)
         self.method, self.discretization, self.refine, self.descriptor = method, discretization, bool(refine), descriptor
         k_init = [k_init] if isinstance(k_init, int) else list(k_init)
         if not k_init:
@@ -290,8 +289,9 @@ class Match(Task):
                 sub = None
                 if max(len(a.verts), len(b.verts)) > SELECT_POINTS:  # candidates refined on farthest-point samples
                     sub = (fm.mesh1.farthest_point_sampling(SELECT_POINTS), fm.mesh2.farthest_point_sampling(SELECT_POINTS))
-                residuals = [orientation_residual(fm, fm.get_p2p(FM=self._refine(fm, C, k_final, sub)),
-                                                  n_descriptors=n_own) for _, C in candidates]
+                operators = orientation_operators(fm, n_descriptors=n_own)
+                residuals = [orientation_residual(fm, fm.get_p2p(FM=self._refine(fm, C, k_final, sub)), operators)
+                             for _, C in candidates]
                 chosen, C = candidates[int(np.argmin(residuals))]
             p2p = fm.get_p2p(FM=self._refine(fm, C, k_final))
         p2p = np.asarray(p2p, dtype=np.int64)
