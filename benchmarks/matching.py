@@ -2,7 +2,7 @@
 on hearshape's eigenpairs) against pyfmaps' own pipeline on the same inputs, and the descriptor
 baseline; writes its section of docs/benchmarks.md and a figure.
 
-    python benchmarks/matching.py [--pyfm-landmarks PATH] [--quick]
+    python benchmarks/matching.py [--pyfm-landmarks PATH] [--quick] [--k-final 100] [--faust-pairs 4]
 
 FAUST: pairs of the registered bodies of ../shared/data/faust (one connectivity, so vertex i of one
 is vertex i of the other), the first remeshed by open3d's quadric decimation to 3000 vertices and
@@ -78,12 +78,12 @@ def faust_pair(first: str, second: str, n_a: int, n_b: int):
     return a, b, truth
 
 
-def methods():
+def methods(k_final: int = 100):
     from hearshape.tasks import Match
 
     return {
-        "hearshape fmap": lambda a, b, lm: Match(method="fmap")(None, a, b)["p2p"],
-        "hearshape fmap, 5 landmarks": lambda a, b, lm: Match(method="fmap")(None, a, b, landmarks=lm)["p2p"],
+        "hearshape fmap": lambda a, b, lm: Match(method="fmap", k_final=k_final)(None, a, b)["p2p"],
+        "hearshape fmap, 5 landmarks": lambda a, b, lm: Match(method="fmap", k_final=k_final)(None, a, b, landmarks=lm)["p2p"],
         "pyfmaps' pipeline": lambda a, b, lm: pyfm_reference(a, b),
         "pyfmaps' pipeline, 5 landmarks": lambda a, b, lm: pyfm_reference(a, b, lm),
         "descriptors (HKS + WKS)": lambda a, b, lm: Match(method="descriptors")(None, a, b)["p2p"],
@@ -94,6 +94,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pyfm-landmarks", default=None, help="pyfmaps' examples/data/landmarks.txt (cat, lion), if you have it")
     ap.add_argument("--quick", action="store_true", help="one FAUST pair at 1000 / 800 vertices (no doc update)")
+    ap.add_argument("--k-final", type=int, default=100, help="hearshape's --k_final; other than 100, no doc update")
+    ap.add_argument("--faust-pairs", type=int, default=len(FAUST_PAIRS), help="how many FAUST pairs; fewer, no doc update")
     args = ap.parse_args(argv)
     import hearshape
     from hearshape.figures import correspondence_figure
@@ -101,7 +103,8 @@ def main(argv=None) -> int:
 
     out = ROOT / "benchmarks" / "results" / "matching"
     out.mkdir(parents=True, exist_ok=True)
-    pairs = FAUST_PAIRS[:1] if args.quick else FAUST_PAIRS
+    pairs = FAUST_PAIRS[:1] if args.quick else FAUST_PAIRS[:args.faust_pairs]
+    partial = args.quick or args.k_final != 100 or len(pairs) < len(FAUST_PAIRS)
     n_a, n_b = (1000, 800) if args.quick else (3000, 2500)
     res: dict = {"faust": {}, "lion_cat": {}}
     errors: dict[str, list] = {}
@@ -110,7 +113,7 @@ def main(argv=None) -> int:
         lm_a = farthest_points(a, 5)
         lm = np.stack([lm_a, truth[lm_a]], axis=1)
         held = np.setdiff1d(np.arange(len(a.verts)), lm_a)
-        for name, run in methods().items():
+        for name, run in methods(args.k_final).items():
             t = time.perf_counter()
             p2p = run(a, b, lm)
             seconds = time.perf_counter() - t
@@ -118,14 +121,14 @@ def main(argv=None) -> int:
             errors.setdefault(name, []).append(e)
             res["faust"].setdefault(name, []).append({"pair": [first, second], "mean": float(e.mean()), "seconds": seconds})
             print(first, second, name, round(float(e.mean()), 4), f"{seconds:.1f}s", flush=True)
-            if name == "hearshape fmap" and (first, second) == pairs[0]:
+            if name == "hearshape fmap" and (first, second) == pairs[0] and not partial:
                 correspondence_figure(a, b, p2p, out / "faust_pair.png")
     if args.pyfm_landmarks:
         from hearshape.plugins.tasks.match import read_landmarks
 
         lion, cat = (hearshape.load(DATA / "animals" / f"{n}-00.off") for n in ("lion", "cat"))
         pairs_lc = read_landmarks(args.pyfm_landmarks, len(cat.verts), len(lion.verts))[:, ::-1]  # lion, cat
-        for name, run in methods().items():
+        for name, run in methods(args.k_final).items():
             if name.startswith("descriptors"):
                 continue
             t = time.perf_counter()
@@ -135,12 +138,12 @@ def main(argv=None) -> int:
             e = geodesic_errors(p2p[eval_rows[:, 0]], eval_rows[:, 1], cat)
             res["lion_cat"][name] = {"mean": float(e.mean()), "n_points": len(eval_rows), "seconds": seconds}
             print("lion cat", name, round(float(e.mean()), 4), f"{seconds:.1f}s", flush=True)
-            if name == "hearshape fmap":
+            if name == "hearshape fmap" and not partial:
                 correspondence_figure(lion, cat, p2p, out / "lion_cat.png")
+    if partial:
+        return 0
     _plot(errors, out / "faust_curves.png")
     (out / "matching.json").write_text(json.dumps(res, indent=1))
-    if args.quick:
-        return 0
     images = ROOT / "docs" / "images"  # the figures docs/matching.md and benchmarks.md show
     shutil.copyfile(out / "faust_curves.png", images / "match_faust_curves.png")
     shutil.copyfile(out / "faust_pair.png", images / "match_faust_pair.png")

@@ -373,6 +373,17 @@ def test_fmap_on_a_remeshed_pair_beats_descriptors_and_keeps_its_landmarks(tiny,
         assert np.array_equal(z["p2p"], guided)
 
 
+def test_fmap_gives_the_same_map_every_run(tiny, monkeypatch):
+    """The candidate maps are refined on farthest-point samples; a random first sample made two runs differ."""
+    import hearshape.plugins.tasks.match as match
+
+    data, _, _ = tiny
+    a, b, _ = _remesh_pair(data)
+    monkeypatch.setattr(match, "SELECT_POINTS", 300)  # this 1000-vertex pair then takes the sampled path
+    first, second = (match.Match(method="fmap", k_final=40)(None, a, b)["p2p"] for _ in range(2))
+    assert np.array_equal(first, second)
+
+
 def test_match_refuses_bad_landmarks_and_names_the_mesh_it_cannot_discretize(tiny, tmp_path, capsys):
     from hearshape.tasks import Match
 

@@ -85,6 +85,20 @@ def spectral_descriptors(evals: np.ndarray, evecs: np.ndarray, n: int = 16) -> n
     return d / np.sqrt((d**2).mean(axis=0, keepdims=True)).clip(1e-12)
 
 
+def farthest_vertices(mesh, n: int) -> np.ndarray:
+    """``n`` vertices by geodesic farthest-point sampling (potpourri3d's heat method), from vertex 0:
+    the same mesh gives the same sample every run (pyfmaps' sampler starts at a random vertex)."""
+    import potpourri3d as pp3d
+
+    solver = pp3d.MeshHeatMethodDistanceSolver(np.asarray(mesh.verts), np.asarray(mesh.faces))
+    idx = [0]
+    d = solver.compute_distance(0)
+    for _ in range(min(n, len(mesh.verts)) - 1):
+        idx.append(int(d.argmax()))
+        d = np.minimum(d, solver.compute_distance(idx[-1]))
+    return np.asarray(idx)
+
+
 def orientation_operators(fm, k: int = 20, n_descriptors: int | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Each descriptor's orientation operator ``<n x grad d_i, grad .>`` in the first ``k`` eigenfunctions
     of each mesh of the pyfmaps ``FunctionalMapping`` ``fm``: one (k, k) pair per descriptor, over the
@@ -288,7 +302,7 @@ class Match(Task):
                 n_own = -(-self.n_descriptors // self.subsample_step)  # the shapes' own signatures, not the landmarks'
                 sub = None
                 if max(len(a.verts), len(b.verts)) > SELECT_POINTS:  # candidates refined on farthest-point samples
-                    sub = (fm.mesh1.farthest_point_sampling(SELECT_POINTS), fm.mesh2.farthest_point_sampling(SELECT_POINTS))
+                    sub = (farthest_vertices(basis_b.mesh, SELECT_POINTS), farthest_vertices(basis_a.mesh, SELECT_POINTS))
                 operators = orientation_operators(fm, n_descriptors=n_own)
                 residuals = [orientation_residual(fm, fm.get_p2p(FM=self._refine(fm, C, k_final, sub)), operators)
                              for _, C in candidates]
