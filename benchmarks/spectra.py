@@ -8,8 +8,11 @@ Compared, k = 30 non-zero eigenvalues each:
 - hearshape CubicFEM against hearshape LinearFEM, and hearshape's eigensolver against scipy's default
   shift-invert (``eigsh(L, 31, M, sigma=...)``, SuperLU) on the same P3 matrices;
 - peak memory of CubicFEM at 40962 vertices (a child process's maximum resident set);
-- ``hearshape.spectra`` throughput with 1 and 2 workers.
-Times are medians of ``--repeats`` runs (the slow scipy default at 40962 vertices: of 3).
+- a family in one connectivity (deformed copies of the CoMA face, as a template dataset): CubicFEM
+  throughput of ``hearshape.spectra`` (its assembly pattern built once) against the per-shape path
+  (the pattern built for every shape, as a lone shape is), with 1 and 2 workers.
+Single shapes are timed cold: the assembly pattern is cleared before every call.
+Times are medians of ``--repeats`` runs (the slow scipy default at 40962 vertices: one run).
 """
 
 from __future__ import annotations
@@ -92,7 +95,7 @@ def speed_rows(repeats: int, quick: bool) -> list[dict]:
     from scipy.sparse.linalg import eigsh
 
     import hearshape
-    from hearshape import eigen
+    from hearshape import eigen, fem
 
     reg = hearshape.default_registry()
     cubic = reg.create("discretization", "CubicFEM")
@@ -108,18 +111,22 @@ def speed_rows(repeats: int, quick: bool) -> list[dict]:
         L, M = cubic.assemble(mesh)
         sigma = -1e-3 / float(M.sum())
         row["D"] = L.shape[0]
+        def cold(disc):
+            fem.clear_patterns()  # a lone shape: its connectivity's pattern is built in the call
+            return hearshape.spectrum(mesh, disc, k=30)
+
         row.update(
             medians(
                 {
-                    "linear": lambda: hearshape.spectrum(mesh, "LinearFEM", k=30),
+                    "linear": lambda: cold("LinearFEM"),
                     "lapy": lambda: lapy.Solver(lapy.TriaMesh(mesh.verts, mesh.faces)).eigs(k=31),
                     "robust_laplacian": rl,
-                    "cubic": lambda: hearshape.spectrum(mesh, cubic, k=30),
+                    "cubic": lambda: cold(cubic),
                     "cubic_solver": lambda: eigen.smallest_eigenpairs(L, M, 31, sigma=sigma),
                     "scipy_default": lambda: eigsh(L, 31, M, sigma=sigma),
                 },
                 repeats,
-                slow={"scipy_default": repeats if row["D"] < 200_000 else 3},
+                slow={"scipy_default": repeats if row["D"] < 200_000 else 1},
             )
         )
         rows.append(row)
@@ -149,20 +156,58 @@ def peak_memory() -> dict:
     return {"V": 40962, "D": dofs, "base_MiB": base / 1024, "peak_MiB": peak / 1024}
 
 
-def throughput(repeats: int) -> dict:
+def family(n: int = 8) -> list:
+    """``n`` deformed copies of the CoMA face in its one connectivity (a smooth displacement of up
+    to 5% of sqrt(area) each), or of the 2562-vertex sphere where ../shared/data is absent."""
     import hearshape
     from hearshape.shapes import icosphere
 
-    base = icosphere(4)
-    rng = np.random.default_rng(0)
-    batch = [hearshape.Mesh(base.verts * (1 + 0.2 * rng.uniform(-1, 1, 3)), base.faces) for _ in range(8)]
-    out = {"shapes": len(batch), "V": len(base.verts)}
+    path = DATA / "coma" / "pose.mat"
+    base = hearshape.load(path) if path.exists() else icosphere(4)
+    x = (base.verts - base.verts.mean(axis=0)) / np.sqrt(base.area)
+    return [hearshape.Mesh(base.verts + 0.05 * np.sqrt(base.area) * np.sin(3 * x[:, [1, 2, 0]] + i), base.faces)
+            for i in range(n)]
+
+
+def _per_shape(shape):
+    """The per-shape path: the assembly pattern built for this shape alone (in a worker process)."""
+    import hearshape
+    from hearshape import fem
+
+    fem.clear_patterns()
+    return hearshape.spectrum(shape, "CubicFEM", k=30)
+
+
+def throughput(repeats: int) -> dict:
+    """Shapes per second of CubicFEM k = 30 on a family in one connectivity."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    import hearshape
+    from hearshape import fem
+
+    batch = family()
+    out = {"shapes": len(batch), "V": len(batch[0].verts), "label": "CoMA face" if len(batch[0].verts) == 3931 else "icosphere"}
+
+    def per_shape(workers):
+        if workers == 1:
+            for m in batch:
+                _per_shape(m)
+        else:
+            import multiprocessing as mp
+
+            from hearshape.spectrum import _worker_init
+
+            # the pool hearshape.spectra starts, so that both pay the same start-up
+            with ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver"), initializer=_worker_init) as pool:
+                list(pool.map(_per_shape, batch))
+
+    def shared(workers):
+        fem.clear_patterns()  # built once in the run (once per worker), not carried over from the last
+        hearshape.spectra(batch, "CubicFEM", k=30, workers=workers, cache=False, progress=False)
+
     for workers in (1, 2):
-        t = median_time(
-            lambda: hearshape.spectra(batch, "CubicFEM", k=30, workers=workers, cache=False, progress=False),
-            max(3, repeats // 2),
-        )
-        out[f"workers_{workers}"] = len(batch) / t
+        t = medians({"per_shape": lambda: per_shape(workers), "shared": lambda: shared(workers)}, max(3, repeats // 2))
+        out[f"per_shape_{workers}"], out[f"shared_{workers}"] = len(batch) / t["per_shape"], len(batch) / t["shared"]
     return out
 
 
@@ -202,9 +247,16 @@ def render(rows, mem, thr, info, repeats) -> str:
         f"{mem['peak_MiB']:.0f} MiB maximum resident set, {mem['peak_MiB'] - mem['base_MiB']:.0f} MiB above the "
         f"{mem['base_MiB']:.0f} MiB of the process before the call.",
         "",
-        f"`hearshape.spectra` throughput, CubicFEM on {thr['shapes']} shapes of {thr['V']} vertices, cache off: "
-        f"{thr['workers_1']:.2f} shapes/s with 1 worker, {thr['workers_2']:.2f} shapes/s with 2 "
-        f"({thr['workers_2'] / thr['workers_1']:.2f}x).",
+        f"Throughput of CubicFEM k = 30 on a family in one connectivity ({thr['shapes']} deformed copies of the "
+        f"{thr['label']}, {thr['V']} vertices), cache off, in shapes per second:",
+        "",
+        "| workers | per-shape path (pattern built every shape) | `hearshape.spectra` (pattern shared) | ratio |",
+        "|---|---|---|---|",
+        *[f"| {w} | {thr[f'per_shape_{w}']:.2f} | {thr[f'shared_{w}']:.2f} | {thr[f'shared_{w}'] / thr[f'per_shape_{w}']:.2f}x |"
+          for w in (1, 2)],
+        "",
+        f"At the shared rate with 2 workers, the 1953 spectra of the CoMA-like benchmark take "
+        f"{1953 / thr['shared_2'] / 60:.1f} minutes here.",
         END,
     ]
     return "\n".join(lines)

@@ -172,10 +172,20 @@ def cmd_spectrum(cfg, disc) -> int:
         if out.exists() and not cfg.overwrite:
             raise CLIError(f"{out} exists; pass --overwrite to replace it")
     shapes = [load(p, force=cfg.force) for p in cfg.paths]
-    results = spectra(
-        shapes, disc, k=cfg.k, normalize=cfg.normalize, components=cfg.components, repair=cfg.repair,
-        workers=cfg.workers, cache=cfg.cache, progress=sys.stderr.isatty(), factorization=cfg.factorization, names=cfg.paths,
-    )
+    share = _distributed_share(cfg)
+    try:
+        results = spectra(
+            shapes, disc, k=cfg.k, normalize=cfg.normalize, components=cfg.components, repair=cfg.repair,
+            workers=cfg.workers, cache=cfg.cache, progress=sys.stderr.isatty(), factorization=cfg.factorization,
+            names=cfg.paths, **share,
+        )
+    finally:
+        if share:
+            import torch.distributed as dist
+
+            dist.destroy_process_group()
+    if share and share["rank"] != 0:  # every rank holds every spectrum; rank 0 alone writes and prints them
+        return 0
     if out is not None:
         config = {"discretization": disc.name, "options": disc.options, "k": cfg.k, "normalize": cfg.normalize}
         write_spectra(out, results, cfg.paths, config, overwrite=cfg.overwrite)
@@ -185,6 +195,30 @@ def cmd_spectrum(cfg, disc) -> int:
     else:
         _print_table(cfg.paths, results, disc)
     return 0
+
+
+def _distributed_share(cfg) -> dict:
+    """Under torchrun (``WORLD_SIZE`` above 1 in the environment): this rank's part in
+    :func:`hearshape.spectra` across processes, over a gloo process group; else nothing."""
+    import logging
+    import os
+
+    world = int(os.environ.get("WORLD_SIZE", "1") or 1)
+    if world <= 1:
+        return {}
+    if not cfg.cache:
+        raise CLIError("spectra across torchrun's processes meet in the cache: drop --cache false (and point "
+                       "$HEARSHAPE_CACHE_DIR at a folder every node sees)")
+    import torch.distributed as dist
+
+    if not dist.is_initialized():
+        dist.init_process_group("gloo")  # torchrun's MASTER_ADDR, MASTER_PORT, RANK and WORLD_SIZE
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("hearshape: %(message)s"))
+    logger = logging.getLogger("hearshape.spectra")
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    return {"rank": dist.get_rank(), "world_size": dist.get_world_size(), "barrier": dist.barrier}
 
 
 def _print_table(paths, results, disc) -> None:

@@ -397,12 +397,11 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                 jobs[unseen_job(name, res)] = list(meshes)
         return jobs
 
-    def _spectra(self, shapes: list[Shape], names: list[str], progress: bool = True) -> np.ndarray:
-        out = spectra(
+    def _spectra(self, shapes: list[Shape], names: list[str], progress: bool = True, **share) -> list:
+        return spectra(
             shapes, self.discretization, k=self.k, normalize=self.normalize,
-            workers=self.spectra_workers, cache=self.cache, progress=progress, names=names,
+            workers=self.spectra_workers, cache=self.cache, progress=progress, names=names, **share,
         )
-        return np.stack([s.eigenvalues for s in out])
 
     def prepare_data(self) -> None:
         """Nothing to download; spectra are computed in :meth:`setup`, split across ranks."""
@@ -415,12 +414,13 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         world = trainer.world_size if trainer is not None else 1
         rank = trainer.global_rank if trainer is not None else 0
         names = {job: self._names(job, len(shapes)) for job, shapes in jobs.items()}
-        if world > 1:  # each rank fills its share of the cache, then everyone reads everything
-            flat = [s for shapes in jobs.values() for s in shapes]
-            flat_names = [n for job in jobs for n in names[job]]
-            self._spectra(flat[rank::world], flat_names[rank::world], progress=rank == 0)
-            trainer.strategy.barrier("hearshape-spectra")
-        self.evals = {job: self._spectra(shapes, names[job], progress=rank == 0) for job, shapes in jobs.items()}
+        flat = [s for shapes in jobs.values() for s in shapes]
+        flat_names = [n for job in jobs for n in names[job]]
+        share = {}
+        if world > 1:  # each rank fills its share of the cache, waits for the others, then reads everything
+            share = dict(rank=rank, world_size=world, barrier=lambda: trainer.strategy.barrier("hearshape-spectra"))
+        out = iter(self._spectra(flat, flat_names, progress=rank == 0, **share))
+        self.evals = {job: np.stack([next(out).eigenvalues for _ in shapes]) for job, shapes in jobs.items()}
         c = self.collection
         n = len(c.train)
         order = np.random.default_rng(self.seed).permutation(n)

@@ -34,16 +34,23 @@ DENSE_LIMIT = 600  # below this many degrees of freedom a dense solver is faster
 # ARPACK is asked for GUARD more eigenpairs than wanted and the extra ones are dropped.
 GUARD = 10
 
+# Lanczos vectors ARPACK keeps beyond the m wanted (its default keeps m + 1 more). Its basis is the
+# largest buffer of a big spectrum (D x ncv doubles: 245 MB at D = 368642 with the default), and
+# m + max(20, m / 2) ran as fast on the benchmark shapes (docs/benchmarks.md); fewer than about m + 10
+# stalls on the large clusters of symmetric shapes (an icosphere's 13-fold one at k = 30).
+LANCZOS_EXTRA = 20
+
 Solve = Callable[[np.ndarray], np.ndarray]
 
 
 def _cholespy(A: sparse.csr_array) -> Solve:
     from cholespy import CholeskySolverD, MatrixType
 
-    A = A.tocoo()
-    solver = CholeskySolverD(
-        A.shape[0], A.row.astype(np.int32), A.col.astype(np.int32), A.data.astype(np.float64), MatrixType.COO
-    )
+    # A is symmetric, so its CSR arrays are also its CSC ones: handed over as they are, no COO copy
+    A = sparse.csr_array(A)
+    indptr, indices = np.asarray(A.indptr, dtype=np.int32), np.asarray(A.indices, dtype=np.int32)
+    solver = CholeskySolverD(A.shape[0], indptr, indices, np.asarray(A.data, dtype=np.float64), MatrixType.CSC)
+    del A, indptr, indices
 
     def solve(b: np.ndarray) -> np.ndarray:
         b = np.ascontiguousarray(b, dtype=np.float64)
@@ -108,14 +115,16 @@ def _factorize(A: sparse.csr_array, factorization: str) -> Solve:
         ) from None
 
 
-def _condensed_solver(A: sparse.csr_array, factorization: str) -> Solve | None:
-    """A solver that eliminates the degrees of freedom coupled to nothing but a clique first.
+def _condense(A: sparse.csr_array) -> tuple | None:
+    """The elimination of the degrees of freedom coupled to nothing but a clique, when it pays.
 
     Degrees of freedom with the fewest couplings that are coupled to no other such one (the interior
     node of each P3 triangle) have a diagonal block of their own; when eliminating them adds no fill
     (their neighbours are already coupled to each other) the Schur complement
     ``S = A_oo - A_ob diag(A_bb)^-1 A_bo`` is as sparse as ``A_oo`` and smaller than ``A``, so it
-    factorizes and solves faster, exactly. Returns None where no such set is worth eliminating.
+    factorizes and solves faster, exactly. Returns ``(b, o, d, A_ob, S)`` (the eliminated and kept
+    degrees of freedom, the eliminated diagonal, the coupling, the complement), or None where no such
+    set is worth eliminating. ``A`` is symmetric, so ``A_bo`` is ``A_ob.T``.
     """
     D = A.shape[0]
     degree = np.diff(A.indptr)
@@ -123,17 +132,29 @@ def _condensed_solver(A: sparse.csr_array, factorization: str) -> Solve | None:
     Acc = A[b][:, b]
     isolated = np.diff(Acc.indptr) == 1  # coupled to no other candidate: an independent set
     b, d = b[isolated], Acc.diagonal()[isolated]
+    del Acc
     if len(b) < 0.1 * D:
         return None
     cand = np.zeros(D, dtype=bool)
     cand[b] = True
     o = np.flatnonzero(~cand)
-    Aob, Abo, Aoo = A[o][:, b], A[b][:, o], A[o][:, o]
-    X = Aob @ sparse.diags_array(1.0 / d) @ Abo
-    pattern = abs(Aoo) + abs(X)
-    if pattern.nnz != Aoo.nnz:  # elimination would add fill: leave it to the factorization's ordering
+    Ao = A[o]
+    Aob, Aoo = Ao[:, b], Ao[:, o]
+    del Ao
+    S = (Aoo - Aob @ sparse.diags_array(1.0 / d) @ Aob.T).tocsr()
+    if S.nnz > Aoo.nnz:  # elimination would add fill: leave it to the factorization's ordering
         return None
-    solve_S = _factorize((Aoo - X).tocsr(), factorization)
+    return b, o, d, Aob, S
+
+
+def _condensed_solver(parts: tuple, D: int, factorization: str) -> Solve:
+    """The exact solver of ``A`` from its :func:`_condense` parts (which it consumes: ``S`` is freed
+    once factorized)."""
+    b, o, d, Aob, S = parts
+    parts = None
+    solve_S = _factorize(S, factorization)
+    del S
+    Abo = Aob.T
 
     def solve(r: np.ndarray) -> np.ndarray:
         y = r[b] / d
@@ -144,6 +165,21 @@ def _condensed_solver(A: sparse.csr_array, factorization: str) -> Solve | None:
         return x
 
     return solve
+
+
+def _shift_invert_solver(L: sparse.csr_array, M: sparse.csr_array, sigma: float, factorization: str) -> Solve:
+    """An exact solver of ``A = L - sigma M``, condensed where that pays. ``A`` lives only here, and
+    is released before the factorization, the peak of memory."""
+    if L.nnz == M.nnz and np.array_equal(L.indptr, M.indptr) and np.array_equal(L.indices, M.indices):  # one pattern (hearshape.fem)
+        A = sparse.csr_array((L.data - sigma * M.data, L.indices, L.indptr), shape=L.shape)
+    else:
+        A = (L - sigma * M).tocsr()
+    D = A.shape[0]
+    parts = _condense(A)
+    if parts is None:
+        return _factorize(A, factorization)
+    del A
+    return _condensed_solver(parts, D, factorization)
 
 
 def smallest_eigenpairs(
@@ -180,14 +216,14 @@ def smallest_eigenpairs(
     if D <= DENSE_LIMIT or n >= D - 1:
         w, U = scipy.linalg.eigh(L.toarray(), M.toarray(), subset_by_index=[0, n - 1])
         return w, (U if vectors else None)
-    A = (sparse.csr_array(L) - sigma * sparse.csr_array(M)).tocsr()
-    solve = _condensed_solver(A, factorization) or _factorize(A, factorization)
+    L, M = sparse.csr_array(L), sparse.csr_array(M)
+    solve = _shift_invert_solver(L, M, sigma, factorization)
     op = splinalg.LinearOperator((D, D), matvec=solve, dtype=np.float64)
-    M = sparse.csr_array(M)
     mass = splinalg.LinearOperator((D, D), matvec=M.dot, dtype=np.float64)  # lean: ARPACK calls it ~3x per step
     v0 = np.random.default_rng(0).standard_normal(D)  # fixed: the same answer on every run
     m = min(n + GUARD, D - 2)
-    result = splinalg.eigsh(L, m, mass, sigma=sigma, OPinv=op, v0=v0, return_eigenvectors=vectors)
+    ncv = min(m + max(LANCZOS_EXTRA, m // 2), D - 1)
+    result = splinalg.eigsh(L, m, mass, sigma=sigma, OPinv=op, v0=v0, ncv=ncv, return_eigenvectors=vectors)
     if vectors:
         w, U = result
         order = np.argsort(w)[:n]

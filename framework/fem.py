@@ -23,7 +23,7 @@ from math import factorial
 import numpy as np
 from scipy import sparse
 
-__all__ = ["reference_matrices", "dof_map", "assemble"]
+__all__ = ["Pattern", "assemble", "clear_patterns", "dof_map", "element_matrices", "pattern", "reference_matrices"]
 
 Poly = dict  # exponent tuple -> Fraction
 
@@ -161,21 +161,75 @@ def dof_map(cells: np.ndarray, n_vertices: int, p: int) -> tuple[np.ndarray, int
     return np.concatenate(parts, axis=1), D
 
 
-def assemble(points: np.ndarray, cells: np.ndarray, p: int) -> tuple[sparse.csr_array, sparse.csr_array, int]:
-    """Stiffness and consistent mass matrices of order-p Lagrange elements.
+class Pattern:
+    """What every shape of one connectivity shares in an order-p assembly: the degrees of freedom,
+    the CSR sparsity of the matrices, and where each element entry lands in it.
 
-    Parameters
+    Built once per connectivity (:func:`pattern` keeps the last few), so that assembling another
+    shape of that connectivity (a template dataset, a deformation family) is only its element
+    matrices and one scatter-add.
+
+    Attributes
     ----------
-    points : (V, 2) or (V, 3) float64 vertex positions
-    cells : (C, 2) segments or (C, 3) triangles, int64
-    p : element order (1, 2, 3, ...)
-
-    Returns
-    -------
-    L : (D, D) sparse float64 stiffness, ``int grad u . grad v``
-    M : (D, D) sparse float64 consistent mass, ``int u v``
-    D : degrees of freedom
+    dofs : (C, nloc) int64, global degree of freedom of each local node (:func:`dof_map`)
+    D : number of degrees of freedom
+    indptr, indices : the CSR structure, shared by the stiffness and mass matrices
+    scatter : (C * nloc * nloc,) int32 (int64 past 2**31 entries), the CSR position of each element entry (row-major per cell)
     """
+
+    def __init__(self, cells: np.ndarray, n_vertices: int, p: int):
+        self.dofs, self.D = dof_map(cells, n_vertices, p)
+        entry = (self.dofs[:, :, None] * self.D + self.dofs[:, None, :]).ravel()  # row * D + column
+        order = np.argsort(entry, kind="stable")  # a radix sort on integers: much faster than np.unique
+        entry = entry[order]
+        first = np.empty(len(entry), dtype=bool)
+        first[0] = True
+        np.not_equal(entry[1:], entry[:-1], out=first[1:])
+        keys = entry[first]
+        del entry
+        index = np.cumsum(first, dtype=np.int64)
+        del first
+        self.nnz = len(keys)
+        index_type = np.int32 if self.nnz < 2**31 else np.int64
+        self.scatter = np.empty(len(order), dtype=index_type)
+        self.scatter[order] = index - 1
+        del order, index
+        self.indices = (keys % self.D).astype(index_type)
+        self.indptr = np.searchsorted(keys // self.D, np.arange(self.D + 1)).astype(index_type)
+
+    def matrix(self, values: np.ndarray) -> sparse.csr_array:
+        """The (D, D) CSR matrix of the element matrices ``values`` (C, nloc, nloc), summed."""
+        data = np.bincount(self.scatter, weights=values.ravel(), minlength=self.nnz)
+        return sparse.csr_array((data, self.indices, self.indptr), shape=(self.D, self.D))
+
+
+PATTERNS_KEPT = 8  # connectivities whose Pattern stays cached (one per dataset resolution is typical)
+_patterns: dict[tuple, Pattern] = {}
+
+
+def pattern(cells: np.ndarray, n_vertices: int, p: int) -> Pattern:
+    """The :class:`Pattern` of this connectivity, built on first use and kept for the next shapes of
+    the same one (keyed by the cells' content, so a copy of the array hits too)."""
+    import hashlib
+
+    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    key = (hashlib.blake2b(cells.data, digest_size=16).digest(), cells.shape, int(n_vertices), int(p))
+    found = _patterns.pop(key, None)
+    if found is None:
+        found = Pattern(cells, n_vertices, p)
+        while len(_patterns) >= PATTERNS_KEPT:
+            _patterns.pop(next(iter(_patterns)))
+    _patterns[key] = found  # most recently used last
+    return found
+
+
+def clear_patterns() -> None:
+    """Forget every cached :class:`Pattern` (benchmarks time a cold assembly with it)."""
+    _patterns.clear()
+
+
+def element_matrices(points: np.ndarray, cells: np.ndarray, p: int) -> tuple[np.ndarray, np.ndarray]:
+    """Stiffness and consistent mass matrices of each cell, (C, nloc, nloc) each."""
     n = cells.shape[1] - 1
     mass_ref, stiff_ref = reference_matrices(n, p)
     x = points[cells]  # (C, n + 1, 3)
@@ -192,11 +246,28 @@ def assemble(points: np.ndarray, cells: np.ndarray, p: int) -> tuple[sparse.csr_
     vol = np.sqrt(detG)  # (C,) = n! * cell measure
     Ke = np.einsum("cab,abij->cij", Ginv * vol[:, None, None], stiff_ref)  # (C, nloc, nloc)
     Me = vol[:, None, None] * mass_ref  # (C, nloc, nloc)
-    dofs, D = dof_map(cells, len(points), p)
-    rows = np.repeat(dofs, dofs.shape[1], axis=1).ravel()
-    cols = np.tile(dofs, (1, dofs.shape[1])).ravel()
-    L = sparse.csr_array((Ke.ravel(), (rows, cols)), shape=(D, D))
-    M = sparse.csr_array((Me.ravel(), (rows, cols)), shape=(D, D))
-    L.sum_duplicates()
-    M.sum_duplicates()
-    return L, M, D
+    return Ke, Me
+
+
+def assemble(points: np.ndarray, cells: np.ndarray, p: int) -> tuple[sparse.csr_array, sparse.csr_array, int]:
+    """Stiffness and consistent mass matrices of order-p Lagrange elements.
+
+    The connectivity's :class:`Pattern` is cached: the next shape of the same cells reuses it.
+
+    Parameters
+    ----------
+    points : (V, 2) or (V, 3) float64 vertex positions
+    cells : (C, 2) segments or (C, 3) triangles, int64
+    p : element order (1, 2, 3, ...)
+
+    Returns
+    -------
+    L : (D, D) sparse float64 stiffness, ``int grad u . grad v``
+    M : (D, D) sparse float64 consistent mass, ``int u v``
+    D : degrees of freedom
+    """
+    pat = pattern(cells, len(points), p)
+    Ke, Me = element_matrices(points, cells, p)
+    L = pat.matrix(Ke)
+    del Ke
+    return L, pat.matrix(Me), pat.D

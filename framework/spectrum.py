@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +24,7 @@ __all__ = ["Spectrum", "spectrum", "spectra", "resolve_discretization"]
 NORMALIZE = ("none", "area")
 COMPONENTS = ("error", "largest")
 DEFAULT_DISCRETIZATION = "CubicFEM"
+log = logging.getLogger("hearshape.spectra")
 
 
 @dataclass(frozen=True, eq=False)
@@ -213,6 +215,9 @@ def spectra(
     progress: bool = True,
     factorization: str = "auto",
     names: list[str] | None = None,
+    rank: int = 0,
+    world_size: int = 1,
+    barrier: Callable[[], None] | None = None,
 ) -> list[Spectrum]:
     """Spectra of many shapes, in input order, computed by ``workers`` processes, with a cache.
 
@@ -222,13 +227,48 @@ def spectra(
     written atomically; one that fails to read or to match its checksum is computed again.
     A shape that fails raises :class:`HearshapeError` naming it (by ``names[i]`` when given, else
     its path or position); nothing is returned then.
+
+    Across processes (DDP ranks, torchrun, several machines over one shared file system): with
+    ``world_size > 1`` this process, of rank ``rank``, computes only its share (every
+    ``world_size``-th shape from ``rank`` on, those the cache lacks) into the cache, calls
+    ``barrier()`` (every rank waits there for the others), then reads every spectrum from the cache.
+    Every rank returns all of them. It needs the cache (``cache`` a path all ranks see) and the same
+    ``shapes`` on every rank. Each rank logs what it computed to the ``hearshape.spectra`` logger.
+
+    Shapes of one connectivity (a template dataset) share their assembly's pattern
+    (:func:`hearshape.fem.pattern`): it is built once, in each worker process.
     """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InvalidOptionError(f"workers should be a positive integer, got {workers!r}")
+    if isinstance(world_size, bool) or not isinstance(world_size, int) or world_size < 1:
+        raise InvalidOptionError(f"world_size should be a positive integer, got {world_size!r}")
+    if isinstance(rank, bool) or not isinstance(rank, int) or not 0 <= rank < world_size:
+        raise InvalidOptionError(f"rank should be an integer from 0 to world_size - 1 = {world_size - 1}, got {rank!r}")
+    options = dict(discretization=discretization, k=k, normalize=normalize, eigenvectors=eigenvectors,
+                   components=components, repair=repair, workers=workers, cache=cache, factorization=factorization)
+    if world_size == 1:
+        return _spectra(list(shapes), names=names, progress=progress, **options)
+    if not cache:
+        raise InvalidOptionError("spectra across processes (world_size > 1) meet in the cache: pass cache=True or a path every rank sees, not False")
+    if barrier is None:
+        raise InvalidOptionError("spectra across processes (world_size > 1) need barrier, a function every rank calls to wait for the others")
+    items = list(shapes)
+    if names is None:
+        names = [str(s) if isinstance(s, (str, os.PathLike)) else f"shape {i}" for i, s in enumerate(items)]
+    share = list(range(rank, len(items), world_size))
+    _spectra([items[i] for i in share], names=[names[i] for i in share], progress=progress,
+             report=f"rank {rank} of {world_size}: its share", **options)
+    barrier()
+    return _spectra(items, names=names, progress=False, report=f"rank {rank} of {world_size}: all, after the barrier", **options)
+
+
+def _spectra(items: list, *, discretization, k, normalize, eigenvectors, components, repair, workers, cache,
+             factorization, names, progress, report: str | None = None) -> list[Spectrum]:
+    """:func:`spectra` in one process (of ``workers``); logs what it computed under ``report``'s name."""
     from hearshape.cache import SpectrumCache, spectrum_key
     from hearshape.io import load
 
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InvalidOptionError(f"workers should be a positive integer, got {workers!r}")
-    items = list(shapes)
+    items = list(items)
     disc = resolve_discretization(discretization)
     config = dict(
         discretization=disc, k=k, normalize=normalize, eigenvectors=eigenvectors,
@@ -271,6 +311,8 @@ def spectra(
                     bar.update(1)
     finally:
         bar.close()
+    if report is not None:
+        log.info("%s: computed %d of %d spectra, %d from the cache", report, len(todo), len(items), len(items) - len(todo))
     return results  # type: ignore[return-value]
 
 

@@ -299,48 +299,7 @@ def test_shapenet_bad_mesh_is_named(tmp_path):
         data.setup("fit")
 
 
-# -- spectra under DDP -----------------------------------------------------------------------------
-
-
-def test_spectra_precompute_splits_across_ranks(tmp_path, monkeypatch):
-    """Each rank computes every world-th spectrum into the shared cache, waits, then reads them all."""
-    import hearshape.data as data_module
-    from hearshape.plugins.datasets.synthetic import SyntheticShapes
-
-    calls = []
-    real = data_module.spectra
-
-    def recording(shapes, *args, **kwargs):
-        calls.append([s.digest() for s in shapes])
-        return real(shapes, *args, **kwargs)
-
-    monkeypatch.setattr(data_module, "spectra", recording)
-    cache = str(tmp_path / "shared-cache")
-    events = []
-
-    class Strategy:
-        def barrier(self, name):
-            events.append(("barrier", name))
-
-    class Trainer:
-        world_size, strategy = 2, Strategy()
-
-        def __init__(self, rank):
-            self.global_rank = rank
-
-    shares = []
-    for rank in (0, 1):
-        calls.clear()
-        data = SyntheticShapes(n_train=10, n_test=3, discretization="LinearFEM", k=5, spectra_workers=1, cache=cache)
-        data.trainer = Trainer(rank)
-        data.setup("fit")
-        shares.append(calls[0])  # the first call is this rank's share, before the barrier
-        jobs = data._jobs()
-        flat = [s.digest() for shapes in jobs.values() for s in shapes]
-        assert calls[0] == flat[rank::2]
-        assert sum(len(c) for c in calls[1:]) == len(flat)  # then every spectrum, read from the cache
-    assert events == [("barrier", "hearshape-spectra")] * 2
-    assert not set(shares[0]) & set(shares[1]) and len(shares[0]) + len(shares[1]) == len(flat)
+# spectra under DDP: tests/test_distributed.py runs two gloo processes
 
 
 def test_procrustes_undoes_rigid_and_similarity_motions():

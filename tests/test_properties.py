@@ -115,14 +115,14 @@ def test_no_eigenvalue_missed_against_a_dense_solve(disc, seed, kind, amplitude,
     k = min(k, D - 3)  # k + 1 < D - 1 eigenpairs: what the sparse path takes
     solvers = []
 
-    def spy(A, factorization):
-        solvers.append(condensed(A, factorization))
+    def spy(A):
+        solvers.append(condense(A))
         return solvers[-1]
 
-    condensed = eigen._condensed_solver
+    condense = eigen._condense
     with monkeypatch.context() as mp:
         mp.setattr(eigen, "DENSE_LIMIT", 0)  # every size takes the sparse path
-        mp.setattr(eigen, "_condensed_solver", spy)
+        mp.setattr(eigen, "_condense", spy)
         w = hearshape.spectrum(mesh, disc, k=k).eigenvalues
     assert len(solvers) == 1, "the sparse path did not run"
     assert solvers[0] is not None or disc != "CubicFEM", "the P3 interior nodes should have been condensed"

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy import sparse
 
 import hearshape
 from hearshape import InvalidOptionError, InvalidShapeError, Mesh, SpectrumError
@@ -172,9 +173,35 @@ def test_condensed_solver_equals_the_plain_factorization(sphere162):
     disc = hearshape.default_registry().create("discretization", "CubicFEM")
     L, M = disc.assemble(sphere162)
     A = (L + 1e-2 * M).tocsr()
-    condensed = eigen._condensed_solver(A, "auto")
-    assert condensed is not None  # P3 interior nodes are eliminated first
+    parts = eigen._condense(A)
+    assert parts is not None  # P3 interior nodes are eliminated first
+    assert len(parts[0]) == len(sphere162.faces)  # one interior node per triangle
+    condensed = eigen._condensed_solver(parts, A.shape[0], "auto")
     b = np.random.default_rng(0).standard_normal(A.shape[0])
     np.testing.assert_allclose(condensed(b), eigen._factorize(A, "superlu")(b), rtol=1e-9, atol=1e-12)
     L1, M1 = hearshape.default_registry().create("discretization", "LinearFEM").assemble(sphere162)
-    assert eigen._condensed_solver((L1 + M1).tocsr(), "auto") is None  # P1: elimination would add fill
+    assert eigen._condense((L1 + M1).tocsr()) is None  # P1: elimination would add fill
+
+
+@pytest.mark.parametrize("relative,k", [("coma/pose.mat", 30), ("smal/horse.off", 30), ("faust/tr_reg_000.off", 10)])
+def test_a_family_of_one_connectivity_has_the_per_shape_spectra(relative, k):
+    """A deformed family of a real mesh through hearshape.spectra (one assembly pattern, built once):
+    every CubicFEM eigenvalue within 1e-8 of scipy's own shift-invert Lanczos on a plain COO assembly."""
+    from scipy.sparse.linalg import eigsh
+
+    from hearshape import fem
+
+    mesh = hearshape.load(data_file(relative))
+    x = (mesh.verts - mesh.verts.mean(axis=0)) / np.sqrt(mesh.area)
+    family = [hearshape.Mesh(mesh.verts + 0.05 * np.sqrt(mesh.area) * np.sin(3 * x[:, [1, 2, 0]] + s), mesh.faces)
+              for s in (0.0, 1.0)]
+    fem.clear_patterns()
+    got = hearshape.spectra(family, "CubicFEM", k=k, cache=False, progress=False)
+    assert len(fem._patterns) == 1  # the family's one connectivity
+    for shape, spec in zip(family, got):
+        Ke, Me = fem.element_matrices(shape.verts, shape.faces, 3)
+        dofs, D = fem.dof_map(shape.faces, len(shape.verts), 3)
+        rows, cols = np.repeat(dofs, 10, axis=1).ravel(), np.tile(dofs, (1, 10)).ravel()
+        L, M = (sparse.coo_array((E.ravel(), (rows, cols)), shape=(D, D)).tocsc() for E in (Ke, Me))
+        want = np.sort(eigsh(L, k + 1, M, sigma=-1e-3 / M.sum(), return_eigenvectors=False))[1:]
+        np.testing.assert_allclose(spec.eigenvalues, want, rtol=1e-8)

@@ -1,0 +1,116 @@
+"""Spectra across processes: two gloo ranks each compute a disjoint share into the shared cache and
+both end with every spectrum, through the datamodule (as `hearshape fit` under DDP) and through
+`hearshape spectrum` under torchrun."""
+
+import json
+import logging
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import hearshape
+from hearshape.errors import InvalidOptionError
+from hearshape.testing import icosphere
+
+
+class _Records(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.INFO)
+        self.lines = []
+
+    def emit(self, record):
+        self.lines.append(record.getMessage())
+
+
+def _datamodule_rank(rank: int, world: int, tmp: str) -> None:
+    """One DDP rank: a gloo process group, Lightning's DDP strategy for the barrier, the datamodule's setup."""
+    import torch.distributed as dist
+    from lightning.pytorch.strategies import DDPStrategy
+
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    os.environ["HEARSHAPE_CACHE_DIR"] = os.path.join(tmp, "cache")
+    dist.init_process_group("gloo", init_method=f"file://{tmp}/rendezvous", rank=rank, world_size=world)
+    records = _Records()
+    logging.getLogger("hearshape.spectra").addHandler(records)
+    logging.getLogger("hearshape.spectra").setLevel(logging.INFO)
+
+    class Trainer:  # what the datamodule reads of Lightning's trainer
+        world_size, global_rank, strategy = world, rank, DDPStrategy()
+
+    data = SyntheticShapes(n_train=9, n_test=4, discretization="LinearFEM", k=5, spectra_workers=1, cache=True)
+    data.trainer = Trainer()
+    data.setup("fit")
+    np.savez(os.path.join(tmp, f"rank{rank}.npz"), **data.evals)
+    with open(os.path.join(tmp, f"rank{rank}.json"), "w") as f:
+        json.dump(records.lines, f)
+    dist.destroy_process_group()
+
+
+def _computed(line: str) -> tuple[int, int]:
+    words = line.split("computed ")[1].split()
+    return int(words[0]), int(words[2])  # "computed N of M spectra"
+
+
+def test_ddp_ranks_share_the_datasets_spectra(tmp_path):
+    import torch.multiprocessing as mp
+
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    mp.start_processes(_datamodule_rank, args=(2, str(tmp_path)), nprocs=2, start_method="spawn", join=True)
+    alone = SyntheticShapes(n_train=9, n_test=4, discretization="LinearFEM", k=5, spectra_workers=1, cache=False)
+    alone.setup("fit")
+    total = sum(len(v) for v in alone.evals.values())
+    shares = []
+    for rank in (0, 1):
+        lines = json.loads((tmp_path / f"rank{rank}.json").read_text())
+        assert len(lines) == 2, lines  # its share, then all after the barrier
+        computed, of = _computed(lines[0])
+        assert of == len(range(rank, total, 2)) and computed == of  # its own share, every one computed here
+        shares.append(computed)
+        assert _computed(lines[1]) == (0, total)  # after the barrier: all read from the cache, none computed
+        evals = np.load(tmp_path / f"rank{rank}.npz")
+        assert set(evals.files) == set(alone.evals)
+        for job, want in alone.evals.items():
+            np.testing.assert_allclose(evals[job], want, rtol=1e-12)
+    assert sum(shares) == total  # disjoint shares that cover the dataset
+
+
+def test_spectrum_cli_under_torchrun_shares_the_work(tmp_path):
+    base = icosphere(2)
+    paths = []
+    for i in range(5):
+        paths.append(str(hearshape.save(tmp_path / f"s{i}.ply", hearshape.Mesh(base.verts * [1 + 0.1 * i, 1, 1], base.faces))))
+    out = tmp_path / "all.npz"
+    env = dict(os.environ, HEARSHAPE_CACHE_DIR=str(tmp_path / "cache"))
+    proc = subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
+         "-m", "hearshape", "spectrum", *paths, "--discretization", "LinearFEM", "-k", "5", "--out", str(out)],
+        capture_output=True, text=True, env=env, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("hearshape: rank")]
+    share = {line.split()[2]: _computed(line) for line in lines if "its share" in line}
+    assert share == {"0": (3, 3), "1": (2, 2)}, lines
+    assert sum("computed 0 of 5" in line for line in lines) == 2, lines  # both ranks end with all five
+    assert proc.stdout.count("# [") == 5  # rank 0 alone prints the table
+    from hearshape.spectrum_files import read_spectra
+
+    evals, _ = read_spectra(out)
+    alone = hearshape.spectra(paths, "LinearFEM", k=5, cache=False, progress=False)
+    np.testing.assert_allclose(evals, np.stack([s.eigenvalues for s in alone]), rtol=1e-12)
+
+
+def test_spectra_across_processes_refuses_what_cannot_work():
+    shapes = [icosphere(1)]
+    with pytest.raises(InvalidOptionError, match="need barrier"):
+        hearshape.spectra(shapes, "LinearFEM", k=3, rank=0, world_size=2)
+    with pytest.raises(InvalidOptionError, match="meet in the cache"):
+        hearshape.spectra(shapes, "LinearFEM", k=3, rank=0, world_size=2, cache=False, barrier=lambda: None)
+    with pytest.raises(InvalidOptionError, match="rank should be an integer from 0 to world_size - 1 = 1, got 2"):
+        hearshape.spectra(shapes, "LinearFEM", k=3, rank=2, world_size=2, barrier=lambda: None)
+    with pytest.raises(InvalidOptionError, match="world_size should be a positive integer, got 0"):
+        hearshape.spectra(shapes, "LinearFEM", k=3, world_size=0)
