@@ -216,7 +216,7 @@ def render(rows, mem, thr, info, repeats) -> str:
         BEGIN,
         "## Spectra (`benchmarks/spectra.py`)",
         "",
-        f"Machine: {info}. Medians of {repeats} runs in one process, the methods run round-robin (the scipy default at 40962 vertices: 3 runs);",
+        f"Machine: {info}. Medians of {repeats} runs in one process, the methods run round-robin (the scipy default at 40962 vertices: one run);",
         "k = 30 non-zero eigenvalues. Ratios are this run's; the machine is shared and noisy.",
         "",
         "### Linear FEM against the peers (seconds; ratio = peer / hearshape)",
@@ -255,8 +255,8 @@ def render(rows, mem, thr, info, repeats) -> str:
         *[f"| {w} | {thr[f'per_shape_{w}']:.2f} | {thr[f'shared_{w}']:.2f} | {thr[f'shared_{w}'] / thr[f'per_shape_{w}']:.2f}x |"
           for w in (1, 2)],
         "",
-        f"At the shared rate with 2 workers, the 1953 spectra of the CoMA-like benchmark take "
-        f"{1953 / thr['shared_2'] / 60:.1f} minutes here.",
+        f"At the faster shared rate, the 1953 spectra of the CoMA-like benchmark take "
+        f"{1953 / max(thr['shared_1'], thr['shared_2']) / 60:.1f} minutes here.",
         END,
     ]
     return "\n".join(lines)

@@ -35,10 +35,12 @@ DENSE_LIMIT = 600  # below this many degrees of freedom a dense solver is faster
 GUARD = 10
 
 # Lanczos vectors ARPACK keeps beyond the m wanted (its default keeps m + 1 more). Its basis is the
-# largest buffer of a big spectrum (D x ncv doubles: 245 MB at D = 368642 with the default), and
-# m + max(20, m / 2) ran as fast on the benchmark shapes (docs/benchmarks.md); fewer than about m + 10
-# stalls on the large clusters of symmetric shapes (an icosphere's 13-fold one at k = 30).
+# largest buffer of a big spectrum (D x ncv doubles: 245 MB at D = 368642 with the default). Where
+# the default's basis exceeds BIG_BASIS bytes, m + max(20, m / 2) are kept: as fast on the large
+# benchmark shapes (docs/discretizations.md); fewer than about m + 10 stalls on the large clusters
+# of symmetric shapes (an icosphere's 13-fold one at k = 30). Small problems keep the default.
 LANCZOS_EXTRA = 20
+BIG_BASIS = 64 * 2**20
 
 Solve = Callable[[np.ndarray], np.ndarray]
 
@@ -222,7 +224,9 @@ def smallest_eigenpairs(
     mass = splinalg.LinearOperator((D, D), matvec=M.dot, dtype=np.float64)  # lean: ARPACK calls it ~3x per step
     v0 = np.random.default_rng(0).standard_normal(D)  # fixed: the same answer on every run
     m = min(n + GUARD, D - 2)
-    ncv = min(m + max(LANCZOS_EXTRA, m // 2), D - 1)
+    ncv = None  # ARPACK's default, 2m + 1, where its basis is small
+    if D * (2 * m + 1) * 8 > BIG_BASIS:
+        ncv = min(m + max(LANCZOS_EXTRA, m // 2), D - 1)
     result = splinalg.eigsh(L, m, mass, sigma=sigma, OPinv=op, v0=v0, ncv=ncv, return_eigenvectors=vectors)
     if vectors:
         w, U = result

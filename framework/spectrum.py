@@ -188,7 +188,11 @@ def _cache_root(cache: bool | str | os.PathLike) -> Path | None:
 
 
 def _worker_init() -> None:
-    # one BLAS thread per worker: the workers are the parallelism
+    """One thread per worker: the workers are the parallelism. The environment caps the OpenMP
+    threads of libraries a worker loads later (cholespy's CHOLMOD: two workers of two OpenMP threads
+    each on two cores ran 2.5x slower than one worker alone); threadpoolctl caps the BLAS already loaded."""
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[name] = "1"
     try:
         from threadpoolctl import threadpool_limits
 

@@ -205,3 +205,21 @@ def test_a_family_of_one_connectivity_has_the_per_shape_spectra(relative, k):
         L, M = (sparse.coo_array((E.ravel(), (rows, cols)), shape=(D, D)).tocsc() for E in (Ke, Me))
         want = np.sort(eigsh(L, k + 1, M, sigma=-1e-3 / M.sum(), return_eigenvectors=False))[1:]
         np.testing.assert_allclose(spec.eigenvalues, want, rtol=1e-8)
+
+
+def test_workers_run_one_thread_each(monkeypatch):
+    """A worker caps the OpenMP threads of what it loads later (cholespy's CHOLMOD): two workers of
+    two OpenMP threads each on two cores ran 2.5x slower than one worker alone."""
+    from hearshape.spectrum import _worker_init
+
+    import os
+
+    import threadpoolctl
+
+    limits = []
+    monkeypatch.setattr(threadpoolctl, "threadpool_limits", limits.append)  # not this test process's BLAS
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        monkeypatch.delenv(name, raising=False)
+    _worker_init()
+    assert [os.environ[n] for n in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")] == ["1"] * 3
+    assert limits == [1]  # and the BLAS already loaded
