@@ -213,10 +213,11 @@ def _distributed_share(cfg) -> dict:
 
     if not dist.is_initialized():
         dist.init_process_group("gloo")  # torchrun's MASTER_ADDR, MASTER_PORT, RANK and WORLD_SIZE
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("hearshape: %(message)s"))
     logger = logging.getLogger("hearshape.spectra")
-    logger.addHandler(handler)
+    if not logger.handlers:  # each rank's line of what it computed, once however often main() runs
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("hearshape: %(message)s"))
+        logger.addHandler(handler)
     logger.setLevel(logging.INFO)
     return {"rank": dist.get_rank(), "world_size": dist.get_world_size(), "barrier": dist.barrier}
 

@@ -52,7 +52,6 @@ def _cholespy(A: sparse.csr_array) -> Solve:
     A = sparse.csr_array(A)
     indptr, indices = np.asarray(A.indptr, dtype=np.int32), np.asarray(A.indices, dtype=np.int32)
     solver = CholeskySolverD(A.shape[0], indptr, indices, np.asarray(A.data, dtype=np.float64), MatrixType.CSC)
-    del A, indptr, indices
 
     def solve(b: np.ndarray) -> np.ndarray:
         b = np.ascontiguousarray(b, dtype=np.float64)
@@ -149,11 +148,21 @@ def _condense(A: sparse.csr_array) -> tuple | None:
     return b, o, d, Aob, S
 
 
-def _condensed_solver(parts: tuple, D: int, factorization: str) -> Solve:
-    """The exact solver of ``A`` from its :func:`_condense` parts (which it consumes: ``S`` is freed
-    once factorized)."""
+def _shift_invert_solver(L: sparse.csr_array, M: sparse.csr_array, sigma: float, factorization: str) -> Solve:
+    """An exact solver of ``A = L - sigma M``, condensed (:func:`_condense`) where that pays. ``A``
+    and the Schur complement live only here: each is released once what follows it is built, before
+    the eigensolver's vectors are."""
+    if L.nnz == M.nnz and np.array_equal(L.indptr, M.indptr) and np.array_equal(L.indices, M.indices):  # one pattern (hearshape.fem)
+        A = sparse.csr_array((L.data - sigma * M.data, L.indices, L.indptr), shape=L.shape)
+    else:
+        A = (L - sigma * M).tocsr()
+    D = A.shape[0]
+    parts = _condense(A)
+    if parts is None:
+        return _factorize(A, factorization)
+    del A
     b, o, d, Aob, S = parts
-    parts = None
+    del parts
     solve_S = _factorize(S, factorization)
     del S
     Abo = Aob.T
@@ -167,21 +176,6 @@ def _condensed_solver(parts: tuple, D: int, factorization: str) -> Solve:
         return x
 
     return solve
-
-
-def _shift_invert_solver(L: sparse.csr_array, M: sparse.csr_array, sigma: float, factorization: str) -> Solve:
-    """An exact solver of ``A = L - sigma M``, condensed where that pays. ``A`` lives only here, and
-    is released before the factorization, the peak of memory."""
-    if L.nnz == M.nnz and np.array_equal(L.indptr, M.indptr) and np.array_equal(L.indices, M.indices):  # one pattern (hearshape.fem)
-        A = sparse.csr_array((L.data - sigma * M.data, L.indices, L.indptr), shape=L.shape)
-    else:
-        A = (L - sigma * M).tocsr()
-    D = A.shape[0]
-    parts = _condense(A)
-    if parts is None:
-        return _factorize(A, factorization)
-    del A
-    return _condensed_solver(parts, D, factorization)
 
 
 def smallest_eigenpairs(

@@ -38,7 +38,7 @@ class FEMEigenvalues(torch.autograd.Function):
         pairs = eigen.laplace_eigenpairs(
             L, M, k, vectors=True, what=f"the order-{order} FEM Laplacian", where=f"on this mesh of {len(x)} vertices"
         )
-        dofs, _ = fem.dof_map(faces, len(x), order)
+        dofs = fem.pattern(faces, len(x), order).dofs  # the assembly's own numbering, cached with it
         ctx.save_for_backward(verts)
         ctx.faces, ctx.order, ctx.dofs = faces, order, dofs
         ctx.w, ctx.U = pairs.eigenvalues, pairs.eigenvectors

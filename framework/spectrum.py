@@ -257,8 +257,7 @@ def spectra(
     if barrier is None:
         raise InvalidOptionError("spectra across processes (world_size > 1) need barrier, a function every rank calls to wait for the others")
     items = list(shapes)
-    if names is None:
-        names = [str(s) if isinstance(s, (str, os.PathLike)) else f"shape {i}" for i, s in enumerate(items)]
+    names = names if names is not None else _default_names(items)
     share = list(range(rank, len(items), world_size))
     _spectra([items[i] for i in share], names=[names[i] for i in share], progress=progress,
              report=f"rank {rank} of {world_size}: its share", **options)
@@ -280,8 +279,7 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
     )
     root = _cache_root(cache)
     store = SpectrumCache(root) if root else None
-    if names is None:
-        names = [str(s) if isinstance(s, (str, os.PathLike)) else f"shape {i}" for i, s in enumerate(items)]
+    names = names if names is not None else _default_names(items)
     results: list[Spectrum | None] = [None] * len(items)
     keys: list[str | None] = [None] * len(items)
     todo = []
@@ -318,6 +316,11 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
     if report is not None:
         log.info("%s: computed %d of %d spectra, %d from the cache", report, len(todo), len(items), len(items) - len(todo))
     return results  # type: ignore[return-value]
+
+
+def _default_names(items: list) -> list[str]:
+    """How errors name the shapes when the caller gave no names: a path, or the position."""
+    return [str(s) if isinstance(s, (str, os.PathLike)) else f"shape {i}" for i, s in enumerate(items)]
 
 
 def _named(name: str, fn, *args):

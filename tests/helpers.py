@@ -93,3 +93,15 @@ def write_shapenet(root):
         for i in range(4):
             m = sphere_mesh(fibonacci_sphere(150 + 20 * i + c))
             hearshape.save(root / category / f"model_{i}.off", Mesh(m.verts * stretch * (1 + 0.1 * i), m.faces))
+
+
+def coo_assembly(points, cells, p):
+    """The plain assembly, the reference for hearshape.fem's cached pattern: every element entry into
+    a COO matrix, duplicates summed by scipy. Returns CSR stiffness and mass."""
+    from hearshape import fem
+
+    Ke, Me = fem.element_matrices(points, cells, p)
+    dofs, D = fem.dof_map(cells, len(points), p)
+    rows = np.repeat(dofs, dofs.shape[1], axis=1).ravel()
+    cols = np.tile(dofs, (1, dofs.shape[1])).ravel()
+    return tuple(sparse.coo_array((E.ravel(), (rows, cols)), shape=(D, D)).tocsr() for E in (Ke, Me))

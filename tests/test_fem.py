@@ -6,6 +6,8 @@ import pytest
 from hearshape import fem
 from hearshape.testing import icosphere
 
+from helpers import coo_assembly
+
 
 @pytest.mark.parametrize("n,p", [(1, 1), (1, 3), (2, 1), (2, 2), (2, 3)])
 def test_reference_matrices_integrate_exactly(n, p):
@@ -58,25 +60,14 @@ def test_edge_nodes_sit_at_the_same_point_from_both_faces():
 # -- one connectivity, many shapes: the cached assembly pattern -----------------------------------
 
 
-def _coo_assembly(points, cells, p):
-    """The plain assembly: every element entry into a COO matrix, duplicates summed by scipy."""
-    from scipy import sparse
-
-    Ke, Me = fem.element_matrices(points, cells, p)
-    dofs, D = fem.dof_map(cells, len(points), p)
-    rows = np.repeat(dofs, dofs.shape[1], axis=1).ravel()
-    cols = np.tile(dofs, (1, dofs.shape[1])).ravel()
-    return tuple(sparse.coo_array((E.ravel(), (rows, cols)), shape=(D, D)).tocsr() for E in (Ke, Me))
-
-
 @pytest.mark.parametrize("p", [1, 2, 3])
-def test_pattern_assembly_equals_the_plain_coo_assembly(p):
+def test_pattern_assembly_equals_the_plaincoo_assembly(p):
     mesh = icosphere(2)
     rng = np.random.default_rng(p)
     points = mesh.verts * (1 + 0.2 * rng.uniform(-1, 1, (len(mesh.verts), 1)))
     fem.clear_patterns()
     L, M, D = fem.assemble(points, mesh.faces, p)
-    for got, want in zip((L, M), _coo_assembly(points, mesh.faces, p)):
+    for got, want in zip((L, M), coo_assembly(points, mesh.faces, p)):
         assert got.shape == want.shape == (D, D) and got.has_sorted_indices
         np.testing.assert_allclose(got.toarray(), want.toarray(), rtol=1e-13, atol=1e-15 * abs(want).max())
     assert np.array_equal(L.indices, M.indices) and np.array_equal(L.indptr, M.indptr)  # one structure for both
@@ -86,7 +77,7 @@ def test_segments_assemble_through_the_pattern_too():
     t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     points = np.stack([np.cos(t), 2 * np.sin(t)], axis=1)
     segments = np.stack([np.arange(40), (np.arange(40) + 1) % 40], axis=1)
-    for got, want in zip(fem.assemble(points, segments, 3)[:2], _coo_assembly(points, segments, 3)):
+    for got, want in zip(fem.assemble(points, segments, 3)[:2], coo_assembly(points, segments, 3)):
         np.testing.assert_allclose(got.toarray(), want.toarray(), rtol=1e-13, atol=1e-15)
 
 
@@ -98,7 +89,7 @@ def test_a_pattern_is_built_once_per_connectivity():
     assert fem.pattern(mesh.faces, len(mesh.verts), 1) is not first  # another order, another pattern
     moved = mesh.verts * [1.3, 1.0, 0.8]
     L, M, _ = fem.assemble(moved, mesh.faces, 3)  # a second shape of the connectivity: its own matrices
-    for got, want in zip((L, M), _coo_assembly(moved, mesh.faces, 3)):
+    for got, want in zip((L, M), coo_assembly(moved, mesh.faces, 3)):
         np.testing.assert_allclose(got.toarray(), want.toarray(), rtol=1e-13, atol=1e-15 * abs(want).max())
     flipped = mesh.faces[:, ::-1].copy()
     assert fem.pattern(flipped, len(mesh.verts), 3) is not first

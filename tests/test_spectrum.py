@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from scipy import sparse
 
 import hearshape
 from hearshape import InvalidOptionError, InvalidShapeError, Mesh, SpectrumError
@@ -11,6 +10,7 @@ from hearshape.eigen import available_factorizations
 from hearshape.testing import icosphere
 
 from conftest import data_file
+from helpers import coo_assembly
 
 
 def test_spectrum_fields(sphere162):
@@ -176,7 +176,7 @@ def test_condensed_solver_equals_the_plain_factorization(sphere162):
     parts = eigen._condense(A)
     assert parts is not None  # P3 interior nodes are eliminated first
     assert len(parts[0]) == len(sphere162.faces)  # one interior node per triangle
-    condensed = eigen._condensed_solver(parts, A.shape[0], "auto")
+    condensed = eigen._shift_invert_solver(L, M, -1e-2, "auto")  # A = L + 1e-2 M, through the condensation
     b = np.random.default_rng(0).standard_normal(A.shape[0])
     np.testing.assert_allclose(condensed(b), eigen._factorize(A, "superlu")(b), rtol=1e-9, atol=1e-12)
     L1, M1 = hearshape.default_registry().create("discretization", "LinearFEM").assemble(sphere162)
@@ -199,10 +199,7 @@ def test_a_family_of_one_connectivity_has_the_per_shape_spectra(relative, k):
     got = hearshape.spectra(family, "CubicFEM", k=k, cache=False, progress=False)
     assert len(fem._patterns) == 1  # the family's one connectivity
     for shape, spec in zip(family, got):
-        Ke, Me = fem.element_matrices(shape.verts, shape.faces, 3)
-        dofs, D = fem.dof_map(shape.faces, len(shape.verts), 3)
-        rows, cols = np.repeat(dofs, 10, axis=1).ravel(), np.tile(dofs, (1, 10)).ravel()
-        L, M = (sparse.coo_array((E.ravel(), (rows, cols)), shape=(D, D)).tocsc() for E in (Ke, Me))
+        L, M = coo_assembly(shape.verts, shape.faces, 3)
         want = np.sort(eigsh(L, k + 1, M, sigma=-1e-3 / M.sum(), return_eigenvectors=False))[1:]
         np.testing.assert_allclose(spec.eigenvalues, want, rtol=1e-8)
 
@@ -219,7 +216,7 @@ def test_workers_run_one_thread_each(monkeypatch):
     limits = []
     monkeypatch.setattr(threadpoolctl, "threadpool_limits", limits.append)  # not this test process's BLAS
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        monkeypatch.delenv(name, raising=False)
+        monkeypatch.setenv(name, "2")  # recorded, so that what _worker_init sets is undone after the test
     _worker_init()
     assert [os.environ[n] for n in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")] == ["1"] * 3
     assert limits == [1]  # and the BLAS already loaded
