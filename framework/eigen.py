@@ -48,10 +48,12 @@ Solve = Callable[[np.ndarray], np.ndarray]
 def _cholespy(A: sparse.csr_array) -> Solve:
     from cholespy import CholeskySolverD, MatrixType
 
-    # A is symmetric, so its CSR arrays are also its CSC ones: handed over as they are, no COO copy
+    # Handed over as CSR, never as CSC: cholespy takes a CSC input's buffers as its own, sorts them in
+    # place and realloc()s them (cholespy 2.2: csc_sum_duplicates), which corrupts the heap under
+    # numpy's feet; a CSR input it copies into buffers it allocated (one copy of A, no COO triplets)
     A = sparse.csr_array(A)
-    indptr, indices = np.asarray(A.indptr, dtype=np.int32), np.asarray(A.indices, dtype=np.int32)
-    solver = CholeskySolverD(A.shape[0], indptr, indices, np.asarray(A.data, dtype=np.float64), MatrixType.CSC)
+    indptr, indices = A.indptr.astype(np.int32, copy=False), A.indices.astype(np.int32, copy=False)
+    solver = CholeskySolverD(A.shape[0], indptr, indices, A.data.astype(np.float64, copy=False), MatrixType.CSR)
 
     def solve(b: np.ndarray) -> np.ndarray:
         b = np.ascontiguousarray(b, dtype=np.float64)

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import scipy.linalg
+import scipy.sparse
 
 import hearshape
 from hearshape import Mesh, SpectrumError, eigen, fem
@@ -75,3 +76,23 @@ def test_every_copy_of_a_repeated_eigenvalue_is_found(k):
     L, M = REGISTRY.create("discretization", "LinearFEM").assemble(mesh)
     dense = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[1, k])
     np.testing.assert_allclose(hearshape.spectrum(mesh, "LinearFEM", k=k).eigenvalues, dense, rtol=1e-9)
+
+
+@pytest.mark.skipif("cholespy" not in eigen.available_factorizations(), reason="cholespy is not installed")
+def test_the_factorization_leaves_the_callers_arrays_alone():
+    """Regression: handed a CSC matrix, cholespy 2.2 sorts its arrays in place and realloc()s them,
+    memory numpy owns; the suite then died at exit with a corrupted heap. A CSR input it copies."""
+    rng = np.random.default_rng(0)
+    n = 40
+    B = rng.normal(size=(n, n)) * (rng.random((n, n)) < 0.15)
+    A = scipy.sparse.csr_array(B @ B.T + n * np.eye(n))
+    for r in range(n):  # scramble each row's order: a matrix cholespy would sort
+        lo, hi = A.indptr[r], A.indptr[r + 1]
+        row = lo + rng.permutation(hi - lo)
+        A.indices[lo:hi], A.data[lo:hi] = A.indices[row], A.data[row]
+    A.has_sorted_indices = False
+    indptr, indices, data = A.indptr.copy(), A.indices.copy(), A.data.copy()
+    solve = eigen.FACTORIZATIONS["cholespy"](A)
+    assert np.array_equal(A.indptr, indptr) and np.array_equal(A.indices, indices) and np.array_equal(A.data, data)
+    b = rng.normal(size=n)
+    np.testing.assert_allclose(A @ solve(b), b, atol=1e-10)
