@@ -2,7 +2,7 @@
 on hearshape's eigenpairs) against pyfmaps' own pipeline on the same inputs, and the descriptor
 baseline; writes its section of docs/benchmarks.md and a figure.
 
-    python benchmarks/matching.py [--pyfm-landmarks PATH] [--quick] [--k-final 100] [--faust-pairs 4]
+    python benchmarks/matching.py [--pyfm-landmarks PATH] [--quick] [--k-final K] [--faust-pairs 4]
 
 FAUST: pairs of the registered bodies of ../shared/data/faust (one connectivity, so vertex i of one
 is vertex i of the other), the first remeshed by open3d's quadric decimation to 3000 vertices and
@@ -78,12 +78,13 @@ def faust_pair(first: str, second: str, n_a: int, n_b: int):
     return a, b, truth
 
 
-def methods(k_final: int = 100):
+def methods(k_final: int | None = None):
     from hearshape.tasks import Match
 
+    opts = {} if k_final is None else {"k_final": k_final}
     return {
-        "hearshape fmap": lambda a, b, lm: Match(method="fmap", k_final=k_final)(None, a, b)["p2p"],
-        "hearshape fmap, 5 landmarks": lambda a, b, lm: Match(method="fmap", k_final=k_final)(None, a, b, landmarks=lm)["p2p"],
+        "hearshape fmap": lambda a, b, lm: Match(method="fmap", **opts)(None, a, b)["p2p"],
+        "hearshape fmap, 5 landmarks": lambda a, b, lm: Match(method="fmap", **opts)(None, a, b, landmarks=lm)["p2p"],
         "pyfmaps' pipeline": lambda a, b, lm: pyfm_reference(a, b),
         "pyfmaps' pipeline, 5 landmarks": lambda a, b, lm: pyfm_reference(a, b, lm),
         "descriptors (HKS + WKS)": lambda a, b, lm: Match(method="descriptors")(None, a, b)["p2p"],
@@ -94,7 +95,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pyfm-landmarks", default=None, help="pyfmaps' examples/data/landmarks.txt (cat, lion), if you have it")
     ap.add_argument("--quick", action="store_true", help="one FAUST pair at 1000 / 800 vertices (no doc update)")
-    ap.add_argument("--k-final", type=int, default=100, help="hearshape's --k_final; other than 100, no doc update")
+    ap.add_argument("--k-final", type=int, default=None, help="hearshape's --k_final (default: Match's own); given, no doc update")
     ap.add_argument("--faust-pairs", type=int, default=len(FAUST_PAIRS), help="how many FAUST pairs; fewer, no doc update")
     args = ap.parse_args(argv)
     import hearshape
@@ -104,7 +105,7 @@ def main(argv=None) -> int:
     out = ROOT / "benchmarks" / "results" / "matching"
     out.mkdir(parents=True, exist_ok=True)
     pairs = FAUST_PAIRS[:1] if args.quick else FAUST_PAIRS[:args.faust_pairs]
-    partial = args.quick or args.k_final != 100 or len(pairs) < len(FAUST_PAIRS)
+    partial = args.quick or args.k_final is not None or len(pairs) < len(FAUST_PAIRS)
     n_a, n_b = (1000, 800) if args.quick else (3000, 2500)
     res: dict = {"faust": {}, "lion_cat": {}}
     errors: dict[str, list] = {}

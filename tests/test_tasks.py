@@ -360,7 +360,7 @@ def test_fmap_on_a_remeshed_pair_beats_descriptors_and_keeps_its_landmarks(tiny,
     descriptors = geodesic_errors(Match(method="descriptors")(None, a, b)["p2p"], truth, b)
     e = geodesic_errors(fmap["p2p"], truth, b)
     assert e.mean() < descriptors.mean() / 2 and e.mean() < 0.1, (e.mean(), descriptors.mean())
-    assert fmap.info["k_init"] in Match().k_init and fmap.info["k_final"] == 100
+    assert fmap.info["k_init"] in Match().k_init and (fmap.info["k_final"], fmap.info["k_select"]) == (50, 100)
     lm = np.array([[0, truth[0]], [500, truth[500]], [999, (truth[999] + 7) % 500]])  # the last one deliberately off
     guided = Match(method="fmap")(None, a, b, landmarks=lm)["p2p"]
     assert np.array_equal(guided[lm[:, 0]], lm[:, 1])  # a user's landmarks are kept as given
@@ -382,6 +382,30 @@ def test_fmap_gives_the_same_map_every_run(tiny, monkeypatch):
     monkeypatch.setattr(match, "SELECT_POINTS", 300)  # this 1000-vertex pair then takes the sampled path
     first, second = (match.Match(method="fmap", k_final=40)(None, a, b)["p2p"] for _ in range(2))
     assert np.array_equal(first, second)
+
+
+def test_candidates_are_refined_to_k_select_and_the_chosen_map_to_k_final(tiny, monkeypatch):
+    """The orientation test compares candidates refined to k_select; only the chosen one goes on,
+    on every vertex, to k_final."""
+    import hearshape.plugins.tasks.match as match
+
+    data, _, _ = tiny
+    a, b, _ = _remesh_pair(data)
+    calls, refine = [], match.Match._refine
+
+    def spy(self, fm, C, k_final, subsample=None):
+        out = refine(self, fm, C, k_final, subsample)
+        calls.append((C.shape[1], out.shape[1], subsample is None))
+        return out
+
+    monkeypatch.setattr(match.Match, "_refine", spy)
+    m = match.Match(method="fmap", k_init=[10, 20], k_final=30, k_select=45)
+    result = m(None, a, b)
+    *candidates, final = calls
+    assert [c[:2] for c in candidates] == [(10, 45), (20, 45)]  # each candidate to k_select
+    assert final == (result.info["k_init"], 30, True)  # the chosen one, on every vertex, to k_final
+    with pytest.raises(hearshape.InvalidOptionError, match="k_select"):
+        match.Match(k_select=5)
 
 
 def test_match_refuses_bad_landmarks_and_names_the_mesh_it_cannot_discretize(tiny, tmp_path, capsys):

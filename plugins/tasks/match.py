@@ -180,9 +180,9 @@ class Match(Task):
     al. 2018); then ZoomOut (Melzi et al. 2019) to ``k_final``. One map size is a gamble on
     near-symmetric shapes (a left-right flip preserves every intrinsic descriptor), so a map is solved
     at each size of ``k_init``, each is refined, and the one whose point map best commutes with the
-    descriptors' orientation operators is kept (each refined by ZoomOut on 1000 farthest-point
-    samples of each mesh and compared at 20 eigenfunctions; the chosen one is then refined on every
-    vertex). ``"hearshape"``: each shape is recovered in the template's connectivity from its
+    descriptors' orientation operators is kept (each refined by ZoomOut to ``k_select`` on 1000
+    farthest-point samples of each mesh and compared at 20 eigenfunctions; the chosen one is then
+    refined on every vertex to ``k_final``). ``"hearshape"``: each shape is recovered in the template's connectivity from its
     spectrum (``model.shape_of``), which puts the two in correspondence through the template; then
     ZoomOut. ``"descriptors"``: nearest neighbours in heat and wave kernel signatures (a baseline).
     ``"auto"``: ``hearshape`` when a model is given, else ``fmap``. Landmarks (``--landmarks FILE``:
@@ -195,7 +195,8 @@ class Match(Task):
     discretization : the Laplacian of both meshes, default LinearFEM with lumped mass (CubicFEM: its eigenfunctions at the vertices)
     refine : ZoomOut refinement of the map
     k_init : sizes of the initial functional maps tried (``fmap``; each refined by ZoomOut, the one that best commutes with the orientation operators is kept); ``hearshape`` starts ZoomOut at the smallest
-    k_final : eigenfunctions where ZoomOut ends
+    k_final : eigenfunctions where ZoomOut ends (as pyfmaps' documented ZoomOut; shapes far from isometric share less past it, near-isometric ones gain up to 100)
+    k_select : eigenfunctions each candidate map is refined to before the orientation test (a flip shows more clearly in a map refined further)
     descriptor : ``WKS`` (wave kernel signature) or ``HKS`` (heat kernel signature), for ``fmap``
     n_descriptors : energies (or times) of the signature, of which every ``subsample_step``-th is kept
     subsample_step : keep every this-many-th descriptor
@@ -212,7 +213,7 @@ class Match(Task):
 
     def __init__(self, method: Literal["auto", "fmap", "hearshape", "descriptors"] = "auto",
                  discretization: Optional[Discretization] = None, refine: bool = True,
-                 k_init: list[int] = [10, 15, 20, 25, 35], k_final: int = 100,  # noqa: B006
+                 k_init: list[int] = [10, 15, 20, 25, 35], k_final: int = 50, k_select: int = 100,  # noqa: B006
                  descriptor: Literal["WKS", "HKS"] = "WKS", n_descriptors: int = 100, subsample_step: int = 5,
                  w_descr: float = 1.0, w_lap: float = 1e-2, w_dcomm: float = 1e-1, w_orient: float = 1.0):
         if method not in METHODS:
@@ -226,6 +227,7 @@ class Match(Task):
             raise InvalidOptionError("k_init should name at least one size of the initial map, got []")
         self.k_init = [check_positive("k_init", k, 2) for k in k_init]
         self.k_final = check_positive("k_final", k_final, max(self.k_init))
+        self.k_select = check_positive("k_select", k_select, max(self.k_init))
         self.n_descriptors = check_positive("n_descriptors", n_descriptors)
         self.subsample_step = check_positive("subsample_step", subsample_step)
         for name, w in (("w_descr", w_descr), ("w_lap", w_lap), ("w_dcomm", w_dcomm), ("w_orient", w_orient)):
@@ -265,10 +267,11 @@ class Match(Task):
             landmarks = check_landmarks(landmarks, len(a.verts), len(b.verts))
             if method != "fmap":
                 raise InvalidOptionError(f"landmarks guide method 'fmap'; method {method!r} does not read them")
-        k = max(self.k_final, 128 if method == "fmap" else 0)  # pyfmaps' signatures read up to 128 eigenpairs
+        k = max(self.k_final, self.k_select, 128 if method == "fmap" else 0)  # pyfmaps' signatures read up to 128 eigenpairs
         basis_a = spectral_basis(a, k, self.basis_discretization(), names[0])
         basis_b = spectral_basis(b, k, self.basis_discretization(), names[1])
         k_final = min(self.k_final, basis_a.evecs.shape[1], basis_b.evecs.shape[1])
+        k_select = min(self.k_select, basis_a.evecs.shape[1], basis_b.evecs.shape[1])
         if method == "descriptors":
             from scipy.spatial import cKDTree
 
@@ -304,7 +307,7 @@ class Match(Task):
                 if max(len(a.verts), len(b.verts)) > SELECT_POINTS:  # candidates refined on farthest-point samples
                     sub = (farthest_vertices(basis_b.mesh, SELECT_POINTS), farthest_vertices(basis_a.mesh, SELECT_POINTS))
                 operators = orientation_operators(fm, n_descriptors=n_own)
-                residuals = [orientation_residual(fm, fm.get_p2p(FM=self._refine(fm, C, k_final, sub)), operators)
+                residuals = [orientation_residual(fm, fm.get_p2p(FM=self._refine(fm, C, k_select, sub)), operators)
                              for _, C in candidates]
                 chosen, C = candidates[int(np.argmin(residuals))]
             p2p = fm.get_p2p(FM=self._refine(fm, C, k_final))
@@ -318,7 +321,8 @@ class Match(Task):
             correspondence_figure(a, b, p2p, path)
 
         extra = "" if landmarks is None else f", {len(landmarks)} landmarks"
-        return Result("Match", arrays={"p2p": p2p}, draw=draw, info={"method": method, "k_init": chosen, "k_final": k_final},
+        return Result("Match", arrays={"p2p": p2p}, draw=draw, info={"method": method, "k_init": chosen, "k_final": k_final,
+                                                                 "k_select": k_select if method == "fmap" else None},
                       message=f"{len(p2p)} vertices matched to {len(b.verts)} ({method}{extra})")
 
     @classmethod
