@@ -43,6 +43,7 @@ bench: $(STAMP)
 # about 20 minutes of spectra and 2 x 25 of training; benchmarks/recipes.py is the table of recipes tried
 bench-coma: $(STAMP)
 	$(BIN)/python benchmarks/coma_like.py --minutes 25
+	$(BIN)/python benchmarks/refinement.py --n-train 1853 --n-test 100  # the latent refinement of its model's answers
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis build *.egg-info

@@ -1,13 +1,14 @@
 """The tasks on the demo's held-out subject, side by side with their baselines; writes docs/benchmarks.md's section.
 
-    python benchmarks/tasks.py [--models runs/demo] [--n-iso 4] [--iso-steps 100] [--pairs 8] [--quick]
+    python benchmarks/tasks.py [--models runs/demo] [--n-iso 4] [--iso-steps 100] [--pairs 8] [--latent-steps 120] [--quick]
 
 Uses the demo's dataset (SyntheticShapes 600/48, cubic FEM, k = 30) and its two models (from
 ``--models`` when ``make demo`` wrote them, else trained here exactly as the demo trains them):
 
 - shape from spectrum: hearshape's one forward pass against isospectralization from the template
   (the mean training shape; stages k = 10, 20, 30, ``--iso-steps`` Adam steps each) and against
-  hearshape followed by an isospectral polish (k = 30, 30 steps): the Table-1 shape error, the
+  hearshape followed by an isospectral polish (k = 30, 30 steps) or by its latent refinement (the
+  code z optimized from pi(lam), k = 30, ``--latent-steps`` steps): the Table-1 shape error, the
   spectral error of the result's own cubic FEM spectrum, and seconds per shape;
 - matching: pairs of held-out shapes remeshed to 1000 and 500 vertices (the true map is known: the
   same point of the sphere), hearshape through the template with and without ZoomOut, the
@@ -56,10 +57,11 @@ def main(argv=None) -> int:
     ap.add_argument("--n-iso", type=int, default=4)
     ap.add_argument("--iso-steps", type=int, default=100)
     ap.add_argument("--pairs", type=int, default=8)
+    ap.add_argument("--latent-steps", type=int, default=120, help="Adam steps of the latent refinement (k = 30)")
     ap.add_argument("--quick", action="store_true", help="a small run that checks the script (no doc update)")
     args = ap.parse_args(argv)
     if args.quick:
-        args.n_iso, args.iso_steps, args.pairs = 1, 3, 2
+        args.n_iso, args.iso_steps, args.pairs, args.latent_steps = 1, 3, 2, 3
 
     import torch
     from scipy.spatial import cKDTree
@@ -84,7 +86,7 @@ def main(argv=None) -> int:
     # -- shape from spectrum: one forward pass against optimization ------------------------------------
     faces, lam = c.faces, data.evals["test"]
     own = lambda v: spectrum(Mesh(v, faces), "CubicFEM", k=30).eigenvalues  # noqa: E731
-    rows = {"hearshape": [], "isospectralization": [], "hearshape + polish": []}
+    rows = {"hearshape": [], "isospectralization": [], "hearshape + polish": [], "hearshape + latent refinement": []}
     template = Mesh(c.train[data._train_idx].mean(0), faces)
     for i in range(args.n_iso):
         t = time.perf_counter()
@@ -99,11 +101,15 @@ def main(argv=None) -> int:
         pol, info = r.shape, r.info
         rows["hearshape + polish"].append((shape_error(pol.verts[None], c.test[i:i + 1]), info["spectral_error_after"],
                                            t_net + info["seconds"]))
+        r = Isospectralize("CubicFEM", stages=[30], steps=args.latent_steps, mode="latent")(dense, lam[i])
+        rows["hearshape + latent refinement"].append((shape_error(r.shape.verts[None], c.test[i:i + 1]),
+                                                      r.info["spectral_error_after"], t_net + r.info["seconds"]))
         print(i, {k: v[-1] for k, v in rows.items()}, flush=True)
     res["recovery"] = {k: dict(zip(("shape_error", "spectral_error", "seconds"), np.mean(v, axis=0).tolist())) for k, v in rows.items()}
     res["recovery"]["template"] = {"shape_error": shape_error(np.repeat(template.verts[None], args.n_iso, 0), c.test[:args.n_iso]),
                                    "spectral_error": spectrum_error(own(template.verts)[None], lam[:args.n_iso])}
     res["iso_steps"] = 3 * args.iso_steps
+    res["latent_steps"] = args.latent_steps
 
     # -- matching -------------------------------------------------------------------------------------------
     truth = cKDTree(fibonacci_sphere(500)).query(fibonacci_sphere(1000))[1]
@@ -186,13 +192,14 @@ def write_doc(r: dict, args) -> None:
         "",
         f"**Shape from spectrum against optimization** ({args.n_iso} held-out shapes, 642 vertices, cubic FEM k = 30; "
         f"isospectralization from the mean training shape, {r['iso_steps']} Adam steps in stages k = 10, 20, 30, where "
-        "the reference runs 2000 per stage):",
+        f"the reference runs 2000 per stage; the polish: 30 vertex steps at k = 30; the latent refinement: "
+        f"{r['latent_steps']} steps on the code at k = 30):",
         "",
         "| method | shape error | spectral error | seconds per shape | x hearshape's time |",
         "|---|---|---|---|---|",
         f"| start: the template (mean training shape) | {rec['template']['shape_error']:.4g} | {rec['template']['spectral_error']:.3f} | | |",
     ]
-    for name in ("hearshape", "isospectralization", "hearshape + polish"):
+    for name in ("hearshape", "isospectralization", "hearshape + polish", "hearshape + latent refinement"):
         v = rec[name]
         lines.append(f"| {name} | {v['shape_error']:.4g} | {v['spectral_error']:.3f} | {v['seconds']:.4g} | {v['seconds'] / net:,.0f}x |")
     lines += [

@@ -299,6 +299,36 @@ def test_isospectral_refinement_of_a_recovery(tiny, tmp_path, capsys):
     assert "exactly one of --init" in capsys.readouterr().err
 
 
+def test_latent_refinement_moves_the_code_not_the_network(tiny, tmp_path, capsys):
+    """mode='latent': the decoded shape's spectrum approaches the target; the weights stay as they were."""
+    import torch
+
+    from hearshape.tasks import Isospectralize
+
+    data, model, ckpt = tiny  # LinearFEM, k = 12
+    lam = data.evals["test"][0]
+    before = [(p.detach().clone(), None if p.grad is None else p.grad.clone(), p.requires_grad) for p in model.parameters()]
+    result = Isospectralize("LinearFEM", stages=[12], steps=15, mode="latent", latent_lr=0.05)(model, lam)
+    info = result.info
+    assert info["spectral_error_after"] < 0.8 * info["spectral_error_before"], info
+    assert info["steps"] == 15 and info["code_change"] > 0
+    assert np.array_equal(result.shape.faces, model.faces)
+    for p, (w, g, r) in zip(model.parameters(), before):  # no weight moved, no gradient reached them
+        assert torch.equal(p, w) and p.requires_grad == r and (p.grad is None if g is None else torch.equal(p.grad, g))
+    polished = Isospectralize("LinearFEM", stages=[12], steps=15, mode="latent", residual_steps=5)(model, lam).info
+    assert polished["steps"] == 20
+    with pytest.raises(InvalidOptionError, match="mode 'latent' optimizes the model's latent code"):
+        Isospectralize("LinearFEM", mode="latent")(None, lam, data.collection.test_remeshed["1000"][0])
+    with pytest.raises(InvalidOptionError, match="latent_lr should be a positive number"):
+        Isospectralize(mode="latent", latent_lr=0)
+    with pytest.raises(InvalidOptionError, match="mode should be one of"):
+        Isospectralize(mode="codes")
+    target = hearshape.save(tmp_path / "target.ply", data.collection.test_remeshed["1000"][0])
+    assert main(["isospectralize", "--model", str(ckpt), "--target", str(target), "--mode", "latent", "--stages", "[12]",
+                 "--steps", "3", "--out", str(tmp_path / "z.ply")]) == 0
+    assert "spectral error" in capsys.readouterr().out and len(hearshape.load(tmp_path / "z.ply").verts) == 642
+
+
 # -- matching --------------------------------------------------------------------------------------
 
 

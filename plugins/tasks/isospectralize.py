@@ -11,6 +11,7 @@ from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.task import Result, Task, as_input, as_shape, check_positive, template_shape
 
 ORDERS = {"LinearFEM": 1, "CubicFEM": 3}
+MODES = ("vertices", "latent")
 
 
 class Isospectralize(Task):
@@ -25,6 +26,14 @@ class Isospectralize(Task):
     and uses the model's own discretization (refinement). ``info``: spectral errors before and
     after, steps, seconds.
 
+    ``mode="latent"`` (with a model) refines inside the learned shape space instead: it optimizes the
+    latent code z, starting from pi(lam), so that the FEM spectrum of the decoded shape D(z) matches
+    the target (the same weighted relative error, its gradient through ``eigen_grad`` and the
+    decoder; Adam, ``latent_lr`` a fraction of the code's RMS), with ``w_code`` pulling z toward
+    pi(lam); ``residual_steps`` then polishes the vertices of D(z) at the last stage's k, with the
+    regularizers above. The shape stays one the decoder can make, so it cannot drift off the family
+    as a free polish can. ``info`` adds ``code_change`` (|z - pi(lam)| / |pi(lam)|).
+
     Parameters
     ----------
     discretization : where the target's and the iterates' spectra come from, without a model
@@ -34,6 +43,10 @@ class Isospectralize(Task):
     w_smooth : weight of the smoothness term
     w_volume : weight of the volume term (closed meshes)
     w_displacement : weight of the displacement term
+    mode : ``vertices`` (per-vertex displacements) or ``latent`` (the model's latent code; needs a model)
+    latent_lr : Adam's step in latent mode, as a fraction of the RMS of pi(lam)
+    w_code : weight of |z - pi(lam)|^2 (relative to the code's mean square) in latent mode
+    residual_steps : vertex-polish steps after the latent refinement (0: none)
     """
 
     command = "isospectralize"
@@ -41,7 +54,9 @@ class Isospectralize(Task):
     out_help = "the deformed mesh (.ply)"
 
     def __init__(self, discretization: Literal["CubicFEM", "LinearFEM"] = "CubicFEM", stages: list[int] = [10, 20, 30],  # noqa: B006
-                 steps: int = 100, lr: float = 2e-3, w_smooth: float = 1.0, w_volume: float = 1.0, w_displacement: float = 0.1):
+                 steps: int = 100, lr: float = 2e-3, w_smooth: float = 1.0, w_volume: float = 1.0, w_displacement: float = 0.1,
+                 mode: Literal["vertices", "latent"] = "vertices", latent_lr: float = 0.05, w_code: float = 0.0,
+                 residual_steps: int = 0):
         if discretization not in ORDERS:
             raise InvalidOptionError(f"isospectralize differentiates {sorted(ORDERS)}, got {discretization!r}")
         self.discretization = discretization
@@ -51,12 +66,21 @@ class Isospectralize(Task):
         self.steps = check_positive("steps", steps)
         self.lr = float(lr)
         self.w = {"smooth": float(w_smooth), "volume": float(w_volume), "displacement": float(w_displacement)}
+        if mode not in MODES:
+            raise InvalidOptionError(f"mode should be one of {MODES}, got {mode!r}")
+        for name, v in (("latent_lr", latent_lr), ("w_code", w_code)):
+            if not np.isfinite(v) or v < 0 or (name == "latent_lr" and v == 0):
+                raise InvalidOptionError(f"{name} should be a {'positive number' if name == 'latent_lr' else 'number of at least 0'}, got {v!r}")
+        self.mode, self.latent_lr, self.w_code = mode, float(latent_lr), float(w_code)
+        self.residual_steps = check_positive("residual_steps", residual_steps, 0)
 
     def __call__(self, model, target, init=None) -> Result:
         """``target``: a spectrum (k,) or a shape whose spectrum to match; ``init``: the Mesh to deform
         (its connectivity is kept), or None to start from ``model``'s recovery of the target."""
         target = as_input(target)
         disc = self.discretization
+        if self.mode == "latent" and (model is None or init is not None):
+            raise InvalidOptionError("mode 'latent' optimizes the model's latent code: give --model NAME_OR_CKPT and no --init")
         if init is None:
             if model is None:
                 raise InvalidOptionError("give exactly one of --init MESH (classic) and --model NAME_OR_CKPT (refine its recovery)")
@@ -71,27 +95,29 @@ class Isospectralize(Task):
             disc = spec.discretization
             target = model.spectrum_of(target)
             init = template_shape(model, model.recover(target)[0])
-        out, info = self._deform(disc, target, as_shape(init))
+        if self.mode == "latent":
+            out, info = self._latent(model, disc, target)
+            if self.residual_steps:
+                out, polish = self._deform(disc, target, out, stages=self.stages[-1:], steps=self.residual_steps)
+                info.update(spectral_error_after=polish["spectral_error_after"], steps=info["steps"] + polish["steps"],
+                            seconds=info["seconds"] + polish["seconds"])
+        else:
+            out, info = self._deform(disc, target, as_shape(init))
+        title = "latent refinement" if self.mode == "latent" else "isospectralized"
 
         def draw(path):
             from hearshape.figures import shape_grid
 
-            shape_grid([init, out], path, titles=["initial", "isospectralized"])
+            shape_grid([init, out], path, titles=["initial", title])
 
         return Result("Isospectralize", shapes={"deformed": out}, info=info, draw=draw,
                       message=f"spectral error {info['spectral_error_before']:.4g} -> {info['spectral_error_after']:.4g} "
                               f"in {info['steps']} steps, {info['seconds']:.1f} s")
 
-    def _deform(self, disc: str, target, init):
-        import torch
-
-        from hearshape.eigen_grad import fem_eigenvalues
-        from hearshape.evaluate import spectrum_error
-        from hearshape.shapes import Mesh
+    def _target(self, disc: str, target) -> np.ndarray:
+        """The target eigenvalues, checked: at least the last stage's k of them, finite and positive."""
         from hearshape.spectrum import spectrum
 
-        if not isinstance(init, Mesh):
-            raise InvalidShapeError(f"isospectralize deforms a mesh, got a {init.noun} as the initial shape")
         k_max = self.stages[-1]
         if isinstance(target, np.ndarray):
             lam_t = np.asarray(target, dtype=np.float64)
@@ -101,6 +127,76 @@ class Isospectralize(Task):
             raise InvalidOptionError(f"the target has {len(lam_t)} eigenvalues; the last stage needs {k_max}")
         if not np.all(np.isfinite(lam_t)) or np.any(lam_t <= 0):
             raise InvalidOptionError("the target spectrum should be finite and positive (the zero eigenvalue dropped)")
+        return lam_t
+
+    def _latent(self, model, disc: str, target):
+        """Adam on the latent code z from pi(target), against the spectral error of D(z)."""
+        import torch
+
+        from hearshape.eigen_grad import fem_eigenvalues
+        from hearshape.evaluate import spectrum_error
+
+        lam_t = self._target(disc, target)
+        if len(lam_t) != model.k:
+            raise InvalidOptionError(f"this model reads k={model.k} eigenvalues; the target has {len(lam_t)}")
+        t0 = time.perf_counter()
+        order, faces, k_max = ORDERS[disc], model.faces, self.stages[-1]
+        lam_full = torch.tensor(np.array(lam_t))
+        params = [p for p in model.parameters() if p.requires_grad]
+        was_training = model.training
+        model.eval()
+        for p in params:  # only z moves; the network's weights get no gradients
+            p.requires_grad_(False)
+        try:
+            with torch.no_grad():
+                z0 = model.pi_of(torch.tensor(lam_t[None], dtype=torch.float32, device=model.mean_shape.device))
+                x0 = model.decode(z0)[0].double()
+            scale = float(z0.pow(2).mean().sqrt()) or 1.0
+            before = fem_eigenvalues(x0, faces, order, k_max).numpy()
+            z = z0.clone().requires_grad_(True)
+            opt = torch.optim.Adam([z], lr=self.latent_lr * scale)
+            steps = 0
+            for k in self.stages:
+                weight = 1.0 / torch.arange(1, k + 1, dtype=torch.float64)
+                weight = weight / weight.sum()
+                for _ in range(self.steps):
+                    opt.zero_grad()
+                    lam = fem_eigenvalues(model.decode(z)[0].double(), faces, order, k)
+                    loss = (weight * ((lam - lam_full[:k].to(lam)) / lam_full[:k].to(lam)) ** 2).sum()
+                    if self.w_code:
+                        loss = loss + self.w_code * ((z - z0) ** 2).mean().double() / scale**2
+                    loss.backward()
+                    opt.step()
+                    steps += 1
+            with torch.no_grad():
+                verts = model.decode(z)[0].double().cpu()
+                change = float((z - z0).norm() / z0.norm().clamp_min(1e-30))
+        finally:
+            for p in params:
+                p.requires_grad_(True)
+            model.train(was_training)
+        after = fem_eigenvalues(verts, faces, order, k_max).numpy()
+        info = {
+            "spectral_error_before": spectrum_error(before[None], lam_t[None, :k_max]),
+            "spectral_error_after": spectrum_error(after[None], lam_t[None, :k_max]),
+            "steps": steps,
+            "seconds": time.perf_counter() - t0,
+            "code_change": change,
+        }
+        return template_shape(model, verts.numpy()), info
+
+    def _deform(self, disc: str, target, init, stages=None, steps=None):
+        import torch
+
+        from hearshape.eigen_grad import fem_eigenvalues
+        from hearshape.evaluate import spectrum_error
+        from hearshape.shapes import Mesh
+
+        if not isinstance(init, Mesh):
+            raise InvalidShapeError(f"isospectralize deforms a mesh, got a {init.noun} as the initial shape")
+        stages, steps = stages or self.stages, steps or self.steps
+        k_max = self.stages[-1]
+        lam_t = self._target(disc, target)
         t0 = time.perf_counter()
         order = ORDERS[disc]
         faces = init.faces
@@ -114,10 +210,10 @@ class Isospectralize(Task):
         d = torch.zeros_like(x0, requires_grad=True)
         opt = torch.optim.Adam([d], lr=self.lr * size)
         history = []
-        for k in self.stages:
+        for k in stages:
             weight = 1.0 / torch.arange(1, k + 1, dtype=torch.float64)
             weight = weight / weight.sum()
-            for _ in range(self.steps):
+            for _ in range(steps):
                 opt.zero_grad()
                 x = x0 + d
                 lam = fem_eigenvalues(x, faces, order, k)
