@@ -103,9 +103,9 @@ def pytest_unconfigure(config):
     interpreter's teardown ('corrupted size vs. prev_size'), so make reported a failure. The teardown
     frees what a dozen native libraries loaded into this one process (torch and its OpenMP, open3d
     and its TBB, scikit-learn's and fast-simplification's own OpenMP, CHOLMOD, nanobind); it did not
-    happen again in six full runs here (one under glibc's malloc checks, one with eight OpenMP threads
-    a pool). Every test has asserted
-    and pytest has reported by now: what this skips can change no result, only crash after them.
+    happen again in six full runs here (one under glibc's malloc checks, one with eight OpenMP
+    threads a pool). Every test has asserted and pytest has reported by now: what this skips can
+    change no result, only crash after them.
     ``HEARSHAPE_TEST_TEARDOWN=1`` keeps the normal exit (to look for such a crash).
     """
     if os.environ.get("HEARSHAPE_TEST_TEARDOWN") == "1" or not hasattr(config, "_hearshape_exitstatus"):
