@@ -105,8 +105,9 @@ def pytest_unconfigure(config):
     and its TBB, scikit-learn's and fast-simplification's own OpenMP, CHOLMOD, nanobind); it did not
     happen again in six full runs here (one under glibc's malloc checks, one with eight OpenMP
     threads a pool). Every test has asserted and pytest has reported by now: what this skips can
-    change no result, only crash after them.
-    ``HEARSHAPE_TEST_TEARDOWN=1`` keeps the normal exit (to look for such a crash).
+    change no result, only crash after them. It is a safety net, not a fix: such a crash can mean
+    that memory was corrupted earlier, and this hides it. ``HEARSHAPE_TEST_TEARDOWN=1`` keeps the
+    normal exit, to look for it.
     """
     if os.environ.get("HEARSHAPE_TEST_TEARDOWN") == "1" or not hasattr(config, "_hearshape_exitstatus"):
         return
