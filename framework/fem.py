@@ -15,6 +15,7 @@ each cell. So ``D = V + (p - 1) E + F (p - 1)(p - 2) / 2`` on triangles: ``V + 2
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 from fractions import Fraction
 from functools import cache
@@ -210,8 +211,6 @@ _patterns: dict[tuple, Pattern] = {}
 def pattern(cells: np.ndarray, n_vertices: int, p: int) -> Pattern:
     """The :class:`Pattern` of this connectivity, built on first use and kept for the next shapes of
     the same one (keyed by the cells' content, so a copy of the array hits too)."""
-    import hashlib
-
     cells = np.ascontiguousarray(cells, dtype=np.int64)
     key = (hashlib.blake2b(cells.data, digest_size=16).digest(), cells.shape, int(n_vertices), int(p))
     found = _patterns.pop(key, None)

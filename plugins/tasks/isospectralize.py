@@ -157,12 +157,9 @@ class Isospectralize(Task):
             opt = torch.optim.Adam([z], lr=self.latent_lr * scale)
             steps = 0
             for k in self.stages:
-                weight = 1.0 / torch.arange(1, k + 1, dtype=torch.float64)
-                weight = weight / weight.sum()
                 for _ in range(self.steps):
                     opt.zero_grad()
-                    lam = fem_eigenvalues(model.decode(z)[0].double(), faces, order, k)
-                    loss = (weight * ((lam - lam_full[:k].to(lam)) / lam_full[:k].to(lam)) ** 2).sum()
+                    loss = _spectral_loss(fem_eigenvalues(model.decode(z)[0].double(), faces, order, k), lam_full[:k])
                     if self.w_code:
                         loss = loss + self.w_code * ((z - z0) ** 2).mean().double() / scale**2
                     loss.backward()
@@ -195,7 +192,7 @@ class Isospectralize(Task):
         if not isinstance(init, Mesh):
             raise InvalidShapeError(f"isospectralize deforms a mesh, got a {init.noun} as the initial shape")
         stages, steps = stages or self.stages, steps or self.steps
-        k_max = self.stages[-1]
+        k_max = stages[-1]
         lam_t = self._target(disc, target)
         t0 = time.perf_counter()
         order = ORDERS[disc]
@@ -211,13 +208,10 @@ class Isospectralize(Task):
         opt = torch.optim.Adam([d], lr=self.lr * size)
         history = []
         for k in stages:
-            weight = 1.0 / torch.arange(1, k + 1, dtype=torch.float64)
-            weight = weight / weight.sum()
             for _ in range(steps):
                 opt.zero_grad()
                 x = x0 + d
-                lam = fem_eigenvalues(x, faces, order, k)
-                loss_spec = (weight * ((lam - lam_full[:k]) / lam_full[:k]) ** 2).sum()
+                loss_spec = _spectral_loss(fem_eigenvalues(x, faces, order, k), lam_full[:k])
                 loss = loss_spec + self.w["smooth"] * (torch.sparse.mm(lap, d) ** 2).sum(1).mean() / size**2
                 loss = loss + self.w["displacement"] * (d**2).sum(1).mean() / size**2
                 if abs(float(vol0)) > 1e-12 * size**3:
@@ -255,6 +249,14 @@ class Isospectralize(Task):
         else:
             target = as_shape(cfg.target)
         return (target, as_shape(cfg.init) if cfg.init else None)
+
+
+def _spectral_loss(lam, target):
+    """The squared relative errors of the first k eigenvalues, weighted by 1/i (summing to 1)."""
+    import torch
+
+    weight = 1.0 / torch.arange(1, len(target) + 1, dtype=torch.float64)
+    return (weight / weight.sum() * ((lam - target) / target) ** 2).sum()
 
 
 def _graph_laplacian(faces: np.ndarray, n: int):

@@ -182,9 +182,9 @@ class Match(Task):
     at each size of ``k_init``, each is refined, and the one whose point map best commutes with the
     descriptors' orientation operators is kept (each refined by ZoomOut to ``k_select`` on 1000
     farthest-point samples of each mesh and compared at 20 eigenfunctions; the chosen one is then
-    refined on every vertex to ``k_final``). ``"hearshape"``: each shape is recovered in the template's connectivity from its
-    spectrum (``model.shape_of``), which puts the two in correspondence through the template; then
-    ZoomOut. ``"descriptors"``: nearest neighbours in heat and wave kernel signatures (a baseline).
+    refined on every vertex to ``k_final``). ``"hearshape"``: each shape is recovered in the
+    template's connectivity from its spectrum (``model.shape_of``), which puts the two in
+    correspondence through the template; then ZoomOut. ``"descriptors"``: nearest neighbours in heat and wave kernel signatures (a baseline).
     ``"auto"``: ``hearshape`` when a model is given, else ``fmap``. Landmarks (``--landmarks FILE``:
     pairs of vertex indices, first mesh then second) guide ``fmap`` and are kept exactly in the map.
     The result's array ``p2p`` (V_a,) holds, for each vertex of the first mesh, its match on the second.
@@ -267,7 +267,8 @@ class Match(Task):
             landmarks = check_landmarks(landmarks, len(a.verts), len(b.verts))
             if method != "fmap":
                 raise InvalidOptionError(f"landmarks guide method 'fmap'; method {method!r} does not read them")
-        k = max(self.k_final, self.k_select, 128 if method == "fmap" else 0)  # pyfmaps' signatures read up to 128 eigenpairs
+        # fmap also selects among its candidates at k_select, and pyfmaps' signatures read up to 128 eigenpairs
+        k = max(self.k_final, self.k_select, 128) if method == "fmap" else self.k_final
         basis_a = spectral_basis(a, k, self.basis_discretization(), names[0])
         basis_b = spectral_basis(b, k, self.basis_discretization(), names[1])
         k_final = min(self.k_final, basis_a.evecs.shape[1], basis_b.evecs.shape[1])
@@ -278,7 +279,7 @@ class Match(Task):
             da = spectral_descriptors(basis_a.evals, basis_a.evecs)
             db = spectral_descriptors(basis_b.evals, basis_b.evecs)
             p2p = cKDTree(db).query(da)[1]
-            chosen = None
+            chosen = selected_at = None
         else:
             from pyFM.functional import FunctionalMapping
             from pyFM.spectral import p2p_to_FM
@@ -301,6 +302,7 @@ class Match(Task):
                 size = min(min(self.k_init), k_final)
                 candidates = [(size, p2p_to_FM(p2p, basis_b.evecs[:, :size], basis_a.evecs[:, :size], A2=basis_a.mass))]
             chosen, C = candidates[0]
+            selected_at = None  # one candidate: no selection
             if len(candidates) > 1:  # a symmetric flip commutes with the Laplacians, not with the orientation
                 n_own = -(-self.n_descriptors // self.subsample_step)  # the shapes' own signatures, not the landmarks'
                 sub = None
@@ -310,6 +312,7 @@ class Match(Task):
                 residuals = [orientation_residual(fm, fm.get_p2p(FM=self._refine(fm, C, k_select, sub)), operators)
                              for _, C in candidates]
                 chosen, C = candidates[int(np.argmin(residuals))]
+                selected_at = k_select
             p2p = fm.get_p2p(FM=self._refine(fm, C, k_final))
         p2p = np.asarray(p2p, dtype=np.int64)
         if landmarks is not None:
@@ -322,7 +325,7 @@ class Match(Task):
 
         extra = "" if landmarks is None else f", {len(landmarks)} landmarks"
         return Result("Match", arrays={"p2p": p2p}, draw=draw, info={"method": method, "k_init": chosen, "k_final": k_final,
-                                                                 "k_select": k_select if method == "fmap" else None},
+                                                                 "k_select": selected_at},
                       message=f"{len(p2p)} vertices matched to {len(b.verts)} ({method}{extra})")
 
     @classmethod
