@@ -38,12 +38,14 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/confidence.py  # after make demo: it reads runs/demo/model.ckpt
 	$(BIN)/python benchmarks/cycle.py
 	$(BIN)/python benchmarks/matching.py  # add --pyfm-landmarks PATH for the lion-to-cat row
+	$(BIN)/python benchmarks/segmentation.py  # after make demo: the demo's two models
 
 # the paper's model on a CoMA-like family, the paper's recipe and hearshape's, seen and unseen remeshers:
 # about 20 minutes of spectra and 2 x 25 of training; benchmarks/recipes.py is the table of recipes tried
 bench-coma: $(STAMP)
 	$(BIN)/python benchmarks/coma_like.py --minutes 25
 	$(BIN)/python benchmarks/refinement.py --n-train 1853 --n-test 100  # the latent refinement of its model's answers
+	$(BIN)/python benchmarks/segmentation.py --family coma --n-train 1853 --n-test 100  # segmentation transfer on the face
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis build *.egg-info

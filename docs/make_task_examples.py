@@ -43,6 +43,12 @@ def main(argv=None) -> int:
     for name, i in zip("abcd", corners):
         hearshape.save(inputs / f"{name}.ply", c.train_alt[i], overwrite=True)
     hearshape.save(inputs / "b_500.ply", c.test_remeshed["500"][5], overwrite=True)
+    from hearshape.align import Similarity
+    from hearshape.data import random_rotation
+
+    turn = Similarity(random_rotation(np.random.default_rng(1), "so3"), 1.0, np.array([2.0, -1.0, 0.5]))
+    b = c.test_remeshed["500"][5]
+    hearshape.save(inputs / "b_500_moved.ply", hearshape.Mesh(turn(b.verts), b.faces), overwrite=True)  # another pose
     hearshape.save(inputs / "mean.ply", hearshape.Mesh(c.train.mean(axis=0), c.faces), overwrite=True)
     hearshape.save(inputs / "truth_000.ply", hearshape.Mesh(c.test[0], c.faces), overwrite=True)
     img = ROOT / "docs" / "images"
@@ -55,6 +61,7 @@ def main(argv=None) -> int:
         f"edit-spectrum --model {m} --mesh {t}/truth_000.ply --scale 0:10*1.15 --out {t}/edited.ply --figure {img}/task_edit_spectrum.png",
         f"style-transfer --model {m} --pose {t}/a.ply --style {t}/b_500.ply --out {t}/styled.ply --figure {img}/task_style_transfer.png",
         f"match {t}/a.ply {t}/b_500.ply --model {m} --out {t}/match.npz --figure {img}/task_match.png",
+        f"segment {t}/b_500_moved.ply --model {m} --parts 8 --out {t}/segment.npz --figure {img}/task_segment.png",
         f"isospectralize --target {t}/truth_000.ply --model {m} --steps 30 --out {t}/refined.ply --figure {img}/task_isospectralize.png",
     ]
     for command in commands:

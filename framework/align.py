@@ -5,19 +5,24 @@ recomputes the mean and repeats until the mean stops moving. ``"translation"`` o
 ``"similarity"`` also scales (the mean keeps the collection's average size). The aligned frame has
 its centroid at the origin and the first shape's orientation, so the result does not depend on how
 the input was placed. Rotations are proper (no reflections): a mirrored shape stays mirrored.
+
+``register(points, target)`` aligns shapes without correspondence (a user's mesh or scan onto a
+model's answer): rigid ICP from several starts, the best fit kept.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
 from hearshape.errors import InvalidOptionError
 
-__all__ = ["ALIGN", "Similarity", "procrustes", "align_collection"]
+__all__ = ["ALIGN", "Similarity", "procrustes", "align_collection", "register", "Registration"]
 
 ALIGN = ("none", "translation", "rigid", "similarity")
+SCREEN_STEPS, SCREEN_POINTS = 8, 300  # register(): ICP steps on this many points from every start, before the best three run on all
 
 
 @dataclass(frozen=True)
@@ -78,3 +83,104 @@ def align_collection(shapes: np.ndarray, mode: str = "rigid", *, iterations: int
             break
     transforms = [procrustes(x, mean, mode) for x in shapes]
     return np.stack([t(x) for t, x in zip(transforms, shapes)]), transforms, mean
+
+
+@dataclass(frozen=True)
+class Registration:
+    """What :func:`register` found: the rigid ``transform`` of the points onto the target, and ``rms``,
+    the root mean square distance of the moved points to their nearest target points."""
+
+    transform: Similarity
+    rms: float
+
+
+def _principal_axes(x: np.ndarray) -> np.ndarray:
+    """(3, 3) rows: the principal axes of centred points, largest variance first."""
+    return np.linalg.svd(x - x.mean(0), full_matrices=False)[2]
+
+
+def _rotation(omega: np.ndarray) -> np.ndarray:
+    """The rotation by the axis-angle vector ``omega`` (3,) (Rodrigues)."""
+    angle = float(np.linalg.norm(omega))
+    if angle < 1e-15:
+        return np.eye(3)
+    k = omega / angle
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def _point_to_plane(p: np.ndarray, q: np.ndarray, n: np.ndarray) -> Similarity:
+    """The small rigid motion that moves ``p`` (N, 3) towards the planes through ``q`` of normals ``n``
+    (one linearized least-squares step of point-to-plane ICP, Chen and Medioni 1992)."""
+    A = np.hstack([np.cross(p, n), n])  # (N, 6): rotation omega, then translation
+    b = ((q - p) * n).sum(1)
+    x = np.linalg.lstsq(A, b, rcond=None)[0]
+    return Similarity(_rotation(x[:3]), 1.0, x[3:])
+
+
+def register(points: np.ndarray, target: np.ndarray, normals: np.ndarray | None = None, *, iterations: int = 60,
+             max_points: int = 2000, starts: str = "principal", seed: int = 0) -> Registration:
+    """The proper rigid motion that brings ``points`` (N, 3) onto the surface sampled by ``target`` (M, 3),
+    without correspondence: ICP (each point to its nearest target point) from several starts, the
+    start of the lowest final ``rms`` kept.
+
+    With the target's unit ``normals`` (M, 3), each step minimizes the distances to the tangent planes
+    at those points (point-to-plane, which slides along a surface in a few steps); without them, to
+    the points (Kabsch). ``starts="principal"``: the points as they lie, as they lie with their
+    centroid moved onto the target's, and the 24 proper rotations that map the points' principal
+    axes onto the target's in any order and sign (two axes of similar spread may swap, and the
+    signs are unknown), each run a few steps and the best three to convergence; ``"centroid"``: the first two;
+    ``"identity"``: the points as they lie (a refinement of a pose known roughly). A part
+    of a surface (a one-view scan) registers onto the whole one, as every point has a partner there;
+    up to ``max_points`` points (a seeded subsample) drive the fit. ``rms`` is the root mean square
+    distance to the nearest target point.
+    """
+    from scipy.spatial import cKDTree
+
+    if starts not in ("principal", "centroid", "identity"):
+        raise InvalidOptionError(f"starts should be 'principal', 'centroid' or 'identity', got {starts!r}")
+    p, q = np.asarray(points, dtype=np.float64), np.asarray(target, dtype=np.float64)
+    for name, a in (("points", p), ("target", q)):
+        if a.ndim != 2 or a.shape[1] != 3 or len(a) < 3:
+            raise InvalidOptionError(f"register: {name} should be (n, 3) with n >= 3, got shape {a.shape}")
+    if normals is not None:
+        normals = np.asarray(normals, dtype=np.float64)
+        if normals.shape != q.shape:
+            raise InvalidOptionError(f"register: normals should be one per target point, {q.shape}, got {normals.shape}")
+    if len(p) > max_points:
+        p = p[np.random.default_rng(seed).choice(len(p), max_points, replace=False)]
+    tree = cKDTree(q)
+    mu_p, mu_q = p.mean(0), q.mean(0)
+    moves = [Similarity(np.eye(3), 1.0, np.zeros(3))]
+    if starts != "identity":
+        rotations = [np.eye(3)]
+        if starts == "principal":  # every proper map of the points' principal frame onto the target's:
+            ap, aq = _principal_axes(p), _principal_axes(q)  # two axes of similar spread may come in either order
+            for perm in itertools.permutations(range(3)):
+                for signs in itertools.product((1, -1), repeat=3):
+                    R = aq.T @ (np.eye(3)[list(perm)] * signs) @ ap
+                    if np.linalg.det(R) > 0:
+                        rotations.append(R)
+        moves += [Similarity(R, 1.0, mu_q - mu_p @ R.T) for R in rotations]
+
+    def icp(t: Similarity, steps: int, p: np.ndarray) -> Registration:
+        d, nn = tree.query(t(p))
+        here = Registration(t, float(np.sqrt((d**2).mean())))
+        for _ in range(steps):
+            if normals is None:
+                t = procrustes(p, q[nn], "rigid")
+            else:
+                step = _point_to_plane(t(p), q[nn], normals[nn])
+                t = Similarity(step.rotation @ t.rotation, 1.0, t.translation @ step.rotation.T + step.translation)
+            d, nn = tree.query(t(p))
+            rms = float(np.sqrt((d**2).mean()))
+            if rms >= here.rms * (1 - 1e-6):  # no longer improving: keep the best so far
+                return here if rms >= here.rms else Registration(t, rms)
+            here = Registration(t, rms)
+        return here
+
+    # a few steps from every start on a few hundred of the points, then the three best on all of them
+    few = p[np.random.default_rng(seed + 1).choice(len(p), min(len(p), SCREEN_POINTS), replace=False)]
+    rough = sorted((icp(t, SCREEN_STEPS, few) for t in moves), key=lambda r: r.rms) if len(moves) > 3 else \
+        [Registration(t, 0.0) for t in moves]
+    return min((icp(r.transform, iterations, p) for r in rough[:3]), key=lambda r: r.rms)

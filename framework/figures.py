@@ -13,10 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["shape_grid", "recovered_beside_truth", "superres_figure", "spectra_plot", "error_plot", "correspondence_figure"]
+__all__ = ["shape_grid", "recovered_beside_truth", "superres_figure", "spectra_plot", "error_plot", "correspondence_figure",
+           "labels_figure", "contours_beside_truth"]
 
 LIGHT = (0.8, 0.8, 0.85, 1.0)
 VIEW = (20, -60)
+TOP = (90, -90)  # planar shapes in the xy plane, x to the right
 
 
 def _plt():
@@ -37,7 +39,7 @@ def _rows(items):
 def _draw(ax, shape, values=None, *, cmap=None, norm=None, face_colors=None, centre, half, view=VIEW) -> None:
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    from hearshape.shapes import Mesh
+    from hearshape.shapes import Contour, Mesh
 
     if isinstance(shape, Mesh):
         if face_colors is not None:
@@ -51,10 +53,27 @@ def _draw(ax, shape, values=None, *, cmap=None, norm=None, face_colors=None, cen
         plain = face_colors is None and values is None  # colour maps stay true to their bar: no shading on them
         ax.add_collection3d(Poly3DCollection(shape.verts[shape.faces], facecolors=fc, edgecolors=(0, 0, 0, 0.06), linewidths=0.2,
                                              shade=plain, lightsource=LightSource(azdeg=300, altdeg=35) if plain else None))
+    elif isinstance(shape, Contour):  # a closed curve, its points coloured when values are given
+        p = _xyz(shape)
+        loop = np.vstack([p, p[:1]])
+        ax.plot(loop[:, 0], loop[:, 1], loop[:, 2], color="0.25", linewidth=1.2)
+        if values is not None:
+            ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=8, c=cmap(norm(np.asarray(values))), depthshade=False)
     else:
         p = shape.points
         c = cmap(norm(np.asarray(values))) if values is not None else "0.3"
         ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=3, c=c, depthshade=True)
+    _frame(ax, centre, half, view)
+
+
+def _xyz(shape) -> np.ndarray:
+    """(N, 3) points of any shape (a planar contour's get z = 0)."""
+    p = np.asarray(shape.points, dtype=np.float64)
+    return np.c_[p, np.zeros(len(p))] if p.shape[1] == 2 else p
+
+
+def _frame(ax, centre, half, view=VIEW) -> None:
+    """One camera: the cube of half-side ``half`` around ``centre``, seen from ``view``, no axes."""
     for axis, set_lim in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
         set_lim(centre[axis] - half, centre[axis] + half)
     ax.view_init(*view)
@@ -78,7 +97,11 @@ def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: floa
 
         raise InvalidOptionError("shape_grid needs at least one shape, got none")
     n_rows, n_cols = len(rows), max(len(r) for r in rows)
-    allv = np.concatenate([s.points for r in rows for s in r])
+    allv = np.concatenate([_xyz(s) for r in rows for s in r])
+    from hearshape.shapes import Contour
+
+    if all(isinstance(s, Contour) for r in rows for s in r):
+        view = TOP  # planar curves, seen from above
     lo, hi = allv.min(0), allv.max(0)
     centre, half = (lo + hi) / 2, (hi - lo).max() / 2
     coloured = values is not None and any(v is not None for r in values for v in r)
@@ -118,6 +141,27 @@ def recovered_beside_truth(recovered: np.ndarray, truth: np.ndarray, faces: np.n
         titles=[["ground truth"] + [""] * (n - 1), ["recovered from its spectrum"] + [""] * (n - 1)],
         values=[[None] * n, list(err)],
     )
+
+
+def contours_beside_truth(recovered: np.ndarray, truth: np.ndarray, path: str | Path, titles=None) -> Path:
+    """Closed planar curves, one panel each: the ground truth (grey) under the recovered contour (red).
+    ``recovered`` and ``truth``: (n, V, 2 or 3) points in order along each curve."""
+    plt = _plt()
+    n = len(recovered)
+    fig, axes = plt.subplots(1, n, figsize=(2.2 * n, 2.4), dpi=110, squeeze=False)
+    for i, ax in enumerate(axes[0]):
+        for pts, colour, width, label in ((truth[i], "0.55", 2.4, "ground truth"), (recovered[i], "#c0392b", 1.1, "recovered")):
+            loop = np.vstack([pts[:, :2], pts[:1, :2]])
+            ax.plot(loop[:, 0], loop[:, 1], color=colour, linewidth=width, label=label)
+        ax.set_aspect("equal")
+        ax.set_axis_off()
+        if titles is not None and i < len(titles):
+            ax.set_title(titles[i], fontsize=8)
+    axes[0][0].legend(fontsize=6, loc="lower left", frameon=False)
+    fig.subplots_adjust(left=0.01, right=0.99, top=0.88 if titles else 0.98, bottom=0.02, wspace=0.05)
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
 
 
 def superres_figure(inputs: list, outputs: list, truth: np.ndarray, path: str | Path) -> Path:
@@ -196,6 +240,35 @@ def correspondence_figure(a, b, p2p: np.ndarray, path: str | Path, view=VIEW) ->
         ax = fig.add_subplot(1, 2, i + 1, projection="3d")
         centre, half = (m.verts.min(0) + m.verts.max(0)) / 2, np.ptp(m.verts, axis=0).max() / 2
         _draw(ax, m, face_colors=np.clip(c[m.faces].mean(axis=1), 0, 1), centre=centre, half=half, view=view)
+        ax.set_title(title, fontsize=8)
+    fig.subplots_adjust(left=0, right=1, top=0.9, bottom=0, wspace=0)
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+def labels_figure(items, path: str | Path, view=VIEW) -> Path:
+    """Shapes coloured by integer part labels, side by side, each in its own frame: ``items`` is a list
+    of ``(shape, labels, title)``, labels per vertex (a mesh's faces take their first vertex's) or per
+    point; one label, one colour, in every panel."""
+    plt = _plt()
+    import matplotlib
+
+    top = max(int(np.max(lab)) for _, lab, _ in items) + 1
+    palette = matplotlib.colormaps["tab10" if top <= 10 else "tab20"]
+    colour = lambda lab: palette(np.asarray(lab) % palette.N)  # noqa: E731
+    fig = plt.figure(figsize=(3.0 * len(items), 2.8), dpi=110)
+    from hearshape.shapes import Mesh
+
+    for i, (shape, lab, title) in enumerate(items):
+        ax = fig.add_subplot(1, len(items), i + 1, projection="3d")
+        p = shape.points
+        centre, half = (p.min(0) + p.max(0)) / 2, np.ptp(p, axis=0).max() / 2
+        if isinstance(shape, Mesh):
+            _draw(ax, shape, face_colors=colour(np.asarray(lab)[shape.faces[:, 0]]), centre=centre, half=half, view=view)
+        else:
+            ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=3, c=colour(lab), depthshade=True)
+            _frame(ax, centre, half, view)
         ax.set_title(title, fontsize=8)
     fig.subplots_adjust(left=0, right=1, top=0.9, bottom=0, wspace=0)
     fig.savefig(path)

@@ -600,3 +600,94 @@ def test_a_mesh_input_costs_one_eigensolve(tiny, monkeypatch):
     assert len(calls) == 1, len(calls)
     SuperResolution()(model, data.collection.test_remeshed["200"][3])
     assert len(calls) == 2, len(calls)
+
+
+def test_register_undoes_a_rigid_motion_from_any_pose_and_from_part_of_the_surface():
+    from hearshape.align import Similarity, register
+    from hearshape.data import random_rotation
+    from hearshape.plugins.tasks.segmentation import _surface_samples
+
+    rng = np.random.default_rng(3)
+    from hearshape.shapes import icosphere
+
+    s = icosphere(3)
+    shape = Mesh(s.verts * [2.0, 1.2, 0.7] + 0.15 * np.sin(3 * s.verts[:, :1]), s.faces)  # no symmetry to confuse the fit
+    target, normals = _surface_samples(shape)
+    for part in (np.arange(len(shape.verts)), np.flatnonzero(shape.verts[:, 2] > 0)):  # all of it, then one side (a scan)
+        pts = shape.verts[part]
+        move = Similarity(random_rotation(rng, "so3"), 1.0, rng.normal(0, 3, 3))
+        found = register(move(pts), target, normals)
+        back = found.transform(move(pts))
+        assert np.abs(back - pts).max() < 1e-3 and found.rms < 2e-2, (np.abs(back - pts).max(), found.rms)
+        # the points alone, without normals (Kabsch steps), from a small motion
+        near = Similarity(np.eye(3), 1.0, np.array([0.05, 0.0, 0.0]))
+        assert register(near(pts), target, starts="identity").rms < 2e-2 and register(near(pts), target, starts="centroid").rms < 2e-2
+    with pytest.raises(InvalidOptionError, match="one per target point"):
+        register(shape.verts, target, normals[:5])
+
+
+def _labelled_copy(data, model, i=0, res="500", seed=0):
+    """Held-out shape i remeshed (the dataset's own remesher), permuted and moved: the copy, its true
+    labels (each vertex the part of the nearest vertex of the true shape), and the template's labels."""
+    from hearshape.align import Similarity
+    from hearshape.data import random_rotation
+    from hearshape.plugins.tasks.segmentation import geodesic_parts, transfer
+    from hearshape.tasks import SegmentationTransfer
+
+    c = data.collection
+    labels = geodesic_parts(SegmentationTransfer().template(model), 6)
+    m = c.test_remeshed[res][i]
+    truth = transfer(labels, c.test[i], m.verts)
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(m.verts))
+    move = Similarity(random_rotation(rng, "so3"), 1.0, rng.normal(0, 2, 3))
+    return Mesh(move(m.verts[order]), np.argsort(order)[m.faces]), truth[order], labels
+
+
+def test_segmentation_transfer_carries_the_templates_parts_to_a_moved_remesh(tiny):
+    from hearshape.plugins.tasks.segmentation import geodesic_parts
+    from hearshape.tasks import SegmentationTransfer
+
+    data, model, _ = tiny
+    copy, truth, labels = _labelled_copy(data, model)
+    assert len(np.unique(labels)) == 6 and np.array_equal(labels, geodesic_parts(SegmentationTransfer().template(model), 6))
+    r = SegmentationTransfer()(model, copy, labels=labels)
+    acc = (r["labels"] == truth).mean()
+    assert r["labels"].shape == (len(copy.verts),) and acc > 0.85, acc
+    assert np.array_equal(r["template_labels"], labels) and "cycle_residual" in r.info["confidence"]
+    # without the registration, the moved copy's labels are read in the wrong frame
+    assert (SegmentationTransfer(align="none")(model, copy, labels=labels)["labels"] == truth).mean() < acc - 0.2
+    # the baseline: a functional map to the template
+    fmap = SegmentationTransfer(method="fmap")(model, copy, labels=labels)
+    assert fmap.info["method"] == "fmap" and fmap["labels"].shape == truth.shape
+    # without labels: the template's own geodesic parts
+    assert len(np.unique(SegmentationTransfer(parts=4)(model, copy)["template_labels"])) == 4
+    with pytest.raises(InvalidOptionError, match="labels for a template of"):
+        SegmentationTransfer()(model, copy, labels=labels[:-1])
+    with pytest.raises(InvalidShapeError, match="got a spectrum"):
+        SegmentationTransfer()(model, data.evals["test"][0])
+    with pytest.raises(InvalidShapeError, match="point cloud"):
+        SegmentationTransfer(method="fmap")(model, PointCloud(copy.verts))
+    with pytest.raises(InvalidShapeError, match="use a point-cloud model"):
+        SegmentationTransfer()(model, PointCloud(copy.verts))
+
+
+def test_segment_subcommand_reads_labels_and_refuses_bad_ones(tiny, tmp_path, capsys):
+    data, model, ckpt = tiny
+    copy, truth, labels = _labelled_copy(data, model, i=1)
+    f = hearshape.save(tmp_path / "copy.ply", copy)
+    (tmp_path / "labels.txt").write_text("# one label per template vertex\n" + "".join(f"{v}\n" for v in labels))
+    out = tmp_path / "seg.npz"
+    assert main(["segment", str(f), "--model", str(ckpt), "--labels", str(tmp_path / "labels.txt"), "--out", str(out),
+                 "--figure", str(tmp_path / "seg.png")]) == 0
+    assert "vertices labelled (hearshape)" in capsys.readouterr().out
+    with np.load(out) as z:
+        assert (z["labels"] == truth).mean() > 0.85 and np.array_equal(z["template_labels"], labels)
+    assert (tmp_path / "seg.png").stat().st_size > 0
+    np.save(tmp_path / "short.npy", labels[:10])
+    assert main(["segment", str(f), "--model", str(ckpt), "--labels", str(tmp_path / "short.npy"), "--out", str(tmp_path / "x.npz")]) == 2
+    err = capsys.readouterr().err
+    assert "10 labels for a template of" in err and "Traceback" not in err and not (tmp_path / "x.npz").exists()
+    (tmp_path / "bad.txt").write_text("1\nleft\n")
+    assert main(["segment", str(f), "--model", str(ckpt), "--labels", str(tmp_path / "bad.txt"), "--out", str(tmp_path / "x.npz")]) == 2
+    assert "one integer label per line" in capsys.readouterr().err

@@ -14,8 +14,9 @@ def hearshape_register_tasks():
     from hearshape.plugins.tasks.match import Match
     from hearshape.plugins.tasks.pointclouds import Reconstruct, Remesh, Sample, Scan
     from hearshape.plugins.tasks.recover import Recover
+    from hearshape.plugins.tasks.segmentation import SegmentationTransfer
     from hearshape.plugins.tasks.style_transfer import StyleTransfer
     from hearshape.plugins.tasks.superres import SuperResolution
 
     return [Recover, SuperResolution, EstimateSpectrum, Interpolate, EditSpectrum, StyleTransfer, Isospectralize, Match,
-            Sample, Scan, Reconstruct, Remesh]
+            SegmentationTransfer, Sample, Scan, Reconstruct, Remesh]
