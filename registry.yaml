@@ -71,6 +71,10 @@ presets:
     command: fit
     summary: the embedded default - deformed spheres generated in code, dense and PointNet models
     config: configs/synthetic.yaml
+  contours:
+    command: fit
+    summary: 2D contours - closed planar curves in one sampling, PlanarDomain spectra (the enclosed region), the paper's networks
+    config: configs/contours.yaml
   coma-dense:
     command: fit
     summary: the paper's CoMA setup, exactly - eyeless faces, every 10th frame, held-out subject, MLP autoencoder, no remeshed copies

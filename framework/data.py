@@ -54,6 +54,11 @@ class Collection:
     train_meshes, test_meshes : the surfaces whose spectra are computed, when they are not
         ``Mesh(train[i], faces)`` (a collection of many connectivities)
     names : ``"train"`` / ``"test"`` -> a name per shape (its file), used in error messages
+
+    A collection of closed contours (planar curves in one sampling: ``train``/``test`` hold their
+    points with z = 0, ``faces`` is empty and ``train_meshes``/``test_meshes`` the Contours whose
+    spectra are computed) has :attr:`template_kind` ``"contour"``; its ``test_remeshed`` are the
+    contours resampled to other point counts.
     """
 
     faces: np.ndarray
@@ -70,6 +75,15 @@ class Collection:
     train_meshes: list[Mesh] = field(default_factory=list)
     test_meshes: list[Mesh] = field(default_factory=list)
     names: dict[str, list[str]] = field(default_factory=dict)
+
+    @property
+    def template_kind(self) -> str:
+        """``"mesh"`` (one connectivity), ``"contour"`` (closed curves in one sampling) or ``"points"`` (many connectivities)."""
+        from hearshape.shapes import Contour
+
+        if self.train_meshes and isinstance(self.train_meshes[0], Contour):
+            return "contour"
+        return "mesh" if len(self.faces) else "points"
 
     def check(self, source: str) -> None:
         V = self.train.shape[1] if self.train.ndim == 3 else -1
@@ -288,7 +302,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                 self._sample_points(c)
             if self.remesh and len(c.faces):
                 self._add_remeshed(c)
-            if self.test_remeshers:
+            if self.test_remeshers and c.template_kind != "contour":  # other libraries' surface remeshers
                 self._add_unseen(c)
             if not (c.train_alt and self.alt_fraction > 0):  # then no remesher is seen in training
                 c.test_remeshed_seen = False
@@ -440,7 +454,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         alt_evals = alt_vertices = None
         if alt and "train_alt" in self.evals:
             alt_evals = torch.as_tensor(self.evals["train_alt"][idx], dtype=torch.float32)
-            alt_vertices = torch.tensor([float(len(c.train_alt[i].verts)) for i in idx])
+            alt_vertices = torch.tensor([float(c.train_alt[i].n_points) for i in idx])
         return _Split(t, alt_evals, self.alt_fraction, self.seed, rotate=self.rotate if alt else "none",
                       noise=self.spectrum_noise if alt else 0.0, alt_vertices=alt_vertices)
 
@@ -473,7 +487,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         vertices = [np.full(len(self._val_idx), float(c.train.shape[1]))]
         if "train_alt" in self.evals:
             held.append(self.evals["train_alt"][self._val_idx])
-            vertices.append(np.array([float(len(c.train_alt[i].verts)) for i in self._val_idx]))
+            vertices.append(np.array([float(c.train_alt[i].n_points) for i in self._val_idx]))
         return {"train_inputs": inputs, "heldout_spectra": np.concatenate(held), "heldout_vertices": np.concatenate(vertices)}
 
     def model_info(self) -> dict[str, Any]:
@@ -485,6 +499,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             "mean_shape": train.mean(axis=0),
             "spectra": self.evals["train"][self._train_idx],
             "faces": c.faces,
+            "template_kind": c.template_kind,
             "spectrum": SpectrumSpec(d.name, dict(d.options), self.k, self.normalize),
             "dataset": type(self).__name__,
             "train_shapes": train,

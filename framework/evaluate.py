@@ -80,7 +80,7 @@ def evaluate(model, data, point_model=None) -> dict[str, Any]:
     out: dict[str, Any] = {"shape_error": {"model": {}, "nearest_neighbour": {}}, "n_test": int(len(true)),
                            "remeshed_by": f"{c.test_remeshed_by} ({'seen' if c.test_remeshed_seen else 'unseen'})"}
     sources = {"full": (data.evals["test"], None)} | {
-        r: (data.evals[f"test_{r}"], [len(m.verts) for m in c.test_remeshed[r]]) for r in RESOLUTIONS if f"test_{r}" in data.evals}
+        r: (data.evals[f"test_{r}"], [m.n_points for m in c.test_remeshed[r]]) for r in c.test_remeshed if f"test_{r}" in data.evals}
     for name, (evals, vertices) in sources.items():
         out["shape_error"]["model"][name] = shape_error(model.recover(evals, vertices), true)
         out["shape_error"]["nearest_neighbour"][name] = shape_error(nn.recover(evals), true)
@@ -89,7 +89,7 @@ def evaluate(model, data, point_model=None) -> dict[str, Any]:
         for remesher, copies in c.test_unseen.items():
             row = {"model": {}, "nearest_neighbour": {}, "vertices": {}, "surface": dict(c.unseen_surface.get(remesher, {}))}
             for res, meshes in copies.items():
-                evals, vertices = data.evals[unseen_job(remesher, res)], [len(m.verts) for m in meshes]
+                evals, vertices = data.evals[unseen_job(remesher, res)], [m.n_points for m in meshes]
                 row["model"][res] = shape_error(model.recover(evals, vertices), true)
                 row["nearest_neighbour"][res] = shape_error(nn.recover(evals), true)
                 row["vertices"][res] = float(np.mean(vertices))

@@ -320,7 +320,7 @@ def save(path: str | os.PathLike, shape: Shape, *, overwrite: bool = False) -> P
             elif isinstance(shape, PointCloud) and ext == ".ply":
                 geom = trimesh.PointCloud(shape.points)
             else:
-                raise ShapeIOError(f"a {shape.noun} cannot be written as {ext}; use .npz")
+                raise ShapeIOError(f"a {shape.noun} cannot be written as {ext}; use {'.txt, .xyz or .npz' if isinstance(shape, Contour) else '.npz'}")
             geom.export(str(tmp), file_type=ext[1:])
         else:
             raise ShapeIOError(f"{dest}: unknown format {ext or '(no extension)'} for writing; use .ply or .npz")

@@ -177,6 +177,7 @@ class SpectralModel(torch.nn.Module):
         # what the data says, saved in the checkpoint (attach fills it from the training data)
         self.spec: SpectrumSpec | None = None
         self.template_faces: np.ndarray = np.zeros((0, 3), dtype=np.int64)
+        self.template_kind = "mesh"  # "mesh", "contour" (a closed curve in the template's point order) or "points"
         self.dataset: str | None = None
         self.examples: dict[str, list[float]] = {}
         # what confidence() compares an input with: the training codes and the held-out spectra's values
@@ -190,7 +191,7 @@ class SpectralModel(torch.nn.Module):
     # -- what the model carries -----------------------------------------------------------------------
 
     def attach(self, *, mean_shape, spectra, faces, spectrum: SpectrumSpec, dataset: str,
-               train_shapes=None, examples: dict | None = None) -> None:
+               train_shapes=None, examples: dict | None = None, template_kind: str | None = None) -> None:
         """Record what the model needs to run without its data: template, centring and scale, spectrum statistics."""
         mean_shape = torch.as_tensor(np.asarray(mean_shape), dtype=torch.float32)
         if mean_shape.shape != (self.n_vertices, 3):
@@ -209,6 +210,7 @@ class SpectralModel(torch.nn.Module):
         self.spectrum_std.copy_(t.std(0).clamp_min(1e-8))
         self.spec = spectrum
         self.template_faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+        self.template_kind = template_kind or ("mesh" if len(self.template_faces) else "points")
         self.dataset = dataset
         self.examples = {name: list(map(float, ev)) for name, ev in (examples or {}).items()}
 
@@ -217,6 +219,7 @@ class SpectralModel(torch.nn.Module):
         return {
             "spectrum": self.spec.to_dict() if self.spec else None,
             "faces": self.template_faces.tolist(),
+            "template_kind": self.template_kind,
             "dataset": self.dataset,
             "examples": dict(self.examples),
             # tensors, not NumPy arrays: Lightning resumes with torch.load(weights_only=True), which refuses NumPy
@@ -231,6 +234,7 @@ class SpectralModel(torch.nn.Module):
             self.spec = SpectrumSpec.from_dict({"discretization": meta["discretization"], "k": self.k,
                                                 "normalize": meta.get("normalize", "none")})
         self.template_faces = np.asarray(meta.get("faces") or np.zeros((0, 3)), dtype=np.int64).reshape(-1, 3)
+        self.template_kind = meta.get("template_kind") or ("mesh" if len(self.template_faces) else "points")
         self.dataset = meta.get("dataset")
         self.examples = dict(meta.get("examples") or {})
         self.calibration = {k: (v.numpy() if isinstance(v, torch.Tensor) else np.asarray(v))
@@ -357,14 +361,14 @@ class SpectralModel(torch.nn.Module):
         """The latent code (1, d) of an input, by the one rule of every task (see the module docstring):
         a spectrum (k,) or a mesh of any connectivity through pi, a point cloud through the point encoder.
         A mesh gives pi its own vertex count; a spectrum the ``vertices`` given (None: the template's)."""
-        from hearshape.shapes import Mesh, PointCloud
+        from hearshape.shapes import Contour, Mesh, PointCloud
         from hearshape.task import as_input
 
         x = as_input(x)
         if isinstance(x, PointCloud):
             return self._eval(lambda: self.encode(self._points(x)))
-        if isinstance(x, Mesh):
-            x, vertices = self.spectrum_spec.compute(x), len(x.verts)
+        if isinstance(x, (Mesh, Contour)):
+            x, vertices = self.spectrum_spec.compute(x), x.n_points
         if not isinstance(x, np.ndarray):
             raise InvalidShapeError(f"expected a spectrum, a mesh or a point cloud, got a {getattr(x, 'noun', type(x).__name__)}")
         lam = torch.from_numpy(self.check_spectrum(x)).to(self._tensor_device())
@@ -378,11 +382,11 @@ class SpectralModel(torch.nn.Module):
     def spectrum_of(self, x) -> np.ndarray:
         """The (k,) spectrum the model reads for an input: a mesh's own spectrum as the spec says
         (any connectivity), a point cloud's estimate ``rho(E(P))``, or a spectrum checked as it is."""
-        from hearshape.shapes import Mesh, PointCloud
+        from hearshape.shapes import Contour, Mesh, PointCloud
         from hearshape.task import as_input
 
         x = as_input(x)
-        if isinstance(x, Mesh):
+        if isinstance(x, (Mesh, Contour)):
             return self.spectrum_spec.compute(x)
         if isinstance(x, PointCloud):
             return self.estimate_spectrum(x)
@@ -432,12 +436,12 @@ class SpectralModel(torch.nn.Module):
         and told other shapes apart with an AUROC of 0.60 to 0.78, where the cycle residual flagged none
         of them and reached 0.98 to 1.00 (docs/benchmarks.md).
         """
-        from hearshape.shapes import Mesh
+        from hearshape.shapes import Contour, Mesh
         from hearshape.task import as_input
 
         x = as_input(x)
-        if isinstance(x, Mesh):  # one eigensolve, shared by the code and the residual
-            x, vertices = self.spectrum_spec.compute(x), len(x.verts)
+        if isinstance(x, (Mesh, Contour)):  # one eigensolve, shared by the code and the residual
+            x, vertices = self.spectrum_spec.compute(x), x.n_points
         z = self.code_of(x, vertices)
         if isinstance(x, np.ndarray):
             lam = x

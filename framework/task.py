@@ -49,7 +49,7 @@ __all__ = ["Task", "Result", "as_input", "as_shape", "read_input", "check_free",
            "model_discretization", "reads_spectra", "RESULT_MARKER"]
 
 RESULT_MARKER = ".hearshape-result"  # in every folder a Result writes; only such a folder is ever replaced
-SHAPE_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".npz", ".xyz", ".pcd")
+SHAPE_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".npz", ".xyz", ".txt", ".pcd")
 
 
 @dataclass
@@ -229,10 +229,13 @@ def check_free(*paths, overwrite: bool) -> None:
 
 
 def template_shape(model, verts: np.ndarray):
-    """The model's output as a shape: a mesh in the template's connectivity, or points without a template."""
-    from hearshape.shapes import Mesh, PointCloud
+    """The model's output as a shape: a mesh in the template's connectivity, a closed contour in the
+    template's point order (a contour model: its planar points, z dropped), or points without a template."""
+    from hearshape.shapes import Contour, Mesh, PointCloud
 
     faces = model.faces
+    if getattr(model, "template_kind", "mesh") == "contour":
+        return Contour(np.asarray(verts)[:, :2])
     return Mesh(verts, faces) if len(faces) else PointCloud(verts)
 
 

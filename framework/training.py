@@ -100,10 +100,14 @@ def make_cli(args: list[str], run: bool = True):
             out.mkdir(parents=True, exist_ok=True)
             report = write_report(metrics, out, title=f"hearshape test: {type(data).__name__}")
             c = data.collection
-            if len(c.faces):
+            shown = min(4, len(c.test))
+            if c.template_kind == "contour":
+                from hearshape.figures import contours_beside_truth
+
+                contours_beside_truth(model.recover(data.evals["test"][:shown]), c.test[:shown], out / "recovered.png")
+            elif len(c.faces):
                 from hearshape.figures import recovered_beside_truth
 
-                shown = min(4, len(c.test))
                 recovered_beside_truth(model.recover(data.evals["test"][:shown]), c.test[:shown], c.faces, out / "recovered.png")
             print(f"report: {report}")
 

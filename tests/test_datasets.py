@@ -395,3 +395,59 @@ def test_point_inputs_from_surface_samples_or_scans():
     assert mixed.train_points.shape == own.train_points.shape and np.all(np.isfinite(mixed.train_points))
     with pytest.raises(InvalidOptionError, match="point_sampling should be one of"):
         SyntheticShapes(point_sampling="lidar", **kw)
+
+
+def test_synthetic_contours_are_one_sampling_of_a_family_with_resampled_copies(tmp_path):
+    from hearshape.plugins.datasets.contours import SyntheticContours, resample
+
+    data = SyntheticContours(n_train=20, n_test=4, n_points=64, resolutions=[32, 16], k=8, cache=str(tmp_path), spectra_workers=1)
+    c = data.collection
+    assert c.template_kind == "contour" and c.train.shape == (20, 64, 3) and np.all(c.train[..., 2] == 0)
+    assert data.n_vertices == 64 and len(c.faces) == 0
+    assert [len(m.points) for m in c.test_remeshed["16"]] == [16] * 4 and len(c.train_alt) == 20
+    # a copy lies on its curve: every resampled point on the original polyline
+    one = c.test_meshes[0].points
+    dense = resample(one, 4000)
+    assert np.abs(c.test_remeshed["32"][0].points[:, None] - dense[None]).sum(-1).min(1).max() < 5e-3
+    data.setup("fit")
+    assert data.evals["train"].shape == (20, 8) and np.all(np.diff(data.evals["train"], axis=1) >= 0)
+    assert data.model_info()["template_kind"] == "contour"
+    # no curve's mirror image is in the family: the spectra are mirror-blind, the family must not be
+    train_t, _ = data.parameters()
+    mirrored = data.generate(train_t)[:, :, :] * [1, -1]
+    assert np.min([np.abs(mirrored[i][None] - data.generate(train_t)).max(axis=(1, 2)).min() for i in range(5)]) > 0.05
+    with pytest.raises(InvalidOptionError, match="resolutions should be point counts"):
+        SyntheticContours(n_points=32, resolutions=[40])
+
+
+def test_contour_folder_reads_polylines_and_flat_meshes_in_one_sampling(tmp_path):
+    from hearshape.plugins.datasets.contours import ContourFolder
+    from hearshape.plugins.discretizations.planar_domain import fill
+
+    t = 2 * np.pi * np.arange(90) / 90
+    rng = np.random.default_rng(0)
+    for i in range(6):
+        curve = np.stack([(1.2 + 0.1 * i) * np.cos(t), np.sin(t) * (1 + 0.1 * np.cos(3 * t))], axis=1)
+        if i == 0:  # a flat triangulated shape: its boundary loop is the contour, clockwise here
+            hearshape.save(tmp_path / "shape_0_test.ply", fill(hearshape.Contour(curve[::-1])))
+        elif i % 2:
+            np.save(tmp_path / f"shape_{i}.npy", curve + rng.normal(0, 1e-4, curve.shape))
+        else:
+            np.savetxt(tmp_path / f"shape_{i}.txt", curve)
+    data = ContourFolder(str(tmp_path), n_points=48, resolutions=[24], k=6, cache=str(tmp_path / "cache"), spectra_workers=1)
+    c = data.collection
+    assert c.train.shape == (5, 48, 3) and c.test.shape == (1, 48, 3) and c.names["test"][0].endswith("shape_0_test.ply")
+    for curve in np.concatenate([c.train, c.test])[..., :2]:  # counter-clockwise, evenly spaced
+        area = 0.5 * np.sum(curve[:, 0] * np.roll(curve[:, 1], -1) - np.roll(curve[:, 0], -1) * curve[:, 1])
+        seg = np.linalg.norm(np.roll(curve, -1, axis=0) - curve, axis=1)
+        assert area > 0 and seg.std() < 0.05 * seg.mean()
+    data.setup("fit")
+    assert data.evals["test_24"].shape == (1, 6)
+    (tmp_path / "broken.txt").write_text("1 2\n3 4\n")
+    with pytest.raises(hearshape.InvalidShapeError, match="broken.txt"):
+        ContourFolder(str(tmp_path), n_points=48, cache=False).collection
+    (tmp_path / "broken.txt").unlink()
+    with pytest.raises(InvalidOptionError, match="matches 0 of"):
+        ContourFolder(str(tmp_path), test_pattern="*nothing*", n_points=48).collection
+    with pytest.raises(hearshape.InvalidShapeError, match="expected n_points = 48"):
+        ContourFolder(str(tmp_path), n_points=48, resample=False).collection

@@ -224,3 +224,71 @@ def test_bad_options_are_refused():
         reg.create("discretization", "ContourLaplacian", order=2)
     with pytest.raises(hearshape.UnknownComponentError, match="does not take"):
         reg.create("discretization", "CubicFEM", mass="lumped")
+
+
+def _disk(n: int, radius: float = 1.0) -> Contour:
+    t = 2 * np.pi * np.arange(n) / n
+    return Contour(radius * np.stack([np.cos(t), np.sin(t)], axis=1))
+
+
+def test_planar_domain_hears_the_neumann_disk_and_converges_with_the_boundary():
+    from scipy.special import jnp_zeros
+
+    exact = np.sort([z**2 for m in range(8) for z in jnp_zeros(m, 4) for _ in range(1 if m == 0 else 2)])[:10]
+    errors = []
+    for n in (64, 128):
+        spec = hearshape.spectrum(_disk(n), "PlanarDomain", k=10)
+        errors.append(np.abs(spec.eigenvalues / exact - 1).max())
+        assert abs(spec.area - np.pi) < 1e-2  # the measure is the enclosed area (of the inscribed polygon)
+    assert errors[1] < 1e-3, errors
+    # what remains is the inscribed polygon's area deficit, (2 pi / n)^2 / 6: halving h quarters it
+    assert 3 < errors[0] / errors[1] < 5, errors
+
+
+def test_planar_domain_tells_apart_curves_that_the_curve_laplacian_cannot():
+    t = 2 * np.pi * np.arange(160) / 160
+    circle = Contour(np.stack([np.cos(t), np.sin(t)], axis=1))
+    ellipse = Contour(np.stack([2 * np.cos(t), 0.5 * np.sin(t)], axis=1))
+    ellipse = Contour(ellipse.points * (circle.length / ellipse.length))  # the same length
+    curve = [hearshape.spectrum(c, "ContourLaplacian", k=8).eigenvalues for c in (circle, ellipse)]
+    np.testing.assert_allclose(curve[0], curve[1], rtol=2e-3)  # a closed curve is intrinsically a circle
+    region = [hearshape.spectrum(c, "PlanarDomain", k=8).eigenvalues for c in (circle, ellipse)]
+    assert np.abs(region[0] / region[1] - 1).max() > 0.5
+
+
+def test_planar_domain_fill_keeps_the_contour_as_its_first_points_and_refuses_what_encloses_nothing():
+    from hearshape.plugins.discretizations.planar_domain import fill
+
+    t = 2 * np.pi * np.arange(60) / 60
+    star = Contour(np.stack([np.cos(t), np.sin(t)], axis=1) * (1 + 0.4 * np.cos(5 * t))[:, None])  # concave
+    m = fill(star)
+    np.testing.assert_array_equal(m.verts[:60, :2], star.points)
+    assert abs(m.area - _polygon_area(star.points)) < 1e-9 and not hearshape.shapes.mesh_problems(m)
+    assert len(m.boundary_edges()) >= 60
+    eight = Contour(np.stack([np.sin(2 * t), np.sin(t)], axis=1))
+    with pytest.raises(InvalidShapeError, match="crosses itself"):
+        hearshape.spectrum(eight, "PlanarDomain")
+    bent = Contour(np.c_[np.cos(t), np.sin(t), 0.3 * np.cos(2 * t)])
+    with pytest.raises(InvalidShapeError, match="planar contour"):
+        hearshape.spectrum(bent, "PlanarDomain")
+    tilted = Contour(np.c_[np.cos(t), np.sin(t), np.zeros(60)] @ hearshape.testing.random_rotation(np.random.default_rng(0)).T)
+    np.testing.assert_allclose(hearshape.spectrum(tilted, "PlanarDomain", k=6).eigenvalues,
+                               hearshape.spectrum(Contour(np.c_[np.cos(t), np.sin(t)]), "PlanarDomain", k=6).eigenvalues, rtol=1e-6)
+    with pytest.raises(hearshape.InvalidOptionError, match="density"):
+        REGISTRY.create("discretization", "PlanarDomain", density=0)
+
+
+def _polygon_area(p):
+    return 0.5 * abs(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
+
+
+@pytest.mark.parametrize("name", ["heart.ply", "mickey.ply", "bell.obj"])
+def test_planar_domain_of_a_flat_shapes_boundary_agrees_with_cubic_fem_on_the_shape(name):
+    """Two discretizations of one drum: the region the boundary loop encloses, triangulated by hearshape
+    from the loop's points alone, and the file's own triangulation of it."""
+    mesh = hearshape.load(data_file(f"spectral_tutorial/{name}"))
+    loop = hearshape.load(data_file(f"spectral_tutorial/{name}"), force="contour")
+    assert isinstance(loop, Contour) and loop.n_points < len(mesh.verts)
+    region = hearshape.spectrum(loop, "PlanarDomain", k=10).eigenvalues
+    own = hearshape.spectrum(mesh, "CubicFEM", k=10).eigenvalues
+    np.testing.assert_allclose(region, own, rtol=5e-3)

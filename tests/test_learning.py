@@ -321,3 +321,36 @@ def test_mesh_folder_errors_name_the_file(tmp_path):
         MeshFolder(str(tmp_path / "f")).collection
     with pytest.raises(InvalidOptionError, match="no mesh files"):
         MeshFolder(str(tmp_path / "empty*")).collection
+
+
+def test_contours_train_recover_and_super_resolve_end_to_end(tmp_path, capsys):
+    """A contour model from the command line's point of view: trained on PlanarDomain spectra, it beats
+    the nearest neighbour; recover and superres read contour files and write contours."""
+    import lightning as L
+
+    from hearshape.cli import main
+    from hearshape.plugins.datasets.contours import SyntheticContours
+
+    data = SyntheticContours(n_train=80, n_test=6, n_points=40, k=10, cache=str(tmp_path / "cache"), spectra_workers=1)
+    L.seed_everything(0, verbose=False)
+    model = SpectralAutoencoder(data.n_vertices, k=10, lr=1e-3)
+    trainer = L.Trainer(max_steps=500, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                        enable_model_summary=False, accelerator="cpu", devices=1, check_val_every_n_epoch=100)
+    trainer.fit(model, datamodule=data)
+    ckpt = tmp_path / "contours.ckpt"
+    trainer.save_checkpoint(ckpt)
+    se = evaluate(model.eval(), data)["shape_error"]
+    assert set(se["model"]) == {"full", "20", "10"}
+    assert se["model"]["full"] < 0.7 * se["nearest_neighbour"]["full"], se
+    loaded = hearshape.load_model(ckpt)
+    assert loaded.template_kind == "contour" and len(loaded.faces) == 0
+    c = data.collection
+    np.savetxt(tmp_path / "coarse.txt", c.test_remeshed["20"][0].points)
+    assert main(["superres", "--model", str(ckpt), "--mesh", str(tmp_path / "coarse.txt"), "--out", str(tmp_path / "fine.txt"),
+                 "--figure", str(tmp_path / "sr.png")]) == 0
+    assert "40 vertices from 20" in capsys.readouterr().out
+    fine = hearshape.load(tmp_path / "fine.txt")
+    assert isinstance(fine, hearshape.Contour) and fine.points.shape == (40, 2)
+    assert shape_error(fine.points[None], c.test[:1, :, :2]) < 2 * se["model"]["20"] + 1e-3
+    assert main(["recover", "--model", str(ckpt), "--mesh", str(tmp_path / "coarse.txt"), "--out", str(tmp_path / "r.ply")]) == 2
+    assert "contour cannot be written as .ply" in capsys.readouterr().err and not (tmp_path / "r.ply").exists()

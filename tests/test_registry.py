@@ -35,7 +35,7 @@ def test_builtins_come_through_the_hook():
     assert "hearshape.plugins.discretizations" in [name for name, _ in pm.list_name_plugin()]
     assert "hearshape.plugins.encoders" in [name for name, _ in pm.list_name_plugin()]
     reg = Registry.from_plugin_manager(pm)
-    assert reg.names("discretization") == ["ContourLaplacian", "CubicFEM", "LinearFEM", "PointCloudLaplacian"]
+    assert reg.names("discretization") == ["ContourLaplacian", "CubicFEM", "LinearFEM", "PlanarDomain", "PointCloudLaplacian"]
     assert reg.get("discretization", "CubicFEM") is CubicFEM
 
 
@@ -97,7 +97,7 @@ def test_unknown_names_list_close_matches_and_everything():
         reg.get("discretization", "CubicFem")
     msg = str(info.value)
     assert "Did you mean 'CubicFEM'?" in msg
-    assert "ContourLaplacian, CubicFEM, LinearFEM, PointCloudLaplacian" in msg
+    assert "ContourLaplacian, CubicFEM, LinearFEM, PlanarDomain, PointCloudLaplacian" in msg
     assert "entry-point group 'hearshape'" in msg
     with pytest.raises(UnknownComponentError, match="unknown kind 'decoders'; kinds are: discretization, encoder"):
         reg.names("decoders")

@@ -31,6 +31,9 @@ def small_data_args(dataset: str, tmp_path: Path) -> list[str]:
 
     if dataset == "SyntheticShapes":
         return SMALL
+    if dataset == "SyntheticContours":
+        return ["--data.init_args.n_train", "24", "--data.init_args.n_test", "4", "--data.init_args.n_points", "32",
+                "--data.init_args.k", "8", "--data.init_args.spectra_workers", "1"]
     if dataset == "CoMA":
         write_coma(tmp_path / "coma", frames=1)
         return ["--data.init_args.path", str(tmp_path / "coma"), "--data.init_args.remesh", "false", *COMMON]

@@ -11,6 +11,7 @@ def hearshape_register_discretizations():
     from hearshape.plugins.discretizations.contour import ContourLaplacian
     from hearshape.plugins.discretizations.cubic_fem import CubicFEM
     from hearshape.plugins.discretizations.linear_fem import LinearFEM
+    from hearshape.plugins.discretizations.planar_domain import PlanarDomain
     from hearshape.plugins.discretizations.point_cloud import PointCloudLaplacian
 
-    return [LinearFEM, CubicFEM, PointCloudLaplacian, ContourLaplacian]
+    return [LinearFEM, CubicFEM, PointCloudLaplacian, ContourLaplacian, PlanarDomain]

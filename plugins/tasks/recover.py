@@ -40,7 +40,7 @@ class Recover(Task):
     def __call__(self, model, *inputs, names: Optional[list[str]] = None, vertices: Optional[list] = None) -> Result:
         import torch
 
-        from hearshape.shapes import Mesh, Shape
+        from hearshape.shapes import Contour, Mesh, Shape
 
         if not inputs:
             raise InvalidOptionError("recover takes at least one spectrum, mesh or point cloud")
@@ -51,9 +51,9 @@ class Recover(Task):
         inputs = [as_input(x) for x in inputs]
         # each input's resolution, for a model that reads it: a mesh's own vertex count, else as given
         vertices = list(vertices) if vertices is not None else [None] * len(inputs)
-        vertices = [len(x.verts) if isinstance(x, Mesh) else v for x, v in zip(inputs, vertices)]
+        vertices = [x.n_points if isinstance(x, (Mesh, Contour)) else v for x, v in zip(inputs, vertices)]
         shown = [x for x in inputs[:4] if isinstance(x, Shape)]  # drawn above the answers
-        meshes = [i for i, x in enumerate(inputs) if isinstance(x, Mesh)]
+        meshes = [i for i, x in enumerate(inputs) if isinstance(x, (Mesh, Contour))]  # contours: through their spectra too
         if meshes:  # their spectra once, in parallel, cached, with a progress bar; the code and the confidence share them
             from hearshape.spectrum import spectra
 

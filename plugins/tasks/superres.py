@@ -30,11 +30,12 @@ class SuperResolution(Task):
 
     @reads_spectra
     def __call__(self, model, shape) -> Result:
-        from hearshape.shapes import Mesh
+        from hearshape.shapes import Contour, Mesh
 
         low = as_shape(shape)
-        given = model.spectrum_of(low) if isinstance(low, Mesh) else low  # one eigensolve, for the answer and its confidence
-        vertices = len(low.verts) if isinstance(low, Mesh) else None  # how coarse it is, for a model that reads it
+        spectral = isinstance(low, (Mesh, Contour))
+        given = model.spectrum_of(low) if spectral else low  # one eigensolve, for the answer and its confidence
+        vertices = low.n_points if spectral else None  # how coarse it is, for a model that reads it
         high = template_shape(model, model.shape_of(given, vertices))
 
         def draw(path):
