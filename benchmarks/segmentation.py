@@ -167,7 +167,8 @@ def main(argv=None) -> int:
     if args.model and path.resolve() != MODELS[args.family].resolve():  # another model: a section of its own
         begin, end = (m.replace(":", f"-{path.stem}:") for m in (begin, end))
     what = "the demo family" if args.family == "demo" else "the CoMA-like face"
-    lines = [begin, f"`python benchmarks/segmentation.py --family {args.family} --n {args.n} --parts {args.parts}` on {machine()}; "
+    given = "" if begin == MARKERS[args.family][0] else f" --model {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}"
+    lines = [begin, f"`python benchmarks/segmentation.py --family {args.family}{given} --n {args.n} --parts {args.parts}` on {machine()}; "
              f"torch 1 thread. {what.capitalize()} ({len(c.test[0])} vertices), model {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}, "
              f"the template split into {args.parts} geodesic parts, the first {args.n} held-out shapes; per-point accuracy "
              "(mean over shapes), seconds per shape in brackets.", "",

@@ -3,9 +3,12 @@
 The page shows the shape recovered from the current spectrum and one slider per eigenvalue (a
 factor on the seed spectrum's value), seeded from a training or held-out shape or from a file.
 Moving a slider re-runs pi and D (the registered task ``EditSpectrum``, :mod:`hearshape.tasks`) and
-updates the mesh; buttons reset the sliders, pick another shape, interpolate toward a second
-shape, and save the current shape as PLY. The state lives in :class:`Explorer`, so tests and
-scripts can drive it without a browser.
+updates the mesh, coloured by that eigenvalue's **sensitivity map** (how far each vertex moves when
+the eigenvalue grows by 1%: the Jacobian of D(pi(lam)) along it, :meth:`Explorer.sensitivity`), and
+a plot of the current spectrum beside the seed's; buttons reset the sliders, pick another shape,
+interpolate toward a second shape, and save the current shape as PLY with its spectrum. The camera
+frames the template: an open surface (a face) from its front, filling the view. The state lives in
+:class:`Explorer`, so tests and scripts can drive it without a browser.
 """
 
 from __future__ import annotations
@@ -48,6 +51,8 @@ class Explorer:
         self.toward = 0.0
         self.latency_ms = float("nan")
         self.saved: list[Path] = []
+        self.selected: int | None = None  # the eigenvalue whose sensitivity colours the shape (the slider moved last)
+        self.drawn = 0  # updates sent to the page (the browser benchmark waits for this to change)
         self.verts = self._recover()
 
     # -- state ----------------------------------------------------------------------------------------
@@ -77,8 +82,28 @@ class Explorer:
         below = lam[i - 1] if i > 0 else 0.0
         above = lam[i + 1] if i + 1 < self.k else np.inf
         self.factors[i] = float(np.clip(np.clip(value, lo, hi) * base[i], below, above) / base[i])
+        self.selected = i
         self.verts = self._recover()
         return self.verts
+
+    def sensitivity(self, i: int) -> np.ndarray:
+        """(V,) how far each vertex moves when eigenvalue ``i`` of the current spectrum grows by 1%:
+        ``0.01 * lam_i * |d D(pi(lam)) / d lam_i|`` per vertex (a forward-mode derivative through pi and D),
+        in the shape's units; large where that eigenvalue controls the shape."""
+        import torch
+
+        if not 0 <= i < self.k:
+            raise InvalidOptionError(f"eigenvalue index should be in 0..{self.k - 1}, got {i}")
+        lam = torch.as_tensor(self.model.check_spectrum(self.spectrum()), dtype=torch.float32)  # (1, k)
+        tangent = torch.zeros_like(lam)
+        tangent[0, i] = 0.01 * lam[0, i]
+        was = self.model.training
+        self.model.eval()
+        try:
+            _, d = torch.func.jvp(lambda x: self.model(x)[0], (lam,), (tangent,))  # (V, 3)
+        finally:
+            self.model.train(was)
+        return d.detach().norm(dim=-1).cpu().numpy().astype(np.float64)
 
     def reset(self) -> np.ndarray:
         self.factors[:] = 1.0
@@ -100,49 +125,110 @@ class Explorer:
         return self.verts
 
     def save(self) -> Path:
-        from hearshape.io import save
+        """The current shape as ``explored_NNN.ply`` in ``out_dir`` (a new number, nothing replaced), its
+        spectrum beside it as ``explored_NNN.spectrum.txt`` (one eigenvalue per line, a spectrum file
+        that ``recover --spectrum`` reads)."""
+        from hearshape.io import atomic_path, save
         from hearshape.task import template_shape
 
         self.out_dir.mkdir(parents=True, exist_ok=True)
         i = 0
-        while (self.out_dir / f"explored_{i:03d}.ply").exists():
+        while any((self.out_dir / f"explored_{i:03d}{end}").exists() for end in (".ply", ".spectrum.txt")):
             i += 1
+        with atomic_path(self.out_dir / f"explored_{i:03d}.spectrum.txt") as tmp:
+            np.savetxt(tmp, self.spectrum(), fmt="%.17g")
         path = save(self.out_dir / f"explored_{i:03d}.ply", template_shape(self.model, self.verts))
         self.saved.append(path)
         return path
+
+    def framing(self) -> dict:
+        """Where the page's camera looks from: the template's centre and radius (the shape is drawn
+        centred, in units of that radius), the view direction and the up direction. An open surface
+        (a face) is seen from its front, the side it bulges toward from its boundary, with
+        the file's own +y up (the convention of FLAME and most scans) when the view allows, else +z;
+        a closed one from an oblique corner, +z up (hearshape's generated families)."""
+        verts = np.asarray(self.model.mean_shape.detach().cpu().numpy(), dtype=np.float64)
+        centre = verts.mean(0)
+        radius = float(np.linalg.norm(verts - centre, axis=1).max()) or 1.0
+        faces = self.model.faces
+        view, up = np.array([1.0, -1.0, 0.6]) / np.linalg.norm([1.0, -1.0, 0.6]), np.array([0.0, 0.0, 1.0])
+        if len(faces):
+            from hearshape.shapes import Mesh
+
+            mesh = Mesh(verts, faces)
+            rim = np.unique(mesh.boundary_edges())
+            if len(rim):
+                normal = np.linalg.svd(verts - centre, full_matrices=False)[2][2]  # the direction of least spread
+                view = normal * np.sign((centre - verts[rim].mean(0)) @ normal or 1.0)  # toward the bulge
+                for axis in (np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])):  # the file's own +y up (FLAME, scans), else +z
+                    across = axis - (axis @ view) * view
+                    if np.linalg.norm(across) > 0.5:
+                        up = across / np.linalg.norm(across)
+                        break
+        return {"centre": centre, "radius": radius, "view": view, "up": up}
 
     # -- the web page ---------------------------------------------------------------------------------
 
     def serve(self, host: str = "127.0.0.1", port: int = 8080):
         """Start the viser server with the page's controls; returns it (``server.stop()`` ends it)."""
         import viser
+        import viser.uplot
 
         import contextlib
         import io
 
         with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner; the caller prints the address
             server = viser.ViserServer(host=host, port=port, verbose=False)
-        server.initial_camera.position = (2.2, -2.2, 1.4)  # the shape is drawn inside the unit cube
+        frame = self.framing()
+        centre, radius = frame["centre"], frame["radius"]
+        server.scene.set_up_direction(tuple(frame["up"]))
+        server.initial_camera.fov = np.radians(45.0)
         server.initial_camera.look_at = (0.0, 0.0, 0.0)
+        server.initial_camera.up = tuple(frame["up"])
+        server.initial_camera.position = tuple(frame["view"] * 1.05 / np.sin(np.radians(22.5)))  # the unit ball fills the view
         faces = self.model.faces
-        scale = float(np.abs(self.verts).max()) or 1.0
+
+        def colours() -> np.ndarray | None:
+            if self.selected is None or colour_by.value == "nothing":
+                return None
+            import matplotlib
+
+            s = self.sensitivity(self.selected)
+            return (255 * matplotlib.colormaps["Reds"](0.1 + 0.9 * s / max(float(s.max()), 1e-300))[:, :3]).astype(np.uint8)
 
         def draw():
-            if len(faces):
-                server.scene.add_mesh_simple("/shape", self.verts / scale, faces, color=(200, 200, 215), flat_shading=False)
+            v = (self.verts - centre) / radius
+            c = colours()
+            if len(faces) and c is None:
+                server.scene.add_mesh_simple("/shape", v, faces, color=(200, 200, 215), flat_shading=False)
+            elif len(faces):
+                import trimesh
+
+                mesh = trimesh.Trimesh(v, faces, vertex_colors=c, process=False)
+                _ = mesh.vertex_normals  # cached, so the GLB carries them: smooth shading, as the plain mesh has
+                server.scene.add_mesh_trimesh("/shape", mesh)
             else:
-                server.scene.add_point_cloud("/shape", self.verts / scale, colors=(80, 80, 90), point_size=0.01)
-            latency.value = f"{self.latency_ms:.1f} ms"
+                pts = np.c_[v, np.zeros(len(v))] if v.shape[1] == 2 else v
+                server.scene.add_point_cloud("/shape", pts, colors=c if c is not None else (80, 80, 90), point_size=0.02)
+            plot.data = (np.arange(1, self.k + 1, dtype=np.float64), self.seeds[self.seed_name], self.spectrum())
+            what = "" if self.selected is None or c is None else f"; colour: how far each vertex moves when lambda {self.selected + 1} grows 1%"
+            status.content = f"last update {self.latency_ms:.1f} ms{what}"
+            self.drawn += 1
 
         names = list(self.seeds)
         with server.gui.add_folder("shape"):
             pick = server.gui.add_dropdown("start from", options=names, initial_value=self.seed_name)
             toward = server.gui.add_dropdown("toward", options=names, initial_value=self.target_name)
             amount = server.gui.add_slider("interpolate", min=0.0, max=1.0, step=0.01, initial_value=0.0)
+            colour_by = server.gui.add_dropdown("colour by", options=["sensitivity", "nothing"], initial_value="sensitivity")
             reset = server.gui.add_button("reset")
-            save = server.gui.add_button("save as PLY")
-            saved = server.gui.add_text("saved", initial_value="", disabled=True)
-            latency = server.gui.add_text("last update", initial_value="", disabled=True)
+            save = server.gui.add_button("save as PLY (and its spectrum)")
+            status = server.gui.add_markdown("")
+        plot = server.gui.add_uplot(
+            data=(np.arange(1, self.k + 1, dtype=np.float64), self.seeds[self.seed_name], self.spectrum()),
+            series=(viser.uplot.Series(label="k"), viser.uplot.Series(label="seed", stroke="gray", width=1.5),
+                    viser.uplot.Series(label="current", stroke="#c0392b", width=1.5)),
+            scales={"x": viser.uplot.Scale(time=False)}, title="spectrum: seed (grey) and current (red)", aspect=1.6)
         lo, hi = self.factor_range
         sliders = []
         with server.gui.add_folder("eigenvalues (factor)"):
@@ -159,10 +245,11 @@ class Explorer:
         pick.on_update(lambda _: (self.pick(pick.value), reset_sliders(), draw()))
         amount.on_update(lambda _: (self.interpolate(toward.value, amount.value), draw()))
         toward.on_update(lambda _: (self.interpolate(toward.value, amount.value), draw()))
+        colour_by.on_update(lambda _: draw())
         reset.on_click(lambda _: (self.reset(), reset_sliders(), draw()))
 
         def do_save(_):
-            saved.value = str(self.save())
+            status.content = f"saved {self.save()} and its spectrum"
 
         save.on_click(do_save)
         draw()

@@ -75,3 +75,54 @@ def test_explore_command_prints_its_address_and_serves(tiny, tmp_path):
     assert main(["explore", "--model", str(tmp_path / "missing.ckpt")]) == 2
 
 
+
+
+def test_sensitivity_map_is_the_shapes_derivative_along_one_eigenvalue(tiny, tmp_path):
+    from hearshape.explorer import Explorer
+
+    data, model, _ = tiny
+    ex = Explorer(model, {"a": data.evals["test"][0]}, out_dir=tmp_path)
+    ex.set_factor(2, 1.05)
+    assert ex.selected == 2
+    lam = ex.spectrum()
+    for i in (0, 5):
+        s = ex.sensitivity(i)
+        step = lam.copy()
+        step[i] *= 1.0001  # a finite difference of 1e-4, scaled to the map's 1%
+        moved = 100 * np.linalg.norm(model.recover(step)[0] - model.recover(lam)[0], axis=1)
+        assert s.shape == (model.n_vertices,) and np.all(s >= 0)
+        np.testing.assert_allclose(s, moved, rtol=0.05, atol=0.02 * s.max())
+    with pytest.raises(InvalidOptionError, match="eigenvalue index"):
+        ex.sensitivity(model.k)
+
+
+def test_explorer_saves_the_spectrum_beside_the_shape_and_frames_an_open_surface_from_its_front(tiny, tmp_path):
+    from types import SimpleNamespace
+
+    import torch
+
+    from hearshape.explorer import Explorer
+    from hearshape.spectrum_files import read_spectrum
+
+    data, model, _ = tiny
+    ex = Explorer(model, {"a": data.evals["test"][0]}, out_dir=tmp_path)
+    ex.set_factor(1, 1.1)
+    ply = ex.save()
+    lam, _ = read_spectrum(tmp_path / "explored_000.spectrum.txt")
+    assert ply.name == "explored_000.ply" and np.allclose(lam, ex.spectrum())
+    assert ex.save().name == "explored_001.ply"  # nothing replaced
+    closed = ex.framing()  # the tiny model's template is a closed sphere: an oblique view, z up
+    assert closed["view"][2] > 0 and np.isclose(closed["up"] @ [0, 0, 1], 1)
+    # an open bowl bulging toward -z, lying in the x-y plane (a face seen from its front looks the same way)
+    from hearshape.shapes import icosphere
+
+    s = icosphere(3)
+    keep = np.flatnonzero(s.verts[:, 2] < 0.3)
+    faces = s.faces[np.all(np.isin(s.faces, keep), axis=1)]
+    remap = -np.ones(len(s.verts), dtype=int)
+    remap[keep] = np.arange(len(keep))
+    bowl = SimpleNamespace(mean_shape=torch.as_tensor(s.verts[keep] * [1.5, 1.0, 0.5] + 3.0), faces=remap[faces])
+    f = Explorer.framing(SimpleNamespace(model=bowl))
+    np.testing.assert_allclose(f["view"], [0, 0, -1], atol=1e-6)
+    np.testing.assert_allclose(f["up"], [0, 1, 0], atol=1e-6)  # the file's own +y stays up
+    assert np.allclose(f["centre"], bowl.mean_shape.numpy().mean(0)) and f["radius"] > 1
