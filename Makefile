@@ -31,7 +31,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/spectra.py
 	$(BIN)/python benchmarks/learning.py
 	$(BIN)/python benchmarks/tasks.py
-	$(BIN)/python benchmarks/explorer.py
+	$(BIN)/python benchmarks/explorer.py --model runs/demo/model.ckpt benchmarks/results/coma_like/paper.ckpt  # the face after make bench-coma
 	$(BIN)/python benchmarks/cli.py
 	$(BIN)/python benchmarks/alignment.py
 	$(BIN)/python benchmarks/scans.py
@@ -39,6 +39,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/cycle.py
 	$(BIN)/python benchmarks/matching.py  # add --pyfm-landmarks PATH for the lion-to-cat row
 	$(BIN)/python benchmarks/segmentation.py  # after make demo: the demo's two models
+	$(BIN)/python benchmarks/contours.py  # 2D contours: about 10 minutes of spectra and 3 x 3000 steps
+	$(BIN)/python benchmarks/ablations.py --minutes 24  # the supplementary's k and FEM ablations on the face, equal epochs
 
 # the paper's model on a CoMA-like family, the paper's recipe and hearshape's, seen and unseen remeshers:
 # about 20 minutes of spectra and 2 x 25 of training; benchmarks/recipes.py is the table of recipes tried

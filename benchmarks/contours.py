@@ -40,7 +40,11 @@ def run(family: str, discretization: str, args) -> dict:
     from hearshape.evaluate import evaluate
     from hearshape.plugins.datasets.contours import SyntheticContours
 
+    from hearshape.plugins.discretizations.contour import ContourLaplacian
+
     template = TEMPLATES[family]
+    if discretization == "ContourLaplacian":  # cubic elements: 3N degrees of freedom, enough for k = 30 at 25 points
+        discretization = ContourLaplacian(order=3)
     t = time.perf_counter()
     data = SyntheticContours(template=None if template is None else str(template), n_train=args.n_train, n_test=args.n_test,
                              discretization=discretization, k=30, spectra_workers=2)
@@ -56,7 +60,7 @@ def run(family: str, discretization: str, args) -> dict:
     train_s = time.perf_counter() - t
     model.eval()
     m = evaluate(model, data)
-    return {"family": family, "discretization": discretization, "shape_error": m["shape_error"], "spectra_s": spectra_s,
+    return {"family": family, "discretization": data.discretization.name, "shape_error": m["shape_error"], "spectra_s": spectra_s,
             "train_s": train_s, "model": model, "data": data}
 
 

@@ -112,10 +112,12 @@ def _rotation(omega: np.ndarray) -> np.ndarray:
 def _point_to_plane(p: np.ndarray, q: np.ndarray, n: np.ndarray) -> Similarity:
     """The small rigid motion that moves ``p`` (N, 3) towards the planes through ``q`` of normals ``n``
     (one linearized least-squares step of point-to-plane ICP, Chen and Medioni 1992)."""
-    A = np.hstack([np.cross(p, n), n])  # (N, 6): rotation omega, then translation
+    c = p.mean(0)  # linearized about the points' centroid, not the origin: far from it the small-angle step would fail
+    A = np.hstack([np.cross(p - c, n), n])  # (N, 6): rotation omega, then translation
     b = ((q - p) * n).sum(1)
     x = np.linalg.lstsq(A, b, rcond=None)[0]
-    return Similarity(_rotation(x[:3]), 1.0, x[3:])
+    R = _rotation(x[:3])
+    return Similarity(R, 1.0, c - c @ R.T + x[3:])
 
 
 def register(points: np.ndarray, target: np.ndarray, normals: np.ndarray | None = None, *, iterations: int = 60,

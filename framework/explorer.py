@@ -4,7 +4,7 @@ The page shows the shape recovered from the current spectrum and one slider per 
 factor on the seed spectrum's value), seeded from a training or held-out shape or from a file.
 Moving a slider re-runs pi and D (the registered task ``EditSpectrum``, :mod:`hearshape.tasks`) and
 updates the mesh, coloured by that eigenvalue's **sensitivity map** (how far each vertex moves when
-the eigenvalue grows by 1%: the Jacobian of D(pi(lam)) along it, :meth:`Explorer.sensitivity`), and
+the eigenvalue grows by 1%: the derivative of D(pi(lam)) along it, :meth:`Explorer.sensitivity`), and
 a plot of the current spectrum beside the seed's; buttons reset the sliders, pick another shape,
 interpolate toward a second shape, and save the current shape as PLY with its spectrum. The camera
 frames the template: an open surface (a face) from its front, filling the view. The state lives in
@@ -21,6 +21,14 @@ import numpy as np
 from hearshape.errors import InvalidOptionError
 
 __all__ = ["Explorer"]
+
+H = 1e-4  # the relative step of the sensitivity map's central difference
+
+
+def _xyz(points: np.ndarray) -> np.ndarray:
+    """(V, 3) points: a contour model's (V, 2) get z = 0."""
+    p = np.asarray(points, dtype=np.float64)
+    return np.c_[p, np.zeros(len(p))] if p.shape[1] == 2 else p
 
 
 class Explorer:
@@ -86,21 +94,32 @@ class Explorer:
         self.verts = self._recover()
         return self.verts
 
-    def sensitivity(self, i: int) -> np.ndarray:
+    def sensitivity(self, i: int, exact: bool = False) -> np.ndarray:
         """(V,) how far each vertex moves when eigenvalue ``i`` of the current spectrum grows by 1%:
-        ``0.01 * lam_i * |d D(pi(lam)) / d lam_i|`` per vertex (a forward-mode derivative through pi and D),
-        in the shape's units; large where that eigenvalue controls the shape."""
+        ``0.01 * lam_i * |d D(pi(lam)) / d lam_i|`` per vertex, in the shape's units; large where that
+        eigenvalue controls the shape. A central difference of 0.01% (one batch of three through pi and
+        D, about 5 ms; within 0.1% of the derivative on the demo model, where a 0.1% step errs 1% and a
+        1% step 5 to 10%: pi reads standardized eigenvalues), or with ``exact`` forward-mode autodiff
+        (about ten times slower)."""
         import torch
 
         if not 0 <= i < self.k:
             raise InvalidOptionError(f"eigenvalue index should be in 0..{self.k - 1}, got {i}")
-        lam = torch.as_tensor(self.model.check_spectrum(self.spectrum()), dtype=torch.float32)  # (1, k)
-        tangent = torch.zeros_like(lam)
-        tangent[0, i] = 0.01 * lam[0, i]
+        lam = torch.as_tensor(self.model.check_spectrum(self.spectrum()), dtype=torch.float32).to(self.model._tensor_device())  # (1, k)
         was = self.model.training
         self.model.eval()
         try:
-            _, d = torch.func.jvp(lambda x: self.model(x)[0], (lam,), (tangent,))  # (V, 3)
+            if exact:
+                tangent = torch.zeros_like(lam)
+                tangent[0, i] = 0.01 * lam[0, i]
+                _, d = torch.func.jvp(lambda x: self.model(x)[0], (lam,), (tangent,))  # (V, 3)
+            else:
+                step = lam.repeat(3, 1)
+                step[1, i] *= 1 + H
+                step[2, i] *= 1 - H  # the order may break by a hair at a double eigenvalue; pi reads it all the same
+                with torch.no_grad():
+                    out = self.model(step)  # (3, V, 3)
+                d = (out[1] - out[2]) * (0.01 / (2 * H))
         finally:
             self.model.train(was)
         return d.detach().norm(dim=-1).cpu().numpy().astype(np.float64)
@@ -125,19 +144,21 @@ class Explorer:
         return self.verts
 
     def save(self) -> Path:
-        """The current shape as ``explored_NNN.ply`` in ``out_dir`` (a new number, nothing replaced), its
+        """The current shape as ``explored_NNN.ply`` (a contour model's as ``.txt``) in ``out_dir`` (a new number, nothing replaced), its
         spectrum beside it as ``explored_NNN.spectrum.txt`` (one eigenvalue per line, a spectrum file
         that ``recover --spectrum`` reads)."""
         from hearshape.io import atomic_path, save
         from hearshape.task import template_shape
 
+        shape = template_shape(self.model, self.verts)
+        ext = ".txt" if shape.kind == "contour" else ".ply"  # a contour model's curve as two columns
         self.out_dir.mkdir(parents=True, exist_ok=True)
         i = 0
-        while any((self.out_dir / f"explored_{i:03d}{end}").exists() for end in (".ply", ".spectrum.txt")):
+        while any((self.out_dir / f"explored_{i:03d}{end}").exists() for end in (ext, ".spectrum.txt")):
             i += 1
+        path = save(self.out_dir / f"explored_{i:03d}{ext}", shape)
         with atomic_path(self.out_dir / f"explored_{i:03d}.spectrum.txt") as tmp:
             np.savetxt(tmp, self.spectrum(), fmt="%.17g")
-        path = save(self.out_dir / f"explored_{i:03d}.ply", template_shape(self.model, self.verts))
         self.saved.append(path)
         return path
 
@@ -146,12 +167,14 @@ class Explorer:
         centred, in units of that radius), the view direction and the up direction. An open surface
         (a face) is seen from its front, the side it bulges toward from its boundary, with
         the file's own +y up (the convention of FLAME and most scans) when the view allows, else +z;
-        a closed one from an oblique corner, +z up (hearshape's generated families)."""
+        a closed one from an oblique corner, +z up (hearshape's generated families); a contour from above."""
         verts = np.asarray(self.model.mean_shape.detach().cpu().numpy(), dtype=np.float64)
         centre = verts.mean(0)
         radius = float(np.linalg.norm(verts - centre, axis=1).max()) or 1.0
         faces = self.model.faces
         view, up = np.array([1.0, -1.0, 0.6]) / np.linalg.norm([1.0, -1.0, 0.6]), np.array([0.0, 0.0, 1.0])
+        if getattr(self.model, "template_kind", "mesh") == "contour":  # a planar curve, seen from above
+            return {"centre": centre, "radius": radius, "view": np.array([0.0, 0.0, 1.0]), "up": np.array([0.0, 1.0, 0.0])}
         if len(faces):
             from hearshape.shapes import Mesh
 
@@ -197,7 +220,7 @@ class Explorer:
             return (255 * matplotlib.colormaps["Reds"](0.1 + 0.9 * s / max(float(s.max()), 1e-300))[:, :3]).astype(np.uint8)
 
         def draw():
-            v = (self.verts - centre) / radius
+            v = (_xyz(self.verts) - centre) / radius
             c = colours()
             if len(faces) and c is None:
                 server.scene.add_mesh_simple("/shape", v, faces, color=(200, 200, 215), flat_shading=False)
@@ -207,9 +230,8 @@ class Explorer:
                 mesh = trimesh.Trimesh(v, faces, vertex_colors=c, process=False)
                 _ = mesh.vertex_normals  # cached, so the GLB carries them: smooth shading, as the plain mesh has
                 server.scene.add_mesh_trimesh("/shape", mesh)
-            else:
-                pts = np.c_[v, np.zeros(len(v))] if v.shape[1] == 2 else v
-                server.scene.add_point_cloud("/shape", pts, colors=c if c is not None else (80, 80, 90), point_size=0.02)
+            else:  # a point-cloud model's points, or a contour model's curve (z = 0)
+                server.scene.add_point_cloud("/shape", v, colors=c if c is not None else (80, 80, 90), point_size=0.02)
             plot.data = (np.arange(1, self.k + 1, dtype=np.float64), self.seeds[self.seed_name], self.spectrum())
             what = "" if self.selected is None or c is None else f"; colour: how far each vertex moves when lambda {self.selected + 1} grows 1%"
             status.content = f"last update {self.latency_ms:.1f} ms{what}"

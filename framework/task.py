@@ -105,7 +105,7 @@ class Result:
 
         One shape: a shape file at ``path`` (PLY, OBJ, OFF, ...), the arrays and info beside it in
         ``NAME.<sidecar>.npz``. No shapes: an ``.npz`` of the arrays and info at ``path``. Several
-        shapes: a new folder ``path`` with ``NAME.ply`` per shape and ``result.npz``; an existing
+        shapes: a new folder ``path`` with ``NAME.ply`` per shape (``NAME.txt`` for a contour) and ``result.npz``; an existing
         folder is replaced only with ``overwrite`` and only when an earlier Result wrote it.
         """
         from hearshape.io import atomic_path, save
@@ -132,7 +132,7 @@ class Result:
         tmp = Path(tempfile.mkdtemp(dir=p.parent, prefix=f".{p.name}."))
         try:  # a new folder beside the old, which replaces it only when every file is there
             for name, shape in self.shapes.items():
-                save(tmp / f"{name}.ply", shape)
+                save(tmp / f"{name}{shape_suffix(shape)}", shape)
             if self.arrays or self.info:
                 with atomic_path(tmp / "result.npz") as t:
                     _savez(t, self._npz())
@@ -143,7 +143,7 @@ class Result:
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp)
-        return [p / f"{name}.ply" for name in self.shapes]
+        return [p / f"{name}{shape_suffix(shape)}" for name, shape in self.shapes.items()]
 
     def _npz(self) -> dict[str, Any]:
         return {**self.arrays, **({"info": self.info} if self.info else {})}
@@ -154,6 +154,11 @@ class Result:
             raise InvalidOptionError(f"the {self.task} result has no figure")
         self.draw(Path(path))
         return Path(path)
+
+
+def shape_suffix(shape) -> str:
+    """The file type a shape of a several-shape result is written as: PLY, or two-column text for a contour."""
+    return ".txt" if getattr(shape, "kind", "") == "contour" else ".ply"
 
 
 def sidecar_path(path: Path, word: str) -> Path:

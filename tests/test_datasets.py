@@ -418,6 +418,8 @@ def test_synthetic_contours_are_one_sampling_of_a_family_with_resampled_copies(t
     assert np.min([np.abs(mirrored[i][None] - data.generate(train_t)).max(axis=(1, 2)).min() for i in range(5)]) > 0.05
     with pytest.raises(InvalidOptionError, match="resolutions should be point counts"):
         SyntheticContours(n_points=32, resolutions=[40])
+    with pytest.raises(InvalidOptionError, match="test_radius should be in"):
+        SyntheticContours(test_radius=1.0)  # no training curve could lie twice that far from the held-out centre
 
 
 def test_contour_folder_reads_polylines_and_flat_meshes_in_one_sampling(tmp_path):

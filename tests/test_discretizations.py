@@ -265,7 +265,7 @@ def test_planar_domain_fill_keeps_the_contour_as_its_first_points_and_refuses_wh
     np.testing.assert_array_equal(m.verts[:60, :2], star.points)
     assert abs(m.area - _polygon_area(star.points)) < 1e-9 and not hearshape.shapes.mesh_problems(m)
     assert len(m.boundary_edges()) >= 60
-    eight = Contour(np.stack([np.sin(2 * t), np.sin(t)], axis=1))
+    eight = Contour(np.stack([np.sin(2 * (t + 0.05)), np.sin(t + 0.05)], axis=1))  # crosses itself between its points
     with pytest.raises(InvalidShapeError, match="crosses itself"):
         hearshape.spectrum(eight, "PlanarDomain")
     bent = Contour(np.c_[np.cos(t), np.sin(t), 0.3 * np.cos(2 * t)])
@@ -276,6 +276,14 @@ def test_planar_domain_fill_keeps_the_contour_as_its_first_points_and_refuses_wh
                                hearshape.spectrum(Contour(np.c_[np.cos(t), np.sin(t)]), "PlanarDomain", k=6).eigenvalues, rtol=1e-6)
     with pytest.raises(hearshape.InvalidOptionError, match="density"):
         REGISTRY.create("discretization", "PlanarDomain", density=0)
+    with pytest.raises(InvalidShapeError, match="encloses no area"):
+        hearshape.spectrum(Contour(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])), "PlanarDomain", k=1)
+    with pytest.raises(InvalidShapeError, match="drop the repeated closing point"):
+        hearshape.spectrum(Contour(np.vstack([star.points, star.points[:1]])), "PlanarDomain", k=3)
+    touching = np.array([[0, 0], [1, 1], [2, 0], [1, -1], [0, 0.0001], [-1, 1], [-2, 0], [-1, -1]], dtype=float)
+    touching[4] = [0.0, 0.0]  # a figure eight through one point twice
+    with pytest.raises(InvalidShapeError, match="passes through point 0 twice"):
+        hearshape.spectrum(Contour(touching), "PlanarDomain", k=3)
 
 
 def _polygon_area(p):

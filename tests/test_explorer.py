@@ -84,14 +84,12 @@ def test_sensitivity_map_is_the_shapes_derivative_along_one_eigenvalue(tiny, tmp
     ex = Explorer(model, {"a": data.evals["test"][0]}, out_dir=tmp_path)
     ex.set_factor(2, 1.05)
     assert ex.selected == 2
-    lam = ex.spectrum()
     for i in (0, 5):
-        s = ex.sensitivity(i)
-        step = lam.copy()
-        step[i] *= 1.0001  # a finite difference of 1e-4, scaled to the map's 1%
-        moved = 100 * np.linalg.norm(model.recover(step)[0] - model.recover(lam)[0], axis=1)
-        assert s.shape == (model.n_vertices,) and np.all(s >= 0)
-        np.testing.assert_allclose(s, moved, rtol=0.05, atol=0.02 * s.max())
+        s, exact = ex.sensitivity(i), ex.sensitivity(i, exact=True)  # a central difference, and forward-mode autodiff
+        assert s.shape == exact.shape == (model.n_vertices,) and np.all(s >= 0) and exact.max() > 0
+        np.testing.assert_allclose(s, exact, rtol=0.02, atol=0.01 * exact.max())
+        other = ex.sensitivity((i + 3) % model.k, exact=True)
+        assert np.abs(other - exact).max() > 0.05 * exact.max()  # each eigenvalue has a map of its own
     with pytest.raises(InvalidOptionError, match="eigenvalue index"):
         ex.sensitivity(model.k)
 

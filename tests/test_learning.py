@@ -354,3 +354,14 @@ def test_contours_train_recover_and_super_resolve_end_to_end(tmp_path, capsys):
     assert shape_error(fine.points[None], c.test[:1, :, :2]) < 2 * se["model"]["20"] + 1e-3
     assert main(["recover", "--model", str(ckpt), "--mesh", str(tmp_path / "coarse.txt"), "--out", str(tmp_path / "r.ply")]) == 2
     assert "contour cannot be written as .ply" in capsys.readouterr().err and not (tmp_path / "r.ply").exists()
+    np.savetxt(tmp_path / "other.txt", c.test_remeshed["10"][1].points)
+    assert main(["recover", "--model", str(ckpt), "--mesh", str(tmp_path / "coarse.txt"), str(tmp_path / "other.txt"),
+                 "--out", str(tmp_path / "many")]) == 0  # several contours: a folder of two-column files
+    assert sorted(f.name for f in (tmp_path / "many").glob("*.txt")) == ["coarse.txt", "other.txt"]
+    # the explorer takes a contour model: seen from above, saved as text with its spectrum
+    from hearshape.explorer import Explorer
+
+    ex = Explorer(loaded, {"a": data.evals["test"][0]}, out_dir=tmp_path / "explored")
+    np.testing.assert_allclose(ex.framing()["view"], [0, 0, 1])
+    assert ex.save().name == "explored_000.txt" and (tmp_path / "explored" / "explored_000.spectrum.txt").exists()
+    assert ex.sensitivity(3).shape == (40,)

@@ -123,6 +123,8 @@ class SyntheticContours(_ContourData):
         self._template: np.ndarray | None = None
         if n_train < 2 or n_test < 1:
             raise InvalidOptionError(f"n_train should be at least 2 and n_test at least 1, got {n_train} and {n_test}")
+        if not 0 < test_radius <= 0.3:  # the training curves lie beyond twice the radius: beyond 0.3 there is little room left
+            raise InvalidOptionError(f"test_radius should be in (0, 0.3], got {test_radius}")
         self.n_train, self.n_test, self.test_radius = int(n_train), int(n_test), float(test_radius)
 
     def parameters(self) -> tuple[np.ndarray, np.ndarray]:

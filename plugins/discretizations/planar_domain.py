@@ -75,12 +75,22 @@ def fill(contour: Contour, density: float = 2.0) -> Mesh:
     from scipy.spatial import Delaunay
 
     p = planar_points(contour)
-    if _segments_cross(p) is not None:
-        i, j = _segments_cross(p)
-        raise InvalidShapeError(f"PlanarDomain: the contour crosses itself (segments {i} and {j}); it encloses no simple region")
     seg = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
     if seg.min() <= 1e-12 * seg.max():
-        raise InvalidShapeError(f"PlanarDomain: the contour has zero-length segments (first at index {int(seg.argmin())})")
+        first = int(seg.argmin())
+        hint = "; drop the repeated closing point (a contour's last point joins its first)" if first == len(p) - 1 else ""
+        raise InvalidShapeError(f"PlanarDomain: the contour has zero-length segments (first at index {first}){hint}")
+    _, first_seen, counts = np.unique(np.round(p / seg.max(), 12), axis=0, return_index=True, return_counts=True)
+    if counts.max() > 1:
+        again = int(np.sort(first_seen[counts > 1])[0])
+        raise InvalidShapeError(f"PlanarDomain: the contour passes through point {again} twice; it encloses no simple region")
+    crossing = _segments_cross(p)
+    if crossing is not None:
+        raise InvalidShapeError(f"PlanarDomain: the contour crosses itself (segments {crossing[0]} and {crossing[1]}); "
+                                "it encloses no simple region")
+    enclosed = 0.5 * abs(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
+    if enclosed <= 1e-9 * seg.sum() ** 2:
+        raise InvalidShapeError("PlanarDomain: the contour encloses no area (its points lie on a line)")
     h = float(density * seg.mean())
     centre = p.mean(0)
     axes = np.linalg.svd(p - centre, full_matrices=False)[2]  # (2, 2) rows: principal directions

@@ -23,6 +23,8 @@ def read_labels(path: str | Path, n: int | None = None) -> np.ndarray:
     if not p.is_file():
         raise ShapeIOError(f"{p}: no such labels file")
     ext = p.suffix.lower()
+    if ext not in (".npy", ".npz", ".txt", ".csv"):
+        raise ShapeIOError(f"{p}: labels are read from .npy, .npz, .txt or .csv, got {ext or 'no extension'}")
     try:
         if ext == ".npy":
             a = np.load(p, allow_pickle=False)
@@ -31,17 +33,16 @@ def read_labels(path: str | Path, n: int | None = None) -> np.ndarray:
                 if "labels" not in z:
                     raise ShapeIOError(f"{p}: expected an array named 'labels', the file holds {sorted(z.files)}")
                 a = z["labels"]
-        elif ext in (".txt", ".csv"):
+    except (ValueError, OSError) as exc:  # a pickled or broken file says so
+        raise ShapeIOError(f"{p}: not a readable {ext} file of plain arrays: {exc}") from None
+    if ext in (".txt", ".csv"):
+        try:
             rows = [line.split("#", 1)[0].strip() for line in p.read_text().splitlines()]
             a = np.asarray([float(r) for r in rows if r])
-        else:
-            raise ShapeIOError(f"{p}: labels are read from .npy, .npz, .txt or .csv, got {ext or 'no extension'}")
-    except ShapeIOError:
-        raise
-    except ValueError as exc:
-        raise ShapeIOError(f"{p}: expected one integer label per line: {exc}") from None
-    except OSError as exc:
-        raise ShapeIOError(f"{p}: cannot read labels: {exc}") from None
+        except ValueError as exc:
+            raise ShapeIOError(f"{p}: expected one integer label per line: {exc}") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ShapeIOError(f"{p}: cannot read labels: {exc}") from None
     return check_labels(a, n, where=str(p))
 
 
@@ -158,7 +159,8 @@ class SegmentationTransfer(Task):
 
         faces = model.faces
         if not len(faces):
-            raise InvalidOptionError("segmentation transfer needs a model with a template mesh; this one answers points")
+            answers = "contours" if getattr(model, "template_kind", "") == "contour" else "points"
+            raise InvalidOptionError(f"segmentation transfer needs a model with a template mesh; this one answers {answers}")
         return Mesh(model.mean_shape.detach().cpu().numpy().astype(np.float64), faces)
 
     @reads_spectra
@@ -167,7 +169,9 @@ class SegmentationTransfer(Task):
 
         x = as_input(shape)
         if not isinstance(x, (Mesh, PointCloud)):
-            raise InvalidShapeError("segmentation transfer takes a mesh or a point cloud, got a spectrum (it has no points to label)")
+            what = getattr(x, "noun", "spectrum")
+            raise InvalidShapeError(f"segmentation transfer takes a mesh or a point cloud, got a {what}"
+                                    + (" (it has no points to label)" if what == "spectrum" else ""))
         template = self.template(model)
         shown = x  # drawn in the model's frame, registered, when it was
         if labels is None:
@@ -241,6 +245,8 @@ def _surface_samples(mesh, n: int = 50_000, seed: int = 0) -> tuple[np.ndarray, 
     enough that the distance to the nearest sample is the distance to the surface."""
     rng = np.random.default_rng(seed)
     area = mesh.face_areas()
+    if not area.sum() > 0:
+        raise InvalidShapeError("the mesh has no area to register on (every face is degenerate)")
     f = rng.choice(len(mesh.faces), n, p=area / area.sum())
     u, v = rng.random(n), rng.random(n)
     flip = u + v > 1
