@@ -32,13 +32,13 @@ PAPER = {"model": {"full": 1.61, "1000": 1.62, "500": 1.71, "200": 2.13},
          "nearest_neighbour": {"full": 4.47, "1000": 4.63, "500": 4.01, "200": 2.65}}
 
 
-def face_family(n_train: int, n_test: int, **options):
-    """The CoMA-like family on the real face, its cubic FEM spectra computed (cached); ``options``
-    are the data module's (a recipe)."""
+def face_family(n_train: int, n_test: int, discretization: str = "CubicFEM", k: int = 30, **options):
+    """The CoMA-like family on the real face, its spectra computed (cached; cubic FEM, k = 30 unless
+    told); ``options`` are the data module's (a recipe)."""
     from hearshape.plugins.datasets.synthetic import SyntheticShapes
 
     data = SyntheticShapes(template=str(DATA / "coma" / "pose.mat"), units="template", n_train=n_train, n_test=n_test,
-                           discretization="CubicFEM", k=30, batch_size=16, spectra_workers=2, **options)
+                           discretization=discretization, k=k, batch_size=16, spectra_workers=2, **options)
     data.setup("fit")
     return data
 
