@@ -189,14 +189,16 @@ class SegmentationTransfer(Task):
             out = labels[p2p]
             recovered = None
         else:
-            recovered = Mesh(model.shape_of(x), template.faces)
+            # a mesh's spectrum once, shared by its recovery and its confidence (each would solve it again)
+            given, vertices = (model.spectrum_of(x), x.n_points) if isinstance(x, Mesh) else (x, None)
+            recovered = Mesh(model.shape_of(given, vertices), template.faces)
             align = self.align if self.align != "auto" else ("rigid" if isinstance(x, Mesh) else "refine")
             out, reg = carry_labels(labels, recovered, x, align)
             info["align"] = align
             if reg is not None:
                 info["align_rms"] = reg.rms
                 shown = _moved(x, reg.transform)
-            conf, line, warnings = confidence_report(model, [x], [name])
+            conf, line, warnings = confidence_report(model, [given], [name], [vertices])
             info.update(conf)
             line = f"\n{line}"
 
