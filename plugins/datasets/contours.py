@@ -62,8 +62,7 @@ class _ContourData(ShapeDataModule):
     resampled to ``resolutions`` points (tests) and to random counts (training)."""
 
     def __init__(self, n_points: int, resolutions: list[int] | None, n_train_resamples: bool, **kwargs):
-        kwargs["test_remeshers"] = []  # open3d's remeshers act on surfaces, not curves
-        super().__init__(**kwargs)
+        super().__init__(**kwargs)  # test_remeshers: the base skips open3d's surface remeshers for contour collections
         if n_points < 8:
             raise InvalidOptionError(f"n_points should be at least 8, got {n_points}")
         self.n_points = int(n_points)
