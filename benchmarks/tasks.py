@@ -94,10 +94,10 @@ def main(argv=None) -> int:
             rec = dense.recover(lam[i])[0]
         t_net = (time.perf_counter() - t) / 20
         rows["hearshape"].append((shape_error(rec[None], c.test[i:i + 1]), spectrum_error(own(rec)[None], lam[i:i + 1]), t_net))
-        r = Isospectralize("CubicFEM", stages=[10, 20, 30], steps=args.iso_steps)(None, lam[i], template)
+        r = Isospectralize("CubicFEM", stages=[10, 20, 30], steps=args.iso_steps, solver="adam")(None, lam[i], template)
         iso, info = r.shape, r.info
         rows["isospectralization"].append((shape_error(iso.verts[None], c.test[i:i + 1]), info["spectral_error_after"], info["seconds"]))
-        r = Isospectralize("CubicFEM", stages=[30], steps=30)(None, lam[i], Mesh(rec, faces))
+        r = Isospectralize("CubicFEM", stages=[30], steps=30, solver="adam")(None, lam[i], Mesh(rec, faces))
         pol, info = r.shape, r.info
         rows["hearshape + polish"].append((shape_error(pol.verts[None], c.test[i:i + 1]), info["spectral_error_after"],
                                            t_net + info["seconds"]))

@@ -62,7 +62,7 @@ def main(argv=None) -> int:
         f"style-transfer --model {m} --pose {t}/a.ply --style {t}/b_500.ply --out {t}/styled.ply --figure {img}/task_style_transfer.png",
         f"match {t}/a.ply {t}/b_500.ply --model {m} --out {t}/match.npz --figure {img}/task_match.png",
         f"segment {t}/b_500_moved.ply --model {m} --parts 8 --out {t}/segment.npz --figure {img}/task_segment.png",
-        f"isospectralize --target {t}/truth_000.ply --model {m} --steps 30 --out {t}/refined.ply --figure {img}/task_isospectralize.png",
+        f"isospectralize --target {t}/truth_000.ply --model {m} --steps 30 --solver adam --out {t}/refined.ply --figure {img}/task_isospectralize.png",
     ]
     for command in commands:
         print(f"$ hearshape {command}", flush=True)

@@ -1,6 +1,8 @@
 """Laplace-Beltrami eigenvalues as differentiable functions of the vertex positions (PyTorch).
 
-The forward pass is hearshape's sparse eigensolver on the Lagrange FEM matrices (linear or cubic);
+The forward pass is hearshape's sparse eigensolver on the Lagrange FEM matrices (linear or cubic,
+with consistent mass, or linear with lumped mass: the row sums, a third of the adjacent triangles'
+area at each vertex);
 the backward pass is the eigenvalue derivative ``d lam_i = u_i^T (dL - lam_i dM) u_i`` for
 M-orthonormal eigenvectors ``u_i``, contracted per triangle, so no step ever forms a dense matrix or
 a dense eigendecomposition. Simple eigenvalues are assumed (the derivative of a repeated eigenvalue
@@ -14,7 +16,7 @@ import torch
 
 from hearshape import eigen, fem
 
-__all__ = ["FEMEigenvalues", "fem_eigenvalues"]
+__all__ = ["FEMEigenvalues", "fem_eigenvalues", "fem_eigenvalue_jacobian"]
 
 
 def _cell_geometry(x: torch.Tensor, cells: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -28,26 +30,41 @@ def _cell_geometry(x: torch.Tensor, cells: torch.Tensor) -> tuple[torch.Tensor, 
     return adj / vol[:, None, None], vol  # vol * G^{-1} = adj(G) / sqrt(det G)
 
 
+def _eigenpairs(x: np.ndarray, faces: np.ndarray, order: int, k: int, lumped: bool):
+    """Eigenvalues (k,) and M-orthonormal eigenvectors (D, k) of the FEM Laplacian, and the dof table."""
+    from scipy import sparse
+
+    L, M, _ = fem.assemble(x, faces, order)
+    if lumped:
+        M = sparse.diags_array(np.asarray(M.sum(axis=1)).ravel(), format="csr")
+    pairs = eigen.laplace_eigenpairs(
+        L, M, k, vectors=True, what=f"the order-{order} FEM Laplacian", where=f"on this mesh of {len(x)} vertices"
+    )
+    return pairs.eigenvalues, pairs.eigenvectors, fem.pattern(faces, len(x), order).dofs
+
+
+def _reference(order: int, lumped: bool):
+    mass_ref, stiff_ref = fem.reference_matrices(2, order)
+    if lumped:  # the lumped mass is linear in the cell's area as well: its reference matrix lumped the same way
+        mass_ref = np.diag(mass_ref.sum(axis=1))
+    return mass_ref, stiff_ref
+
+
 class FEMEigenvalues(torch.autograd.Function):
-    """``lam = FEMEigenvalues.apply(verts, faces, order, k)``: the k smallest non-zero eigenvalues."""
+    """``lam = FEMEigenvalues.apply(verts, faces, order, k, lumped)``: the k smallest non-zero eigenvalues."""
 
     @staticmethod
-    def forward(ctx, verts: torch.Tensor, faces: np.ndarray, order: int, k: int) -> torch.Tensor:
-        x = verts.detach().cpu().double().numpy()
-        L, M, _ = fem.assemble(x, faces, order)
-        pairs = eigen.laplace_eigenpairs(
-            L, M, k, vectors=True, what=f"the order-{order} FEM Laplacian", where=f"on this mesh of {len(x)} vertices"
-        )
-        dofs = fem.pattern(faces, len(x), order).dofs  # the assembly's own numbering, cached with it
+    def forward(ctx, verts: torch.Tensor, faces: np.ndarray, order: int, k: int, lumped: bool = False) -> torch.Tensor:
+        w, U, dofs = _eigenpairs(verts.detach().cpu().double().numpy(), faces, order, k, lumped)
         ctx.save_for_backward(verts)
-        ctx.faces, ctx.order, ctx.dofs = faces, order, dofs
-        ctx.w, ctx.U = pairs.eigenvalues, pairs.eigenvectors
-        return torch.tensor(pairs.eigenvalues, dtype=verts.dtype, device=verts.device)  # a copy: ours is read-only
+        ctx.faces, ctx.order, ctx.dofs, ctx.lumped = faces, order, dofs, lumped
+        ctx.w, ctx.U = w, U
+        return torch.tensor(w, dtype=verts.dtype, device=verts.device)  # a copy: ours is read-only
 
     @staticmethod
     def backward(ctx, grad_w: torch.Tensor):
         (verts,) = ctx.saved_tensors
-        mass_ref, stiff_ref = fem.reference_matrices(2, ctx.order)
+        mass_ref, stiff_ref = _reference(ctx.order, ctx.lumped)
         g = grad_w.detach().cpu().double().numpy()  # (k,)
         u = ctx.U[ctx.dofs]  # (C, nloc, k)
         # per cell: S_ab = sum_i g_i u_i^T stiff_ref[a, b] u_i and m = sum_i g_i lam_i u_i^T mass_ref u_i
@@ -60,10 +77,49 @@ class FEMEigenvalues(torch.autograd.Function):
             vol_Ginv, vol = _cell_geometry(x, cells)
             energy = (vol_Ginv * torch.as_tensor(S, device=dev)).sum() - (vol * torch.as_tensor(m, device=dev)).sum()
             (grad,) = torch.autograd.grad(energy, x)
-        return grad.to(verts.dtype), None, None, None
+        return grad.to(verts.dtype), None, None, None, None
 
 
-def fem_eigenvalues(verts: torch.Tensor, faces, order: int = 3, k: int = 30) -> torch.Tensor:
+def fem_eigenvalues(verts: torch.Tensor, faces, order: int = 3, k: int = 30, mass: str = "consistent") -> torch.Tensor:
     """The k smallest non-zero eigenvalues of the order-``order`` Lagrange FEM Laplacian of a triangle
-    mesh, (k,), differentiable with respect to ``verts`` (V, 3)."""
-    return FEMEigenvalues.apply(verts, np.asarray(faces, dtype=np.int64), int(order), int(k))
+    mesh, (k,), differentiable with respect to ``verts`` (V, 3).
+
+    ``mass="lumped"`` (order 1 only, as :class:`LinearFEM`'s option) takes the mass matrix's row sums.
+    """
+    if mass not in ("consistent", "lumped"):
+        raise ValueError(f"mass should be 'consistent' or 'lumped', got {mass!r}")
+    if mass == "lumped" and int(order) != 1:
+        raise ValueError(f"lumped mass is defined here for linear elements only, got order {order}")
+    return FEMEigenvalues.apply(verts, np.asarray(faces, dtype=np.int64), int(order), int(k), mass == "lumped")
+
+
+def fem_eigenvalue_jacobian(verts: np.ndarray, faces, order: int = 3, k: int = 30, mass: str = "consistent") -> tuple[np.ndarray, np.ndarray]:
+    """The k smallest non-zero FEM eigenvalues (k,) and their Jacobian (k, V, 3) at ``verts`` (V, 3).
+
+    One eigensolve and one pass over the triangles, for all k eigenvalues at once (a Gauss-Newton
+    step needs every row; k backward passes of :func:`fem_eigenvalues` would do k times the work).
+    Row i is ``d lam_i / d verts``; the same formula as the backward pass, contracted per eigenvalue.
+    """
+    if mass not in ("consistent", "lumped") or (mass == "lumped" and int(order) != 1):
+        raise ValueError(f"mass should be 'consistent', or 'lumped' with order 1; got {mass!r} with order {order}")
+    x = np.asarray(verts, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    w, U, dofs = _eigenpairs(x, faces, int(order), int(k), mass == "lumped")
+    mass_ref, stiff_ref = _reference(int(order), mass == "lumped")
+    u = U[dofs]  # (C, nloc, k)
+    S = np.einsum("cik,abij,cjk->ckab", u, stiff_ref, u, optimize=True)  # (C, k, 2, 2)
+    m = np.einsum("cik,ij,cjk,k->ck", u, mass_ref, u, w, optimize=True)  # (C, k)
+
+    tri = torch.tensor([[0, 1, 2]])
+
+    def geometry(p):  # one triangle's (vol G^-1, vol), from its corners (3, 3)
+        a, v = _cell_geometry(p, tri)
+        return a[0], v[0]
+
+    p = torch.as_tensor(x[faces])  # (C, 3, 3)
+    d_a, d_vol = torch.func.vmap(torch.func.jacrev(geometry))(p)  # (C, 2, 2, 3, 3), (C, 3, 3)
+    per_cell = np.einsum("ckab,cabvd->ckvd", S, d_a.numpy(), optimize=True) - m[:, :, None, None] * d_vol.numpy()[:, None]
+    J = np.zeros((len(w), len(x), 3))
+    for corner in range(3):
+        np.add.at(J.transpose(1, 0, 2), faces[:, corner], per_cell[:, :, corner])
+    return w, J

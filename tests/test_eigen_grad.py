@@ -7,8 +7,8 @@ import hearshape
 from hearshape.shapes import Mesh
 
 
-@pytest.mark.parametrize("order,name", [(1, "LinearFEM"), (3, "CubicFEM")])
-def test_eigenvalue_gradient_matches_finite_differences(order, name):
+@pytest.mark.parametrize("order,name,mass", [(1, "LinearFEM", "consistent"), (1, "LinearFEM", "lumped"), (3, "CubicFEM", "consistent")])
+def test_eigenvalue_gradient_matches_finite_differences(order, name, mass):
     import torch
 
     from hearshape.eigen_grad import fem_eigenvalues
@@ -18,11 +18,12 @@ def test_eigenvalue_gradient_matches_finite_differences(order, name):
     rng = np.random.default_rng(0)
     v = m.verts * (1 + 0.2 * rng.random((len(m.verts), 1)))  # no symmetry left: simple eigenvalues
     x = torch.tensor(v, requires_grad=True)
-    lam = fem_eigenvalues(x, m.faces, order, 8)
-    assert np.allclose(lam.detach().numpy(), hearshape.spectrum(Mesh(v, m.faces), name, k=8).eigenvalues, rtol=1e-10)
+    lam = fem_eigenvalues(x, m.faces, order, 8, mass=mass)
+    disc = {"class_path": name, "init_args": {"mass": mass}} if order == 1 else name
+    assert np.allclose(lam.detach().numpy(), hearshape.spectrum(Mesh(v, m.faces), disc, k=8).eigenvalues, rtol=1e-10)
     w = rng.standard_normal(8)
     (lam * torch.tensor(w)).sum().backward()
-    f = lambda vv: float(fem_eigenvalues(torch.tensor(vv), m.faces, order, 8).numpy() @ w)  # noqa: E731
+    f = lambda vv: float(fem_eigenvalues(torch.tensor(vv), m.faces, order, 8, mass=mass).numpy() @ w)  # noqa: E731
     for _ in range(3):
         d = rng.standard_normal(v.shape)
         fd = (f(v + 1e-6 * d) - f(v - 1e-6 * d)) / 2e-6
@@ -42,3 +43,19 @@ def test_eigenvalues_of_a_disconnected_mesh_are_an_error():
         fem_eigenvalues(torch.tensor(np.array(two.verts)), two.faces, 1, 4)
 
 
+
+
+@pytest.mark.parametrize("order,mass", [(1, "consistent"), (1, "lumped"), (3, "consistent")])
+def test_eigenvalue_jacobian_matches_autograd(order, mass):
+    import torch
+
+    from hearshape.eigen_grad import fem_eigenvalue_jacobian, fem_eigenvalues
+    from hearshape.testing import icosphere
+
+    m = icosphere(1)
+    v = m.verts * (1 + 0.2 * np.random.default_rng(1).random((len(m.verts), 1)))
+    lam, J = fem_eigenvalue_jacobian(v, m.faces, order, 6, mass=mass)
+    ref = torch.autograd.functional.jacobian(lambda x: fem_eigenvalues(x, m.faces, order, 6, mass=mass), torch.tensor(v))
+    assert J.shape == (6, len(v), 3)
+    assert np.allclose(lam, fem_eigenvalues(torch.tensor(v), m.faces, order, 6, mass=mass).numpy(), rtol=1e-12)
+    assert np.allclose(J, ref.numpy(), rtol=1e-8, atol=1e-10 * np.abs(J).max())

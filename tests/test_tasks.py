@@ -263,16 +263,18 @@ def test_estimate_spectrum_subcommand(tiny_points, tmp_path, capsys):
 # -- isospectralization ----------------------------------------------------------------------------
 
 
-def test_isospectralize_lowers_the_spectral_error():
+@pytest.mark.parametrize("solver,steps", [("gauss-newton", 5), ("adam", 25)])
+def test_isospectralize_lowers_the_spectral_error(solver, steps):
     from hearshape.tasks import Isospectralize
     from hearshape.testing import icosphere
 
     m = icosphere(2)
     target = Mesh(m.verts * [1.3, 1.0, 0.8], m.faces)
-    result = Isospectralize("LinearFEM", stages=[4, 8], steps=25, lr=5e-3)(None, target, m)
+    result = Isospectralize("LinearFEM", stages=[4, 8], steps=steps, lr=5e-3, solver=solver)(None, target, m)
     out, info = result.shape, result.info
-    assert info["spectral_error_after"] < 0.5 * info["spectral_error_before"], info
-    assert np.array_equal(out.faces, m.faces) and info["steps"] == 50
+    # Levenberg-Marquardt in 5 trials a stage goes further than Adam in 25 (the objective is the same)
+    assert info["spectral_error_after"] < (0.1 if solver == "gauss-newton" else 0.5) * info["spectral_error_before"], info
+    assert np.array_equal(out.faces, m.faces) and info["steps"] == 2 * steps and info["solver"] == solver
     with pytest.raises(InvalidOptionError, match="ascending"):
         Isospectralize(stages=[20, 10])
     with pytest.raises(InvalidOptionError, match="differentiates"):
@@ -281,6 +283,42 @@ def test_isospectralize_lowers_the_spectral_error():
         Isospectralize("LinearFEM", stages=[4], steps=1)(None, target, PointCloud(m.verts))
     with pytest.raises(InvalidOptionError, match="the last stage needs 8"):
         Isospectralize("LinearFEM", stages=[4, 8], steps=1)(None, np.arange(1.0, 5.0), m)
+
+
+def test_the_reference_recipe_and_the_nearest_start(tmp_path, capsys):
+    """recipe='cosmo' (lumped linear FEM, absolute constants, early stop); a list of starts: the nearest is deformed."""
+    from hearshape.tasks import Isospectralize
+    from hearshape.testing import icosphere
+
+    m = icosphere(2)
+    start, target = Mesh(0.2 * m.verts, m.faces), Mesh(0.2 * m.verts * [1.3, 1.0, 0.8], m.faces)  # the reference's scale
+    task = Isospectralize(recipe="cosmo", stages=[4, 8], steps=150)
+    assert (task.discretization, task.mass, task.solver) == ("LinearFEM", "lumped", "adam")
+    assert Isospectralize(recipe="cosmo").stages == (9, 19, 29) and Isospectralize(recipe="cosmo").steps == 2000
+    info = task(None, target, start).info
+    assert info["spectral_error_after"] < 0.3 * info["spectral_error_before"] and info["recipe"] == "cosmo", info
+    # a stage ends at its first checkpoint once the spectral term is below the tolerance
+    assert Isospectralize(recipe="cosmo", stages=[4], tolerance=1e9)(None, target, start).info["steps"] == 0
+    with pytest.raises(InvalidOptionError, match="'lumped' with LinearFEM"):
+        Isospectralize("CubicFEM", mass="lumped")
+    with pytest.raises(InvalidOptionError, match="recipe should be one of"):
+        Isospectralize(recipe="paper")
+    # the initialization of a list: the candidate nearest the target in eigenvalues
+    near = Mesh(1.02 * target.verts, m.faces)
+    info = Isospectralize("LinearFEM", stages=[4], steps=1)(None, target, [start, near, Mesh(3 * m.verts, m.faces)]).info
+    assert info["init_index"] == 1
+    folder = tmp_path / "train"
+    folder.mkdir()
+    for i, shape in enumerate([start, near]):
+        hearshape.save(folder / f"{i}.ply", shape)
+    hearshape.save(tmp_path / "t.ply", target)
+    assert main(["isospectralize", "--target", str(tmp_path / "t.ply"), "--init", str(folder), "--stages", "[4]", "--steps", "2",
+                 "--discretization", "LinearFEM", "--out", str(tmp_path / "o.ply")]) == 0
+    assert "spectral error" in capsys.readouterr().out and (tmp_path / "o.ply").exists()
+    (tmp_path / "empty").mkdir()
+    assert main(["isospectralize", "--target", str(tmp_path / "t.ply"), "--init", str(tmp_path / "empty"),
+                 "--out", str(tmp_path / "e.ply")]) == 2
+    assert "found no mesh in the folder" in capsys.readouterr().err and not (tmp_path / "e.ply").exists()
 
 
 def test_isospectral_refinement_of_a_recovery(tiny, tmp_path, capsys):

@@ -12,19 +12,41 @@ from hearshape.task import Result, Task, as_input, as_shape, check_positive, tem
 
 ORDERS = {"LinearFEM": 1, "CubicFEM": 3}
 MODES = ("vertices", "latent")
+RECIPES = ("hearshape", "cosmo")
+SOLVERS = ("gauss-newton", "adam")
+# The reference recipe's constants (Cosmo et al., CVPR 2019, its public 3D code): absolute, in the
+# units of its data, which have unit area.
+COSMO = {"stages": (9, 19, 29), "steps": 2000, "lr": 2.5e-4, "clip": 1e-4, "tolerance": 0.05, "spectral": 1e2,
+         "curvature": 2e3, "smoothness": 2e3, "volume": 1e1, "l2": 2e6, "decay_target": 0.01, "checkpoint": 100}
 
 
 class Isospectralize(Task):
     """Deform an initial mesh until its spectrum matches a target: the optimization baseline, or a polish of a recovery.
 
-    Per-vertex displacements optimized with Adam against the eigenvalue error weighted by 1/i
-    (relative errors), plus smoothness (``|L d|^2`` with the graph Laplacian of the mesh), volume
-    (relative change of the enclosed volume) and displacement (``|d|^2``) regularizers, all
-    measured relative to the shape's size; k in stages, ``steps`` each. Eigenvalues and their
-    gradients come from :mod:`hearshape.eigen_grad` (sparse, never dense). ``task(None, target,
-    init)`` deforms ``init``; ``task(model, target)`` starts from the model's recovery of the target
-    and uses the model's own discretization (refinement). ``info``: spectral errors before and
-    after, steps, seconds.
+    Two recipes:
+
+    - ``hearshape`` (the default): the eigenvalue error weighted by 1/i (squared relative errors),
+      plus smoothness (``|L d|^2`` with the graph Laplacian of the mesh), volume (relative change of
+      the enclosed volume) and displacement (``|d|^2``) terms, all relative to the shape's size; k
+      in stages. Its default solver is Levenberg-Marquardt (``gauss-newton``): the whole objective
+      is a sum of squares, and one step takes the k eigenvalues' Jacobian from one eigensolve
+      (:func:`hearshape.eigen_grad.fem_eigenvalue_jacobian`) and solves the damped normal equations
+      with a sparse factorization and a (k+1)-rank update; ``steps`` trial steps per stage, each
+      one eigensolve. ``solver="adam"`` follows the gradient of the same objective instead.
+    - ``cosmo``: the reference recipe of Cosmo et al. (CVPR 2019) as its public code defines it:
+      linear FEM with lumped mass, the absolute eigenvalue error weighted by 1/i (its count includes
+      the zero eigenvalue, so its stages 10, 20, 30 are hearshape's k = 9, 19, 29), the curvature
+      (uniform Laplacian of the displacement) and smoothness (cotangent Laplacian) terms and a
+      volume *expansion* term, all three decaying by a cosine to 1% over each stage's first half, an
+      area-weighted displacement term, Adam with step 2.5e-4 and gradients clipped to 1e-4, 2000
+      steps per stage, and a stage ends early when its spectral term falls below ``tolerance``
+      (0.05). Its constants are absolute, in the units of the reference's data, which have unit
+      area: the shape is scaled to unit area (the target's eigenvalues with it) and back.
+
+    ``task(None, target, init)`` deforms ``init``: a mesh (a template), or a list of meshes of one
+    connectivity (training shapes), of which the one nearest the target in eigenvalues is deformed.
+    ``task(model, target)`` starts from the model's recovery of the target and uses the model's own
+    discretization (refinement). ``info``: spectral errors before and after, steps, seconds.
 
     ``mode="latent"`` (with a model) refines inside the learned shape space instead: it optimizes the
     latent code z, starting from pi(lam), so that the FEM spectrum of the decoded shape D(z) matches
@@ -36,35 +58,59 @@ class Isospectralize(Task):
 
     Parameters
     ----------
-    discretization : where the target's and the iterates' spectra come from, without a model
-    stages : the k of each stage, ascending
-    steps : Adam steps per stage
-    lr : Adam's step, as a fraction of the shape's RMS radius
-    w_smooth : weight of the smoothness term
-    w_volume : weight of the volume term (closed meshes)
-    w_displacement : weight of the displacement term
+    discretization : where the target's and the iterates' spectra come from, without a model (none: the recipe's, CubicFEM or the reference's LinearFEM)
+    stages : the k of each stage, ascending (none: the recipe's, 10, 20, 30 or the reference's 9, 19, 29)
+    steps : steps per stage (none: 10 for gauss-newton, 100 for adam, the reference's 2000)
+    lr : Adam's step, as a fraction of the shape's RMS radius (cosmo: at unit area; none: 2e-3, the reference's 2.5e-4)
+    w_smooth : weight of the smoothness term (hearshape recipe)
+    w_volume : weight of the volume term (closed meshes; hearshape recipe)
+    w_displacement : weight of the displacement term (hearshape recipe)
     mode : ``vertices`` (per-vertex displacements) or ``latent`` (the model's latent code; needs a model)
     latent_lr : Adam's step in latent mode, as a fraction of the RMS of pi(lam)
     w_code : weight of |z - pi(lam)|^2 (relative to the code's mean square) in latent mode
     residual_steps : vertex-polish steps after the latent refinement (0: none)
+    recipe : ``hearshape`` or ``cosmo`` (the reference's own recipe)
+    solver : the hearshape recipe's solver, ``gauss-newton`` (Levenberg-Marquardt) or ``adam``
+    mass : the FEM mass matrix, ``consistent`` or ``lumped`` (LinearFEM only; none: the recipe's)
+    tolerance : a stage ends when its spectral term falls below this (none: the reference's 0.05 for cosmo, 0 otherwise)
     """
 
     command = "isospectralize"
     needs_model = "optional"
     out_help = "the deformed mesh (.ply)"
 
-    def __init__(self, discretization: Literal["CubicFEM", "LinearFEM"] = "CubicFEM", stages: list[int] = [10, 20, 30],  # noqa: B006
-                 steps: int = 100, lr: float = 2e-3, w_smooth: float = 1.0, w_volume: float = 1.0, w_displacement: float = 0.1,
-                 mode: Literal["vertices", "latent"] = "vertices", latent_lr: float = 0.05, w_code: float = 0.0,
-                 residual_steps: int = 0):
+    def __init__(self, discretization: Optional[Literal["CubicFEM", "LinearFEM"]] = None, stages: Optional[list[int]] = None,
+                 steps: Optional[int] = None, lr: Optional[float] = None, w_smooth: float = 1.0, w_volume: float = 1.0,
+                 w_displacement: float = 0.1, mode: Literal["vertices", "latent"] = "vertices", latent_lr: float = 0.05,
+                 w_code: float = 0.0, residual_steps: int = 0, recipe: Literal["hearshape", "cosmo"] = "hearshape",
+                 solver: Literal["gauss-newton", "adam"] = "gauss-newton", mass: Optional[Literal["consistent", "lumped"]] = None,
+                 tolerance: Optional[float] = None):
+        if recipe not in RECIPES:
+            raise InvalidOptionError(f"recipe should be one of {RECIPES}, got {recipe!r}")
+        if solver not in SOLVERS:
+            raise InvalidOptionError(f"solver should be one of {SOLVERS}, got {solver!r}")
+        cosmo = recipe == "cosmo"
+        self.recipe, self.solver = recipe, "adam" if cosmo else solver
+        discretization = discretization or ("LinearFEM" if cosmo else "CubicFEM")
         if discretization not in ORDERS:
             raise InvalidOptionError(f"isospectralize differentiates {sorted(ORDERS)}, got {discretization!r}")
         self.discretization = discretization
+        mass = mass or ("lumped" if cosmo and discretization == "LinearFEM" else "consistent")
+        if mass not in ("consistent", "lumped") or (mass == "lumped" and discretization != "LinearFEM"):
+            raise InvalidOptionError(f"mass should be 'consistent', or 'lumped' with LinearFEM; got {mass!r} with {discretization}")
+        self.mass = mass
+        stages = COSMO["stages"] if cosmo and stages is None else (10, 20, 30) if stages is None else stages
         self.stages = tuple(check_positive("a stage's k", k) for k in stages)
         if not self.stages or list(self.stages) != sorted(self.stages):
             raise InvalidOptionError(f"stages should be ascending values of k, got {list(stages)}")
-        self.steps = check_positive("steps", steps)
-        self.lr = float(lr)
+        default_steps = COSMO["steps"] if cosmo else 10 if self.solver == "gauss-newton" else 100
+        self.steps = check_positive("steps", default_steps if steps is None else steps)
+        lr = (COSMO["lr"] if cosmo else 2e-3) if lr is None else lr
+        tolerance = (COSMO["tolerance"] if cosmo else 0.0) if tolerance is None else tolerance
+        for name, v in (("lr", lr), ("tolerance", tolerance)):
+            if not np.isfinite(v) or v < 0 or (name == "lr" and v == 0):
+                raise InvalidOptionError(f"{name} should be a {'positive number' if name == 'lr' else 'number of at least 0'}, got {v!r}")
+        self.lr, self.tolerance = float(lr), float(tolerance)
         self.w = {"smooth": float(w_smooth), "volume": float(w_volume), "displacement": float(w_displacement)}
         if mode not in MODES:
             raise InvalidOptionError(f"mode should be one of {MODES}, got {mode!r}")
@@ -76,9 +122,10 @@ class Isospectralize(Task):
 
     def __call__(self, model, target, init=None) -> Result:
         """``target``: a spectrum (k,) or a shape whose spectrum to match; ``init``: the Mesh to deform
-        (its connectivity is kept), or None to start from ``model``'s recovery of the target."""
+        (its connectivity is kept), a list of meshes (the one nearest the target in eigenvalues is
+        deformed), or None to start from ``model``'s recovery of the target."""
         target = as_input(target)
-        disc = self.discretization
+        disc, mass = self.discretization, self.mass
         if self.mode == "latent" and (model is None or init is not None):
             raise InvalidOptionError("mode 'latent' optimizes the model's latent code: give --model NAME_OR_CKPT and no --init")
         if init is None:
@@ -92,17 +139,24 @@ class Isospectralize(Task):
                 )
             if spec.normalize != "none":
                 raise InvalidOptionError("refinement matches raw eigenvalues; this model reads area-normalized spectra")
-            disc = spec.discretization
+            disc, mass = spec.discretization, "consistent"
             target = model.spectrum_of(target)
             init = template_shape(model, model.recover(target)[0])
+        chosen = None
+        if isinstance(init, (list, tuple)):
+            candidates = [as_shape(m) for m in init]
+            chosen = self._nearest(disc, mass, target, candidates)
+            init = candidates[chosen]
         if self.mode == "latent":
             out, info = self._latent(model, disc, target)
             if self.residual_steps:
-                out, polish = self._deform(disc, target, out, stages=self.stages[-1:], steps=self.residual_steps)
+                out, polish = self._deform(disc, "consistent", target, out, stages=self.stages[-1:], steps=self.residual_steps)
                 info.update(spectral_error_after=polish["spectral_error_after"], steps=info["steps"] + polish["steps"],
                             seconds=info["seconds"] + polish["seconds"])
         else:
-            out, info = self._deform(disc, target, as_shape(init))
+            out, info = self._deform(disc, mass, target, as_shape(init))
+        if chosen is not None:
+            info["init_index"] = chosen
         title = "latent refinement" if self.mode == "latent" else "isospectralized"
 
         def draw(path):
@@ -114,15 +168,15 @@ class Isospectralize(Task):
                       message=f"spectral error {info['spectral_error_before']:.4g} -> {info['spectral_error_after']:.4g} "
                               f"in {info['steps']} steps, {info['seconds']:.1f} s")
 
-    def _target(self, disc: str, target) -> np.ndarray:
+    def _target(self, disc: str, target, mass: str = "consistent", k_max: int | None = None) -> np.ndarray:
         """The target eigenvalues, checked: at least the last stage's k of them, finite and positive."""
         from hearshape.spectrum import spectrum
 
-        k_max = self.stages[-1]
+        k_max = k_max or self.stages[-1]
         if isinstance(target, np.ndarray):
             lam_t = np.asarray(target, dtype=np.float64)
         else:
-            lam_t = spectrum(target, disc, k=k_max).eigenvalues
+            lam_t = spectrum(target, _discretization(disc, mass), k=k_max).eigenvalues
         if len(lam_t) < k_max:
             raise InvalidOptionError(f"the target has {len(lam_t)} eigenvalues; the last stage needs {k_max}")
         if not np.all(np.isfinite(lam_t)) or np.any(lam_t <= 0):
@@ -182,7 +236,21 @@ class Isospectralize(Task):
         }
         return template_shape(model, verts.numpy()), info
 
-    def _deform(self, disc: str, target, init, stages=None, steps=None):
+    def _nearest(self, disc: str, mass: str, target, candidates: list):
+        """The index of the candidate (a training shape) nearest the target in eigenvalues, weighted by 1/i."""
+        from hearshape.shapes import Mesh
+        from hearshape.spectrum import spectrum
+
+        if not candidates or not all(isinstance(m, Mesh) for m in candidates):
+            raise InvalidShapeError("isospectralize starts from meshes: give a mesh or a non-empty list of meshes as the initial shapes")
+        k = self.stages[-1]
+        lam_t = self._target(disc, target, mass)[:k]
+        lams = np.stack([spectrum(m, _discretization(disc, mass), k=k).eigenvalues for m in candidates])
+        w = 1.0 / np.arange(1, k + 1)
+        return int((w * ((lams - lam_t) / lam_t) ** 2).sum(1).argmin())
+
+    def _deform(self, disc: str, mass: str, target, init, stages=None, steps=None):
+        """Deform ``init`` by the recipe and its solver; the output mesh and ``info``."""
         import torch
 
         from hearshape.eigen_grad import fem_eigenvalues
@@ -193,46 +261,35 @@ class Isospectralize(Task):
             raise InvalidShapeError(f"isospectralize deforms a mesh, got a {init.noun} as the initial shape")
         stages, steps = stages or self.stages, steps or self.steps
         k_max = stages[-1]
-        lam_t = self._target(disc, target)
-        t0 = time.perf_counter()
+        lam_t = self._target(disc, target, mass, k_max)[:k_max]
         order = ORDERS[disc]
-        faces = init.faces
-        x0 = torch.tensor(np.array(init.verts))
-        size = float(((x0 - x0.mean(0)) ** 2).sum(1).mean().sqrt())
-        lap = _graph_laplacian(faces, len(x0))
-        # the enclosed volume means something only for a closed mesh
-        vol0 = _volume(x0, faces) if len(init.boundary_edges()) == 0 else torch.tensor(0.0, dtype=torch.float64)
-        lam_full = torch.tensor(np.array(lam_t[:k_max]))
-        before = fem_eigenvalues(x0, faces, order, k_max).numpy()
-        d = torch.zeros_like(x0, requires_grad=True)
-        opt = torch.optim.Adam([d], lr=self.lr * size)
-        history = []
-        for k in stages:
-            for _ in range(steps):
-                opt.zero_grad()
-                x = x0 + d
-                loss_spec = _spectral_loss(fem_eigenvalues(x, faces, order, k), lam_full[:k])
-                loss = loss_spec + self.w["smooth"] * (torch.sparse.mm(lap, d) ** 2).sum(1).mean() / size**2
-                loss = loss + self.w["displacement"] * (d**2).sum(1).mean() / size**2
-                if abs(float(vol0)) > 1e-12 * size**3:
-                    loss = loss + self.w["volume"] * ((_volume(x, faces) - vol0) / vol0) ** 2
-                loss.backward()
-                opt.step()
-                history.append(float(loss_spec.detach()))
-        out = Mesh((x0 + d).detach().numpy(), faces)
-        after = fem_eigenvalues(torch.tensor(np.array(out.verts)), faces, order, k_max).numpy()
+        t0 = time.perf_counter()
+        x0 = np.array(init.verts, dtype=np.float64)
+        before = fem_eigenvalues(torch.tensor(x0), init.faces, order, k_max, mass=mass).numpy()
+        if self.recipe == "cosmo":
+            x, n = _cosmo(x0, init.faces, order, mass, lam_t, stages, steps, self.lr, self.tolerance)
+        elif self.solver == "gauss-newton":
+            x, n = _levenberg_marquardt(x0, init.faces, order, mass, lam_t, stages, steps, self.w, self.tolerance)
+        else:
+            x, n = _adam(x0, init.faces, order, mass, lam_t, stages, steps, self.w, self.lr, self.tolerance)
+        out = Mesh(x, init.faces)
+        after = fem_eigenvalues(torch.tensor(x), init.faces, order, k_max, mass=mass).numpy()
         info = {
-            "spectral_error_before": spectrum_error(before[None], lam_t[None, :k_max]),
-            "spectral_error_after": spectrum_error(after[None], lam_t[None, :k_max]),
-            "steps": len(history),
+            "spectral_error_before": spectrum_error(before[None], lam_t[None]),
+            "spectral_error_after": spectrum_error(after[None], lam_t[None]),
+            "steps": n,
             "seconds": time.perf_counter() - t0,
+            "recipe": self.recipe,
+            "solver": self.solver,
         }
         return out, info
 
     @classmethod
     def add_inputs(cls, parser) -> None:
         parser.add_argument("--target", type=str, required=True, help="a shape (any connectivity) or a spectrum file to match")
-        parser.add_argument("--init", type=Optional[str], default=None, help="the mesh to deform (the classic setting: a template)")
+        parser.add_argument("--init", type=Optional[str], default=None,
+                            help="the mesh to deform (the classic setting: a template), or a folder of meshes of one "
+                                 "connectivity (training shapes): the one nearest the target in eigenvalues is deformed")
 
     @classmethod
     def inputs(cls, cfg, model) -> tuple:
@@ -248,7 +305,207 @@ class Isospectralize(Task):
                 model.spectrum_spec.check(info, cfg.target)
         else:
             target = as_shape(cfg.target)
-        return (target, as_shape(cfg.init) if cfg.init else None)
+        return (target, _read_init(cfg.init) if cfg.init else None)
+
+
+def _read_init(path: str):
+    """``--init``: a mesh, or a folder of meshes (the nearest in eigenvalues is deformed)."""
+    from pathlib import Path
+
+    folder = Path(path)
+    if not folder.is_dir():
+        return as_shape(path)
+    files = sorted(f for f in folder.iterdir() if f.suffix.lower() in (".ply", ".obj", ".off", ".stl"))
+    if not files:
+        raise InvalidShapeError(f"{path}: expected a mesh or a folder of meshes (.ply, .obj, .off, .stl), found no mesh in the folder")
+    return [as_shape(str(f)) for f in files]
+
+
+def _discretization(name: str, mass: str):
+    return name if mass == "consistent" else {"class_path": name, "init_args": {"mass": mass}}
+
+
+def _size(x: np.ndarray) -> float:
+    return float(np.sqrt(((x - x.mean(0)) ** 2).sum(1).mean()))
+
+
+def _closed(faces: np.ndarray) -> bool:
+    from hearshape.shapes import Mesh
+
+    return len(Mesh(np.zeros((int(faces.max()) + 1, 3)), faces).boundary_edges()) == 0
+
+
+def _adam(x0, faces, order, mass, lam_t, stages, steps, w, lr, tolerance):
+    """hearshape's objective, by Adam on the per-vertex displacements."""
+    import torch
+
+    from hearshape.eigen_grad import fem_eigenvalues
+
+    x0 = torch.tensor(x0)
+    size = _size(x0.numpy())
+    lap = _graph_laplacian(faces, len(x0))
+    vol0 = _volume(x0, faces) if _closed(faces) else torch.tensor(0.0, dtype=torch.float64)
+    lam_full = torch.tensor(lam_t)
+    d = torch.zeros_like(x0, requires_grad=True)
+    opt = torch.optim.Adam([d], lr=lr * size)
+    n = 0
+    for k in stages:
+        for _ in range(steps):
+            opt.zero_grad()
+            x = x0 + d
+            loss_spec = _spectral_loss(fem_eigenvalues(x, faces, order, k, mass=mass), lam_full[:k])
+            if float(loss_spec.detach()) < tolerance:
+                break
+            loss = loss_spec + w["smooth"] * (torch.sparse.mm(lap, d) ** 2).sum(1).mean() / size**2
+            loss = loss + w["displacement"] * (d**2).sum(1).mean() / size**2
+            if abs(float(vol0)) > 1e-12 * size**3:
+                loss = loss + w["volume"] * ((_volume(x, faces) - vol0) / vol0) ** 2
+            loss.backward()
+            opt.step()
+            n += 1
+    return (x0 + d).detach().numpy(), n
+
+
+def _levenberg_marquardt(x0, faces, order, mass, lam_t, stages, steps, w, tolerance):
+    """hearshape's objective by Levenberg-Marquardt: every term is a square, so one step solves
+    ``(Q + mu D + B^T B) delta = -(B^T r + Q d)``, with Q the (sparse) smoothness and displacement
+    terms, B the k eigenvalues' and the volume's Jacobian rows, and the damping mu adapted to
+    whether the step lowered the objective; ``steps`` trials per stage, one eigensolve each."""
+    import torch
+    from scipy import sparse
+    from scipy.sparse.linalg import splu
+
+    from hearshape.eigen_grad import fem_eigenvalue_jacobian
+
+    V = len(x0)
+    size = _size(x0)
+    lap = _graph_laplacian(faces, V, torch_sparse=False)
+    Q = (w["smooth"] * (lap.T @ lap) + w["displacement"] * sparse.eye_array(V)) / (V * size**2)
+    damping_unit = sparse.eye_array(V) / (V * size**2)
+    vol0 = float(_volume(torch.tensor(x0), faces)) if _closed(faces) else 0.0
+    use_volume = w["volume"] > 0 and abs(vol0) > 1e-12 * size**3
+
+    def evaluate(d, k):
+        """The residuals r (k [+1]), their Jacobian B (k [+1], V, 3) and the objective at x0 + d."""
+        lam, J = fem_eigenvalue_jacobian(x0 + d, faces, order, k, mass=mass)
+        sw = np.sqrt(1.0 / np.arange(1, k + 1) / (1.0 / np.arange(1, k + 1)).sum())
+        r, B = sw * (lam - lam_t[:k]) / lam_t[:k], (sw / lam_t[:k])[:, None, None] * J
+        spectral = float(r @ r)
+        if use_volume:
+            xv = torch.tensor(x0 + d, requires_grad=True)
+            vol = _volume(xv, faces)
+            (gv,) = torch.autograd.grad(vol, xv)
+            c = np.sqrt(w["volume"]) / vol0
+            r = np.append(r, c * (float(vol.detach()) - vol0))
+            B = np.concatenate([B, c * gv.numpy()[None]])
+        return r, B, float(r @ r) + float((d * (Q @ d)).sum()), spectral
+
+    d = np.zeros_like(x0)
+    n, mu = 0, 1e-3
+    for k in stages:
+        r, B, f, spectral = evaluate(d, k)
+        for _ in range(steps):
+            if spectral < tolerance:
+                break
+            A = splu((Q + mu * damping_unit).tocsc())
+            g = np.einsum("kvc,k->vc", B, r) + Q @ d
+            # Woodbury: (A + B^T B)^-1 g = A^-1 g - A^-1 B^T (I + B A^-1 B^T)^-1 B A^-1 g
+            Ai_g = A.solve(g)
+            Ai_Bt = np.stack([A.solve(b) for b in B])
+            S = np.eye(len(B)) + np.einsum("kvc,lvc->kl", B, Ai_Bt)
+            delta = -(Ai_g - np.einsum("kvc,k->vc", Ai_Bt, np.linalg.solve(S, np.einsum("kvc,vc->k", B, Ai_g))))
+            step = np.abs(delta).max()
+            if step > 0.05 * size:  # a step the linearization cannot be trusted with (eigenvalues cross)
+                delta *= 0.05 * size / step
+            n += 1
+            try:
+                trial = evaluate(d + delta, k)
+            except Exception:  # a degenerate iterate (a flipped triangle): a shorter step
+                mu *= 4
+                continue
+            if trial[2] < f:
+                d = d + delta
+                r, B, f, spectral = trial
+                mu = max(mu / 3, 1e-9)
+            else:
+                mu *= 4
+    return x0 + d, n
+
+
+def _cosmo(x0, faces, order, mass, lam_t, stages, steps, lr, tolerance):
+    """The reference recipe of Cosmo et al. (its public 3D code, with its default 'displacement' smoothing)."""
+    import torch
+
+    from hearshape.eigen_grad import fem_eigenvalues
+    from hearshape.errors import SpectrumError
+
+    c = COSMO
+    # the reference's data have unit area, and its constants are absolute: the problem is solved at unit area
+    unit = 1.0 / np.sqrt(float(_vertex_areas(torch.tensor(x0), faces).sum()))
+    x0, lam_t = torch.tensor(x0 * unit), np.asarray(lam_t) / unit**2
+    V = len(x0)
+    bary = _graph_laplacian(faces, V)
+    closed = _closed(faces)
+    orientation = float(torch.sign(_volume(x0, faces))) if closed else 0.0  # the reference assumes outward faces
+    rng = np.random.default_rng(0)
+    lam_full = torch.tensor(lam_t)
+    x_last, n = x0.clone(), 0
+    for k in stages:
+        weight = 1.0 / torch.arange(2, k + 2, dtype=torch.float64)  # the reference's 1/i, i counting the zero eigenvalue
+        d = (x_last - x0).clone().requires_grad_(True)
+        opt = torch.optim.Adam([d], lr=lr)
+        step = 0
+        while step < steps:
+            x = x0 + d
+            try:
+                lam = fem_eigenvalues(x, faces, order, k, mass=mass)
+            except SpectrumError:  # as the reference does when its eigendecomposition fails: perturb and go on
+                d = (x_last - x0 + torch.as_tensor(rng.random((V, 3)) - 0.5) * 1e-3).requires_grad_(True)
+                opt = torch.optim.Adam([d], lr=lr)
+                continue
+            spectral = c["spectral"] * 0.5 * (((lam - lam_full[:k]) * weight) ** 2).sum() / (k + 1)
+            if step % c["checkpoint"] == 0 and float(spectral.detach()) < tolerance:
+                break
+            half = steps / 2
+            decay = (1 - c["decay_target"]) * 0.5 * (1 + np.cos(3.14 * min(half, step + 1) / half)) + c["decay_target"]
+            loss = spectral + c["curvature"] * decay * 0.5 * (torch.sparse.mm(bary, d) ** 2).sum()
+            loss = loss + c["smoothness"] * decay * 0.5 * (_p1_stiffness(x, faces, d) ** 2).sum()
+            loss = loss + c["l2"] * 0.5 * ((_vertex_areas(x, faces)[:, None] * d) ** 2).sum()
+            if closed:
+                loss = loss - c["volume"] * decay * orientation * _volume(x, faces)
+            opt.zero_grad()
+            loss.backward()
+            d.grad.clamp_(-c["clip"], c["clip"])
+            opt.step()
+            x_last = x.detach()
+            step += 1
+            n += 1
+        x_last = (x0 + d).detach()
+    return x_last.numpy() / unit, n
+
+
+def _p1_stiffness(x, faces, d):
+    """``L d`` with the cotangent (P1 stiffness) matrix of the current shape ``x``, differentiable in both."""
+    import torch
+
+    from hearshape import fem
+    from hearshape.eigen_grad import _cell_geometry
+
+    cells = torch.as_tensor(np.array(faces), dtype=torch.long)
+    vol_Ginv, _ = _cell_geometry(x, cells)
+    Ke = torch.einsum("cab,abij->cij", vol_Ginv, torch.tensor(np.array(fem.reference_matrices(2, 1)[1])))  # (C, 3, 3)
+    local = torch.einsum("cij,cjd->cid", Ke, d[cells])
+    return torch.zeros_like(d).index_add_(0, cells.reshape(-1), local.reshape(-1, d.shape[1]))
+
+
+def _vertex_areas(x, faces):
+    """A third of the adjacent triangles' area at each vertex (the lumped mass)."""
+    import torch
+
+    cells = torch.as_tensor(np.array(faces), dtype=torch.long)
+    p = x[cells]
+    area = torch.linalg.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], dim=1).norm(dim=1) / 2
+    return torch.zeros(len(x), dtype=x.dtype).index_add_(0, cells.reshape(-1), (area / 3).repeat_interleave(3))
 
 
 def _spectral_loss(lam, target):
@@ -259,8 +516,8 @@ def _spectral_loss(lam, target):
     return (weight / weight.sum() * ((lam - target) / target) ** 2).sum()
 
 
-def _graph_laplacian(faces: np.ndarray, n: int):
-    """The uniform graph Laplacian I - D^-1 A of a mesh, as a sparse torch tensor."""
+def _graph_laplacian(faces: np.ndarray, n: int, torch_sparse: bool = True):
+    """The uniform graph Laplacian I - D^-1 A of a mesh, as a sparse torch tensor (or scipy's)."""
     import torch
     from scipy import sparse
 
@@ -269,6 +526,8 @@ def _graph_laplacian(faces: np.ndarray, n: int):
     A = ((A + A.T) > 0).astype(np.float64)
     deg = np.asarray(A.sum(axis=1)).ravel()
     L = (sparse.eye_array(n) - sparse.diags_array(1 / np.maximum(deg, 1)) @ A).tocoo()
+    if not torch_sparse:
+        return L.tocsr()
     idx = torch.as_tensor(np.vstack([L.row, L.col]), dtype=torch.long)
     return torch.sparse_coo_tensor(idx, torch.as_tensor(L.data), (n, n), check_invariants=False).coalesce()
 
