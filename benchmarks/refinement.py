@@ -25,6 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from coma_like import face_family  # noqa: E402
 from spectra import ROOT, machine, write_section  # noqa: E402
 
+# the vertex optimization these figures were measured with: Adam on the objective weights of the time
+# (hearshape's default is now Levenberg-Marquardt without the volume term; benchmarks/isospectral.py measures it)
+ADAM = dict(solver="adam", w_smooth=1.0, w_volume=1.0, w_displacement=0.1)
 BEGIN, END = "<!-- refinement:begin -->", "<!-- refinement:end -->"
 
 
@@ -61,14 +64,14 @@ def main(argv=None) -> int:
         t_net = time.perf_counter() - t
         own = spectrum(Mesh(rec, faces), "CubicFEM", k=30).eigenvalues
         rows["hearshape"].append((shape_error(rec[None], truth[i:i + 1]), spectrum_error(own[None], lam[i:i + 1]), t_net))
-        r = Isospectralize("CubicFEM", stages=[30], steps=30, solver="adam")(None, lam[i], Mesh(rec, faces))
+        r = Isospectralize("CubicFEM", stages=[30], steps=30, **ADAM)(None, lam[i], Mesh(rec, faces))
         rows["hearshape + polish"].append((shape_error(r.shape.verts[None], truth[i:i + 1]), r.info["spectral_error_after"],
                                            t_net + r.info["seconds"]))
         r = Isospectralize("CubicFEM", stages=[30], steps=args.latent_steps, mode="latent")(model, lam[i])
         rows["hearshape + latent refinement"].append((shape_error(r.shape.verts[None], truth[i:i + 1]),
                                                       r.info["spectral_error_after"], t_net + r.info["seconds"]))
         t_latent = t_net + r.info["seconds"]
-        r = Isospectralize("CubicFEM", stages=[30], steps=30, solver="adam")(None, lam[i], r.shape)  # residual_steps=30 with Adam, as measured
+        r = Isospectralize("CubicFEM", stages=[30], steps=30, **ADAM)(None, lam[i], r.shape)  # residual_steps=30 with Adam, as measured
         rows["hearshape + latent refinement + polish"].append((shape_error(r.shape.verts[None], truth[i:i + 1]),
                                                                r.info["spectral_error_after"], t_latent + r.info["seconds"]))
         print(i, {k: tuple(round(float(x), 8) for x in v[-1]) for k, v in rows.items()}, flush=True)

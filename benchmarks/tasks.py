@@ -32,6 +32,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from spectra import ROOT, machine, write_section  # noqa: E402
 
+# the vertex optimization these figures were measured with: Adam on the objective weights of the time
+# (hearshape's default is now Levenberg-Marquardt without the volume term; benchmarks/isospectral.py measures it)
+ADAM = dict(solver="adam", w_smooth=1.0, w_volume=1.0, w_displacement=0.1)
 BEGIN, END = "<!-- tasks:begin -->", "<!-- tasks:end -->"
 
 
@@ -94,10 +97,10 @@ def main(argv=None) -> int:
             rec = dense.recover(lam[i])[0]
         t_net = (time.perf_counter() - t) / 20
         rows["hearshape"].append((shape_error(rec[None], c.test[i:i + 1]), spectrum_error(own(rec)[None], lam[i:i + 1]), t_net))
-        r = Isospectralize("CubicFEM", stages=[10, 20, 30], steps=args.iso_steps, solver="adam")(None, lam[i], template)
+        r = Isospectralize("CubicFEM", stages=[10, 20, 30], steps=args.iso_steps, **ADAM)(None, lam[i], template)
         iso, info = r.shape, r.info
         rows["isospectralization"].append((shape_error(iso.verts[None], c.test[i:i + 1]), info["spectral_error_after"], info["seconds"]))
-        r = Isospectralize("CubicFEM", stages=[30], steps=30, solver="adam")(None, lam[i], Mesh(rec, faces))
+        r = Isospectralize("CubicFEM", stages=[30], steps=30, **ADAM)(None, lam[i], Mesh(rec, faces))
         pol, info = r.shape, r.info
         rows["hearshape + polish"].append((shape_error(pol.verts[None], c.test[i:i + 1]), info["spectral_error_after"],
                                            t_net + info["seconds"]))

@@ -106,20 +106,31 @@ def fem_eigenvalue_jacobian(verts: np.ndarray, faces, order: int = 3, k: int = 3
     faces = np.asarray(faces, dtype=np.int64)
     w, U, dofs = _eigenpairs(x, faces, int(order), int(k), mass == "lumped")
     mass_ref, stiff_ref = _reference(int(order), mass == "lumped")
-    u = U[dofs]  # (C, nloc, k)
-    S = np.einsum("cik,abij,cjk->ckab", u, stiff_ref, u, optimize=True)  # (C, k, 2, 2)
-    m = np.einsum("cik,ij,cjk,k->ck", u, mass_ref, u, w, optimize=True)  # (C, k)
+    n_cells, nloc = dofs.shape
+    k = len(w)
+    ut = U[dofs].transpose(0, 2, 1).reshape(n_cells * k, nloc)  # each cell's local values of each eigenvector
+    # S_ab = u^T stiff_ref[a, b] u and m = lam u^T mass_ref u, per cell and eigenvalue, as matrix products
+    S = ((ut @ stiff_ref.transpose(2, 0, 1, 3).reshape(nloc, 4 * nloc)).reshape(-1, 4, nloc) * ut[:, None]).sum(-1)
+    S = S.reshape(n_cells, k, 2, 2)
+    m = ((ut @ mass_ref) * ut).sum(-1).reshape(n_cells, k) * w
 
-    tri = torch.tensor([[0, 1, 2]])
+    # d/dp of each cell's energy E = <vol G^-1, S> - m vol, in closed form: with G = [[A, B], [B, C]]
+    # (A = e1.e1, B = e1.e2, C = e2.e2), vol G^-1 = [[C, -B], [-B, A]] / vol and vol = sqrt(AC - B^2)
+    p = x[faces]  # (C, 3, 3)
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    A, B, Cc = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    vol = np.sqrt(np.maximum(A * Cc - B**2, 1e-300))[:, None]  # (C, 1)
+    S00, S11, S01 = S[:, :, 0, 0], S[:, :, 1, 1], S[:, :, 0, 1] + S[:, :, 1, 0]
+    N = (Cc[:, None] * S00 - B[:, None] * S01 + A[:, None] * S11) / vol  # <vol G^-1, S>, (C, k)
+    q = (N / vol + m) / vol  # -dE/dvol / vol: with dvol/dA = C / 2vol, dvol/dC = A / 2vol, dvol/dB = -B / vol
+    EA = S11 / vol - q * Cc[:, None] / 2
+    EC = S00 / vol - q * A[:, None] / 2
+    EB = -S01 / vol + q * B[:, None]
+    d1 = 2 * EA[:, :, None] * e1[:, None] + EB[:, :, None] * e2[:, None]  # dE/de1, (C, k, 3)
+    d2 = 2 * EC[:, :, None] * e2[:, None] + EB[:, :, None] * e1[:, None]
+    per_cell = np.stack([-(d1 + d2), d1, d2], axis=2)  # (C, k, corner, 3)
+    from scipy import sparse
 
-    def geometry(p):  # one triangle's (vol G^-1, vol), from its corners (3, 3)
-        a, v = _cell_geometry(p, tri)
-        return a[0], v[0]
-
-    p = torch.as_tensor(x[faces])  # (C, 3, 3)
-    d_a, d_vol = torch.func.vmap(torch.func.jacrev(geometry))(p)  # (C, 2, 2, 3, 3), (C, 3, 3)
-    per_cell = np.einsum("ckab,cabvd->ckvd", S, d_a.numpy(), optimize=True) - m[:, :, None, None] * d_vol.numpy()[:, None]
-    J = np.zeros((len(w), len(x), 3))
-    for corner in range(3):
-        np.add.at(J.transpose(1, 0, 2), faces[:, corner], per_cell[:, :, corner])
-    return w, J
+    gather = sparse.csr_array((np.ones(3 * n_cells), (faces.ravel(), np.arange(3 * n_cells))), shape=(len(x), 3 * n_cells))
+    J = gather @ per_cell.transpose(0, 2, 1, 3).reshape(3 * n_cells, 3 * k)  # (V, k * 3): each corner to its vertex
+    return w, J.reshape(len(x), k, 3).transpose(1, 0, 2)

@@ -274,7 +274,9 @@ def test_isospectralize_lowers_the_spectral_error(solver, steps):
     out, info = result.shape, result.info
     # Levenberg-Marquardt in 5 trials a stage goes further than Adam in 25 (the objective is the same)
     assert info["spectral_error_after"] < (0.1 if solver == "gauss-newton" else 0.5) * info["spectral_error_before"], info
-    assert np.array_equal(out.faces, m.faces) and info["steps"] == 2 * steps and info["solver"] == solver
+    assert np.array_equal(out.faces, m.faces) and info["solver"] == solver
+    # Adam takes every step; Levenberg-Marquardt at most that many, ending a stage once it has converged
+    assert info["steps"] == 2 * steps if solver == "adam" else 2 <= info["steps"] <= 2 * steps
     with pytest.raises(InvalidOptionError, match="ascending"):
         Isospectralize(stages=[20, 10])
     with pytest.raises(InvalidOptionError, match="differentiates"):
@@ -354,7 +356,7 @@ def test_latent_refinement_moves_the_code_not_the_network(tiny, tmp_path, capsys
     for p, (w, g, r) in zip(model.parameters(), before):  # no weight moved, no gradient reached them
         assert torch.equal(p, w) and p.requires_grad == r and (p.grad is None if g is None else torch.equal(p.grad, g))
     polished = Isospectralize("LinearFEM", stages=[12], steps=15, mode="latent", residual_steps=5)(model, lam).info
-    assert polished["steps"] == 20
+    assert 15 < polished["steps"] <= 20  # then at most 5 polish steps (Levenberg-Marquardt stops once converged)
     with pytest.raises(InvalidOptionError, match="mode 'latent' optimizes the model's latent code"):
         Isospectralize("LinearFEM", mode="latent")(None, lam, data.collection.test_remeshed["1000"][0])
     with pytest.raises(InvalidOptionError, match="latent_lr should be a positive number"):

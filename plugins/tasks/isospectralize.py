@@ -26,13 +26,15 @@ class Isospectralize(Task):
     Two recipes:
 
     - ``hearshape`` (the default): the eigenvalue error weighted by 1/i (squared relative errors),
-      plus smoothness (``|L d|^2`` with the graph Laplacian of the mesh), volume (relative change of
-      the enclosed volume) and displacement (``|d|^2``) terms, all relative to the shape's size; k
-      in stages. Its default solver is Levenberg-Marquardt (``gauss-newton``): the whole objective
-      is a sum of squares, and one step takes the k eigenvalues' Jacobian from one eigensolve
-      (:func:`hearshape.eigen_grad.fem_eigenvalue_jacobian`) and solves the damped normal equations
-      with a sparse factorization and a (k+1)-rank update; ``steps`` trial steps per stage, each
-      one eigensolve. ``solver="adam"`` follows the gradient of the same objective instead.
+      plus smoothness (``|L d|^2`` with the graph Laplacian of the mesh) and displacement
+      (``|d|^2``) terms, and optionally a volume term (the relative change of the enclosed volume;
+      off by default, as a template's volume is not the target's), all relative to the shape's
+      size; k in stages. Its default solver is Levenberg-Marquardt (``gauss-newton``): the whole
+      objective is a sum of squares, and one step takes the k eigenvalues' Jacobian from one
+      eigensolve (:func:`hearshape.eigen_grad.fem_eigenvalue_jacobian`) and solves the damped
+      normal equations with a sparse factorization and a rank-(k+1) update; at most ``steps``
+      trials per stage, each one eigensolve, and a stage ends once a step lowers the objective by
+      less than 0.1%. ``solver="adam"`` follows the gradient of the same objective instead.
     - ``cosmo``: the reference recipe of Cosmo et al. (CVPR 2019) as its public code defines it:
       linear FEM with lumped mass, the absolute eigenvalue error weighted by 1/i (its count includes
       the zero eigenvalue, so its stages 10, 20, 30 are hearshape's k = 9, 19, 29), the curvature
@@ -60,10 +62,10 @@ class Isospectralize(Task):
     ----------
     discretization : where the target's and the iterates' spectra come from, without a model (none: the recipe's, CubicFEM or the reference's LinearFEM)
     stages : the k of each stage, ascending (none: the recipe's, 10, 20, 30 or the reference's 9, 19, 29)
-    steps : steps per stage (none: 10 for gauss-newton, 100 for adam, the reference's 2000)
+    steps : steps per stage (none: at most 10 for gauss-newton, 100 for adam, the reference's 2000)
     lr : Adam's step, as a fraction of the shape's RMS radius (cosmo: at unit area; none: 2e-3, the reference's 2.5e-4)
     w_smooth : weight of the smoothness term (hearshape recipe)
-    w_volume : weight of the volume term (closed meshes; hearshape recipe)
+    w_volume : weight of the volume term, which holds the start's volume (closed meshes; hearshape recipe)
     w_displacement : weight of the displacement term (hearshape recipe)
     mode : ``vertices`` (per-vertex displacements) or ``latent`` (the model's latent code; needs a model)
     latent_lr : Adam's step in latent mode, as a fraction of the RMS of pi(lam)
@@ -80,8 +82,8 @@ class Isospectralize(Task):
     out_help = "the deformed mesh (.ply)"
 
     def __init__(self, discretization: Optional[Literal["CubicFEM", "LinearFEM"]] = None, stages: Optional[list[int]] = None,
-                 steps: Optional[int] = None, lr: Optional[float] = None, w_smooth: float = 1.0, w_volume: float = 1.0,
-                 w_displacement: float = 0.1, mode: Literal["vertices", "latent"] = "vertices", latent_lr: float = 0.05,
+                 steps: Optional[int] = None, lr: Optional[float] = None, w_smooth: float = 0.1, w_volume: float = 0.0,
+                 w_displacement: float = 0.01, mode: Literal["vertices", "latent"] = "vertices", latent_lr: float = 0.05,
                  w_code: float = 0.0, residual_steps: int = 0, recipe: Literal["hearshape", "cosmo"] = "hearshape",
                  solver: Literal["gauss-newton", "adam"] = "gauss-newton", mass: Optional[Literal["consistent", "lumped"]] = None,
                  tolerance: Optional[float] = None):
@@ -425,8 +427,11 @@ def _levenberg_marquardt(x0, faces, order, mass, lam_t, stages, steps, w, tolera
                 continue
             if trial[2] < f:
                 d = d + delta
+                converged = trial[2] > (1 - 1e-3) * f  # less than 0.1% lower: the stage has converged
                 r, B, f, spectral = trial
                 mu = max(mu / 3, 1e-9)
+                if converged:
+                    break
             else:
                 mu *= 4
     return x0 + d, n
