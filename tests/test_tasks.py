@@ -321,6 +321,12 @@ def test_the_reference_recipe_and_the_nearest_start(tmp_path, capsys):
     assert main(["isospectralize", "--target", str(tmp_path / "t.ply"), "--init", str(tmp_path / "empty"),
                  "--out", str(tmp_path / "e.ply")]) == 2
     assert "found no mesh in the folder" in capsys.readouterr().err and not (tmp_path / "e.ply").exists()
+    # a target spectrum of another discretization than the recipe's: one line, nothing written
+    assert main(["spectrum", str(tmp_path / "t.ply"), "--discretization", "CubicFEM", "--k", "8", "--out", str(tmp_path / "t.npz")]) == 0
+    capsys.readouterr()
+    assert main(["isospectralize", "--target", str(tmp_path / "t.npz"), "--init", str(folder / "0.ply"), "--recipe", "cosmo",
+                 "--stages", "[4]", "--out", str(tmp_path / "c.ply")]) == 2
+    assert "the spectrum is CubicFEM" in capsys.readouterr().err and not (tmp_path / "c.ply").exists()
 
 
 def test_isospectral_refinement_of_a_recovery(tiny, tmp_path, capsys):

@@ -305,9 +305,25 @@ class Isospectralize(Task):
                 raise InvalidOptionError(f"{cfg.target}: isospectralization matches raw eigenvalues; this spectrum is {info['normalize']}-normalized")
             if model is not None:
                 model.spectrum_spec.check(info, cfg.target)
+            else:
+                _check_spectrum_source(info, cfg)
         else:
             target = as_shape(cfg.target)
         return (target, _read_init(cfg.init) if cfg.init else None)
+
+
+def _check_spectrum_source(info: dict, cfg) -> None:
+    """A target spectrum made with another discretization than the one optimized is an error."""
+    cosmo = cfg.recipe == "cosmo"
+    disc = cfg.discretization or ("LinearFEM" if cosmo else "CubicFEM")
+    mass = cfg.mass or ("lumped" if cosmo and disc == "LinearFEM" else "consistent")
+    theirs = info.get("discretization")
+    their_mass = (info.get("options") or {}).get("mass", "consistent")
+    if theirs is not None and (theirs, their_mass if theirs == "LinearFEM" else "consistent") != (disc, mass):
+        raise InvalidOptionError(
+            f"{cfg.target}: the spectrum is {theirs} (mass {their_mass}); this run matches {disc} (mass {mass}) "
+            f"eigenvalues: pass --discretization {theirs}" + (f" --mass {their_mass}" if theirs == "LinearFEM" else "")
+        )
 
 
 def _read_init(path: str):
