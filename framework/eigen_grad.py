@@ -64,20 +64,19 @@ class FEMEigenvalues(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad_w: torch.Tensor):
         (verts,) = ctx.saved_tensors
-        mass_ref, stiff_ref = _reference(ctx.order, ctx.lumped)
         g = grad_w.detach().cpu().double().numpy()  # (k,)
+        mass_ref, stiff_ref = _reference(ctx.order, ctx.lumped)
         u = ctx.U[ctx.dofs]  # (C, nloc, k)
-        # per cell: S_ab = sum_i g_i u_i^T stiff_ref[a, b] u_i and m = sum_i g_i lam_i u_i^T mass_ref u_i
-        S = np.einsum("cik,abij,cjk,k->cab", u, stiff_ref, u, g, optimize=True)
-        m = np.einsum("cik,ij,cjk,k->c", u, mass_ref, u, g * ctx.w, optimize=True)
-        with torch.enable_grad():
-            x = verts.detach().double().requires_grad_(True)
-            dev = x.device
-            cells = torch.as_tensor(np.array(ctx.faces), dtype=torch.long, device=dev)
-            vol_Ginv, vol = _cell_geometry(x, cells)
-            energy = (vol_Ginv * torch.as_tensor(S, device=dev)).sum() - (vol * torch.as_tensor(m, device=dev)).sum()
-            (grad,) = torch.autograd.grad(energy, x)
-        return grad.to(verts.dtype), None, None, None, None
+        n_cells, nloc = ctx.dofs.shape
+        # the gradient of sum_i g_i lam_i: per cell, P = sum_i g_i u_i u_i^T and Q = sum_i g_i lam_i u_i u_i^T
+        # (nloc x nloc), then S_ab = <stiff_ref[a, b], P> and m = <mass_ref, Q>
+        P = np.matmul(u * g, u.transpose(0, 2, 1)).reshape(n_cells, -1)
+        Q = np.matmul(u * (g * ctx.w), u.transpose(0, 2, 1)).reshape(n_cells, -1)
+        S = (P @ stiff_ref.reshape(4, -1).T).reshape(n_cells, 1, 2, 2)
+        m = (Q @ mass_ref.ravel())[:, None]
+        x = verts.detach().cpu().double().numpy()
+        grad = _gather(_cell_gradients(x, ctx.faces, S, m), ctx.faces, len(x))[0]
+        return torch.as_tensor(grad, dtype=verts.dtype, device=verts.device), None, None, None, None
 
 
 def fem_eigenvalues(verts: torch.Tensor, faces, order: int = 3, k: int = 30, mass: str = "consistent") -> torch.Tensor:
@@ -105,18 +104,28 @@ def fem_eigenvalue_jacobian(verts: np.ndarray, faces, order: int = 3, k: int = 3
     x = np.asarray(verts, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     w, U, dofs = _eigenpairs(x, faces, int(order), int(k), mass == "lumped")
-    mass_ref, stiff_ref = _reference(int(order), mass == "lumped")
+    S, m = _contractions(U, dofs, w, int(order), mass == "lumped")
+    return w, _gather(_cell_gradients(x, faces, S, m), faces, len(x))
+
+
+def _contractions(U: np.ndarray, dofs: np.ndarray, w: np.ndarray, order: int, lumped: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell and eigenvalue, ``S_ab = u^T stiff_ref[a, b] u`` (C, k, 2, 2) and ``m = lam u^T mass_ref u`` (C, k)."""
+    mass_ref, stiff_ref = _reference(order, lumped)
     n_cells, nloc = dofs.shape
     k = len(w)
     ut = U[dofs].transpose(0, 2, 1).reshape(n_cells * k, nloc)  # each cell's local values of each eigenvector
-    # S_ab = u^T stiff_ref[a, b] u and m = lam u^T mass_ref u, per cell and eigenvalue, as matrix products
     S = ((ut @ stiff_ref.transpose(2, 0, 1, 3).reshape(nloc, 4 * nloc)).reshape(-1, 4, nloc) * ut[:, None]).sum(-1)
-    S = S.reshape(n_cells, k, 2, 2)
     m = ((ut @ mass_ref) * ut).sum(-1).reshape(n_cells, k) * w
+    return S.reshape(n_cells, k, 2, 2), m
 
-    # d/dp of each cell's energy E = <vol G^-1, S> - m vol, in closed form: with G = [[A, B], [B, C]]
-    # (A = e1.e1, B = e1.e2, C = e2.e2), vol G^-1 = [[C, -B], [-B, A]] / vol and vol = sqrt(AC - B^2)
-    p = x[faces]  # (C, 3, 3)
+
+def _cell_gradients(x: np.ndarray, faces: np.ndarray, S: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """d/d(corners) of each cell's ``E = <vol G^-1, S> - m vol``, (C, k, 3 corners, dim), in closed form.
+
+    With ``G = [[A, B], [B, C]]`` (``A = e1.e1``, ``B = e1.e2``, ``C = e2.e2``), ``vol G^-1 = [[C, -B],
+    [-B, A]] / vol`` and ``vol = sqrt(AC - B^2)``.
+    """
+    p = x[faces]  # (C, 3, dim)
     e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
     A, B, Cc = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
     vol = np.sqrt(np.maximum(A * Cc - B**2, 1e-300))[:, None]  # (C, 1)
@@ -126,11 +135,17 @@ def fem_eigenvalue_jacobian(verts: np.ndarray, faces, order: int = 3, k: int = 3
     EA = S11 / vol - q * Cc[:, None] / 2
     EC = S00 / vol - q * A[:, None] / 2
     EB = -S01 / vol + q * B[:, None]
-    d1 = 2 * EA[:, :, None] * e1[:, None] + EB[:, :, None] * e2[:, None]  # dE/de1, (C, k, 3)
+    d1 = 2 * EA[:, :, None] * e1[:, None] + EB[:, :, None] * e2[:, None]  # dE/de1, (C, k, dim)
     d2 = 2 * EC[:, :, None] * e2[:, None] + EB[:, :, None] * e1[:, None]
-    per_cell = np.stack([-(d1 + d2), d1, d2], axis=2)  # (C, k, corner, 3)
+    return np.stack([-(d1 + d2), d1, d2], axis=2)
+
+
+def _gather(per_cell: np.ndarray, faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Each corner's term summed into its vertex: (C, k, 3, dim) to (k, V, dim)."""
     from scipy import sparse
 
-    gather = sparse.csr_array((np.ones(3 * n_cells), (faces.ravel(), np.arange(3 * n_cells))), shape=(len(x), 3 * n_cells))
-    J = gather @ per_cell.transpose(0, 2, 1, 3).reshape(3 * n_cells, 3 * k)  # (V, k * 3): each corner to its vertex
-    return w, J.reshape(len(x), k, 3).transpose(1, 0, 2)
+    n_cells, k, _, dim = per_cell.shape
+    gather = sparse.csr_array((np.ones(3 * n_cells), (faces.ravel(), np.arange(3 * n_cells))), shape=(n_vertices, 3 * n_cells))
+    J = gather @ per_cell.transpose(0, 2, 1, 3).reshape(3 * n_cells, k * dim)  # (V, k * dim)
+    return J.reshape(n_vertices, k, dim).transpose(1, 0, 2)
+

@@ -59,3 +59,23 @@ def test_eigenvalue_jacobian_matches_autograd(order, mass):
     assert J.shape == (6, len(v), 3)
     assert np.allclose(lam, fem_eigenvalues(torch.tensor(v), m.faces, order, 6, mass=mass).numpy(), rtol=1e-12)
     assert np.allclose(J, ref.numpy(), rtol=1e-8, atol=1e-10 * np.abs(J).max())
+
+
+def test_eigenvalue_gradient_of_a_planar_mesh():
+    """(V, 2) vertices: the gradient has their shape and matches finite differences."""
+    import torch
+
+    from hearshape.eigen_grad import fem_eigenvalues
+
+    t = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    ring = np.c_[np.cos(t), 0.7 * np.sin(t)]
+    verts = np.vstack([[0.05, 0.0], 0.5 * ring + [0.02, 0.01], ring])  # a centre, two rings: a disc of 25 vertices
+    faces = [[0, 1 + i, 1 + (i + 1) % 12] for i in range(12)]
+    faces += [[1 + i, 13 + i, 13 + (i + 1) % 12] for i in range(12)] + [[1 + i, 13 + (i + 1) % 12, 1 + (i + 1) % 12] for i in range(12)]
+    faces = np.array(faces)
+    x = torch.tensor(verts, requires_grad=True)
+    fem_eigenvalues(x, faces, 1, 4).sum().backward()
+    d = np.random.default_rng(3).standard_normal(verts.shape)
+    f = lambda v: float(fem_eigenvalues(torch.tensor(v), faces, 1, 4).sum())  # noqa: E731
+    assert x.grad.shape == (25, 2)
+    assert np.isclose(float((x.grad.numpy() * d).sum()), (f(verts + 1e-6 * d) - f(verts - 1e-6 * d)) / 2e-6, rtol=1e-5)
