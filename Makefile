@@ -42,6 +42,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/contours.py  # 2D contours: about 10 minutes of spectra and 3 x 3000 steps
 	$(BIN)/python benchmarks/ablations.py --minutes 24  # the supplementary's k and FEM ablations on the face, equal epochs
 	$(BIN)/python benchmarks/isospectral.py  # the reference recipe of Cosmo et al. against hearshape's: about 15 minutes
+	$(BIN)/python benchmarks/match_poses.py  # after make demo: matching through the template with meshes in other poses
 
 # the paper's model on a CoMA-like family, the paper's recipe and hearshape's, seen and unseen remeshers:
 # about 20 minutes of spectra and 2 x 25 of training; benchmarks/recipes.py is the table of recipes tried

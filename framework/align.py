@@ -19,7 +19,7 @@ import numpy as np
 
 from hearshape.errors import InvalidOptionError
 
-__all__ = ["ALIGN", "Similarity", "procrustes", "align_collection", "register", "Registration"]
+__all__ = ["ALIGN", "Similarity", "procrustes", "align_collection", "register", "register_to_mesh", "surface_samples", "Registration"]
 
 ALIGN = ("none", "translation", "rigid", "similarity")
 SCREEN_STEPS, SCREEN_POINTS = 8, 300  # register(): ICP steps on this many points from every start, before the best three run on all
@@ -186,3 +186,37 @@ def register(points: np.ndarray, target: np.ndarray, normals: np.ndarray | None 
     rough = sorted((icp(t, SCREEN_STEPS, few) for t in moves), key=lambda r: r.rms) if len(moves) > 3 else \
         [Registration(t, 0.0) for t in moves]
     return min((icp(r.transform, iterations, p) for r in rough[:3]), key=lambda r: r.rms)
+
+
+def surface_samples(mesh, n: int = 50_000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` points spread on a mesh's faces by area (seeded) and their faces' unit normals: dense
+    enough that the distance to the nearest sample is the distance to the surface."""
+    from hearshape.errors import InvalidShapeError
+
+    rng = np.random.default_rng(seed)
+    area = mesh.face_areas()
+    if not area.sum() > 0:
+        raise InvalidShapeError("the mesh has no area to register on (every face is degenerate)")
+    f = rng.choice(len(mesh.faces), n, p=area / area.sum())
+    u, v = rng.random(n), rng.random(n)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    tri = mesh.verts[mesh.faces[f]]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True).clip(1e-300)
+    return tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0]), normal
+
+
+def register_to_mesh(shape, mesh, starts: str = "principal") -> Registration:
+    """:func:`register` of ``shape`` (a Mesh, a PointCloud or (N, 3) points) onto the surface of
+    ``mesh`` (a recovery, say), point-to-plane on 50,000 samples of its faces. A mesh registers by
+    4000 samples spread evenly on its faces, not by its vertices, which a remesher may crowd: they
+    would tilt its principal axes and weigh the fit."""
+    from hearshape.shapes import Mesh
+
+    target, normals = surface_samples(mesh)
+    if isinstance(shape, Mesh):
+        fit = surface_samples(shape, 4000, seed=1)[0]
+    else:
+        fit = np.asarray(shape.points if hasattr(shape, "points") else shape, dtype=np.float64)
+    return register(fit, target, normals, starts=starts)

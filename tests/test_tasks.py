@@ -410,6 +410,25 @@ def test_match_through_the_template_beats_descriptors(tiny):
         Match()(model, a, PointCloud(b.verts))
 
 
+def test_match_through_the_template_registers_meshes_in_other_poses(tiny):
+    """A spectrum says nothing of pose: each mesh is registered onto its recovery before the mapping."""
+    from scipy.spatial.transform import Rotation
+
+    from hearshape.plugins.tasks.match import geodesic_errors
+    from hearshape.tasks import Match
+
+    data, model, _ = tiny
+    a, b, truth = _remesh_pair(data)
+    moved = [Mesh(m.verts @ Rotation.from_rotvec(r).as_matrix().T + t, m.faces)
+             for m, r, t in ((a, [0.4, 2.2, -0.9], [0.3, -0.2, 0.5]), (b, [-1.9, 0.3, 1.1], [-0.4, 0.1, 0.2]))]
+    aligned = geodesic_errors(Match(refine=False)(model, a, b)["p2p"], truth, b).mean()
+    posed = geodesic_errors(Match(refine=False)(model, *moved)["p2p"], truth, b).mean()
+    unregistered = geodesic_errors(Match(refine=False, align="none")(model, *moved)["p2p"], truth, b).mean()
+    assert posed < 1.2 * aligned + 0.005 and unregistered > 4 * posed, (aligned, posed, unregistered)
+    with pytest.raises(InvalidOptionError, match="align should be"):
+        Match(align="principal")
+
+
 def test_match_subcommand(tiny, tmp_path, capsys):
     data, _, ckpt = tiny
     a, b, truth = _remesh_pair(data)
@@ -651,14 +670,14 @@ def test_a_mesh_input_costs_one_eigensolve(tiny, monkeypatch):
 def test_register_undoes_a_rigid_motion_from_any_pose_and_from_part_of_the_surface():
     from hearshape.align import Similarity, register
     from hearshape.data import random_rotation
-    from hearshape.plugins.tasks.segmentation import _surface_samples
+    from hearshape.align import surface_samples
 
     rng = np.random.default_rng(3)
     from hearshape.shapes import icosphere
 
     s = icosphere(3)
     shape = Mesh(s.verts * [2.0, 1.2, 0.7] + 0.15 * np.sin(3 * s.verts[:, :1]), s.faces)  # no symmetry to confuse the fit
-    target, normals = _surface_samples(shape)
+    target, normals = surface_samples(shape)
     for part in (np.arange(len(shape.verts)), np.flatnonzero(shape.verts[:, 2] > 0)):  # all of it, then one side (a scan)
         pts = shape.verts[part]
         move = Similarity(random_rotation(rng, "so3"), 1.0, rng.normal(0, 3, 3))

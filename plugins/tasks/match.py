@@ -184,7 +184,9 @@ class Match(Task):
     farthest-point samples of each mesh and compared at 20 eigenfunctions; the chosen one is then
     refined on every vertex to ``k_final``). ``"hearshape"``: each shape is recovered in the
     template's connectivity from its spectrum (``model.shape_of``), which puts the two in
-    correspondence through the template; then ZoomOut. ``"descriptors"``: nearest neighbours in heat and wave kernel signatures (a baseline).
+    correspondence through the template; each mesh is registered rigidly onto its own recovery
+    (``align="rigid"``: a spectrum says nothing of a mesh's pose, as ``segment`` does), each vertex
+    goes to the nearest recovered vertex; then ZoomOut. ``"descriptors"``: nearest neighbours in heat and wave kernel signatures (a baseline).
     ``"auto"``: ``hearshape`` when a model is given, else ``fmap``. Landmarks (``--landmarks FILE``:
     pairs of vertex indices, first mesh then second) guide ``fmap`` and are kept exactly in the map.
     The result's array ``p2p`` (V_a,) holds, for each vertex of the first mesh, its match on the second.
@@ -204,6 +206,7 @@ class Match(Task):
     w_lap : weight of Laplacian commutativity
     w_dcomm : weight of descriptor commutativity
     w_orient : weight of the orientation-preserving term (0 turns it off)
+    align : ``hearshape``: register each mesh onto its recovery (``rigid``, from its own pose and its principal axes) or not (``none``)
     """
 
     command = "match"
@@ -215,7 +218,11 @@ class Match(Task):
                  discretization: Optional[Discretization] = None, refine: bool = True,
                  k_init: list[int] = [10, 15, 20, 25, 35], k_final: int = 50, k_select: int = 100,  # noqa: B006
                  descriptor: Literal["WKS", "HKS"] = "WKS", n_descriptors: int = 100, subsample_step: int = 5,
-                 w_descr: float = 1.0, w_lap: float = 1e-2, w_dcomm: float = 1e-1, w_orient: float = 1.0):
+                 w_descr: float = 1.0, w_lap: float = 1e-2, w_dcomm: float = 1e-1, w_orient: float = 1.0,
+                 align: Literal["rigid", "none"] = "rigid"):
+        if align not in ("rigid", "none"):
+            raise InvalidOptionError(f"align should be 'rigid' or 'none', got {align!r}")
+        self.align = align
         if method not in METHODS:
             raise InvalidOptionError(f"method should be one of {METHODS}, got {method!r}")
         if descriptor not in DESCRIPTORS:
@@ -297,8 +304,15 @@ class Match(Task):
                 from scipy.spatial import cKDTree
 
                 ra, rb = model.shape_of(a), model.shape_of(b)
-                to_template = cKDTree(ra).query(a.verts)[1]  # a's vertex -> template vertex
-                p2p = cKDTree(b.verts).query(rb[to_template])[1]  # -> the same template vertex on b's recovery -> b
+                pa, pb = a.verts, b.verts
+                if self.align == "rigid" and len(getattr(model, "faces", ())):
+                    from hearshape.align import register_to_mesh
+
+                    # each mesh in its recovery's frame: the recovery comes in the model's, the mesh in its own pose
+                    pa = register_to_mesh(a, Mesh(ra, model.faces)).transform(a.verts)
+                    pb = register_to_mesh(b, Mesh(rb, model.faces)).transform(b.verts)
+                to_template = cKDTree(ra).query(pa)[1]  # a's vertex -> template vertex
+                p2p = cKDTree(pb).query(rb[to_template])[1]  # -> the same template vertex on b's recovery -> b
                 size = min(min(self.k_init), k_final)
                 candidates = [(size, p2p_to_FM(p2p, basis_b.evecs[:, :size], basis_a.evecs[:, :size], A2=basis_a.mass))]
             chosen, C = candidates[0]

@@ -96,20 +96,14 @@ def carry_labels(labels: np.ndarray, recovered, points, align: str = "rigid"):
     (``align="rigid"``: from their own pose and their principal axes) or from their own pose only
     (``"refine"``), or not moved (``"none"``); then each takes the label of the nearest recovered
     vertex. Returns the (N,) labels and the :class:`hearshape.align.Registration` (None without alignment)."""
-    from hearshape.align import register
-
-    from hearshape.shapes import Mesh
+    from hearshape.align import register_to_mesh
 
     if align not in ("rigid", "refine", "none"):
         raise InvalidOptionError(f"align should be 'rigid', 'refine' or 'none', got {align!r}")
     pts = np.asarray(points.points if hasattr(points, "points") else points, dtype=np.float64)
     if align == "none":
         return transfer(labels, recovered.verts, pts), None
-    target, normals = _surface_samples(recovered)
-    # a mesh registers by samples spread evenly on its faces, as the target is: its vertices may crowd
-    # where its remesher put them, which would tilt its principal axes and weigh the fit
-    fit = _surface_samples(points, 4000, seed=1)[0] if isinstance(points, Mesh) else pts
-    reg = register(fit, target, normals, starts="principal" if align == "rigid" else "identity")
+    reg = register_to_mesh(points, recovered, starts="principal" if align == "rigid" else "identity")
     return transfer(labels, recovered.verts, reg.transform(pts)), reg
 
 
@@ -240,20 +234,3 @@ def _moved(shape, transform):
     from hearshape.shapes import Mesh, PointCloud
 
     return Mesh(transform(shape.verts), shape.faces) if isinstance(shape, Mesh) else PointCloud(transform(shape.points))
-
-
-def _surface_samples(mesh, n: int = 50_000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` points spread on the mesh's faces by area (seeded) and their faces' unit normals: dense
-    enough that the distance to the nearest sample is the distance to the surface."""
-    rng = np.random.default_rng(seed)
-    area = mesh.face_areas()
-    if not area.sum() > 0:
-        raise InvalidShapeError("the mesh has no area to register on (every face is degenerate)")
-    f = rng.choice(len(mesh.faces), n, p=area / area.sum())
-    u, v = rng.random(n), rng.random(n)
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    tri = mesh.verts[mesh.faces[f]]
-    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    normal /= np.linalg.norm(normal, axis=1, keepdims=True).clip(1e-300)
-    return tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0]), normal
