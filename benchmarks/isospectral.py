@@ -39,14 +39,12 @@ RECIPES = {
 }
 
 
-def cubic(mesh):
+def cubic_error(mesh, ref: np.ndarray) -> float:
+    """The spectral error (sum over k of relative errors, hearshape.evaluate's) of the mesh's cubic FEM spectrum."""
     import hearshape
+    from hearshape.evaluate import spectrum_error
 
-    return hearshape.spectrum(mesh, "CubicFEM", k=30).eigenvalues
-
-
-def rel(lam, ref) -> float:
-    return float((np.abs(lam - ref) / ref).sum())
+    return spectrum_error(hearshape.spectrum(mesh, "CubicFEM", k=len(ref)).eigenvalues[None], ref[None])
 
 
 def round_cuber(quick: bool, images: Path) -> dict:
@@ -61,15 +59,15 @@ def round_cuber(quick: bool, images: Path) -> dict:
         T = procrustes(np.asarray(x), target.verts, "rigid")
         return float(((T(np.asarray(x)) - target.verts) ** 2).sum(1).mean())
 
-    mu = cubic(target)
-    rows = {"start": {"shape_error": aligned(start.verts), "cubic_spectral_error": rel(cubic(start), mu)}}
+    mu = hearshape.spectrum(target, "CubicFEM", k=30).eigenvalues
+    rows = {"start": {"shape_error": aligned(start.verts), "cubic_spectral_error": cubic_error(start, mu)}}
     shapes = [start]
     for name, kw in RECIPES.items():
         if quick:
             kw = dict(kw, steps=2)
         r = Isospectralize(**kw)(None, target, start)
         shapes.append(r.shape)
-        rows[name] = {"shape_error": aligned(r.shape.verts), "cubic_spectral_error": rel(cubic(r.shape), mu),
+        rows[name] = {"shape_error": aligned(r.shape.verts), "cubic_spectral_error": cubic_error(r.shape, mu),
                       "own_before": r.info["spectral_error_before"], "own_after": r.info["spectral_error_after"],
                       "steps": r.info["steps"], "seconds": r.info["seconds"]}
         print(name, rows[name], flush=True)
@@ -97,13 +95,13 @@ def demo_family(n: int, quick: bool) -> dict:
         truth, mu = Mesh(c.test[i], faces), data.evals["test"][i]
         nearest = int((w * ((train_evals - mu) / mu) ** 2).sum(1).argmin())
         for init_name, init in (("template", Mesh(train.mean(0), faces)), ("nearest", Mesh(train[nearest], faces))):
-            rows.setdefault(f"{init_name}: start", []).append((shape_error(init.verts[None], truth.verts[None]), rel(cubic(init), mu), 0.0))
+            rows.setdefault(f"{init_name}: start", []).append((shape_error(init.verts[None], truth.verts[None]), cubic_error(init, mu), 0.0))
             for name, kw in list(RECIPES.items())[:2]:
                 if quick:
                     kw = dict(kw, steps=2)
                 r = Isospectralize(**kw)(None, truth, init)
                 rows.setdefault(f"{init_name}: {name}", []).append(
-                    (shape_error(r.shape.verts[None], truth.verts[None]), rel(cubic(r.shape), mu), r.info["seconds"]))
+                    (shape_error(r.shape.verts[None], truth.verts[None]), cubic_error(r.shape, mu), r.info["seconds"]))
                 print(i, init_name, name, rows[f"{init_name}: {name}"][-1], flush=True)
     return {k: dict(zip(("shape_error", "cubic_spectral_error", "seconds"), np.mean(v, axis=0).tolist())) for k, v in rows.items()}
 

@@ -85,11 +85,16 @@ def fem_eigenvalues(verts: torch.Tensor, faces, order: int = 3, k: int = 30, mas
 
     ``mass="lumped"`` (order 1 only, as :class:`LinearFEM`'s option) takes the mass matrix's row sums.
     """
+    return FEMEigenvalues.apply(verts, np.asarray(faces, dtype=np.int64), int(order), int(k), _lumped(mass, order))
+
+
+def _lumped(mass: str, order: int) -> bool:
+    """``mass`` checked: ``consistent``, or ``lumped`` with linear elements."""
     if mass not in ("consistent", "lumped"):
         raise ValueError(f"mass should be 'consistent' or 'lumped', got {mass!r}")
     if mass == "lumped" and int(order) != 1:
         raise ValueError(f"lumped mass is defined here for linear elements only, got order {order}")
-    return FEMEigenvalues.apply(verts, np.asarray(faces, dtype=np.int64), int(order), int(k), mass == "lumped")
+    return mass == "lumped"
 
 
 def fem_eigenvalue_jacobian(verts: np.ndarray, faces, order: int = 3, k: int = 30, mass: str = "consistent") -> tuple[np.ndarray, np.ndarray]:
@@ -99,12 +104,11 @@ def fem_eigenvalue_jacobian(verts: np.ndarray, faces, order: int = 3, k: int = 3
     step needs every row; k backward passes of :func:`fem_eigenvalues` would do k times the work).
     Row i is ``d lam_i / d verts``; the same formula as the backward pass, contracted per eigenvalue.
     """
-    if mass not in ("consistent", "lumped") or (mass == "lumped" and int(order) != 1):
-        raise ValueError(f"mass should be 'consistent', or 'lumped' with order 1; got {mass!r} with order {order}")
+    lumped = _lumped(mass, order)
     x = np.asarray(verts, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
-    w, U, dofs = _eigenpairs(x, faces, int(order), int(k), mass == "lumped")
-    S, m = _contractions(U, dofs, w, int(order), mass == "lumped")
+    w, U, dofs = _eigenpairs(x, faces, int(order), int(k), lumped)
+    S, m = _contractions(U, dofs, w, int(order), lumped)
     return w, _gather(_cell_gradients(x, faces, S, m), faces, len(x))
 
 

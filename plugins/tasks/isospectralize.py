@@ -93,14 +93,7 @@ class Isospectralize(Task):
             raise InvalidOptionError(f"solver should be one of {SOLVERS}, got {solver!r}")
         cosmo = recipe == "cosmo"
         self.recipe, self.solver = recipe, "adam" if cosmo else solver
-        discretization = discretization or ("LinearFEM" if cosmo else "CubicFEM")
-        if discretization not in ORDERS:
-            raise InvalidOptionError(f"isospectralize differentiates {sorted(ORDERS)}, got {discretization!r}")
-        self.discretization = discretization
-        mass = mass or ("lumped" if cosmo and discretization == "LinearFEM" else "consistent")
-        if mass not in ("consistent", "lumped") or (mass == "lumped" and discretization != "LinearFEM"):
-            raise InvalidOptionError(f"mass should be 'consistent', or 'lumped' with LinearFEM; got {mass!r} with {discretization}")
-        self.mass = mass
+        self.discretization, self.mass = _recipe_discretization(recipe, discretization, mass)
         stages = COSMO["stages"] if cosmo and stages is None else (10, 20, 30) if stages is None else stages
         self.stages = tuple(check_positive("a stage's k", k) for k in stages)
         if not self.stages or list(self.stages) != sorted(self.stages):
@@ -144,6 +137,8 @@ class Isospectralize(Task):
             disc, mass = spec.discretization, "consistent"
             target = model.spectrum_of(target)
             init = template_shape(model, model.recover(target)[0])
+        elif not isinstance(target, np.ndarray):  # a shape: its spectrum once, for the start's choice and the run
+            target = self._target(disc, target, mass)
         chosen = None
         if isinstance(init, (list, tuple)):
             candidates = [as_shape(m) for m in init]
@@ -268,12 +263,13 @@ class Isospectralize(Task):
         t0 = time.perf_counter()
         x0 = np.array(init.verts, dtype=np.float64)
         before = fem_eigenvalues(torch.tensor(x0), init.faces, order, k_max, mass=mass).numpy()
+        closed = len(init.boundary_edges()) == 0  # the enclosed volume means something only then
         if self.recipe == "cosmo":
-            x, n = _cosmo(x0, init.faces, order, mass, lam_t, stages, steps, self.lr, self.tolerance)
+            x, n = _cosmo(x0, init.faces, closed, order, mass, lam_t, stages, steps, self.lr, self.tolerance)
         elif self.solver == "gauss-newton":
-            x, n = _levenberg_marquardt(x0, init.faces, order, mass, lam_t, stages, steps, self.w, self.tolerance)
+            x, n = _levenberg_marquardt(x0, init.faces, closed, order, mass, lam_t, stages, steps, self.w, self.tolerance)
         else:
-            x, n = _adam(x0, init.faces, order, mass, lam_t, stages, steps, self.w, self.lr, self.tolerance)
+            x, n = _adam(x0, init.faces, closed, order, mass, lam_t, stages, steps, self.w, self.lr, self.tolerance)
         out = Mesh(x, init.faces)
         after = fem_eigenvalues(torch.tensor(x), init.faces, order, k_max, mass=mass).numpy()
         info = {
@@ -312,11 +308,22 @@ class Isospectralize(Task):
         return (target, _read_init(cfg.init) if cfg.init else None)
 
 
+def _recipe_discretization(recipe: str, discretization: str | None, mass: str | None) -> tuple[str, str]:
+    """The discretization and mass a run optimizes, checked: the options given, else the recipe's
+    (hearshape: CubicFEM; cosmo: the reference's LinearFEM with lumped mass)."""
+    cosmo = recipe == "cosmo"
+    discretization = discretization or ("LinearFEM" if cosmo else "CubicFEM")
+    if discretization not in ORDERS:
+        raise InvalidOptionError(f"isospectralize differentiates {sorted(ORDERS)}, got {discretization!r}")
+    mass = mass or ("lumped" if cosmo and discretization == "LinearFEM" else "consistent")
+    if mass not in ("consistent", "lumped") or (mass == "lumped" and discretization != "LinearFEM"):
+        raise InvalidOptionError(f"mass should be 'consistent', or 'lumped' with LinearFEM; got {mass!r} with {discretization}")
+    return discretization, mass
+
+
 def _check_spectrum_source(info: dict, cfg) -> None:
     """A target spectrum made with another discretization than the one optimized is an error."""
-    cosmo = cfg.recipe == "cosmo"
-    disc = cfg.discretization or ("LinearFEM" if cosmo else "CubicFEM")
-    mass = cfg.mass or ("lumped" if cosmo and disc == "LinearFEM" else "consistent")
+    disc, mass = _recipe_discretization(cfg.recipe, cfg.discretization, cfg.mass)
     theirs = info.get("discretization")
     their_mass = (info.get("options") or {}).get("mass", "consistent")
     if theirs is not None and (theirs, their_mass if theirs == "LinearFEM" else "consistent") != (disc, mass):
@@ -347,13 +354,7 @@ def _size(x: np.ndarray) -> float:
     return float(np.sqrt(((x - x.mean(0)) ** 2).sum(1).mean()))
 
 
-def _closed(faces: np.ndarray) -> bool:
-    from hearshape.shapes import Mesh
-
-    return len(Mesh(np.zeros((int(faces.max()) + 1, 3)), faces).boundary_edges()) == 0
-
-
-def _adam(x0, faces, order, mass, lam_t, stages, steps, w, lr, tolerance):
+def _adam(x0, faces, closed, order, mass, lam_t, stages, steps, w, lr, tolerance):
     """hearshape's objective, by Adam on the per-vertex displacements."""
     import torch
 
@@ -362,7 +363,7 @@ def _adam(x0, faces, order, mass, lam_t, stages, steps, w, lr, tolerance):
     x0 = torch.tensor(x0)
     size = _size(x0.numpy())
     lap = _graph_laplacian(faces, len(x0))
-    vol0 = _volume(x0, faces) if _closed(faces) else torch.tensor(0.0, dtype=torch.float64)
+    vol0 = _volume(x0, faces) if closed else torch.tensor(0.0, dtype=torch.float64)
     lam_full = torch.tensor(lam_t)
     d = torch.zeros_like(x0, requires_grad=True)
     opt = torch.optim.Adam([d], lr=lr * size)
@@ -384,7 +385,7 @@ def _adam(x0, faces, order, mass, lam_t, stages, steps, w, lr, tolerance):
     return (x0 + d).detach().numpy(), n
 
 
-def _levenberg_marquardt(x0, faces, order, mass, lam_t, stages, steps, w, tolerance):
+def _levenberg_marquardt(x0, faces, closed, order, mass, lam_t, stages, steps, w, tolerance):
     """hearshape's objective by Levenberg-Marquardt: every term is a square, so one step solves
     ``(Q + mu D + B^T B) delta = -(B^T r + Q d)``, with Q the (sparse) smoothness and displacement
     terms, B the k eigenvalues' and the volume's Jacobian rows, and the damping mu adapted to
@@ -400,7 +401,7 @@ def _levenberg_marquardt(x0, faces, order, mass, lam_t, stages, steps, w, tolera
     lap = _graph_laplacian(faces, V, torch_sparse=False)
     Q = (w["smooth"] * (lap.T @ lap) + w["displacement"] * sparse.eye_array(V)) / (V * size**2)
     damping_unit = sparse.eye_array(V) / (V * size**2)
-    vol0 = float(_volume(torch.tensor(x0), faces)) if _closed(faces) else 0.0
+    vol0 = float(_volume(torch.tensor(x0), faces)) if closed else 0.0
     use_volume = w["volume"] > 0 and abs(vol0) > 1e-12 * size**3
 
     def evaluate(d, k):
@@ -453,7 +454,7 @@ def _levenberg_marquardt(x0, faces, order, mass, lam_t, stages, steps, w, tolera
     return x0 + d, n
 
 
-def _cosmo(x0, faces, order, mass, lam_t, stages, steps, lr, tolerance):
+def _cosmo(x0, faces, closed, order, mass, lam_t, stages, steps, lr, tolerance):
     """The reference recipe of Cosmo et al. (its public 3D code, with its default 'displacement' smoothing)."""
     import torch
 
@@ -466,7 +467,6 @@ def _cosmo(x0, faces, order, mass, lam_t, stages, steps, lr, tolerance):
     x0, lam_t = torch.tensor(x0 * unit), np.asarray(lam_t) / unit**2
     V = len(x0)
     bary = _graph_laplacian(faces, V)
-    closed = _closed(faces)
     orientation = float(torch.sign(_volume(x0, faces))) if closed else 0.0  # the reference assumes outward faces
     rng = np.random.default_rng(0)
     lam_full = torch.tensor(lam_t)
