@@ -192,19 +192,15 @@ def surface_samples(mesh, n: int = 50_000, seed: int = 0) -> tuple[np.ndarray, n
     """``n`` points spread on a mesh's faces by area (seeded) and their faces' unit normals: dense
     enough that the distance to the nearest sample is the distance to the surface."""
     from hearshape.errors import InvalidShapeError
+    from hearshape.shapes import area_samples
 
-    rng = np.random.default_rng(seed)
-    area = mesh.face_areas()
-    if not area.sum() > 0:
+    if not mesh.face_areas().sum() > 0:
         raise InvalidShapeError("the mesh has no area to register on (every face is degenerate)")
-    f = rng.choice(len(mesh.faces), n, p=area / area.sum())
-    u, v = rng.random(n), rng.random(n)
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    tri = mesh.verts[mesh.faces[f]]
+    points, face = area_samples(mesh, n, np.random.default_rng(seed))
+    tri = mesh.verts[mesh.faces[face]]
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     normal /= np.linalg.norm(normal, axis=1, keepdims=True).clip(1e-300)
-    return tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0]), normal
+    return points, normal
 
 
 def register_to_mesh(shape, mesh, starts: str = "principal") -> Registration:

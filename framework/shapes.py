@@ -25,6 +25,7 @@ __all__ = [
     "icosphere",
     "largest_component",
     "repair",
+    "area_samples",
 ]
 
 
@@ -236,6 +237,17 @@ def icosphere(subdivisions: int = 2) -> Mesh:
 
     ico = trimesh.creation.icosphere(subdivisions=subdivisions)
     return Mesh(np.asarray(ico.vertices), np.asarray(ico.faces))
+
+
+def area_samples(mesh: Mesh, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 3) points uniformly distributed over a mesh's area, and the face each lies on (n,)."""
+    areas = mesh.face_areas()
+    face = rng.choice(len(areas), n, p=areas / areas.sum())
+    u, v = rng.random((2, n))
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    a, b, c = (mesh.verts[mesh.faces[face, i]] for i in range(3))
+    return a + u[:, None] * (b - a) + v[:, None] * (c - a), face
 
 
 # -- helpers that change a mesh on request, never on their own ------------------------------------

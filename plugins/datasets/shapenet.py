@@ -9,20 +9,14 @@ import numpy as np
 from hearshape.data import Collection, ShapeDataModule
 from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError
 from hearshape.io import READERS
-from hearshape.shapes import Mesh
+from hearshape.shapes import Mesh, area_samples
 
 __all__ = ["ShapeNet", "sample_surface"]
 
 
 def sample_surface(mesh: Mesh, n: int, rng: np.random.Generator) -> np.ndarray:
     """(n, 3) points uniformly distributed over the surface's area."""
-    areas = mesh.face_areas()
-    face = rng.choice(len(areas), n, p=areas / areas.sum())
-    u, v = rng.random((2, n))
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    a, b, c = (mesh.verts[mesh.faces[face, i]] for i in range(3))
-    return a + u[:, None] * (b - a) + v[:, None] * (c - a)
+    return area_samples(mesh, n, rng)[0]
 
 
 class ShapeNet(ShapeDataModule):
