@@ -19,16 +19,11 @@ from pathlib import Path
 import numpy as np
 
 from hearshape.errors import InvalidOptionError
+from hearshape.figures import _xyz
 
 __all__ = ["Explorer"]
 
 H = 1e-4  # the relative step of the sensitivity map's central difference
-
-
-def _xyz(points: np.ndarray) -> np.ndarray:
-    """(V, 3) points: a contour model's (V, 2) get z = 0."""
-    p = np.asarray(points, dtype=np.float64)
-    return np.c_[p, np.zeros(len(p))] if p.shape[1] == 2 else p
 
 
 class Explorer:
@@ -83,8 +78,7 @@ class Explorer:
 
     def set_factor(self, i: int, value: float) -> np.ndarray:
         lo, hi = self.factor_range
-        if not 0 <= i < self.k:
-            raise InvalidOptionError(f"eigenvalue index should be in 0..{self.k - 1}, got {i}")
+        self._check_index(i)
         # a factor that would reorder the eigenvalues stops at its neighbour's value
         lam, base = self.spectrum(), self._base()
         below = lam[i - 1] if i > 0 else 0.0
@@ -97,32 +91,31 @@ class Explorer:
     def sensitivity(self, i: int, exact: bool = False) -> np.ndarray:
         """(V,) how far each vertex moves when eigenvalue ``i`` of the current spectrum grows by 1%:
         ``0.01 * lam_i * |d D(pi(lam)) / d lam_i|`` per vertex, in the shape's units; large where that
-        eigenvalue controls the shape. A central difference of 0.01% (one batch of three through pi and
+        eigenvalue controls the shape. A central difference of 0.01% (one batch of two through pi and
         D, about 5 ms; within 0.1% of the derivative on the demo model, where a 0.1% step errs 1% and a
         1% step 5 to 10%: pi reads standardized eigenvalues), or with ``exact`` forward-mode autodiff
         (about ten times slower)."""
         import torch
 
-        if not 0 <= i < self.k:
-            raise InvalidOptionError(f"eigenvalue index should be in 0..{self.k - 1}, got {i}")
+        self._check_index(i)
         lam = torch.as_tensor(self.model.check_spectrum(self.spectrum()), dtype=torch.float32).to(self.model._tensor_device())  # (1, k)
-        was = self.model.training
-        self.model.eval()
-        try:
-            if exact:
+
+        def derivative():
+            if exact:  # forward mode works under no_grad
                 tangent = torch.zeros_like(lam)
                 tangent[0, i] = 0.01 * lam[0, i]
-                _, d = torch.func.jvp(lambda x: self.model(x)[0], (lam,), (tangent,))  # (V, 3)
-            else:
-                step = lam.repeat(3, 1)
-                step[1, i] *= 1 + H
-                step[2, i] *= 1 - H  # the order may break by a hair at a double eigenvalue; pi reads it all the same
-                with torch.no_grad():
-                    out = self.model(step)  # (3, V, 3)
-                d = (out[1] - out[2]) * (0.01 / (2 * H))
-        finally:
-            self.model.train(was)
-        return d.detach().norm(dim=-1).cpu().numpy().astype(np.float64)
+                return torch.func.jvp(lambda x: self.model(x)[0], (lam,), (tangent,))[1]  # (V, 3)
+            step = lam.repeat(2, 1)
+            step[0, i] *= 1 + H
+            step[1, i] *= 1 - H  # the order may break by a hair at a double eigenvalue; pi reads it all the same
+            out = self.model(step)  # (2, V, 3)
+            return (out[0] - out[1]) * (0.01 / (2 * H))
+
+        return self.model._eval(derivative).norm(dim=-1).cpu().numpy().astype(np.float64)
+
+    def _check_index(self, i: int) -> None:
+        if not 0 <= i < self.k:
+            raise InvalidOptionError(f"eigenvalue index should be in 0..{self.k - 1}, got {i}")
 
     def reset(self) -> np.ndarray:
         self.factors[:] = 1.0
@@ -148,10 +141,10 @@ class Explorer:
         spectrum beside it as ``explored_NNN.spectrum.txt`` (one eigenvalue per line, a spectrum file
         that ``recover --spectrum`` reads)."""
         from hearshape.io import atomic_path, save
-        from hearshape.task import template_shape
+        from hearshape.task import shape_suffix, template_shape
 
         shape = template_shape(self.model, self.verts)
-        ext = ".txt" if shape.kind == "contour" else ".ply"  # a contour model's curve as two columns
+        ext = shape_suffix(shape)  # a contour model's curve as two columns
         self.out_dir.mkdir(parents=True, exist_ok=True)
         i = 0
         while any((self.out_dir / f"explored_{i:03d}{end}").exists() for end in (ext, ".spectrum.txt")):
@@ -256,16 +249,22 @@ class Explorer:
         with server.gui.add_folder("eigenvalues (factor)"):
             for i in range(self.k):
                 s = server.gui.add_slider(f"lambda {i + 1}", min=lo, max=hi, step=0.005, initial_value=1.0)
-                s.on_update((lambda j, handle: (lambda _: (self.set_factor(j, handle.value), draw())))(i, s))
+                s.on_update((lambda j, handle: (lambda _: syncing or (self.set_factor(j, handle.value), draw())))(i, s))
                 sliders.append(s)
+        syncing = False  # while the page's sliders are set to the state, their callbacks (viser runs them at once) do nothing
 
         def reset_sliders():
-            for s in sliders:
-                s.value = 1.0
-            amount.value = 0.0
+            nonlocal syncing
+            syncing = True
+            try:
+                for s in sliders:
+                    s.value = 1.0
+                amount.value = 0.0
+            finally:
+                syncing = False
 
         pick.on_update(lambda _: (self.pick(pick.value), reset_sliders(), draw()))
-        amount.on_update(lambda _: (self.interpolate(toward.value, amount.value), draw()))
+        amount.on_update(lambda _: syncing or (self.interpolate(toward.value, amount.value), draw()))
         toward.on_update(lambda _: (self.interpolate(toward.value, amount.value), draw()))
         colour_by.on_update(lambda _: draw())
         reset.on_click(lambda _: (self.reset(), reset_sliders(), draw()))

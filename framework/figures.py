@@ -67,8 +67,8 @@ def _draw(ax, shape, values=None, *, cmap=None, norm=None, face_colors=None, cen
 
 
 def _xyz(shape) -> np.ndarray:
-    """(N, 3) points of any shape (a planar contour's get z = 0)."""
-    p = np.asarray(shape.points, dtype=np.float64)
+    """(N, 3) points of any shape or (N, 2 or 3) array (a planar contour's get z = 0)."""
+    p = np.asarray(getattr(shape, "points", shape), dtype=np.float64)
     return np.c_[p, np.zeros(len(p))] if p.shape[1] == 2 else p
 
 

@@ -86,7 +86,7 @@ def test_sensitivity_map_is_the_shapes_derivative_along_one_eigenvalue(tiny, tmp
     assert ex.selected == 2
     for i in (0, 5):
         s, exact = ex.sensitivity(i), ex.sensitivity(i, exact=True)  # a central difference, and forward-mode autodiff
-        assert s.shape == exact.shape == (model.n_vertices,) and np.all(s >= 0) and exact.max() > 0
+        assert s.shape == exact.shape == (model.n_vertices,) and np.all(np.isfinite(s)) and exact.max() > 0
         np.testing.assert_allclose(s, exact, rtol=0.02, atol=0.01 * exact.max())
         other = ex.sensitivity((i + 3) % model.k, exact=True)
         assert np.abs(other - exact).max() > 0.05 * exact.max()  # each eigenvalue has a map of its own
