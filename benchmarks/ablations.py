@@ -78,11 +78,11 @@ def main(argv=None) -> int:
         rows.append(train(disc, k, args, epochs, out))
         epochs = epochs or rows[0]["epochs"]
         print(json.dumps(rows[-1]), flush=True)
+    if args.quick:  # a check of the script: the real run's results stay as they are
+        return 0
     results = ROOT / "benchmarks" / "results" / "ablations.json"
     results.parent.mkdir(parents=True, exist_ok=True)
     results.write_text(json.dumps(rows, indent=1))
-    if args.quick:
-        return 0
     e5 = lambda x: f"{1e5 * x:.2f}"  # noqa: E731
     lines = [BEGIN, f"`python benchmarks/ablations.py --minutes {args.minutes:g}{f' --epochs {args.epochs}' if args.epochs else ''} "
              f"--n-train {args.n_train} --n-test {args.n_test}` on {machine()}. The CoMA-like face "

@@ -414,8 +414,10 @@ def test_synthetic_contours_are_one_sampling_of_a_family_with_resampled_copies(t
     assert data.model_info()["template_kind"] == "contour"
     # no curve's mirror image is in the family: the spectra are mirror-blind, the family must not be
     train_t, _ = data.parameters()
-    mirrored = data.generate(train_t)[:, :, :] * [1, -1]
-    assert np.min([np.abs(mirrored[i][None] - data.generate(train_t)).max(axis=(1, 2)).min() for i in range(5)]) > 0.05
+    curves = data.generate(train_t)
+    # a mirror through the x axis runs the curve the other way: its point j is the original's point -j
+    mirrored = (curves * [1, -1])[:, (-np.arange(curves.shape[1])) % curves.shape[1]]
+    assert np.min([np.abs(mirrored[i][None] - curves).max(axis=(1, 2)).min() for i in range(5)]) > 0.05
     with pytest.raises(InvalidOptionError, match="resolutions should be point counts"):
         SyntheticContours(n_points=32, resolutions=[40])
     with pytest.raises(InvalidOptionError, match="test_radius should be in"):
