@@ -52,8 +52,9 @@ def check_labels(labels, n: int | None = None, where: str = "labels") -> np.ndar
     if a.ndim != 1 or len(a) == 0:
         raise InvalidOptionError(f"{where}: expected one label per template vertex, shape (V,), got shape {a.shape}")
     if not np.issubdtype(a.dtype, np.integer):
-        if not np.all(np.isfinite(a)) or not np.all(a == np.round(a)):
-            raise InvalidOptionError(f"{where}: labels should be integers")
+        bad = ~np.isfinite(a) | (a != np.round(a)) if np.issubdtype(a.dtype, np.number) else np.ones(a.shape, bool)
+        if bad.any():
+            raise InvalidOptionError(f"{where}: labels should be integers, got {a.dtype} values such as {a[bad][0].item()!r}")
     a = a.astype(np.int64)
     if a.min() < 0:
         raise InvalidOptionError(f"{where}: labels should be at least 0, got {a.min()}")
@@ -72,7 +73,7 @@ def geodesic_parts(mesh, n: int) -> np.ndarray:
 
     n = check_positive("parts", n)
     if n > len(mesh.verts):
-        raise InvalidOptionError(f"parts: {n} parts for a mesh of {len(mesh.verts)} vertices")
+        raise InvalidOptionError(f"parts: at most one part per vertex, got {n} parts for a mesh of {len(mesh.verts)} vertices")
     solver = pp3d.MeshHeatMethodDistanceSolver(np.asarray(mesh.verts), np.asarray(mesh.faces))
     d = solver.compute_distance(0)
     dist = [d]
