@@ -1,19 +1,23 @@
 """Isospectralization: the reference recipe of Cosmo et al. against hearshape's, on the reference's own example
 and on held-out shapes of the demo family; writes its section of docs/benchmarks.md and its figure.
 
-    python benchmarks/isospectral.py [--n 3] [--quick]
+    python benchmarks/isospectral.py [--n 3] [--parts cuber demo face] [--face-model PATH] [--face-n 2] [--quick]
 
 - The reference's 3D example: ``round_cuber`` deformed toward the spectrum of ``round_cuber_out``
   (../shared/data/spectral_tutorial; one connectivity, so the shape error is per vertex after a
   rigid Procrustes alignment). Recipes: ``cosmo`` (the reference's: lumped linear FEM, its loss,
   regularizers and schedule, stages k = 9, 19, 29 of 2000 Adam steps), hearshape's default
-  (Levenberg-Marquardt on its own objective, cubic FEM, stages 10, 20, 30 of 10 trials) and
-  hearshape's objective by Adam (100 steps a stage, the default before). The spectral error of each
+  (Levenberg-Marquardt on its own objective, cubic FEM, stages 10, 20, 30 of at most 10 trials)
+  and the same objective, with the same weights, by Adam (100 steps a stage, the solver before;
+  the weights before are ``spectra.ADAM``'s). The spectral error of each
   result is measured in one yardstick, the cubic FEM spectrum (k = 30), beside each recipe's own.
 - The demo family (SyntheticShapes 600/48, cubic FEM k = 30): ``--n`` held-out shapes, each from the
   mean training shape (a template) and from the training shape nearest in eigenvalues (the
   dataset's cached spectra, weighted by 1/i), by both recipes; the Table-1 shape error (no
   alignment: the family shares one frame) and the cubic spectral error.
+
+- The CoMA-like face (with the model of ``make bench-coma``): ``--face-n`` held-out faces, each
+  recipe polishing the network's answer toward the true face; the Table-1 shape error.
 
 Figure: docs/images/isospectral_round_cuber.png (the start, each recipe's answer, the target).
 """
@@ -28,15 +32,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from spectra import ROOT, machine, write_section  # noqa: E402
+from spectra import ADAM, ROOT, machine, write_section  # noqa: E402
 
 BEGIN, END = "<!-- isospectral:begin -->", "<!-- isospectral:end -->"
+PARTS = ("cuber", "demo", "face")
 DATA = ROOT.parent / "shared" / "data" / "spectral_tutorial"
-RECIPES = {
-    "reference recipe (Cosmo et al.)": dict(recipe="cosmo"),
-    "hearshape default (Levenberg-Marquardt)": dict(),
-    "hearshape objective, Adam (100 steps a stage)": dict(solver="adam"),
-}
+REFERENCE, DEFAULT, ADAM_SOLVER = ("reference recipe (Cosmo et al.)", "hearshape default (Levenberg-Marquardt)",
+                                   "hearshape objective, Adam (100 steps a stage)")
+RECIPES = {REFERENCE: dict(recipe="cosmo"), DEFAULT: dict(), ADAM_SOLVER: dict(solver="adam")}
 
 
 def cubic_error(mesh, ref: np.ndarray) -> float:
@@ -50,6 +53,7 @@ def cubic_error(mesh, ref: np.ndarray) -> float:
 def round_cuber(quick: bool, images: Path) -> dict:
     import hearshape
     from hearshape.align import procrustes
+    from hearshape.evaluate import shape_error
     from hearshape.figures import shape_grid
     from hearshape.tasks import Isospectralize
 
@@ -57,7 +61,7 @@ def round_cuber(quick: bool, images: Path) -> dict:
 
     def aligned(x):
         T = procrustes(np.asarray(x), target.verts, "rigid")
-        return float(((T(np.asarray(x)) - target.verts) ** 2).sum(1).mean())
+        return shape_error(T(np.asarray(x))[None], target.verts[None])
 
     mu = hearshape.spectrum(target, "CubicFEM", k=30).eigenvalues
     rows = {"start": {"shape_error": aligned(start.verts), "cubic_spectral_error": cubic_error(start, mu)}}
@@ -96,7 +100,8 @@ def demo_family(n: int, quick: bool) -> dict:
         nearest = int((w * ((train_evals - mu) / mu) ** 2).sum(1).argmin())
         for init_name, init in (("template", Mesh(train.mean(0), faces)), ("nearest", Mesh(train[nearest], faces))):
             rows.setdefault(f"{init_name}: start", []).append((shape_error(init.verts[None], truth.verts[None]), cubic_error(init, mu), 0.0))
-            for name, kw in list(RECIPES.items())[:2]:
+            for name in (REFERENCE, DEFAULT):
+                kw = RECIPES[name]
                 if quick:
                     kw = dict(kw, steps=2)
                 r = Isospectralize(**kw)(None, truth, init)
@@ -106,11 +111,40 @@ def demo_family(n: int, quick: bool) -> dict:
     return {k: dict(zip(("shape_error", "cubic_spectral_error", "seconds"), np.mean(v, axis=0).tolist())) for k, v in rows.items()}
 
 
+def face_polish(n: int, model_path: Path, quick: bool) -> dict:
+    """From the CoMA-like face model's recovery of ``n`` held-out faces: both recipes toward the true face."""
+    from coma_like import face_family
+
+    from hearshape.data import PAPER_RECIPE
+    from hearshape.evaluate import shape_error
+    from hearshape.shapes import Mesh
+    from hearshape.tasks import Isospectralize
+    from hearshape.training import load_model
+
+    model = load_model(model_path)
+    data = face_family(600, 40, **(PAPER_RECIPE if model_path.stem == "paper" else {}))
+    faces, lam, truth = data.collection.faces, data.evals["test"], data.collection.test
+    recipes = {"the network's answer": None, REFERENCE: dict(recipe="cosmo", stages=[29]),
+               DEFAULT: dict(stages=[30]), "hearshape objective, Adam, the weights before (30 steps)": dict(stages=[30], steps=30, **ADAM)}
+    rows: dict = {}
+    for i in range(n):
+        rec = Mesh(model.recover(lam[i])[0], faces)
+        for name, kw in recipes.items():
+            if kw is None:
+                out, seconds = rec, 0.0
+            else:
+                r = Isospectralize(**(dict(kw, steps=2) if quick else kw))(None, Mesh(truth[i], faces), rec)
+                out, seconds = r.shape, r.info["seconds"]
+            rows.setdefault(name, []).append((shape_error(out.verts[None], truth[i:i + 1]), cubic_error(out, lam[i]), seconds))
+            print(i, name, rows[name][-1], flush=True)
+    return {k: dict(zip(("shape_error", "cubic_spectral_error", "seconds"), np.mean(v, axis=0).tolist())) for k, v in rows.items()}
+
+
 def section(res: dict) -> str:
     lines = [BEGIN, f"`python benchmarks/isospectral.py --n {res['n']}` on {res['machine']}.", ""]
     rc = res.get("round_cuber")
     if rc:
-        ref = rc["reference recipe (Cosmo et al.)"]
+        ref = rc[REFERENCE]
         lines += ["**The reference's own example**: `round_cuber` deformed toward the spectrum of `round_cuber_out` "
                   "(1000 vertices, one connectivity; shape error: mean squared per-vertex distance after a rigid "
                   "Procrustes alignment; spectral error: sum over k = 30 of relative errors of the cubic FEM spectrum, "
@@ -133,6 +167,14 @@ def section(res: dict) -> str:
                   "| start, recipe | shape error | cubic spectral error | seconds per shape |", "|---|---|---|---|"]
         for name, r in demo.items():
             lines.append(f"| {name} | {r['shape_error']:.5f} | {r['cubic_spectral_error']:.3f} | {r['seconds']:.1f} |")
+    face = res.get("face")
+    if face:
+        lines += ["", f"**The CoMA-like face** (`{res['face_model']}`, the first {res['face_n']} held-out faces, 3931 vertices; each "
+                  "recipe polishes the network's answer toward the true face, the reference's in one stage of k = 29; shape "
+                  "error x 1e-5 m^2):", "",
+                  "| start, recipe | shape error | cubic spectral error | seconds per face |", "|---|---|---|---|"]
+        for name, r in face.items():
+            lines.append(f"| {name} | {1e5 * r['shape_error']:.3f} | {r['cubic_spectral_error']:.3f} | {r['seconds']:.1f} |")
     lines.append(END)
     return "\n".join(lines)
 
@@ -140,22 +182,37 @@ def section(res: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=3, help="held-out shapes of the demo family")
+    ap.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS),
+                    help="what to run; the others' results come from the last run's benchmarks/results/isospectral.json")
+    ap.add_argument("--face-model", default=str(ROOT / "benchmarks" / "results" / "coma_like" / "paper.ckpt"),
+                    help="a model of the CoMA-like face (make bench-coma); the face part is skipped without it")
+    ap.add_argument("--face-n", type=int, default=2, help="held-out faces")
     ap.add_argument("--quick", action="store_true", help="a small run that checks the script (no doc update)")
     args = ap.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
     images = ROOT / "docs" / "images" if not args.quick else Path("/tmp")
-    res: dict = {"machine": machine(), "n": 1 if args.quick else args.n}
-    if (DATA / "round_cuber.ply").exists():
-        res["round_cuber"] = round_cuber(args.quick, images)
-    else:
-        print(f"skipping the reference's example: {DATA} is absent", file=sys.stderr)
-    res["demo"] = demo_family(res["n"], args.quick)
+    out = ROOT / "benchmarks" / "results" / "isospectral.json"
+    res: dict = json.loads(out.read_text()) if out.exists() and not args.quick else {}
+    res.update(machine=machine(), n=1 if args.quick else args.n)
+    if "cuber" in args.parts:
+        if (DATA / "round_cuber.ply").exists():
+            res["round_cuber"] = round_cuber(args.quick, images)
+        else:
+            print(f"skipping the reference's example: {DATA} is absent", file=sys.stderr)
+    if "demo" in args.parts:
+        res["demo"] = demo_family(res["n"], args.quick)
+    face_model = Path(args.face_model)
+    if "face" in args.parts:
+        if face_model.exists():
+            res.update(face=face_polish(1 if args.quick else args.face_n, face_model, args.quick),
+                       face_model=face_model.name, face_n=1 if args.quick else args.face_n)
+        else:
+            print(f"skipping the face: no model at {face_model} (make bench-coma)", file=sys.stderr)
     text = section(res)
     print(text)
     if not args.quick:
-        out = ROOT / "benchmarks" / "results" / "isospectral.json"
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(res, indent=1))
         write_section(text, BEGIN, END, heading="Isospectralization: the reference recipe and hearshape's")

@@ -23,11 +23,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from coma_like import face_family  # noqa: E402
-from spectra import ROOT, machine, write_section  # noqa: E402
+from spectra import ADAM, ROOT, machine, write_section  # noqa: E402
 
-# the vertex optimization these figures were measured with: Adam on the objective weights of the time
-# (hearshape's default is now Levenberg-Marquardt without the volume term; benchmarks/isospectral.py measures it)
-ADAM = dict(solver="adam", w_smooth=1.0, w_volume=1.0, w_displacement=0.1)
 BEGIN, END = "<!-- refinement:begin -->", "<!-- refinement:end -->"
 
 
