@@ -29,6 +29,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/spectra.py
+	$(BIN)/python benchmarks/eigensolver.py
 	$(BIN)/python benchmarks/learning.py
 	$(BIN)/python benchmarks/tasks.py
 	$(BIN)/python benchmarks/explorer.py --model runs/demo/model.ckpt benchmarks/results/coma_like/paper.ckpt  # the face after make bench-coma

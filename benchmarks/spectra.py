@@ -7,10 +7,13 @@ Compared, k = 30 non-zero eigenvalues each:
   ``mesh_laplacian`` + scipy ``eigsh(L, 31, M, sigma=1e-8)``, as their documentation shows;
 - hearshape CubicFEM against hearshape LinearFEM, and hearshape's eigensolver against scipy's default
   shift-invert (``eigsh(L, 31, M, sigma=...)``, SuperLU) on the same P3 matrices;
+- both with the eigensolver's careful settings alone (``hearshape.eigen.FAST_FIRST = False``: every
+  solve as before 2026-12-16, 10 guard pairs at full precision), beside the default fast-first run;
 - peak memory of CubicFEM at 40962 vertices (a child process's maximum resident set);
 - a family in one connectivity (deformed copies of the CoMA face, as a template dataset): CubicFEM
   throughput of ``hearshape.spectra`` (its assembly pattern built once) against the per-shape path
-  (the pattern built for every shape, as a lone shape is), with 1 and 2 workers.
+  (the pattern built for every shape, as a lone shape is), with 1 and 2 workers, and the per-shape
+  path with the careful settings (the path of 2026-12-15, that the dataset goal is a multiple of).
 Single shapes are timed cold: the assembly pattern is cleared before every call.
 Times are medians of ``--repeats`` runs (the slow scipy default at 40962 vertices: one run).
 """
@@ -95,6 +98,20 @@ def shapes(quick: bool):
     return out
 
 
+class careful:
+    """The eigensolver's careful settings alone within the block (``hearshape.eigen.FAST_FIRST = False``)."""
+
+    def __enter__(self):
+        from hearshape import eigen
+
+        self.before, eigen.FAST_FIRST = eigen.FAST_FIRST, False
+
+    def __exit__(self, *exc):
+        from hearshape import eigen
+
+        eigen.FAST_FIRST = self.before
+
+
 def speed_rows(repeats: int, quick: bool) -> list[dict]:
     import lapy
     import robust_laplacian
@@ -121,13 +138,19 @@ def speed_rows(repeats: int, quick: bool) -> list[dict]:
             fem.clear_patterns()  # a lone shape: its connectivity's pattern is built in the call
             return hearshape.spectrum(mesh, disc, k=30)
 
+        def cold_careful(disc):
+            with careful():
+                return cold(disc)
+
         row.update(
             medians(
                 {
                     "linear": lambda: cold("LinearFEM"),
+                    "linear_careful": lambda: cold_careful("LinearFEM"),
                     "lapy": lambda: lapy.Solver(lapy.TriaMesh(mesh.verts, mesh.faces)).eigs(k=31),
                     "robust_laplacian": rl,
                     "cubic": lambda: cold(cubic),
+                    "cubic_careful": lambda: cold_careful(cubic),
                     "cubic_solver": lambda: eigen.smallest_eigenpairs(L, M, 31, sigma=sigma),
                     "scipy_default": lambda: eigsh(L, 31, M, sigma=sigma),
                 },
@@ -184,6 +207,12 @@ def _per_shape(shape):
     return hearshape.spectrum(shape, "CubicFEM", k=30)
 
 
+def _per_shape_careful(shape):
+    """The per-shape path of 2026-12-15: the pattern built for this shape alone, the careful eigensolve."""
+    with careful():
+        return _per_shape(shape)
+
+
 def throughput(repeats: int) -> dict:
     """Shapes per second of CubicFEM k = 30 on a family in one connectivity."""
     from concurrent.futures import ProcessPoolExecutor
@@ -194,10 +223,10 @@ def throughput(repeats: int) -> dict:
     batch = family()
     out = {"shapes": len(batch), "V": len(batch[0].verts), "label": "CoMA face" if len(batch[0].verts) == 3931 else "icosphere"}
 
-    def per_shape(workers):
+    def per_shape(workers, one=_per_shape):
         if workers == 1:
             for m in batch:
-                _per_shape(m)
+                one(m)
         else:
             import multiprocessing as mp
 
@@ -205,15 +234,17 @@ def throughput(repeats: int) -> dict:
 
             # the pool hearshape.spectra starts, so that both pay the same start-up
             with ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver"), initializer=_worker_init) as pool:
-                list(pool.map(_per_shape, batch))
+                list(pool.map(one, batch))
 
     def shared(workers):
         fem.clear_patterns()  # built once in the run (once per worker), not carried over from the last
         hearshape.spectra(batch, "CubicFEM", k=30, workers=workers, cache=False, progress=False)
 
     for workers in (1, 2):
-        t = medians({"per_shape": lambda: per_shape(workers), "shared": lambda: shared(workers)}, max(3, repeats // 2))
-        out[f"per_shape_{workers}"], out[f"shared_{workers}"] = len(batch) / t["per_shape"], len(batch) / t["shared"]
+        t = medians({"careful": lambda: per_shape(workers, _per_shape_careful), "per_shape": lambda: per_shape(workers),
+                     "shared": lambda: shared(workers)}, max(3, repeats // 2))
+        for name in t:
+            out[f"{name}_{workers}"] = len(batch) / t[name]
     return out
 
 
@@ -227,24 +258,25 @@ def render(rows, mem, thr, info, repeats) -> str:
         "",
         "### Linear FEM against the peers (seconds; ratio = peer / hearshape)",
         "",
-        "| shape | V | hearshape LinearFEM | LaPy `Solver.eigs` | robust_laplacian + `eigsh` | faster peer / hearshape |",
-        "|---|---|---|---|---|---|",
+        "| shape | V | hearshape LinearFEM | careful settings alone | LaPy `Solver.eigs` | robust_laplacian + `eigsh` | faster peer / hearshape |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         best = min(r["lapy"], r["robust_laplacian"])
         lines.append(
-            f"| {r['shape']} | {r['V']} | {r['linear']:.3f} | {r['lapy']:.3f} | {r['robust_laplacian']:.3f} | {best / r['linear']:.2f}x |"
+            f"| {r['shape']} | {r['V']} | {r['linear']:.3f} | {r['linear_careful']:.3f} | {r['lapy']:.3f} | "
+            f"{r['robust_laplacian']:.3f} | {best / r['linear']:.2f}x |"
         )
     lines += [
         "",
         "### Cubic FEM (seconds)",
         "",
-        "| shape | V | D (P3) | CubicFEM | CubicFEM / LinearFEM | hearshape solver on P3 | scipy default on P3 | speed-up over the default |",
-        "|---|---|---|---|---|---|---|---|",
+        "| shape | V | D (P3) | CubicFEM | careful settings alone | CubicFEM / LinearFEM | hearshape solver on P3 | scipy default on P3 | speed-up over the default |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['shape']} | {r['V']} | {r['D']} | {r['cubic']:.3f} | {r['cubic'] / r['linear']:.1f}x | "
+            f"| {r['shape']} | {r['V']} | {r['D']} | {r['cubic']:.3f} | {r['cubic_careful']:.3f} | {r['cubic'] / r['linear']:.1f}x | "
             f"{r['cubic_solver']:.3f} | {r['scipy_default']:.3f} | {r['scipy_default'] / r['cubic_solver']:.1f}x |"
         )
     lines += [
@@ -256,9 +288,9 @@ def render(rows, mem, thr, info, repeats) -> str:
         f"Throughput of CubicFEM k = 30 on a family in one connectivity ({thr['shapes']} deformed copies of the "
         f"{thr['label']}, {thr['V']} vertices), cache off, in shapes per second:",
         "",
-        "| workers | per-shape path (pattern built every shape) | `hearshape.spectra` (pattern shared) | ratio |",
-        "|---|---|---|---|",
-        *[f"| {w} | {thr[f'per_shape_{w}']:.2f} | {thr[f'shared_{w}']:.2f} | {thr[f'shared_{w}'] / thr[f'per_shape_{w}']:.2f}x |"
+        "| workers | per-shape path, careful settings (2026-12-15) | per-shape path (pattern built every shape) | `hearshape.spectra` (pattern shared) | over the 2026-12-15 path |",
+        "|---|---|---|---|---|",
+        *[f"| {w} | {thr[f'careful_{w}']:.2f} | {thr[f'per_shape_{w}']:.2f} | {thr[f'shared_{w}']:.2f} | {thr[f'shared_{w}'] / thr[f'careful_{w}']:.2f}x |"
           for w in (1, 2)],
         "",
         f"At the faster shared rate, the 1953 spectra of the CoMA-like benchmark take "

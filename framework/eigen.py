@@ -27,12 +27,24 @@ from hearshape.errors import InvalidOptionError, SpectrumError
 
 __all__ = ["FACTORIZATIONS", "Eigenpairs", "available_factorizations", "laplace_eigenpairs", "smallest_eigenpairs"]
 
+ZERO_RTOL = 1e-8  # an eigenvalue below this fraction of the largest one computed counts as zero
 DENSE_LIMIT = 600  # below this many degrees of freedom a dense solver is faster and exact
 # Lanczos sees one direction of each eigenspace; the other copies of a repeated eigenvalue (symmetric
 # shapes: 3 and 5 on an icosphere) only surface through rounding, and a cluster at the end of the
 # window can come back short, the next eigenvalue in its place (icosphere(3), LinearFEM, k=30). So
-# ARPACK is asked for GUARD more eigenpairs than wanted and the extra ones are dropped.
+# the sparse path runs twice where it must (docs/discretizations.md, "The eigensolver"):
+# - first fast: GUARD_FAST more eigenpairs than wanted, and (eigenvalues only) ARPACK's residual
+#   tolerance TOL_FAST, which leaves the eigenvalues as exact as a full-precision run (their error
+#   is the square of the residual's) but stops before rounding has surfaced every copy of a repeat;
+# - then, only where the first run's eigenvalues hold a cluster (two within CLUSTER_RTOL: exact
+#   repeats, which only a symmetric shape has), again over the same factorization with GUARD more
+#   and full precision, the settings that find every copy on the icospheres, boxes, cylinders and
+#   tori of the tests. A shape without exact symmetry pays one fast run.
 GUARD = 10
+GUARD_FAST = 4
+TOL_FAST = 1e-8
+CLUSTER_RTOL = 1e-6
+FAST_FIRST = True  # False: every sparse solve takes the careful settings at once (benchmarks time both)
 
 # Lanczos vectors ARPACK keeps beyond the m wanted (its default keeps m + 1 more). Its basis is the
 # largest buffer of a big spectrum (D x ncv doubles: 245 MB at D = 368642 with the default). Where
@@ -204,7 +216,8 @@ def smallest_eigenpairs(
     -------
     evals : (n,) float64 ascending
     evecs : (D, n) float64 M-orthonormal, or None
-        On the sparse path ARPACK is asked for :data:`GUARD` more pairs, dropped here.
+        On the sparse path ARPACK is asked for :data:`GUARD_FAST` more pairs, then, where those hold
+        an exact repeat, for :data:`GUARD` more at full precision; the extra ones are dropped here.
     """
     D = L.shape[0]
     if n > D:
@@ -219,16 +232,36 @@ def smallest_eigenpairs(
     op = splinalg.LinearOperator((D, D), matvec=solve, dtype=np.float64)
     mass = splinalg.LinearOperator((D, D), matvec=M.dot, dtype=np.float64)  # lean: ARPACK calls it ~3x per step
     v0 = np.random.default_rng(0).standard_normal(D)  # fixed: the same answer on every run
-    m = min(n + GUARD, D - 2)
+    if FAST_FIRST:
+        w, U = _arpack(L, op, mass, n, sigma, v0, vectors, GUARD_FAST, 0.0 if vectors else TOL_FAST)
+        if not _clustered(w):
+            return w[:n], (None if U is None else U[:, :n])
+        del U
+    w, U = _arpack(L, op, mass, n, sigma, v0, vectors, GUARD, 0.0)
+    return w[:n], (None if U is None else U[:, :n])
+
+
+def _arpack(L, op, mass, n: int, sigma: float, v0: np.ndarray, vectors: bool, guard: int, tol: float):
+    """``n + guard`` eigenpairs nearest ``sigma`` from ARPACK's shift-invert mode, ascending."""
+    D = L.shape[0]
+    m = min(n + guard, D - 2)
     ncv = None  # ARPACK's default, 2m + 1, where its basis is small
     if D * (2 * m + 1) * 8 > BIG_BASIS:
         ncv = min(m + max(LANCZOS_EXTRA, m // 2), D - 1)
-    result = splinalg.eigsh(L, m, mass, sigma=sigma, OPinv=op, v0=v0, ncv=ncv, return_eigenvectors=vectors)
-    if vectors:
-        w, U = result
-        order = np.argsort(w)[:n]
-        return w[order], U[:, order]
-    return np.sort(result)[:n], None
+    result = splinalg.eigsh(L, m, mass, sigma=sigma, OPinv=op, v0=v0, ncv=ncv, tol=tol, return_eigenvectors=vectors)
+    if not vectors:
+        return np.sort(result), None
+    w, U = result
+    order = np.argsort(w)
+    return w[order], U[:, order]
+
+
+def _clustered(w: np.ndarray) -> bool:
+    """Whether two of the ascending non-zero eigenvalues ``w`` agree to :data:`CLUSTER_RTOL`: an exact
+    repeat (a symmetric shape), whose copies a fast Lanczos run may not all have found."""
+    nonzero = w > ZERO_RTOL * w[-1]
+    close = np.diff(w) <= CLUSTER_RTOL * np.abs(w[1:])
+    return bool(np.any(close & nonzero[1:] & nonzero[:-1]))
 
 
 class Eigenpairs(NamedTuple):
@@ -246,9 +279,6 @@ class Eigenpairs(NamedTuple):
     eigenvectors: np.ndarray | None
     M: sparse.sparray
     area: float
-
-
-ZERO_RTOL = 1e-8  # an eigenvalue below this fraction of the largest one computed counts as zero
 
 
 def laplace_eigenpairs(

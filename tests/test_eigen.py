@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.sparse
+import scipy.sparse.linalg
 
 import hearshape
 from hearshape import Mesh, SpectrumError, eigen, fem
@@ -96,3 +97,60 @@ def test_the_factorization_leaves_the_callers_arrays_alone():
     assert np.array_equal(A.indptr, indptr) and np.array_equal(A.indices, indices) and np.array_equal(A.data, data)
     b = rng.normal(size=n)
     np.testing.assert_allclose(A @ solve(b), b, atol=1e-10)
+
+
+def _runs(monkeypatch) -> list[tuple[int, float]]:
+    """Record the (guard, tolerance) of every ARPACK run of the sparse path."""
+    runs = []
+    arpack = eigen._arpack
+
+    def spy(L, op, mass, n, sigma, v0, vectors, guard, tol):
+        runs.append((guard, tol))
+        return arpack(L, op, mass, n, sigma, v0, vectors, guard, tol)
+
+    monkeypatch.setattr(eigen, "_arpack", spy)
+    return runs
+
+
+def test_a_symmetric_shape_takes_the_careful_second_run_and_no_copy_is_lost(monkeypatch):
+    """icosphere(3), LinearFEM, k = 30: the fast run alone comes back with copies of repeated
+    eigenvalues missing (errors of 50% where the next eigenvalue took their place); its repeats send
+    the solve through the careful settings, which find them all."""
+    L, M = REGISTRY.create("discretization", "LinearFEM").assemble(icosphere(3))
+    dense = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[0, 30])
+    sigma = -1e-3 / float(M.sum())
+    D = L.shape[0]
+    op = scipy.sparse.linalg.LinearOperator((D, D), matvec=eigen._shift_invert_solver(L, M, sigma, "auto"))
+    v0 = np.random.default_rng(0).standard_normal(D)
+    fast, _ = eigen._arpack(L, op, M, 31, sigma, v0, False, eigen.GUARD_FAST, eigen.TOL_FAST)  # the fast run alone
+    fast = fast[:31]
+    assert np.max(np.abs(fast[1:] / dense[1:] - 1)) > 1e-3, "the fast run found every copy: this test no longer tests the fallback"
+    runs = _runs(monkeypatch)
+    w, _ = eigen.smallest_eigenpairs(L, M, 31, sigma=sigma)
+    assert runs == [(eigen.GUARD_FAST, eigen.TOL_FAST), (eigen.GUARD, 0.0)]
+    np.testing.assert_allclose(w[1:], dense[1:], rtol=1e-9)
+
+
+@pytest.mark.parametrize("vectors", [False, True])
+def test_a_shape_without_symmetry_takes_one_fast_run_as_exact(vectors, monkeypatch, cubic):
+    """The bumpy sphere (no exact repeats): one run, GUARD_FAST more pairs, the loose residual
+    tolerance only without eigenvectors; its eigenvalues are the careful run's to rounding, and so
+    are its eigenvectors (up to sign) where they were asked for."""
+    _, _, L, M = cubic
+    sigma = -1e-3 / float(M.sum())
+    runs = _runs(monkeypatch)
+    w, U = eigen.smallest_eigenpairs(L, M, 21, sigma=sigma, vectors=vectors)
+    assert runs == [(eigen.GUARD_FAST, 0.0 if vectors else eigen.TOL_FAST)]
+    monkeypatch.setattr(eigen, "FAST_FIRST", False)
+    careful, V = eigen.smallest_eigenpairs(L, M, 21, sigma=sigma, vectors=vectors)
+    assert runs[1:] == [(eigen.GUARD, 0.0)]
+    np.testing.assert_allclose(w[1:], careful[1:], rtol=1e-12)
+    if vectors:
+        overlap = np.abs(np.einsum("di,di->i", U[:, 1:], M @ V[:, 1:]))
+        np.testing.assert_allclose(overlap, 1.0, atol=1e-8)
+
+
+def test_clusters_are_exact_repeats_not_close_neighbours_or_zeros():
+    assert eigen._clustered(np.array([0.0, 1.0, 2.0, 2.0 * (1 + 1e-9), 3.0]))
+    assert not eigen._clustered(np.array([0.0, 1.0, 2.0, 2.0 * (1 + 1e-4), 3.0]))  # close, distinct
+    assert not eigen._clustered(np.array([1e-17, 2e-17, 1.0, 2.0]))  # zeros are laplace_eigenpairs' business

@@ -1,0 +1,189 @@
+"""The eigensolver's fast first run against its careful settings, on symmetric shapes and real meshes;
+writes its section of docs/benchmarks.md.
+
+    python benchmarks/eigensolver.py [--no-write]
+
+Symmetric shapes (icospheres, a cylinder, a box, a capsule, a torus, a UV sphere) have exactly
+repeated eigenvalues, whose copies a Lanczos run stopped early may not all have found. For each, with
+LinearFEM and CubicFEM and n = 11, 21, 31 and 46 eigenpairs: how often the fast run alone
+(``hearshape.eigen.GUARD_FAST`` more pairs, tolerance ``TOL_FAST``) misses a copy against the careful
+settings (``GUARD`` more, full precision; a dense solve where D < 3000), whether every miss is flagged
+as a cluster (the signal for the careful second run), and the largest difference of what
+``smallest_eigenpairs`` returns, eigenvectors asked for or not. On the real meshes of ../shared/data:
+the closest pair of eigenvalues (how far they stay from the cluster threshold) and the shift-invert
+steps of each setting.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from spectra import DATA, machine, write_section  # noqa: E402
+
+BEGIN, END = "<!-- eigensolver:begin -->", "<!-- eigensolver:end -->"
+REAL = ["coma/pose.mat", "faust/tr_reg_000.off", "animals/cat-00.off", "animals/lion-00.off", "smal/horse.off",
+        "shapenet/bottle_modelS.obj"]
+
+
+def symmetric_shapes():
+    import trimesh
+
+    from hearshape import Mesh
+    from hearshape.shapes import icosphere
+
+    def tm(m):
+        return Mesh(np.asarray(m.vertices, float), np.asarray(m.faces, np.int64))
+
+    return [("icosphere(2)", icosphere(2)), ("icosphere(3)", icosphere(3)), ("icosphere(4)", icosphere(4)),
+            ("cylinder", tm(trimesh.creation.cylinder(1.0, 2.0, sections=32).subdivide().subdivide())),
+            ("box", tm(trimesh.creation.box().subdivide().subdivide().subdivide().subdivide())),
+            ("capsule", tm(trimesh.creation.capsule(2.0, 1.0, count=[24, 24]))),
+            ("torus", tm(trimesh.creation.torus(2.0, 0.7, major_sections=48, minor_sections=24))),
+            ("UV sphere", tm(trimesh.creation.uv_sphere(1.0, count=[30, 30])))]
+
+
+class Counter:
+    """An operator that counts its applications (the shift-invert solves)."""
+
+    def __init__(self, solve):
+        self.solve, self.calls = solve, 0
+
+    def __call__(self, x):
+        self.calls += 1
+        return self.solve(x)
+
+
+def fast_alone(L, M, n, sigma):
+    """The fast run by itself (no second run), and its shift-invert steps."""
+    from scipy.sparse import linalg as splinalg
+
+    from hearshape import eigen
+
+    D = L.shape[0]
+    count = Counter(eigen._shift_invert_solver(L, M, sigma, "auto"))
+    op = splinalg.LinearOperator((D, D), matvec=count, dtype=np.float64)
+    v0 = np.random.default_rng(0).standard_normal(D)
+    w, _ = eigen._arpack(L, op, M, n, sigma, v0, False, eigen.GUARD_FAST, eigen.TOL_FAST)
+    return w, count.calls
+
+
+def careful_alone(L, M, n, sigma, vectors=False):
+    from hearshape import eigen
+
+    before, eigen.FAST_FIRST = eigen.FAST_FIRST, False
+    try:
+        return eigen.smallest_eigenpairs(L, M, n, sigma=sigma, vectors=vectors)
+    finally:
+        eigen.FAST_FIRST = before
+
+
+def sweep() -> dict:
+    import scipy.linalg
+
+    from hearshape import eigen, fem
+
+    out = {"cases": 0, "missed": 0, "missed_unflagged": 0, "worst_miss": 0.0, "worst_result": 0.0, "results": 0}
+    for name, mesh in symmetric_shapes():
+        for p in (1, 3):
+            L, M, D = fem.assemble(mesh.verts, mesh.faces, p)
+            sigma = -1e-3 / float(M.sum())
+            print(f"  {name} P{p} (D = {D}) ...", file=sys.stderr, flush=True)
+            for n in (11, 21, 31, 46):
+                if D < 3000:
+                    ref = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[0, n - 1])
+                else:
+                    ref = careful_alone(L, M, n, sigma)[0]
+                fast, _ = fast_alone(L, M, n, sigma)
+                err = np.max(np.abs(fast[1:n] / ref[1:] - 1))
+                out["cases"] += 1
+                if err > 1e-9:
+                    out["missed"] += 1
+                    out["worst_miss"] = max(out["worst_miss"], float(err))
+                    out["missed_unflagged"] += not eigen._clustered(fast)
+                for vectors in (False, True):
+                    w, _ = eigen.smallest_eigenpairs(L, M, n, sigma=sigma, vectors=vectors)
+                    out["results"] += 1
+                    out["worst_result"] = max(out["worst_result"], float(np.max(np.abs(w[1:] / ref[1:] - 1))))
+    return out
+
+
+def real_meshes() -> list[dict]:
+    import hearshape
+    from hearshape import eigen, fem
+
+    rows = []
+    for rel in REAL:
+        if not (DATA / rel).exists():
+            continue
+        mesh = hearshape.load(DATA / rel)
+        for p in (1, 3):
+            L, M, D = fem.assemble(mesh.verts, mesh.faces, p)
+            sigma = -1e-3 / float(M.sum())
+            print(f"  {rel} P{p} ...", file=sys.stderr, flush=True)
+            w, steps = fast_alone(L, M, 31, sigma)
+            solve = Counter(eigen._shift_invert_solver(L, M, sigma, "auto"))
+            from scipy.sparse import linalg as splinalg
+
+            op = splinalg.LinearOperator((D, D), matvec=solve, dtype=np.float64)
+            v0 = np.random.default_rng(0).standard_normal(D)
+            careful, _ = eigen._arpack(L, op, M, 31, sigma, v0, False, eigen.GUARD, 0.0)
+            gaps = np.diff(w[1:]) / w[2:]
+            rows.append({"mesh": rel, "order": p, "D": D, "closest": float(gaps.min()), "fast_steps": steps,
+                         "careful_steps": solve.calls, "clustered": eigen._clustered(w),
+                         "difference": float(np.max(np.abs(w[1:31] / careful[1:31] - 1)))})
+    return rows
+
+
+def render(sw: dict, rows: list[dict], info: str) -> str:
+    from hearshape import eigen
+
+    lines = [
+        BEGIN,
+        "## The eigensolver's fast first run (`benchmarks/eigensolver.py`)",
+        "",
+        f"Machine: {info}.",
+        "",
+        f"Symmetric shapes (icospheres of 162 to 2562 vertices, a cylinder, a box, a capsule, a torus, a UV "
+        f"sphere; LinearFEM and CubicFEM; n = 11, 21, 31, 46 eigenpairs): the fast run alone "
+        f"({eigen.GUARD_FAST} guard pairs, tolerance {eigen.TOL_FAST:g}) missed a copy of a repeated eigenvalue in "
+        f"**{sw['missed']} of {sw['cases']}** solves (errors up to {sw['worst_miss']:.0%}, the next eigenvalue in "
+        f"the copy's place); **{sw['missed_unflagged']}** of those misses went unflagged. What "
+        f"`smallest_eigenpairs` returns (fast, then careful where clustered), with and without eigenvectors, "
+        f"differs from the careful settings or a dense solve by at most {sw['worst_result']:.0e} relative "
+        f"over all {sw['results']}.",
+        "",
+        "Real meshes, 31 eigenpairs: the closest two eigenvalues (relative; a cluster is "
+        f"{eigen.CLUSTER_RTOL:g}), the shift-invert steps of each setting, and the largest difference:",
+        "",
+        "| mesh | element | D | closest pair | cluster | steps, fast | steps, careful | difference |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(f"| {r['mesh']} | P{r['order']} | {r['D']} | {r['closest']:.1e} | {'yes' if r['clustered'] else 'no'} | "
+                     f"{r['fast_steps']} | {r['careful_steps']} | {r['difference']:.0e} |")
+    lines.append(END)
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--no-write", action="store_true", help="print, do not touch docs/benchmarks.md")
+    args = parser.parse_args()
+    info = machine()
+    print("symmetric shapes ...", file=sys.stderr)
+    sw = sweep()
+    print("real meshes ...", file=sys.stderr)
+    rows = real_meshes()
+    section = render(sw, rows, info)
+    print(section)
+    if not args.no_write:
+        write_section(section, BEGIN, END, heading=None)
+
+
+if __name__ == "__main__":
+    main()
