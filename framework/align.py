@@ -183,9 +183,9 @@ def register(points: np.ndarray, target: np.ndarray, normals: np.ndarray | None 
 
     # a few steps from every start on a few hundred of the points, then the three best on all of them
     few = p[np.random.default_rng(seed + 1).choice(len(p), min(len(p), SCREEN_POINTS), replace=False)]
-    rough = sorted((icp(t, SCREEN_STEPS, few) for t in moves), key=lambda r: r.rms) if len(moves) > 3 else \
-        [Registration(t, 0.0) for t in moves]
-    return min((icp(r.transform, iterations, p) for r in rough[:3]), key=lambda r: r.rms)
+    if len(moves) > 3:
+        moves = [r.transform for r in sorted((icp(t, SCREEN_STEPS, few) for t in moves), key=lambda r: r.rms)[:3]]
+    return min((icp(t, iterations, p) for t in moves), key=lambda r: r.rms)
 
 
 def surface_samples(mesh, n: int = 50_000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

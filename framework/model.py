@@ -210,9 +210,13 @@ class SpectralModel(torch.nn.Module):
         self.spectrum_std.copy_(t.std(0).clamp_min(1e-8))
         self.spec = spectrum
         self.template_faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-        self.template_kind = template_kind or ("mesh" if len(self.template_faces) else "points")
+        self.template_kind = self._kind(template_kind)
         self.dataset = dataset
         self.examples = {name: list(map(float, ev)) for name, ev in (examples or {}).items()}
+
+    def _kind(self, given: str | None) -> str:
+        """The template's kind as the data named it, else what its faces say (checkpoints before the field)."""
+        return given or ("mesh" if len(self.template_faces) else "points")
 
     def metadata(self) -> dict[str, Any]:
         """What the checkpoint stores beside the weights (plain Python, readable without hearshape's classes)."""
@@ -234,7 +238,7 @@ class SpectralModel(torch.nn.Module):
             self.spec = SpectrumSpec.from_dict({"discretization": meta["discretization"], "k": self.k,
                                                 "normalize": meta.get("normalize", "none")})
         self.template_faces = np.asarray(meta.get("faces") or np.zeros((0, 3)), dtype=np.int64).reshape(-1, 3)
-        self.template_kind = meta.get("template_kind") or ("mesh" if len(self.template_faces) else "points")
+        self.template_kind = self._kind(meta.get("template_kind"))
         self.dataset = meta.get("dataset")
         self.examples = dict(meta.get("examples") or {})
         self.calibration = {k: (v.numpy() if isinstance(v, torch.Tensor) else np.asarray(v))

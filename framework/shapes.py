@@ -26,6 +26,8 @@ __all__ = [
     "largest_component",
     "repair",
     "area_samples",
+    "polygon_area",
+    "triangle_areas_2d",
 ]
 
 
@@ -129,7 +131,7 @@ class Mesh(Shape):
         v = self.verts[self.faces]
         e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
         if v.shape[-1] == 2:
-            return 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+            return np.abs(triangle_areas_2d(v))
         return 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
 
     @property
@@ -248,6 +250,19 @@ def area_samples(mesh: Mesh, n: int, rng: np.random.Generator) -> tuple[np.ndarr
     u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
     a, b, c = (mesh.verts[mesh.faces[face, i]] for i in range(3))
     return a + u[:, None] * (b - a) + v[:, None] * (c - a), face
+
+
+def polygon_area(points: np.ndarray) -> float:
+    """The signed area of the closed polygon ``points`` (N, 2) (the shoelace formula): positive when
+    it runs counter-clockwise."""
+    p = np.asarray(points, dtype=np.float64)
+    return 0.5 * float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
+
+
+def triangle_areas_2d(corners: np.ndarray) -> np.ndarray:
+    """(F,) signed areas of planar triangles ``corners`` (F, 3, 2): positive when counter-clockwise."""
+    e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+    return 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
 
 
 # -- helpers that change a mesh on request, never on their own ------------------------------------

@@ -422,9 +422,12 @@ def test_match_through_the_template_registers_meshes_in_other_poses(tiny):
     moved = [Mesh(m.verts @ Rotation.from_rotvec(r).as_matrix().T + t, m.faces)
              for m, r, t in ((a, [0.4, 2.2, -0.9], [0.3, -0.2, 0.5]), (b, [-1.9, 0.3, 1.1], [-0.4, 0.1, 0.2]))]
     aligned = geodesic_errors(Match(refine=False)(model, a, b)["p2p"], truth, b).mean()
-    posed = geodesic_errors(Match(refine=False)(model, *moved)["p2p"], truth, b).mean()
-    unregistered = geodesic_errors(Match(refine=False, align="none")(model, *moved)["p2p"], truth, b).mean()
+    result = Match(refine=False)(model, *moved)
+    posed = geodesic_errors(result["p2p"], truth, b).mean()
+    plain = Match(refine=False, align="none")(model, *moved)
+    unregistered = geodesic_errors(plain["p2p"], truth, b).mean()
     assert posed < 1.2 * aligned + 0.005 and unregistered > 4 * posed, (aligned, posed, unregistered)
+    assert (result.info["align"], plain.info["align"]) == ("rigid", "none")  # the answer says how it was made
     with pytest.raises(InvalidOptionError, match="align should be"):
         Match(align="principal")
 

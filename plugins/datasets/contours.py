@@ -12,7 +12,7 @@ import numpy as np
 from hearshape.data import Collection, ShapeDataModule
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError, InvalidShapeError
-from hearshape.shapes import Contour
+from hearshape.shapes import Contour, polygon_area
 
 N_BUMPS = 6
 N_PARAMS = 2 + N_BUMPS  # two scales, then the bumps' heights
@@ -32,8 +32,7 @@ def resample(points: np.ndarray, n: int, start: float = 0.0) -> np.ndarray:
 def counter_clockwise(points: np.ndarray) -> np.ndarray:
     """The closed polyline (N, 2) in counter-clockwise order, its first point kept first."""
     p = np.asarray(points)
-    area = 0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
-    return p if area >= 0 else np.vstack([p[:1], p[:0:-1]])
+    return p if polygon_area(p) >= 0 else np.vstack([p[:1], p[:0:-1]])
 
 
 def _collection(train: np.ndarray, test: np.ndarray, copies: dict[str, list[Contour]], alt: list[Contour],
@@ -128,18 +127,10 @@ class SyntheticContours(_ContourData):
 
     def parameters(self) -> tuple[np.ndarray, np.ndarray]:
         """(n_train, 8) and (n_test, 8) parameters in [0, 1]; the test ones form the held-out region."""
-        rng = np.random.default_rng(self.seed)
-        centre = rng.uniform(0.35, 0.65, N_PARAMS)
-        test = []
-        while len(test) < self.n_test:
-            d = rng.standard_normal(N_PARAMS)
-            test.append(centre + d * self.test_radius * rng.random() ** (1 / N_PARAMS) / np.linalg.norm(d))
-        train = []
-        while len(train) < self.n_train:
-            cand = rng.uniform(0, 1, N_PARAMS)
-            if np.linalg.norm(cand - centre) > 2 * self.test_radius:
-                train.append(cand)
-        return np.array(train), np.clip(np.array(test), 0, 1)
+        from hearshape.plugins.datasets.synthetic import held_out_region
+
+        train, test = held_out_region(np.random.default_rng(self.seed), N_PARAMS, self.n_train, self.n_test, self.test_radius)
+        return train, np.clip(test, 0, 1)
 
     def generate(self, thetas) -> np.ndarray:
         """(n, n_points, 2) curves for parameters (n, 8) in [0, 1]."""

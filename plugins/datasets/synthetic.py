@@ -13,6 +13,24 @@ N_PARAMS = 10  # 3 anisotropic scales and 5 bumps (the "identity"), a twist and 
 N_IDENTITY = 8
 
 
+def held_out_region(rng: np.random.Generator, dim: int, n_train: int, n_test: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """(n_train, dim) and (n_test, dim) parameters in [0, 1]: the test ones uniform in the ball of
+    ``radius`` about a centre drawn in [0.35, 0.65]^dim (a held-out subject or region), the training
+    ones uniform in the cube outside twice that radius."""
+    centre = rng.uniform(0.35, 0.65, dim)
+    test = []
+    while len(test) < n_test:
+        d = rng.standard_normal(dim)
+        d *= radius * rng.random() ** (1 / dim) / np.linalg.norm(d)
+        test.append(centre + d)
+    train = []
+    while len(train) < n_train:
+        cand = rng.uniform(0, 1, dim)
+        if np.linalg.norm(cand - centre) > 2 * radius:
+            train.append(cand)
+    return np.array(train), np.array(test)
+
+
 def fibonacci_sphere(n: int) -> np.ndarray:
     """(n, 3) nearly uniform points on the unit sphere (a Fibonacci lattice)."""
     i = np.arange(n) + 0.5
@@ -124,20 +142,10 @@ class SyntheticShapes(ShapeDataModule):
     def parameters(self) -> tuple[np.ndarray, np.ndarray]:
         """(n_train, 10) and (n_test, 10) parameters in [0, 1]; the test identities form the held-out subject."""
         rng = np.random.default_rng(self.seed)
-        centre = rng.uniform(0.35, 0.65, N_IDENTITY)
-        test_id = []
-        while len(test_id) < self.n_test:
-            d = rng.standard_normal(N_IDENTITY)
-            d *= self.test_radius * rng.random() ** (1 / N_IDENTITY) / np.linalg.norm(d)
-            test_id.append(centre + d)
-        train_id = []
-        while len(train_id) < self.n_train:
-            cand = rng.uniform(0, 1, N_IDENTITY)
-            if np.linalg.norm(cand - centre) > 2 * self.test_radius:
-                train_id.append(cand)
+        train_id, test_id = held_out_region(rng, N_IDENTITY, self.n_train, self.n_test, self.test_radius)
         expr = rng.uniform(0, 1, (self.n_train + self.n_test, N_PARAMS - N_IDENTITY))
-        train = np.hstack([np.array(train_id), expr[: self.n_train]])
-        test = np.hstack([np.array(test_id), expr[self.n_train :]])
+        train = np.hstack([train_id, expr[: self.n_train]])
+        test = np.hstack([test_id, expr[self.n_train :]])
         return train, test
 
     def _centers(self, rng: np.random.Generator) -> np.ndarray:

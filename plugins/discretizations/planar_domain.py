@@ -10,7 +10,7 @@ from scipy import sparse
 from hearshape import fem
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError, InvalidShapeError
-from hearshape.shapes import Contour, Mesh
+from hearshape.shapes import Contour, Mesh, polygon_area, triangle_areas_2d
 
 MAX_SPLITS = 8  # rounds of boundary midpoints before a contour whose edges Delaunay misses is refused
 
@@ -88,7 +88,7 @@ def fill(contour: Contour, density: float = 2.0) -> Mesh:
     if crossing is not None:
         raise InvalidShapeError(f"PlanarDomain: the contour crosses itself (segments {crossing[0]} and {crossing[1]}); "
                                 "it encloses no simple region")
-    enclosed = 0.5 * abs(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
+    enclosed = abs(polygon_area(p))
     if enclosed <= 1e-9 * seg.sum() ** 2:
         raise InvalidShapeError("PlanarDomain: the contour encloses no area (its points lie on a line)")
     h = float(density * seg.mean())
@@ -109,16 +109,13 @@ def fill(contour: Contour, density: float = 2.0) -> Mesh:
         pts = np.vstack([np.asarray(boundary), grid])
         tri = Delaunay(pts, qhull_options="Qbb Qc Qz Q12").simplices
         inside = polygon.contains_points(pts[tri].mean(axis=1))
-        a = pts[tri]
-        area = 0.5 * np.abs((a[:, 1, 0] - a[:, 0, 0]) * (a[:, 2, 1] - a[:, 0, 1]) - (a[:, 1, 1] - a[:, 0, 1]) * (a[:, 2, 0] - a[:, 0, 0]))
-        tri = tri[inside & (area > 1e-12 * h * h)]
+        area = triangle_areas_2d(pts[tri])
+        tri = tri[inside & (np.abs(area) > 1e-12 * h * h)]
         edges = {tuple(sorted(e)) for t in tri for e in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))}
         missing = [k for k in range(len(loop)) if tuple(sorted((loop[k], loop[(k + 1) % len(loop)]))) not in edges]
         if not missing:
             faces = np.asarray(tri, dtype=np.int64)
-            # counter-clockwise triangles
-            a = pts[faces]
-            flip = ((a[:, 1, 0] - a[:, 0, 0]) * (a[:, 2, 1] - a[:, 0, 1]) - (a[:, 1, 1] - a[:, 0, 1]) * (a[:, 2, 0] - a[:, 0, 0])) < 0
+            flip = triangle_areas_2d(pts[faces]) < 0  # counter-clockwise triangles
             faces[flip] = faces[flip][:, [0, 2, 1]]
             return Mesh(np.c_[pts, np.zeros(len(pts))], faces)
         for k in sorted(missing, reverse=True):  # split each missing boundary segment at its midpoint

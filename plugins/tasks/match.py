@@ -85,18 +85,21 @@ def spectral_descriptors(evals: np.ndarray, evecs: np.ndarray, n: int = 16) -> n
     return d / np.sqrt((d**2).mean(axis=0, keepdims=True)).clip(1e-12)
 
 
-def farthest_vertices(mesh, n: int) -> np.ndarray:
+def farthest_vertices(mesh, n: int, *, distances: bool = False):
     """``n`` vertices by geodesic farthest-point sampling (potpourri3d's heat method), from vertex 0:
-    the same mesh gives the same sample every run (pyfmaps' sampler starts at a random vertex)."""
+    the same mesh gives the same sample every run (pyfmaps' sampler starts at a random vertex).
+    With ``distances``, also the (n, V) geodesic distances from each of them."""
     import potpourri3d as pp3d
 
     solver = pp3d.MeshHeatMethodDistanceSolver(np.asarray(mesh.verts), np.asarray(mesh.faces))
     idx = [0]
-    d = solver.compute_distance(0)
+    fields = [solver.compute_distance(0)]
+    nearest = fields[0]
     for _ in range(min(n, len(mesh.verts)) - 1):
-        idx.append(int(d.argmax()))
-        d = np.minimum(d, solver.compute_distance(idx[-1]))
-    return np.asarray(idx)
+        idx.append(int(nearest.argmax()))
+        fields.append(solver.compute_distance(idx[-1]))
+        nearest = np.minimum(nearest, fields[-1])
+    return (np.asarray(idx), np.stack(fields)) if distances else np.asarray(idx)
 
 
 def orientation_operators(fm, k: int = 20, n_descriptors: int | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -339,7 +342,8 @@ class Match(Task):
 
         extra = "" if landmarks is None else f", {len(landmarks)} landmarks"
         return Result("Match", arrays={"p2p": p2p}, draw=draw, info={"method": method, "k_init": chosen, "k_final": k_final,
-                                                                 "k_select": selected_at},
+                                                                 "k_select": selected_at,
+                                                                 "align": self.align if method == "hearshape" else None},
                       message=f"{len(p2p)} vertices matched to {len(b.verts)} ({method}{extra})")
 
     @classmethod

@@ -67,20 +67,14 @@ def geodesic_parts(mesh, n: int) -> np.ndarray:
     """(V,) labels 0..n-1: each vertex in the part of its geodesically nearest of ``n`` farthest-point
     seeds (potpourri3d's heat method, from vertex 0, so the same mesh gives the same parts). For a
     template without labels of its own."""
-    import potpourri3d as pp3d
-
+    from hearshape.plugins.tasks.match import farthest_vertices
     from hearshape.task import check_positive
 
     n = check_positive("parts", n)
     if n > len(mesh.verts):
         raise InvalidOptionError(f"parts: at most one part per vertex, got {n} parts for a mesh of {len(mesh.verts)} vertices")
-    solver = pp3d.MeshHeatMethodDistanceSolver(np.asarray(mesh.verts), np.asarray(mesh.faces))
-    d = solver.compute_distance(0)
-    dist = [d]
-    for _ in range(n - 1):
-        d = solver.compute_distance(int(np.min(dist, axis=0).argmax()))
-        dist.append(d)
-    return np.argmin(dist, axis=0).astype(np.int64)
+    _, distances = farthest_vertices(mesh, n, distances=True)
+    return np.argmin(distances, axis=0).astype(np.int64)
 
 
 def transfer(labels: np.ndarray, source: np.ndarray, points: np.ndarray) -> np.ndarray:
