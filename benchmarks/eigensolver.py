@@ -8,7 +8,8 @@ repeated eigenvalues, whose copies a Lanczos run stopped early may not all have 
 LinearFEM and CubicFEM and n = 11, 21, 31 and 46 eigenpairs: how often the fast run alone
 (``hearshape.eigen.GUARD_FAST`` more pairs, tolerance ``TOL_FAST``) misses a copy against the careful
 settings (``GUARD`` more, full precision; a dense solve where D < 3000), whether every miss is flagged
-as a cluster (the signal for the careful second run), and the largest difference of what
+as a cluster (the signal for the careful second run), whether the mass diagonal gives the shape
+away as symmetric (the careful settings at once), and the largest difference of what
 ``smallest_eigenpairs`` returns, eigenvectors asked for or not. On the real meshes of ../shared/data:
 the closest pair of eigenvalues (how far they stay from the cluster threshold) and the shift-invert
 steps of each setting.
@@ -82,17 +83,33 @@ def careful_alone(L, M, n, sigma, vectors=False):
         eigen.FAST_FIRST = before
 
 
+def hidden_symmetry(L, M, n, sigma, vectors):
+    """``smallest_eigenpairs`` as if the mass diagonal did not give the symmetry away: the fast run,
+    then the careful one where it shows a cluster."""
+    from hearshape import eigen
+
+    looks = eigen._looks_symmetric
+    eigen._looks_symmetric = lambda M: False
+    try:
+        return eigen.smallest_eigenpairs(L, M, n, sigma=sigma, vectors=vectors)
+    finally:
+        eigen._looks_symmetric = looks
+
+
 def sweep() -> dict:
     import scipy.linalg
 
     from hearshape import eigen, fem
 
-    out = {"cases": 0, "missed": 0, "missed_unflagged": 0, "worst_miss": 0.0, "worst_result": 0.0, "results": 0}
+    out = {"cases": 0, "missed": 0, "missed_unflagged": 0, "worst_miss": 0.0, "worst_result": 0.0, "results": 0,
+           "problems": 0, "looked_symmetric": 0}
     for name, mesh in symmetric_shapes():
         for p in (1, 3):
             L, M, D = fem.assemble(mesh.verts, mesh.faces, p)
             sigma = -1e-3 / float(M.sum())
             print(f"  {name} P{p} (D = {D}) ...", file=sys.stderr, flush=True)
+            out["problems"] += 1
+            out["looked_symmetric"] += eigen._looks_symmetric(M)
             for n in (11, 21, 31, 46):
                 if D < 3000:
                     ref = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[0, n - 1])
@@ -109,6 +126,8 @@ def sweep() -> dict:
                     w, _ = eigen.smallest_eigenpairs(L, M, n, sigma=sigma, vectors=vectors)
                     out["results"] += 1
                     out["worst_result"] = max(out["worst_result"], float(np.max(np.abs(w[1:] / ref[1:] - 1))))
+                    w, _ = hidden_symmetry(L, M, n, sigma, vectors)
+                    out["worst_hidden"] = max(out.get("worst_hidden", 0.0), float(np.max(np.abs(w[1:] / ref[1:] - 1))))
     return out
 
 
@@ -134,6 +153,7 @@ def real_meshes() -> list[dict]:
             careful, _ = eigen._arpack(L, op, M, 31, sigma, v0, False, eigen.GUARD, 0.0)
             gaps = np.diff(w[1:]) / w[2:]
             rows.append({"mesh": rel, "order": p, "D": D, "closest": float(gaps.min()), "fast_steps": steps,
+                         "looks_symmetric": eigen._looks_symmetric(M),
                          "careful_steps": solve.calls, "clustered": eigen._clustered(w),
                          "difference": float(np.max(np.abs(w[1:31] / careful[1:31] - 1)))})
     return rows
@@ -152,19 +172,24 @@ def render(sw: dict, rows: list[dict], info: str) -> str:
         f"sphere; LinearFEM and CubicFEM; n = 11, 21, 31, 46 eigenpairs): the fast run alone "
         f"({eigen.GUARD_FAST} guard pairs, tolerance {eigen.TOL_FAST:g}) missed a copy of a repeated eigenvalue in "
         f"**{sw['missed']} of {sw['cases']}** solves (errors up to {sw['worst_miss']:.0%}, the next eigenvalue in "
-        f"the copy's place); **{sw['missed_unflagged']}** of those misses went unflagged. What "
-        f"`smallest_eigenpairs` returns (fast, then careful where clustered), with and without eigenvectors, "
-        f"differs from the careful settings or a dense solve by at most {sw['worst_result']:.0e} relative "
-        f"over all {sw['results']}.",
+        f"the copy's place); **{sw['missed_unflagged']}** of those misses went unflagged. The mass "
+        f"diagonal gives {sw['looked_symmetric']} of the {sw['problems']} problems away as symmetric (fewer than "
+        f"{eigen.SYMMETRIC_DISTINCT:.0%} of its values distinct), so they take the careful settings at once. What "
+        f"`smallest_eigenpairs` returns, with and without eigenvectors, differs from the careful settings or a "
+        f"dense solve by at most {sw['worst_result']:.0e} relative over all {sw['results']}; were the diagonal not "
+        f"to give the symmetry away (the fast run, then the careful one where it shows a cluster), by at most "
+        f"{sw['worst_hidden']:.0e}.",
         "",
-        "Real meshes, 31 eigenpairs: the closest two eigenvalues (relative; a cluster is "
-        f"{eigen.CLUSTER_RTOL:g}), the shift-invert steps of each setting, and the largest difference:",
+        "Real meshes, 31 eigenpairs: whether the mass diagonal looks symmetric, the closest two "
+        f"eigenvalues (relative; a cluster is {eigen.CLUSTER_RTOL:g}), the shift-invert steps of each setting, "
+        "and the largest difference:",
         "",
-        "| mesh | element | D | closest pair | cluster | steps, fast | steps, careful | difference |",
-        "|---|---|---|---|---|---|---|---|",
+        "| mesh | element | D | looks symmetric | closest pair | cluster | steps, fast | steps, careful | difference |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        lines.append(f"| {r['mesh']} | P{r['order']} | {r['D']} | {r['closest']:.1e} | {'yes' if r['clustered'] else 'no'} | "
+        lines.append(f"| {r['mesh']} | P{r['order']} | {r['D']} | {'yes' if r['looks_symmetric'] else 'no'} | "
+                     f"{r['closest']:.1e} | {'yes' if r['clustered'] else 'no'} | "
                      f"{r['fast_steps']} | {r['careful_steps']} | {r['difference']:.0e} |")
     lines.append(END)
     return "\n".join(lines)

@@ -40,10 +40,16 @@ DENSE_LIMIT = 600  # below this many degrees of freedom a dense solver is faster
 #   repeats, which only a symmetric shape has), again over the same factorization with GUARD more
 #   and full precision, the settings that find every copy on the icospheres, boxes, cylinders and
 #   tori of the tests. A shape without exact symmetry pays one fast run.
+# A problem whose mass-matrix diagonal takes fewer than SYMMETRIC_DISTINCT of its values distinct
+# (its nodes fall into orbits of a large symmetry group: 0.2% to 2.5% on those test shapes, 67% to
+# 100% on the real meshes, 18% and 30% on the tests' bumpy sphere with its two mirror planes, which
+# repeat no eigenvalue) takes the careful settings at once: it would need them anyway. This only
+# saves the fast run; the cluster check is what keeps the answer right.
 GUARD = 10
 GUARD_FAST = 4
 TOL_FAST = 1e-8
 CLUSTER_RTOL = 1e-6
+SYMMETRIC_DISTINCT = 0.1
 FAST_FIRST = True  # False: every sparse solve takes the careful settings at once (benchmarks time both)
 
 # Lanczos vectors ARPACK keeps beyond the m wanted (its default keeps m + 1 more). Its basis is the
@@ -217,7 +223,8 @@ def smallest_eigenpairs(
     evals : (n,) float64 ascending
     evecs : (D, n) float64 M-orthonormal, or None
         On the sparse path ARPACK is asked for :data:`GUARD_FAST` more pairs, then, where those hold
-        an exact repeat, for :data:`GUARD` more at full precision; the extra ones are dropped here.
+        an exact repeat, for :data:`GUARD` more at full precision (at once where the mass matrix
+        looks symmetric, :func:`_looks_symmetric`); the extra ones are dropped here.
     """
     D = L.shape[0]
     if n > D:
@@ -232,7 +239,7 @@ def smallest_eigenpairs(
     op = splinalg.LinearOperator((D, D), matvec=solve, dtype=np.float64)
     mass = splinalg.LinearOperator((D, D), matvec=M.dot, dtype=np.float64)  # lean: ARPACK calls it ~3x per step
     v0 = np.random.default_rng(0).standard_normal(D)  # fixed: the same answer on every run
-    if FAST_FIRST:
+    if FAST_FIRST and not _looks_symmetric(M):
         w, U = _arpack(L, op, mass, n, sigma, v0, vectors, GUARD_FAST, 0.0 if vectors else TOL_FAST)
         if not _clustered(w):
             return w[:n], (None if U is None else U[:, :n])
@@ -254,6 +261,13 @@ def _arpack(L, op, mass, n: int, sigma: float, v0: np.ndarray, vectors: bool, gu
     w, U = result
     order = np.argsort(w)
     return w[order], U[:, order]
+
+
+def _looks_symmetric(M: sparse.csr_array) -> bool:
+    """Whether the mass matrix's diagonal repeats as a symmetric mesh's does (fewer than
+    :data:`SYMMETRIC_DISTINCT` of its values distinct, to 10 digits): a shape with exact repeats."""
+    d = M.diagonal()
+    return np.unique(np.round(d / np.abs(d).max(), 10)).size < SYMMETRIC_DISTINCT * len(d)
 
 
 def _clustered(w: np.ndarray) -> bool:

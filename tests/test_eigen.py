@@ -112,10 +112,11 @@ def _runs(monkeypatch) -> list[tuple[int, float]]:
     return runs
 
 
-def test_a_symmetric_shape_takes_the_careful_second_run_and_no_copy_is_lost(monkeypatch):
+def test_a_symmetric_shape_takes_the_careful_settings_and_no_copy_is_lost(monkeypatch):
     """icosphere(3), LinearFEM, k = 30: the fast run alone comes back with copies of repeated
-    eigenvalues missing (errors of 50% where the next eigenvalue took their place); its repeats send
-    the solve through the careful settings, which find them all."""
+    eigenvalues missing (errors of 50% where the next eigenvalue took their place). Its mass
+    matrix's diagonal repeats, so it takes the careful settings at once; and were that not seen,
+    the fast run's repeats would send it through them second. Both find every copy."""
     L, M = REGISTRY.create("discretization", "LinearFEM").assemble(icosphere(3))
     dense = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[0, 30])
     sigma = -1e-3 / float(M.sum())
@@ -124,11 +125,27 @@ def test_a_symmetric_shape_takes_the_careful_second_run_and_no_copy_is_lost(monk
     v0 = np.random.default_rng(0).standard_normal(D)
     fast, _ = eigen._arpack(L, op, M, 31, sigma, v0, False, eigen.GUARD_FAST, eigen.TOL_FAST)  # the fast run alone
     fast = fast[:31]
-    assert np.max(np.abs(fast[1:] / dense[1:] - 1)) > 1e-3, "the fast run found every copy: this test no longer tests the fallback"
+    assert np.max(np.abs(fast[1:] / dense[1:] - 1)) > 1e-3, "the fast run found every copy: this test no longer tests the careful settings"
+    assert eigen._looks_symmetric(M)
     runs = _runs(monkeypatch)
     w, _ = eigen.smallest_eigenpairs(L, M, 31, sigma=sigma)
-    assert runs == [(eigen.GUARD_FAST, eigen.TOL_FAST), (eigen.GUARD, 0.0)]
+    assert runs == [(eigen.GUARD, 0.0)]
     np.testing.assert_allclose(w[1:], dense[1:], rtol=1e-9)
+    monkeypatch.setattr(eigen, "_looks_symmetric", lambda M: False)  # a symmetric shape the diagonal does not give away
+    w, _ = eigen.smallest_eigenpairs(L, M, 31, sigma=sigma)
+    assert runs[1:] == [(eigen.GUARD_FAST, eigen.TOL_FAST), (eigen.GUARD, 0.0)]
+    np.testing.assert_allclose(w[1:], dense[1:], rtol=1e-9)
+
+
+def test_symmetric_meshes_are_told_from_others_by_their_mass_diagonal(cubic):
+    import trimesh
+
+    for mesh in (icosphere(2), Mesh(np.asarray(trimesh.creation.box().subdivide().subdivide().vertices),
+                                    np.asarray(trimesh.creation.box().subdivide().subdivide().faces))):
+        for order in (1, 3):
+            assert eigen._looks_symmetric(fem.assemble(mesh.verts, mesh.faces, order)[1])
+    mesh, _, _, M = cubic  # the bumpy sphere: no symmetry
+    assert not eigen._looks_symmetric(M) and not eigen._looks_symmetric(fem.assemble(mesh.verts, mesh.faces, 1)[1])
 
 
 @pytest.mark.parametrize("vectors", [False, True])
