@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from spectra import DATA, machine, write_section  # noqa: E402
+from spectra import DATA, careful, machine, write_section  # noqa: E402
 
 BEGIN, END = "<!-- eigensolver:begin -->", "<!-- eigensolver:end -->"
 REAL = ["coma/pose.mat", "faust/tr_reg_000.off", "animals/cat-00.off", "animals/lion-00.off", "smal/horse.off",
@@ -76,11 +76,8 @@ def fast_alone(L, M, n, sigma):
 def careful_alone(L, M, n, sigma, vectors=False):
     from hearshape import eigen
 
-    before, eigen.FAST_FIRST = eigen.FAST_FIRST, False
-    try:
+    with careful():
         return eigen.smallest_eigenpairs(L, M, n, sigma=sigma, vectors=vectors)
-    finally:
-        eigen.FAST_FIRST = before
 
 
 def hidden_symmetry(L, M, n, sigma, vectors):

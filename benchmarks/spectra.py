@@ -21,6 +21,7 @@ Times are medians of ``--repeats`` runs (the slow scipy default at 40962 vertice
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -98,18 +99,16 @@ def shapes(quick: bool):
     return out
 
 
-class careful:
+@contextlib.contextmanager
+def careful():
     """The eigensolver's careful settings alone within the block (``hearshape.eigen.FAST_FIRST = False``)."""
+    from hearshape import eigen
 
-    def __enter__(self):
-        from hearshape import eigen
-
-        self.before, eigen.FAST_FIRST = eigen.FAST_FIRST, False
-
-    def __exit__(self, *exc):
-        from hearshape import eigen
-
-        eigen.FAST_FIRST = self.before
+    before, eigen.FAST_FIRST = eigen.FAST_FIRST, False
+    try:
+        yield
+    finally:
+        eigen.FAST_FIRST = before
 
 
 def speed_rows(repeats: int, quick: bool) -> list[dict]:
