@@ -59,8 +59,9 @@ class Counter:
         return self.solve(x)
 
 
-def fast_alone(L, M, n, sigma):
-    """The fast run by itself (no second run), and its shift-invert steps."""
+def one_run(L, M, n, sigma, guard, tol):
+    """One ARPACK run of the sparse path by itself (no second run): its eigenvalues and its
+    shift-invert steps."""
     from scipy.sparse import linalg as splinalg
 
     from hearshape import eigen
@@ -69,8 +70,15 @@ def fast_alone(L, M, n, sigma):
     count = Counter(eigen._shift_invert_solver(L, M, sigma, "auto"))
     op = splinalg.LinearOperator((D, D), matvec=count, dtype=np.float64)
     v0 = np.random.default_rng(0).standard_normal(D)
-    w, _ = eigen._arpack(L, op, M, n, sigma, v0, False, eigen.GUARD_FAST, eigen.TOL_FAST)
+    w, _ = eigen._arpack(L, op, M, n, sigma, v0, False, guard, tol)
     return w, count.calls
+
+
+def fast_alone(L, M, n, sigma):
+    """The fast run by itself, and its shift-invert steps."""
+    from hearshape import eigen
+
+    return one_run(L, M, n, sigma, eigen.GUARD_FAST, eigen.TOL_FAST)
 
 
 def careful_alone(L, M, n, sigma, vectors=False):
@@ -142,16 +150,11 @@ def real_meshes() -> list[dict]:
             sigma = -1e-3 / float(M.sum())
             print(f"  {rel} P{p} ...", file=sys.stderr, flush=True)
             w, steps = fast_alone(L, M, 31, sigma)
-            solve = Counter(eigen._shift_invert_solver(L, M, sigma, "auto"))
-            from scipy.sparse import linalg as splinalg
-
-            op = splinalg.LinearOperator((D, D), matvec=solve, dtype=np.float64)
-            v0 = np.random.default_rng(0).standard_normal(D)
-            careful, _ = eigen._arpack(L, op, M, 31, sigma, v0, False, eigen.GUARD, 0.0)
+            careful, careful_steps = one_run(L, M, 31, sigma, eigen.GUARD, 0.0)
             gaps = np.diff(w[1:]) / w[2:]
             rows.append({"mesh": rel, "order": p, "D": D, "closest": float(gaps.min()), "fast_steps": steps,
                          "looks_symmetric": eigen._looks_symmetric(M),
-                         "careful_steps": solve.calls, "clustered": eigen._clustered(w),
+                         "careful_steps": careful_steps, "clustered": eigen._clustered(w),
                          "difference": float(np.max(np.abs(w[1:31] / careful[1:31] - 1)))})
     return rows
 

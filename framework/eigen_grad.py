@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from hearshape import eigen, fem
+from hearshape.errors import InvalidOptionError
 
 __all__ = ["FEMEigenvalues", "fem_eigenvalues", "fem_eigenvalue_jacobian"]
 
@@ -32,11 +33,9 @@ def _cell_geometry(x: torch.Tensor, cells: torch.Tensor) -> tuple[torch.Tensor, 
 
 def _eigenpairs(x: np.ndarray, faces: np.ndarray, order: int, k: int, lumped: bool):
     """Eigenvalues (k,) and M-orthonormal eigenvectors (D, k) of the FEM Laplacian, and the dof table."""
-    from scipy import sparse
-
     L, M, _ = fem.assemble(x, faces, order)
     if lumped:
-        M = sparse.diags_array(np.asarray(M.sum(axis=1)).ravel(), format="csr")
+        M = fem.lumped(M)
     pairs = eigen.laplace_eigenpairs(
         L, M, k, vectors=True, what=f"the order-{order} FEM Laplacian", where=f"on this mesh of {len(x)} vertices"
     )
@@ -91,9 +90,9 @@ def fem_eigenvalues(verts: torch.Tensor, faces, order: int = 3, k: int = 30, mas
 def _lumped(mass: str, order: int) -> bool:
     """``mass`` checked: ``consistent``, or ``lumped`` with linear elements."""
     if mass not in ("consistent", "lumped"):
-        raise ValueError(f"mass should be 'consistent' or 'lumped', got {mass!r}")
+        raise InvalidOptionError(f"mass should be 'consistent' or 'lumped', got {mass!r}")
     if mass == "lumped" and int(order) != 1:
-        raise ValueError(f"lumped mass is defined here for linear elements only, got order {order}")
+        raise InvalidOptionError(f"lumped mass is defined here for linear elements only (order 1), got order {order}")
     return mass == "lumped"
 
 

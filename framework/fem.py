@@ -24,7 +24,7 @@ from math import factorial
 import numpy as np
 from scipy import sparse
 
-__all__ = ["Pattern", "assemble", "clear_patterns", "dof_map", "element_matrices", "pattern", "reference_matrices"]
+__all__ = ["Pattern", "assemble", "clear_patterns", "dof_map", "element_matrices", "lumped", "pattern", "reference_matrices"]
 
 Poly = dict  # exponent tuple -> Fraction
 
@@ -246,6 +246,12 @@ def element_matrices(points: np.ndarray, cells: np.ndarray, p: int) -> tuple[np.
     Ke = np.einsum("cab,abij->cij", Ginv * vol[:, None, None], stiff_ref)  # (C, nloc, nloc)
     Me = vol[:, None, None] * mass_ref  # (C, nloc, nloc)
     return Ke, Me
+
+
+def lumped(M: sparse.sparray) -> sparse.csr_array:
+    """The lumped mass matrix: the row sums of ``M`` on the diagonal (for linear elements, a third of
+    the adjacent triangles' area at each vertex)."""
+    return sparse.diags_array(np.asarray(M.sum(axis=1)).ravel(), format="csr")
 
 
 def assemble(points: np.ndarray, cells: np.ndarray, p: int) -> tuple[sparse.csr_array, sparse.csr_array, int]:

@@ -46,7 +46,7 @@ class LinearFEM(Discretization):
         )
         L, M, _ = fem.assemble(shape.verts, shape.faces, 1)
         if self.mass == "lumped":
-            M = sparse.diags_array(np.asarray(M.sum(axis=1)).ravel(), format="csr")
+            M = fem.lumped(M)
         if self.nonmanifold == "tufted":
             L = _tufted_stiffness(shape)
         return L, M

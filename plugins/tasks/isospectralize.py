@@ -235,16 +235,18 @@ class Isospectralize(Task):
 
     def _nearest(self, disc: str, mass: str, target, candidates: list):
         """The index of the candidate (a training shape) nearest the target in eigenvalues, weighted by 1/i."""
+        import sys
+
         from hearshape.shapes import Mesh
-        from hearshape.spectrum import spectrum
+        from hearshape.spectrum import spectra
 
         if not candidates or not all(isinstance(m, Mesh) for m in candidates):
             raise InvalidShapeError("isospectralize starts from meshes: give a mesh or a non-empty list of meshes as the initial shapes")
         k = self.stages[-1]
         lam_t = self._target(disc, target, mass)[:k]
-        lams = np.stack([spectrum(m, _discretization(disc, mass), k=k).eigenvalues for m in candidates])
-        w = 1.0 / np.arange(1, k + 1)
-        return int((w * ((lams - lam_t) / lam_t) ** 2).sum(1).argmin())
+        found = spectra(candidates, _discretization(disc, mass), k=k, cache=False, progress=sys.stderr.isatty())
+        lams = np.stack([s.eigenvalues for s in found])
+        return int((_weights(k) * ((lams - lam_t) / lam_t) ** 2).sum(1).argmin())
 
     def _deform(self, disc: str, mass: str, target, init, stages=None, steps=None):
         """Deform ``init`` by the recipe and its solver; the output mesh and ``info``."""
@@ -407,7 +409,7 @@ def _levenberg_marquardt(x0, faces, closed, order, mass, lam_t, stages, steps, w
     def evaluate(d, k):
         """The residuals r (k [+1]), their Jacobian B (k [+1], V, 3) and the objective at x0 + d."""
         lam, J = fem_eigenvalue_jacobian(x0 + d, faces, order, k, mass=mass)
-        sw = np.sqrt(1.0 / np.arange(1, k + 1) / (1.0 / np.arange(1, k + 1)).sum())
+        sw = np.sqrt(_weights(k))
         r, B = sw * (lam - lam_t[:k]) / lam_t[:k], (sw / lam_t[:k])[:, None, None] * J
         spectral = float(r @ r)
         if use_volume:
@@ -430,7 +432,7 @@ def _levenberg_marquardt(x0, faces, closed, order, mass, lam_t, stages, steps, w
             g = np.einsum("kvc,k->vc", B, r) + Q @ d
             # Woodbury: (A + B^T B)^-1 g = A^-1 g - A^-1 B^T (I + B A^-1 B^T)^-1 B A^-1 g
             Ai_g = A.solve(g)
-            Ai_Bt = np.stack([A.solve(b) for b in B])
+            Ai_Bt = A.solve(B.transpose(1, 0, 2).reshape(V, -1)).reshape(V, len(B), 3).transpose(1, 0, 2)  # one solve, every row
             S = np.eye(len(B)) + np.einsum("kvc,lvc->kl", B, Ai_Bt)
             delta = -(Ai_g - np.einsum("kvc,k->vc", Ai_Bt, np.linalg.solve(S, np.einsum("kvc,vc->k", B, Ai_g))))
             step = np.abs(delta).max()
@@ -529,12 +531,17 @@ def _vertex_areas(x, faces):
     return torch.zeros(len(x), dtype=x.dtype).index_add_(0, cells.reshape(-1), (area / 3).repeat_interleave(3))
 
 
+def _weights(k: int) -> np.ndarray:
+    """hearshape's weight of the i-th eigenvalue's squared relative error: 1/i, summing to 1, (k,)."""
+    w = 1.0 / np.arange(1, k + 1)
+    return w / w.sum()
+
+
 def _spectral_loss(lam, target):
-    """The squared relative errors of the first k eigenvalues, weighted by 1/i (summing to 1)."""
+    """The squared relative errors of the first k eigenvalues, weighted by :func:`_weights`."""
     import torch
 
-    weight = 1.0 / torch.arange(1, len(target) + 1, dtype=torch.float64)
-    return (weight / weight.sum() * ((lam - target) / target) ** 2).sum()
+    return (torch.as_tensor(_weights(len(target))) * ((lam - target) / target) ** 2).sum()
 
 
 def _graph_laplacian(faces: np.ndarray, n: int, torch_sparse: bool = True):
