@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 	  else echo "open3d needs libusb-1.0: run 'sudo apt-get install -y libusb-1.0-0', then make again"; exit 1; fi; fi
 	@echo "installing hearshape and its dependencies into $(VENV) (about a minute on a fresh machine)"
 	# torch==2.13.0 stands in the same command as everything that depends on it: the CPU build
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt torch==2.13.0 -e ".[dev]"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt torch==2.13.0 -e ".[dev,cvxopt]"
 	@touch $@
 
 install: $(STAMP)

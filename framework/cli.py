@@ -57,7 +57,7 @@ def _spectrum_parser() -> ArgumentParser:
     p.add_argument("--force", type=Optional[Literal[FORCE]], default=None, help="read every file as this shape type")
     p.add_argument("--cache", type=bool, default=True, help="reuse spectra cached in $HEARSHAPE_CACHE_DIR")
     p.add_argument(
-        "--factorization", type=Literal["auto", "cholespy", "cholmod", "superlu"], default="auto",
+        "--factorization", type=Literal["auto", "cvxopt", "cholespy", "cholmod", "superlu"], default="auto",
         help="sparse factorization of the eigensolver",
     )
     return p

@@ -5,9 +5,16 @@
 with it. ARPACK's shift-invert mode then finds the eigenvalues nearest ``sigma``, the smallest ones,
 from a fixed start vector, so results repeat exactly run to run.
 
-Factorizations, fastest first as measured in docs/benchmarks.md: ``"cholespy"`` (CHOLMOD bundled in
-a wheel), ``"cholmod"`` (scikit-sparse over the system's SuiteSparse), ``"superlu"`` (scipy,
-always present). ``"auto"`` takes the first one importable. Small problems are solved densely.
+Factorizations, fastest first as measured in docs/benchmarks.md: ``"cvxopt"`` (CHOLMOD's supernodal
+Cholesky over OpenBLAS, in cvxopt's wheel: the optional extra ``hearshape[cvxopt]``, GPL-3),
+``"cholespy"`` (CHOLMOD bundled in a wheel, a dependency), ``"cholmod"`` (scikit-sparse over the
+system's SuiteSparse), ``"superlu"`` (scipy, always present). ``"auto"`` takes the first one
+importable. Small problems are solved densely.
+
+Where the factorization gives its triangular halves (cvxopt's: ``A = R^T R``), ARPACK runs on the
+standard symmetric problem ``R^-T M R^-1 v = v / (lam - sigma)`` instead of the generalized one:
+the same Krylov spaces, so the same steps and eigenvalues to rounding, with one product with ``M``
+a step instead of about three and no ``M``-inner products.
 
 :func:`laplace_eigenpairs` is the one recipe every spectrum in hearshape goes through: ``k + 1``
 eigenpairs at a shift scaled by the shape's measure, exactly one zero eigenvalue, that one dropped.
@@ -25,7 +32,7 @@ from scipy.sparse import linalg as splinalg
 
 from hearshape.errors import InvalidOptionError, SpectrumError
 
-__all__ = ["FACTORIZATIONS", "Eigenpairs", "available_factorizations", "laplace_eigenpairs", "smallest_eigenpairs"]
+__all__ = ["FACTORIZATIONS", "Eigenpairs", "Factor", "available_factorizations", "laplace_eigenpairs", "smallest_eigenpairs"]
 
 ZERO_RTOL = 1e-8  # an eigenvalue below this fraction of the largest one computed counts as zero
 DENSE_LIMIT = 600  # below this many degrees of freedom a dense solver is faster and exact
@@ -63,7 +70,59 @@ BIG_BASIS = 64 * 2**20
 Solve = Callable[[np.ndarray], np.ndarray]
 
 
-def _cholespy(A: sparse.csr_array) -> Solve:
+class Factor:
+    """An exact solver of ``A x = b`` (call it with ``b``, (D,) or (D, r)) and, where the factorization
+    gives them, the solves with its triangular halves ``A = R^T R``: ``rinv(y) = R^-1 y`` and
+    ``rinv_t(z) = R^-T z``, else None."""
+
+    def __init__(self, solve: Solve, rinv: Solve | None = None, rinv_t: Solve | None = None):
+        self.solve, self.rinv, self.rinv_t = solve, rinv, rinv_t
+
+    def __call__(self, b: np.ndarray) -> np.ndarray:
+        return self.solve(b)
+
+    @property
+    def split(self) -> bool:
+        """Whether the triangular halves are there (the standard-form eigenproblem can run)."""
+        return self.rinv is not None
+
+
+def _cvxopt(A: sparse.csr_array) -> Factor:
+    import cvxopt
+    from cvxopt import cholmod
+
+    C = sparse.tril(A, format="coo")
+    X = cvxopt.spmatrix(cvxopt.matrix(C.data), cvxopt.matrix(C.row.astype(np.int64)), cvxopt.matrix(C.col.astype(np.int64)), A.shape)
+    del C
+    # supernodal LL^T (P A P^T = L L^T, D = I), whatever a caller set globally: the halves below need it
+    saved = dict(cholmod.options)
+    cholmod.options.clear()
+    cholmod.options["supernodal"] = 2
+    try:
+        F = cholmod.symbolic(X, uplo="L")
+        cholmod.numeric(X, F)
+    except ArithmeticError as exc:
+        raise SpectrumError(f"the shifted operator is not positive definite (CHOLMOD stopped at column {exc.args[0]})") from None
+    finally:
+        cholmod.options.clear()
+        cholmod.options.update(saved)
+    del X
+
+    def systems(*codes: int) -> Solve:
+        def run(b: np.ndarray) -> np.ndarray:
+            B = cvxopt.matrix(np.asarray(b, dtype=np.float64))
+            for code in codes:
+                cholmod.solve(F, B, sys=code)
+            return np.asarray(B).reshape(b.shape)
+
+        return run
+
+    # with R = L^T P: R^-1 y solves L^T x' = y (sys 5), then x = P^T x' (sys 8: P X = B);
+    # R^-T z: z' = P z (sys 7: P^T X = B), then L x = z' (sys 4)
+    return Factor(systems(0), systems(5, 8), systems(7, 4))
+
+
+def _cholespy(A: sparse.csr_array) -> Factor:
     from cholespy import CholeskySolverD, MatrixType
 
     # Handed over as CSR, never as CSC: cholespy takes a CSC input's buffers as its own, sorts them in
@@ -79,30 +138,31 @@ def _cholespy(A: sparse.csr_array) -> Solve:
         solver.solve(b, x)
         return x
 
-    return solve
+    return Factor(solve)
 
 
-def _cholmod(A: sparse.csr_array) -> Solve:
+def _cholmod(A: sparse.csr_array) -> Factor:
     from sksparse.cholmod import cholesky
 
-    return cholesky(sparse.csc_matrix(A))
+    return Factor(cholesky(sparse.csc_matrix(A)))
 
 
-def _superlu(A: sparse.csr_array) -> Solve:
+def _superlu(A: sparse.csr_array) -> Factor:
     # a symmetric ordering and no pivoting: what a Cholesky-like LU of an SPD matrix wants
     lu = splinalg.splu(
         sparse.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
     )
-    return lu.solve
+    return Factor(lu.solve)
 
 
-FACTORIZATIONS: dict[str, Callable[[sparse.csr_array], Solve]] = {
+FACTORIZATIONS: dict[str, Callable[[sparse.csr_array], Factor]] = {
+    "cvxopt": _cvxopt,
     "cholespy": _cholespy,
     "cholmod": _cholmod,
     "superlu": _superlu,
 }
 
-_MODULES = {"cholespy": "cholespy", "cholmod": "sksparse.cholmod", "superlu": "scipy.sparse.linalg"}
+_MODULES = {"cvxopt": "cvxopt.cholmod", "cholespy": "cholespy", "cholmod": "sksparse.cholmod", "superlu": "scipy.sparse.linalg"}
 
 
 def available_factorizations() -> list[str]:
@@ -120,7 +180,7 @@ def available_factorizations() -> list[str]:
     return out
 
 
-def _factorize(A: sparse.csr_array, factorization: str) -> Solve:
+def _factorize(A: sparse.csr_array, factorization: str) -> Factor:
     if factorization == "auto":
         factorization = available_factorizations()[0]
     if factorization not in FACTORIZATIONS:
@@ -139,8 +199,9 @@ def _factorize(A: sparse.csr_array, factorization: str) -> Solve:
 def _condense(A: sparse.csr_array) -> tuple | None:
     """The elimination of the degrees of freedom coupled to nothing but a clique, when it pays.
 
-    Degrees of freedom with the fewest couplings that are coupled to no other such one (the interior
-    node of each P3 triangle) have a diagonal block of their own; when eliminating them adds no fill
+    An independent set of the degrees of freedom with the fewest couplings (the interior node of each
+    P3 triangle; on a boundary, where the nodes of a boundary edge have as few, each one coupled to
+    no candidate of lower index) has a diagonal block of its own; when eliminating it adds no fill
     (their neighbours are already coupled to each other) the Schur complement
     ``S = A_oo - A_ob diag(A_bb)^-1 A_bo`` is as sparse as ``A_oo`` and smaller than ``A``, so it
     factorizes and solves faster, exactly. Returns ``(b, o, d, A_ob, S)`` (the eliminated and kept
@@ -150,9 +211,9 @@ def _condense(A: sparse.csr_array) -> tuple | None:
     D = A.shape[0]
     degree = np.diff(A.indptr)
     b = np.flatnonzero(degree == degree.min())
-    Acc = A[b][:, b]
-    isolated = np.diff(Acc.indptr) == 1  # coupled to no other candidate: an independent set
-    b, d = b[isolated], Acc.diagonal()[isolated]
+    Acc = A[b][:, b]  # the candidates' couplings among themselves, the diagonal included
+    first = np.minimum.reduceat(Acc.indices, Acc.indptr[:-1]) == np.arange(len(b))  # an independent set
+    b, d = b[first], Acc.diagonal()[first]
     del Acc
     if len(b) < 0.1 * D:
         return None
@@ -168,15 +229,15 @@ def _condense(A: sparse.csr_array) -> tuple | None:
     return b, o, d, Aob, S
 
 
-def _shift_invert_solver(L: sparse.csr_array, M: sparse.csr_array, sigma: float, factorization: str) -> Solve:
-    """An exact solver of ``A = L - sigma M``, condensed (:func:`_condense`) where that pays. ``A``
-    and the Schur complement live only here: each is released once what follows it is built, before
-    the eigensolver's vectors are."""
+def _shift_invert_solver(L: sparse.csr_array, M: sparse.csr_array, sigma: float, factorization: str) -> Factor:
+    """An exact solver of ``A = L - sigma M``, condensed (:func:`_condense`) where that pays, with
+    the triangular halves of ``A`` where the factorization gives them. ``A`` and the Schur
+    complement live only here: each is released once what follows it is built, before the
+    eigensolver's vectors are."""
     if L.nnz == M.nnz and np.array_equal(L.indptr, M.indptr) and np.array_equal(L.indices, M.indices):  # one pattern (hearshape.fem)
         A = sparse.csr_array((L.data - sigma * M.data, L.indices, L.indptr), shape=L.shape)
     else:
         A = (L - sigma * M).tocsr()
-    D = A.shape[0]
     parts = _condense(A)
     if parts is None:
         return _factorize(A, factorization)
@@ -187,15 +248,37 @@ def _shift_invert_solver(L: sparse.csr_array, M: sparse.csr_array, sigma: float,
     del S
     Abo = Aob.T
 
+    def col(v: np.ndarray, like: np.ndarray) -> np.ndarray:  # a per-dof scale, for (D,) or (D, r)
+        return v.reshape((-1,) + (1,) * (like.ndim - 1))
+
     def solve(r: np.ndarray) -> np.ndarray:
-        y = r[b] / d
-        x = np.empty(D)
+        y = r[b] / col(d, r)
+        x = np.empty(r.shape)
         xo = solve_S(r[o] - Aob @ y)
         x[o] = xo
-        x[b] = y - (Abo @ xo) / d
+        x[b] = y - (Abo @ xo) / col(d, r)
         return x
 
-    return solve
+    if not solve_S.split:
+        return Factor(solve)
+    # A = R^T R with R = [[D^1/2, D^-1/2 A_bo], [0, R_S]] (rows b, o) and S = R_S^T R_S
+    root = np.sqrt(d)
+
+    def rinv(y: np.ndarray) -> np.ndarray:
+        x = np.empty(y.shape)
+        xo = solve_S.rinv(y[o])
+        x[o] = xo
+        x[b] = y[b] / col(root, y) - (Abo @ xo) / col(d, y)
+        return x
+
+    def rinv_t(z: np.ndarray) -> np.ndarray:
+        w = np.empty(z.shape)
+        wb = z[b] / col(root, z)
+        w[b] = wb
+        w[o] = solve_S.rinv_t(z[o] - Aob @ (wb / col(root, z)))
+        return w
+
+    return Factor(solve, rinv, rinv_t)
 
 
 def smallest_eigenpairs(
@@ -216,7 +299,7 @@ def smallest_eigenpairs(
     n : how many eigenpairs, ``n < D``
     sigma : negative shift, small against the smallest non-zero eigenvalue
     vectors : also return the eigenvectors
-    factorization : ``"auto"``, ``"cholespy"``, ``"cholmod"`` or ``"superlu"``
+    factorization : ``"auto"``, ``"cvxopt"``, ``"cholespy"``, ``"cholmod"`` or ``"superlu"``
 
     Returns
     -------
@@ -235,32 +318,40 @@ def smallest_eigenpairs(
         w, U = scipy.linalg.eigh(L.toarray(), M.toarray(), subset_by_index=[0, n - 1])
         return w, (U if vectors else None)
     L, M = sparse.csr_array(L), sparse.csr_array(M)
-    solve = _shift_invert_solver(L, M, sigma, factorization)
-    op = splinalg.LinearOperator((D, D), matvec=solve, dtype=np.float64)
-    mass = splinalg.LinearOperator((D, D), matvec=M.dot, dtype=np.float64)  # lean: ARPACK calls it ~3x per step
+    factor = _shift_invert_solver(L, M, sigma, factorization)
     v0 = np.random.default_rng(0).standard_normal(D)  # fixed: the same answer on every run
     if FAST_FIRST and not _looks_symmetric(M):
-        w, U = _arpack(L, op, mass, n, sigma, v0, vectors, GUARD_FAST, 0.0 if vectors else TOL_FAST)
+        w, U = _arpack(L, M, factor, n, sigma, v0, vectors, GUARD_FAST, 0.0 if vectors else TOL_FAST)
         if not _clustered(w):
             return w[:n], (None if U is None else U[:, :n])
         del U
-    w, U = _arpack(L, op, mass, n, sigma, v0, vectors, GUARD, 0.0)
+    w, U = _arpack(L, M, factor, n, sigma, v0, vectors, GUARD, 0.0)
     return w[:n], (None if U is None else U[:, :n])
 
 
-def _arpack(L, op, mass, n: int, sigma: float, v0: np.ndarray, vectors: bool, guard: int, tol: float):
-    """``n + guard`` eigenpairs nearest ``sigma`` from ARPACK's shift-invert mode, ascending."""
+def _arpack(L, M, factor: Factor, n: int, sigma: float, v0: np.ndarray, vectors: bool, guard: int, tol: float):
+    """``n + guard`` eigenpairs nearest ``sigma`` from ARPACK, ascending: on the standard problem
+    ``R^-T M R^-1`` where ``factor`` is split, else in its generalized shift-invert mode. Both see
+    the eigenvalues ``1 / (lam - sigma)``, so ``tol`` means the same in both."""
     D = L.shape[0]
     m = min(n + guard, D - 2)
     ncv = None  # ARPACK's default, 2m + 1, where its basis is small
     if D * (2 * m + 1) * 8 > BIG_BASIS:
         ncv = min(m + max(LANCZOS_EXTRA, m // 2), D - 1)
-    result = splinalg.eigsh(L, m, mass, sigma=sigma, OPinv=op, v0=v0, ncv=ncv, tol=tol, return_eigenvectors=vectors)
-    if not vectors:
-        return np.sort(result), None
-    w, U = result
+    if factor.split:
+        op = splinalg.LinearOperator((D, D), matvec=lambda v: factor.rinv_t(M @ factor.rinv(v)), dtype=np.float64)
+        result = splinalg.eigsh(op, m, which="LA", v0=v0, ncv=ncv, tol=tol, return_eigenvectors=vectors)
+        mu, V = result if vectors else (result, None)
+        w = sigma + 1.0 / mu
+        # u = R^-1 v is L u = lam M u's eigenvector with u^T A u = 1, so u^T M u = 1 / (lam - sigma) = mu
+        U = None if V is None else factor.rinv(V) / np.sqrt(mu)
+    else:
+        op = splinalg.LinearOperator((D, D), matvec=factor, dtype=np.float64)
+        mass = splinalg.LinearOperator((D, D), matvec=M.dot, dtype=np.float64)  # lean: ARPACK calls it ~3x per step
+        result = splinalg.eigsh(L, m, mass, sigma=sigma, OPinv=op, v0=v0, ncv=ncv, tol=tol, return_eigenvectors=vectors)
+        w, U = result if vectors else (result, None)
     order = np.argsort(w)
-    return w[order], U[:, order]
+    return w[order], (None if U is None else U[:, order])
 
 
 def _looks_symmetric(M: sparse.csr_array) -> bool:

@@ -116,10 +116,12 @@ def _contractions(U: np.ndarray, dofs: np.ndarray, w: np.ndarray, order: int, lu
     mass_ref, stiff_ref = _reference(order, lumped)
     n_cells, nloc = dofs.shape
     k = len(w)
-    ut = U[dofs].transpose(0, 2, 1).reshape(n_cells * k, nloc)  # each cell's local values of each eigenvector
-    S = ((ut @ stiff_ref.transpose(2, 0, 1, 3).reshape(nloc, 4 * nloc)).reshape(-1, 4, nloc) * ut[:, None]).sum(-1)
-    m = ((ut @ mass_ref) * ut).sum(-1).reshape(n_cells, k) * w
-    return S.reshape(n_cells, k, 2, 2), m
+    u = U[dofs]  # (C, nloc, k): each cell's local values of each eigenvector
+    # one batched product with the (a, b, i) x j stack of the reference matrices, then the i sum
+    Ku = np.matmul(stiff_ref.reshape(4 * nloc, nloc), u).reshape(n_cells, 4, nloc, k)
+    S = (Ku * u[:, None]).sum(2)  # (C, 4, k)
+    m = ((mass_ref @ u) * u).sum(1) * w
+    return S.transpose(0, 2, 1).reshape(n_cells, k, 2, 2), m
 
 
 def _cell_gradients(x: np.ndarray, faces: np.ndarray, S: np.ndarray, m: np.ndarray) -> np.ndarray:

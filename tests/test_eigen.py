@@ -104,9 +104,9 @@ def _runs(monkeypatch) -> list[tuple[int, float]]:
     runs = []
     arpack = eigen._arpack
 
-    def spy(L, op, mass, n, sigma, v0, vectors, guard, tol):
+    def spy(L, M, factor, n, sigma, v0, vectors, guard, tol):
         runs.append((guard, tol))
-        return arpack(L, op, mass, n, sigma, v0, vectors, guard, tol)
+        return arpack(L, M, factor, n, sigma, v0, vectors, guard, tol)
 
     monkeypatch.setattr(eigen, "_arpack", spy)
     return runs
@@ -120,10 +120,9 @@ def test_a_symmetric_shape_takes_the_careful_settings_and_no_copy_is_lost(monkey
     L, M = REGISTRY.create("discretization", "LinearFEM").assemble(icosphere(3))
     dense = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[0, 30])
     sigma = -1e-3 / float(M.sum())
-    D = L.shape[0]
-    op = scipy.sparse.linalg.LinearOperator((D, D), matvec=eigen._shift_invert_solver(L, M, sigma, "auto"))
-    v0 = np.random.default_rng(0).standard_normal(D)
-    fast, _ = eigen._arpack(L, op, M, 31, sigma, v0, False, eigen.GUARD_FAST, eigen.TOL_FAST)  # the fast run alone
+    factor = eigen._shift_invert_solver(L, M, sigma, "auto")
+    v0 = np.random.default_rng(0).standard_normal(L.shape[0])
+    fast, _ = eigen._arpack(L, M, factor, 31, sigma, v0, False, eigen.GUARD_FAST, eigen.TOL_FAST)  # the fast run alone
     fast = fast[:31]
     assert np.max(np.abs(fast[1:] / dense[1:] - 1)) > 1e-3, "the fast run found every copy: this test no longer tests the careful settings"
     assert eigen._looks_symmetric(M)
@@ -171,3 +170,69 @@ def test_clusters_are_exact_repeats_not_close_neighbours_or_zeros():
     assert eigen._clustered(np.array([0.0, 1.0, 2.0, 2.0 * (1 + 1e-9), 3.0]))
     assert not eigen._clustered(np.array([0.0, 1.0, 2.0, 2.0 * (1 + 1e-4), 3.0]))  # close, distinct
     assert not eigen._clustered(np.array([1e-17, 2e-17, 1.0, 2.0]))  # zeros are laplace_eigenpairs' business
+
+
+HAS_CVXOPT = "cvxopt" in eigen.available_factorizations()
+needs_cvxopt = pytest.mark.skipif(not HAS_CVXOPT, reason="cvxopt (the extra hearshape[cvxopt]) is not installed")
+
+
+@needs_cvxopt
+@pytest.mark.parametrize("order", [1, 3])
+def test_the_split_factorization_has_the_halves_of_the_shifted_operator(order, cubic):
+    """cvxopt's factor, plain (P1) and through the condensation (P3): A = R^T R, so R^-T A R^-1 is the
+    identity, R^-1 R^-T is A^-1, and the full solve is A's, for one right-hand side and several."""
+    mesh = cubic[0]
+    L, M, _ = fem.assemble(mesh.verts, mesh.faces, order)
+    sigma = -1e-2
+    A = (L - sigma * M).tocsr()
+    factor = eigen._shift_invert_solver(L, M, sigma, "cvxopt")
+    assert factor.split and (eigen._condense(A) is not None) == (order == 3)
+    rng = np.random.default_rng(0)
+    for y in (rng.standard_normal(A.shape[0]), rng.standard_normal((A.shape[0], 3))):
+        np.testing.assert_allclose(factor.rinv_t(A @ factor.rinv(y)), y, atol=1e-9 * np.abs(y).max())
+        x = factor(y)
+        assert x.shape == y.shape
+        np.testing.assert_allclose(A @ x, y, atol=1e-9 * np.abs(y).max())
+        np.testing.assert_allclose(factor.rinv(factor.rinv_t(y)), x, rtol=1e-9, atol=1e-12 * np.abs(x).max())
+    assert not eigen._shift_invert_solver(L, M, sigma, "superlu").split
+
+
+@needs_cvxopt
+@pytest.mark.parametrize("vectors", [False, True])
+def test_the_standard_form_gives_the_generalized_forms_eigenpairs(vectors, cubic):
+    """ARPACK on R^-T M R^-1 (cvxopt) and in its generalized shift-invert mode (SuperLU) run the same
+    Krylov spaces: the same eigenvalues to rounding, and M-orthonormal eigenvectors of L u = lam M u."""
+    _, _, L, M = cubic
+    sigma = -1e-3 / float(M.sum())
+    w, U = eigen.smallest_eigenpairs(L, M, 21, sigma=sigma, vectors=vectors, factorization="cvxopt")
+    ref, V = eigen.smallest_eigenpairs(L, M, 21, sigma=sigma, vectors=vectors, factorization="superlu")
+    np.testing.assert_allclose(w[1:], ref[1:], rtol=1e-11)
+    if vectors:
+        np.testing.assert_allclose(U.T @ (M @ U), np.eye(21), atol=1e-10)
+        assert np.abs(L @ U - (M @ U) * w).max() <= 1e-9 * w[-1] * np.abs(M @ U).max()
+        np.testing.assert_allclose(np.abs(np.einsum("di,di->i", U[:, 1:], M @ V[:, 1:])), 1.0, atol=1e-8)
+
+
+@needs_cvxopt
+def test_cvxopt_is_factorized_as_the_halves_need_whatever_its_global_options_say(cubic):
+    """The split needs CHOLMOD's supernodal L L^T (D = I); a caller's cvxopt.cholmod.options asking for
+    the simplicial L D L^T are set aside for the factorization and put back after it."""
+    from cvxopt import cholmod
+
+    _, _, L, M = cubic
+    sigma = -1e-3 / float(M.sum())
+    ref, _ = eigen.smallest_eigenpairs(L, M, 11, sigma=sigma, factorization="superlu")
+    cholmod.options["supernodal"] = 0
+    try:
+        w, _ = eigen.smallest_eigenpairs(L, M, 11, sigma=sigma, factorization="cvxopt")
+        assert cholmod.options == {"supernodal": 0}
+    finally:
+        cholmod.options.clear()
+    np.testing.assert_allclose(w[1:], ref[1:], rtol=1e-11)
+
+
+@needs_cvxopt
+def test_a_shifted_operator_that_is_not_positive_definite_is_a_spectrum_error():
+    A = scipy.sparse.csr_array(scipy.sparse.diags_array([1.0, -1.0, 2.0]))
+    with pytest.raises(SpectrumError, match="not positive definite"):
+        eigen.FACTORIZATIONS["cvxopt"](A)
