@@ -48,30 +48,34 @@ def symmetric_shapes():
             ("UV sphere", tm(trimesh.creation.uv_sphere(1.0, count=[30, 30])))]
 
 
-class Counter:
-    """An operator that counts its applications (the shift-invert solves)."""
+def counted(factor):
+    """``factor`` with its shift-invert steps counted (a full solve each, or on the standard problem
+    one ``R^-1``), and the counter, a one-element list."""
+    from hearshape.eigen import Factor
 
-    def __init__(self, solve):
-        self.solve, self.calls = solve, 0
+    calls = [0]
 
-    def __call__(self, x):
-        self.calls += 1
-        return self.solve(x)
+    def tick(f):
+        def g(x):
+            calls[0] += 1
+            return f(x)
+
+        return g
+
+    if factor.split:
+        return Factor(factor.solve, tick(factor.rinv), factor.rinv_t), calls
+    return Factor(tick(factor.solve)), calls
 
 
 def one_run(L, M, n, sigma, guard, tol):
     """One ARPACK run of the sparse path by itself (no second run): its eigenvalues and its
     shift-invert steps."""
-    from scipy.sparse import linalg as splinalg
-
     from hearshape import eigen
 
-    D = L.shape[0]
-    count = Counter(eigen._shift_invert_solver(L, M, sigma, "auto"))
-    op = splinalg.LinearOperator((D, D), matvec=count, dtype=np.float64)
-    v0 = np.random.default_rng(0).standard_normal(D)
-    w, _ = eigen._arpack(L, op, M, n, sigma, v0, False, guard, tol)
-    return w, count.calls
+    factor, calls = counted(eigen._shift_invert_solver(L, M, sigma, "auto"))
+    v0 = np.random.default_rng(0).standard_normal(L.shape[0])
+    w, _ = eigen._arpack(L, M, factor, n, sigma, v0, False, guard, tol)
+    return w, calls[0]
 
 
 def fast_alone(L, M, n, sigma):

@@ -7,15 +7,18 @@ Compared, k = 30 non-zero eigenvalues each:
   ``mesh_laplacian`` + scipy ``eigsh(L, 31, M, sigma=1e-8)``, as their documentation shows;
 - hearshape CubicFEM against hearshape LinearFEM, and hearshape's eigensolver against scipy's default
   shift-invert (``eigsh(L, 31, M, sigma=...)``, SuperLU) on the same P3 matrices;
-- both with the eigensolver's careful settings alone (``hearshape.eigen.FAST_FIRST = False``: every
-  solve as before 2026-12-16, 10 guard pairs at full precision), beside the default fast-first run;
+- both as they are, without cvxopt (cholespy's factorization and ARPACK's generalized mode, the
+  factorization before 2026-12-16's split one), and along the path of 2026-12-15 (cholespy and the
+  eigensolver's careful settings alone, ``hearshape.eigen.FAST_FIRST = False``: 10 guard pairs at
+  full precision);
 - peak memory of CubicFEM at 40962 vertices (a child process's maximum resident set);
 - a family in one connectivity (deformed copies of the CoMA face, as a template dataset): CubicFEM
   throughput of ``hearshape.spectra`` (its assembly pattern built once) against the per-shape path
   (the pattern built for every shape, as a lone shape is), with 1 and 2 workers, and the per-shape
-  path with the careful settings (the path of 2026-12-15, that the dataset goal is a multiple of).
+  path without cvxopt and along the path of 2026-12-15 (that the dataset goal is a multiple of).
 Single shapes are timed cold: the assembly pattern is cleared before every call.
-Times are medians of ``--repeats`` runs (the slow scipy default at 40962 vertices: one run).
+Times are medians of ``--repeats`` runs (at 40962 vertices the slow scipy default and CubicFEM
+without cvxopt and along the path of 2026-12-15: one run).
 """
 
 from __future__ import annotations
@@ -111,6 +114,28 @@ def careful():
         eigen.FAST_FIRST = before
 
 
+@contextlib.contextmanager
+def without_cvxopt():
+    """``"auto"`` as if cvxopt were not installed within the block: cholespy's factorization and
+    ARPACK's generalized shift-invert mode, the path before 2026-12-16's split factorization."""
+    from hearshape import eigen
+
+    saved = dict(eigen._MODULES)
+    eigen._MODULES.pop("cvxopt", None)
+    try:
+        yield
+    finally:
+        eigen._MODULES.clear()
+        eigen._MODULES.update(saved)
+
+
+@contextlib.contextmanager
+def path_of_2026_12_15():
+    """The eigensolver as it was on 2026-12-15: careful settings, cholespy, the generalized mode."""
+    with careful(), without_cvxopt():
+        yield
+
+
 def speed_rows(repeats: int, quick: bool) -> list[dict]:
     import lapy
     import robust_laplacian
@@ -137,24 +162,32 @@ def speed_rows(repeats: int, quick: bool) -> list[dict]:
             fem.clear_patterns()  # a lone shape: its connectivity's pattern is built in the call
             return hearshape.spectrum(mesh, disc, k=30)
 
-        def cold_careful(disc):
-            with careful():
+        def cold_before(disc):
+            with path_of_2026_12_15():
+                return cold(disc)
+
+        def cold_cholespy(disc):
+            with without_cvxopt():
                 return cold(disc)
 
         row.update(
             medians(
                 {
                     "linear": lambda: cold("LinearFEM"),
-                    "linear_careful": lambda: cold_careful("LinearFEM"),
+                    "linear_cholespy": lambda: cold_cholespy("LinearFEM"),
+                    "linear_before": lambda: cold_before("LinearFEM"),
                     "lapy": lambda: lapy.Solver(lapy.TriaMesh(mesh.verts, mesh.faces)).eigs(k=31),
                     "robust_laplacian": rl,
                     "cubic": lambda: cold(cubic),
-                    "cubic_careful": lambda: cold_careful(cubic),
+                    "cubic_cholespy": lambda: cold_cholespy(cubic),
+                    "cubic_before": lambda: cold_before(cubic),
                     "cubic_solver": lambda: eigen.smallest_eigenpairs(L, M, 31, sigma=sigma),
                     "scipy_default": lambda: eigsh(L, 31, M, sigma=sigma),
                 },
                 repeats,
-                slow={"scipy_default": repeats if row["D"] < 200_000 else 1},
+                # at 40962 vertices the slow scipy default and the two older paths run once (the
+                # icospheres take the careful settings anyway: those two differ by the factorization alone)
+                slow={name: repeats if row["D"] < 200_000 else 1 for name in ("scipy_default", "cubic_cholespy", "cubic_before")},
             )
         )
         rows.append(row)
@@ -206,9 +239,16 @@ def _per_shape(shape):
     return hearshape.spectrum(shape, "CubicFEM", k=30)
 
 
-def _per_shape_careful(shape):
-    """The per-shape path of 2026-12-15: the pattern built for this shape alone, the careful eigensolve."""
-    with careful():
+def _per_shape_before(shape):
+    """The per-shape path of 2026-12-15: the pattern built for this shape alone, the careful
+    eigensolve over cholespy."""
+    with path_of_2026_12_15():
+        return _per_shape(shape)
+
+
+def _per_shape_cholespy(shape):
+    """Today's per-shape path without cvxopt."""
+    with without_cvxopt():
         return _per_shape(shape)
 
 
@@ -240,7 +280,8 @@ def throughput(repeats: int) -> dict:
         hearshape.spectra(batch, "CubicFEM", k=30, workers=workers, cache=False, progress=False)
 
     for workers in (1, 2):
-        t = medians({"careful": lambda: per_shape(workers, _per_shape_careful), "per_shape": lambda: per_shape(workers),
+        t = medians({"before": lambda: per_shape(workers, _per_shape_before),
+                     "cholespy": lambda: per_shape(workers, _per_shape_cholespy), "per_shape": lambda: per_shape(workers),
                      "shared": lambda: shared(workers)}, max(3, repeats // 2))
         for name in t:
             out[f"{name}_{workers}"] = len(batch) / t[name]
@@ -252,30 +293,30 @@ def render(rows, mem, thr, info, repeats) -> str:
         BEGIN,
         "## Spectra (`benchmarks/spectra.py`)",
         "",
-        f"Machine: {info}. Medians of {repeats} runs in one process, the methods run round-robin (the scipy default at 40962 vertices: one run);",
+        f"Machine: {info}. Medians of {repeats} runs in one process, the methods run round-robin (at 40962 vertices the scipy default and the two older CubicFEM paths: one run);",
         "k = 30 non-zero eigenvalues. Ratios are this run's; the machine is shared and noisy.",
         "",
         "### Linear FEM against the peers (seconds; ratio = peer / hearshape)",
         "",
-        "| shape | V | hearshape LinearFEM | careful settings alone | LaPy `Solver.eigs` | robust_laplacian + `eigsh` | faster peer / hearshape |",
-        "|---|---|---|---|---|---|---|",
+        "| shape | V | hearshape LinearFEM | without cvxopt | the path of 2026-12-15 | LaPy `Solver.eigs` | robust_laplacian + `eigsh` | faster peer / hearshape |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         best = min(r["lapy"], r["robust_laplacian"])
         lines.append(
-            f"| {r['shape']} | {r['V']} | {r['linear']:.3f} | {r['linear_careful']:.3f} | {r['lapy']:.3f} | "
+            f"| {r['shape']} | {r['V']} | {r['linear']:.3f} | {r['linear_cholespy']:.3f} | {r['linear_before']:.3f} | {r['lapy']:.3f} | "
             f"{r['robust_laplacian']:.3f} | {best / r['linear']:.2f}x |"
         )
     lines += [
         "",
         "### Cubic FEM (seconds)",
         "",
-        "| shape | V | D (P3) | CubicFEM | careful settings alone | CubicFEM / LinearFEM | hearshape solver on P3 | scipy default on P3 | speed-up over the default |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| shape | V | D (P3) | CubicFEM | without cvxopt | the path of 2026-12-15 | CubicFEM / LinearFEM | hearshape solver on P3 | scipy default on P3 | speed-up over the default |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['shape']} | {r['V']} | {r['D']} | {r['cubic']:.3f} | {r['cubic_careful']:.3f} | {r['cubic'] / r['linear']:.1f}x | "
+            f"| {r['shape']} | {r['V']} | {r['D']} | {r['cubic']:.3f} | {r['cubic_cholespy']:.3f} | {r['cubic_before']:.3f} | {r['cubic'] / r['linear']:.1f}x | "
             f"{r['cubic_solver']:.3f} | {r['scipy_default']:.3f} | {r['scipy_default'] / r['cubic_solver']:.1f}x |"
         )
     lines += [
@@ -287,9 +328,9 @@ def render(rows, mem, thr, info, repeats) -> str:
         f"Throughput of CubicFEM k = 30 on a family in one connectivity ({thr['shapes']} deformed copies of the "
         f"{thr['label']}, {thr['V']} vertices), cache off, in shapes per second:",
         "",
-        "| workers | per-shape path, careful settings (2026-12-15) | per-shape path (pattern built every shape) | `hearshape.spectra` (pattern shared) | over the 2026-12-15 path |",
-        "|---|---|---|---|---|",
-        *[f"| {w} | {thr[f'careful_{w}']:.2f} | {thr[f'per_shape_{w}']:.2f} | {thr[f'shared_{w}']:.2f} | {thr[f'shared_{w}'] / thr[f'careful_{w}']:.2f}x |"
+        "| workers | the per-shape path of 2026-12-15 | today's per-shape path without cvxopt | per-shape path (pattern built every shape) | `hearshape.spectra` (pattern shared) | over the 2026-12-15 path |",
+        "|---|---|---|---|---|---|",
+        *[f"| {w} | {thr[f'before_{w}']:.2f} | {thr[f'cholespy_{w}']:.2f} | {thr[f'per_shape_{w}']:.2f} | {thr[f'shared_{w}']:.2f} | {thr[f'shared_{w}'] / thr[f'before_{w}']:.2f}x |"
           for w in (1, 2)],
         "",
         f"At the faster shared rate, the 1953 spectra of the CoMA-like benchmark take "
