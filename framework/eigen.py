@@ -32,7 +32,7 @@ from scipy.sparse import linalg as splinalg
 
 from hearshape.errors import InvalidOptionError, SpectrumError
 
-__all__ = ["FACTORIZATIONS", "Eigenpairs", "Factor", "available_factorizations", "laplace_eigenpairs", "smallest_eigenpairs"]
+__all__ = ["FACTORIZATIONS", "Eigenpairs", "Factor", "available_factorizations", "factorize", "laplace_eigenpairs", "smallest_eigenpairs"]
 
 ZERO_RTOL = 1e-8  # an eigenvalue below this fraction of the largest one computed counts as zero
 DENSE_LIMIT = 600  # below this many degrees of freedom a dense solver is faster and exact
@@ -94,10 +94,12 @@ def _cvxopt(A: sparse.csr_array) -> Factor:
     C = sparse.tril(A, format="coo")
     X = cvxopt.spmatrix(cvxopt.matrix(C.data), cvxopt.matrix(C.row.astype(np.int64)), cvxopt.matrix(C.col.astype(np.int64)), A.shape)
     del C
-    # supernodal LL^T (P A P^T = L L^T, D = I), whatever a caller set globally: the halves below need it
+    # CHOLMOD chooses (supernodal 1): simplicial P A P^T = L D L^T where the factor is sparse (P1: its
+    # solves are 1.5x faster than the supernodal one's), supernodal L L^T (D = I) where it is dense
+    # enough (P3); whatever a caller set globally, which is put back after
     saved = dict(cholmod.options)
     cholmod.options.clear()
-    cholmod.options["supernodal"] = 2
+    cholmod.options["supernodal"] = 1
     try:
         F = cholmod.symbolic(X, uplo="L")
         cholmod.numeric(X, F)
@@ -107,19 +109,29 @@ def _cvxopt(A: sparse.csr_array) -> Factor:
         cholmod.options.clear()
         cholmod.options.update(saved)
     del X
+    d_inv = cvxopt.matrix(1.0, (A.shape[0], 1))
+    cholmod.solve(F, d_inv, sys=6)  # D^-1 (ones where the factor is L L^T)
+    d_inv = np.asarray(d_inv).ravel()
+    if not np.all(d_inv > 0):
+        raise SpectrumError("the shifted operator is not positive definite (a non-positive pivot in CHOLMOD's L D L^T)")
+    scale = np.sqrt(d_inv)  # D^-1/2
 
-    def systems(*codes: int) -> Solve:
+    def systems(*codes: int, before: np.ndarray | None = None, after: np.ndarray | None = None) -> Solve:
         def run(b: np.ndarray) -> np.ndarray:
-            B = cvxopt.matrix(np.asarray(b, dtype=np.float64))
+            b = np.asarray(b, dtype=np.float64)
+            if before is not None:
+                b = b * before.reshape((-1,) + (1,) * (b.ndim - 1))
+            B = cvxopt.matrix(b)
             for code in codes:
                 cholmod.solve(F, B, sys=code)
-            return np.asarray(B).reshape(b.shape)
+            x = np.asarray(B).reshape(b.shape)
+            return x if after is None else x * after.reshape((-1,) + (1,) * (x.ndim - 1))
 
         return run
 
-    # with R = L^T P: R^-1 y solves L^T x' = y (sys 5), then x = P^T x' (sys 8: P X = B);
-    # R^-T z: z' = P z (sys 7: P^T X = B), then L x = z' (sys 4)
-    return Factor(systems(0), systems(5, 8), systems(7, 4))
+    # with R = D^1/2 L^T P (A = R^T R): R^-1 y scales by D^-1/2, solves L^T x' = y (sys 5), then
+    # x = P^T x' (sys 8: P X = B); R^-T z: z' = P z (sys 7: P^T X = B), L x = z' (sys 4), scaled by D^-1/2
+    return Factor(systems(0), systems(5, 8, before=scale), systems(7, 4, after=scale))
 
 
 def _cholespy(A: sparse.csr_array) -> Factor:
@@ -180,7 +192,11 @@ def available_factorizations() -> list[str]:
     return out
 
 
-def _factorize(A: sparse.csr_array, factorization: str) -> Factor:
+def factorize(A: sparse.sparray, factorization: str = "auto") -> Factor:
+    """An exact sparse solver of the symmetric positive definite ``A``: ``factorize(A)(b)`` solves
+    ``A x = b`` for ``b`` (D,) or (D, r). ``factorization``: ``"auto"`` (the first installed of
+    :data:`FACTORIZATIONS`, fastest first) or one of them by name."""
+    A = sparse.csr_array(A)
     if factorization == "auto":
         factorization = available_factorizations()[0]
     if factorization not in FACTORIZATIONS:
@@ -240,11 +256,11 @@ def _shift_invert_solver(L: sparse.csr_array, M: sparse.csr_array, sigma: float,
         A = (L - sigma * M).tocsr()
     parts = _condense(A)
     if parts is None:
-        return _factorize(A, factorization)
+        return factorize(A, factorization)
     del A
     b, o, d, Aob, S = parts
     del parts
-    solve_S = _factorize(S, factorization)
+    solve_S = factorize(S, factorization)
     del S
     Abo = Aob.T
 

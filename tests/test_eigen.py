@@ -214,25 +214,34 @@ def test_the_standard_form_gives_the_generalized_forms_eigenpairs(vectors, cubic
 
 
 @needs_cvxopt
-def test_cvxopt_is_factorized_as_the_halves_need_whatever_its_global_options_say(cubic):
-    """The split needs CHOLMOD's supernodal L L^T (D = I); a caller's cvxopt.cholmod.options asking for
-    the simplicial L D L^T are set aside for the factorization and put back after it."""
+@pytest.mark.parametrize("supernodal", [0, 2])
+def test_cvxopt_is_factorized_as_the_halves_need_whatever_its_global_options_say(supernodal, cubic):
+    """CHOLMOD chooses between its simplicial L D L^T and its supernodal L L^T per problem, and the
+    halves hold for both (the P1 problem here goes simplicial); a caller's cvxopt.cholmod.options
+    forcing either are set aside for the factorization and put back after it."""
     from cvxopt import cholmod
 
-    _, _, L, M = cubic
-    sigma = -1e-3 / float(M.sum())
-    ref, _ = eigen.smallest_eigenpairs(L, M, 11, sigma=sigma, factorization="superlu")
-    cholmod.options["supernodal"] = 0
+    mesh, _, L3, M3 = cubic
+    L1, M1, _ = fem.assemble(mesh.verts, mesh.faces, 1)
+    cholmod.options["supernodal"] = supernodal
     try:
-        w, _ = eigen.smallest_eigenpairs(L, M, 11, sigma=sigma, factorization="cvxopt")
-        assert cholmod.options == {"supernodal": 0}
+        for L, M in ((L1, M1), (L3, M3)):
+            sigma = -1e-3 / float(M.sum())
+            ref, _ = eigen.smallest_eigenpairs(L, M, 11, sigma=sigma, factorization="superlu")
+            factor = eigen._shift_invert_solver(L, M, sigma, "cvxopt")
+            assert cholmod.options == {"supernodal": supernodal}
+            y = np.random.default_rng(0).standard_normal(L.shape[0])
+            np.testing.assert_allclose(factor.rinv_t((L - sigma * M) @ factor.rinv(y)), y, atol=1e-9 * np.abs(y).max())
+            w, _ = eigen.smallest_eigenpairs(L, M, 11, sigma=sigma, factorization="cvxopt")
+            np.testing.assert_allclose(w[1:], ref[1:], rtol=1e-11)
     finally:
         cholmod.options.clear()
-    np.testing.assert_allclose(w[1:], ref[1:], rtol=1e-11)
 
 
 @needs_cvxopt
 def test_a_shifted_operator_that_is_not_positive_definite_is_a_spectrum_error():
-    A = scipy.sparse.csr_array(scipy.sparse.diags_array([1.0, -1.0, 2.0]))
-    with pytest.raises(SpectrumError, match="not positive definite"):
-        eigen.FACTORIZATIONS["cvxopt"](A)
+    rng = np.random.default_rng(0)
+    for A in (scipy.sparse.diags_array([1.0, -1.0, 2.0]), scipy.sparse.random_array((300, 300), density=0.01, rng=rng)):
+        A = scipy.sparse.csr_array(A + A.T - 0.5 * scipy.sparse.eye_array(A.shape[0]))  # indefinite
+        with pytest.raises(SpectrumError, match="not positive definite"):
+            eigen.FACTORIZATIONS["cvxopt"](A)

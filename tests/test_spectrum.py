@@ -178,7 +178,7 @@ def test_condensed_solver_equals_the_plain_factorization(sphere162):
     assert len(parts[0]) == len(sphere162.faces)  # one interior node per triangle
     condensed = eigen._shift_invert_solver(L, M, -1e-2, "auto")  # A = L + 1e-2 M, through the condensation
     b = np.random.default_rng(0).standard_normal(A.shape[0])
-    np.testing.assert_allclose(condensed(b), eigen._factorize(A, "superlu")(b), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(condensed(b), eigen.factorize(A, "superlu")(b), rtol=1e-9, atol=1e-12)
     L1, M1 = hearshape.default_registry().create("discretization", "LinearFEM").assemble(sphere162)
     assert eigen._condense((L1 + M1).tocsr()) is None  # P1: elimination would add fill
 

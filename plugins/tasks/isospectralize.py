@@ -394,8 +394,7 @@ def _levenberg_marquardt(x0, faces, closed, order, mass, lam_t, stages, steps, w
     whether the step lowered the objective; ``steps`` trials per stage, one eigensolve each."""
     import torch
     from scipy import sparse
-    from scipy.sparse.linalg import splu
-
+    from hearshape.eigen import factorize
     from hearshape.eigen_grad import fem_eigenvalue_jacobian
 
     V = len(x0)
@@ -428,11 +427,11 @@ def _levenberg_marquardt(x0, faces, closed, order, mass, lam_t, stages, steps, w
         for _ in range(steps):
             if spectral < tolerance:
                 break
-            A = splu((Q + mu * damping_unit).tocsc())
+            A = factorize((Q + mu * damping_unit).tocsr(), "auto")  # SPD: the eigensolver's sparse Cholesky
             g = np.einsum("kvc,k->vc", B, r) + Q @ d
             # Woodbury: (A + B^T B)^-1 g = A^-1 g - A^-1 B^T (I + B A^-1 B^T)^-1 B A^-1 g
-            Ai_g = A.solve(g)
-            Ai_Bt = A.solve(B.transpose(1, 0, 2).reshape(V, -1)).reshape(V, len(B), 3).transpose(1, 0, 2)  # one solve, every row
+            Ai_g = A(g)
+            Ai_Bt = A(B.transpose(1, 0, 2).reshape(V, -1)).reshape(V, len(B), 3).transpose(1, 0, 2)  # one solve, every row
             S = np.eye(len(B)) + np.einsum("kvc,lvc->kl", B, Ai_Bt)
             delta = -(Ai_g - np.einsum("kvc,k->vc", Ai_Bt, np.linalg.solve(S, np.einsum("kvc,vc->k", B, Ai_g))))
             step = np.abs(delta).max()
