@@ -39,10 +39,35 @@ DEFAULT_COMPONENTS = {"encoder": "MLPEncoder", "decoder": "MLPDecoder", "pi": "M
 _KIND = {"encoder": "encoder", "decoder": "decoder", "pi": "mapper", "rho": "mapper"}
 
 
+def _nearest(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """For each point of ``a`` (B, N, D), the index of its nearest point in ``b`` (B, M, D), (B, N)."""
+    if a.device.type == "cpu":  # a k-d tree per shape: O(N log M)
+        from scipy.spatial import cKDTree
+
+        a_np, b_np = a.detach().numpy(), b.detach().numpy()
+        idx = [cKDTree(b_np[i]).query(a_np[i], k=1)[1] for i in range(len(a_np))]
+        return torch.as_tensor(np.stack(idx), dtype=torch.int64)
+    return _nearest_by_products(a, b)
+
+
+def _nearest_by_products(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """:func:`_nearest` on an accelerator: ``|b|^2 - 2 a.b`` shape by shape (``|a|^2`` does not change the argmin)."""
+    return torch.stack([torch.addmm((b[i] * b[i]).sum(1)[None], a[i], b[i].T, alpha=-2).argmin(dim=1) for i in range(len(a))])
+
+
 def chamfer(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Symmetric Chamfer distance of point sets (B, N, 3) and (B, M, 3): mean squared nearest distances, (B,)."""
-    d = torch.cdist(a, b).pow(2)  # (B, N, M); the matrix-product form, fast, accurate to about 1e-7
-    return d.min(dim=2).values.mean(dim=1) + d.min(dim=1).values.mean(dim=1)
+    """Symmetric Chamfer distance of point sets (B, N, 3) and (B, M, 3): mean squared nearest distances, (B,).
+
+    The nearest points are searched without autograd (a k-d tree on the CPU), and the loss is the
+    squared distances to them: its value, and its gradient almost everywhere, are those of the min
+    over all pairs, without a (B, N, M) matrix kept for the backward pass (a 3931-point template at
+    batch 16 took 11 s a step that way on 2 CPU cores).
+    """
+    with torch.no_grad():
+        na, nb = _nearest(a, b).to(a.device), _nearest(b, a).to(a.device)
+    to_b = a - torch.gather(b, 1, na[..., None].expand(-1, -1, b.shape[2]))
+    to_a = b - torch.gather(a, 1, nb[..., None].expand(-1, -1, a.shape[2]))
+    return (to_b**2).sum(dim=2).mean(dim=1) + (to_a**2).sum(dim=2).mean(dim=1)
 
 
 @dataclass(frozen=True)

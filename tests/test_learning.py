@@ -76,6 +76,25 @@ def test_chamfer_is_zero_on_itself_and_symmetric():
     assert torch.allclose(chamfer(a, b), chamfer(b, a))
 
 
+def test_chamfer_has_the_value_and_gradient_of_the_min_over_all_pairs():
+    """The nearest points come from a search outside autograd (a k-d tree on the CPU, blocks of
+    distances elsewhere); the loss and its gradient are those of the min over the full distance matrix."""
+    from hearshape.model import _nearest, _nearest_by_products
+
+    torch.manual_seed(0)
+    a = torch.randn(3, 120, 3, dtype=torch.float64, requires_grad=True)
+    b = torch.randn(3, 90, 3, dtype=torch.float64, requires_grad=True)
+    d = torch.cdist(a, b).pow(2)
+    full = d.min(dim=2).values.mean(dim=1) + d.min(dim=1).values.mean(dim=1)
+    ours = chamfer(a, b)
+    torch.testing.assert_close(ours, full)
+    for g, h in zip(torch.autograd.grad(ours.sum(), (a, b)), torch.autograd.grad(full.sum(), (a, b))):
+        torch.testing.assert_close(g, h)
+    x, y = a.detach(), b.detach()
+    assert torch.equal(_nearest(x, y), _nearest_by_products(x, y))  # the accelerator's search, run on CPU tensors
+    assert torch.equal(_nearest(y, x), d.detach().argmin(dim=1))
+
+
 # -- the synthetic family ------------------------------------------------------------------------------
 
 
