@@ -12,7 +12,9 @@ as a cluster (the signal for the careful second run), whether the mass diagonal 
 away as symmetric (the careful settings at once), and the largest difference of what
 ``smallest_eigenpairs`` returns, eigenvectors asked for or not. On the real meshes of ../shared/data:
 the closest pair of eigenvalues (how far they stay from the cluster threshold) and the shift-invert
-steps of each setting.
+steps of each setting. On the CoMA face, a FAUST body and the cat: each installed factorization's
+time to factorize and to solve, and the fast run on the standard problem (cvxopt's triangular
+halves) against the generalized mode over cvxopt and over cholespy.
 """
 
 from __future__ import annotations
@@ -163,7 +165,77 @@ def real_meshes() -> list[dict]:
     return rows
 
 
-def render(sw: dict, rows: list[dict], info: str) -> str:
+FACTORED = ["coma/pose.mat", "faust/tr_reg_000.off", "animals/cat-00.off"]
+
+
+def _median(fn, repeats: int) -> float:
+    import time
+
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return float(np.median(times))
+
+
+def factorizations(repeats: int = 5) -> list[dict]:
+    """Per real mesh and element: each installed factorization's time to factorize the (condensed)
+    shifted operator and to solve once; cvxopt's symbolic analysis alone (what a family in one
+    connectivity could share); and the fast run's eigensolve (factorization included) on the
+    standard problem over cvxopt's halves, in the generalized mode over the same factorization, and
+    in the generalized mode over cholespy, with their shift-invert steps."""
+    from scipy import sparse
+
+    import hearshape
+    from hearshape import eigen, fem
+
+    names = [f for f in eigen.available_factorizations() if f in ("cvxopt", "cholespy", "superlu")]
+    rows = []
+    for rel in FACTORED:
+        if not (DATA / rel).exists():
+            continue
+        mesh = hearshape.load(DATA / rel)
+        for p in (1, 3):
+            L, M, D = fem.assemble(mesh.verts, mesh.faces, p)
+            sigma = -1e-3 / float(M.sum())
+            print(f"  factorizations: {rel} P{p} ...", file=sys.stderr, flush=True)
+            A = (L - sigma * M).tocsr()
+            parts = eigen._condense(A)
+            S = A if parts is None else parts[4]
+            y = np.random.default_rng(0).standard_normal(S.shape[0])
+            row = {"mesh": rel, "order": p, "D": D, "factorized": S.shape[0]}
+            for name in names:
+                factor = eigen.FACTORIZATIONS[name](S)
+                row[f"{name}_factor"] = _median(lambda: eigen.FACTORIZATIONS[name](S), repeats)
+                row[f"{name}_solve"] = _median(lambda: factor(y), 4 * repeats + 1)
+            if "cvxopt" in names:
+                import cvxopt
+                from cvxopt import cholmod
+
+                C = sparse.tril(S, format="coo")
+                X = cvxopt.spmatrix(cvxopt.matrix(C.data), cvxopt.matrix(C.row.astype(np.int64)),
+                                    cvxopt.matrix(C.col.astype(np.int64)), S.shape)
+                row["cvxopt_symbolic"] = _median(lambda: cholmod.symbolic(X, uplo="L"), repeats)
+                v0 = np.random.default_rng(0).standard_normal(D)
+
+                def solve_with(name, split=True):
+                    factor = eigen._shift_invert_solver(L, M, sigma, name)
+                    if not split:
+                        factor = eigen.Factor(factor.solve)
+                    factor, calls = counted(factor)
+                    eigen._arpack(L, M, factor, 31, sigma, v0, False, eigen.GUARD_FAST, eigen.TOL_FAST)
+                    return calls[0]
+
+                for key, fn in (("standard", lambda: solve_with("cvxopt")), ("generalized", lambda: solve_with("cvxopt", False)),
+                                ("cholespy", lambda: solve_with("cholespy"))):
+                    row[f"{key}_steps"] = fn()
+                    row[f"{key}_seconds"] = _median(fn, max(3, repeats // 2 + 1))
+            rows.append(row)
+    return rows
+
+
+def render(sw: dict, rows: list[dict], info: str, frows: list[dict] | None = None) -> str:
     from hearshape import eigen
 
     lines = [
@@ -195,6 +267,36 @@ def render(sw: dict, rows: list[dict], info: str) -> str:
         lines.append(f"| {r['mesh']} | P{r['order']} | {r['D']} | {'yes' if r['looks_symmetric'] else 'no'} | "
                      f"{r['closest']:.1e} | {'yes' if r['clustered'] else 'no'} | "
                      f"{r['fast_steps']} | {r['careful_steps']} | {r['difference']:.0e} |")
+    if frows:
+        names = [n for n in ("cvxopt", "cholespy", "superlu") if f"{n}_factor" in frows[0]]
+        lines += [
+            "",
+            "The factorizations of the shifted operator (P3: its condensed system), milliseconds, medians: "
+            "to factorize, and to solve once; cvxopt's symbolic analysis alone (what shapes of one "
+            "connectivity could share):",
+            "",
+            "| mesh | element | factorized | " + " | ".join(f"{n} factorize | {n} solve" for n in names) + " | cvxopt symbolic |",
+            "|---|---|---|" + "---|---|" * len(names) + "---|",
+        ]
+        for r in frows:
+            cells = " | ".join(f"{1e3 * r[f'{n}_factor']:.1f} | {1e3 * r[f'{n}_solve']:.2f}" for n in names)
+            lines.append(f"| {r['mesh']} | P{r['order']} | {r['factorized']} | {cells} | {1e3 * r.get('cvxopt_symbolic', float('nan')):.1f} |")
+        if "standard_seconds" in frows[0]:
+            lines += [
+                "",
+                "The fast run's eigensolve, 31 eigenpairs, factorization included (seconds, medians; steps in "
+                "brackets): ARPACK on the standard problem over cvxopt's triangular halves (the default), in its "
+                "generalized shift-invert mode over the same factorization, and in the generalized mode over "
+                "cholespy (the default before):",
+                "",
+                "| mesh | element | standard, cvxopt | generalized, cvxopt | generalized, cholespy | cholespy / standard |",
+                "|---|---|---|---|---|---|",
+            ]
+            for r in frows:
+                lines.append(f"| {r['mesh']} | P{r['order']} | {r['standard_seconds']:.3f} ({r['standard_steps']}) | "
+                             f"{r['generalized_seconds']:.3f} ({r['generalized_steps']}) | "
+                             f"{r['cholespy_seconds']:.3f} ({r['cholespy_steps']}) | "
+                             f"{r['cholespy_seconds'] / r['standard_seconds']:.2f}x |")
     lines.append(END)
     return "\n".join(lines)
 
@@ -208,7 +310,9 @@ def main() -> None:
     sw = sweep()
     print("real meshes ...", file=sys.stderr)
     rows = real_meshes()
-    section = render(sw, rows, info)
+    print("factorizations ...", file=sys.stderr)
+    frows = factorizations()
+    section = render(sw, rows, info, frows)
     print(section)
     if not args.no_write:
         write_section(section, BEGIN, END, heading=None)
