@@ -12,7 +12,8 @@ benchmarks/coma_like.py). A PointNet model trained with
 one-view and a three-view scan, at noise 0 and 0.5% of the shape's size) gets a spectrum by three
 routes: the model's rho(E(P)), the PointCloudLaplacian of the same points, and CubicFEM of the
 mesh that ``hearshape.reconstruct`` rebuilds from them, beside the nearest neighbour (the spectrum
-of the training shape nearest to the points in Chamfer distance). Error: the sum over k of relative errors
+of the training shape nearest to the points in Chamfer distance). rho learns standardized
+spectra on the face (its raw eigenvalues reach about 1e4 m^-2), raw ones on the demo family. Error: the sum over k of relative errors
 against the true surface's cubic FEM spectrum.
 """
 
@@ -54,7 +55,11 @@ def main() -> None:
         data = demo_family(**points)
     out = Path(f"runs/bench-scans-{args.family}")
     out.mkdir(parents=True, exist_ok=True)
-    model = train(data, encoder="PointNetEncoder", max_steps=args.steps, out=out, name="scans", progress=False)
+    # the face's raw eigenvalues (m^-2, up to about 1e4) leave rho's linear output far from them in
+    # minutes of training; standardized, rho learns them (docs/benchmarks.md, the CoMA-like section)
+    transform = "standardize" if args.family == "coma" else "raw"
+    model = train(data, encoder="PointNetEncoder", max_steps=args.steps, out=out, name="scans", progress=False,
+                  spectrum_transform=transform)
     c = data.collection
     nn = NearestNeighbour(data.evals["train"], c.train)
     n_points = c.train_points.shape[1]
@@ -92,7 +97,7 @@ def main() -> None:
     begin, end = MARKERS[args.family]
     section = f"""{begin}
 `python benchmarks/scans.py --family {args.family} --n-eval {args.n_eval} --steps {args.steps}` on {machine()}: a PointNet model of {FAMILY[args.family]} trained on a mix of Poisson-disk
-samples and 1- to 3-view scans with 0.5% depth noise; the sum over k = {k} of relative eigenvalue errors on {args.n_eval} held-out shapes, mean,
+samples and 1- to 3-view scans with 0.5% depth noise (rho's target spectra: {transform}); the sum over k = {k} of relative eigenvalue errors on {args.n_eval} held-out shapes, mean,
 {n_points} points per input.
 
 | input | model rho(E(P)) | point-cloud Laplacian | reconstruction + CubicFEM | nearest neighbour | model against full samples |
