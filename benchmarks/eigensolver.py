@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from spectra import DATA, careful, machine, write_section  # noqa: E402
+from spectra import DATA, careful, machine, medians, write_section  # noqa: E402
 
 BEGIN, END = "<!-- eigensolver:begin -->", "<!-- eigensolver:end -->"
 REAL = ["coma/pose.mat", "faust/tr_reg_000.off", "animals/cat-00.off", "animals/lion-00.off", "smal/horse.off",
@@ -69,12 +69,15 @@ def counted(factor):
     return Factor(tick(factor.solve)), calls
 
 
-def one_run(L, M, n, sigma, guard, tol):
+def one_run(L, M, n, sigma, guard, tol, factorization="auto", split=True):
     """One ARPACK run of the sparse path by itself (no second run): its eigenvalues and its
-    shift-invert steps."""
+    shift-invert steps; ``split=False`` keeps a split factorization to the generalized mode."""
     from hearshape import eigen
 
-    factor, calls = counted(eigen._shift_invert_solver(L, M, sigma, "auto"))
+    factor = eigen._shift_invert_solver(L, M, sigma, factorization)
+    if not split:
+        factor = eigen.Factor(factor.solve)
+    factor, calls = counted(factor)
     v0 = np.random.default_rng(0).standard_normal(L.shape[0])
     w, _ = eigen._arpack(L, M, factor, n, sigma, v0, False, guard, tol)
     return w, calls[0]
@@ -110,58 +113,65 @@ def hidden_symmetry(L, M, n, sigma, vectors):
 def sweep() -> dict:
     import scipy.linalg
 
-    from hearshape import eigen, fem
+    from hearshape import eigen
 
     out = {"cases": 0, "missed": 0, "missed_unflagged": 0, "worst_miss": 0.0, "worst_result": 0.0, "results": 0,
            "problems": 0, "looked_symmetric": 0}
-    for name, mesh in symmetric_shapes():
-        for p in (1, 3):
-            L, M, D = fem.assemble(mesh.verts, mesh.faces, p)
-            sigma = -1e-3 / float(M.sum())
-            print(f"  {name} P{p} (D = {D}) ...", file=sys.stderr, flush=True)
-            out["problems"] += 1
-            out["looked_symmetric"] += eigen._looks_symmetric(M)
-            for n in (11, 21, 31, 46):
-                if D < 3000:
-                    ref = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[0, n - 1])
-                else:
-                    ref = careful_alone(L, M, n, sigma)[0]
-                fast, _ = fast_alone(L, M, n, sigma)
-                err = np.max(np.abs(fast[1:n] / ref[1:] - 1))
-                out["cases"] += 1
-                if err > 1e-9:
-                    out["missed"] += 1
-                    out["worst_miss"] = max(out["worst_miss"], float(err))
-                    out["missed_unflagged"] += not eigen._clustered(fast)
-                for vectors in (False, True):
-                    w, _ = eigen.smallest_eigenpairs(L, M, n, sigma=sigma, vectors=vectors)
-                    out["results"] += 1
-                    out["worst_result"] = max(out["worst_result"], float(np.max(np.abs(w[1:] / ref[1:] - 1))))
-                    w, _ = hidden_symmetry(L, M, n, sigma, vectors)
-                    out["worst_hidden"] = max(out.get("worst_hidden", 0.0), float(np.max(np.abs(w[1:] / ref[1:] - 1))))
+    for name, p, L, M, D, sigma in problems(symmetric_shapes()):
+        out["problems"] += 1
+        out["looked_symmetric"] += eigen._looks_symmetric(M)
+        for n in (11, 21, 31, 46):
+            if D < 3000:
+                ref = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[0, n - 1])
+            else:
+                ref = careful_alone(L, M, n, sigma)[0]
+            fast, _ = fast_alone(L, M, n, sigma)
+            err = np.max(np.abs(fast[1:n] / ref[1:] - 1))
+            out["cases"] += 1
+            if err > 1e-9:
+                out["missed"] += 1
+                out["worst_miss"] = max(out["worst_miss"], float(err))
+                out["missed_unflagged"] += not eigen._clustered(fast)
+            for vectors in (False, True):
+                w, _ = eigen.smallest_eigenpairs(L, M, n, sigma=sigma, vectors=vectors)
+                out["results"] += 1
+                out["worst_result"] = max(out["worst_result"], float(np.max(np.abs(w[1:] / ref[1:] - 1))))
+                w, _ = hidden_symmetry(L, M, n, sigma, vectors)
+                out["worst_hidden"] = max(out.get("worst_hidden", 0.0), float(np.max(np.abs(w[1:] / ref[1:] - 1))))
     return out
 
 
-def real_meshes() -> list[dict]:
-    import hearshape
-    from hearshape import eigen, fem
+def problems(meshes, what: str = ""):
+    """``(name, p, L, M, D, sigma)`` for each ``(name, mesh)`` of ``meshes`` and p = 1, 3: the FEM
+    matrices and the shift of ``laplace_eigenpairs``."""
+    from hearshape import fem
 
-    rows = []
-    for rel in REAL:
-        if not (DATA / rel).exists():
-            continue
-        mesh = hearshape.load(DATA / rel)
+    for name, mesh in meshes:
         for p in (1, 3):
             L, M, D = fem.assemble(mesh.verts, mesh.faces, p)
-            sigma = -1e-3 / float(M.sum())
-            print(f"  {rel} P{p} ...", file=sys.stderr, flush=True)
-            w, steps = fast_alone(L, M, 31, sigma)
-            careful, careful_steps = one_run(L, M, 31, sigma, eigen.GUARD, 0.0)
-            gaps = np.diff(w[1:]) / w[2:]
-            rows.append({"mesh": rel, "order": p, "D": D, "closest": float(gaps.min()), "fast_steps": steps,
-                         "looks_symmetric": eigen._looks_symmetric(M),
-                         "careful_steps": careful_steps, "clustered": eigen._clustered(w),
-                         "difference": float(np.max(np.abs(w[1:31] / careful[1:31] - 1)))})
+            print(f"  {what}{name} P{p} (D = {D}) ...", file=sys.stderr, flush=True)
+            yield name, p, L, M, D, -1e-3 / float(M.sum())
+
+
+def real(rels: list[str]):
+    """``(path, mesh)`` of those of ``rels`` that ../shared/data holds."""
+    import hearshape
+
+    return [(rel, hearshape.load(DATA / rel)) for rel in rels if (DATA / rel).exists()]
+
+
+def real_meshes() -> list[dict]:
+    from hearshape import eigen
+
+    rows = []
+    for rel, p, L, M, D, sigma in problems(real(REAL)):
+        w, steps = fast_alone(L, M, 31, sigma)
+        careful, careful_steps = one_run(L, M, 31, sigma, eigen.GUARD, 0.0)
+        gaps = np.diff(w[1:]) / w[2:]
+        rows.append({"mesh": rel, "order": p, "D": D, "closest": float(gaps.min()), "fast_steps": steps,
+                     "looks_symmetric": eigen._looks_symmetric(M),
+                     "careful_steps": careful_steps, "clustered": eigen._clustered(w),
+                     "difference": float(np.max(np.abs(w[1:31] / careful[1:31] - 1)))})
     return rows
 
 
@@ -169,14 +179,7 @@ FACTORED = ["coma/pose.mat", "faust/tr_reg_000.off", "animals/cat-00.off"]
 
 
 def _median(fn, repeats: int) -> float:
-    import time
-
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
+    return medians({"fn": fn}, repeats)["fn"]
 
 
 def factorizations(repeats: int = 5) -> list[dict]:
@@ -185,53 +188,31 @@ def factorizations(repeats: int = 5) -> list[dict]:
     connectivity could share); and the fast run's eigensolve (factorization included) on the
     standard problem over cvxopt's halves, in the generalized mode over the same factorization, and
     in the generalized mode over cholespy, with their shift-invert steps."""
-    from scipy import sparse
-
-    import hearshape
-    from hearshape import eigen, fem
+    from hearshape import eigen
 
     names = [f for f in eigen.available_factorizations() if f in ("cvxopt", "cholespy", "superlu")]
     rows = []
-    for rel in FACTORED:
-        if not (DATA / rel).exists():
-            continue
-        mesh = hearshape.load(DATA / rel)
-        for p in (1, 3):
-            L, M, D = fem.assemble(mesh.verts, mesh.faces, p)
-            sigma = -1e-3 / float(M.sum())
-            print(f"  factorizations: {rel} P{p} ...", file=sys.stderr, flush=True)
-            A = (L - sigma * M).tocsr()
-            parts = eigen._condense(A)
-            S = A if parts is None else parts[4]
-            y = np.random.default_rng(0).standard_normal(S.shape[0])
-            row = {"mesh": rel, "order": p, "D": D, "factorized": S.shape[0]}
-            for name in names:
-                factor = eigen.FACTORIZATIONS[name](S)
-                row[f"{name}_factor"] = _median(lambda: eigen.FACTORIZATIONS[name](S), repeats)
-                row[f"{name}_solve"] = _median(lambda: factor(y), 4 * repeats + 1)
-            if "cvxopt" in names:
-                import cvxopt
-                from cvxopt import cholmod
+    for rel, p, L, M, D, sigma in problems(real(FACTORED), "factorizations: "):
+        A = (L - sigma * M).tocsr()
+        parts = eigen._condense(A)
+        S = A if parts is None else parts[4]
+        y = np.random.default_rng(0).standard_normal(S.shape[0])
+        row = {"mesh": rel, "order": p, "D": D, "factorized": S.shape[0]}
+        for name in names:
+            factor = eigen.FACTORIZATIONS[name](S)
+            row[f"{name}_factor"] = _median(lambda: eigen.FACTORIZATIONS[name](S), repeats)
+            row[f"{name}_solve"] = _median(lambda: factor(y), 4 * repeats + 1)
+        if "cvxopt" in names:
+            from cvxopt import cholmod
 
-                C = sparse.tril(S, format="coo")
-                X = cvxopt.spmatrix(cvxopt.matrix(C.data), cvxopt.matrix(C.row.astype(np.int64)),
-                                    cvxopt.matrix(C.col.astype(np.int64)), S.shape)
-                row["cvxopt_symbolic"] = _median(lambda: cholmod.symbolic(X, uplo="L"), repeats)
-                v0 = np.random.default_rng(0).standard_normal(D)
-
-                def solve_with(name, split=True):
-                    factor = eigen._shift_invert_solver(L, M, sigma, name)
-                    if not split:
-                        factor = eigen.Factor(factor.solve)
-                    factor, calls = counted(factor)
-                    eigen._arpack(L, M, factor, 31, sigma, v0, False, eigen.GUARD_FAST, eigen.TOL_FAST)
-                    return calls[0]
-
-                for key, fn in (("standard", lambda: solve_with("cvxopt")), ("generalized", lambda: solve_with("cvxopt", False)),
-                                ("cholespy", lambda: solve_with("cholespy"))):
-                    row[f"{key}_steps"] = fn()
-                    row[f"{key}_seconds"] = _median(fn, max(3, repeats // 2 + 1))
-            rows.append(row)
+            X = eigen._cvxopt_lower(S)
+            row["cvxopt_symbolic"] = _median(lambda: cholmod.symbolic(X, uplo="L"), repeats)
+            runs = {"standard": ("cvxopt", True), "generalized": ("cvxopt", False), "cholespy": ("cholespy", False)}
+            for key, (name, split) in runs.items():
+                row[f"{key}_steps"] = one_run(L, M, 31, sigma, eigen.GUARD_FAST, eigen.TOL_FAST, name, split)[1]
+                row[f"{key}_seconds"] = _median(
+                    lambda: one_run(L, M, 31, sigma, eigen.GUARD_FAST, eigen.TOL_FAST, name, split), max(3, repeats // 2 + 1))
+        rows.append(row)
     return rows
 
 

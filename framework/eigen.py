@@ -87,13 +87,24 @@ class Factor:
         return self.rinv is not None
 
 
+def _per_row(v: np.ndarray, like: np.ndarray) -> np.ndarray:
+    """``v`` (D,) shaped to scale the rows of ``like``, (D,) or (D, r)."""
+    return v.reshape((-1,) + (1,) * (like.ndim - 1))
+
+
+def _cvxopt_lower(A: sparse.csr_array):
+    """The lower triangle of ``A`` as cvxopt's sparse matrix (what CHOLMOD reads with ``uplo="L"``)."""
+    import cvxopt
+
+    C = sparse.tril(A, format="coo")
+    return cvxopt.spmatrix(cvxopt.matrix(C.data), cvxopt.matrix(C.row.astype(np.int64)), cvxopt.matrix(C.col.astype(np.int64)), A.shape)
+
+
 def _cvxopt(A: sparse.csr_array) -> Factor:
     import cvxopt
     from cvxopt import cholmod
 
-    C = sparse.tril(A, format="coo")
-    X = cvxopt.spmatrix(cvxopt.matrix(C.data), cvxopt.matrix(C.row.astype(np.int64)), cvxopt.matrix(C.col.astype(np.int64)), A.shape)
-    del C
+    X = _cvxopt_lower(A)
     # CHOLMOD chooses (supernodal 1): simplicial P A P^T = L D L^T where the factor is sparse (P1: its
     # solves are 1.5x faster than the supernodal one's), supernodal L L^T (D = I) where it is dense
     # enough (P3); whatever a caller set globally, which is put back after
@@ -120,12 +131,12 @@ def _cvxopt(A: sparse.csr_array) -> Factor:
         def run(b: np.ndarray) -> np.ndarray:
             b = np.asarray(b, dtype=np.float64)
             if before is not None:
-                b = b * before.reshape((-1,) + (1,) * (b.ndim - 1))
+                b = b * _per_row(before, b)
             B = cvxopt.matrix(b)
             for code in codes:
                 cholmod.solve(F, B, sys=code)
             x = np.asarray(B).reshape(b.shape)
-            return x if after is None else x * after.reshape((-1,) + (1,) * (x.ndim - 1))
+            return x if after is None else x * _per_row(after, x)
 
         return run
 
@@ -264,15 +275,12 @@ def _shift_invert_solver(L: sparse.csr_array, M: sparse.csr_array, sigma: float,
     del S
     Abo = Aob.T
 
-    def col(v: np.ndarray, like: np.ndarray) -> np.ndarray:  # a per-dof scale, for (D,) or (D, r)
-        return v.reshape((-1,) + (1,) * (like.ndim - 1))
-
     def solve(r: np.ndarray) -> np.ndarray:
-        y = r[b] / col(d, r)
+        y = r[b] / _per_row(d, r)
         x = np.empty(r.shape)
         xo = solve_S(r[o] - Aob @ y)
         x[o] = xo
-        x[b] = y - (Abo @ xo) / col(d, r)
+        x[b] = y - (Abo @ xo) / _per_row(d, r)
         return x
 
     if not solve_S.split:
@@ -284,14 +292,14 @@ def _shift_invert_solver(L: sparse.csr_array, M: sparse.csr_array, sigma: float,
         x = np.empty(y.shape)
         xo = solve_S.rinv(y[o])
         x[o] = xo
-        x[b] = y[b] / col(root, y) - (Abo @ xo) / col(d, y)
+        x[b] = y[b] / _per_row(root, y) - (Abo @ xo) / _per_row(d, y)
         return x
 
     def rinv_t(z: np.ndarray) -> np.ndarray:
         w = np.empty(z.shape)
-        wb = z[b] / col(root, z)
+        wb = z[b] / _per_row(root, z)
         w[b] = wb
-        w[o] = solve_S.rinv_t(z[o] - Aob @ (wb / col(root, z)))
+        w[o] = solve_S.rinv_t(z[o] - Aob @ (wb / _per_row(root, z)))
         return w
 
     return Factor(solve, rinv, rinv_t)

@@ -427,7 +427,7 @@ def _levenberg_marquardt(x0, faces, closed, order, mass, lam_t, stages, steps, w
         for _ in range(steps):
             if spectral < tolerance:
                 break
-            A = factorize((Q + mu * damping_unit).tocsr(), "auto")  # SPD: the eigensolver's sparse Cholesky
+            A = factorize(Q + mu * damping_unit)  # SPD: the eigensolver's sparse Cholesky
             g = np.einsum("kvc,k->vc", B, r) + Q @ d
             # Woodbury: (A + B^T B)^-1 g = A^-1 g - A^-1 B^T (I + B A^-1 B^T)^-1 B A^-1 g
             Ai_g = A(g)
