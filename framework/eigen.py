@@ -313,6 +313,7 @@ def smallest_eigenpairs(
     sigma: float,
     vectors: bool = False,
     factorization: str = "auto",
+    tol: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """The ``n`` smallest eigenpairs of ``L u = lam M u``.
 
@@ -324,6 +325,11 @@ def smallest_eigenpairs(
     sigma : negative shift, small against the smallest non-zero eigenvalue
     vectors : also return the eigenvectors
     factorization : ``"auto"``, ``"cvxopt"``, ``"cholespy"``, ``"cholmod"`` or ``"superlu"``
+    tol : ARPACK's relative residual tolerance of the fast run; None: :data:`TOL_FAST` for
+        eigenvalues alone, full precision with eigenvectors (whose error is the residual's, where the
+        eigenvalues' is its square). A caller that needs the eigenvectors only to about ``tol``
+        (a Jacobian for a Gauss-Newton step) saves the last Lanczos steps with ``TOL_FAST``.
+        The careful run (clusters) is at full precision always.
 
     Returns
     -------
@@ -338,6 +344,10 @@ def smallest_eigenpairs(
         raise SpectrumError(f"asked for {n} eigenpairs of a problem with only {D} degrees of freedom")
     if not sigma < 0:
         raise InvalidOptionError(f"sigma should be negative, got {sigma}")
+    if tol is None:
+        tol = 0.0 if vectors else TOL_FAST
+    if not 0 <= tol < 1:
+        raise InvalidOptionError(f"tol should be at least 0 (full precision) and below 1, got {tol}")
     if D <= DENSE_LIMIT or n >= D - 1:
         w, U = scipy.linalg.eigh(L.toarray(), M.toarray(), subset_by_index=[0, n - 1])
         return w, (U if vectors else None)
@@ -345,7 +355,7 @@ def smallest_eigenpairs(
     factor = _shift_invert_solver(L, M, sigma, factorization)
     v0 = np.random.default_rng(0).standard_normal(D)  # fixed: the same answer on every run
     if FAST_FIRST and not _looks_symmetric(M):
-        w, U = _arpack(L, M, factor, n, sigma, v0, vectors, GUARD_FAST, 0.0 if vectors else TOL_FAST)
+        w, U = _arpack(L, M, factor, n, sigma, v0, vectors, GUARD_FAST, tol)
         if not _clustered(w):
             return w[:n], (None if U is None else U[:, :n])
         del U
@@ -419,6 +429,7 @@ def laplace_eigenpairs(
     vectors: bool = False,
     include_zero: bool = False,
     factorization: str = "auto",
+    tol: float | None = None,
     what: str = "the operator",
     where: str = "",
 ) -> Eigenpairs:
@@ -438,7 +449,7 @@ def laplace_eigenpairs(
     vectors : also return the eigenvectors
     include_zero : return the first ``k`` eigenpairs, the zero one (the constant) included, instead;
         ``k + 1`` are still computed, so that the zero one is checked to be the only one
-    factorization : see :func:`smallest_eigenpairs`
+    factorization, tol : see :func:`smallest_eigenpairs`
     what, where : for messages: the operator's name (``"CubicFEM"``) and the shape it is on
         (``"on this mesh of 642 points"``)
 
@@ -458,7 +469,7 @@ def laplace_eigenpairs(
         )
     area = float(M.sum())
     scale = area ** (-2.0 / dim)  # eigenvalues of a unit-measure shape are O(1)
-    w, U = smallest_eigenpairs(L, M, k + 1, sigma=-1e-3 * scale, vectors=vectors, factorization=factorization)
+    w, U = smallest_eigenpairs(L, M, k + 1, sigma=-1e-3 * scale, vectors=vectors, factorization=factorization, tol=tol)
     zeros = int(np.sum(w <= ZERO_RTOL * w[-1]))
     if zeros == 0:
         raise SpectrumError(

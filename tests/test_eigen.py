@@ -7,7 +7,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 import hearshape
-from hearshape import Mesh, SpectrumError, eigen, fem
+from hearshape import InvalidOptionError, Mesh, SpectrumError, eigen, fem
 from hearshape.testing import example_shape, icosphere
 
 REGISTRY = hearshape.default_registry()
@@ -32,6 +32,25 @@ def test_laplace_eigenpairs_is_the_recipe_of_spectrum(cubic):
     assert U.shape == (L.shape[0], 8) and not w.flags.writeable
     np.testing.assert_allclose(U.T @ (M @ U), np.eye(8), atol=1e-9)
     assert np.abs(L @ U - (M @ U) * w).max() <= 1e-9 * w[-1] * np.abs(M @ U).max()
+
+
+def test_a_looser_tolerance_keeps_the_eigenvalues_and_orthonormal_vectors(cubic, monkeypatch):
+    """tol: what a gradient asks for (eigen_grad.GRADIENT_TOL); the eigenvalues stay as exact."""
+    from hearshape.eigen_grad import GRADIENT_TOL
+
+    _, _, L, M = cubic
+    full = eigen.laplace_eigenpairs(L, M, 20, vectors=True)
+    seen, arpack = [], eigen._arpack
+    monkeypatch.setattr(eigen, "_arpack", lambda *a: seen.append(a[-1]) or arpack(*a))
+    loose = eigen.laplace_eigenpairs(L, M, 20, vectors=True, tol=GRADIENT_TOL)
+    assert seen == [GRADIENT_TOL]  # the fast run took it (no cluster here, so no careful run)
+    np.testing.assert_allclose(loose.eigenvalues, full.eigenvalues, rtol=1e-10)
+    U, w = loose.eigenvectors, loose.eigenvalues
+    np.testing.assert_allclose(U.T @ (M @ U), np.eye(20), atol=1e-9)
+    assert np.abs(L @ U - (M @ U) * w).max() <= 1e-5 * w[-1] * np.abs(M @ U).max()
+    for bad in (-1e-3, 1.0):
+        with pytest.raises(InvalidOptionError, match="tol should be"):
+            eigen.laplace_eigenpairs(L, M, 8, tol=bad)
 
 
 def test_include_zero_keeps_the_constant_and_nothing_else_changes(cubic):
