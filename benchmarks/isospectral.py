@@ -7,7 +7,8 @@ and on held-out shapes of the demo family; writes its section of docs/benchmarks
   (../shared/data/spectral_tutorial; one connectivity, so the shape error is per vertex after a
   rigid Procrustes alignment). Recipes: ``cosmo`` (the reference's: lumped linear FEM, its loss,
   regularizers and schedule, stages k = 9, 19, 29 of 2000 Adam steps), hearshape's default
-  (Levenberg-Marquardt on its own objective, cubic FEM, stages 10, 20, 30 of at most 10 trials)
+  (Levenberg-Marquardt on its own objective, stages 10, 20, 30 of at most 10 trials, the first
+  two on linear FEM and the last on cubic FEM), the same with every stage on cubic FEM,
   and the same objective, with the same weights, by Adam (100 steps a stage, the solver before;
   the weights before are ``spectra.ADAM``'s). The spectral error of each
   result is measured in one yardstick, the cubic FEM spectrum (k = 30), beside each recipe's own.
@@ -39,7 +40,8 @@ PARTS = ("cuber", "demo", "face")
 DATA = ROOT.parent / "shared" / "data" / "spectral_tutorial"
 REFERENCE, DEFAULT, ADAM_SOLVER = ("reference recipe (Cosmo et al.)", "hearshape default (Levenberg-Marquardt)",
                                    "hearshape objective, Adam (100 steps a stage)")
-RECIPES = {REFERENCE: dict(recipe="cosmo"), DEFAULT: dict(), ADAM_SOLVER: dict(solver="adam")}
+CUBIC_ONLY = "hearshape default, every stage on cubic FEM (early_stages='same')"
+RECIPES = {REFERENCE: dict(recipe="cosmo"), DEFAULT: dict(), CUBIC_ONLY: dict(early_stages="same"), ADAM_SOLVER: dict(solver="adam")}
 
 
 def cubic_error(mesh, ref: np.ndarray) -> float:
@@ -78,8 +80,8 @@ def round_cuber(quick: bool, images: Path) -> dict:
     shapes.append(target)
     up = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # the bump (+y) up
     shape_grid([hearshape.Mesh(s.verts @ up.T, s.faces) for s in shapes], images / "isospectral_round_cuber.png",
-               titles=["start (round_cuber)", "reference recipe", "hearshape default", "hearshape objective, Adam",
-                       "target (round_cuber_out)"])
+               titles=["start (round_cuber)", "reference recipe", "hearshape default", "every stage cubic",
+                       "hearshape objective, Adam", "target (round_cuber_out)"])
     return rows
 
 

@@ -287,6 +287,32 @@ def test_isospectralize_lowers_the_spectral_error(solver, steps):
         Isospectralize("LinearFEM", stages=[4, 8], steps=1)(None, np.arange(1.0, 5.0), m)
 
 
+def test_cubic_isospectralization_runs_its_early_stages_on_linear_fem():
+    """early_stages='linear': every stage but the last on LinearFEM toward the scaled target, the last on
+    CubicFEM; the reported error is the output's own cubic one; a trial moves no vertex beyond the radius."""
+    from hearshape.evaluate import spectrum_error
+    from hearshape.tasks import Isospectralize
+    from hearshape.testing import icosphere
+
+    m = icosphere(2)
+    target = Mesh(m.verts * [1.3, 1.0, 0.8], m.faces)
+    mu = hearshape.spectrum(target, "CubicFEM", k=8).eigenvalues
+    info = {}
+    for early in ("linear", "same"):
+        result = Isospectralize(stages=[4, 8], steps=5, early_stages=early)(None, target, m)
+        info[early] = result.info
+        own = hearshape.spectrum(result.shape, "CubicFEM", k=8).eigenvalues
+        np.testing.assert_allclose(result.info["spectral_error_after"], spectrum_error(own[None], mu[None]), rtol=1e-6)
+        assert result.info["spectral_error_after"] < 0.1 * result.info["spectral_error_before"], result.info
+    assert info["linear"]["stages"] == ["k=4 LinearFEM", "k=8 CubicFEM"]
+    assert info["same"]["stages"] == ["k=4 CubicFEM", "k=8 CubicFEM"]
+    one = Isospectralize(stages=[8], steps=1)(None, target, m).shape  # one trial: within 5% of the size
+    size = np.sqrt(((m.verts - m.verts.mean(0)) ** 2).sum(1).mean())
+    assert 0 < np.abs(one.verts - m.verts).max() <= 0.05 * size * (1 + 1e-9)
+    with pytest.raises(InvalidOptionError, match="early_stages should be one of"):
+        Isospectralize(early_stages="cubic")
+
+
 def test_the_reference_recipe_and_the_nearest_start(tmp_path, capsys):
     """recipe='cosmo' (lumped linear FEM, absolute constants, early stop); a list of starts: the nearest is deformed."""
     from hearshape.tasks import Isospectralize

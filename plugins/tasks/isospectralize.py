@@ -14,6 +14,7 @@ ORDERS = {"LinearFEM": 1, "CubicFEM": 3}
 MODES = ("vertices", "latent")
 RECIPES = ("hearshape", "cosmo")
 SOLVERS = ("gauss-newton", "adam")
+EARLY_STAGES = ("linear", "same")
 # The reference recipe's constants (Cosmo et al., CVPR 2019, its public 3D code): absolute, in the
 # units of its data, which have unit area.
 COSMO = {"stages": (9, 19, 29), "steps": 2000, "lr": 2.5e-4, "clip": 1e-4, "tolerance": 0.05, "spectral": 1e2,
@@ -34,7 +35,10 @@ class Isospectralize(Task):
       eigensolve (:func:`hearshape.eigen_grad.fem_eigenvalue_jacobian`) and solves the damped
       normal equations with a sparse factorization and a rank-(k+1) update; at most ``steps``
       trials per stage, each one eigensolve, and a stage ends once a step lowers the objective by
-      less than 0.1%. ``solver="adam"`` follows the gradient of the same objective instead.
+      less than 0.1%; the damping follows the gain ratio, and a vertex moves at most a trust radius
+      (see ``_levenberg_marquardt``). On CubicFEM the stages before the last run on linear FEM by
+      default (``early_stages``): they only bring the shape near, and the last stage fits the cubic
+      spectrum. ``solver="adam"`` follows the gradient of the same objective instead.
     - ``cosmo``: the reference recipe of Cosmo et al. (CVPR 2019) as its public code defines it:
       linear FEM with lumped mass, the absolute eigenvalue error weighted by 1/i (its count includes
       the zero eigenvalue, so its stages 10, 20, 30 are hearshape's k = 9, 19, 29), the curvature
@@ -75,6 +79,9 @@ class Isospectralize(Task):
     solver : the hearshape recipe's solver, ``gauss-newton`` (Levenberg-Marquardt) or ``adam``
     mass : the FEM mass matrix, ``consistent`` or ``lumped`` (LinearFEM only; none: the recipe's)
     tolerance : a stage ends when its spectral term falls below this (none: the reference's 0.05 for cosmo, 0 otherwise)
+    early_stages : hearshape recipe on CubicFEM: ``linear`` runs every stage but the last on linear
+        FEM (an eigensolve about 15x cheaper), toward the target scaled by the start's linear over
+        cubic eigenvalues, and only the last stage on cubic FEM; ``same``: every stage on cubic FEM
     """
 
     command = "isospectralize"
@@ -86,11 +93,14 @@ class Isospectralize(Task):
                  w_displacement: float = 0.01, mode: Literal["vertices", "latent"] = "vertices", latent_lr: float = 0.05,
                  w_code: float = 0.0, residual_steps: int = 0, recipe: Literal["hearshape", "cosmo"] = "hearshape",
                  solver: Literal["gauss-newton", "adam"] = "gauss-newton", mass: Optional[Literal["consistent", "lumped"]] = None,
-                 tolerance: Optional[float] = None):
+                 tolerance: Optional[float] = None, early_stages: Literal["linear", "same"] = "linear"):
         if recipe not in RECIPES:
             raise InvalidOptionError(f"recipe should be one of {RECIPES}, got {recipe!r}")
         if solver not in SOLVERS:
             raise InvalidOptionError(f"solver should be one of {SOLVERS}, got {solver!r}")
+        if early_stages not in EARLY_STAGES:
+            raise InvalidOptionError(f"early_stages should be one of {EARLY_STAGES}, got {early_stages!r}")
+        self.early_stages = early_stages
         cosmo = recipe == "cosmo"
         self.recipe, self.solver = recipe, "adam" if cosmo else solver
         self.discretization, self.mass = _recipe_discretization(recipe, discretization, mass)
@@ -266,14 +276,24 @@ class Isospectralize(Task):
         x0 = np.array(init.verts, dtype=np.float64)
         before = fem_eigenvalues(torch.tensor(x0), init.faces, order, k_max, mass=mass).numpy()
         closed = len(init.boundary_edges()) == 0  # the enclosed volume means something only then
+        plan = [(k, order, lam_t[:k]) for k in stages]
+        linear_first = self.recipe == "hearshape" and self.early_stages == "linear" and order == 3 and len(stages) > 1
+        if linear_first:
+            # every stage but the last on linear FEM, toward the target times the start's linear over
+            # cubic eigenvalues (the linear discretization's own bias, which moves little as the shape
+            # does); the last stage, on cubic FEM, fits the target itself
+            lin0 = fem_eigenvalues(torch.tensor(x0), init.faces, 1, stages[-2], mass=mass).numpy()
+            ratio = lin0 / before[: stages[-2]]
+            plan = [(k, 1, lam_t[:k] * ratio[:k]) for k in stages[:-1]] + plan[-1:]
         if self.recipe == "cosmo":
             x, n = _cosmo(x0, init.faces, closed, order, mass, lam_t, stages, steps, self.lr, self.tolerance)
         elif self.solver == "gauss-newton":
-            x, n = _levenberg_marquardt(x0, init.faces, closed, order, mass, lam_t, stages, steps, self.w, self.tolerance)
+            x, n, after = _levenberg_marquardt(x0, init.faces, closed, mass, plan, steps, self.w, self.tolerance)
         else:
-            x, n = _adam(x0, init.faces, closed, order, mass, lam_t, stages, steps, self.w, self.lr, self.tolerance)
+            x, n = _adam(x0, init.faces, closed, mass, plan, steps, self.w, self.lr, self.tolerance)
         out = Mesh(x, init.faces)
-        after = fem_eigenvalues(torch.tensor(x), init.faces, order, k_max, mass=mass).numpy()
+        if self.recipe == "cosmo" or self.solver != "gauss-newton":  # Levenberg-Marquardt's last stage has them
+            after = fem_eigenvalues(torch.tensor(x), init.faces, order, k_max, mass=mass).numpy()
         info = {
             "spectral_error_before": spectrum_error(before[None], lam_t[None]),
             "spectral_error_after": spectrum_error(after[None], lam_t[None]),
@@ -281,6 +301,7 @@ class Isospectralize(Task):
             "seconds": time.perf_counter() - t0,
             "recipe": self.recipe,
             "solver": self.solver,
+            "stages": [f"k={k} {'LinearFEM' if o == 1 else 'CubicFEM'}" for k, o, _ in plan],
         }
         return out, info
 
@@ -356,7 +377,7 @@ def _size(x: np.ndarray) -> float:
     return float(np.sqrt(((x - x.mean(0)) ** 2).sum(1).mean()))
 
 
-def _adam(x0, faces, closed, order, mass, lam_t, stages, steps, w, lr, tolerance):
+def _adam(x0, faces, closed, mass, plan, steps, w, lr, tolerance):
     """hearshape's objective, by Adam on the per-vertex displacements."""
     import torch
 
@@ -366,15 +387,15 @@ def _adam(x0, faces, closed, order, mass, lam_t, stages, steps, w, lr, tolerance
     size = _size(x0.numpy())
     lap = _graph_laplacian(faces, len(x0))
     vol0 = _volume(x0, faces) if closed else torch.tensor(0.0, dtype=torch.float64)
-    lam_full = torch.tensor(lam_t)
     d = torch.zeros_like(x0, requires_grad=True)
     opt = torch.optim.Adam([d], lr=lr * size)
     n = 0
-    for k in stages:
+    for k, order, lam_k in plan:
+        lam_k = torch.tensor(lam_k)
         for _ in range(steps):
             opt.zero_grad()
             x = x0 + d
-            loss_spec = _spectral_loss(fem_eigenvalues(x, faces, order, k, mass=mass), lam_full[:k])
+            loss_spec = _spectral_loss(fem_eigenvalues(x, faces, order, k, mass=mass), lam_k)
             if float(loss_spec.detach()) < tolerance:
                 break
             loss = loss_spec + w["smooth"] * (torch.sparse.mm(lap, d) ** 2).sum(1).mean() / size**2
@@ -387,11 +408,19 @@ def _adam(x0, faces, closed, order, mass, lam_t, stages, steps, w, lr, tolerance
     return (x0 + d).detach().numpy(), n
 
 
-def _levenberg_marquardt(x0, faces, closed, order, mass, lam_t, stages, steps, w, tolerance):
+def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
     """hearshape's objective by Levenberg-Marquardt: every term is a square, so one step solves
     ``(Q + mu D + B^T B) delta = -(B^T r + Q d)``, with Q the (sparse) smoothness and displacement
-    terms, B the k eigenvalues' and the volume's Jacobian rows, and the damping mu adapted to
-    whether the step lowered the objective; ``steps`` trials per stage, one eigensolve each."""
+    terms, B the k eigenvalues' and the volume's Jacobian rows; ``plan``: the stages, each
+    ``(k, order, target eigenvalues)``; ``steps`` trials per stage, one eigensolve each.
+
+    The damping follows the gain ratio rho (the objective's actual decrease over the decrease the
+    linearization predicted), as Nielsen's rule does: after an accepted step mu shrinks by up to 3x
+    (less where rho is small), after a rejected one it grows by 2x, 4x, 8x... And no vertex moves
+    more than a radius, at most 5% of the shape's size (beyond it the linearization cannot be
+    trusted: eigenvalues cross); a rejected step that the radius cut halves it, a step that the
+    radius cut and that the linearization predicted well (rho > 3/4) doubles it again. So a
+    rejected long step is retried shorter at once, not only more damped."""
     import torch
     from scipy import sparse
     from hearshape.eigen import factorize
@@ -405,11 +434,12 @@ def _levenberg_marquardt(x0, faces, closed, order, mass, lam_t, stages, steps, w
     vol0 = float(_volume(torch.tensor(x0), faces)) if closed else 0.0
     use_volume = w["volume"] > 0 and abs(vol0) > 1e-12 * size**3
 
-    def evaluate(d, k):
-        """The residuals r (k [+1]), their Jacobian B (k [+1], V, 3) and the objective at x0 + d."""
+    def evaluate(d, k, order, lam_k):
+        """The residuals r (k [+1]), their Jacobian B (k [+1], V, 3), the objective, the spectral
+        term and the eigenvalues at x0 + d."""
         lam, J = fem_eigenvalue_jacobian(x0 + d, faces, order, k, mass=mass)
         sw = np.sqrt(_weights(k))
-        r, B = sw * (lam - lam_t[:k]) / lam_t[:k], (sw / lam_t[:k])[:, None, None] * J
+        r, B = sw * (lam - lam_k) / lam_k, (sw / lam_k)[:, None, None] * J
         spectral = float(r @ r)
         if use_volume:
             xv = torch.tensor(x0 + d, requires_grad=True)
@@ -418,12 +448,16 @@ def _levenberg_marquardt(x0, faces, closed, order, mass, lam_t, stages, steps, w
             c = np.sqrt(w["volume"]) / vol0
             r = np.append(r, c * (float(vol.detach()) - vol0))
             B = np.concatenate([B, c * gv.numpy()[None]])
-        return r, B, float(r @ r) + float((d * (Q @ d)).sum()), spectral
+        return r, B, objective(r, d), spectral, lam
+
+    def objective(r, d):
+        return float(r @ r) + float((d * (Q @ d)).sum())
 
     d = np.zeros_like(x0)
-    n, mu = 0, 1e-3
-    for k in stages:
-        r, B, f, spectral = evaluate(d, k)
+    n, mu, grow = 0, 1e-3, 2.0
+    cap = radius = 0.05 * size
+    for k, order, lam_k in plan:
+        r, B, f, spectral, lam = evaluate(d, k, order, lam_k)
         for _ in range(steps):
             if spectral < tolerance:
                 break
@@ -435,24 +469,32 @@ def _levenberg_marquardt(x0, faces, closed, order, mass, lam_t, stages, steps, w
             S = np.eye(len(B)) + np.einsum("kvc,lvc->kl", B, Ai_Bt)
             delta = -(Ai_g - np.einsum("kvc,k->vc", Ai_Bt, np.linalg.solve(S, np.einsum("kvc,vc->k", B, Ai_g))))
             step = np.abs(delta).max()
-            if step > 0.05 * size:  # a step the linearization cannot be trusted with (eigenvalues cross)
-                delta *= 0.05 * size / step
+            cut = step > radius
+            if cut:
+                delta *= radius / step
+                step = radius
+            predicted = f - objective(r + np.einsum("kvc,vc->k", B, delta), d + delta)
             n += 1
             try:
-                trial = evaluate(d + delta, k)
-            except Exception:  # a degenerate iterate (a flipped triangle): a shorter step
-                mu *= 4
+                trial = evaluate(d + delta, k, order, lam_k)
+            except Exception:  # a degenerate iterate (a flipped triangle): a shorter, more damped step
+                mu, grow, radius = mu * grow, 2 * grow, step / 2
                 continue
             if trial[2] < f:
-                d = d + delta
+                rho = (f - trial[2]) / predicted if predicted > 0 else 0.0
                 converged = trial[2] > (1 - 1e-3) * f  # less than 0.1% lower: the stage has converged
-                r, B, f, spectral = trial
-                mu = max(mu / 3, 1e-9)
+                d = d + delta
+                r, B, f, spectral, lam = trial
+                mu, grow = max(mu * max(1 / 3, 1 - (2 * rho - 1) ** 3), 1e-9), 2.0
+                if cut and rho > 0.75:
+                    radius = min(2 * radius, cap)
                 if converged:
                     break
             else:
-                mu *= 4
-    return x0 + d, n
+                mu, grow = mu * grow, 2 * grow
+                if cut:
+                    radius = step / 2
+    return x0 + d, n, lam
 
 
 def _cosmo(x0, faces, closed, order, mass, lam_t, stages, steps, lr, tolerance):
