@@ -43,8 +43,8 @@ BEGIN, END = "<!-- spectra:begin -->", "<!-- spectra:end -->"
 
 # the vertex optimization the tasks and refinement figures were measured with: Adam on the
 # objective's weights of the time (hearshape's default is now Levenberg-Marquardt with lighter
-# weights and no volume term; benchmarks/isospectral.py measures it)
-ADAM = dict(solver="adam", w_smooth=1.0, w_volume=1.0, w_displacement=0.1)
+# weights and no volume term, and its early stages on linear FEM; benchmarks/isospectral.py measures it)
+ADAM = dict(solver="adam", w_smooth=1.0, w_volume=1.0, w_displacement=0.1, early_stages="same")
 
 
 def machine() -> str:
