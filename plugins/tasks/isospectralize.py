@@ -81,7 +81,8 @@ class Isospectralize(Task):
     tolerance : a stage ends when its spectral term falls below this (none: the reference's 0.05 for cosmo, 0 otherwise)
     early_stages : hearshape recipe on CubicFEM: ``linear`` runs every stage but the last on linear
         FEM (an eigensolve about 15x cheaper), toward the target scaled by the start's linear over
-        cubic eigenvalues, and only the last stage on cubic FEM; ``same``: every stage on cubic FEM
+        cubic eigenvalues, and only the last stage on cubic FEM (a mesh with too few vertices for
+        linear FEM's k stays cubic); ``same``: every stage on cubic FEM
     """
 
     command = "isospectralize"
@@ -277,7 +278,8 @@ class Isospectralize(Task):
         before = fem_eigenvalues(torch.tensor(x0), init.faces, order, k_max, mass=mass).numpy()
         closed = len(init.boundary_edges()) == 0  # the enclosed volume means something only then
         plan = [(k, order, lam_t[:k]) for k in stages]
-        linear_first = self.recipe == "hearshape" and self.early_stages == "linear" and order == 3 and len(stages) > 1
+        linear_first = (self.recipe == "hearshape" and self.early_stages == "linear" and order == 3 and len(stages) > 1
+                        and stages[-2] + 1 < len(x0))  # linear FEM has a dof per vertex: a small mesh stays cubic
         if linear_first:
             # every stage but the last on linear FEM, toward the target times the start's linear over
             # cubic eigenvalues (the linear discretization's own bias, which moves little as the shape
