@@ -328,7 +328,8 @@ def smallest_eigenpairs(
     tol : ARPACK's relative residual tolerance of the fast run; None: :data:`TOL_FAST` for
         eigenvalues alone, full precision with eigenvectors (whose error is the residual's, where the
         eigenvalues' is its square). A caller that needs the eigenvectors only to about ``tol``
-        (a Jacobian for a Gauss-Newton step) saves the last Lanczos steps with ``TOL_FAST``.
+        (a gradient, a Jacobian for a Gauss-Newton step) saves the last Lanczos steps with a
+        looser one (:data:`hearshape.eigen_grad.GRADIENT_TOL`).
         The careful run (clusters) is at full precision always.
 
     Returns

@@ -19,9 +19,12 @@ from hearshape.errors import InvalidOptionError
 
 __all__ = ["FEMEigenvalues", "fem_eigenvalues", "fem_eigenvalue_jacobian"]
 
-# ARPACK's residual tolerance for the eigenpairs a gradient is made of: the eigenvectors to about
-# 1e-6 over their gap, not to rounding, and the eigenvalues still to about 1e-12 (their error is the
-# square of the residual's). On round_cuber's cubic FEM problem (k = 30) 90 Lanczos steps instead of 108.
+# ARPACK's residual tolerance for every eigensolve of this module (the eigenvalues of fem_eigenvalues,
+# which the optimizations of hearshape.tasks read, and the eigenvectors their gradients are made of):
+# the eigenvectors to about 1e-6 over their gap, not to rounding, and the eigenvalues still to about
+# 1e-12 (their error is the square of the residual's). On round_cuber's cubic FEM problem (k = 30)
+# 90 Lanczos steps instead of 108. A mesh that looks symmetric (the kind with exact repeats, whose
+# copies a loose run could miss) still takes hearshape.eigen's careful full-precision run at once.
 GRADIENT_TOL = 1e-6
 
 

@@ -79,3 +79,25 @@ def test_eigenvalue_gradient_of_a_planar_mesh():
     f = lambda v: float(fem_eigenvalues(torch.tensor(v), faces, 1, 4).sum())  # noqa: E731
     assert x.grad.shape == (25, 2)
     assert np.isclose(float((x.grad.numpy() * d).sum()), (f(verts + 1e-6 * d) - f(verts - 1e-6 * d)) / 2e-6, rtol=1e-5)
+
+
+@pytest.mark.parametrize("order,lumped", [(1, False), (1, True), (3, False)])
+def test_per_cell_contractions_are_the_quadratic_forms_of_each_cell(order, lumped):
+    """_contractions, in its (local node, cell x eigenvalue) layout, against the plain per-cell
+    formula: S_ab = u_c^T stiff_ref[a, b] u_c and m = lam u_c^T mass_ref u_c, cell by cell."""
+    from hearshape import eigen_grad
+    from hearshape.testing import icosphere
+
+    m = icosphere(1)
+    rng = np.random.default_rng(1)
+    v = m.verts * (1 + 0.2 * rng.random((len(m.verts), 1)))
+    w, U, dofs = eigen_grad._eigenpairs(v, np.asarray(m.faces, dtype=np.int64), order, 6, lumped)
+    S, mm = eigen_grad._contractions(U, dofs, w, order, lumped)
+    mass_ref, stiff_ref = eigen_grad._reference(order, lumped)
+    stiff = stiff_ref.reshape(2, 2, dofs.shape[1], dofs.shape[1])
+    for c in (0, 7, len(dofs) - 1):
+        u = U[dofs[c]]  # (nloc, k)
+        for i in range(len(w)):
+            expected = np.array([[u[:, i] @ stiff[a, b] @ u[:, i] for b in range(2)] for a in range(2)])
+            np.testing.assert_allclose(S[c, i], expected, rtol=1e-12, atol=1e-14 * np.abs(expected).max())
+            np.testing.assert_allclose(mm[c, i], w[i] * u[:, i] @ mass_ref @ u[:, i], rtol=1e-12)

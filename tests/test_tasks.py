@@ -311,6 +311,9 @@ def test_cubic_isospectralization_runs_its_early_stages_on_linear_fem():
     assert 0 < np.abs(one.verts - m.verts).max() <= 0.05 * size * (1 + 1e-9)
     with pytest.raises(InvalidOptionError, match="early_stages should be one of"):
         Isospectralize(early_stages="cubic")
+    # a stage already below the tolerance takes no trial, and the reported error is the start's
+    stopped = Isospectralize(stages=[4, 8], tolerance=1e9)(None, target, m).info
+    assert stopped["steps"] == 0 and stopped["spectral_error_after"] == pytest.approx(stopped["spectral_error_before"], rel=1e-9)
     small = icosphere(1)  # 42 vertices: too few for linear FEM's k = 45, so every stage stays cubic
     info = Isospectralize(stages=[45, 50], steps=1)(None, Mesh(small.verts * [1.1, 1, 1], small.faces), small).info
     assert info["stages"] == ["k=45 CubicFEM", "k=50 CubicFEM"]

@@ -36,9 +36,10 @@ class Isospectralize(Task):
       normal equations with a sparse factorization and a rank-(k+1) update; at most ``steps``
       trials per stage, each one eigensolve, and a stage ends once a step lowers the objective by
       less than 0.1%; the damping follows the gain ratio, and a vertex moves at most a trust radius
-      (see ``_levenberg_marquardt``). On CubicFEM the stages before the last run on linear FEM by
+      (see ``_levenberg_marquardt``). ``solver="adam"`` follows the gradient of the same objective
+      instead. With either solver on CubicFEM, the stages before the last run on linear FEM by
       default (``early_stages``): they only bring the shape near, and the last stage fits the cubic
-      spectrum. ``solver="adam"`` follows the gradient of the same objective instead.
+      spectrum. (The ``cosmo`` recipe has its own discretization and ignores ``early_stages``.)
     - ``cosmo``: the reference recipe of Cosmo et al. (CVPR 2019) as its public code defines it:
       linear FEM with lumped mass, the absolute eigenvalue error weighted by 1/i (its count includes
       the zero eigenvalue, so its stages 10, 20, 30 are hearshape's k = 9, 19, 29), the curvature
@@ -279,7 +280,7 @@ class Isospectralize(Task):
         closed = len(init.boundary_edges()) == 0  # the enclosed volume means something only then
         plan = [(k, order, lam_t[:k]) for k in stages]
         linear_first = (self.recipe == "hearshape" and self.early_stages == "linear" and order == 3 and len(stages) > 1
-                        and stages[-2] + 1 < len(x0))  # linear FEM has a dof per vertex: a small mesh stays cubic
+                        and stages[-2] < len(x0))  # linear FEM has a dof per vertex (k + 1 of them needed): a small mesh stays cubic
         if linear_first:
             # every stage but the last on linear FEM, toward the target times the start's linear over
             # cubic eigenvalues (the linear discretization's own bias, which moves little as the shape
@@ -417,12 +418,15 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
     ``(k, order, target eigenvalues)``; ``steps`` trials per stage, one eigensolve each.
 
     The damping follows the gain ratio rho (the objective's actual decrease over the decrease the
-    linearization predicted), as Nielsen's rule does: after an accepted step mu shrinks by up to 3x
-    (less where rho is small), after a rejected one it grows by 2x, 4x, 8x... And no vertex moves
-    more than a radius, at most 5% of the shape's size (beyond it the linearization cannot be
-    trusted: eigenvalues cross); a rejected step that the radius cut halves it, a step that the
-    radius cut and that the linearization predicted well (rho > 3/4) doubles it again. So a
-    rejected long step is retried shorter at once, not only more damped."""
+    linearization predicted), as Nielsen's rule does: after an accepted step mu is multiplied by
+    ``max(1/3, 1 - (2 rho - 1)^3)`` (down by up to 3x where the prediction was good, up by up to 2x
+    where it was poor), after a rejected one by 2, 4, 8... And no vertex moves more than a radius,
+    at most 5% of the shape's size (beyond it the linearization cannot be trusted: eigenvalues
+    cross); a rejected step that the radius cut halves it, and so does a degenerate trial (a flipped
+    triangle); a step that the radius cut and that the linearization predicted well (rho > 3/4)
+    doubles it again. So a rejected long step is retried shorter at once, not only more damped.
+    Each stage starts at the full radius; a stage ends after ``steps`` trials, or once a step the
+    radius did not cut lowers the objective by less than 0.1%."""
     import torch
     from scipy import sparse
     from hearshape.eigen import factorize
@@ -460,6 +464,7 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
     cap = radius = 0.05 * size
     for k, order, lam_k in plan:
         r, B, f, spectral, lam = evaluate(d, k, order, lam_k)
+        grow, radius = 2.0, cap  # a new stage is a new objective: its trust is earned afresh (mu carries over)
         for _ in range(steps):
             if spectral < tolerance:
                 break
@@ -484,7 +489,8 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
                 continue
             if trial[2] < f:
                 rho = (f - trial[2]) / predicted if predicted > 0 else 0.0
-                converged = trial[2] > (1 - 1e-3) * f  # less than 0.1% lower: the stage has converged
+                # less than 0.1% lower from a step the radius did not cut: the stage has converged
+                converged = not cut and trial[2] > (1 - 1e-3) * f
                 d = d + delta
                 r, B, f, spectral, lam = trial
                 mu, grow = max(mu * max(1 / 3, 1 - (2 * rho - 1) ** 3), 1e-9), 2.0
