@@ -11,6 +11,7 @@ from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.task import Result, Task, as_input, as_shape, check_positive, template_shape
 
 ORDERS = {"LinearFEM": 1, "CubicFEM": 3}
+DISCRETIZATIONS = {order: name for name, order in ORDERS.items()}
 MODES = ("vertices", "latent")
 RECIPES = ("hearshape", "cosmo")
 SOLVERS = ("gauss-newton", "adam")
@@ -262,9 +263,6 @@ class Isospectralize(Task):
 
     def _deform(self, disc: str, mass: str, target, init, stages=None, steps=None):
         """Deform ``init`` by the recipe and its solver; the output mesh and ``info``."""
-        import torch
-
-        from hearshape.eigen_grad import fem_eigenvalues
         from hearshape.evaluate import spectrum_error
         from hearshape.shapes import Mesh
 
@@ -276,7 +274,7 @@ class Isospectralize(Task):
         order = ORDERS[disc]
         t0 = time.perf_counter()
         x0 = np.array(init.verts, dtype=np.float64)
-        before = fem_eigenvalues(torch.tensor(x0), init.faces, order, k_max, mass=mass).numpy()
+        before = _eigenvalues(x0, init.faces, disc, mass, k_max)
         closed = len(init.boundary_edges()) == 0  # the enclosed volume means something only then
         plan = [(k, order, lam_t[:k]) for k in stages]
         linear_first = (self.recipe == "hearshape" and self.early_stages == "linear" and order == 3 and len(stages) > 1
@@ -285,9 +283,9 @@ class Isospectralize(Task):
             # every stage but the last on linear FEM, toward the target times the start's linear over
             # cubic eigenvalues (the linear discretization's own bias, which moves little as the shape
             # does); the last stage, on cubic FEM, fits the target itself
-            lin0 = fem_eigenvalues(torch.tensor(x0), init.faces, 1, stages[-2], mass=mass).numpy()
-            ratio = lin0 / before[: stages[-2]]
+            ratio = _eigenvalues(x0, init.faces, "LinearFEM", mass, stages[-2]) / before[: stages[-2]]
             plan = [(k, 1, lam_t[:k] * ratio[:k]) for k in stages[:-1]] + plan[-1:]
+        after = None  # the output's eigenvalues: Levenberg-Marquardt's last stage has them already
         if self.recipe == "cosmo":
             x, n = _cosmo(x0, init.faces, closed, order, mass, lam_t, stages, steps, self.lr, self.tolerance)
         elif self.solver == "gauss-newton":
@@ -295,8 +293,8 @@ class Isospectralize(Task):
         else:
             x, n = _adam(x0, init.faces, closed, mass, plan, steps, self.w, self.lr, self.tolerance)
         out = Mesh(x, init.faces)
-        if self.recipe == "cosmo" or self.solver != "gauss-newton":  # Levenberg-Marquardt's last stage has them
-            after = fem_eigenvalues(torch.tensor(x), init.faces, order, k_max, mass=mass).numpy()
+        if after is None:
+            after = _eigenvalues(x, init.faces, disc, mass, k_max)
         info = {
             "spectral_error_before": spectrum_error(before[None], lam_t[None]),
             "spectral_error_after": spectrum_error(after[None], lam_t[None]),
@@ -304,7 +302,7 @@ class Isospectralize(Task):
             "seconds": time.perf_counter() - t0,
             "recipe": self.recipe,
             "solver": self.solver,
-            "stages": [f"k={k} {'LinearFEM' if o == 1 else 'CubicFEM'}" for k, o, _ in plan],
+            "stages": [f"k={k} {DISCRETIZATIONS[o]}" for k, o, _ in plan],
         }
         return out, info
 
@@ -374,6 +372,15 @@ def _read_init(path: str):
 
 def _discretization(name: str, mass: str):
     return name if mass == "consistent" else {"class_path": name, "init_args": {"mass": mass}}
+
+
+def _eigenvalues(x: np.ndarray, faces: np.ndarray, disc: str, mass: str, k: int) -> np.ndarray:
+    """The k smallest non-zero eigenvalues of the mesh ``(x, faces)`` in ``disc`` with ``mass``:
+    :func:`hearshape.spectrum`'s, no eigenvectors (the start's and the answer's, and the start's ratio)."""
+    from hearshape.shapes import Mesh
+    from hearshape.spectrum import spectrum
+
+    return spectrum(Mesh(x, faces), _discretization(disc, mass), k=k).eigenvalues
 
 
 def _size(x: np.ndarray) -> float:
@@ -460,8 +467,8 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
         return float(r @ r) + float((d * (Q @ d)).sum())
 
     d = np.zeros_like(x0)
-    n, mu, grow = 0, 1e-3, 2.0
-    cap = radius = 0.05 * size
+    n, mu = 0, 1e-3
+    cap = 0.05 * size
     for k, order, lam_k in plan:
         r, B, f, spectral, lam = evaluate(d, k, order, lam_k)
         grow, radius = 2.0, cap  # a new stage is a new objective: its trust is earned afresh (mu carries over)
