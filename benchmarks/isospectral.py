@@ -19,6 +19,11 @@ and on held-out shapes of the demo family; writes its section of docs/benchmarks
 
 - The CoMA-like face (with the model of ``make bench-coma``): ``--face-n`` held-out faces, each
   recipe polishing the network's answer toward the true face; the Table-1 shape error.
+- Remeshed starts (``--parts remeshed``): the mean training face of the CoMA-like family remeshed
+  by hearshape's decimation and by open3d's quadric decimation (1000 and 500 vertices), deformed
+  toward ``--face-n`` held-out faces' cubic spectra by hearshape's default with its early stages
+  on linear FEM and with every stage cubic: whether the start's linear/cubic ratio still corrects
+  linear FEM where it is further from cubic FEM.
 
 Figure: docs/images/isospectral_round_cuber.png (the start, each recipe's answer, the target).
 """
@@ -36,7 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from spectra import ADAM, ROOT, machine, write_section  # noqa: E402
 
 BEGIN, END = "<!-- isospectral:begin -->", "<!-- isospectral:end -->"
-PARTS = ("cuber", "demo", "face")
+PARTS = ("cuber", "demo", "face", "remeshed")
 DATA = ROOT.parent / "shared" / "data" / "spectral_tutorial"
 REFERENCE, DEFAULT, ADAM_SOLVER = ("reference recipe (Cosmo et al.)", "hearshape default (Levenberg-Marquardt)",
                                    "hearshape objective, Adam (100 steps a stage)")
@@ -142,6 +147,30 @@ def face_polish(n: int, model_path: Path, quick: bool) -> dict:
     return {k: dict(zip(("shape_error", "cubic_spectral_error", "seconds"), np.mean(v, axis=0).tolist())) for k, v in rows.items()}
 
 
+def remeshed_starts(n: int, quick: bool) -> dict:
+    """hearshape's default from remeshes of the mean face, early stages linear and cubic."""
+    from coma_like import face_family
+
+    from hearshape.data import PAPER_RECIPE
+    from hearshape.remesh import remesh
+    from hearshape.shapes import Mesh
+    from hearshape.tasks import Isospectralize
+
+    data = face_family(600, 40, **PAPER_RECIPE)
+    lam, template = data.evals["test"], Mesh(data.collection.train.mean(0), data.collection.faces)
+    rows: dict = {}
+    for method in ("hearshape", "open3d-quadric"):
+        for n_vertices in (1000, 500):
+            start = remesh(template, n_vertices, method)
+            for early in ("linear", "same"):
+                for i in range(n):
+                    r = Isospectralize(early_stages=early, **({"steps": 2} if quick else {}))(None, lam[i], start)
+                    rows.setdefault(f"{method}, {n_vertices} vertices, early stages {early}", []).append(
+                        (r.info["spectral_error_before"], cubic_error(r.shape, lam[i]), r.info["seconds"]))
+                    print(method, n_vertices, early, i, rows[f"{method}, {n_vertices} vertices, early stages {early}"][-1], flush=True)
+    return {k: dict(zip(("before", "cubic_spectral_error", "seconds"), np.mean(v, axis=0).tolist())) for k, v in rows.items()}
+
+
 def section(res: dict) -> str:
     lines = [BEGIN, f"`python benchmarks/isospectral.py --n {res['n']}` on {res['machine']}.", ""]
     rc = res.get("round_cuber")
@@ -177,6 +206,14 @@ def section(res: dict) -> str:
                   "| start, recipe | shape error | cubic spectral error | seconds per face |", "|---|---|---|---|"]
         for name, r in face.items():
             lines.append(f"| {name} | {1e5 * r['shape_error']:.3f} | {r['cubic_spectral_error']:.3f} | {r['seconds']:.1f} |")
+    remeshed = res.get("remeshed")
+    if remeshed:
+        lines += ["", f"**Remeshed starts** (`--parts remeshed`: the mean CoMA-like face remeshed, deformed by hearshape's default "
+                  f"toward the cubic spectra of the first {res['remeshed_n']} held-out faces; early stages on linear FEM, the "
+                  "default, and every stage cubic; means):", "",
+                  "| start, early stages | cubic spectral error, before -> after | seconds |", "|---|---|---|"]
+        for name, r in remeshed.items():
+            lines.append(f"| {name} | {r['before']:.3f} -> {r['cubic_spectral_error']:.4f} | {r['seconds']:.1f} |")
     lines.append(END)
     return "\n".join(lines)
 
@@ -212,6 +249,11 @@ def main(argv=None) -> int:
                        face_model=face_model.name, face_n=1 if args.quick else args.face_n)
         else:
             print(f"skipping the face: no model at {face_model} (make bench-coma)", file=sys.stderr)
+    if "remeshed" in args.parts:
+        if (DATA.parent / "coma").exists():
+            res.update(remeshed=remeshed_starts(1 if args.quick else args.face_n, args.quick), remeshed_n=1 if args.quick else args.face_n)
+        else:
+            print(f"skipping the remeshed starts: {DATA.parent / 'coma'} is absent", file=sys.stderr)
     text = section(res)
     print(text)
     if not args.quick:
