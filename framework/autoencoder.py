@@ -37,9 +37,11 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
     ----------
     n_vertices, k, latent_dim, encoder, decoder, pi, rho, spectrum_transform, scale_shapes : as
         :class:`hearshape.model.SpectralModel`
-    lr : Adam's learning rate
+    lr
+        Adam's learning rate
     w_recon, w_rho, w_pi, w_decode_pi : loss weights
-    w_cycle : weight of the IJCV paper's optional cycle term ``mean_k (rho(pi(lam)) - lam)^2`` (off by default)
+    w_cycle
+        weight of the IJCV paper's optional cycle term ``mean_k (rho(pi(lam)) - lam)^2`` (off by default)
     """
 
     def __init__(

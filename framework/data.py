@@ -40,15 +40,19 @@ class Collection:
     faces : (F, 3) the template's faces; (0, 3) for a collection of many connectivities
     train, test : (n, V, 3) vertices in the template's order, or point samples of each surface
         (the reconstruction targets of a point-cloud model) when ``faces`` is empty
-    train_alt : per training shape, the same surface in another connectivity (pi is trained on
+    train_alt
+        per training shape, the same surface in another connectivity (pi is trained on
         their spectra part of the time, for resolution robustness), or empty
-    test_remeshed : resolution name -> per test shape, a remeshed copy with its own connectivity
+    test_remeshed
+        resolution name -> per test shape, a remeshed copy with its own connectivity
         (the dataset's own remesher)
     test_remeshed_by, test_remeshed_seen : what made ``test_remeshed``, and whether training reads
         copies by the same remesher (the report's label)
-    test_unseen : remesher name -> resolution name -> per test shape, a copy remeshed by another
+    test_unseen
+        remesher name -> resolution name -> per test shape, a copy remeshed by another
         library's algorithm that no part of training uses, vertices permuted and moved rigidly
-    unseen_surface : remesher name -> resolution name -> how far those copies lie from the surface
+    unseen_surface
+        remesher name -> resolution name -> how far those copies lie from the surface
         (:func:`hearshape.remesh.surface_gap`, mean over up to 8 shapes, measured before the move)
     train_points, test_points : (n, N, 3) point samples of each surface (the point encoder's input)
     train_meshes, test_meshes : the surfaces whose spectra are computed, when they are not
@@ -180,44 +184,62 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
 
     Parameters
     ----------
-    discretization : registered name or instance; every spectrum of the dataset comes from it
-    k : eigenvalues per spectrum
-    normalize : ``"none"`` or ``"area"``, as :func:`hearshape.spectrum`
-    batch_size : shapes per batch
-    spectra_workers : processes computing spectra
-    cache : the spectrum cache (see :func:`hearshape.spectra`)
-    val_fraction : training shapes held out for validation
-    alt_fraction : how often pi reads the spectrum of a remeshed copy instead of the shape's own
-    remesh : when the dataset gives no remeshed copies of its own, make them by decimating the mean
+    discretization
+        registered name or instance; every spectrum of the dataset comes from it
+    k
+        eigenvalues per spectrum
+    normalize
+        ``"none"`` or ``"area"``, as :func:`hearshape.spectrum`
+    batch_size
+        shapes per batch
+    spectra_workers
+        processes computing spectra
+    cache
+        the spectrum cache (see :func:`hearshape.spectra`)
+    val_fraction
+        training shapes held out for validation
+    alt_fraction
+        how often pi reads the spectrum of a remeshed copy instead of the shape's own
+    remesh
+        when the dataset gives no remeshed copies of its own, make them by decimating the mean
         training shape (:func:`hearshape.remesh.decimate`): test copies at 1000, 500 and 200 vertices
         (those below the template's count) and, for the training shapes, copies in one of
         ``n_train_remeshes`` connectivities of 200 to 1000 vertices, drawn at random
-    n_train_remeshes : coarse connectivities the training copies are spread over
-    remesh_max : the training copies' vertex counts are drawn log-uniformly from 200 to this (at most
+    n_train_remeshes
+        coarse connectivities the training copies are spread over
+    remesh_max
+        the training copies' vertex counts are drawn log-uniformly from 200 to this (at most
         the template's count less one)
-    remesh_jitter : each training copy's vertices moved at random, by up to this fraction of the copy's
+    remesh_jitter
+        each training copy's vertices moved at random, by up to this fraction of the copy's
         mean edge length (the fraction drawn per copy, the directions per vertex): copies whose
         vertices do not sit exactly where one remesher puts them, so that pi learns to ignore how a
         surface was discretized rather than one remesher's bias (0: no jitter)
-    spectrum_noise : each remeshed copy's spectrum that pi reads multiplied by ``1 + s * g``, ``g`` a
+    spectrum_noise
+        each remeshed copy's spectrum that pi reads multiplied by ``1 + s * g``, ``g`` a
         standard normal per eigenvalue and ``s`` drawn per sample up to this value; the shape's own
         spectrum stays exact (0: none)
-    test_remeshers : remeshers of other libraries (names of :data:`hearshape.remesh.REMESHERS`) that
+    test_remeshers
+        remeshers of other libraries (names of :data:`hearshape.remesh.REMESHERS`) that
         make further test copies at 1000, 500 and 200 vertices, each vertex order permuted and the
         copy moved rigidly at random; no part of training uses them, and the evaluation reports them
         apart, as unseen (``[]``: none)
-    align : template collections only: ``"translation"``, ``"rigid"`` or ``"similarity"`` Procrustes
+    align
+        template collections only: ``"translation"``, ``"rigid"`` or ``"similarity"`` Procrustes
         to the mean, iterated (:mod:`hearshape.align`), before anything else; the shapes, their point
         samples and copies, and so every recovery, are in that aligned frame (centroid at the origin)
-    rotate : the point encoder's training inputs turned at random, ``"z"`` (about the vertical) or
+    rotate
+        the point encoder's training inputs turned at random, ``"z"`` (about the vertical) or
         ``"so3"`` (any rotation), for scans in any pose; the reconstruction targets stay aligned
-    point_sampling : where the point encoder's inputs come from: ``"dataset"`` (the dataset's own,
+    point_sampling
+        where the point encoder's inputs come from: ``"dataset"`` (the dataset's own,
         e.g. random vertices), ``"poisson_disk"`` or ``"uniform"`` surface samples, or ``"scan"``:
         what ``scan_views`` depth cameras in random directions see (open3d), with ``scan_noise``; or
         ``"mixed"``: per shape at random, Poisson-disk samples or a scan of 1 to ``scan_views`` views;
         every sample has the dataset's point count (scans are resampled to it)
     scan_views, scan_noise : the cameras and the depth noise of ``point_sampling="scan"``
-    seed : every random choice of the dataset
+    seed
+        every random choice of the dataset
     """
 
     def __init__(

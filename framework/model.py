@@ -151,19 +151,25 @@ class SpectralModel(torch.nn.Module):
 
     Parameters
     ----------
-    n_vertices : V of the template (the command line links it from the data)
-    k : eigenvalues per spectrum; the input size of pi and the output size of rho
-    latent_dim : d
+    n_vertices
+        V of the template (the command line links it from the data)
+    k
+        eigenvalues per spectrum; the input size of pi and the output size of rho
+    latent_dim
+        d
     encoder, decoder : ``(n_vertices, latent_dim) -> module``: a class, a partial of one, or a registered
         name; None: the built-in MLPEncoder / MLPDecoder
     pi, rho : ``(in_features, out_features) -> Mapper``; None: the built-in MLPMapper
-    spectrum_transform : what pi sees and rho predicts: ``"raw"`` eigenvalues (the paper: batch norm at
+    spectrum_transform
+        what pi sees and rho predicts: ``"raw"`` eigenvalues (the paper: batch norm at
         pi's input is the only normalization), ``"log"`` eigenvalues (compresses the growth with the
         index), or ``"standardize"`` (z-scores with the training set's mean and deviation)
-    scale_shapes : the networks see shapes centred on the training mean and divided by the training
+    scale_shapes
+        the networks see shapes centred on the training mean and divided by the training
         set's RMS deviation from it (a scalar), so that the same learning rate suits shapes in metres
         and in unit sizes; losses stay in the data's own units. False: centred only
-    resolution_input : pi also reads how much coarser than the template the input mesh is,
+    resolution_input
+        pi also reads how much coarser than the template the input mesh is,
         ``log(max(1, V_template / V_input))`` (0 for a spectrum given without a vertex count), so that
         it can trust a full-resolution spectrum fully and a coarse mesh's spectrum as far as coarse
         meshes deserve (hearshape's recipe; the paper's pi reads the eigenvalues only)

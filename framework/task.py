@@ -315,8 +315,10 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
 
 
 def _docstring_parts(cls) -> tuple[str, dict[str, str]]:
-    """A class docstring's text before its ``Parameters`` section, and each ``name : text`` entry of it
-    (hearshape's one-line NumPy style, continuation lines indented)."""
+    """A class docstring's text before its ``Parameters`` section, and each entry of it: ``name : text``
+    on one line (hearshape's short form), or ``name`` alone with its text on the indented lines
+    below (the NumPy form, for a longer text: a ``name : text`` line with more lines under it would
+    give its first line to the type in jsonargparse's reading)."""
     doc = inspect.getdoc(cls) or ""
     head, _, params = doc.partition("\nParameters\n----------\n")
     out: dict[str, str] = {}
@@ -324,11 +326,12 @@ def _docstring_parts(cls) -> tuple[str, dict[str, str]]:
     for line in params.splitlines():
         if not line.strip():
             break
-        if not line.startswith((" ", "\t")) and " : " in line:
+        if not line.startswith((" ", "\t")) and (" : " in line or line.strip().isidentifier()):
             name, _, text = line.partition(" : ")
-            out[name.strip()] = text.strip()
+            name = name.strip()
+            out[name] = text.strip()
         elif name is not None:
-            out[name] += " " + line.strip()
+            out[name] = (out[name] + " " + line.strip()).strip()
     return head.strip(), out
 
 
@@ -405,7 +408,7 @@ class Task(abc.ABC):
         if cls.discretization_default is not None:
             p.set_defaults(discretization=cls.discretization_default)
         for action in p._actions:  # the options' help, from the docstring's Parameters
-            if action.dest in documented and not action.help:
+            if action.dest in documented:  # the whole text, whatever jsonargparse made of it
                 action.help = documented[action.dest]
         p.add_argument("--out", type=str, required=True, help=cls.out_help)
         p.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")

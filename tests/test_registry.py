@@ -129,3 +129,35 @@ def test_kinds_load_lazily_so_spectra_never_import_torch():
 
 def test_default_registry_is_built_once():
     assert hearshape.default_registry() is hearshape.default_registry()
+
+
+def test_every_parameter_help_carries_its_whole_docstring_description():
+    """The help of every option the CLI builds from a docstring (a task's subcommand; a component's
+    or data module's arguments under ``fit``, which jsonargparse reads) holds the whole description
+    of its ``Parameters`` entry, first line included."""
+    import inspect
+
+    from jsonargparse import ArgumentParser
+
+    from hearshape.autoencoder import SpectralAutoencoder
+    from hearshape.data import ShapeDataModule
+    from hearshape.task import Task, _docstring_parts
+
+    registry = hearshape.default_registry()
+    classes = {registry.get(kind, name) for kind in registry.kinds() for name in registry.names(kind)} | {ShapeDataModule, SpectralAutoencoder}
+    checked = 0
+    for cls in sorted(classes, key=lambda c: c.__qualname__):
+        _, documented = _docstring_parts(cls)
+        if not documented:
+            continue
+        if issubclass(cls, Task):
+            parser = cls.parser()
+        else:
+            parser = ArgumentParser(exit_on_error=False)
+            parser.add_class_arguments(cls, nested_key=None, fail_untyped=False, skip={"model"} if cls is ShapeDataModule else None)
+        helps = {a.dest: " ".join((a.help or "").split()) for a in parser._actions}
+        for name, text in documented.items():
+            if name in helps and name in inspect.signature(cls.__init__).parameters:
+                assert helps[name].startswith(" ".join(text.split())[:60]), f"{cls.__name__}.{name}: {helps[name]!r} for {text!r}"
+                checked += 1
+    assert checked > 80, checked

@@ -36,13 +36,19 @@ class CoMA(ShapeDataModule):
 
     Parameters
     ----------
-    path : the dataset's root folder
-    test_subject : the held-out subject's folder name; None for the last in sorted order (the paper's 12th)
-    frame_step : keep every n-th frame of each sequence
-    remove_eyes : False keeps the full 5023-vertex FLAME topology (3 components: cubic FEM then needs
+    path
+        the dataset's root folder
+    test_subject
+        the held-out subject's folder name; None for the last in sorted order (the paper's 12th)
+    frame_step
+        keep every n-th frame of each sequence
+    remove_eyes
+        False keeps the full 5023-vertex FLAME topology (3 components: cubic FEM then needs
         ``components="largest"``-style handling, so the paper removes them)
-    point_fraction : share of the vertices in each point sample
-    align : Procrustes of the collection to its mean before anything else (default rigid); every shape,
+    point_fraction
+        share of the vertices in each point sample
+    align
+        Procrustes of the collection to its mean before anything else (default rigid); every shape,
         and so every recovery, comes in that aligned frame, centroid at the origin
     """
 

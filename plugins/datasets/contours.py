@@ -103,14 +103,21 @@ class SyntheticContours(_ContourData):
 
     Parameters
     ----------
-    template : None for the unit circle, or a contour file (a polyline, or a flat mesh whose boundary loop is taken), resampled by arc length to n_points
+    template
+        None for the unit circle, or a contour file (a polyline, or a flat mesh whose boundary loop is taken), resampled by arc length to n_points
     n_train, n_test : curves in each split
-    n_points : points per curve (V)
-    resolutions : the test copies' point counts, each below n_points (default: n_points / 2 and n_points / 4)
-    test_radius : size of the held-out region in parameter space
-    n_train_resamples : give each training curve a resampled copy at a random count (pi reads it part of the time)
-    discretization : the spectra's discretization: PlanarDomain (the enclosed region), or ContourLaplacian (the curve's own, its length only)
-    spectrum_noise : multiplicative noise on the resampled copies' spectra that pi reads (0: none)
+    n_points
+        points per curve (V)
+    resolutions
+        the test copies' point counts, each below n_points (default: n_points / 2 and n_points / 4)
+    test_radius
+        size of the held-out region in parameter space
+    n_train_resamples
+        give each training curve a resampled copy at a random count (pi reads it part of the time)
+    discretization
+        the spectra's discretization: PlanarDomain (the enclosed region), or ContourLaplacian (the curve's own, its length only)
+    spectrum_noise
+        multiplicative noise on the resampled copies' spectra that pi reads (0: none)
     """
 
     def __init__(self, template: Optional[str] = None, n_train: int = 600, n_test: int = 48, n_points: int = 100,
@@ -180,14 +187,22 @@ class ContourFolder(_ContourData):
 
     Parameters
     ----------
-    path : a folder (every contour file in it) or a glob such as ``"outlines/*.txt"``
-    test_pattern : files whose name matches this ``fnmatch`` pattern form the test split
-    n_points : points per contour (V)
-    resample : resample every contour by arc length (False: each file must hold n_points points already)
-    resolutions : the test copies' point counts, each below n_points (default: n_points / 2 and n_points / 4)
-    n_train_resamples : give each training contour a resampled copy at a random count
-    discretization : the spectra's discretization: PlanarDomain (the enclosed region), or ContourLaplacian (the curve's own, its length only)
-    spectrum_noise : multiplicative noise on the resampled copies' spectra that pi reads (0: none)
+    path
+        a folder (every contour file in it) or a glob such as ``"outlines/*.txt"``
+    test_pattern
+        files whose name matches this ``fnmatch`` pattern form the test split
+    n_points
+        points per contour (V)
+    resample
+        resample every contour by arc length (False: each file must hold n_points points already)
+    resolutions
+        the test copies' point counts, each below n_points (default: n_points / 2 and n_points / 4)
+    n_train_resamples
+        give each training contour a resampled copy at a random count
+    discretization
+        the spectra's discretization: PlanarDomain (the enclosed region), or ContourLaplacian (the curve's own, its length only)
+    spectrum_noise
+        multiplicative noise on the resampled copies' spectra that pi reads (0: none)
     """
 
     def __init__(self, path: str, test_pattern: str = "*test*", n_points: int = 100, resample: bool = True,

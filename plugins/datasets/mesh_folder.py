@@ -21,10 +21,14 @@ class MeshFolder(ShapeDataModule):
 
     Parameters
     ----------
-    path : a folder (every mesh file in it) or a glob such as ``"scans/*.off"``
-    test_pattern : files whose name matches this ``fnmatch`` pattern form the test split
-    n_points : points per point-cloud sample (random vertices of each shape)
-    align : Procrustes of the collection to its mean before anything else (default rigid); every shape,
+    path
+        a folder (every mesh file in it) or a glob such as ``"scans/*.off"``
+    test_pattern
+        files whose name matches this ``fnmatch`` pattern form the test split
+    n_points
+        points per point-cloud sample (random vertices of each shape)
+    align
+        Procrustes of the collection to its mean before anything else (default rigid); every shape,
         and so every recovery, comes in that aligned frame, centroid at the origin
     """
 

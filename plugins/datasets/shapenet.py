@@ -30,11 +30,16 @@ class ShapeNet(ShapeDataModule):
 
     Parameters
     ----------
-    path : the dataset's root folder
-    categories : the category folders to read; None for all
-    n_points : points per encoder input
-    n_target : points per reconstruction target (the decoder's output size)
-    test_fraction : share of each category in the test split
+    path
+        the dataset's root folder
+    categories
+        the category folders to read; None for all
+    n_points
+        points per encoder input
+    n_target
+        points per reconstruction target (the decoder's output size)
+    test_fraction
+        share of each category in the test split
     """
 
     def __init__(self, path: str, categories: list[str] | None = None, n_points: int = 500, n_target: int = 2048,

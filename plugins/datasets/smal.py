@@ -159,15 +159,23 @@ class SMAL(ShapeDataModule):
 
     Parameters
     ----------
-    model_path : smal_CVPR2017.pkl, or an .npz with the keys in MODEL_KEYS
-    data_path : smal_CVPR2017_data.pkl (or .npz) with FAMILY_KEYS; None draws the coefficients
+    model_path
+        smal_CVPR2017.pkl, or an .npz with the keys in MODEL_KEYS
+    data_path
+        smal_CVPR2017_data.pkl (or .npz) with FAMILY_KEYS; None draws the coefficients
         from a standard normal instead (no families)
-    n_shapes : animals in all, spread evenly over the families
-    n_betas : shape coefficients used (None: as many as the family statistics or the model have)
-    pose_std : standard deviation of each joint rotation (radians)
-    test_fraction : share of each family in the test split
-    point_fraction : share of the vertices in each point sample
-    align : Procrustes of the collection to its mean before anything else (default rigid); every shape,
+    n_shapes
+        animals in all, spread evenly over the families
+    n_betas
+        shape coefficients used (None: as many as the family statistics or the model have)
+    pose_std
+        standard deviation of each joint rotation (radians)
+    test_fraction
+        share of each family in the test split
+    point_fraction
+        share of the vertices in each point sample
+    align
+        Procrustes of the collection to its mean before anything else (default rigid); every shape,
         and so every recovery, comes in that aligned frame, centroid at the origin
     """
 

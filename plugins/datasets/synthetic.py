@@ -80,16 +80,21 @@ class SyntheticShapes(ShapeDataModule):
 
     Parameters
     ----------
-    template : None for the unit icosphere, or a mesh file (deformed after centring and scaling to
+    template
+        None for the unit icosphere, or a mesh file (deformed after centring and scaling to
         unit RMS radius; its remeshed copies come from the data module's ``remesh``, and points are
         random vertex subsets)
-    units : ``"unit"`` (shapes at the normalized template's scale) or ``"template"`` (moved back to the
+    units
+        ``"unit"`` (shapes at the normalized template's scale) or ``"template"`` (moved back to the
         template file's own position and units, metres for CoMA, so that errors compare with the
         paper's)
-    subdivisions : icosphere subdivisions (3: 642 vertices)
+    subdivisions
+        icosphere subdivisions (3: 642 vertices)
     n_train, n_test : shapes in each split
-    n_points : points per point-cloud sample
-    test_radius : size of the held-out subject's region in identity space
+    n_points
+        points per point-cloud sample
+    test_radius
+        size of the held-out subject's region in identity space
     """
 
     def __init__(

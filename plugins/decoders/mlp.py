@@ -12,8 +12,10 @@ class MLPDecoder(Decoder):
 
     Parameters
     ----------
-    hidden : hidden layer sizes
-    activation : after each hidden layer
+    hidden
+        hidden layer sizes
+    activation
+        after each hidden layer
     """
 
     def __init__(self, n_vertices: int, latent_dim: int, hidden: tuple[int, ...] = (200,), activation: str = "tanh"):

@@ -20,7 +20,8 @@ class ContourLaplacian(Discretization):
 
     Parameters
     ----------
-    order : 1 (linear) or 3 (cubic) elements on each segment
+    order
+        1 (linear) or 3 (cubic) elements on each segment
     """
 
     accepts = (Contour,)

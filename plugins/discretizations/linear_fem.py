@@ -18,9 +18,11 @@ class LinearFEM(Discretization):
 
     Parameters
     ----------
-    mass : ``"consistent"`` (``int phi_i phi_j``, area / 12 * [2 1 1; 1 2 1; 1 1 2] per triangle) or
+    mass
+        ``"consistent"`` (``int phi_i phi_j``, area / 12 * [2 1 1; 1 2 1; 1 1 2] per triangle) or
         ``"lumped"`` (its row sums: a third of the area of the adjacent triangles at each vertex)
-    nonmanifold : ``"error"`` refuses meshes with edges shared by more than two faces; ``"tufted"``
+    nonmanifold
+        ``"error"`` refuses meshes with edges shared by more than two faces; ``"tufted"``
         takes the stiffness of robust_laplacian's tufted cover (intrinsic Delaunay, Sharp & Crane
         2020), which accepts them. The mass is the same in both.
     """

@@ -139,8 +139,10 @@ class PlanarDomain(Discretization):
 
     Parameters
     ----------
-    order : 1 (linear) or 3 (cubic) Lagrange elements on the triangles
-    density : interior points' spacing, in mean boundary segment lengths
+    order
+        1 (linear) or 3 (cubic) Lagrange elements on the triangles
+    density
+        interior points' spacing, in mean boundary segment lengths
     """
 
     accepts = (Contour,)

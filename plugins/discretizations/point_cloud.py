@@ -18,8 +18,10 @@ class PointCloudLaplacian(Discretization):
 
     Parameters
     ----------
-    n_neighbors : neighbours of each point in its local triangulation
-    mollify_factor : intrinsic mollification, relative to the mean edge length
+    n_neighbors
+        neighbours of each point in its local triangulation
+    mollify_factor
+        intrinsic mollification, relative to the mean edge length
     """
 
     accepts = (PointCloud, Mesh)

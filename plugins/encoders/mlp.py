@@ -13,9 +13,12 @@ class MLPEncoder(Encoder):
     Parameters
     ----------
     n_vertices, latent_dim : sizes, given by the model
-    hidden : hidden layer sizes
-    activation : after each hidden layer
-    latent_activation : also on the latent layer (the reference code's tanh)
+    hidden
+        hidden layer sizes
+    activation
+        after each hidden layer
+    latent_activation
+        also on the latent layer (the reference code's tanh)
     """
 
     input = "dense"

@@ -15,8 +15,10 @@ class PointNetEncoder(Encoder):
 
     Parameters
     ----------
-    point_features : sizes of the shared per-point layers
-    head : hidden sizes after pooling
+    point_features
+        sizes of the shared per-point layers
+    head
+        hidden sizes after pooling
     """
 
     input = "points"

@@ -14,10 +14,14 @@ class MLPMapper(Mapper):
 
     Parameters
     ----------
-    hidden : hidden layer sizes
-    activation : after each hidden layer
-    input_batch_norm : normalize the input with batch norm (the only spectrum normalization the paper uses)
-    batch_norm : batch norm after each hidden activation
+    hidden
+        hidden layer sizes
+    activation
+        after each hidden layer
+    input_batch_norm
+        normalize the input with batch norm (the only spectrum normalization the paper uses)
+    batch_norm
+        batch norm after each hidden activation
     """
 
     def __init__(

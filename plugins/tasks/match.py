@@ -27,7 +27,8 @@ class Basis:
     mesh : that unit-area mesh (the geometry pyfmaps' orientation term reads)
     evals : (k,) eigenvalues, the zero one first
     evecs : (V, k) eigenfunctions at the vertices (the first V degrees of freedom of the discretization)
-    mass : (V, V) sparse vertex mass: the discretization's own when its degrees of freedom are the
+    mass
+        (V, V) sparse vertex mass: the discretization's own when its degrees of freedom are the
         vertices, else LinearFEM's lumped mass
     """
 
