@@ -32,7 +32,8 @@ from scipy.sparse import linalg as splinalg
 
 from hearshape.errors import InvalidOptionError, SpectrumError
 
-__all__ = ["FACTORIZATIONS", "Eigenpairs", "Factor", "available_factorizations", "factorize", "laplace_eigenpairs", "smallest_eigenpairs"]
+__all__ = ["FACTORIZATIONS", "Eigenpairs", "Factor", "RitzPairs", "available_factorizations", "factorize", "laplace_eigenpairs", "ritz_eigenpairs",
+           "smallest_eigenpairs"]
 
 ZERO_RTOL = 1e-8  # an eigenvalue below this fraction of the largest one computed counts as zero
 DENSE_LIMIT = 600  # below this many degrees of freedom a dense solver is faster and exact
@@ -387,6 +388,95 @@ def _arpack(L, M, factor: Factor, n: int, sigma: float, v0: np.ndarray, vectors:
         w, U = result if vectors else (result, None)
     order = np.argsort(w)
     return w[order], (None if U is None else U[:, order])
+
+
+class RitzPairs(NamedTuple):
+    """What :func:`ritz_eigenpairs` returns.
+
+    Attributes
+    ----------
+    eigenvalues : (n,) float64 ascending, the Ritz values
+    eigenvectors : (D, n) float64 M-orthonormal, the Ritz vectors
+    change : (n,) how much the block step moved each Ritz value, relative to it: an estimate of its
+        error; where ``basis`` reaches a few vectors past the n wanted, an overestimate where measured
+        (2x to 10x on round_cuber's cubic trials), and where it does not, an underestimate at a
+        cluster the window cuts (docs/discretizations.md)
+    """
+
+    eigenvalues: np.ndarray
+    eigenvectors: np.ndarray
+    change: np.ndarray
+
+
+def ritz_eigenpairs(L: sparse.sparray, M: sparse.sparray, n: int, basis: np.ndarray, *, sigma: float,
+                    steps: int = 1, factorization: str = "auto") -> RitzPairs:
+    """The ``n`` smallest eigenpairs of ``L u = lam M u`` from eigenvectors of a nearby problem, by
+    Rayleigh-Ritz over ``span[basis, (L - sigma M)^-1 M basis]``: one block of shift-invert solves
+    (one per column of ``basis``) where a Lanczos run takes about three per wanted eigenpair.
+
+    For a sequence of nearby problems of one pattern (an optimization's iterates, each a small step
+    from the last), where ``basis`` holds the last one's eigenvectors: those are first-order right,
+    so the Ritz values over ``basis`` alone are second-order right, and the block step improves
+    them further. No count of the eigenvalues is checked: one that entered the window from beyond
+    the basis's span is missed, so this is for the intermediate steps of a search, not for an
+    answer. ``change`` tells how far to trust each pair (the relative difference between the Ritz
+    values over ``basis`` alone and over the whole space).
+
+    Parameters
+    ----------
+    L, M, sigma, factorization : as :func:`smallest_eigenpairs`
+    n : how many eigenpairs, at most the number of columns of ``basis``
+    basis : (D, r) the guesses, e.g. the M-orthonormal eigenvectors of the previous iterate (the
+        constant included where the zero eigenpair is wanted), best with a few more than ``n`` (the
+        Ritz values at the window's edge are right only where the basis reaches past it)
+    """
+    D = L.shape[0]
+    basis = np.asarray(basis, dtype=np.float64)
+    if basis.ndim != 2 or basis.shape[0] != D:
+        raise InvalidOptionError(f"basis should be (D, r) with D = {D} (the problem's size), got shape {basis.shape}")
+    if not 1 <= n <= basis.shape[1]:
+        raise InvalidOptionError(f"n should be between 1 and the basis's {basis.shape[1]} columns, got {n}")
+    if not np.all(np.isfinite(basis)):
+        raise InvalidOptionError("the basis should be finite")
+    if not sigma < 0:
+        raise InvalidOptionError(f"sigma should be negative, got {sigma}")
+    L, M = sparse.csr_array(L), sparse.csr_array(M)
+    W, MW, LW = basis, M @ basis, L @ basis
+    G, K = _symmetric(W.T @ MW), _symmetric(W.T @ LW)
+    before = _projected(K, G)[0][:n]
+    solve = _shift_invert_solver(L, M, sigma, factorization)
+    MZ = MW
+    for _ in range(steps):  # block Krylov: each step's new directions, M-orthogonal to what came before
+        Z = solve(MZ)
+        Z -= W @ np.linalg.solve(G, MW.T @ Z)  # W^T M Z = (M W)^T Z: two products with M and L a step
+        MZ = M @ Z
+        norms = np.sqrt(np.maximum(np.einsum("ij,ij->j", Z, MZ), 0.0))
+        keep = norms > 1e-12 * max(norms.max(), np.finfo(float).tiny)
+        Z, MZ = Z[:, keep] / norms[keep], MZ[:, keep] / norms[keep]
+        LZ = L @ Z
+        G = _symmetric(np.block([[G, W.T @ MZ], [Z.T @ MW, Z.T @ MZ]]))
+        K = _symmetric(np.block([[K, W.T @ LZ], [Z.T @ LW, Z.T @ LZ]]))
+        W, MW, LW = np.hstack([W, Z]), np.hstack([MW, MZ]), np.hstack([LW, LZ])
+    theta, Y = _projected(K, G)
+    theta, Y = theta[:n], Y[:, :n]
+    change = np.abs(before - theta) / np.maximum(np.abs(theta), np.finfo(float).tiny)
+    return RitzPairs(theta, W @ Y, change)
+
+
+def _symmetric(A: np.ndarray) -> np.ndarray:
+    return (A + A.T) / 2
+
+
+def _projected(K: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The eigenpairs of the small pencil ``(K, G)``, ascending, ``Y^T G Y = I``; the directions in
+    which ``G`` is numerically singular (a basis nearly dependent) dropped first."""
+    d = np.sqrt(np.maximum(np.diag(G), np.finfo(float).tiny))
+    Gs = G / np.outer(d, d)
+    g, E = np.linalg.eigh(Gs)
+    keep = g > 1e-10 * g.max()
+    T = E[:, keep] / np.sqrt(g[keep])
+    theta, Y = np.linalg.eigh(_symmetric(T.T @ (K / np.outer(d, d)) @ T))
+    return theta, (T @ Y) / d[:, None]
 
 
 def _looks_symmetric(M: sparse.csr_array) -> bool:

@@ -11,13 +11,15 @@ is not defined; the formula gives that of the basis the solver returns).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import torch
 
 from hearshape import eigen, fem
 from hearshape.errors import InvalidOptionError
 
-__all__ = ["FEMEigenvalues", "fem_eigenvalues", "fem_eigenvalue_jacobian"]
+__all__ = ["Eigenbasis", "FEMEigenvalues", "fem_eigenvalues", "fem_eigenvalue_jacobian", "ritz_guards"]
 
 # ARPACK's residual tolerance for every eigensolve of this module (the eigenvalues of fem_eigenvalues,
 # which the optimizations of hearshape.tasks read, and the eigenvectors their gradients are made of):
@@ -26,6 +28,36 @@ __all__ = ["FEMEigenvalues", "fem_eigenvalues", "fem_eigenvalue_jacobian"]
 # 90 Lanczos steps instead of 108. A mesh that looks symmetric (the kind with exact repeats, whose
 # copies a loose run could miss) still takes hearshape.eigen's careful full-precision run at once.
 GRADIENT_TOL = 1e-6
+# The largest estimated relative eigenvalue error (hearshape.eigen.ritz_eigenpairs' ``change``) at
+# which fem_eigenvalue_jacobian takes a Rayleigh-Ritz step from a nearby iterate's eigenvectors
+# instead of a Lanczos run: the default of hearshape's Levenberg-Marquardt trials. On round_cuber's
+# trials, over a basis with guards, the estimate overstated the error 2x to 10x; with 1e-2 that
+# search ended as close to its target as with a Lanczos run every trial (cubic spectral error
+# 0.038 against 0.042) in 0.63x the time (docs/discretizations.md).
+RITZ_RTOL = 1e-2
+
+
+def ritz_guards(k: int) -> int:
+    """How many eigenvectors beyond the k wanted an :class:`Eigenbasis` carries: the Ritz values at the
+    window's edge are right only where the basis reaches past it (a cluster that the k-th eigenvalue
+    cuts through, or one entering from above, is otherwise missed, and its step's ``change`` does
+    not show it: on an ellipsoid, k = 12, an error of 1.8e-3 behind a change of 8e-4)."""
+    return max(3, int(k) // 4)
+
+
+class Eigenbasis(NamedTuple):
+    """The eigenvectors of one iterate, for the next one's Rayleigh-Ritz step
+    (:func:`fem_eigenvalue_jacobian`'s ``basis``).
+
+    Attributes
+    ----------
+    vectors : (D, k + 1 + g) float64 M-orthonormal: the constant (the zero eigenvalue's), the k
+        eigenvectors and g = :func:`ritz_guards` more (fewer where the mesh has too few degrees of freedom)
+    lanczos : whether they come from a Lanczos run (to its tolerance) or from a Ritz step (to ``rtol``)
+    """
+
+    vectors: np.ndarray
+    lanczos: bool
 
 
 def _cell_geometry(x: torch.Tensor, cells: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -39,15 +71,19 @@ def _cell_geometry(x: torch.Tensor, cells: torch.Tensor) -> tuple[torch.Tensor, 
     return adj / vol[:, None, None], vol  # vol * G^{-1} = adj(G) / sqrt(det G)
 
 
-def _eigenpairs(x: np.ndarray, faces: np.ndarray, order: int, k: int, lumped: bool):
-    """Eigenvalues (k,) and M-orthonormal eigenvectors (D, k) of the FEM Laplacian, and the dof table."""
-    L, M, _ = fem.assemble(x, faces, order)
-    if lumped:
-        M = fem.lumped(M)
+def _eigenpairs(x: np.ndarray, faces: np.ndarray, order: int, k: int, lumped: bool, matrices=None):
+    """Eigenvalues (k,) and M-orthonormal eigenvectors (D, k) of the FEM Laplacian, the dof table and
+    the area; ``matrices``: ``(L, M)`` where the caller assembled them already."""
+    L, M = matrices if matrices is not None else _matrices(x, faces, order, lumped)
     pairs = eigen.laplace_eigenpairs(
         L, M, k, vectors=True, tol=GRADIENT_TOL, what=f"the order-{order} FEM Laplacian", where=f"on this mesh of {len(x)} vertices"
     )
-    return pairs.eigenvalues, pairs.eigenvectors, fem.pattern(faces, len(x), order).dofs
+    return pairs.eigenvalues, pairs.eigenvectors, fem.pattern(faces, len(x), order).dofs, pairs.area
+
+
+def _matrices(x: np.ndarray, faces: np.ndarray, order: int, lumped: bool):
+    L, M, _ = fem.assemble(x, faces, order)
+    return L, (fem.lumped(M) if lumped else M)
 
 
 def _reference(order: int, lumped: bool):
@@ -62,7 +98,7 @@ class FEMEigenvalues(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, verts: torch.Tensor, faces: np.ndarray, order: int, k: int, lumped: bool = False) -> torch.Tensor:
-        w, U, dofs = _eigenpairs(verts.detach().cpu().double().numpy(), faces, order, k, lumped)
+        w, U, dofs, _ = _eigenpairs(verts.detach().cpu().double().numpy(), faces, order, k, lumped)
         ctx.save_for_backward(verts)
         ctx.faces, ctx.order, ctx.dofs, ctx.lumped = faces, order, dofs, lumped
         ctx.w, ctx.U = w, U
@@ -104,19 +140,60 @@ def _lumped(mass: str, order: int) -> bool:
     return mass == "lumped"
 
 
-def fem_eigenvalue_jacobian(verts: np.ndarray, faces, order: int = 3, k: int = 30, mass: str = "consistent") -> tuple[np.ndarray, np.ndarray]:
+def fem_eigenvalue_jacobian(verts: np.ndarray, faces, order: int = 3, k: int = 30, mass: str = "consistent", *,
+                            basis: Eigenbasis | None = None, rtol: float = RITZ_RTOL, return_basis: bool = False):
     """The k smallest non-zero FEM eigenvalues (k,) and their Jacobian (k, V, 3) at ``verts`` (V, 3).
 
     One eigensolve and one pass over the triangles, for all k eigenvalues at once (a Gauss-Newton
     step needs every row; k backward passes of :func:`fem_eigenvalues` would do k times the work).
     Row i is ``d lam_i / d verts``; the same formula as the backward pass, contracted per eigenvalue.
+
+    For the iterates of a search, each a small step from the last: ``return_basis=True`` also
+    returns this iterate's :class:`Eigenbasis`, and ``basis`` (a nearby iterate's, same mesh
+    connectivity, order, k and mass) replaces the Lanczos run by a Rayleigh-Ritz step over that
+    basis and one block of solves (:func:`hearshape.eigen.ritz_eigenpairs`, about half the cost on
+    round_cuber's cubic FEM), where its estimated relative error is at most ``rtol`` and it finds
+    exactly one zero eigenvalue; else the Lanczos run is made as without ``basis`` (for
+    k + :func:`ritz_guards` pairs where ``return_basis``: the basis reaches past the k wanted,
+    which keeps the next Ritz step right at the window's edge). A Ritz step does not check the
+    eigenvalue count, so the answer of a search should come from a Lanczos run
+    (``Eigenbasis.lanczos``).
     """
     lumped = _lumped(mass, order)
+    if not 0 <= rtol < 1:
+        raise InvalidOptionError(f"rtol should be at least 0 (a Lanczos run every time) and below 1, got {rtol}")
     x = np.asarray(verts, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
-    w, U, dofs = _eigenpairs(x, faces, int(order), int(k), lumped)
-    S, m = _contractions(U, dofs, w, int(order), lumped)
-    return w, _gather(_cell_gradients(x, faces, S, m), faces, len(x))
+    order, k = int(order), int(k)
+    L, M = _matrices(x, faces, order, lumped)
+    found = _ritz(L, M, k, basis, rtol) if basis is not None and rtol > 0 else None
+    if found is not None:
+        w, V = found[0][1 : k + 1], found[1]
+        U, dofs = V[:, 1 : k + 1], fem.pattern(faces, len(x), order).dofs
+    else:
+        g = min(ritz_guards(k), L.shape[0] - 2 - k) if return_basis else 0  # guards, where the mesh has room
+        w, U, dofs, area = _eigenpairs(x, faces, order, k + max(g, 0), lumped, (L, M))
+        V = np.hstack([np.full((len(U), 1), 1.0 / np.sqrt(area)), U]) if return_basis else None
+        w, U = w[:k], U[:, :k]
+    S, m = _contractions(U, dofs, w, order, lumped)
+    J = _gather(_cell_gradients(x, faces, S, m), faces, len(x))
+    return (w, J, Eigenbasis(V, found is None)) if return_basis else (w, J)
+
+
+def _ritz(L, M, k: int, basis: Eigenbasis, rtol: float):
+    """The smallest eigenpairs, as many as ``basis`` has columns (the zero one first, then the k
+    wanted, then the guards), by a Ritz step over ``basis``, or None where the k wanted ones'
+    estimated error exceeds ``rtol`` or the zero eigenvalue is not the only one."""
+    V = basis.vectors
+    if V.ndim != 2 or V.shape[0] != L.shape[0] or V.shape[1] < k + 1:
+        raise InvalidOptionError(f"basis should hold the constant, k = {k} eigenvectors and any guards, of {L.shape[0]} degrees of "
+                                 f"freedom: (D, at least k + 1) = ({L.shape[0]}, {k + 1}+); got shape {V.shape}")
+    pairs = eigen.ritz_eigenpairs(L, M, V.shape[1], V, sigma=-1e-3 / float(M.sum()))  # laplace_eigenpairs' shift
+    w = pairs.eigenvalues
+    zeros = int(np.sum(w <= eigen.ZERO_RTOL * w[k]))
+    if zeros != 1 or pairs.change[1 : k + 1].max() > rtol:
+        return None
+    return w, pairs.eigenvectors
 
 
 def _contractions(U: np.ndarray, dofs: np.ndarray, w: np.ndarray, order: int, lumped: bool) -> tuple[np.ndarray, np.ndarray]:

@@ -264,3 +264,36 @@ def test_a_shifted_operator_that_is_not_positive_definite_is_a_spectrum_error():
         A = scipy.sparse.csr_array(A + A.T - 0.5 * scipy.sparse.eye_array(A.shape[0]))  # indefinite
         with pytest.raises(SpectrumError, match="not positive definite"):
             eigen.FACTORIZATIONS["cvxopt"](A)
+
+
+def test_a_ritz_step_from_a_nearby_problems_eigenvectors_gives_its_eigenpairs(cubic):
+    """ritz_eigenpairs: over the last iterate's eigenvectors (the constant included) and one block of
+    solves, the eigenpairs of a slightly moved shape, M-orthonormal, with an error below their
+    ``change``; a second block step is more accurate; bad arguments say what was expected."""
+    mesh, disc, L, M = cubic
+    old = eigen.laplace_eigenpairs(L, M, 8, vectors=True, include_zero=True)
+    rng = np.random.default_rng(3)
+    size = np.sqrt(((mesh.verts - mesh.verts.mean(0)) ** 2).sum(1).mean())
+    moved = Mesh(mesh.verts + 2e-3 * size * rng.standard_normal(mesh.verts.shape), mesh.faces)
+    L1, M1 = disc.assemble(moved)
+    exact = eigen.laplace_eigenpairs(L1, M1, 8, include_zero=True).eigenvalues
+    sigma = -1e-3 / float(M1.sum())
+    errors = {}
+    for steps in (1, 2):
+        pairs = eigen.ritz_eigenpairs(L1, M1, 8, old.eigenvectors, sigma=sigma, steps=steps)
+        w, U = pairs.eigenvalues, pairs.eigenvectors
+        assert U.shape == (L.shape[0], 8) and np.all(np.diff(w) >= 0)
+        np.testing.assert_allclose(U.T @ (M1 @ U), np.eye(8), atol=1e-9)
+        assert abs(w[0]) <= 1e-10 * w[-1]  # the constant's
+        err = np.abs(w[1:] - exact[1:]) / exact[1:]
+        assert np.all(err <= pairs.change[1:]) and pairs.change[1:].max() < 1e-2, (err, pairs.change)
+        errors[steps] = err.max()
+    assert errors[2] < errors[1] < 1e-4, errors
+    # the eigenvalues over the basis alone are what the block step improved on: far from a Lanczos run's
+    far = eigen.ritz_eigenpairs(L1, M1, 8, rng.standard_normal((L.shape[0], 9)), sigma=sigma)
+    assert far.change[1:].max() > 1e-2
+    for kw, match in ((dict(basis=old.eigenvectors[:-1]), r"basis should be \(D, r\)"), (dict(n=9), "n should be between 1 and"),
+                      (dict(sigma=0.0), "sigma should be negative")):
+        args = dict(n=8, basis=old.eigenvectors, sigma=sigma) | kw
+        with pytest.raises(InvalidOptionError, match=match):
+            eigen.ritz_eigenpairs(L1, M1, args["n"], args["basis"], sigma=args["sigma"])

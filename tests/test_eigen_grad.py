@@ -91,7 +91,7 @@ def test_per_cell_contractions_are_the_quadratic_forms_of_each_cell(order, lumpe
     m = icosphere(1)
     rng = np.random.default_rng(1)
     v = m.verts * (1 + 0.2 * rng.random((len(m.verts), 1)))
-    w, U, dofs = eigen_grad._eigenpairs(v, np.asarray(m.faces, dtype=np.int64), order, 6, lumped)
+    w, U, dofs, _ = eigen_grad._eigenpairs(v, np.asarray(m.faces, dtype=np.int64), order, 6, lumped)
     S, mm = eigen_grad._contractions(U, dofs, w, order, lumped)
     mass_ref, stiff_ref = eigen_grad._reference(order, lumped)
     stiff = stiff_ref.reshape(2, 2, dofs.shape[1], dofs.shape[1])
@@ -101,3 +101,58 @@ def test_per_cell_contractions_are_the_quadratic_forms_of_each_cell(order, lumpe
             expected = np.array([[u[:, i] @ stiff[a, b] @ u[:, i] for b in range(2)] for a in range(2)])
             np.testing.assert_allclose(S[c, i], expected, rtol=1e-12, atol=1e-14 * np.abs(expected).max())
             np.testing.assert_allclose(mm[c, i], w[i] * u[:, i] @ mass_ref @ u[:, i], rtol=1e-12)
+
+
+@pytest.mark.parametrize("order", [1, 3])
+def test_the_jacobian_from_a_nearby_iterates_basis_is_the_lanczos_runs(order):
+    """basis: a Ritz step where it is accurate to rtol (the eigenvalues and Jacobian within what a
+    search needs, Eigenbasis.lanczos False); a Lanczos run where it is not (a far basis), or with
+    rtol 0, the same answer as without a basis; a basis of the wrong size says what was expected."""
+    from hearshape import InvalidOptionError
+    from hearshape.eigen_grad import fem_eigenvalue_jacobian, ritz_guards
+    from hearshape.testing import icosphere
+
+    m = icosphere(3)
+    rng = np.random.default_rng(2)
+    v = m.verts * (1 + 0.2 * rng.random((len(m.verts), 1)))
+    lam0, J0, basis = fem_eigenvalue_jacobian(v, m.faces, order, 10, return_basis=True)
+    assert basis.lanczos and basis.vectors.shape[1] == 11 + ritz_guards(10)  # the constant, k and the guards
+    np.testing.assert_allclose(lam0, fem_eigenvalue_jacobian(v, m.faces, order, 10)[0], rtol=1e-10)
+    v1 = v + 1e-3 * rng.standard_normal(v.shape)
+    lam, J = fem_eigenvalue_jacobian(v1, m.faces, order, 10)
+    lam_r, J_r, near = fem_eigenvalue_jacobian(v1, m.faces, order, 10, basis=basis, return_basis=True)
+    assert not near.lanczos and near.vectors.shape == basis.vectors.shape
+    np.testing.assert_allclose(lam_r, lam, rtol=1e-4)
+    assert np.linalg.norm(J_r - J) <= 2e-2 * np.linalg.norm(J), np.linalg.norm(J_r - J) / np.linalg.norm(J)
+    # rtol 0: a Lanczos run, the plain call's answer (to the solver's rounding: it also computes the guards)
+    lam_0, J_0, exact = fem_eigenvalue_jacobian(v1, m.faces, order, 10, basis=basis, rtol=0, return_basis=True)
+    assert exact.lanczos
+    np.testing.assert_allclose(lam_0, lam, rtol=1e-10)
+    np.testing.assert_allclose(J_0, J, rtol=1e-5, atol=1e-8 * np.abs(J).max())
+    # a basis from a shape far off: its estimate exceeds rtol, so a Lanczos run answers
+    far = fem_eigenvalue_jacobian(m.verts * [1.5, 1, 0.6], m.faces, order, 10, return_basis=True)[2]
+    lam_f, _, from_far = fem_eigenvalue_jacobian(v1, m.faces, order, 10, basis=far, return_basis=True)
+    assert from_far.lanczos
+    np.testing.assert_allclose(lam_f, lam, rtol=1e-10)
+    with pytest.raises(InvalidOptionError, match=r"basis should hold the constant, k = 20 eigenvectors"):
+        fem_eigenvalue_jacobian(v1, m.faces, order, 20, basis=basis)
+    with pytest.raises(InvalidOptionError, match="rtol should be"):
+        fem_eigenvalue_jacobian(v1, m.faces, order, 10, basis=basis, rtol=1.0)
+
+
+def test_the_guards_keep_a_ritz_step_right_where_the_window_cuts_a_cluster():
+    """On an ellipsoid near a sphere, k = 12 cuts through the fourth cluster of eigenvalues: over the
+    k wanted eigenvectors alone the window's last Ritz values erred 1.8e-3 behind an estimate of
+    8e-4; with the guards the Ritz step is taken and within 1e-4 of a Lanczos run."""
+    from hearshape.eigen_grad import fem_eigenvalue_jacobian
+    from hearshape.testing import icosphere
+
+    m = icosphere(3)
+    v = m.verts * [1.2, 1.0, 0.9] + 0.05 * m.verts[:, :1] ** 2
+    basis = fem_eigenvalue_jacobian(v, m.faces, 3, 12, return_basis=True)[2]
+    rng = np.random.default_rng(4)
+    v1 = v * (1 + 0.02 * rng.standard_normal((1, 3))) + 2e-3 * rng.standard_normal(v.shape)
+    lam = fem_eigenvalue_jacobian(v1, m.faces, 3, 12)[0]
+    lam_r, _, near = fem_eigenvalue_jacobian(v1, m.faces, 3, 12, basis=basis, return_basis=True)
+    assert not near.lanczos
+    np.testing.assert_allclose(lam_r, lam, rtol=1e-4)
