@@ -319,6 +319,38 @@ def test_cubic_isospectralization_runs_its_early_stages_on_linear_fem():
     assert info["stages"] == ["k=45 CubicFEM", "k=50 CubicFEM"]
 
 
+def test_levenberg_marquardt_trials_take_ritz_steps_and_the_answer_a_lanczos_run():
+    """ritz_rtol: the trials' eigenpairs from Ritz steps over the last accepted iterate's eigenvectors
+    (counted in info), each stage's start and the answer's eigenvalues from Lanczos runs (the
+    reported error is the output's own); as close to the target as a Lanczos run every trial."""
+    from hearshape.evaluate import spectrum_error
+    from hearshape.tasks import Isospectralize
+    from hearshape.testing import icosphere
+
+    m = icosphere(3)
+    target = Mesh(m.verts * [1.2, 1.0, 0.9] + 0.05 * m.verts[:, :1] ** 2, m.faces)
+    mu = hearshape.spectrum(target, "CubicFEM", k=12).eigenvalues
+    info = {}
+    for rtol in (None, 0):
+        result = Isospectralize(stages=[6, 12], steps=6, ritz_rtol=rtol)(None, target, m)
+        info[rtol] = result.info
+        own = hearshape.spectrum(result.shape, "CubicFEM", k=12).eigenvalues
+        np.testing.assert_allclose(result.info["spectral_error_after"], spectrum_error(own[None], mu[None]), rtol=1e-6)
+    ritz, lanczos = info[None]["eigensolves"], info[0]["eigensolves"]
+    assert ritz["ritz"] > 0 and ritz["lanczos"] >= 2 and lanczos["ritz"] == 0, info
+    assert sum(ritz.values()) == info[None]["steps"] + 2 and sum(lanczos.values()) == info[0]["steps"] + 2  # a start per stage
+    assert info[None]["spectral_error_after"] < 0.1 * info[None]["spectral_error_before"], info
+    assert info[None]["spectral_error_after"] <= 1.25 * info[0]["spectral_error_after"], info  # 0.0199 and 0.0200 here
+    # one stage: the start's error is its first evaluation's, the same as a spectrum of its own
+    one = Isospectralize(stages=[12], steps=2)(None, target, m).info
+    start = hearshape.spectrum(m, "CubicFEM", k=12).eigenvalues
+    assert one["spectral_error_before"] == pytest.approx(spectrum_error(start[None], mu[None]), rel=1e-9)
+    assert one["eigensolves"]["lanczos"] >= 1 and sum(one["eigensolves"].values()) == one["steps"] + 1, one
+    for bad in (-0.1, 1.0, "x"):
+        with pytest.raises(InvalidOptionError, match="ritz_rtol should be"):
+            Isospectralize(ritz_rtol=bad)
+
+
 def test_the_reference_recipe_and_the_nearest_start(tmp_path, capsys):
     """recipe='cosmo' (lumped linear FEM, absolute constants, early stop); a list of starts: the nearest is deformed."""
     from hearshape.tasks import Isospectralize

@@ -81,10 +81,18 @@ class Isospectralize(Task):
     solver : the hearshape recipe's solver, ``gauss-newton`` (Levenberg-Marquardt) or ``adam``
     mass : the FEM mass matrix, ``consistent`` or ``lumped`` (LinearFEM only; none: the recipe's)
     tolerance : a stage ends when its spectral term falls below this (none: the reference's 0.05 for cosmo, 0 otherwise)
-    early_stages : hearshape recipe on CubicFEM: ``linear`` runs every stage but the last on linear
+    early_stages
+        hearshape recipe on CubicFEM: ``linear`` runs every stage but the last on linear
         FEM (an eigensolve about 15x cheaper), toward the target scaled by the start's linear over
         cubic eigenvalues, and only the last stage on cubic FEM (a mesh with too few vertices for
         linear FEM's k stays cubic); ``same``: every stage on cubic FEM
+    ritz_rtol
+        gauss-newton: a trial's eigenpairs come from a Rayleigh-Ritz step over the last
+        accepted iterate's eigenvectors and a few beyond k (one block of solves, about half a Lanczos run) where
+        that step's estimated relative eigenvalue error is at most this, else from a Lanczos run;
+        each stage's first evaluation and the answer's eigenvalues are always a Lanczos run's. 0: a
+        Lanczos run every trial (none: 1e-2, ``hearshape.eigen_grad.RITZ_RTOL``). ``info["eigensolves"]``
+        counts both kinds
     """
 
     command = "isospectralize"
@@ -96,7 +104,8 @@ class Isospectralize(Task):
                  w_displacement: float = 0.01, mode: Literal["vertices", "latent"] = "vertices", latent_lr: float = 0.05,
                  w_code: float = 0.0, residual_steps: int = 0, recipe: Literal["hearshape", "cosmo"] = "hearshape",
                  solver: Literal["gauss-newton", "adam"] = "gauss-newton", mass: Optional[Literal["consistent", "lumped"]] = None,
-                 tolerance: Optional[float] = None, early_stages: Literal["linear", "same"] = "linear"):
+                 tolerance: Optional[float] = None, early_stages: Literal["linear", "same"] = "linear",
+                 ritz_rtol: Optional[float] = None):
         if recipe not in RECIPES:
             raise InvalidOptionError(f"recipe should be one of {RECIPES}, got {recipe!r}")
         if solver not in SOLVERS:
@@ -104,6 +113,10 @@ class Isospectralize(Task):
         if early_stages not in EARLY_STAGES:
             raise InvalidOptionError(f"early_stages should be one of {EARLY_STAGES}, got {early_stages!r}")
         self.early_stages = early_stages
+        ritz_rtol = 1e-2 if ritz_rtol is None else ritz_rtol  # hearshape.eigen_grad.RITZ_RTOL (not imported here: torch)
+        if not (isinstance(ritz_rtol, (int, float)) and 0 <= ritz_rtol < 1):
+            raise InvalidOptionError(f"ritz_rtol should be at least 0 (a Lanczos run every trial) and below 1, got {ritz_rtol!r}")
+        self.ritz_rtol = float(ritz_rtol)
         cosmo = recipe == "cosmo"
         self.recipe, self.solver = recipe, "adam" if cosmo else solver
         self.discretization, self.mass = _recipe_discretization(recipe, discretization, mass)
@@ -274,7 +287,9 @@ class Isospectralize(Task):
         order = ORDERS[disc]
         t0 = time.perf_counter()
         x0 = np.array(init.verts, dtype=np.float64)
-        before = _eigenvalues(x0, init.faces, disc, mass, k_max)
+        # one Levenberg-Marquardt stage starts from the start's own eigenvalues: "before" is its first evaluation's
+        one_stage = self.recipe == "hearshape" and self.solver == "gauss-newton" and len(stages) == 1
+        before = None if one_stage else _eigenvalues(x0, init.faces, disc, mass, k_max)
         closed = len(init.boundary_edges()) == 0  # the enclosed volume means something only then
         plan = [(k, order, lam_t[:k]) for k in stages]
         linear_first = (self.recipe == "hearshape" and self.early_stages == "linear" and order == 3 and len(stages) > 1
@@ -285,11 +300,14 @@ class Isospectralize(Task):
             # does); the last stage, on cubic FEM, fits the target itself
             ratio = _eigenvalues(x0, init.faces, "LinearFEM", mass, stages[-2]) / before[: stages[-2]]
             plan = [(k, 1, lam_t[:k] * ratio[:k]) for k in stages[:-1]] + plan[-1:]
-        after = None  # the output's eigenvalues: Levenberg-Marquardt's last stage has them already
+        after = None  # the output's eigenvalues: Levenberg-Marquardt's last stage may have them already
+        eigensolves = None
         if self.recipe == "cosmo":
             x, n = _cosmo(x0, init.faces, closed, order, mass, lam_t, stages, steps, self.lr, self.tolerance)
         elif self.solver == "gauss-newton":
-            x, n, after = _levenberg_marquardt(x0, init.faces, closed, mass, plan, steps, self.w, self.tolerance)
+            x, n, after, eigensolves, first = _levenberg_marquardt(x0, init.faces, closed, mass, plan, steps, self.w, self.tolerance,
+                                                                   self.ritz_rtol)
+            before = first if before is None else before
         else:
             x, n = _adam(x0, init.faces, closed, mass, plan, steps, self.w, self.lr, self.tolerance)
         out = Mesh(x, init.faces)
@@ -304,6 +322,8 @@ class Isospectralize(Task):
             "solver": self.solver,
             "stages": [f"k={k} {DISCRETIZATIONS[o]}" for k, o, _ in plan],
         }
+        if eigensolves is not None:
+            info["eigensolves"] = eigensolves
         return out, info
 
     @classmethod
@@ -418,7 +438,7 @@ def _adam(x0, faces, closed, mass, plan, steps, w, lr, tolerance):
     return (x0 + d).detach().numpy(), n
 
 
-def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
+def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance, ritz_rtol=0.0):
     """hearshape's objective by Levenberg-Marquardt: every term is a square, so one step solves
     ``(Q + mu D + B^T B) delta = -(B^T r + Q d)``, with Q the (sparse) smoothness and displacement
     terms, B the k eigenvalues' and the volume's Jacobian rows; ``plan``: the stages, each
@@ -433,7 +453,14 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
     triangle); a step that the radius cut and that the linearization predicted well (rho > 3/4)
     doubles it again. So a rejected long step is retried shorter at once, not only more damped.
     Each stage starts at the full radius; a stage ends after ``steps`` trials, or once a step the
-    radius did not cut lowers the objective by less than 0.1%."""
+    radius did not cut lowers the objective by less than 0.1%.
+
+    Each stage's first evaluation is a Lanczos run; a trial's eigenpairs come from a Rayleigh-Ritz
+    step over the last accepted iterate's eigenvectors where its estimated relative error is at
+    most ``ritz_rtol`` (0: a Lanczos run every trial). Returns the deformed vertices, the number of
+    trials, the answer's eigenvalues where a Lanczos run gave them (else None), how many
+    evaluations each kind of eigensolve made (``{"lanczos": ..., "ritz": ...}``) and the start's
+    eigenvalues in the first stage (its first evaluation)."""
     import torch
     from scipy import sparse
     from hearshape.eigen import factorize
@@ -447,10 +474,12 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
     vol0 = float(_volume(torch.tensor(x0), faces)) if closed else 0.0
     use_volume = w["volume"] > 0 and abs(vol0) > 1e-12 * size**3
 
-    def evaluate(d, k, order, lam_k):
+    def evaluate(d, k, order, lam_k, basis=None, rtol=0.0):
         """The residuals r (k [+1]), their Jacobian B (k [+1], V, 3), the objective, the spectral
-        term and the eigenvalues at x0 + d."""
-        lam, J = fem_eigenvalue_jacobian(x0 + d, faces, order, k, mass=mass)
+        term, the eigenvalues and the eigenbasis at x0 + d (by a Ritz step from ``basis``, an
+        accepted iterate's, where that is accurate to ``rtol``)."""
+        lam, J, basis = fem_eigenvalue_jacobian(x0 + d, faces, order, k, mass=mass, basis=basis, rtol=rtol, return_basis=True)
+        counts["lanczos" if basis.lanczos else "ritz"] += 1
         sw = np.sqrt(_weights(k))
         r, B = sw * (lam - lam_k) / lam_k, (sw / lam_k)[:, None, None] * J
         spectral = float(r @ r)
@@ -461,7 +490,7 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
             c = np.sqrt(w["volume"]) / vol0
             r = np.append(r, c * (float(vol.detach()) - vol0))
             B = np.concatenate([B, c * gv.numpy()[None]])
-        return r, B, objective(r, d), spectral, lam
+        return r, B, objective(r, d), spectral, lam, basis
 
     def objective(r, d):
         return float(r @ r) + float((d * (Q @ d)).sum())
@@ -469,8 +498,10 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
     d = np.zeros_like(x0)
     n, mu = 0, 1e-3
     cap = 0.05 * size
+    counts, first = {"lanczos": 0, "ritz": 0}, None
     for k, order, lam_k in plan:
-        r, B, f, spectral, lam = evaluate(d, k, order, lam_k)
+        r, B, f, spectral, lam, basis = evaluate(d, k, order, lam_k)  # a Lanczos run: each stage starts from exact eigenpairs
+        first = lam if first is None else first
         grow, radius = 2.0, cap  # a new stage is a new objective: its trust is earned afresh (mu carries over)
         for _ in range(steps):
             if spectral < tolerance:
@@ -490,7 +521,7 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
             predicted = f - objective(r + np.einsum("kvc,vc->k", B, delta), d + delta)
             n += 1
             try:
-                trial = evaluate(d + delta, k, order, lam_k)
+                trial = evaluate(d + delta, k, order, lam_k, basis, ritz_rtol)
             except Exception:  # a degenerate iterate (a flipped triangle): a shorter, more damped step
                 mu, grow, radius = mu * grow, 2 * grow, step / 2
                 continue
@@ -499,7 +530,7 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
                 # less than 0.1% lower from a step the radius did not cut: the stage has converged
                 converged = not cut and trial[2] > (1 - 1e-3) * f
                 d = d + delta
-                r, B, f, spectral, lam = trial
+                r, B, f, spectral, lam, basis = trial
                 mu, grow = max(mu * max(1 / 3, 1 - (2 * rho - 1) ** 3), 1e-9), 2.0
                 if cut and rho > 0.75:
                     radius = min(2 * radius, cap)
@@ -509,7 +540,8 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance):
                 mu, grow = mu * grow, 2 * grow
                 if cut:
                     radius = step / 2
-    return x0 + d, n, lam
+    # the answer's eigenvalues from a Lanczos run only (a Ritz step checks no eigenvalue count): None for the caller to compute
+    return x0 + d, n, (lam if basis.lanczos else None), counts, first
 
 
 def _cosmo(x0, faces, closed, order, mass, lam_t, stages, steps, lr, tolerance):
