@@ -437,9 +437,11 @@ def ritz_eigenpairs(L: sparse.sparray, M: sparse.sparray, n: int, basis: np.ndar
     if not 1 <= n <= basis.shape[1]:
         raise InvalidOptionError(f"n should be between 1 and the basis's {basis.shape[1]} columns, got {n}")
     if not np.all(np.isfinite(basis)):
-        raise InvalidOptionError("the basis should be finite")
+        raise InvalidOptionError(f"the basis should be finite, got {int(np.sum(~np.isfinite(basis)))} entries NaN or infinite")
     if not sigma < 0:
         raise InvalidOptionError(f"sigma should be negative, got {sigma}")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise InvalidOptionError(f"steps should be a positive integer (block steps beyond the basis), got {steps!r}")
     L, M = sparse.csr_array(L), sparse.csr_array(M)
     W, MW, LW = basis, M @ basis, L @ basis
     G, K = _symmetric(W.T @ MW), _symmetric(W.T @ LW)
@@ -448,11 +450,15 @@ def ritz_eigenpairs(L: sparse.sparray, M: sparse.sparray, n: int, basis: np.ndar
     MZ = MW
     for _ in range(steps):  # block Krylov: each step's new directions, M-orthogonal to what came before
         Z = solve(MZ)
-        Z -= W @ np.linalg.solve(G, MW.T @ Z)  # W^T M Z = (M W)^T Z: two products with M and L a step
+        size = np.linalg.norm(Z, axis=0)
+        for _ in range(2):  # twice (classical Gram-Schmidt loses what the first pass cancels); W^T M Z = (M W)^T Z
+            Z -= W @ np.linalg.lstsq(G, MW.T @ Z, rcond=None)[0]
+        # a direction inside span(W) (the constant's image, or a dependent guess) leaves rounding only: dropped
+        keep = np.linalg.norm(Z, axis=0) > 1e-10 * np.maximum(size, np.finfo(float).tiny)
+        Z = Z[:, keep]
         MZ = M @ Z
-        norms = np.sqrt(np.maximum(np.einsum("ij,ij->j", Z, MZ), 0.0))
-        keep = norms > 1e-12 * max(norms.max(), np.finfo(float).tiny)
-        Z, MZ = Z[:, keep] / norms[keep], MZ[:, keep] / norms[keep]
+        norms = np.sqrt(np.maximum(np.einsum("ij,ij->j", Z, MZ), np.finfo(float).tiny))
+        Z, MZ = Z / norms, MZ / norms
         LZ = L @ Z
         G = _symmetric(np.block([[G, W.T @ MZ], [Z.T @ MW, Z.T @ MZ]]))
         K = _symmetric(np.block([[K, W.T @ LZ], [Z.T @ LW, Z.T @ LZ]]))

@@ -52,7 +52,9 @@ class Eigenbasis(NamedTuple):
     Attributes
     ----------
     vectors : (D, k + 1 + g) float64 M-orthonormal: the constant (the zero eigenvalue's), the k
-        eigenvectors and g = :func:`ritz_guards` more (fewer where the mesh has too few degrees of freedom)
+        eigenvectors and g = :func:`ritz_guards` more where a Lanczos run made them (fewer where
+        the mesh has too few degrees of freedom); a Ritz step's keep the column count of the basis
+        it came from
     lanczos : whether they come from a Lanczos run (to its tolerance) or from a Ritz step (to ``rtol``)
     """
 
@@ -188,7 +190,7 @@ def _ritz(L, M, k: int, basis: Eigenbasis, rtol: float):
     if V.ndim != 2 or V.shape[0] != L.shape[0] or V.shape[1] < k + 1:
         raise InvalidOptionError(f"basis should hold the constant, k = {k} eigenvectors and any guards, of {L.shape[0]} degrees of "
                                  f"freedom: (D, at least k + 1) = ({L.shape[0]}, {k + 1}+); got shape {V.shape}")
-    pairs = eigen.ritz_eigenpairs(L, M, V.shape[1], V, sigma=-1e-3 / float(M.sum()))  # laplace_eigenpairs' shift
+    pairs = eigen.ritz_eigenpairs(L, M, V.shape[1], V, sigma=-1e-3 / float(M.sum()))  # laplace_eigenpairs' shift on a surface
     w = pairs.eigenvalues
     zeros = int(np.sum(w <= eigen.ZERO_RTOL * w[k]))
     if zeros != 1 or pairs.change[1 : k + 1].max() > rtol:

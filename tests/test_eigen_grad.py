@@ -141,9 +141,11 @@ def test_the_jacobian_from_a_nearby_iterates_basis_is_the_lanczos_runs(order):
 
 
 def test_the_guards_keep_a_ritz_step_right_where_the_window_cuts_a_cluster():
-    """On an ellipsoid near a sphere, k = 12 cuts through the fourth cluster of eigenvalues: over the
-    k wanted eigenvectors alone the window's last Ritz values erred 1.8e-3 behind an estimate of
-    8e-4; with the guards the Ritz step is taken and within 1e-4 of a Lanczos run."""
+    """On an ellipsoid near a sphere, k = 12 cuts through the fourth cluster of eigenvalues: with the
+    guards the Ritz step is taken and within 1e-4 of a Lanczos run; over the k wanted eigenvectors
+    alone the window's last eigenvalues are further off (in the search of tests/test_tasks.py they
+    erred 1.8e-3 behind an estimate of 8e-4)."""
+    from hearshape import eigen, eigen_grad
     from hearshape.eigen_grad import fem_eigenvalue_jacobian
     from hearshape.testing import icosphere
 
@@ -156,3 +158,8 @@ def test_the_guards_keep_a_ritz_step_right_where_the_window_cuts_a_cluster():
     lam_r, _, near = fem_eigenvalue_jacobian(v1, m.faces, 3, 12, basis=basis, return_basis=True)
     assert not near.lanczos
     np.testing.assert_allclose(lam_r, lam, rtol=1e-4)
+    # the same step over the k wanted alone (no guards): the window's edge is off (2e-4 here)
+    L, M = eigen_grad._matrices(v1, np.asarray(m.faces, dtype=np.int64), 3, False)
+    bare = eigen.ritz_eigenpairs(L, M, 13, basis.vectors[:, :13], sigma=-1e-3 / float(M.sum()))
+    err = np.abs(bare.eigenvalues[1:] - lam) / lam
+    assert err.max() > 1e-4 and err.argmax() >= 8, err

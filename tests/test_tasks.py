@@ -338,14 +338,16 @@ def test_levenberg_marquardt_trials_take_ritz_steps_and_the_answer_a_lanczos_run
         np.testing.assert_allclose(result.info["spectral_error_after"], spectrum_error(own[None], mu[None]), rtol=1e-6)
     ritz, lanczos = info[None]["eigensolves"], info[0]["eigensolves"]
     assert ritz["ritz"] > 0 and ritz["lanczos"] >= 2 and lanczos["ritz"] == 0, info
-    assert sum(ritz.values()) == info[None]["steps"] + 2 and sum(lanczos.values()) == info[0]["steps"] + 2  # a start per stage
+    evaluations = {key: c["lanczos"] + c["ritz"] for key, c in ((None, ritz), (0, lanczos))}
+    assert evaluations == {None: info[None]["steps"] + 2, 0: info[0]["steps"] + 2}  # a start per stage
+    assert lanczos["ritz_declined"] == 0 and ritz["ritz_declined"] <= ritz["lanczos"] - 2
     assert info[None]["spectral_error_after"] < 0.1 * info[None]["spectral_error_before"], info
     assert info[None]["spectral_error_after"] <= 1.25 * info[0]["spectral_error_after"], info  # 0.0199 and 0.0200 here
     # one stage: the start's error is its first evaluation's, the same as a spectrum of its own
     one = Isospectralize(stages=[12], steps=2)(None, target, m).info
     start = hearshape.spectrum(m, "CubicFEM", k=12).eigenvalues
     assert one["spectral_error_before"] == pytest.approx(spectrum_error(start[None], mu[None]), rel=1e-9)
-    assert one["eigensolves"]["lanczos"] >= 1 and sum(one["eigensolves"].values()) == one["steps"] + 1, one
+    assert one["eigensolves"]["lanczos"] >= 1 and one["eigensolves"]["lanczos"] + one["eigensolves"]["ritz"] == one["steps"] + 1, one
     for bad in (-0.1, 1.0, "x"):
         with pytest.raises(InvalidOptionError, match="ritz_rtol should be"):
             Isospectralize(ritz_rtol=bad)

@@ -92,7 +92,7 @@ class Isospectralize(Task):
         that step's estimated relative eigenvalue error is at most this, else from a Lanczos run;
         each stage's first evaluation and the answer's eigenvalues are always a Lanczos run's. 0: a
         Lanczos run every trial (none: 1e-2, ``hearshape.eigen_grad.RITZ_RTOL``). ``info["eigensolves"]``
-        counts both kinds
+        counts both kinds, and the Lanczos runs whose Ritz step was tried and declined
     """
 
     command = "isospectralize"
@@ -459,8 +459,9 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance, rit
     step over the last accepted iterate's eigenvectors where its estimated relative error is at
     most ``ritz_rtol`` (0: a Lanczos run every trial). Returns the deformed vertices, the number of
     trials, the answer's eigenvalues where a Lanczos run gave them (else None), how many
-    evaluations each kind of eigensolve made (``{"lanczos": ..., "ritz": ...}``) and the start's
-    eigenvalues in the first stage (its first evaluation)."""
+    evaluations each kind of eigensolve made (``{"lanczos": ..., "ritz": ...}``, and
+    ``"ritz_declined"``: the Lanczos evaluations whose Ritz step was tried first and whose estimate
+    exceeded ``ritz_rtol``) and the start's eigenvalues in the first stage (its first evaluation)."""
     import torch
     from scipy import sparse
     from hearshape.eigen import factorize
@@ -478,8 +479,10 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance, rit
         """The residuals r (k [+1]), their Jacobian B (k [+1], V, 3), the objective, the spectral
         term, the eigenvalues and the eigenbasis at x0 + d (by a Ritz step from ``basis``, an
         accepted iterate's, where that is accurate to ``rtol``)."""
+        given = basis is not None and rtol > 0
         lam, J, basis = fem_eigenvalue_jacobian(x0 + d, faces, order, k, mass=mass, basis=basis, rtol=rtol, return_basis=True)
         counts["lanczos" if basis.lanczos else "ritz"] += 1
+        counts["ritz_declined"] += int(given and basis.lanczos)  # a Ritz step tried, its estimate above rtol
         sw = np.sqrt(_weights(k))
         r, B = sw * (lam - lam_k) / lam_k, (sw / lam_k)[:, None, None] * J
         spectral = float(r @ r)
@@ -498,7 +501,7 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance, rit
     d = np.zeros_like(x0)
     n, mu = 0, 1e-3
     cap = 0.05 * size
-    counts, first = {"lanczos": 0, "ritz": 0}, None
+    counts, first = {"lanczos": 0, "ritz": 0, "ritz_declined": 0}, None
     for k, order, lam_k in plan:
         r, B, f, spectral, lam, basis = evaluate(d, k, order, lam_k)  # a Lanczos run: each stage starts from exact eigenpairs
         first = lam if first is None else first
@@ -522,6 +525,8 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance, rit
             n += 1
             try:
                 trial = evaluate(d + delta, k, order, lam_k, basis, ritz_rtol)
+            except InvalidOptionError:  # a wrong argument, not a degenerate iterate
+                raise
             except Exception:  # a degenerate iterate (a flipped triangle): a shorter, more damped step
                 mu, grow, radius = mu * grow, 2 * grow, step / 2
                 continue
