@@ -19,11 +19,12 @@ and on held-out shapes of the demo family; writes its section of docs/benchmarks
 
 - The CoMA-like face (with the model of ``make bench-coma``): ``--face-n`` held-out faces, each
   recipe polishing the network's answer toward the true face; the Table-1 shape error.
-- Remeshed starts (``--parts remeshed``): the mean training face of the CoMA-like family remeshed
-  by hearshape's decimation and by open3d's quadric decimation (1000 and 500 vertices), deformed
-  toward ``--face-n`` held-out faces' cubic spectra by hearshape's default with its early stages
-  on linear FEM and with every stage cubic: whether the start's linear/cubic ratio still corrects
-  linear FEM where it is further from cubic FEM.
+- Remeshed starts (``--parts remeshed``): the mean training face of the CoMA-like family, whole and
+  remeshed by hearshape's decimation and by open3d's quadric decimation (1000 and 500 vertices),
+  deformed toward ``--face-n`` held-out faces' cubic spectra by hearshape's default (early stages
+  on linear FEM, Ritz trials), with every stage cubic, and with a Lanczos run every trial: whether
+  the start's linear/cubic ratio still corrects linear FEM where it is further from cubic FEM,
+  and what the Ritz trials give on the face's topology.
 
 Figure: docs/images/isospectral_round_cuber.png (the start, each recipe's answer, the target).
 """
@@ -33,6 +34,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +48,9 @@ DATA = ROOT.parent / "shared" / "data" / "spectral_tutorial"
 REFERENCE, DEFAULT, ADAM_SOLVER = ("reference recipe (Cosmo et al.)", "hearshape default (Levenberg-Marquardt)",
                                    "hearshape objective, Adam (100 steps a stage)")
 CUBIC_ONLY = "hearshape default, every stage on cubic FEM (early_stages='same')"
-RECIPES = {REFERENCE: dict(recipe="cosmo"), DEFAULT: dict(), CUBIC_ONLY: dict(early_stages="same"), ADAM_SOLVER: dict(solver="adam")}
+LANCZOS = "hearshape default, a Lanczos run every trial (ritz_rtol=0)"
+RECIPES = {REFERENCE: dict(recipe="cosmo"), DEFAULT: dict(), LANCZOS: dict(ritz_rtol=0), CUBIC_ONLY: dict(early_stages="same"),
+           ADAM_SOLVER: dict(solver="adam")}
 
 
 def cubic_error(mesh, ref: np.ndarray) -> float:
@@ -85,8 +89,8 @@ def round_cuber(quick: bool, images: Path) -> dict:
     shapes.append(target)
     up = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # the bump (+y) up
     shape_grid([hearshape.Mesh(s.verts @ up.T, s.faces) for s in shapes], images / "isospectral_round_cuber.png",
-               titles=["start (round_cuber)", "reference recipe", "hearshape default", "every stage cubic",
-                       "hearshape objective, Adam", "target (round_cuber_out)"])
+               titles=["start (round_cuber)", "reference recipe", "hearshape default", "a Lanczos run every trial",
+                       "every stage cubic", "hearshape objective, Adam", "target (round_cuber_out)"])
     return rows
 
 
@@ -148,7 +152,8 @@ def face_polish(n: int, model_path: Path, quick: bool) -> dict:
 
 
 def remeshed_starts(n: int, quick: bool) -> dict:
-    """hearshape's default from remeshes of the mean face, early stages linear and cubic."""
+    """hearshape's default from the mean face and its remeshes: early stages linear (with Ritz trials,
+    the default), every stage cubic, and a Lanczos run every trial."""
     from coma_like import face_family
 
     from hearshape.data import PAPER_RECIPE
@@ -158,23 +163,87 @@ def remeshed_starts(n: int, quick: bool) -> dict:
 
     data = face_family(600, 40, **PAPER_RECIPE)
     lam, template = data.evals["test"], Mesh(data.collection.train.mean(0), data.collection.faces)
+    starts = [(f"the mean face, {len(template.verts)} vertices", template)]
+    starts += [(f"{method}, {n_vertices} vertices", remesh(template, n_vertices, method))
+               for method in ("hearshape", "open3d-quadric") for n_vertices in (1000, 500)]
+    variants = {"default": {}, "early stages same": dict(early_stages="same"), "a Lanczos run every trial": dict(ritz_rtol=0)}
     rows: dict = {}
-    for method in ("hearshape", "open3d-quadric"):
-        for n_vertices in (1000, 500):
-            start = remesh(template, n_vertices, method)
-            for early in ("linear", "same"):
-                for i in range(n):
-                    r = Isospectralize(early_stages=early, **({"steps": 2} if quick else {}))(None, lam[i], start)
-                    rows.setdefault(f"{method}, {n_vertices} vertices, early stages {early}", []).append(
-                        (r.info["spectral_error_before"], cubic_error(r.shape, lam[i]), r.info["seconds"]))
-                    print(method, n_vertices, early, i, rows[f"{method}, {n_vertices} vertices, early stages {early}"][-1], flush=True)
+    for name, start in starts:
+        for variant, kw in variants.items():
+            for i in range(n):
+                r = Isospectralize(**kw, **({"steps": 2} if quick else {}))(None, lam[i], start)
+                row = rows.setdefault(f"{name}, {variant}", [])
+                row.append((r.info["spectral_error_before"], cubic_error(r.shape, lam[i]), r.info["seconds"]))
+                print(name, variant, i, row[-1], flush=True)
     return {k: dict(zip(("before", "cubic_spectral_error", "seconds"), np.mean(v, axis=0).tolist())) for k, v in rows.items()}
 
 
-def section(res: dict) -> str:
-    lines = [BEGIN, f"`python benchmarks/isospectral.py --n {res['n']}` on {res['machine']}.", ""]
-    rc = res.get("round_cuber")
-    if rc:
+KEYS = {"cuber": "round_cuber", "demo": "demo", "face": "face", "remeshed": "remeshed"}  # --parts to the results' keys
+
+
+def _commit() -> str:
+    """The checkout's commit, with a + where it has uncommitted changes."""
+    import subprocess
+
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("+" if dirty else "")
+
+
+TITLES = {"round_cuber": "**The reference's own example**", "demo": "**Held-out shapes of the demo family**",
+          "face": "**The CoMA-like face**", "remeshed": "**Remeshed starts**"}
+KEPT = " (kept from an earlier run: not rerun by the run above)"
+
+
+def previous_blocks(text: str) -> dict:
+    """The blocks of the section now in docs/benchmarks.md, by part: what a run that leaves a part
+    out keeps (its results are not in a fresh clone's benchmarks/results)."""
+    if BEGIN not in text or END not in text:
+        return {}
+    lines = text.split(BEGIN, 1)[1].split(END, 1)[0].strip("\n").splitlines()
+    blocks: dict = {}
+    part = None
+    for line in lines:
+        part = next((p for p, title in TITLES.items() if line.startswith(title)), part)
+        if part is not None:
+            blocks.setdefault(part, []).append(line)
+    return {p: "\n".join(b).strip("\n").splitlines() for p, b in blocks.items()}
+
+
+def section(res: dict, previous: dict | None = None) -> str:
+    """The section's text: each part from ``res``, or, where ``res`` lacks it, from ``previous``
+    (:func:`previous_blocks`), marked as kept."""
+    previous = previous or {}
+    blocks = {p: block(p, res) if res.get(p) else None for p in TITLES}
+    parts = "" if set(res.get("parts", PARTS)) == set(PARTS) else f" --parts {' '.join(res['parts'])}"
+    lines = [BEGIN, f"`python benchmarks/isospectral.py --n {res['n']}{parts}` on {res['machine']}.", ""]
+    ran = res.get("ran", {})
+    for p in TITLES:
+        b = blocks[p]
+        if b is not None and p not in {KEYS[q] for q in res.get("parts", PARTS)}:  # from the results of an earlier run
+            b = list(b)
+            b[0] = TITLES[p] + f" (from an earlier run, {ran.get(p, 'date unknown')})" + b[0][len(TITLES[p]):]
+        if b is None and p in previous:
+            b = list(previous[p])
+            if KEPT not in b[0]:
+                title = TITLES[p]
+                b[0] = title + KEPT + b[0][len(title):]
+        if b:
+            lines += b + [""]
+    if lines[-1] == "":
+        lines.pop()
+    lines.append(END)
+    return "\n".join(lines)
+
+
+def block(part: str, res: dict) -> list[str]:
+    """One part's lines."""
+    lines: list[str] = []
+    if part == "round_cuber":
+        rc = res["round_cuber"]
         ref = rc[REFERENCE]
         lines += ["**The reference's own example**: `round_cuber` deformed toward the spectrum of `round_cuber_out` "
                   "(1000 vertices, one connectivity; shape error: mean squared per-vertex distance after a rigid "
@@ -189,33 +258,29 @@ def section(res: dict) -> str:
             lines.append(f"| {name} | {r['shape_error']:.3e} | {r['cubic_spectral_error']:.3f} | {r['own_before']:.3f} -> "
                          f"{r['own_after']:.3f} | {r['steps']} | {r['seconds']:.1f} | {r['seconds'] / ref['seconds']:.3f} |")
         lines += ["", "![round_cuber deformed toward round_cuber_out's spectrum: the start, each recipe's answer, "
-                  "and the target, bump up](images/isospectral_round_cuber.png)", ""]
-    demo = res.get("demo")
-    if demo:
+                  "and the target, bump up](images/isospectral_round_cuber.png)"]
+    elif part == "demo":
         lines += [f"**Held-out shapes of the demo family** ({res['n']} shapes, 642 vertices; the Table-1 shape error, no alignment; "
                   "the cubic spectral error against the target's; from the mean training shape and from the training shape "
                   "nearest in eigenvalues):", "",
                   "| start, recipe | shape error | cubic spectral error | seconds per shape |", "|---|---|---|---|"]
-        for name, r in demo.items():
+        for name, r in res["demo"].items():
             lines.append(f"| {name} | {r['shape_error']:.5f} | {r['cubic_spectral_error']:.3f} | {r['seconds']:.1f} |")
-    face = res.get("face")
-    if face:
-        lines += ["", f"**The CoMA-like face** (`{res['face_model']}`, the first {res['face_n']} held-out faces, 3931 vertices; each "
+    elif part == "face":
+        lines += [f"**The CoMA-like face** (`{res['face_model']}`, the first {res['face_n']} held-out faces, 3931 vertices; each "
                   "recipe polishes the network's answer toward the true face, the reference's in one stage of k = 29; shape "
                   "error x 1e-5 m^2):", "",
                   "| start, recipe | shape error | cubic spectral error | seconds per face |", "|---|---|---|---|"]
-        for name, r in face.items():
+        for name, r in res["face"].items():
             lines.append(f"| {name} | {1e5 * r['shape_error']:.3f} | {r['cubic_spectral_error']:.3f} | {r['seconds']:.1f} |")
-    remeshed = res.get("remeshed")
-    if remeshed:
-        lines += ["", f"**Remeshed starts** (`--parts remeshed`: the mean CoMA-like face remeshed, deformed by hearshape's default "
-                  f"toward the cubic spectra of the first {res['remeshed_n']} held-out faces; early stages on linear FEM, the "
-                  "default, and every stage cubic; means):", "",
-                  "| start, early stages | cubic spectral error, before -> after | seconds |", "|---|---|---|"]
-        for name, r in remeshed.items():
+    else:
+        lines += [f"**Remeshed starts** (`--parts remeshed`: the mean CoMA-like face and its remeshes, deformed by hearshape's "
+                  f"default toward the cubic spectra of the first {res['remeshed_n']} held-out faces; the default (early stages "
+                  "on linear FEM, Ritz trials), every stage cubic, and a Lanczos run every trial; means):", "",
+                  "| start, variant | cubic spectral error, before -> after | seconds |", "|---|---|---|"]
+        for name, r in res["remeshed"].items():
             lines.append(f"| {name} | {r['before']:.3f} -> {r['cubic_spectral_error']:.4f} | {r['seconds']:.1f} |")
-    lines.append(END)
-    return "\n".join(lines)
+    return lines
 
 
 def main(argv=None) -> int:
@@ -234,7 +299,10 @@ def main(argv=None) -> int:
     images = ROOT / "docs" / "images" if not args.quick else Path("/tmp")
     out = ROOT / "benchmarks" / "results" / "isospectral.json"
     res: dict = json.loads(out.read_text()) if out.exists() and not args.quick else {}
-    res.update(machine=machine(), n=1 if args.quick else args.n)
+    res.update(machine=machine(), n=1 if args.quick else args.n, parts=list(args.parts))
+    ran = res.setdefault("ran", {})  # when each part's results were made: a later run of other parts keeps them
+    for part in args.parts:
+        ran[KEYS[part]] = f"{time.strftime('%Y-%m-%d %H:%M')}, commit {_commit()}"
     if "cuber" in args.parts:
         if (DATA / "round_cuber.ply").exists():
             res["round_cuber"] = round_cuber(args.quick, images)
@@ -254,7 +322,9 @@ def main(argv=None) -> int:
             res.update(remeshed=remeshed_starts(1 if args.quick else args.face_n, args.quick), remeshed_n=1 if args.quick else args.face_n)
         else:
             print(f"skipping the remeshed starts: {DATA.parent / 'coma'} is absent", file=sys.stderr)
-    text = section(res)
+    from spectra import DOC
+
+    text = section(res, previous_blocks(DOC.read_text()) if DOC.exists() and not args.quick else {})
     print(text)
     if not args.quick:
         out.parent.mkdir(parents=True, exist_ok=True)
