@@ -345,6 +345,15 @@ def _list_options(cls) -> set[str]:
     return out
 
 
+def _check_out_kind(cls, out) -> None:
+    """Refuse an ``--out`` that the task's result cannot be written to (``Task.out_kind``)."""
+    suffix = Path(str(out)).suffix.lower()
+    if cls.out_kind == "shape" and suffix not in SHAPE_SUFFIXES:
+        raise ShapeIOError(f"{out}: expected a shape file ({', '.join(SHAPE_SUFFIXES)}) for the {cls.__name__} result, {cls.out_help}")
+    if cls.out_kind == "arrays" and suffix != ".npz":
+        raise ShapeIOError(f"{out}: expected an .npz path for the {cls.__name__} result, {cls.out_help}")
+
+
 class Task(abc.ABC):
     """One application of a trained model (or of none, for baselines).
 
@@ -357,6 +366,10 @@ class Task(abc.ABC):
     command: ClassVar[str]
     needs_model: ClassVar[str] = "required"
     out_help: ClassVar[str] = "the result (.ply)"
+    #: what ``--out`` receives, so that a wrong path is refused before any work: ``"shape"`` (one
+    #: shape file), ``"arrays"`` (an ``.npz``), or None where it depends on the inputs (one file or
+    #: a folder); :meth:`Result.save` checks it again either way
+    out_kind: ClassVar[Optional[str]] = None
     #: the command line's default of a ``discretization`` option whose Python default is None, as a
     #: ``class_path``/``init_args`` dict, so that ``--discretization.OPTION VALUE`` alone refines it
     discretization_default: ClassVar[Optional[dict]] = None
@@ -454,6 +467,7 @@ class Task(abc.ABC):
     def main(cls, cfg) -> int:
         """The command: refuse existing outputs, load the model, read the inputs, call, save, draw, print."""
         check_free(*cls.outputs(cfg), overwrite=cfg.overwrite)
+        _check_out_kind(cls, cfg.out)
         task = cls.from_config(cfg)
         model = None
         if cls.needs_model != "none" and cfg.model:

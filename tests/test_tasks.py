@@ -395,6 +395,39 @@ def test_the_reference_recipe_and_the_nearest_start(tmp_path, capsys):
     assert "the spectrum is CubicFEM" in capsys.readouterr().err and not (tmp_path / "c.ply").exists()
 
 
+def test_an_out_path_the_result_cannot_take_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    """Task.out_kind: a shape result given a folder-like or .json --out, an arrays result given a
+    .ply, is one line and exit 2 before the task runs (it used to run for seconds, then refuse)."""
+    from hearshape.cli import tasks
+    from hearshape.errors import ShapeIOError
+    from hearshape.task import _check_out_kind
+    from hearshape.testing import icosphere
+
+    kinds = {name: cls.out_kind for name, cls in tasks().items()}
+    assert kinds["isospectralize"] == "shape" and kinds["estimate-spectrum"] == "arrays" and kinds["recover"] is None
+    for name, cls in tasks().items():
+        good = {"shape": "o.ply", "arrays": "o.npz", None: "o"}[cls.out_kind]
+        _check_out_kind(cls, tmp_path / good)  # no error
+        if cls.out_kind is not None:
+            with pytest.raises(ShapeIOError, match="expected"):
+                _check_out_kind(cls, tmp_path / ("o.json" if cls.out_kind == "shape" else "o.ply"))
+
+    import hearshape.tasks
+
+    def never(*args, **kwargs):
+        raise AssertionError("the task ran")
+
+    monkeypatch.setattr(hearshape.tasks.Isospectralize, "__call__", never)
+    m = icosphere(1)
+    hearshape.save(tmp_path / "t.ply", m)
+    for out in ("result", "result.json"):
+        assert main(["isospectralize", "--target", str(tmp_path / "t.ply"), "--init", str(tmp_path / "t.ply"),
+                     "--out", str(tmp_path / out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "expected a shape file" in err and "Isospectralize" in err, err
+        assert not (tmp_path / out).exists()
+
+
 def test_isospectral_refinement_of_a_recovery(tiny, tmp_path, capsys):
     data, model, ckpt = tiny  # LinearFEM, k = 12
     lam = data.evals["test"][0]

@@ -31,6 +31,7 @@ class EditSpectrum(Task):
     """
 
     command = "edit-spectrum"
+    out_kind = "shape"
     out_help = "the shape (.ply, .obj, .off, .stl); its edited spectrum goes beside it (NAME.spectrum.npz)"
 
     def __init__(self, scale: Optional[list[str]] = None, set: Optional[list[str]] = None,  # noqa: A002

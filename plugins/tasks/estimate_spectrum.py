@@ -24,6 +24,7 @@ class EstimateSpectrum(Task):
     """
 
     command = "estimate-spectrum"
+    out_kind = "arrays"
     out_help = "the spectra (.npz: model, point_cloud_laplacian[, truth])"
 
     def __init__(self, n_neighbors: int = 30, discretization: Optional[Discretization] = None):

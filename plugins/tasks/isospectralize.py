@@ -96,6 +96,7 @@ class Isospectralize(Task):
     """
 
     command = "isospectralize"
+    out_kind = "shape"
     needs_model = "optional"
     out_help = "the deformed mesh (.ply)"
 

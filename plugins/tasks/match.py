@@ -214,6 +214,7 @@ class Match(Task):
     """
 
     command = "match"
+    out_kind = "arrays"
     needs_model = "optional"
     discretization_default = {"class_path": "hearshape.plugins.discretizations.linear_fem.LinearFEM", "init_args": {"mass": "lumped"}}
     out_help = "the map (.npz: p2p, for each vertex of the first, its match on the second)"

@@ -22,6 +22,7 @@ class _FromMesh(Task):
     """A task that takes one mesh file and no model."""
 
     needs_model = "none"
+    out_kind = "shape"
 
     @classmethod
     def add_inputs(cls, parser) -> None:
@@ -135,6 +136,7 @@ class Reconstruct(Task):
 
     command = "reconstruct"
     needs_model = "none"
+    out_kind = "shape"
     out_help = "the mesh (.ply, .obj, .off)"
 
     def __init__(self, depth: int = 8, n_neighbors: int = 30, trim: float = 0.02):

@@ -128,6 +128,7 @@ class SegmentationTransfer(Task):
     """
 
     command = "segment"
+    out_kind = "arrays"
     out_help = "the labels (.npz: labels, one per input vertex or point; template_labels)"
 
     def __init__(self, method: Literal["hearshape", "fmap"] = "hearshape", align: Literal["auto", "rigid", "refine", "none"] = "auto",

@@ -27,6 +27,7 @@ class StyleTransfer(Task):
     """
 
     command = "style-transfer"
+    out_kind = "shape"
 
     def __init__(self, steps: int = 300, lr: float = 1e-2, discretization: Optional[Discretization] = None):
         self.discretization = resolve_optional_discretization(discretization)

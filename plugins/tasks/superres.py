@@ -23,6 +23,7 @@ class SuperResolution(Task):
     """
 
     command = "superres"
+    out_kind = "shape"
     out_help = "the template-resolution mesh (.ply)"
 
     def __init__(self, discretization: Optional[Discretization] = None):
