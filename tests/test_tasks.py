@@ -348,7 +348,7 @@ def test_levenberg_marquardt_trials_take_ritz_steps_and_the_answer_a_lanczos_run
     start = hearshape.spectrum(m, "CubicFEM", k=12).eigenvalues
     assert one["spectral_error_before"] == pytest.approx(spectrum_error(start[None], mu[None]), rel=1e-9)
     assert one["eigensolves"]["lanczos"] >= 1 and one["eigensolves"]["lanczos"] + one["eigensolves"]["ritz"] == one["steps"] + 1, one
-    for bad in (-0.1, 1.0, "x"):
+    for bad in (-0.1, 1.0, "x", False):
         with pytest.raises(InvalidOptionError, match="ritz_rtol should be"):
             Isospectralize(ritz_rtol=bad)
 

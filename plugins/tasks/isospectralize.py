@@ -115,7 +115,7 @@ class Isospectralize(Task):
             raise InvalidOptionError(f"early_stages should be one of {EARLY_STAGES}, got {early_stages!r}")
         self.early_stages = early_stages
         ritz_rtol = 1e-2 if ritz_rtol is None else ritz_rtol  # hearshape.eigen_grad.RITZ_RTOL (not imported here: torch)
-        if not (isinstance(ritz_rtol, (int, float)) and 0 <= ritz_rtol < 1):
+        if isinstance(ritz_rtol, bool) or not (isinstance(ritz_rtol, (int, float)) and 0 <= ritz_rtol < 1):
             raise InvalidOptionError(f"ritz_rtol should be at least 0 (a Lanczos run every trial) and below 1, got {ritz_rtol!r}")
         self.ritz_rtol = float(ritz_rtol)
         cosmo = recipe == "cosmo"
