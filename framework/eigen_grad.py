@@ -19,7 +19,7 @@ import torch
 from hearshape import eigen, fem
 from hearshape.errors import InvalidOptionError
 
-__all__ = ["Eigenbasis", "FEMEigenvalues", "fem_eigenvalues", "fem_eigenvalue_jacobian", "ritz_guards"]
+__all__ = ["Eigenbasis", "FEMEigenvalues", "WarmStart", "fem_eigenvalues", "fem_eigenvalue_jacobian", "ritz_guards"]
 
 # ARPACK's residual tolerance for every eigensolve of this module (the eigenvalues of fem_eigenvalues,
 # which the optimizations of hearshape.tasks read, and the eigenvectors their gradients are made of):
@@ -95,12 +95,46 @@ def _reference(order: int, lumped: bool):
     return mass_ref, stiff_ref
 
 
+class WarmStart:
+    """The last eigenbasis of a gradient search, carried from one :func:`fem_eigenvalues` call to the
+    next (``warm=``): each call's eigenpairs come from a Ritz step over the last call's basis where
+    its estimated relative error is at most ``rtol`` (:func:`fem_eigenvalue_jacobian`'s rule), else
+    from a Lanczos run. For a loop of small steps on one mesh (Adam's); a call of another order, k
+    beyond the basis or another mesh size takes a Lanczos run and starts the basis afresh.
+    ``counts``: how many calls each kind answered, and the Lanczos runs whose Ritz step was declined.
+    A Ritz step checks no eigenvalue count: take the answer's eigenvalues from a call without it.
+    """
+
+    def __init__(self, rtol: float = RITZ_RTOL):
+        _check_rtol(rtol)
+        self.rtol, self.basis, self.order = float(rtol), None, None
+        self.counts = {"lanczos": 0, "ritz": 0, "ritz_declined": 0}
+
+    def solve(self, x: np.ndarray, faces: np.ndarray, order: int, k: int, lumped: bool):
+        """The k eigenpairs and the dof table at ``x``; the basis kept for the next call."""
+        basis = self.basis
+        if basis is not None and (self.order != (order, lumped) or basis.vectors.shape[1] < k + 1):
+            basis = None  # another stage's problem: a fresh start
+        if basis is not None and basis.vectors.shape[0] != fem.pattern(faces, len(x), order).D:
+            basis = None
+        if self.rtol == 0:  # a Lanczos run every call, as without a warm start (no guards to keep)
+            self.counts["lanczos"] += 1
+            return _eigenpairs(x, faces, order, k, lumped)[:3]
+        w, U, dofs, self.basis = _search_eigenpairs(x, faces, order, k, lumped, basis, self.rtol, True)
+        self.order = (order, lumped)
+        self.counts["lanczos" if self.basis.lanczos else "ritz"] += 1
+        self.counts["ritz_declined"] += int(basis is not None and self.basis.lanczos)
+        return w, U, dofs
+
+
 class FEMEigenvalues(torch.autograd.Function):
-    """``lam = FEMEigenvalues.apply(verts, faces, order, k, lumped)``: the k smallest non-zero eigenvalues."""
+    """``lam = FEMEigenvalues.apply(verts, faces, order, k, lumped, warm)``: the k smallest non-zero eigenvalues."""
 
     @staticmethod
-    def forward(ctx, verts: torch.Tensor, faces: np.ndarray, order: int, k: int, lumped: bool = False) -> torch.Tensor:
-        w, U, dofs, _ = _eigenpairs(verts.detach().cpu().double().numpy(), faces, order, k, lumped)
+    def forward(ctx, verts: torch.Tensor, faces: np.ndarray, order: int, k: int, lumped: bool = False,
+                warm: WarmStart | None = None) -> torch.Tensor:
+        x = verts.detach().cpu().double().numpy()
+        w, U, dofs = _eigenpairs(x, faces, order, k, lumped)[:3] if warm is None else warm.solve(x, faces, order, k, lumped)
         ctx.save_for_backward(verts)
         ctx.faces, ctx.order, ctx.dofs, ctx.lumped = faces, order, dofs, lumped
         ctx.w, ctx.U = w, U
@@ -121,16 +155,17 @@ class FEMEigenvalues(torch.autograd.Function):
         m = (Q @ mass_ref.ravel())[:, None]
         x = verts.detach().cpu().double().numpy()
         grad = _gather(_cell_gradients(x, ctx.faces, S, m), ctx.faces, len(x))[0]
-        return torch.as_tensor(grad, dtype=verts.dtype, device=verts.device), None, None, None, None
+        return torch.as_tensor(grad, dtype=verts.dtype, device=verts.device), None, None, None, None, None
 
 
-def fem_eigenvalues(verts: torch.Tensor, faces, order: int = 3, k: int = 30, mass: str = "consistent") -> torch.Tensor:
+def fem_eigenvalues(verts: torch.Tensor, faces, order: int = 3, k: int = 30, mass: str = "consistent", *,
+                    warm: WarmStart | None = None) -> torch.Tensor:
     """The k smallest non-zero eigenvalues of the order-``order`` Lagrange FEM Laplacian of a triangle
     mesh, (k,), differentiable with respect to ``verts`` (V, 3).
 
     ``mass="lumped"`` (order 1 only, as :class:`LinearFEM`'s option) takes the mass matrix's row sums.
     """
-    return FEMEigenvalues.apply(verts, np.asarray(faces, dtype=np.int64), int(order), int(k), _lumped(mass, order))
+    return FEMEigenvalues.apply(verts, np.asarray(faces, dtype=np.int64), int(order), int(k), _lumped(mass, order), warm)
 
 
 def _lumped(mass: str, order: int) -> bool:
@@ -162,24 +197,35 @@ def fem_eigenvalue_jacobian(verts: np.ndarray, faces, order: int = 3, k: int = 3
     (``Eigenbasis.lanczos``).
     """
     lumped = _lumped(mass, order)
-    if not 0 <= rtol < 1:
-        raise InvalidOptionError(f"rtol should be at least 0 (a Lanczos run every time) and below 1, got {rtol}")
+    _check_rtol(rtol)
     x = np.asarray(verts, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     order, k = int(order), int(k)
+    w, U, dofs, found = _search_eigenpairs(x, faces, order, k, lumped, basis, rtol, return_basis)
+    S, m = _contractions(U, dofs, w, order, lumped)
+    J = _gather(_cell_gradients(x, faces, S, m), faces, len(x))
+    return (w, J, found) if return_basis else (w, J)
+
+
+def _check_rtol(rtol: float) -> None:
+    if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not 0 <= rtol < 1:
+        raise InvalidOptionError(f"rtol should be at least 0 (a Lanczos run every time) and below 1, got {rtol!r}")
+
+
+def _search_eigenpairs(x: np.ndarray, faces: np.ndarray, order: int, k: int, lumped: bool, basis: Eigenbasis | None, rtol: float,
+                       return_basis: bool):
+    """The k eigenvalues, their M-orthonormal eigenvectors (D, k), the dof table and this point's
+    :class:`Eigenbasis` (None unless ``return_basis``): by a Ritz step over ``basis`` where it is
+    accurate to ``rtol``, else by a Lanczos run (for k + guards pairs where ``return_basis``)."""
     L, M = _matrices(x, faces, order, lumped)
     found = _ritz(L, M, k, basis, rtol) if basis is not None and rtol > 0 else None
     if found is not None:
         w, V = found[0][1 : k + 1], found[1]
-        U, dofs = V[:, 1 : k + 1], fem.pattern(faces, len(x), order).dofs
-    else:
-        g = min(ritz_guards(k), L.shape[0] - 2 - k) if return_basis else 0  # guards, where the mesh has room
-        w, U, dofs, area = _eigenpairs(x, faces, order, k + max(g, 0), lumped, (L, M))
-        V = np.hstack([np.full((len(U), 1), 1.0 / np.sqrt(area)), U]) if return_basis else None
-        w, U = w[:k], U[:, :k]
-    S, m = _contractions(U, dofs, w, order, lumped)
-    J = _gather(_cell_gradients(x, faces, S, m), faces, len(x))
-    return (w, J, Eigenbasis(V, found is None)) if return_basis else (w, J)
+        return w, V[:, 1 : k + 1], fem.pattern(faces, len(x), order).dofs, Eigenbasis(V, False)
+    g = min(ritz_guards(k), L.shape[0] - 2 - k) if return_basis else 0  # guards, where the mesh has room
+    w, U, dofs, area = _eigenpairs(x, faces, order, k + max(g, 0), lumped, (L, M))
+    V = Eigenbasis(np.hstack([np.full((len(U), 1), 1.0 / np.sqrt(area)), U]), True) if return_basis else None
+    return w[:k], U[:, :k], dofs, V
 
 
 def _ritz(L, M, k: int, basis: Eigenbasis, rtol: float):

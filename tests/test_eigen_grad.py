@@ -163,3 +163,39 @@ def test_the_guards_keep_a_ritz_step_right_where_the_window_cuts_a_cluster():
     bare = eigen.ritz_eigenpairs(L, M, 13, basis.vectors[:, :13], sigma=-1e-3 / float(M.sum()))
     err = np.abs(bare.eigenvalues[1:] - lam) / lam
     assert err.max() > 1e-4 and err.argmax() >= 8, err
+
+
+def test_a_warm_start_carries_the_basis_from_one_gradient_step_to_the_next():
+    """fem_eigenvalues(warm=WarmStart()): the first call a Lanczos run, the next ones (small moves)
+    Ritz steps with the same eigenvalues and gradients to within what a search needs; a call of
+    another order or a larger k starts afresh; rtol 0 is the plain call's answer every time."""
+    import torch
+
+    from hearshape.eigen_grad import WarmStart, fem_eigenvalues
+    from hearshape.testing import icosphere
+
+    m = icosphere(3)
+    rng = np.random.default_rng(5)
+    v = m.verts * (1 + 0.2 * rng.random((len(m.verts), 1)))
+    warm = WarmStart()
+    g = torch.linspace(1.0, 2.0, 10, dtype=torch.float64)
+    for step in range(4):
+        x = torch.tensor(v + 1e-3 * step * rng.standard_normal(v.shape), requires_grad=True)
+        lam = fem_eigenvalues(x, m.faces, 3, 10, warm=warm)
+        (lam * g).sum().backward()
+        y = x.detach().clone().requires_grad_(True)
+        exact = fem_eigenvalues(y, m.faces, 3, 10)
+        (exact * g).sum().backward()
+        np.testing.assert_allclose(lam.detach().numpy(), exact.detach().numpy(), rtol=1e-4)
+        assert torch.linalg.norm(x.grad - y.grad) <= 2e-2 * torch.linalg.norm(y.grad)
+    assert warm.counts == {"lanczos": 1, "ritz": 3, "ritz_declined": 0}
+    fem_eigenvalues(torch.tensor(v), m.faces, 1, 10, warm=warm)  # another order: a fresh start
+    fem_eigenvalues(torch.tensor(v), m.faces, 1, 20, warm=warm)  # k beyond the basis: again
+    assert warm.counts["lanczos"] == 3 and warm.counts["ritz_declined"] == 0
+    plain = WarmStart(0)
+    for _ in range(2):
+        a = fem_eigenvalues(torch.tensor(v), m.faces, 3, 10, warm=plain)
+        assert a.numpy().tobytes() == fem_eigenvalues(torch.tensor(v), m.faces, 3, 10).numpy().tobytes()
+    assert plain.counts == {"lanczos": 2, "ritz": 0, "ritz_declined": 0}
+    with pytest.raises(hearshape.InvalidOptionError, match="rtol should be"):
+        WarmStart(1.5)

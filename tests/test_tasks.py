@@ -277,6 +277,10 @@ def test_isospectralize_lowers_the_spectral_error(solver, steps):
     assert np.array_equal(out.faces, m.faces) and info["solver"] == solver
     # Adam takes every step; Levenberg-Marquardt at most that many, ending a stage once it has converged
     assert info["steps"] == 2 * steps if solver == "adam" else 2 <= info["steps"] <= 2 * steps
+    # every evaluation is counted; after each stage's first, most are Ritz steps from the last basis
+    counts = info["eigensolves"]
+    assert counts["lanczos"] + counts["ritz"] == (2 * steps if solver == "adam" else info["steps"] + 2), counts
+    assert counts["ritz"] >= 0.5 * info["steps"], counts
     with pytest.raises(InvalidOptionError, match="ascending"):
         Isospectralize(stages=[20, 10])
     with pytest.raises(InvalidOptionError, match="differentiates"):
@@ -457,6 +461,10 @@ def test_latent_refinement_moves_the_code_not_the_network(tiny, tmp_path, capsys
     info = result.info
     assert info["spectral_error_after"] < 0.8 * info["spectral_error_before"], info
     assert info["steps"] == 15 and info["code_change"] > 0
+    assert info["eigensolves"]["lanczos"] >= 1 and info["eigensolves"]["ritz"] >= 10, info["eigensolves"]
+    exact = Isospectralize("LinearFEM", stages=[12], steps=15, mode="latent", latent_lr=0.05, ritz_rtol=0)(model, lam).info
+    assert exact["eigensolves"] == {"lanczos": 15, "ritz": 0, "ritz_declined": 0}
+    assert info["spectral_error_after"] == pytest.approx(exact["spectral_error_after"], rel=0.05), (info, exact)
     assert np.array_equal(result.shape.faces, model.faces)
     for p, (w, g, r) in zip(model.parameters(), before):  # no weight moved, no gradient reached them
         assert torch.equal(p, w) and p.requires_grad == r and (p.grad is None if g is None else torch.equal(p.grad, g))

@@ -87,12 +87,14 @@ class Isospectralize(Task):
         cubic eigenvalues, and only the last stage on cubic FEM (a mesh with too few vertices for
         linear FEM's k stays cubic); ``same``: every stage on cubic FEM
     ritz_rtol
-        gauss-newton: a trial's eigenpairs come from a Rayleigh-Ritz step over the last
-        accepted iterate's eigenvectors and a few beyond k (one block of solves, about half a Lanczos run) where
-        that step's estimated relative eigenvalue error is at most this, else from a Lanczos run;
-        each stage's first evaluation and the answer's eigenvalues are always a Lanczos run's. 0: a
-        Lanczos run every trial (none: 1e-2, ``hearshape.eigen_grad.RITZ_RTOL``). ``info["eigensolves"]``
-        counts both kinds, and the Lanczos runs whose Ritz step was tried and declined
+        hearshape recipe and latent mode: a trial's (gauss-newton) or a step's (adam, latent)
+        eigenpairs come from a Rayleigh-Ritz step over the last accepted iterate's eigenvectors and
+        a few beyond k (one block of solves, about half a Lanczos run) where that step's estimated
+        relative eigenvalue error is at most this, else from a Lanczos run; each stage's first
+        evaluation and the answer's eigenvalues are always a Lanczos run's. 0: a Lanczos run every
+        time (none: 1e-2, ``hearshape.eigen_grad.RITZ_RTOL``; the cosmo recipe always runs
+        Lanczos, as its reference). ``info["eigensolves"]`` counts both kinds, and the Lanczos runs
+        whose Ritz step was tried and declined
     """
 
     command = "isospectralize"
@@ -211,7 +213,7 @@ class Isospectralize(Task):
         """Adam on the latent code z from pi(target), against the spectral error of D(z)."""
         import torch
 
-        from hearshape.eigen_grad import fem_eigenvalues
+        from hearshape.eigen_grad import WarmStart, fem_eigenvalues
         from hearshape.evaluate import spectrum_error
 
         lam_t = self._target(disc, target)
@@ -233,11 +235,11 @@ class Isospectralize(Task):
             before = fem_eigenvalues(x0, faces, order, k_max).numpy()
             z = z0.clone().requires_grad_(True)
             opt = torch.optim.Adam([z], lr=self.latent_lr * scale)
-            steps = 0
+            steps, warm = 0, WarmStart(self.ritz_rtol)  # each step's eigenpairs from the last step's basis
             for k in self.stages:
                 for _ in range(self.steps):
                     opt.zero_grad()
-                    loss = _spectral_loss(fem_eigenvalues(model.decode(z)[0].double(), faces, order, k), lam_full[:k])
+                    loss = _spectral_loss(fem_eigenvalues(model.decode(z)[0].double(), faces, order, k, warm=warm), lam_full[:k])
                     if self.w_code:
                         loss = loss + self.w_code * ((z - z0) ** 2).mean().double() / scale**2
                     loss.backward()
@@ -257,6 +259,7 @@ class Isospectralize(Task):
             "steps": steps,
             "seconds": time.perf_counter() - t0,
             "code_change": change,
+            "eigensolves": warm.counts,
         }
         return template_shape(model, verts.numpy()), info
 
@@ -310,7 +313,7 @@ class Isospectralize(Task):
                                                                    self.ritz_rtol)
             before = first if before is None else before
         else:
-            x, n = _adam(x0, init.faces, closed, mass, plan, steps, self.w, self.lr, self.tolerance)
+            x, n, eigensolves = _adam(x0, init.faces, closed, mass, plan, steps, self.w, self.lr, self.tolerance, self.ritz_rtol)
         out = Mesh(x, init.faces)
         if after is None:
             after = _eigenvalues(x, init.faces, disc, mass, k_max)
@@ -408,11 +411,15 @@ def _size(x: np.ndarray) -> float:
     return float(np.sqrt(((x - x.mean(0)) ** 2).sum(1).mean()))
 
 
-def _adam(x0, faces, closed, mass, plan, steps, w, lr, tolerance):
-    """hearshape's objective, by Adam on the per-vertex displacements."""
+def _adam(x0, faces, closed, mass, plan, steps, w, lr, tolerance, ritz_rtol=0.0):
+    """hearshape's objective, by Adam on the per-vertex displacements; each step's eigenpairs from a
+    Ritz step over the last step's basis where accurate to ``ritz_rtol`` (:class:`WarmStart`).
+    Returns the deformed vertices, the number of steps and the eigensolves' counts."""
     import torch
 
-    from hearshape.eigen_grad import fem_eigenvalues
+    from hearshape.eigen_grad import WarmStart, fem_eigenvalues
+
+    warm = WarmStart(ritz_rtol)
 
     x0 = torch.tensor(x0)
     size = _size(x0.numpy())
@@ -426,7 +433,7 @@ def _adam(x0, faces, closed, mass, plan, steps, w, lr, tolerance):
         for _ in range(steps):
             opt.zero_grad()
             x = x0 + d
-            loss_spec = _spectral_loss(fem_eigenvalues(x, faces, order, k, mass=mass), lam_k)
+            loss_spec = _spectral_loss(fem_eigenvalues(x, faces, order, k, mass=mass, warm=warm), lam_k)
             if float(loss_spec.detach()) < tolerance:
                 break
             loss = loss_spec + w["smooth"] * (torch.sparse.mm(lap, d) ** 2).sum(1).mean() / size**2
@@ -436,7 +443,7 @@ def _adam(x0, faces, closed, mass, plan, steps, w, lr, tolerance):
             loss.backward()
             opt.step()
             n += 1
-    return (x0 + d).detach().numpy(), n
+    return (x0 + d).detach().numpy(), n, warm.counts
 
 
 def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance, ritz_rtol=0.0):
