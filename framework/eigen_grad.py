@@ -11,6 +11,7 @@ is not defined; the formula gives that of the basis the solver returns).
 
 from __future__ import annotations
 
+import numbers
 from typing import NamedTuple
 
 import numpy as np
@@ -99,29 +100,27 @@ class WarmStart:
     """The last eigenbasis of a gradient search, carried from one :func:`fem_eigenvalues` call to the
     next (``warm=``): each call's eigenpairs come from a Ritz step over the last call's basis where
     its estimated relative error is at most ``rtol`` (:func:`fem_eigenvalue_jacobian`'s rule), else
-    from a Lanczos run. For a loop of small steps on one mesh (Adam's); a call of another order, k
-    beyond the basis or another mesh size takes a Lanczos run and starts the basis afresh.
+    from a Lanczos run. For a loop of small steps on one mesh (Adam's); a call of another order,
+    mass, k or number of degrees of freedom takes a Lanczos run and starts the basis afresh (its
+    guards included). Another mesh of the same size is not told apart: use one per mesh.
     ``counts``: how many calls each kind answered, and the Lanczos runs whose Ritz step was declined.
     A Ritz step checks no eigenvalue count: take the answer's eigenvalues from a call without it.
     """
 
     def __init__(self, rtol: float = RITZ_RTOL):
         _check_rtol(rtol)
-        self.rtol, self.basis, self.order = float(rtol), None, None
+        self.rtol, self.basis, self.problem = float(rtol), None, None
         self.counts = {"lanczos": 0, "ritz": 0, "ritz_declined": 0}
 
     def solve(self, x: np.ndarray, faces: np.ndarray, order: int, k: int, lumped: bool):
         """The k eigenpairs and the dof table at ``x``; the basis kept for the next call."""
-        basis = self.basis
-        if basis is not None and (self.order != (order, lumped) or basis.vectors.shape[1] < k + 1):
-            basis = None  # another stage's problem: a fresh start
-        if basis is not None and basis.vectors.shape[0] != fem.pattern(faces, len(x), order).D:
-            basis = None
+        problem = (order, lumped, k, fem.pattern(faces, len(x), order).D)
+        basis = self.basis if problem == self.problem else None  # another stage's problem: a fresh start, guards included
         if self.rtol == 0:  # a Lanczos run every call, as without a warm start (no guards to keep)
             self.counts["lanczos"] += 1
             return _eigenpairs(x, faces, order, k, lumped)[:3]
         w, U, dofs, self.basis = _search_eigenpairs(x, faces, order, k, lumped, basis, self.rtol, True)
-        self.order = (order, lumped)
+        self.problem = problem
         self.counts["lanczos" if self.basis.lanczos else "ritz"] += 1
         self.counts["ritz_declined"] += int(basis is not None and self.basis.lanczos)
         return w, U, dofs
@@ -208,7 +207,7 @@ def fem_eigenvalue_jacobian(verts: np.ndarray, faces, order: int = 3, k: int = 3
 
 
 def _check_rtol(rtol: float) -> None:
-    if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not 0 <= rtol < 1:
+    if isinstance(rtol, (bool, np.bool_)) or not isinstance(rtol, numbers.Real) or not 0 <= rtol < 1:
         raise InvalidOptionError(f"rtol should be at least 0 (a Lanczos run every time) and below 1, got {rtol!r}")
 
 

@@ -171,7 +171,7 @@ def test_a_warm_start_carries_the_basis_from_one_gradient_step_to_the_next():
     another order or a larger k starts afresh; rtol 0 is the plain call's answer every time."""
     import torch
 
-    from hearshape.eigen_grad import WarmStart, fem_eigenvalues
+    from hearshape.eigen_grad import WarmStart, fem_eigenvalues, ritz_guards
     from hearshape.testing import icosphere
 
     m = icosphere(3)
@@ -189,9 +189,13 @@ def test_a_warm_start_carries_the_basis_from_one_gradient_step_to_the_next():
         np.testing.assert_allclose(lam.detach().numpy(), exact.detach().numpy(), rtol=1e-4)
         assert torch.linalg.norm(x.grad - y.grad) <= 2e-2 * torch.linalg.norm(y.grad)
     assert warm.counts == {"lanczos": 1, "ritz": 3, "ritz_declined": 0}
-    fem_eigenvalues(torch.tensor(v), m.faces, 1, 10, warm=warm)  # another order: a fresh start
-    fem_eigenvalues(torch.tensor(v), m.faces, 1, 20, warm=warm)  # k beyond the basis: again
-    assert warm.counts["lanczos"] == 3 and warm.counts["ritz_declined"] == 0
+    # another order, another k (even one inside the guards), another mass: each a fresh start
+    fem_eigenvalues(torch.tensor(v), m.faces, 1, 10, warm=warm)
+    fem_eigenvalues(torch.tensor(v), m.faces, 1, 12, warm=warm)
+    fem_eigenvalues(torch.tensor(v), m.faces, 1, 12, "lumped", warm=warm)
+    assert warm.counts["lanczos"] == 4 and warm.counts["ritz"] == 3 and warm.counts["ritz_declined"] == 0
+    fem_eigenvalues(torch.tensor(v), m.faces, 1, 12, "lumped", warm=warm)  # the same problem again: a Ritz step
+    assert warm.counts["ritz"] == 4 and warm.basis.vectors.shape[1] == 13 + ritz_guards(12)
     plain = WarmStart(0)
     for _ in range(2):
         a = fem_eigenvalues(torch.tensor(v), m.faces, 3, 10, warm=plain)
@@ -199,3 +203,4 @@ def test_a_warm_start_carries_the_basis_from_one_gradient_step_to_the_next():
     assert plain.counts == {"lanczos": 2, "ritz": 0, "ritz_declined": 0}
     with pytest.raises(hearshape.InvalidOptionError, match="rtol should be"):
         WarmStart(1.5)
+    assert WarmStart(np.float32(0.01)).rtol == pytest.approx(0.01)  # numpy scalars are numbers too

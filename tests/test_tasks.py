@@ -352,6 +352,11 @@ def test_levenberg_marquardt_trials_take_ritz_steps_and_the_answer_a_lanczos_run
     start = hearshape.spectrum(m, "CubicFEM", k=12).eigenvalues
     assert one["spectral_error_before"] == pytest.approx(spectrum_error(start[None], mu[None]), rel=1e-9)
     assert one["eigensolves"]["lanczos"] >= 1 and one["eigensolves"]["lanczos"] + one["eigensolves"]["ritz"] == one["steps"] + 1, one
+    # Adam stopping on its tolerance at a Ritz step: confirmed by a Lanczos run, then stopped
+    m2 = icosphere(2)
+    t2 = Mesh(m2.verts * [1.3, 1.0, 0.8], m2.faces)
+    early = Isospectralize("LinearFEM", stages=[8], steps=40, lr=5e-3, solver="adam", tolerance=3e-3)(None, t2, m2).info
+    assert early["steps"] < 40 and early["eigensolves"]["ritz"] >= early["steps"] - 1, early
     for bad in (-0.1, 1.0, "x", False):
         with pytest.raises(InvalidOptionError, match="ritz_rtol should be"):
             Isospectralize(ritz_rtol=bad)

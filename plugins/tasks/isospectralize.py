@@ -434,7 +434,9 @@ def _adam(x0, faces, closed, mass, plan, steps, w, lr, tolerance, ritz_rtol=0.0)
             opt.zero_grad()
             x = x0 + d
             loss_spec = _spectral_loss(fem_eigenvalues(x, faces, order, k, mass=mass, warm=warm), lam_k)
-            if float(loss_spec.detach()) < tolerance:
+            if float(loss_spec.detach()) < tolerance and (
+                    warm.basis is None or warm.basis.lanczos  # a stop on a Ritz step's eigenvalues is confirmed by a Lanczos run's
+                    or float(_spectral_loss(fem_eigenvalues(x.detach(), faces, order, k, mass=mass), lam_k)) < tolerance):
                 break
             loss = loss_spec + w["smooth"] * (torch.sparse.mm(lap, d) ** 2).sum(1).mean() / size**2
             loss = loss + w["displacement"] * (d**2).sum(1).mean() / size**2
