@@ -22,6 +22,7 @@ eigenpairs at a shift scaled by the shape's measure, exactly one zero eigenvalue
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -32,8 +33,8 @@ from scipy.sparse import linalg as splinalg
 
 from hearshape.errors import InvalidOptionError, SpectrumError
 
-__all__ = ["FACTORIZATIONS", "Eigenpairs", "Factor", "RitzPairs", "available_factorizations", "factorize", "laplace_eigenpairs", "ritz_eigenpairs",
-           "smallest_eigenpairs"]
+__all__ = ["FACTORIZATIONS", "RITZ_RTOL", "Eigenpairs", "Factor", "RitzPairs", "available_factorizations", "check_ritz_rtol", "factorize",
+           "laplace_eigenpairs", "laplace_shift", "ritz_eigenpairs", "smallest_eigenpairs"]
 
 ZERO_RTOL = 1e-8  # an eigenvalue below this fraction of the largest one computed counts as zero
 DENSE_LIMIT = 600  # below this many degrees of freedom a dense solver is faster and exact
@@ -390,6 +391,29 @@ def _arpack(L, M, factor: Factor, n: int, sigma: float, v0: np.ndarray, vectors:
     return w[order], (None if U is None else U[:, order])
 
 
+def laplace_shift(area: float, dim: int = 2) -> float:
+    """The shift of :func:`laplace_eigenpairs`' solves: ``-1e-3`` in the eigenvalues of a shape of
+    unit measure (they are O(1) there), for a shape of measure ``area`` in ``dim`` dimensions."""
+    return -1e-3 * float(area) ** (-2.0 / dim)
+
+
+# The largest estimated relative eigenvalue error (ritz_eigenpairs' ``change``) at which a search
+# takes a Rayleigh-Ritz step from a nearby iterate's eigenvectors instead of a Lanczos run
+# (hearshape.eigen_grad, hearshape.tasks.Isospectralize's ``ritz_rtol``). On round_cuber's trials,
+# over a basis with guards, the estimate overstated the error 2x to 10x; with 1e-2 that search
+# ended as close to its target as with a Lanczos run every trial (cubic spectral error 0.038
+# against 0.042) in 0.63x the time (docs/discretizations.md).
+RITZ_RTOL = 1e-2
+
+
+def check_ritz_rtol(rtol, name: str = "rtol") -> float:
+    """``rtol`` as a float, where it is a number from 0 (a Lanczos run every time) to below 1; else an
+    :class:`InvalidOptionError` that names the option ``name``."""
+    if isinstance(rtol, (bool, np.bool_)) or not isinstance(rtol, numbers.Real) or not 0 <= rtol < 1:
+        raise InvalidOptionError(f"{name} should be at least 0 (a Lanczos run every time) and below 1, got {rtol!r}")
+    return float(rtol)
+
+
 class RitzPairs(NamedTuple):
     """What :func:`ritz_eigenpairs` returns.
 
@@ -565,8 +589,7 @@ def laplace_eigenpairs(
             f"of freedom{on}; ask for k <= {D - 1} or refine it"
         )
     area = float(M.sum())
-    scale = area ** (-2.0 / dim)  # eigenvalues of a unit-measure shape are O(1)
-    w, U = smallest_eigenpairs(L, M, k + 1, sigma=-1e-3 * scale, vectors=vectors, factorization=factorization, tol=tol)
+    w, U = smallest_eigenpairs(L, M, k + 1, sigma=laplace_shift(area, dim), vectors=vectors, factorization=factorization, tol=tol)
     zeros = int(np.sum(w <= ZERO_RTOL * w[-1]))
     if zeros == 0:
         raise SpectrumError(

@@ -11,7 +11,6 @@ is not defined; the formula gives that of the basis the solver returns).
 
 from __future__ import annotations
 
-import numbers
 from typing import NamedTuple
 
 import numpy as np
@@ -20,7 +19,7 @@ import torch
 from hearshape import eigen, fem
 from hearshape.errors import InvalidOptionError
 
-__all__ = ["Eigenbasis", "FEMEigenvalues", "WarmStart", "fem_eigenvalues", "fem_eigenvalue_jacobian", "ritz_guards"]
+__all__ = ["EigensolveCounts", "Eigenbasis", "FEMEigenvalues", "RITZ_RTOL", "WarmStart", "fem_eigenvalues", "fem_eigenvalue_jacobian", "ritz_guards"]
 
 # ARPACK's residual tolerance for every eigensolve of this module (the eigenvalues of fem_eigenvalues,
 # which the optimizations of hearshape.tasks read, and the eigenvectors their gradients are made of):
@@ -29,13 +28,7 @@ __all__ = ["Eigenbasis", "FEMEigenvalues", "WarmStart", "fem_eigenvalues", "fem_
 # 90 Lanczos steps instead of 108. A mesh that looks symmetric (the kind with exact repeats, whose
 # copies a loose run could miss) still takes hearshape.eigen's careful full-precision run at once.
 GRADIENT_TOL = 1e-6
-# The largest estimated relative eigenvalue error (hearshape.eigen.ritz_eigenpairs' ``change``) at
-# which fem_eigenvalue_jacobian takes a Rayleigh-Ritz step from a nearby iterate's eigenvectors
-# instead of a Lanczos run: the default of hearshape's Levenberg-Marquardt trials. On round_cuber's
-# trials, over a basis with guards, the estimate overstated the error 2x to 10x; with 1e-2 that
-# search ended as close to its target as with a Lanczos run every trial (cubic spectral error
-# 0.038 against 0.042) in 0.63x the time (docs/discretizations.md).
-RITZ_RTOL = 1e-2
+RITZ_RTOL = eigen.RITZ_RTOL  # the default estimated error at which a Ritz step replaces a Lanczos run (see there)
 
 
 def ritz_guards(k: int) -> int:
@@ -96,6 +89,20 @@ def _reference(order: int, lumped: bool):
     return mass_ref, stiff_ref
 
 
+class EigensolveCounts(dict):
+    """How many evaluations of a search each kind of eigensolve answered: ``lanczos``, ``ritz``, and
+    ``ritz_declined`` (the Lanczos runs whose Ritz step was tried first and whose estimate exceeded
+    the tolerance). A dict, so that it goes into a result's info as it is."""
+
+    def __init__(self):
+        super().__init__(lanczos=0, ritz=0, ritz_declined=0)
+
+    def add(self, tried: bool, found: Eigenbasis) -> None:
+        """One evaluation: ``tried``, whether a basis was offered for a Ritz step; ``found``, what answered."""
+        self["lanczos" if found.lanczos else "ritz"] += 1
+        self["ritz_declined"] += int(tried and found.lanczos)
+
+
 class WarmStart:
     """The last eigenbasis of a gradient search, carried from one :func:`fem_eigenvalues` call to the
     next (``warm=``): each call's eigenpairs come from a Ritz step over the last call's basis where
@@ -108,9 +115,8 @@ class WarmStart:
     """
 
     def __init__(self, rtol: float = RITZ_RTOL):
-        _check_rtol(rtol)
-        self.rtol, self.basis, self.problem = float(rtol), None, None
-        self.counts = {"lanczos": 0, "ritz": 0, "ritz_declined": 0}
+        self.rtol, self.basis, self.problem = eigen.check_ritz_rtol(rtol), None, None
+        self.counts = EigensolveCounts()
 
     def solve(self, x: np.ndarray, faces: np.ndarray, order: int, k: int, lumped: bool):
         """The k eigenpairs and the dof table at ``x``; the basis kept for the next call."""
@@ -121,8 +127,7 @@ class WarmStart:
             return _eigenpairs(x, faces, order, k, lumped)[:3]
         w, U, dofs, self.basis = _search_eigenpairs(x, faces, order, k, lumped, basis, self.rtol, True)
         self.problem = problem
-        self.counts["lanczos" if self.basis.lanczos else "ritz"] += 1
-        self.counts["ritz_declined"] += int(basis is not None and self.basis.lanczos)
+        self.counts.add(basis is not None, self.basis)
         return w, U, dofs
 
 
@@ -196,7 +201,7 @@ def fem_eigenvalue_jacobian(verts: np.ndarray, faces, order: int = 3, k: int = 3
     (``Eigenbasis.lanczos``).
     """
     lumped = _lumped(mass, order)
-    _check_rtol(rtol)
+    eigen.check_ritz_rtol(rtol)
     x = np.asarray(verts, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     order, k = int(order), int(k)
@@ -204,11 +209,6 @@ def fem_eigenvalue_jacobian(verts: np.ndarray, faces, order: int = 3, k: int = 3
     S, m = _contractions(U, dofs, w, order, lumped)
     J = _gather(_cell_gradients(x, faces, S, m), faces, len(x))
     return (w, J, found) if return_basis else (w, J)
-
-
-def _check_rtol(rtol: float) -> None:
-    if isinstance(rtol, (bool, np.bool_)) or not isinstance(rtol, numbers.Real) or not 0 <= rtol < 1:
-        raise InvalidOptionError(f"rtol should be at least 0 (a Lanczos run every time) and below 1, got {rtol!r}")
 
 
 def _search_eigenpairs(x: np.ndarray, faces: np.ndarray, order: int, k: int, lumped: bool, basis: Eigenbasis | None, rtol: float,
@@ -235,7 +235,7 @@ def _ritz(L, M, k: int, basis: Eigenbasis, rtol: float):
     if V.ndim != 2 or V.shape[0] != L.shape[0] or V.shape[1] < k + 1:
         raise InvalidOptionError(f"basis should hold the constant, k = {k} eigenvectors and any guards, of {L.shape[0]} degrees of "
                                  f"freedom: (D, at least k + 1) = ({L.shape[0]}, {k + 1}+); got shape {V.shape}")
-    pairs = eigen.ritz_eigenpairs(L, M, V.shape[1], V, sigma=-1e-3 / float(M.sum()))  # laplace_eigenpairs' shift on a surface
+    pairs = eigen.ritz_eigenpairs(L, M, V.shape[1], V, sigma=eigen.laplace_shift(M.sum()))
     w = pairs.eigenvalues
     zeros = int(np.sum(w <= eigen.ZERO_RTOL * w[k]))
     if zeros != 1 or pairs.change[1 : k + 1].max() > rtol:

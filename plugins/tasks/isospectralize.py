@@ -7,6 +7,7 @@ from typing import Literal, Optional
 
 import numpy as np
 
+from hearshape.eigen import RITZ_RTOL, check_ritz_rtol
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.task import Result, Task, as_input, as_shape, check_positive, template_shape
 
@@ -92,7 +93,7 @@ class Isospectralize(Task):
         a few beyond k (one block of solves, about half a Lanczos run) where that step's estimated
         relative eigenvalue error is at most this, else from a Lanczos run; each stage's first
         evaluation and the answer's eigenvalues are always a Lanczos run's. 0: a Lanczos run every
-        time (none: 1e-2, ``hearshape.eigen_grad.RITZ_RTOL``; the cosmo recipe always runs
+        time (none: 1e-2, ``hearshape.eigen.RITZ_RTOL``; the cosmo recipe always runs
         Lanczos, as its reference). ``info["eigensolves"]`` counts both kinds, and the Lanczos runs
         whose Ritz step was tried and declined
     """
@@ -116,10 +117,7 @@ class Isospectralize(Task):
         if early_stages not in EARLY_STAGES:
             raise InvalidOptionError(f"early_stages should be one of {EARLY_STAGES}, got {early_stages!r}")
         self.early_stages = early_stages
-        ritz_rtol = 1e-2 if ritz_rtol is None else ritz_rtol  # hearshape.eigen_grad.RITZ_RTOL (not imported here: torch)
-        if isinstance(ritz_rtol, bool) or not (isinstance(ritz_rtol, (int, float)) and 0 <= ritz_rtol < 1):
-            raise InvalidOptionError(f"ritz_rtol should be at least 0 (a Lanczos run every trial) and below 1, got {ritz_rtol!r}")
-        self.ritz_rtol = float(ritz_rtol)
+        self.ritz_rtol = check_ritz_rtol(RITZ_RTOL if ritz_rtol is None else ritz_rtol, "ritz_rtol")
         cosmo = recipe == "cosmo"
         self.recipe, self.solver = recipe, "adam" if cosmo else solver
         self.discretization, self.mass = _recipe_discretization(recipe, discretization, mass)
@@ -475,7 +473,7 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance, rit
     import torch
     from scipy import sparse
     from hearshape.eigen import factorize
-    from hearshape.eigen_grad import fem_eigenvalue_jacobian
+    from hearshape.eigen_grad import EigensolveCounts, fem_eigenvalue_jacobian
 
     V = len(x0)
     size = _size(x0)
@@ -489,10 +487,9 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance, rit
         """The residuals r (k [+1]), their Jacobian B (k [+1], V, 3), the objective, the spectral
         term, the eigenvalues and the eigenbasis at x0 + d (by a Ritz step from ``basis``, an
         accepted iterate's, where that is accurate to ``rtol``)."""
-        given = basis is not None and rtol > 0
+        tried = basis is not None and rtol > 0
         lam, J, basis = fem_eigenvalue_jacobian(x0 + d, faces, order, k, mass=mass, basis=basis, rtol=rtol, return_basis=True)
-        counts["lanczos" if basis.lanczos else "ritz"] += 1
-        counts["ritz_declined"] += int(given and basis.lanczos)  # a Ritz step tried, its estimate above rtol
+        counts.add(tried, basis)
         sw = np.sqrt(_weights(k))
         r, B = sw * (lam - lam_k) / lam_k, (sw / lam_k)[:, None, None] * J
         spectral = float(r @ r)
@@ -511,7 +508,7 @@ def _levenberg_marquardt(x0, faces, closed, mass, plan, steps, w, tolerance, rit
     d = np.zeros_like(x0)
     n, mu = 0, 1e-3
     cap = 0.05 * size
-    counts, first = {"lanczos": 0, "ritz": 0, "ritz_declined": 0}, None
+    counts, first = EigensolveCounts(), None
     for k, order, lam_k in plan:
         r, B, f, spectral, lam, basis = evaluate(d, k, order, lam_k)  # a Lanczos run: each stage starts from exact eigenpairs
         first = lam if first is None else first
