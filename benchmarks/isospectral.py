@@ -221,18 +221,16 @@ def section(res: dict, previous: dict | None = None) -> str:
     parts = "" if set(res.get("parts", PARTS)) == set(PARTS) else f" --parts {' '.join(res['parts'])}"
     lines = [BEGIN, f"`python benchmarks/isospectral.py --n {res['n']}{parts}` on {res['machine']}.", ""]
     ran = res.get("ran", {})
+    this_run = {KEYS[q] for q in res.get("parts", PARTS)}
     for p in TITLES:
-        b = blocks[p]
-        if b is not None and p not in {KEYS[q] for q in res.get("parts", PARTS)}:  # from the results of an earlier run
-            b = list(b)
-            b[0] = TITLES[p] + f" (from an earlier run, {ran.get(p, 'date unknown')})" + b[0][len(TITLES[p]):]
-        if b is None and p in previous:
-            b = list(previous[p])
-            if KEPT not in b[0]:
-                title = TITLES[p]
-                b[0] = title + KEPT + b[0][len(title):]
+        b, note = blocks[p], ""
+        if b is not None and p not in this_run:  # from the results of an earlier run
+            note = f" (from an earlier run, {ran.get(p, 'date unknown')})"
+        elif b is None and p in previous:
+            b = previous[p]
+            note = "" if KEPT in b[0] else KEPT
         if b:
-            lines += b + [""]
+            lines += [TITLES[p] + note + b[0][len(TITLES[p]):]] + b[1:] + [""]
     if lines[-1] == "":
         lines.pop()
     lines.append(END)
@@ -299,27 +297,34 @@ def main(argv=None) -> int:
     images = ROOT / "docs" / "images" if not args.quick else Path("/tmp")
     out = ROOT / "benchmarks" / "results" / "isospectral.json"
     res: dict = json.loads(out.read_text()) if out.exists() and not args.quick else {}
-    res.update(machine=machine(), n=1 if args.quick else args.n, parts=list(args.parts))
+    res.update(machine=machine(), n=1 if args.quick else args.n, parts=[])
     ran = res.setdefault("ran", {})  # when each part's results were made: a later run of other parts keeps them
-    for part in args.parts:
+
+    def made(part: str) -> None:  # a part that ran (not one skipped for want of its data)
+        res["parts"].append(part)
         ran[KEYS[part]] = f"{time.strftime('%Y-%m-%d %H:%M')}, commit {_commit()}"
+
     if "cuber" in args.parts:
         if (DATA / "round_cuber.ply").exists():
             res["round_cuber"] = round_cuber(args.quick, images)
+            made("cuber")
         else:
             print(f"skipping the reference's example: {DATA} is absent", file=sys.stderr)
     if "demo" in args.parts:
         res["demo"] = demo_family(res["n"], args.quick)
+        made("demo")
     face_model = Path(args.face_model)
     if "face" in args.parts:
         if face_model.exists():
             res.update(face=face_polish(1 if args.quick else args.face_n, face_model, args.quick),
                        face_model=face_model.name, face_n=1 if args.quick else args.face_n)
+            made("face")
         else:
             print(f"skipping the face: no model at {face_model} (make bench-coma)", file=sys.stderr)
     if "remeshed" in args.parts:
         if (DATA.parent / "coma").exists():
             res.update(remeshed=remeshed_starts(1 if args.quick else args.face_n, args.quick), remeshed_n=1 if args.quick else args.face_n)
+            made("remeshed")
         else:
             print(f"skipping the remeshed starts: {DATA.parent / 'coma'} is absent", file=sys.stderr)
     from spectra import DOC
