@@ -32,6 +32,7 @@ _LAZY = {
     "build_plugin_manager": "hearshape.registry",
     "default_registry": "hearshape.registry",
     **{name: "hearshape.pointclouds" for name in ("sample", "scan", "reconstruct")},
+    "fit_surface": "hearshape.surface_fit",
     **{name: "hearshape.shapes" for name in ("Contour", "Mesh", "PointCloud", "Shape", "boundary_contour",
                                              "largest_component", "repair")},
 }
@@ -77,6 +78,7 @@ __all__ = [
     "boundary_contour",
     "build_plugin_manager",
     "default_registry",
+    "fit_surface",
     "hookimpl",
     "largest_component",
     "load",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import Literal, Optional
 
 import numpy as np
 
@@ -27,14 +27,24 @@ class Recover(Task):
     ----------
     workers : processes computing the spectra of several meshes (cached, with a progress bar)
     discretization : where the spectra of meshes come from (default: the model's own, with which it was trained); a different one is warned of
+    fit : ``"none"``: the one forward pass (the paper's); ``"surface"``: then fit each answer's code, and
+        its input's pose, to the input mesh's or point cloud's own surface (as ``superres --fit surface``;
+        a spectrum has no surface to fit)
+    fit_iterations : at most this many Gauss-Newton steps of each surface fit
     """
 
     command = "recover"
     out_help = "the recovered shape (.ply, .obj, .off, .npz); with several inputs, a new folder of them"
 
-    def __init__(self, workers: int = 1, discretization: Optional[Discretization] = None):
+    def __init__(self, workers: int = 1, discretization: Optional[Discretization] = None,
+                 fit: Literal["none", "surface"] = "none", fit_iterations: int = 30):
+        from hearshape.surface_fit import FIT
+
+        if fit not in FIT:
+            raise InvalidOptionError(f"fit should be one of {FIT}, got {fit!r}")
         self.workers = check_positive("workers", workers)
         self.discretization = resolve_optional_discretization(discretization)
+        self.fit, self.fit_iterations = fit, check_positive("fit_iterations", fit_iterations)
 
     @reads_spectra
     def __call__(self, model, *inputs, names: Optional[list[str]] = None, vertices: Optional[list] = None) -> Result:
@@ -49,6 +59,10 @@ class Recover(Task):
         if len(names) != len(inputs) or len(set(names)) < len(names):
             names = [f"{i:03d}_{n}" for i, n in enumerate(names)]
         inputs = [as_input(x) for x in inputs]
+        if self.fit == "surface" and not all(isinstance(x, Shape) for x in inputs):
+            raise InvalidOptionError("fit='surface' fits each answer to its input's surface, and a spectrum has none; "
+                                     "give meshes or point clouds, or fit='none'")
+        originals = list(inputs)  # the shapes, before their spectra replace them
         # each input's resolution, for a model that reads it: a mesh's own vertex count, else as given
         vertices = list(vertices) if vertices is not None else [None] * len(inputs)
         vertices = [x.n_points if isinstance(x, (Mesh, Contour)) else v for x, v in zip(inputs, vertices)]
@@ -65,6 +79,15 @@ class Recover(Task):
         codes = torch.cat([model.code_of(x, v) for x, v in zip(inputs, vertices)])  # (B, d)
         verts = model._eval(lambda: model.decode(codes).cpu().numpy().astype(np.float64))  # (B, V, 3)
         info, line, warnings = confidence_report(model, inputs, names, vertices)
+        if self.fit == "surface":
+            from hearshape.surface_fit import fit_surface
+
+            fits = [fit_surface(model, x, codes[i:i + 1], iterations=self.fit_iterations) for i, x in enumerate(originals)]
+            verts = np.stack([f.vertices for f in fits])
+            info["surface_fit"] = {n: {"distance": f.distance, "start_distance": f.start_distance, "iterations": f.iterations}
+                                   for n, f in zip(names, fits)}
+            line += "\nsurface fit: rms distance to the input " + ", ".join(f"{f.distance:.4g}" for f in fits[:4]) + (
+                ", ..." if len(fits) > 4 else "") + f" (from {', '.join(f'{f.start_distance:.4g}' for f in fits[:4])})"
         shapes = {n: template_shape(model, v) for n, v in zip(["recovered"] if len(inputs) == 1 else names, verts)}
         first = next(iter(shapes.values()))
 

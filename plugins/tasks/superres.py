@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Literal, Optional
 
 from hearshape.discretization import Discretization
+from hearshape.errors import InvalidOptionError
 from hearshape.task import (
-    Result, Task, as_shape, confidence_report, reads_spectra, resolve_optional_discretization,
+    Result, Task, as_shape, check_positive, confidence_report, reads_spectra, resolve_optional_discretization,
     template_shape,
 )
 
@@ -15,19 +16,32 @@ class SuperResolution(Task):
     """A mesh of any resolution or connectivity in, the template-resolution mesh out, in correspondence with the training set.
 
     Its spectrum (the model's discretization, k and normalization), then ``D(pi(lam))``; a point
-    cloud goes through the point encoder, ``D(E(P))``, as in every task.
+    cloud goes through the point encoder, ``D(E(P))``, as in every task. With ``fit="surface"`` that
+    answer is the start of a fit of the decoder's code to the input's own surface
+    (:func:`hearshape.surface_fit.fit_surface`): the input may come from any remesher, in any pose,
+    and the answer stays in the template's frame and connectivity.
 
     Parameters
     ----------
     discretization : where the spectra of meshes come from (default: the model's own, with which it was trained); a different one is warned of
+    fit : ``"none"``: the one forward pass, ``D(pi(lam))`` (the paper's); ``"surface"``: then fit the
+        decoder's code and the input's pose to the input's surface (a mesh, or a scan's points), which
+        undoes what a remesher did to the spectrum (docs/tasks.md)
+    fit_iterations : at most this many Gauss-Newton steps of the surface fit
     """
 
     command = "superres"
     out_kind = "shape"
     out_help = "the template-resolution mesh (.ply)"
 
-    def __init__(self, discretization: Optional[Discretization] = None):
+    def __init__(self, discretization: Optional[Discretization] = None, fit: Literal["none", "surface"] = "none",
+                 fit_iterations: int = 30):
+        from hearshape.surface_fit import FIT
+
+        if fit not in FIT:
+            raise InvalidOptionError(f"fit should be one of {FIT}, got {fit!r}")
         self.discretization = resolve_optional_discretization(discretization)
+        self.fit, self.fit_iterations = fit, check_positive("fit_iterations", fit_iterations)
 
     @reads_spectra
     def __call__(self, model, shape) -> Result:
@@ -37,7 +51,16 @@ class SuperResolution(Task):
         spectral = isinstance(low, (Mesh, Contour))
         given = model.spectrum_of(low) if spectral else low  # one eigensolve, for the answer and its confidence
         vertices = low.n_points if spectral else None  # how coarse it is, for a model that reads it
-        high = template_shape(model, model.shape_of(given, vertices))
+        code = model.code_of(given, vertices)
+        fitted = None
+        if self.fit == "surface":
+            from hearshape.surface_fit import fit_surface
+
+            fitted = fit_surface(model, low, code, iterations=self.fit_iterations)
+            verts = fitted.vertices
+        else:
+            verts = model._eval(lambda: model.decode(code)[0].cpu().numpy().astype(float))
+        high = template_shape(model, verts)
 
         def draw(path):
             from hearshape.figures import shape_grid
@@ -45,6 +68,12 @@ class SuperResolution(Task):
             shape_grid([low, high], path, titles=[f"input, {low.n_points} vertices", f"output, {high.n_points} vertices"])
 
         info, line, warnings = confidence_report(model, [given], ["input"], [vertices])
+        if fitted is not None:
+            info["surface_fit"] = {"distance": fitted.distance, "start_distance": fitted.start_distance,
+                                   "iterations": fitted.iterations, "rotation": fitted.transform.rotation.tolist(),
+                                   "translation": fitted.transform.translation.tolist()}
+            line += (f"\nsurface fit: rms distance to the input {fitted.distance:.4g} (from {fitted.start_distance:.4g} "
+                     f"after registration), {fitted.iterations} steps")
         return Result("SuperResolution", shapes={"high": high}, draw=draw, info=info, warnings=warnings,
                       message=f"{high.n_points} vertices from {low.n_points}\n{line}")
 

@@ -1,0 +1,233 @@
+"""A recovery fitted to the surface it came from: the decoder's code and the input's pose, by Levenberg-Marquardt.
+
+``D(pi(lam))`` reads the input mesh's spectrum only, so it inherits whatever the mesh's remesher did
+to that spectrum (a coarse mesh's eigenvalues lie a few per cent off the surface's, and in a
+direction each remesher chooses). Where the mesh itself is at hand (super-resolution, recovery from
+a mesh or a scan), :func:`fit_surface` takes ``pi``'s code as the start and moves it, with a rigid
+motion of the input, until the decoded surface and the input's surface lie on each other:
+
+- the input is registered onto the start's surface first (:func:`hearshape.align.register_to_mesh`:
+  ICP from its principal axes, no correspondence), so the answer stays in the template's frame and
+  the input may come in any pose and vertex order; for a model of area-normalized spectra (which
+  do not hear size) the motion has a scale too, and a mesh starts at the start's area;
+- two point-to-plane terms: samples of the decoded surface to the input's surface (a mesh only: a
+  scan covers part of the shape), and samples of the input to the decoded surface; each sample's
+  nearest partner is found again at every iteration (ICP's rule), and partners farther than
+  ``trim`` times the median distance are left out (holes, parts a scan does not see);
+- Gauss-Newton steps on the code (d) and the motion (6, or 7 with a scale) together, damped (Levenberg-Marquardt,
+  Marquardt's scaling); the decoder's Jacobian comes from forward-mode differentiation, d passes.
+
+The spectrum settles what the surface cannot: which shape of the family, with its vertices in
+correspondence; the fit settles what the spectrum of a coarse mesh cannot (how that remesher biased
+it). The code never leaves the decoder, so the answer keeps the template's connectivity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from hearshape.align import Similarity, _rotation, register, register_to_mesh, surface_samples
+from hearshape.errors import InvalidOptionError, InvalidShapeError
+
+__all__ = ["SurfaceFit", "fit_surface", "FIT"]
+
+FIT = ("none", "surface")  # what the tasks' ``fit`` option takes
+INPUT_SAMPLES, DECODED_SAMPLES = 20_000, 4_000  # the input's surface as partners; the decoded surface's samples
+FIT_POINTS = 3_000  # the input's points whose distance to the decoded surface the fit reads
+
+
+@dataclass(frozen=True)
+class SurfaceFit:
+    """What :func:`fit_surface` found.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float64, the fitted shape in the template's frame and connectivity
+    code : (1, d) float32 tensor, its latent code
+    transform : the rigid motion that brings the input into the template's frame (a similarity, for
+        a model of area-normalized spectra)
+    distance : root mean square point-to-plane distance between the surfaces at the end, in the
+        data's units (over the partners kept)
+    start_distance : the same at the start, after registration and before the fit
+    iterations : Gauss-Newton steps taken
+    """
+
+    vertices: np.ndarray
+    code: torch.Tensor
+    transform: Similarity
+    distance: float
+    start_distance: float
+    iterations: int
+
+
+def _template_samples(model, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` fixed points on the template's faces, spread by the mean shape's area: their faces (n,)
+    and barycentric weights (n, 3), so that a decoded shape's samples are linear in its vertices."""
+    from hearshape.shapes import Mesh, area_samples
+
+    mean = Mesh(model.mean_shape.detach().cpu().numpy().astype(np.float64), model.faces)
+    points, face = area_samples(mean, n, np.random.default_rng(seed))
+    tri = mean.verts[mean.faces[face]]  # (n, 3, 3)
+    # barycentric coordinates of each point in its own triangle
+    e1, e2, q = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], points - tri[:, 0]
+    d11, d12, d22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    q1, q2 = (q * e1).sum(1), (q * e2).sum(1)
+    det = (d11 * d22 - d12**2).clip(1e-300)
+    u, v = (d22 * q1 - d12 * q2) / det, (d11 * q2 - d12 * q1) / det
+    return face, np.stack([1 - u - v, u, v], 1)
+
+
+def _decoder_jacobian(model, z: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """The decoded vertices (V, 3) at code ``z`` (1, d) and their Jacobian (V, 3, d), float64."""
+    def decode(c):
+        return model.decode(c[None])[0]
+
+    with torch.no_grad():
+        x = decode(z[0])
+    try:
+        jac = torch.func.jacfwd(decode)(z[0])  # (V, 3, d): d forward passes, batched
+    except (RuntimeError, NotImplementedError):  # a decoder forward-mode cannot trace
+        jac = torch.autograd.functional.jacobian(decode, z[0])
+    return x.detach().cpu().numpy().astype(np.float64), jac.detach().cpu().numpy().astype(np.float64)
+
+
+def _trimmed(d: np.ndarray, trim: float) -> np.ndarray:
+    """Weights (n,) of 1 for distances within ``trim`` times their median, else 0."""
+    return (d <= trim * max(float(np.median(d)), 1e-300)).astype(np.float64)
+
+
+def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: int = 30, trim: float = 3.0,
+                seed: int = 0) -> SurfaceFit:
+    """The code of ``model``'s decoder, and a rigid motion of ``shape``, that bring the decoded surface
+    onto ``shape``'s (see the module docstring).
+
+    Parameters
+    ----------
+    model : a trained SpectralModel with a mesh template
+    shape : a Mesh of any connectivity and pose, or a PointCloud (a scan: only its points' distance to
+        the decoded surface is read, so a partial view is fine)
+    code : (1, d) the start; None: ``model.code_of(shape)`` (pi of its spectrum, or the point encoder)
+    iterations : at most this many Gauss-Newton steps; it stops earlier once a step gains less than
+        1e-4 of the distance
+    trim : partners farther than this many times the median distance are left out
+    seed : the samples' seed
+    """
+    from hearshape.shapes import Mesh, PointCloud
+
+    if model.template_kind != "mesh" or not len(model.faces):
+        raise InvalidOptionError(f"a surface fit needs a model with a mesh template; this one's template is a {model.template_kind}")
+    if not isinstance(shape, (Mesh, PointCloud)) or shape.points.shape[1] != 3:
+        raise InvalidShapeError(f"a surface fit takes a 3D mesh or point cloud, got a {getattr(shape, 'noun', type(shape).__name__)}")
+    if isinstance(iterations, bool) or int(iterations) != iterations or iterations < 0:
+        raise InvalidOptionError(f"iterations should be a non-negative integer, got {iterations!r}")
+    if not trim > 1:
+        raise InvalidOptionError(f"trim should be above 1 (a multiple of the median distance), got {trim!r}")
+    from scipy.spatial import cKDTree
+
+    z = (model.code_of(shape) if code is None else code).detach().to(model._tensor_device()).float().reshape(1, -1)
+    faces = model.faces
+    x, jac = _decoder_jacobian(model, z)
+    # the input, registered onto the start's surface: the fit then moves it only a little
+    mesh_input = isinstance(shape, Mesh)
+    # spectra normalized by area do not hear size: the motion then has a scale too, started at the start's area
+    free_scale = mesh_input and model.spectrum_spec.normalize == "area"
+    if mesh_input:
+        scale = float(np.sqrt(Mesh(x, faces).face_areas().sum() / max(float(shape.face_areas().sum()), 1e-300))) if free_scale else 1.0
+        found = register_to_mesh(Mesh(shape.verts * scale, shape.faces), Mesh(x, faces)).transform
+        move = Similarity(found.rotation, scale, found.translation)
+        points, normals = surface_samples(shape, INPUT_SAMPLES, seed=seed)
+    else:
+        target, target_normals = surface_samples(Mesh(x, faces), 50_000, seed=seed)
+        points, normals = shape.points.astype(np.float64), None
+        move = register(points, target, target_normals, seed=seed).transform
+    tree = cKDTree(points)  # in the input's own frame: a move rotates the queries, not the tree
+    rng = np.random.default_rng(seed + 1)
+    fit_points = points[rng.choice(len(points), min(FIT_POINTS, len(points)), replace=False)]
+    face_of, bary = _template_samples(model, DECODED_SAMPLES, seed)
+    corners = faces[face_of]  # (S, 3)
+
+    def residuals(x: np.ndarray, move: Similarity, jac: np.ndarray | None):
+        """The stacked weighted residuals (n,) and, with ``jac``, their Jacobian (n, d + 6, + 1 with a
+        free scale) in (code, rotation about the moved points' centroid, translation, log scale)."""
+        y = np.einsum("sc,scj->sj", bary, x[corners])  # (S, 3) decoded samples
+        tri = x[faces[face_of]]
+        m = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        m /= np.linalg.norm(m, axis=1, keepdims=True).clip(1e-300)  # (S, 3) decoded normals
+        p = move(fit_points)  # (P, 3) the input in the template's frame
+        centre = p.mean(0)
+        rows, jrows, kept = [], [], []
+        # the input's points to the decoded surface: r = m . (p - y)
+        d, j = cKDTree(y).query(p)
+        w = _trimmed(d, trim)
+        kept.append(w.mean())
+        w = w / np.sqrt(len(p))
+        rows.append(w * ((p - y[j]) * m[j]).sum(1))
+        if jac is not None:
+            jy = np.einsum("sc,scjd->sjd", bary[j], jac[corners[j]])  # (P, 3, d)
+            cols = [-np.einsum("pj,pjd->pd", m[j], jy), np.cross(p - centre, m[j]), m[j]]
+            cols += [((p - centre) * m[j]).sum(1, keepdims=True)] if free_scale else []
+            jrows.append(w[:, None] * np.hstack(cols))
+        if mesh_input:  # the decoded surface to the input's: r = n . (y - q), q and n moved into the template's frame
+            d, i = tree.query((y - move.translation) @ move.rotation / move.scale)  # the inverse motion
+            d = d * move.scale  # in the template's frame
+            q, n = move(points[i]), normals[i] @ move.rotation.T
+            w = _trimmed(d, trim)
+            kept.append(w.mean())
+            w = w / np.sqrt(len(y))
+            rows.append(w * ((y - q) * n).sum(1))
+            if jac is not None:
+                jy = np.einsum("sc,scjd->sjd", bary, jac[corners])  # (S, 3, d)
+                cols = [np.einsum("sj,sjd->sd", n, jy), -np.cross(q - centre, n), -n]
+                cols += [-((q - centre) * n).sum(1, keepdims=True)] if free_scale else []
+                jrows.append(w[:, None] * np.hstack(cols))
+        r = np.concatenate(rows)
+        return r, (np.vstack(jrows) if jac is not None else None), centre, kept
+
+    def moved(move: Similarity, step: np.ndarray, centre: np.ndarray) -> Similarity:
+        """``move`` followed by the small rotation ``step[:3]`` and scaling ``exp(step[6])`` (with a free
+        scale) about ``centre``, and the translation ``step[3:6]``."""
+        R, grow = _rotation(step[:3]), float(np.exp(step[6])) if free_scale else 1.0
+        return Similarity(R @ move.rotation, grow * move.scale, grow * (move.translation - centre) @ R.T + centre + step[3:6])
+
+    r, J, centre, kept = residuals(x, move, jac)
+    start_rms = _rms(r, kept)
+    cost = float(r @ r)
+    damping, taken = 1e-3, 0
+    for _ in range(int(iterations)):
+        A, g = J.T @ J, J.T @ r
+        marquardt = np.diag(np.diag(A).clip(1e-30))
+        for _ in range(8):  # Levenberg-Marquardt: damp until a step lowers the cost
+            step = np.linalg.solve(A + damping * marquardt, -g)
+            z_new = z + torch.as_tensor(step[: z.shape[1]], dtype=z.dtype, device=z.device)[None]
+            move_new = moved(move, step[z.shape[1]:], centre)
+            with torch.no_grad():
+                x_new = model.decode(z_new)[0].cpu().numpy().astype(np.float64)
+            r_new = residuals(x_new, move_new, None)[0]
+            cost_new = float(r_new @ r_new)
+            if cost_new < cost:
+                break
+            damping *= 4
+        else:
+            break  # no step lowers the cost: converged
+        gain = (cost - cost_new) / max(cost, 1e-300)
+        z, move, cost, taken = z_new, move_new, cost_new, taken + 1
+        damping = max(damping / 3, 1e-9)
+        if gain < 1e-4:
+            break
+        x, jac = _decoder_jacobian(model, z)
+        r, J, centre, _ = residuals(x, move, jac)
+        cost = float(r @ r)  # the partners found again
+    with torch.no_grad():
+        vertices = model.decode(z)[0].cpu().numpy().astype(np.float64)
+    end = residuals(vertices, move, None)
+    return SurfaceFit(vertices=vertices, code=z.detach(), transform=move, distance=_rms(end[0], end[3]),
+                      start_distance=start_rms, iterations=taken)
+
+
+def _rms(r: np.ndarray, kept: list[float]) -> float:
+    """The root mean square distance over the partners kept: each term's residuals were scaled by
+    one over the root of its sample count, and ``kept`` holds each term's kept fraction."""
+    return float(np.sqrt(r @ r / max(sum(kept), 1e-300)))

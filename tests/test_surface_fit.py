@@ -1,0 +1,170 @@
+"""The surface fit: a recovery's code and the input's pose fitted to the input's own surface."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from hearshape.cli import main
+from hearshape.errors import InvalidOptionError, InvalidShapeError
+from hearshape.evaluate import shape_error
+from hearshape.shapes import Contour, Mesh, PointCloud
+from hearshape.surface_fit import fit_surface
+from hearshape.tasks import SuperResolution
+from hearshape.testing import random_rotation, transform
+
+
+def _moved(mesh: Mesh, seed: int) -> tuple[Mesh, np.ndarray, np.ndarray]:
+    """The mesh under a random rigid motion, its vertices in a random order; the motion's R and t."""
+    rng = np.random.default_rng(seed)
+    R, t = random_rotation(rng), rng.normal(size=3)
+    order = rng.permutation(mesh.n_points)
+    inverse = np.argsort(order)
+    moved = transform(Mesh(mesh.verts[order], inverse[mesh.faces]), R, t)
+    return moved, R, t
+
+
+def _decoded(model, z: torch.Tensor) -> np.ndarray:
+    with torch.no_grad():
+        return model.decode(z)[0].numpy().astype(np.float64)
+
+
+def test_a_decoded_shape_is_found_again_from_a_far_code_in_any_pose(tiny):
+    """The input is a shape the decoder can make exactly, moved and relabelled; from a code far from its
+    own, the fit finds it again, in the template's frame, and the motion it reports undoes the move."""
+    data, model, _ = tiny
+    z_true = model.code_of(data.evals["test"][0])
+    truth = _decoded(model, z_true)
+    start = model.code_of(data.evals["test"][5])  # another held-out shape's code
+    moved, R, t = _moved(Mesh(truth, model.faces), seed=1)
+    fit = fit_surface(model, moved, start)
+    before = shape_error(_decoded(model, start)[None], truth[None])
+    after = shape_error(fit.vertices[None], truth[None])
+    assert after < 1e-3 * before, (before, after)
+    assert fit.distance < 0.1 * fit.start_distance  # its floor: the curvature between samples
+    assert fit.iterations >= 1
+    # the reported motion undoes the move: T(R x + t) = x
+    size = np.sqrt(((truth - truth.mean(0)) ** 2).sum(1).mean())
+    assert np.allclose(fit.transform.rotation @ R, np.eye(3), atol=1e-2)
+    assert np.linalg.norm(fit.transform.translation + t @ fit.transform.rotation.T) < 1e-2 * size
+
+
+def test_a_model_deaf_to_size_fits_an_input_of_any_size(tiny):
+    """With area-normalized spectra the answer has the family's size whatever the input's: the input
+    is scaled to the start's area, and the transform reports that scale."""
+    import copy
+    from dataclasses import replace
+
+    data, model, _ = tiny
+    deaf = copy.deepcopy(model)
+    deaf.spec = replace(model.spectrum_spec, normalize="area")
+    truth = _decoded(model, model.code_of(data.evals["test"][2]))
+    moved = _moved(Mesh(truth * 1.7, model.faces), seed=2)[0]
+    fit = fit_surface(deaf, moved, model.code_of(data.evals["test"][4]))
+    assert fit.transform.scale == pytest.approx(1 / 1.7, rel=0.05)
+    assert shape_error(fit.vertices[None], truth[None]) < 0.05 * shape_error(_decoded(model, model.code_of(data.evals["test"][4]))[None], truth[None])
+
+
+def test_the_fit_brings_remeshed_copies_closer_than_their_spectra(tiny):
+    """From coarse copies of held-out shapes (hearshape's remesher, moved rigidly and relabelled),
+    the fitted answers err less than D(pi(lam)) from the same copies' spectra."""
+    data, model, _ = tiny
+    c = data.collection
+    only, fitted = [], []
+    for i, low in enumerate(c.test_remeshed["200"][:6]):
+        moved = _moved(low, seed=10 + i)[0]
+        code = model.code_of(moved)
+        only.append(_decoded(model, code))
+        fitted.append(fit_surface(model, moved, code).vertices)
+    e_only, e_fit = shape_error(np.stack(only), c.test[:6]), shape_error(np.stack(fitted), c.test[:6])
+    assert e_fit < 0.5 * e_only, (e_only, e_fit)
+
+
+def test_a_partial_point_cloud_fits_by_its_points_alone(tiny):
+    """A scan sees part of the shape: the points of one half of a decoded shape, moved, bring a far
+    start onto the whole shape, since only the points' distance to the decoded surface is read."""
+    data, model, _ = tiny
+    z_true = model.code_of(data.evals["test"][1])
+    truth = _decoded(model, z_true)
+    half = truth[truth[:, 0] > np.median(truth[:, 0])]
+    rng = np.random.default_rng(3)
+    R = random_rotation(rng)
+    points = PointCloud(half @ R.T + 0.3)
+    start = model.code_of(data.evals["test"][7])
+    fit = fit_surface(model, points, start)
+    before = shape_error(_decoded(model, start)[None], truth[None])
+    after = shape_error(fit.vertices[None], truth[None])
+    assert after < 0.05 * before, (before, after)
+
+
+def test_no_iterations_answer_the_start(tiny):
+    data, model, _ = tiny
+    low = data.collection.test_remeshed["500"][0]
+    code = model.code_of(low)
+    fit = fit_surface(model, low, code, iterations=0)
+    assert fit.iterations == 0 and np.allclose(fit.vertices, _decoded(model, code))
+    assert fit.distance == pytest.approx(fit.start_distance)
+
+
+def test_bad_options_and_inputs_are_refused(tiny):
+    data, model, _ = tiny
+    low = data.collection.test_remeshed["500"][0]
+    with pytest.raises(InvalidOptionError, match="iterations"):
+        fit_surface(model, low, iterations=-1)
+    with pytest.raises(InvalidOptionError, match="trim"):
+        fit_surface(model, low, trim=1.0)
+    with pytest.raises(InvalidShapeError, match="3D mesh or point cloud, got a contour"):
+        fit_surface(model, Contour(np.c_[np.cos(np.linspace(0, 6, 40)), np.sin(np.linspace(0, 6, 40))]))
+    with pytest.raises(InvalidOptionError, match="fit should be one of"):
+        SuperResolution(fit="mesh")
+
+
+def test_superres_fit_surface_from_python_and_the_command_line(tiny, tmp_path, capsys):
+    """``fit="surface"`` answers the fitted shape and reports the fit; the CLI writes it beside the mesh."""
+    from hearshape.io import save
+
+    data, model, ckpt = tiny
+    c = data.collection
+    low = _moved(c.test_remeshed["200"][2], seed=4)[0]
+    plain, fitted = SuperResolution()(model, low), SuperResolution(fit="surface")(model, low)
+    assert shape_error(fitted.shape.verts[None], c.test[2:3]) < shape_error(plain.shape.verts[None], c.test[2:3])
+    info = fitted.info["surface_fit"]
+    assert info["distance"] < info["start_distance"] and np.allclose(np.linalg.det(info["rotation"]), 1)
+    assert "surface_fit" not in plain.info
+    save(tmp_path / "low.ply", low)
+    out = tmp_path / "high.ply"
+    assert main(["superres", "--model", str(ckpt), "--mesh", str(tmp_path / "low.ply"), "--fit", "surface", "--out", str(out)]) == 0
+    assert "surface fit: rms distance to the input" in capsys.readouterr().out
+    (side,) = tmp_path.glob("high.*.npz")
+    assert json.loads(str(np.load(side)["info"]))["surface_fit"]["iterations"] >= 1
+    assert main(["superres", "--model", str(ckpt), "--mesh", str(tmp_path / "low.ply"), "--fit", "mesh",
+                 "--out", str(tmp_path / "other.ply")]) == 2
+    assert not (tmp_path / "other.ply").exists()
+
+
+def test_recover_fits_each_mesh_and_refuses_a_spectrum(tiny):
+    from hearshape.tasks import Recover
+
+    data, model, _ = tiny
+    c = data.collection
+    lows = [_moved(c.test_remeshed["200"][i], seed=20 + i)[0] for i in (3, 4)]
+    out = Recover(fit="surface")(model, *lows, names=["a", "b"])
+    for low, name in zip(lows, ["a", "b"]):
+        assert np.allclose(out[name].verts, fit_surface(model, low).vertices)
+        assert out.info["surface_fit"][name]["distance"] < out.info["surface_fit"][name]["start_distance"]
+    with pytest.raises(InvalidOptionError, match="a spectrum has none"):
+        Recover(fit="surface")(model, data.evals["test"][0])
+
+
+def test_the_evaluation_reports_the_fit_beside_the_spectrum_only_answers(tiny, tmp_path):
+    from hearshape.evaluate import evaluate, write_report
+
+    data, model, _ = tiny
+    metrics = evaluate(model, data, fit_surface=2)
+    rows = metrics["surface_fit"]
+    assert rows["n"] == 2 and set(rows["fitted"]) == set(rows["spectrum_only"]) == {"own", *data.collection.test_unseen}
+    assert set(rows["fitted"]["own"]) == {"full", *data.collection.test_remeshed}
+    assert rows["fitted"]["own"]["200"] < rows["spectrum_only"]["own"]["200"]
+    text = write_report(metrics, tmp_path).read_text()
+    assert f"| {metrics['remeshed_by']} | surface fit |" in text and "Fitted to the input's surface" in text
