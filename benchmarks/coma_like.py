@@ -24,6 +24,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from spectra import DATA, ROOT, machine, write_section  # noqa: E402
 
@@ -65,13 +67,39 @@ def run(recipe: str, args, out: Path) -> dict:
     trainer.fit(model, datamodule=data)
     seconds["train"] = time.perf_counter() - t
     model.eval()
-    metrics = evaluate(model, data)
+    metrics = evaluate(model, data, fit_surface=args.fit_surface)
     metrics.update(seconds=seconds, epochs=int(trainer.current_epoch), steps=int(trainer.global_step), recipe=recipe,
                    remeshed_vertices={r: len(m[0].verts) for r, m in data.collection.test_remeshed.items()})
     trainer.save_checkpoint(out / f"{recipe}.ckpt")
+    if args.fit_surface and recipe == args.recipes[0] and not args.quick:
+        draw_surface_fit(model, data, ROOT / "docs" / "images" / "coma_surface_fit.png")
     (out / recipe).mkdir(parents=True, exist_ok=True)
     write_report(metrics, out / recipe, title=f"CoMA-like family, {recipe} recipe")
     return metrics
+
+
+def draw_surface_fit(model, data, path: Path, remesher: str = "open3d-quadric", index: int = 0) -> Path:
+    """One held-out face from an unseen remesher's copies: the inputs (moved back by the fit's
+    motion), the spectrum-only answers and the fitted ones, coloured by their error in mm."""
+    from hearshape.data import unseen_job
+    from hearshape.figures import shape_grid
+    from hearshape.shapes import Mesh
+    from hearshape.surface_fit import fit_surface
+
+    c = data.collection
+    truth, faces = c.test[index], model.faces
+    inputs, only, fitted = [], [], []
+    for r, meshes in c.test_unseen[remesher].items():
+        low = meshes[index]
+        code = model.code_of(data.evals[unseen_job(remesher, r)][index], low.n_points)
+        fit = fit_surface(model, low, code)
+        inputs.append(Mesh(fit.transform(low.verts), low.faces))
+        only.append(Mesh(model.shape_of(data.evals[unseen_job(remesher, r)][index], low.n_points), faces))
+        fitted.append(Mesh(fit.vertices, faces))
+    err = lambda m: np.linalg.norm(m.verts - truth, axis=1) * 1e3  # noqa: E731
+    return shape_grid([inputs, only, fitted], path, titles=[[f"{remesher}, {m.n_points} vertices" for m in inputs], [""] * len(only), [""] * len(fitted)],
+                      values=[[None] * len(inputs), [err(m) for m in only], [err(m) for m in fitted]],
+                      label="vertex error (mm)", row_titles=["input, registered", "spectrum only", "surface fit"])
 
 
 def main(argv=None) -> int:
@@ -80,6 +108,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n-train", type=int, default=1853)
     ap.add_argument("--n-test", type=int, default=100)
     ap.add_argument("--recipes", nargs="+", choices=["paper", "hearshape"], default=["paper", "hearshape"])
+    ap.add_argument("--fit-surface", type=int, default=10,
+                    help="also fit each answer to its input's surface (superres --fit surface) on this many held-out shapes")
     ap.add_argument("--quick", action="store_true", help="a small run that checks the script (no doc update)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "coma_like"))
     args = ap.parse_args(argv)
@@ -88,7 +118,7 @@ def main(argv=None) -> int:
         print(f"skipped: {template} is not here", file=sys.stderr)
         return 0
     if args.quick:
-        args.n_train, args.n_test, args.minutes = 60, 8, 0.3
+        args.n_train, args.n_test, args.minutes, args.fit_surface = 60, 8, 0.3, min(args.fit_surface, 2)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results = {recipe: run(recipe, args, out) for recipe in args.recipes}
@@ -146,6 +176,21 @@ def write_doc(results: dict, args) -> None:
         for name, u in surf.items():
             lines.append(f"| {name} | " + " | ".join(
                 "area {area_ratio:.3f}, boundary {boundary_ratio:.2f}, distance {distance:.4f}".format(**u["surface"][r]) for r in cols[1:]) + " |")
+    fits = {r: m["surface_fit"] for r, m in results.items() if m.get("surface_fit")}
+    if fits:
+        n = next(iter(fits.values()))["n"]
+        lines += ["", f"Fitted to the input's surface (`superres --fit surface`, hearshape.surface_fit), the first {n} held-out",
+                  "shapes, x 1e-5 m^2; the spectrum-only answer on the same shapes beside it, and each over the",
+                  "recipe's spectrum-only full-resolution error on them; seconds per fit in the last column:", "",
+                  "| recipe, remesher | answer | full | 1000 | 500 | 200 | 500 / full | 200 / full | s |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for recipe, f in fits.items():
+            full = f["spectrum_only"]["own"]["full"]
+            for who in f["fitted"]:
+                for label, errs in (("spectrum only", f["spectrum_only"][who]), ("surface fit", f["fitted"][who])):
+                    sec = np.mean(list(f["seconds"][who].values())) if label == "surface fit" else None
+                    lines.append(f"| {recipe}, {'seen' if who == 'own' else who} | {label} | " + " | ".join(e5(errs[c]) if c in errs else "-" for c in cols)
+                                 + f" | {errs['500'] / full:.2f} | {errs['200'] / full:.2f} | " + (f"{sec:.1f}" if sec else "") + " |")
     lines.append(END)
     write_section("\n".join(lines), BEGIN, END, heading="The paper's model on a CoMA-like family")
 

@@ -2,7 +2,7 @@
 
 Everything lands in one folder (``runs/demo`` by default):
 ``model.ckpt`` (the dense model, usable by ``hearshape recover --model``), ``pointcloud.ckpt``,
-``report.md``, ``metrics.json``, ``test/*.ply`` (held-out ground truths, template connectivity),
+``report.md`` (with the surface fit's rows on the first 8 held-out shapes), ``metrics.json``, ``test/*.ply`` (held-out ground truths, template connectivity),
 ``recovered/*.ply``, ``recovered.png``, ``superres.png`` and ``error_vs_resolution.png``. A second run reuses the
 cached spectra.
 """
@@ -16,6 +16,8 @@ from pathlib import Path
 from hearshape.errors import ShapeIOError
 
 __all__ = ["run_demo", "train"]
+
+DEMO_FITS = 8  # held-out shapes whose answers the report also fits to their inputs' surfaces (superres --fit surface)
 
 
 def train(data, *, encoder: str = "MLPEncoder", max_steps: int = 2000, lr: float = 1e-3, out: Path, name: str,
@@ -71,7 +73,7 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
     dense = train(data, max_steps=steps, out=out, name="model", progress=progress)
     points = train(data, encoder="PointNetEncoder", max_steps=steps, out=out, name="pointcloud", progress=progress)
     seconds["train"] = time.perf_counter() - t
-    metrics = evaluate(dense, data, point_model=points)
+    metrics = evaluate(dense, data, point_model=points, fit_surface=DEMO_FITS)
     metrics["seconds"] = seconds
     c = data.collection
     (out / "test").mkdir(exist_ok=True)

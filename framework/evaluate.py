@@ -63,8 +63,12 @@ class NearestNeighbour:
         return self.evals[out]
 
 
-def evaluate(model, data, point_model=None) -> dict[str, Any]:
+def evaluate(model, data, point_model=None, fit_surface: int = 0) -> dict[str, Any]:
     """Table-1 metrics of ``model`` (and spectrum estimation of ``point_model``) on ``data``'s test split.
+
+    ``fit_surface``: on this many of the test shapes (the first), also the error once ``D(pi(lam))``
+    is fitted to the mesh its spectrum came from (:func:`hearshape.surface_fit.fit_surface`), beside
+    the spectrum-only error on the same shapes, as ``surface_fit``.
 
     Returns the dict written as metrics.json (see docs/learning.md): ``shape_error`` for the model
     and the baseline at ``full`` and every resolution of the dataset's own remesher (seen in
@@ -94,6 +98,8 @@ def evaluate(model, data, point_model=None) -> dict[str, Any]:
                 row["nearest_neighbour"][res] = shape_error(nn.recover(evals), true)
                 row["vertices"][res] = float(np.mean(vertices))
             out["unseen"][remesher] = row
+    if fit_surface:
+        out["surface_fit"] = _surface_fit_rows(model, data, int(fit_surface))
     if point_model is not None and c.test_points is not None:
         from hearshape.shapes import PointCloud
         from hearshape.spectrum import spectrum
@@ -110,6 +116,39 @@ def evaluate(model, data, point_model=None) -> dict[str, Any]:
             "nearest_neighbour": spectrum_error(nn_pts, truth),
         }
     return out
+
+
+def _surface_fit_rows(model, data, n: int) -> dict[str, Any]:
+    """The shape error of ``D(pi(lam))`` and of its surface fit, on the first ``n`` test shapes, for
+    every source of the evaluation (the full mesh and the dataset's own remesher's copies under
+    ``own``, each unseen remesher's under its name), with the mean seconds a fit took."""
+    import time
+
+    from hearshape.shapes import Mesh
+    from hearshape.surface_fit import fit_surface
+
+    c = data.collection
+    n = min(n, len(c.test))
+    sources = {("own", "full"): [(Mesh(c.test[i].astype(np.float64), model.faces), data.evals["test"][i]) for i in range(n)]}
+    for r, meshes in c.test_remeshed.items():
+        if f"test_{r}" in data.evals:
+            sources[("own", r)] = [(meshes[i], data.evals[f"test_{r}"][i]) for i in range(n)]
+    for remesher, copies in c.test_unseen.items():
+        for r, meshes in copies.items():
+            sources[(remesher, r)] = [(meshes[i], data.evals[unseen_job(remesher, r)][i]) for i in range(n)]
+    rows: dict[str, Any] = {"n": n, "spectrum_only": {}, "fitted": {}, "seconds": {}}
+    for (who, r), pairs in sources.items():
+        only, fitted, seconds = [], [], []
+        for i, (mesh, lam) in enumerate(pairs):
+            code = model.code_of(np.asarray(lam), mesh.n_points)
+            only.append(model._eval(lambda: model.decode(code)[0].cpu().numpy().astype(np.float64)))
+            t = time.perf_counter()
+            fitted.append(fit_surface(model, mesh, code).vertices)
+            seconds.append(time.perf_counter() - t)
+        for key, value in (("spectrum_only", shape_error(np.stack(only), c.test[:n])),
+                           ("fitted", shape_error(np.stack(fitted), c.test[:n])), ("seconds", float(np.mean(seconds)))):
+            rows[key].setdefault(who, {})[r] = value
+    return rows
 
 
 def write_report(metrics: dict[str, Any], out_dir: str | Path, title: str = "hearshape evaluation") -> Path:
@@ -134,6 +173,8 @@ def write_report(metrics: dict[str, Any], out_dir: str | Path, title: str = "hea
         lines += ["", f"Error from 200-vertex remeshes over the full-resolution error: {se['model']['200'] / se['model']['full']:.2f}x."]
     if metrics.get("unseen"):
         lines += _unseen_table(metrics)
+    if metrics.get("surface_fit"):
+        lines += _surface_fit_table(metrics["surface_fit"], metrics.get("remeshed_by", "the dataset's own remesher"))
     if "spectrum_error" in metrics:
         sp = metrics["spectrum_error"]
         lines += [
@@ -183,6 +224,27 @@ def _unseen_table(metrics: dict[str, Any]) -> list[str]:
         gap = (f"area {u['surface'][last]['area_ratio']:.3f}, boundary {u['surface'][last]['boundary_ratio']:.2f}"
                if last else "")
         lines.append(f"| {name} (unseen) | " + " | ".join(cell(u["model"], u["nearest_neighbour"], r) for r in res) + f" | {gap} |")
+    return lines
+
+
+def _surface_fit_table(rows: dict[str, Any], own: str) -> list[str]:
+    """The surface fit's errors beside the spectrum-only ones on the same shapes, each also over the
+    spectrum-only full-resolution error."""
+    only, fitted = rows["spectrum_only"], rows["fitted"]
+    res = list(dict.fromkeys(r for who in only.values() for r in who))
+    full = only["own"]["full"]
+    lines = [
+        "",
+        f"Fitted to the input's surface (`superres --fit surface`), on the first {rows['n']} held-out shapes: each",
+        "cell the error and its ratio to the spectrum-only full-resolution error on the same shapes.",
+        "",
+        "| remesher | answer | " + " | ".join(f"{r}" for r in res) + " |",
+        "|---|---|" + "---|" * len(res),
+    ]
+    for who in only:
+        for label, errs in (("spectrum only", only[who]), ("surface fit", fitted[who])):
+            cells = [f"{errs[r]:.4g} ({errs[r] / full:.3g}x)" if r in errs else "-" for r in res]
+            lines.append(f"| {own if who == 'own' else who + ' (unseen)'} | {label} | " + " | ".join(cells) + " |")
     return lines
 
 
