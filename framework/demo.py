@@ -71,7 +71,10 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
     seconds["spectra"] = time.perf_counter() - t
     t = time.perf_counter()
     dense = train(data, max_steps=steps, out=out, name="model", progress=progress)
-    points = train(data, encoder="PointNetEncoder", max_steps=steps, out=out, name="pointcloud", progress=progress)
+    # rho of the point model learns standardized spectra: on raw eigenvalues its spectrum error swung from
+    # 0.41 to 0.85 over four seeds (above the nearest neighbour's 0.68 at the demo's own seed), 0.44 and 0.50 so
+    points = train(data, encoder="PointNetEncoder", max_steps=steps, out=out, name="pointcloud", progress=progress,
+                   spectrum_transform="standardize")
     seconds["train"] = time.perf_counter() - t
     metrics = evaluate(dense, data, point_model=points, fit_surface=DEMO_FITS)
     metrics["seconds"] = seconds
