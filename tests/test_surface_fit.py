@@ -38,7 +38,7 @@ def test_a_decoded_shape_is_found_again_from_a_far_code_in_any_pose(tiny):
     truth = _decoded(model, z_true)
     start = model.code_of(data.evals["test"][5])  # another held-out shape's code
     moved, R, t = _moved(Mesh(truth, model.faces), seed=1)
-    fit = fit_surface(model, moved, start)
+    fit = fit_surface(model, moved, start, curved=False)  # its flat faces are exactly the decoder's
     before = shape_error(_decoded(model, start)[None], truth[None])
     after = shape_error(fit.vertices[None], truth[None])
     assert after < 1e-3 * before, (before, after)
@@ -61,7 +61,7 @@ def test_a_model_deaf_to_size_fits_an_input_of_any_size(tiny):
     deaf.spec = replace(model.spectrum_spec, normalize="area")
     truth = _decoded(model, model.code_of(data.evals["test"][2]))
     moved = _moved(Mesh(truth * 1.7, model.faces), seed=2)[0]
-    fit = fit_surface(deaf, moved, model.code_of(data.evals["test"][4]))
+    fit = fit_surface(deaf, moved, model.code_of(data.evals["test"][4]), curved=False)
     assert fit.transform.scale == pytest.approx(1 / 1.7, rel=0.05)
     assert shape_error(fit.vertices[None], truth[None]) < 0.05 * shape_error(_decoded(model, model.code_of(data.evals["test"][4]))[None], truth[None])
 
@@ -71,14 +71,31 @@ def test_the_fit_brings_remeshed_copies_closer_than_their_spectra(tiny):
     the fitted answers err less than D(pi(lam)) from the same copies' spectra."""
     data, model, _ = tiny
     c = data.collection
-    only, fitted = [], []
+    only, fitted, flat = [], [], []
     for i, low in enumerate(c.test_remeshed["200"][:6]):
         moved = _moved(low, seed=10 + i)[0]
         code = model.code_of(moved)
         only.append(_decoded(model, code))
         fitted.append(fit_surface(model, moved, code).vertices)
+        flat.append(fit_surface(model, moved, code, curved=False).vertices)
     e_only, e_fit = shape_error(np.stack(only), c.test[:6]), shape_error(np.stack(fitted), c.test[:6])
     assert e_fit < 0.5 * e_only, (e_only, e_fit)
+    # read as curved patches, the coarse copies' surfaces lie closer to the shapes they were cut from
+    assert e_fit < shape_error(np.stack(flat), c.test[:6]), (e_fit, shape_error(np.stack(flat), c.test[:6]))
+
+
+def test_curved_samples_follow_the_sphere_a_coarse_mesh_was_cut_from():
+    from hearshape.align import surface_samples
+    from hearshape.surface_fit import curved_samples
+    from hearshape.testing import icosphere
+
+    coarse = icosphere(1)  # 42 vertices on the unit sphere
+    points, normals = curved_samples(coarse, 5000)
+    flat = surface_samples(coarse, 5000)[0]
+    gap = lambda p: np.abs(np.linalg.norm(p, axis=1) - 1).mean()  # noqa: E731
+    assert gap(points) < 0.1 * gap(flat), (gap(points), gap(flat))
+    radial = points / np.linalg.norm(points, axis=1, keepdims=True)
+    assert np.allclose(np.linalg.norm(normals, axis=1), 1) and (normals * radial).sum(1).min() > 0.99
 
 
 def test_a_partial_point_cloud_fits_by_its_points_alone(tiny):
