@@ -78,6 +78,23 @@ def run(recipe: str, args, out: Path) -> dict:
     return metrics
 
 
+def refit(args, out: Path) -> dict:
+    """The last run's metrics with their surface-fit rows computed again from its checkpoints (the
+    fit changed, the training did not); the figure drawn again."""
+    from hearshape.evaluate import _surface_fit_rows
+    from hearshape.model import read_checkpoint
+
+    results = json.loads((out / "metrics.json").read_text())
+    data = face_family(args.n_train, args.n_test)
+    data.setup("test")
+    for recipe in results:
+        model = read_checkpoint(out / f"{recipe}.ckpt").eval()
+        results[recipe]["surface_fit"] = _surface_fit_rows(model, data, args.fit_surface)
+        if recipe == next(iter(results)):
+            draw_surface_fit(model, data, ROOT / "docs" / "images" / "coma_surface_fit.png")
+    return results
+
+
 def draw_surface_fit(model, data, path: Path, remesher: str = "open3d-quadric", index: int = 0) -> Path:
     """One held-out face from an unseen remesher's copies: the inputs (moved back by the fit's
     motion), the spectrum-only answers and the fitted ones, coloured by their error in mm."""
@@ -110,6 +127,8 @@ def main(argv=None) -> int:
     ap.add_argument("--recipes", nargs="+", choices=["paper", "hearshape"], default=["paper", "hearshape"])
     ap.add_argument("--fit-surface", type=int, default=10,
                     help="also fit each answer to its input's surface (superres --fit surface) on this many held-out shapes")
+    ap.add_argument("--refit", action="store_true",
+                    help="no training: the surface-fit rows again from the last run's checkpoints and metrics in --out")
     ap.add_argument("--quick", action="store_true", help="a small run that checks the script (no doc update)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "coma_like"))
     args = ap.parse_args(argv)
@@ -121,7 +140,10 @@ def main(argv=None) -> int:
         args.n_train, args.n_test, args.minutes, args.fit_surface = 60, 8, 0.3, min(args.fit_surface, 2)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    results = {recipe: run(recipe, args, out) for recipe in args.recipes}
+    if args.refit:
+        results = refit(args, out)
+    else:
+        results = {recipe: run(recipe, args, out) for recipe in args.recipes}
     (out / "metrics.json").write_text(json.dumps(results, indent=1))
     print(json.dumps({r: {"shape_error": m["shape_error"], "unseen": {u: v["model"] for u, v in m.get("unseen", {}).items()}}
                       for r, m in results.items()}, indent=1))
@@ -179,7 +201,8 @@ def write_doc(results: dict, args) -> None:
     fits = {r: m["surface_fit"] for r, m in results.items() if m.get("surface_fit")}
     if fits:
         n = next(iter(fits.values()))["n"]
-        lines += ["", f"Fitted to the input's surface (`superres --fit surface`, hearshape.surface_fit), the first {n} held-out",
+        lines += ["", ("`--refit`: these rows computed again from the run's checkpoints. " if args.refit else "")
+                  + f"Fitted to the input's surface (`superres --fit surface`, hearshape.surface_fit), the first {n} held-out",
                   "shapes, x 1e-5 m^2; the spectrum-only answer on the same shapes beside it, and each over the",
                   "recipe's spectrum-only full-resolution error on them; seconds per fit in the last column:", "",
                   "| recipe, remesher | answer | full | 1000 | 500 | 200 | 500 / full | 200 / full | s |",
