@@ -155,6 +155,14 @@ def test_superres_fit_surface_from_python_and_the_command_line(tiny, tmp_path, c
     assert "surface fit: rms distance to the input" in capsys.readouterr().out
     (side,) = tmp_path.glob("high.*.npz")
     assert json.loads(str(np.load(side)["info"]))["surface_fit"]["iterations"] >= 1
+    flat = tmp_path / "flat.ply"
+    assert main(["superres", "--model", str(ckpt), "--mesh", str(tmp_path / "low.ply"), "--fit", "surface",
+                 "--fit_curved", "false", "--out", str(flat)]) == 0
+    from hearshape.io import load
+
+    assert np.allclose(load(flat).verts, SuperResolution(fit="surface", fit_curved=False)(model, load(tmp_path / "low.ply")).shape.verts,
+                       atol=1e-5)
+    assert not np.allclose(load(flat).verts, load(out).verts, atol=1e-5)
     assert main(["superres", "--model", str(ckpt), "--mesh", str(tmp_path / "low.ply"), "--fit", "mesh",
                  "--out", str(tmp_path / "other.ply")]) == 2
     assert not (tmp_path / "other.ply").exists()

@@ -30,6 +30,8 @@ class Recover(Task):
     fit : ``"none"``: the one forward pass (the paper's); ``"surface"``: then fit each answer's code, and
         its input's pose, to the input mesh's or point cloud's own surface (as ``superres --fit surface``;
         a spectrum has no surface to fit)
+    fit_curved : read a mesh input as curved PN triangles through its vertex normals (which follow a
+        coarse mesh's curvature); false: its flat faces, for meshes with sharp creases
     fit_iterations : at most this many Gauss-Newton steps of each surface fit
     """
 
@@ -37,7 +39,7 @@ class Recover(Task):
     out_help = "the recovered shape (.ply, .obj, .off, .npz); with several inputs, a new folder of them"
 
     def __init__(self, workers: int = 1, discretization: Optional[Discretization] = None,
-                 fit: Literal["none", "surface"] = "none", fit_iterations: int = 30):
+                 fit: Literal["none", "surface"] = "none", fit_iterations: int = 30, fit_curved: bool = True):
         from hearshape.surface_fit import FIT
 
         if fit not in FIT:
@@ -45,6 +47,9 @@ class Recover(Task):
         self.workers = check_positive("workers", workers)
         self.discretization = resolve_optional_discretization(discretization)
         self.fit, self.fit_iterations = fit, check_positive("fit_iterations", fit_iterations)
+        if not isinstance(fit_curved, bool):
+            raise InvalidOptionError(f"fit_curved should be true or false, got {fit_curved!r}")
+        self.fit_curved = fit_curved
 
     @reads_spectra
     def __call__(self, model, *inputs, names: Optional[list[str]] = None, vertices: Optional[list] = None) -> Result:
@@ -82,7 +87,8 @@ class Recover(Task):
         if self.fit == "surface":
             from hearshape.surface_fit import fit_surface
 
-            fits = [fit_surface(model, x, codes[i:i + 1], iterations=self.fit_iterations) for i, x in enumerate(originals)]
+            fits = [fit_surface(model, x, codes[i:i + 1], iterations=self.fit_iterations, curved=self.fit_curved)
+                    for i, x in enumerate(originals)]
             verts = np.stack([f.vertices for f in fits])
             info["surface_fit"] = {n: {"distance": f.distance, "start_distance": f.start_distance, "iterations": f.iterations}
                                    for n, f in zip(names, fits)}

@@ -27,6 +27,8 @@ class SuperResolution(Task):
     fit : ``"none"``: the one forward pass, ``D(pi(lam))`` (the paper's); ``"surface"``: then fit the
         decoder's code and the input's pose to the input's surface (a mesh, or a scan's points), which
         undoes what a remesher did to the spectrum (docs/tasks.md)
+    fit_curved : read a mesh input as curved PN triangles through its vertex normals (which follow a
+        coarse mesh's curvature); false: its flat faces, for meshes with sharp creases
     fit_iterations : at most this many Gauss-Newton steps of the surface fit
     """
 
@@ -35,13 +37,16 @@ class SuperResolution(Task):
     out_help = "the template-resolution mesh (.ply)"
 
     def __init__(self, discretization: Optional[Discretization] = None, fit: Literal["none", "surface"] = "none",
-                 fit_iterations: int = 30):
+                 fit_iterations: int = 30, fit_curved: bool = True):
         from hearshape.surface_fit import FIT
 
         if fit not in FIT:
             raise InvalidOptionError(f"fit should be one of {FIT}, got {fit!r}")
         self.discretization = resolve_optional_discretization(discretization)
         self.fit, self.fit_iterations = fit, check_positive("fit_iterations", fit_iterations)
+        if not isinstance(fit_curved, bool):
+            raise InvalidOptionError(f"fit_curved should be true or false, got {fit_curved!r}")
+        self.fit_curved = fit_curved
 
     @reads_spectra
     def __call__(self, model, shape) -> Result:
@@ -56,7 +61,7 @@ class SuperResolution(Task):
         if self.fit == "surface":
             from hearshape.surface_fit import fit_surface
 
-            fitted = fit_surface(model, low, code, iterations=self.fit_iterations)
+            fitted = fit_surface(model, low, code, iterations=self.fit_iterations, curved=self.fit_curved)
             verts = fitted.vertices
         else:
             verts = model._eval(lambda: model.decode(code)[0].cpu().numpy().astype(float))
