@@ -35,7 +35,7 @@ import torch
 from hearshape.align import Similarity, _rotation, register, surface_samples
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 
-__all__ = ["SurfaceFit", "fit_surface", "curved_samples", "FIT"]
+__all__ = ["SurfaceFit", "fit_surface", "curved_samples", "check_fit_options", "FIT"]
 
 FIT = ("none", "surface")  # what the tasks' ``fit`` option takes
 INPUT_SAMPLES, DECODED_SAMPLES = 20_000, 4_000  # the input's surface as partners; the decoded surface's samples
@@ -65,6 +65,31 @@ class SurfaceFit:
     start_distance: float
     iterations: int
 
+    def summary(self) -> dict:
+        """The distances and steps, JSON-ready (what the tasks write into a result's info)."""
+        return {"distance": self.distance, "start_distance": self.start_distance, "iterations": self.iterations}
+
+
+def check_fit_options(fit: str, iterations, curved) -> tuple[str, int, bool]:
+    """The tasks' ``fit``, ``fit_iterations`` and ``fit_curved`` options, checked."""
+    from hearshape.task import check_positive
+
+    if fit not in FIT:
+        raise InvalidOptionError(f"fit should be one of {FIT}, got {fit!r}")
+    if not isinstance(curved, bool):
+        raise InvalidOptionError(f"fit_curved should be true or false, got {curved!r}")
+    return fit, check_positive("fit_iterations", iterations), curved
+
+
+def _barycentric(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(n, 3) barycentric coordinates of ``points`` (n, 3) in the triangles ``corners`` (n, 3, 3) they lie on."""
+    e1, e2, q = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0], points - corners[:, 0]
+    d11, d12, d22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    q1, q2 = (q * e1).sum(1), (q * e2).sum(1)
+    det = (d11 * d22 - d12**2).clip(1e-300)
+    u, v = (d22 * q1 - d12 * q2) / det, (d11 * q2 - d12 * q1) / det
+    return np.stack([1 - u - v, u, v], 1)
+
 
 def _template_samples(model, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """``n`` fixed points on the template's faces, spread by the mean shape's area: their faces (n,)
@@ -73,14 +98,7 @@ def _template_samples(model, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]
 
     mean = Mesh(model.mean_shape.detach().cpu().numpy().astype(np.float64), model.faces)
     points, face = area_samples(mean, n, np.random.default_rng(seed))
-    tri = mean.verts[mean.faces[face]]  # (n, 3, 3)
-    # barycentric coordinates of each point in its own triangle
-    e1, e2, q = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], points - tri[:, 0]
-    d11, d12, d22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
-    q1, q2 = (q * e1).sum(1), (q * e2).sum(1)
-    det = (d11 * d22 - d12**2).clip(1e-300)
-    u, v = (d22 * q1 - d12 * q2) / det, (d11 * q2 - d12 * q1) / det
-    return face, np.stack([1 - u - v, u, v], 1)
+    return face, _barycentric(points, mean.verts[mean.faces[face]])
 
 
 def curved_samples(mesh, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -98,8 +116,7 @@ def curved_samples(mesh, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]
     points, face = area_samples(mesh, n, np.random.default_rng(seed))
     P = [v[f[face, i]] for i in range(3)]  # (n, 3) each: the corners
     N = [vn[f[face, i]] for i in range(3)]
-    a, b, c = (np.linalg.norm(np.cross(P[(i + 1) % 3] - points, P[(i + 2) % 3] - points), axis=1) for i in range(3))
-    w = np.stack([a, b, c], 1) / (a + b + c).clip(1e-300)[:, None]  # barycentric coordinates of the flat sample
+    w = _barycentric(points, np.stack(P, 1))  # where each flat sample lies in its triangle
 
     def edge(i, j):  # the control point on edge ij next to corner i: a third of the way, projected on i's tangent plane
         return (2 * P[i] + P[j] - ((P[j] - P[i]) * N[i]).sum(1, keepdims=True) * N[i]) / 3
@@ -171,15 +188,14 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
     mesh_input = isinstance(shape, Mesh)
     # spectra normalized by area do not hear size: the motion then has a scale too, started at the start's area
     free_scale = mesh_input and model.spectrum_spec.normalize == "area"
+    target, target_normals = surface_samples(Mesh(x, faces), 50_000, seed=seed)  # the start's surface, to register onto
     if mesh_input:
         scale = float(np.sqrt(Mesh(x, faces).face_areas().sum() / max(float(shape.face_areas().sum()), 1e-300))) if free_scale else 1.0
         sample = curved_samples if curved else surface_samples
-        target, target_normals = surface_samples(Mesh(x, faces), 50_000, seed=seed)
         found = register(sample(shape, 4000, seed=seed + 1)[0] * scale, target, target_normals, seed=seed).transform
         move = Similarity(found.rotation, scale, found.translation)
         points, normals = sample(shape, INPUT_SAMPLES, seed=seed)
     else:
-        target, target_normals = surface_samples(Mesh(x, faces), 50_000, seed=seed)
         points, normals = shape.points.astype(np.float64), None
         move = register(points, target, target_normals, seed=seed).transform
     tree = cKDTree(points)  # in the input's own frame: a move rotates the queries, not the tree
@@ -191,13 +207,14 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
     def residuals(x: np.ndarray, move: Similarity, jac: np.ndarray | None):
         """The stacked weighted residuals (n,) and, with ``jac``, their Jacobian (n, d + 6, + 1 with a
         free scale) in (code, rotation about the moved points' centroid, translation, log scale)."""
-        y = np.einsum("sc,scj->sj", bary, x[corners])  # (S, 3) decoded samples
-        tri = x[faces[face_of]]
+        tri = x[corners]  # (S, 3, 3) each sample's triangle
+        y = np.einsum("sc,scj->sj", bary, tri)  # (S, 3) decoded samples
         m = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         m /= np.linalg.norm(m, axis=1, keepdims=True).clip(1e-300)  # (S, 3) decoded normals
         p = move(fit_points)  # (P, 3) the input in the template's frame
         centre = p.mean(0)
         rows, jrows, kept = [], [], []
+        jy = np.einsum("sc,scjd->sjd", bary, jac[corners]) if jac is not None else None  # (S, 3, d) the samples' Jacobian
         # the input's points to the decoded surface: r = m . (p - y)
         d, j = cKDTree(y).query(p)
         w = _trimmed(d, trim)
@@ -205,8 +222,7 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
         w = w / np.sqrt(len(p))
         rows.append(w * ((p - y[j]) * m[j]).sum(1))
         if jac is not None:
-            jy = np.einsum("sc,scjd->sjd", bary[j], jac[corners[j]])  # (P, 3, d)
-            cols = [-np.einsum("pj,pjd->pd", m[j], jy), np.cross(p - centre, m[j]), m[j]]
+            cols = [-np.einsum("pj,pjd->pd", m[j], jy[j]), np.cross(p - centre, m[j]), m[j]]
             cols += [((p - centre) * m[j]).sum(1, keepdims=True)] if free_scale else []
             jrows.append(w[:, None] * np.hstack(cols))
         if mesh_input:  # the decoded surface to the input's: r = n . (y - q), q and n moved into the template's frame
@@ -218,7 +234,6 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
             w = w / np.sqrt(len(y))
             rows.append(w * ((y - q) * n).sum(1))
             if jac is not None:
-                jy = np.einsum("sc,scjd->sjd", bary, jac[corners])  # (S, 3, d)
                 cols = [np.einsum("sj,sjd->sd", n, jy), -np.cross(q - centre, n), -n]
                 cols += [-((q - centre) * n).sum(1, keepdims=True)] if free_scale else []
                 jrows.append(w[:, None] * np.hstack(cols))

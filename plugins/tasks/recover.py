@@ -40,16 +40,11 @@ class Recover(Task):
 
     def __init__(self, workers: int = 1, discretization: Optional[Discretization] = None,
                  fit: Literal["none", "surface"] = "none", fit_iterations: int = 30, fit_curved: bool = True):
-        from hearshape.surface_fit import FIT
+        from hearshape.surface_fit import check_fit_options
 
-        if fit not in FIT:
-            raise InvalidOptionError(f"fit should be one of {FIT}, got {fit!r}")
         self.workers = check_positive("workers", workers)
         self.discretization = resolve_optional_discretization(discretization)
-        self.fit, self.fit_iterations = fit, check_positive("fit_iterations", fit_iterations)
-        if not isinstance(fit_curved, bool):
-            raise InvalidOptionError(f"fit_curved should be true or false, got {fit_curved!r}")
-        self.fit_curved = fit_curved
+        self.fit, self.fit_iterations, self.fit_curved = check_fit_options(fit, fit_iterations, fit_curved)
 
     @reads_spectra
     def __call__(self, model, *inputs, names: Optional[list[str]] = None, vertices: Optional[list] = None) -> Result:
@@ -90,8 +85,7 @@ class Recover(Task):
             fits = [fit_surface(model, x, codes[i:i + 1], iterations=self.fit_iterations, curved=self.fit_curved)
                     for i, x in enumerate(originals)]
             verts = np.stack([f.vertices for f in fits])
-            info["surface_fit"] = {n: {"distance": f.distance, "start_distance": f.start_distance, "iterations": f.iterations}
-                                   for n, f in zip(names, fits)}
+            info["surface_fit"] = {n: f.summary() for n, f in zip(names, fits)}
             line += "\nsurface fit: rms distance to the input " + ", ".join(f"{f.distance:.4g}" for f in fits[:4]) + (
                 ", ..." if len(fits) > 4 else "") + f" (from {', '.join(f'{f.start_distance:.4g}' for f in fits[:4])})"
         shapes = {n: template_shape(model, v) for n, v in zip(["recovered"] if len(inputs) == 1 else names, verts)}

@@ -5,9 +5,8 @@ from __future__ import annotations
 from typing import Literal, Optional
 
 from hearshape.discretization import Discretization
-from hearshape.errors import InvalidOptionError
 from hearshape.task import (
-    Result, Task, as_shape, check_positive, confidence_report, reads_spectra, resolve_optional_discretization,
+    Result, Task, as_shape, confidence_report, reads_spectra, resolve_optional_discretization,
     template_shape,
 )
 
@@ -38,15 +37,10 @@ class SuperResolution(Task):
 
     def __init__(self, discretization: Optional[Discretization] = None, fit: Literal["none", "surface"] = "none",
                  fit_iterations: int = 30, fit_curved: bool = True):
-        from hearshape.surface_fit import FIT
+        from hearshape.surface_fit import check_fit_options
 
-        if fit not in FIT:
-            raise InvalidOptionError(f"fit should be one of {FIT}, got {fit!r}")
         self.discretization = resolve_optional_discretization(discretization)
-        self.fit, self.fit_iterations = fit, check_positive("fit_iterations", fit_iterations)
-        if not isinstance(fit_curved, bool):
-            raise InvalidOptionError(f"fit_curved should be true or false, got {fit_curved!r}")
-        self.fit_curved = fit_curved
+        self.fit, self.fit_iterations, self.fit_curved = check_fit_options(fit, fit_iterations, fit_curved)
 
     @reads_spectra
     def __call__(self, model, shape) -> Result:
@@ -74,8 +68,7 @@ class SuperResolution(Task):
 
         info, line, warnings = confidence_report(model, [given], ["input"], [vertices])
         if fitted is not None:
-            info["surface_fit"] = {"distance": fitted.distance, "start_distance": fitted.start_distance,
-                                   "iterations": fitted.iterations, "rotation": fitted.transform.rotation.tolist(),
+            info["surface_fit"] = {**fitted.summary(), "rotation": fitted.transform.rotation.tolist(),
                                    "translation": fitted.transform.translation.tolist()}
             line += (f"\nsurface fit: rms distance to the input {fitted.distance:.4g} (from {fitted.start_distance:.4g} "
                      f"after registration), {fitted.iterations} steps")
