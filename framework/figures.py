@@ -1,7 +1,8 @@
 """Figures, rendered headless with matplotlib (no display, no GPU): shapes, colour maps, grids, plots.
 
 One drawing core serves every figure: :func:`shape_grid` draws meshes (of any connectivity) and
-point clouds in a grid with one camera and one scale for all, optionally coloured by a per-vertex
+point clouds in a grid with one camera direction and one scale for all (each cell centred on its
+shape, or on one shared centre for shapes in one frame), optionally coloured by a per-vertex
 value with a shared colour bar (``"Reds"``: white for no error to dark red, as in the paper). The
 demo, ``hearshape test`` and every task's ``--figure`` use these functions.
 """
@@ -81,12 +82,29 @@ def _frame(ax, centre, half, view=VIEW) -> None:
     ax.set_axis_off()
 
 
+def cell_frames(rows, shared: bool = False) -> tuple[list[list[np.ndarray]], float]:
+    """Each shape's cell centre and the one half-side of all cells, what :func:`shape_grid` frames:
+    the middle of each shape's bounding box and half the largest extent of any shape along any axis;
+    ``shared``: the middle and half the largest extent of the bounding box of them all, for every cell."""
+    boxes = [[(_xyz(s).min(0), _xyz(s).max(0)) for s in row] for row in rows]
+    if shared:
+        lo = np.min([b[0] for row in boxes for b in row], axis=0)
+        hi = np.max([b[1] for row in boxes for b in row], axis=0)
+        return [[(lo + hi) / 2 for _ in row] for row in boxes], (float((hi - lo).max()) / 2 or 1.0)
+    half = max(float((hi - lo).max()) for row in boxes for lo, hi in row) / 2
+    return [[(lo + hi) / 2 for lo, hi in row] for row in boxes], (half or 1.0)
+
+
 def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: float | None = None, cmap: str = "Reds",
-               label: str = "vertex error", row_titles=None, view=VIEW, cell: float = 2.4) -> Path:
-    """Shapes (a list, or a list of rows) as one PNG, one camera and one scale for all.
+               label: str = "vertex error", row_titles=None, view=VIEW, cell: float = 2.4, centre: str = "each") -> Path:
+    """Shapes (a list, or a list of rows) as one PNG: one camera direction and one scale for all, each
+    cell centred on its own shape (so that sizes compare, and a shape in another place, such as an
+    input in its own frame beside an answer in the template's, stays in view).
 
     ``values``: per shape (same nesting), a per-vertex array or None; coloured with ``cmap`` from 0
     to ``vmax`` (default: the largest value) with one colour bar labelled ``label``.
+    ``centre``: ``"each"`` (the default) or ``"shared"``: one centre for every cell, the middle of all
+    the shapes together, for shapes in one frame whose places compare (a scan beside its mesh).
     """
     plt = _plt()
     import matplotlib
@@ -97,13 +115,15 @@ def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: floa
 
         raise InvalidOptionError("shape_grid needs at least one shape, got none")
     n_rows, n_cols = len(rows), max(len(r) for r in rows)
-    allv = np.concatenate([_xyz(s) for r in rows for s in r])
     from hearshape.shapes import Contour
 
     if all(isinstance(s, Contour) for r in rows for s in r):
         view = TOP  # planar curves, seen from above
-    lo, hi = allv.min(0), allv.max(0)
-    centre, half = (lo + hi) / 2, (hi - lo).max() / 2
+    if centre not in ("each", "shared"):
+        from hearshape.errors import InvalidOptionError
+
+        raise InvalidOptionError(f"centre should be 'each' or 'shared', got {centre!r}")
+    centres, half = cell_frames(rows, shared=centre == "shared")
     coloured = values is not None and any(v is not None for r in values for v in r)
     norm = colormap = None
     if coloured:
@@ -115,7 +135,7 @@ def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: floa
         for c, shape in enumerate(row):
             ax = fig.add_subplot(n_rows, n_cols, r * n_cols + c + 1, projection="3d")
             v = values[r][c] if coloured and c < len(values[r]) else None
-            _draw(ax, shape, v, cmap=colormap, norm=norm, centre=centre, half=half, view=view)
+            _draw(ax, shape, v, cmap=colormap, norm=norm, centre=centres[r][c], half=half, view=view)
             if titles is not None and r < len(titles) and c < len(titles[r]) and titles[r][c]:
                 ax.set_title(titles[r][c], fontsize=8)
             if row_titles is not None and c == 0:

@@ -65,6 +65,15 @@ class SurfaceFit:
     start_distance: float
     iterations: int
 
+    def registered(self, shape):
+        """``shape`` (the fit's input, a Mesh or PointCloud) moved into the template's frame by
+        :attr:`transform`: where it lies on the answer (what the tasks' figures draw)."""
+        from hearshape.shapes import Mesh, PointCloud
+
+        if isinstance(shape, Mesh):
+            return Mesh(self.transform(shape.verts.astype(np.float64)), shape.faces)
+        return PointCloud(self.transform(shape.points.astype(np.float64)))
+
     def summary(self) -> dict:
         """The distances and steps, JSON-ready (what the tasks write into a result's info)."""
         return {"distance": self.distance, "start_distance": self.start_distance, "iterations": self.iterations}

@@ -31,6 +31,21 @@ def test_grid_cells_each_hold_a_shape_at_one_scale(tmp_path):
     assert cells[1] < 0.5 * cells[0]  # one camera and scale: the half-size sphere covers about a quarter
 
 
+def test_each_cell_is_centred_on_its_shape_unless_the_frame_is_shared(tmp_path):
+    """An input in its own frame beside an answer in another stays in view (one scale, each its centre);
+    ``centre="shared"`` keeps one frame, where places compare (a scan beside its mesh)."""
+    s = icosphere(2)
+    far = type(s)(s.verts + np.array([40.0, -25.0, 10.0]), s.faces)
+    each = imread(shape_grid([s, far], tmp_path / "each.png", cell=2.0))
+    cells = [ink(each[:, c * 220:(c + 1) * 220]).mean() for c in range(2)]
+    assert min(cells) > 0.15 and abs(cells[0] - cells[1]) < 0.02 * cells[0], cells  # the same sphere, the same picture
+    shared = imread(shape_grid([s, far], tmp_path / "shared.png", cell=2.0, centre="shared"))
+    assert max(ink(shared[:, c * 220:(c + 1) * 220]).mean() for c in range(2)) < 0.1 * min(cells)  # small in a big frame
+    with pytest.raises(ValueError, match="centre should be 'each' or 'shared', got 'middle'"):
+        shape_grid([s], tmp_path / "bad.png", centre="middle")
+    assert not (tmp_path / "bad.png").exists()
+
+
 def test_the_colour_maps_extreme_is_where_the_value_is_largest(tmp_path):
     s = icosphere(3)
     err = np.clip(s.verts[:, 2], 0, None) ** 4  # zero on the lower half, largest at the top pole

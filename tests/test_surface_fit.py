@@ -48,6 +48,14 @@ def test_a_decoded_shape_is_found_again_from_a_far_code_in_any_pose(tiny):
     size = np.sqrt(((truth - truth.mean(0)) ** 2).sum(1).mean())
     assert np.allclose(fit.transform.rotation @ R, np.eye(3), atol=1e-2)
     assert np.linalg.norm(fit.transform.translation + t @ fit.transform.rotation.T) < 1e-2 * size
+    # the input moved into the template's frame lies on the answer (what the tasks' figures draw)
+    from scipy.spatial import cKDTree
+
+    on = fit.registered(moved)
+    assert isinstance(on, Mesh) and np.array_equal(on.faces, moved.faces)
+    assert cKDTree(fit.vertices).query(on.verts)[0].max() < 1e-2 * size
+    cloud = fit.registered(PointCloud(moved.verts))
+    assert isinstance(cloud, PointCloud) and np.allclose(cloud.points, on.verts)
 
 
 def test_a_model_deaf_to_size_fits_an_input_of_any_size(tiny):
@@ -149,6 +157,11 @@ def test_superres_fit_surface_from_python_and_the_command_line(tiny, tmp_path, c
     info = fitted.info["surface_fit"]
     assert info["distance"] < info["start_distance"] and np.allclose(np.linalg.det(info["rotation"]), 1)
     assert "surface_fit" not in plain.info
+    from matplotlib.image import imread
+
+    img = imread(fitted.figure(tmp_path / "fitted.png"))[..., :3]  # the input drawn registered, beside the answer
+    half = img.shape[1] // 2
+    assert (img[:, :half].min(-1) < 0.9).mean() > 0.05 and (img[:, half:].min(-1) < 0.9).mean() > 0.05
     save(tmp_path / "low.ply", low)
     out = tmp_path / "high.ply"
     assert main(["superres", "--model", str(ckpt), "--mesh", str(tmp_path / "low.ply"), "--fit", "surface", "--out", str(out)]) == 0

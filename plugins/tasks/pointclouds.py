@@ -13,7 +13,7 @@ def _draw(before, after, titles):
     def draw(path):
         from hearshape.figures import shape_grid
 
-        shape_grid([before, after], path, titles=titles)
+        shape_grid([before, after], path, titles=titles, centre="shared")  # one frame: where the points lie on the mesh
 
     return draw
 

@@ -84,6 +84,7 @@ class Recover(Task):
 
             fits = [fit_surface(model, x, codes[i:i + 1], iterations=self.fit_iterations, curved=self.fit_curved)
                     for i, x in enumerate(originals)]
+            shown = [f.registered(x) for f, x in zip(fits[:4], originals[:4])]  # drawn where they lie on the answers
             verts = np.stack([f.vertices for f in fits])
             info["surface_fit"] = {n: f.summary() for n, f in zip(names, fits)}
             line += "\nsurface fit: rms distance to the input " + ", ".join(f"{f.distance:.4g}" for f in fits[:4]) + (

@@ -64,7 +64,8 @@ class SuperResolution(Task):
         def draw(path):
             from hearshape.figures import shape_grid
 
-            shape_grid([low, high], path, titles=[f"input, {low.n_points} vertices", f"output, {high.n_points} vertices"])
+            shown, where = (fitted.registered(low), ", registered") if fitted is not None else (low, "")
+            shape_grid([shown, high], path, titles=[f"input{where}, {low.n_points} vertices", f"output, {high.n_points} vertices"])
 
         info, line, warnings = confidence_report(model, [given], ["input"], [vertices])
         if fitted is not None:
