@@ -352,6 +352,21 @@ def _check_out_kind(cls, out) -> None:
         raise ShapeIOError(f"{out}: expected a shape file ({', '.join(SHAPE_SUFFIXES)}) for the {cls.__name__} result, {cls.out_help}")
     if cls.out_kind == "arrays" and suffix != ".npz":
         raise ShapeIOError(f"{out}: expected an .npz path for the {cls.__name__} result, {cls.out_help}")
+    if cls.out_kind is not None and not Path(str(out)).parent.is_dir():  # one file: written into a folder that exists
+        raise ShapeIOError(f"{out}: its folder {Path(str(out)).parent} does not exist")
+
+
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
+
+
+def check_figure(path) -> None:
+    """Refuse, before any work, a ``--figure`` that cannot be drawn to: its folder must exist and its
+    suffix name an image format (:data:`FIGURE_SUFFIXES`; matplotlib draws by the suffix)."""
+    p = Path(str(path))
+    if p.suffix.lower() not in FIGURE_SUFFIXES:
+        raise ShapeIOError(f"{path}: expected an image path ({', '.join(FIGURE_SUFFIXES)}) for --figure, got {p.suffix or 'no suffix'}")
+    if not p.parent.is_dir():
+        raise ShapeIOError(f"{path}: its folder {p.parent} does not exist")
 
 
 class Task(abc.ABC):
@@ -425,7 +440,8 @@ class Task(abc.ABC):
                 action.help = documented[action.dest]
         p.add_argument("--out", type=str, required=True, help=cls.out_help)
         p.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")
-        p.add_argument("--figure", type=Optional[str], default=None, help="also draw the result to this PNG")
+        p.add_argument("--figure", type=Optional[str], default=None,
+                       help="also draw the result to this PNG (or .pdf, .svg, .jpg), in a folder that exists")
         return p
 
     @classmethod
@@ -468,6 +484,8 @@ class Task(abc.ABC):
         """The command: refuse existing outputs, load the model, read the inputs, call, save, draw, print."""
         check_free(*cls.outputs(cfg), overwrite=cfg.overwrite)
         _check_out_kind(cls, cfg.out)
+        if cfg.figure:
+            check_figure(cfg.figure)
         task = cls.from_config(cfg)
         model = None
         if cls.needs_model != "none" and cfg.model:
@@ -478,9 +496,13 @@ class Task(abc.ABC):
         with model_discretization(model, task.discretization if getattr(cls.__call__, "reads_spectra", False) else None):
             inputs, options = cls.inputs(cfg, model), cls.input_options(cfg)
         result = task(model, *inputs, **options)
-        result.save(cfg.out, overwrite=cfg.overwrite)
-        if cfg.figure:
-            result.figure(cfg.figure)
+        from hearshape.io import atomic_path
+
+        # the figure first, beside its place: a drawing that fails leaves no result, a save that fails no figure
+        with atomic_path(cfg.figure, overwrite=cfg.overwrite) if cfg.figure else contextlib.nullcontext() as figure:
+            if figure is not None:
+                result.figure(figure)
+            result.save(cfg.out, overwrite=cfg.overwrite)
         print(result.message or f"{cfg.out}: {result.task} done")
         for line in result.warnings:
             print(f"hearshape: warning: {line}", file=sys.stderr)

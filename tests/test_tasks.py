@@ -216,6 +216,14 @@ def test_task_subcommands_write_their_files(tiny, tmp_path, capsys):
     assert len(hearshape.load(out).verts) == 642 and (tmp_path / "sr.png").stat().st_size > 10_000
     assert main(["superres", "--model", str(ckpt), "--mesh", str(low), "--out", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
+    # a figure or an output that cannot be written is refused before the work, in one line, with nothing written
+    for figure, said in ((tmp_path / "nowhere" / "sr.png", "its folder"), (tmp_path / "sr.gif", "expected an image path")):
+        assert main(["superres", "--model", str(ckpt), "--mesh", str(low), "--out", str(tmp_path / "h2.ply"), "--figure", str(figure)]) == 2
+        err = capsys.readouterr().err
+        assert said in err and "Traceback" not in err and not (tmp_path / "h2.ply").exists() and not figure.exists()
+    assert main(["superres", "--model", str(ckpt), "--mesh", str(low), "--out", str(tmp_path / "nowhere" / "h2.ply")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []  # no temporary files left
     assert main(["interpolate", "--model", str(ckpt), str(low), str(other), "--steps", "3", "--out", str(tmp_path / "seq")]) == 0
     assert sorted(p.name for p in (tmp_path / "seq").glob("*.ply")) == ["step_000.ply", "step_001.ply", "step_002.ply"]
     assert main(["interpolate", "--model", str(ckpt), str(low), str(other), str(low), "--out", str(tmp_path / "bad")]) == 2
@@ -231,8 +239,10 @@ def test_task_subcommands_write_their_files(tiny, tmp_path, capsys):
     keep = tmp_path / "mine"
     keep.mkdir()
     (keep / "notes.txt").write_text("mine")
-    assert main(["interpolate", "--model", str(ckpt), str(low), str(other), "--out", str(keep), "--overwrite", "true"]) == 2
+    assert main(["interpolate", "--model", str(ckpt), str(low), str(other), "--out", str(keep), "--overwrite", "true",
+                 "--figure", str(tmp_path / "keep.png")]) == 2
     assert "holds other files" in capsys.readouterr().err and (keep / "notes.txt").read_text() == "mine"
+    assert not (tmp_path / "keep.png").exists()  # drawn beside its place, and dropped when the save failed
     assert main(["interpolate", "--model", str(ckpt), str(low), str(other), "--steps", "2", "--out", str(tmp_path / "seq"),
                  "--overwrite", "true"]) == 0  # an earlier interpolation's folder may be replaced
     assert sorted(p.name for p in (tmp_path / "seq").glob("*.ply")) == ["step_000.ply", "step_001.ply"]
