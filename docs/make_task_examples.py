@@ -78,9 +78,16 @@ def main(argv=None) -> int:
     model = load_model(m)
     lows = [c.test_remeshed[r][0] for r in ("1000", "500", "200")]
     superres_figure(lows, [SuperResolution()(model, low).shape for low in lows], c.test[0], img / "demo_superres.png")
-    for name in ("recovered.png", "error_vs_resolution.png"):  # the demo's own figures, for the README
-        if (demo / name).exists():
-            shutil.copyfile(demo / name, img / f"demo_{name}")
+    # the demo's held-out shapes beside their recoveries, drawn again from the files it saved (with
+    # today's figure code); its error plot as it drew it
+    truths, answers = sorted((demo / "test").glob("*.ply"))[:4], sorted((demo / "recovered").glob("*.ply"))[:4]
+    if truths and len(truths) == len(answers):
+        from hearshape.figures import recovered_beside_truth
+
+        recovered_beside_truth(np.stack([hearshape.load(p).verts for p in answers]), np.stack([hearshape.load(p).verts for p in truths]),
+                               hearshape.load(truths[0]).faces, img / "demo_recovered.png")
+    if (demo / "error_vs_resolution.png").exists():  # for the README
+        shutil.copyfile(demo / "error_vs_resolution.png", img / "demo_error_vs_resolution.png")
     return 0
 
 

@@ -20,6 +20,7 @@ __all__ = ["shape_grid", "recovered_beside_truth", "superres_figure", "spectra_p
 LIGHT = (0.8, 0.8, 0.85, 1.0)
 VIEW = (20, -60)
 TOP = (90, -90)  # planar shapes in the xy plane, x to the right
+BAR_MARGIN = 1.25  # inches right of a coloured grid: the colour bar, its ticks and its label (0.9 cut the label off)
 
 
 def _plt():
@@ -129,7 +130,7 @@ def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: floa
     if coloured:
         top = vmax if vmax is not None else max(float(np.max(v)) for r in values for v in r if v is not None)
         norm, colormap = matplotlib.colors.Normalize(0, top or 1.0), matplotlib.colormaps[cmap]
-    width = cell * n_cols + (0.9 if coloured else 0)
+    width = cell * n_cols + (BAR_MARGIN if coloured else 0)
     fig = plt.figure(figsize=(width, cell * n_rows + (0.3 if titles else 0)), dpi=110)
     for r, row in enumerate(rows):
         for c, shape in enumerate(row):
@@ -140,10 +141,10 @@ def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: floa
                 ax.set_title(titles[r][c], fontsize=8)
             if row_titles is not None and c == 0:
                 ax.text2D(0.0, 0.5, row_titles[r], transform=ax.transAxes, rotation=90, va="center", fontsize=8)
-    right = 1 - 0.9 / width if coloured else 1
+    right = 1 - BAR_MARGIN / width if coloured else 1
     fig.subplots_adjust(left=0, right=right, top=0.93 if titles else 1, bottom=0, wspace=0, hspace=0.05)
     if coloured:
-        cax = fig.add_axes([right + 0.15 * (1 - right), 0.15, 0.2 * (1 - right), 0.7])
+        cax = fig.add_axes([(cell * n_cols + 0.14) / width, 0.15, 0.18 / width, 0.7])  # inches from the grid
         fig.colorbar(plt.cm.ScalarMappable(cmap=colormap, norm=norm), cax=cax, label=label)
     fig.savefig(path)
     plt.close(fig)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from hearshape.figures import correspondence_figure, error_plot, recovered_beside_truth, shape_grid, spectra_plot
+from hearshape.figures import BAR_MARGIN, correspondence_figure, error_plot, recovered_beside_truth, shape_grid, spectra_plot
 from hearshape.shapes import PointCloud
 from hearshape.testing import icosphere
 
@@ -51,11 +51,14 @@ def test_the_colour_maps_extreme_is_where_the_value_is_largest(tmp_path):
     err = np.clip(s.verts[:, 2], 0, None) ** 4  # zero on the lower half, largest at the top pole
     img = imread(shape_grid([s], tmp_path / "err.png", values=[err], cell=3.0))[..., :3]
     h, w = img.shape[:2]
-    scene = img[:, : int(0.75 * w)]
+    grid = int(w * 3.0 / (3.0 + BAR_MARGIN))  # the shapes' 3 inches, then the colour bar's margin
+    scene = img[:, :grid]
     dark_red = (scene[..., 0] > 0.35) & (scene[..., 1] < 0.15) & (scene[..., 2] < 0.15)
     rows = np.nonzero(dark_red)[0]
     assert rows.size > 20 and rows.mean() < 0.45 * h  # the darkest red sits high, at the top pole
-    bar = img[:, int(0.85 * w):]
+    bar = img[:, grid:]
+    marks = np.nonzero(ink(img).any(axis=0))[0]
+    assert marks.max() > grid + 0.7 * 110 and not ink(img)[:, -5:].any()  # the bar's label drawn whole, not cut at the edge
     assert ((bar[..., 0] > 0.35) & (bar[..., 1] < 0.15)).any() and (bar.min(axis=-1) > 0.95).any()  # a colour bar, red to white
 
 
@@ -65,7 +68,7 @@ def test_recovered_beside_truth_colours_only_the_recovered_row(tmp_path):
     rec = truth + np.array([0, 0, 0.2]) * (s.verts[:, 2:] > 0.5)
     img = imread(recovered_beside_truth(rec, truth, s.faces, tmp_path / "f.png"))[..., :3]
     h, w = img.shape[:2]
-    img = img[:, : int(w * 4.8 / 5.7)]  # the two columns of shapes, left of the colour bar
+    img = img[:, : int(w * 4.8 / (4.8 + BAR_MARGIN))]  # the two columns of shapes, left of the colour bar
     red = (img[..., 0] - img[..., 2]) > 0.3
     assert red[h // 2:].sum() > 10 * max(1, red[: h // 2].sum())
 
@@ -98,6 +101,6 @@ def test_superres_figure_colours_the_answers(tiny, tmp_path):
     lows = [c.test_remeshed[r][0] for r in ("1000", "200")]
     img = imread(superres_figure(lows, [SuperResolution()(model, m).shape for m in lows], c.test[0], tmp_path / "sr.png"))[..., :3]
     h, w = img.shape[:2]
-    shapes = img[:, : int(w * 4.8 / 5.7)]
+    shapes = img[:, : int(w * 4.8 / (4.8 + BAR_MARGIN))]  # the two columns, left of the colour bar
     red = (shapes[..., 0] - shapes[..., 2]) > 0.2
     assert red[h // 2:].sum() > 100 and red[: h // 2].sum() < 0.05 * red[h // 2:].sum()  # inputs grey, answers coloured
