@@ -81,7 +81,7 @@ def run(recipe: str, args, out: Path) -> dict:
 def refit(args, out: Path) -> dict:
     """The last run's metrics with their surface-fit rows computed again from its checkpoints (the
     fit changed, the training did not); the figure drawn again."""
-    from hearshape.evaluate import _surface_fit_rows
+    from hearshape.evaluate import surface_fit_rows
     from hearshape.model import read_checkpoint
 
     results = json.loads((out / "metrics.json").read_text())
@@ -89,7 +89,7 @@ def refit(args, out: Path) -> dict:
     data.setup("test")
     for recipe in results:
         model = read_checkpoint(out / f"{recipe}.ckpt").eval()
-        results[recipe]["surface_fit"] = _surface_fit_rows(model, data, args.fit_surface)
+        results[recipe]["surface_fit"] = surface_fit_rows(model, data, args.fit_surface)
         if recipe == next(iter(results)):
             draw_surface_fit(model, data, ROOT / "docs" / "images" / "coma_surface_fit.png")
     return results
@@ -110,8 +110,8 @@ def draw_surface_fit(model, data, path: Path, remesher: str = "open3d-quadric", 
         low = meshes[index]
         code = model.code_of(data.evals[unseen_job(remesher, r)][index], low.n_points)
         fit = fit_surface(model, low, code)
-        inputs.append(Mesh(fit.transform(low.verts), low.faces))
-        only.append(Mesh(model.shape_of(data.evals[unseen_job(remesher, r)][index], low.n_points), faces))
+        inputs.append(fit.registered(low))
+        only.append(Mesh(model.vertices_of(code), faces))
         fitted.append(Mesh(fit.vertices, faces))
     err = lambda m: np.linalg.norm(m.verts - truth, axis=1) * 1e3  # noqa: E731
     return shape_grid([inputs, only, fitted], path, titles=[[f"{remesher}, {m.n_points} vertices" for m in inputs], [""] * len(only), [""] * len(fitted)],

@@ -99,7 +99,7 @@ def evaluate(model, data, point_model=None, fit_surface: int = 0) -> dict[str, A
                 row["vertices"][res] = float(np.mean(vertices))
             out["unseen"][remesher] = row
     if fit_surface:
-        out["surface_fit"] = _surface_fit_rows(model, data, int(fit_surface))
+        out["surface_fit"] = surface_fit_rows(model, data, int(fit_surface))
     if point_model is not None and c.test_points is not None:
         from hearshape.shapes import PointCloud
         from hearshape.spectrum import spectrum
@@ -118,7 +118,7 @@ def evaluate(model, data, point_model=None, fit_surface: int = 0) -> dict[str, A
     return out
 
 
-def _surface_fit_rows(model, data, n: int) -> dict[str, Any]:
+def surface_fit_rows(model, data, n: int) -> dict[str, Any]:
     """The shape error of ``D(pi(lam))`` and of its surface fit, on the first ``n`` test shapes, for
     every source of the evaluation (the full mesh and the dataset's own remesher's copies under
     ``own``, each unseen remesher's under its name), with the mean seconds a fit took."""
@@ -141,7 +141,7 @@ def _surface_fit_rows(model, data, n: int) -> dict[str, Any]:
         only, fitted, seconds = [], [], []
         for i, (mesh, lam) in enumerate(pairs):
             code = model.code_of(np.asarray(lam), mesh.n_points)
-            only.append(model._eval(lambda: model.decode(code)[0].cpu().numpy().astype(np.float64)))
+            only.append(model.vertices_of(code))
             t = time.perf_counter()
             fitted.append(fit_surface(model, mesh, code).vertices)
             seconds.append(time.perf_counter() - t)

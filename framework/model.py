@@ -411,7 +411,10 @@ class SpectralModel(torch.nn.Module):
 
     def shape_of(self, x, vertices=None) -> np.ndarray:
         """``D(code_of(x))``: the (V, 3) vertices the model answers for an input, in the template's connectivity."""
-        z = self.code_of(x, vertices)
+        return self.vertices_of(self.code_of(x, vertices))
+
+    def vertices_of(self, z: torch.Tensor) -> np.ndarray:
+        """``D(z)`` for one code ``z`` (1, d): its (V, 3) vertices, float64, in the template's connectivity."""
         return self._eval(lambda: self.decode(z)[0].cpu().numpy().astype(np.float64))
 
     def spectrum_of(self, x) -> np.ndarray:

@@ -58,7 +58,7 @@ class SuperResolution(Task):
             fitted = fit_surface(model, low, code, iterations=self.fit_iterations, curved=self.fit_curved)
             verts = fitted.vertices
         else:
-            verts = model._eval(lambda: model.decode(code)[0].cpu().numpy().astype(float))
+            verts = model.vertices_of(code)
         high = template_shape(model, verts)
 
         def draw(path):
