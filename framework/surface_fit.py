@@ -140,18 +140,22 @@ def curved_samples(mesh, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]
     return out, normal / np.linalg.norm(normal, axis=1, keepdims=True).clip(1e-300)
 
 
-def _decoder_jacobian(model, z: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-    """The decoded vertices (V, 3) at code ``z`` (1, d) and their Jacobian (V, 3, d), float64."""
+def _decode(model, z: torch.Tensor) -> np.ndarray:
+    """The decoded vertices (V, 3) at code ``z`` (1, d), float64."""
+    with torch.no_grad():
+        return model.decode(z)[0].cpu().numpy().astype(np.float64)
+
+
+def _decoder_jacobian(model, z: torch.Tensor) -> np.ndarray:
+    """The Jacobian (V, 3, d) of the decoded vertices at code ``z`` (1, d), float64."""
     def decode(c):
         return model.decode(c[None])[0]
 
-    with torch.no_grad():
-        x = decode(z[0])
     try:
         jac = torch.func.jacfwd(decode)(z[0])  # (V, 3, d): d forward passes, batched
     except (RuntimeError, NotImplementedError):  # a decoder forward-mode cannot trace
         jac = torch.autograd.functional.jacobian(decode, z[0])
-    return x.detach().cpu().numpy().astype(np.float64), jac.detach().cpu().numpy().astype(np.float64)
+    return jac.detach().cpu().numpy().astype(np.float64)
 
 
 def _trimmed(d: np.ndarray, trim: float) -> np.ndarray:
@@ -192,7 +196,7 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
 
     z = (model.code_of(shape) if code is None else code).detach().to(model._tensor_device()).float().reshape(1, -1)
     faces = model.faces
-    x, jac = _decoder_jacobian(model, z)
+    x, jac = _decode(model, z), _decoder_jacobian(model, z)
     # the input, registered onto the start's surface: the fit then moves it only a little
     mesh_input = isinstance(shape, Mesh)
     # spectra normalized by area do not hear size: the motion then has a scale too, started at the start's area
@@ -266,9 +270,8 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
             step = np.linalg.solve(A + damping * marquardt, -g)
             z_new = z + torch.as_tensor(step[: z.shape[1]], dtype=z.dtype, device=z.device)[None]
             move_new = moved(move, step[z.shape[1]:], centre)
-            with torch.no_grad():
-                x_new = model.decode(z_new)[0].cpu().numpy().astype(np.float64)
-            r_new = residuals(x_new, move_new, None)[0]
+            x_new = _decode(model, z_new)
+            r_new, _, _, kept_new = residuals(x_new, move_new, None)
             cost_new = float(r_new @ r_new)
             if cost_new < cost:
                 break
@@ -276,17 +279,14 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
         else:
             break  # no step lowers the cost: converged
         gain = (cost - cost_new) / max(cost, 1e-300)
-        z, move, cost, taken = z_new, move_new, cost_new, taken + 1
+        z, move, x, r, cost, kept, taken = z_new, move_new, x_new, r_new, cost_new, kept_new, taken + 1
         damping = max(damping / 3, 1e-9)
         if gain < 1e-4:
             break
-        x, jac = _decoder_jacobian(model, z)
-        r, J, centre, _ = residuals(x, move, jac)
-        cost = float(r @ r)  # the partners found again
-    with torch.no_grad():
-        vertices = model.decode(z)[0].cpu().numpy().astype(np.float64)
-    end = residuals(vertices, move, None)
-    return SurfaceFit(vertices=vertices, code=z.detach(), transform=move, distance=_rms(end[0], end[3]),
+        # the Jacobian at the step taken; its residuals are the trial's (partners are found in every call)
+        r, J, centre, _ = residuals(x, move, _decoder_jacobian(model, z))
+    # x, r and kept always belong to (z, move): the answer and its distance need no further pass
+    return SurfaceFit(vertices=x, code=z.detach(), transform=move, distance=_rms(r, kept),
                       start_distance=start_rms, iterations=taken)
 
 
