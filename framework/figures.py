@@ -87,7 +87,7 @@ def cell_frames(rows, shared: bool = False) -> tuple[list[list[np.ndarray]], flo
     """Each shape's cell centre and the one half-side of all cells, what :func:`shape_grid` frames:
     the middle of each shape's bounding box and half the largest extent of any shape along any axis;
     ``shared``: the middle and half the largest extent of the bounding box of them all, for every cell."""
-    boxes = [[(_xyz(s).min(0), _xyz(s).max(0)) for s in row] for row in rows]
+    boxes = [[(p.min(0), p.max(0)) for p in map(_xyz, row)] for row in rows]
     if shared:
         lo = np.min([b[0] for row in boxes for b in row], axis=0)
         hi = np.max([b[1] for row in boxes for b in row], axis=0)

@@ -352,8 +352,14 @@ def _check_out_kind(cls, out) -> None:
         raise ShapeIOError(f"{out}: expected a shape file ({', '.join(SHAPE_SUFFIXES)}) for the {cls.__name__} result, {cls.out_help}")
     if cls.out_kind == "arrays" and suffix != ".npz":
         raise ShapeIOError(f"{out}: expected an .npz path for the {cls.__name__} result, {cls.out_help}")
-    if cls.out_kind is not None and not Path(str(out)).parent.is_dir():  # one file: written into a folder that exists
-        raise ShapeIOError(f"{out}: its folder {Path(str(out)).parent} does not exist")
+    if cls.out_kind is not None:  # one file: written into a folder that exists
+        _check_folder(out)
+
+
+def _check_folder(path) -> None:
+    """Refuse, before any work, an output file whose folder does not exist."""
+    if not Path(str(path)).parent.is_dir():
+        raise ShapeIOError(f"{path}: its folder {Path(str(path)).parent} does not exist")
 
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
@@ -365,8 +371,7 @@ def check_figure(path) -> None:
     p = Path(str(path))
     if p.suffix.lower() not in FIGURE_SUFFIXES:
         raise ShapeIOError(f"{path}: expected an image path ({', '.join(FIGURE_SUFFIXES)}) for --figure, got {p.suffix or 'no suffix'}")
-    if not p.parent.is_dir():
-        raise ShapeIOError(f"{path}: its folder {p.parent} does not exist")
+    _check_folder(p)
 
 
 class Task(abc.ABC):
