@@ -36,6 +36,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/cli.py
 	$(BIN)/python benchmarks/alignment.py
 	$(BIN)/python benchmarks/scans.py
+	$(BIN)/python benchmarks/remeshers.py  # every remesher on the real meshes of ../shared/data (--data PATH)
 	$(BIN)/python benchmarks/confidence.py  # after make demo: it reads runs/demo/model.ckpt
 	$(BIN)/python benchmarks/cycle.py
 	$(BIN)/python benchmarks/matching.py  # add --pyfm-landmarks PATH for the lion-to-cat row

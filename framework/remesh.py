@@ -16,7 +16,7 @@ import numpy as np
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.shapes import Mesh, mesh_problems
 
-__all__ = ["Remeshing", "decimate", "remesh", "remesh_family", "surface_gap", "REMESHERS", "UNSEEN"]
+__all__ = ["Remeshing", "decimate", "isotropic", "remesh", "remesh_family", "surface_gap", "IN_HOUSE", "REMESHERS", "UNSEEN"]
 
 # quadric collapse sometimes leaves a non-manifold edge or a sliver; other aggressiveness settings
 # and slightly different targets usually do not, so decimate tries these in turn
@@ -51,6 +51,24 @@ class Remeshing:
         return Mesh(np.einsum("vi,vij->vj", self.bary, tri), self.faces)
 
 
+def _check_target(name: str, template: Mesh, n_vertices: int) -> int:
+    n_vertices, V = int(n_vertices), len(template.verts)
+    if not 4 <= n_vertices < V:
+        raise InvalidOptionError(f"{name}: the target should be between 4 and {V - 1} vertices (the template has {V}), got {n_vertices}")
+    return n_vertices
+
+
+def _on_template(template: Mesh, centroids, points: np.ndarray, faces: np.ndarray) -> Remeshing:
+    """The coarse mesh (points, faces) as a :class:`Remeshing`: each point as a barycentric point of its nearest template face."""
+    import trimesh
+
+    face_index, on_surface = _closest_faces(template, centroids, np.asarray(points, dtype=np.float64))
+    corners = template.verts[template.faces[face_index]]
+    bary = trimesh.triangles.points_to_barycentric(corners, on_surface).clip(0, None)
+    bary /= bary.sum(axis=1, keepdims=True)
+    return Remeshing(np.asarray(faces, dtype=np.int64), face_index, bary, template.faces)
+
+
 def decimate(template: Mesh, n_vertices: int) -> Remeshing:
     """Remesh ``template`` to about ``n_vertices`` vertices (quadric edge collapse, within 10%, usually 2%).
 
@@ -58,13 +76,10 @@ def decimate(template: Mesh, n_vertices: int) -> Remeshing:
     the template); deterministic for a given template.
     """
     import fast_simplification
-    import trimesh
     from scipy.spatial import cKDTree
 
-    n_vertices = int(n_vertices)
+    n_vertices = _check_target("decimate", template, n_vertices)
     V = len(template.verts)
-    if not 4 <= n_vertices < V:
-        raise InvalidOptionError(f"decimate: the target should be between 4 and {V - 1} vertices (the template has {V}), got {n_vertices}")
     n_components = int(template.components().max()) + 1
     centroids = cKDTree(template.verts[template.faces].mean(axis=1))
     # collapse from the template, else in two stages through twice the target: both land on the template
@@ -89,11 +104,7 @@ def decimate(template: Mesh, n_vertices: int) -> Remeshing:
                 )
                 if len(f) == 0 or abs(len(v) - target) > max(2, 0.03 * target):
                     continue
-                face_index, on_surface = _closest_faces(template, centroids, np.asarray(v, dtype=np.float64))
-                corners = template.verts[template.faces[face_index]]
-                bary = trimesh.triangles.points_to_barycentric(corners, on_surface).clip(0, None)
-                bary /= bary.sum(axis=1, keepdims=True)
-                out = Remeshing(np.asarray(f, dtype=np.int64), face_index, bary, template.faces)
+                out = _on_template(template, centroids, v, f)
                 try:
                     mesh = out.apply(template.verts)
                 except InvalidShapeError:
@@ -103,7 +114,8 @@ def decimate(template: Mesh, n_vertices: int) -> Remeshing:
                     return out
     raise InvalidShapeError(
         f"decimate: could not remesh the {V}-vertex template to about {n_vertices} vertices without "
-        "non-manifold edges or degenerate faces; is the template itself a clean manifold mesh?"
+        "non-manifold edges or degenerate faces; is the template itself a clean manifold mesh? "
+        "(the remeshers 'hearshape-isotropic' and 'open3d-quadric' may still remesh it)"
     )
 
 
@@ -119,6 +131,280 @@ def _closest_faces(template: Mesh, centroids, points: np.ndarray, candidates: in
     best = ((near - points[:, None]) ** 2).sum(-1).argmin(axis=1)
     rows = np.arange(len(points))
     return cand[rows, best].astype(np.int64), near[rows, best]
+
+
+# -- hearshape's isotropic remesher: a second kind of training copy ----------------------------------
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The cross product of two 3-vectors (np.cross costs 20 times more on one pair)."""
+    return np.array([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]])
+
+
+#: the cosine of the dihedral angle (30 degrees) beyond which an edge is a crease that edits keep
+_FEATURE_COS = float(np.cos(np.radians(30)))
+
+
+class _Editable:
+    """A triangle mesh under local edits (split, collapse, flip): faces in a list with a live flag and,
+    for each vertex, the set of its live faces."""
+
+    def __init__(self, verts: np.ndarray, faces: np.ndarray):
+        self.p = [np.asarray(v, dtype=np.float64) for v in verts]
+        self.f = [list(map(int, t)) for t in faces]
+        self.live = [True] * len(self.f)
+        self.vf: list[set[int]] = [set() for _ in self.p]
+        for i, t in enumerate(self.f):
+            for v in t:
+                self.vf[v].add(i)
+        self.gone = [False] * len(self.p)
+
+    def edge_faces(self, a: int, b: int) -> list[int]:
+        return [i for i in self.vf[a] if b in self.f[i]]
+
+    def neighbours(self, a: int) -> set[int]:
+        return {v for i in self.vf[a] for v in self.f[i]} - {a}
+
+    def boundary_vertices(self) -> set[int]:
+        out = set()
+        for a in range(len(self.p)):
+            if self.gone[a]:
+                continue
+            for b in self.neighbours(a):
+                if len(self.edge_faces(a, b)) == 1:
+                    out.add(a)
+                    break
+        return out
+
+    def edges(self) -> list[tuple[int, int]]:
+        es = set()
+        for i, t in enumerate(self.f):
+            if self.live[i]:
+                for k in range(3):
+                    a, b = t[k], t[(k + 1) % 3]
+                    es.add((min(a, b), max(a, b)))
+        return sorted(es)
+
+    def normal(self, t) -> np.ndarray:
+        a, b, c = (self.p[v] for v in t)
+        return _cross(b - a, c - a)
+
+    def add_face(self, t: list[int]) -> None:
+        self.f.append(t)
+        self.live.append(True)
+        for v in t:
+            self.vf[v].add(len(self.f) - 1)
+
+    def kill_face(self, i: int) -> None:
+        self.live[i] = False
+        for v in self.f[i]:
+            self.vf[v].discard(i)
+
+    def split(self, a: int, b: int) -> None:
+        m = len(self.p)
+        self.p.append((self.p[a] + self.p[b]) / 2)
+        self.vf.append(set())
+        self.gone.append(False)
+        for i in self.edge_faces(a, b):
+            t = self.f[i]
+            k = next(k for k in range(3) if {t[k], t[(k + 1) % 3]} == {a, b})
+            u, v, w = t[k], t[(k + 1) % 3], t[(k + 2) % 3]
+            self.kill_face(i)
+            self.add_face([u, m, w])
+            self.add_face([m, v, w])
+
+    def collapse(self, a: int, b: int, at: np.ndarray, boundary: set[int], longest: float) -> bool:
+        """Merge ``a`` into ``b``, placed at ``at``, when that keeps the mesh manifold, every face facing
+        as before, and no edge longer than ``longest``."""
+        shared = self.edge_faces(a, b)
+        on_boundary = len(shared) == 1
+        if (a in boundary or b in boundary) and not on_boundary:
+            return False  # an interior edge between boundary vertices would pinch the surface
+        if len(self.neighbours(a) & self.neighbours(b)) != len(shared):
+            return False  # the link condition
+        moved = [i for i in self.vf[a] | self.vf[b] if i not in shared]
+        for i in moved:
+            t = [b if v == a else v for v in self.f[i]]
+            before = self.normal(self.f[i])
+            q = [at if v == b else self.p[v] for v in t]
+            after = _cross(q[1] - q[0], q[2] - q[0])
+            if np.dot(before, after) <= _FEATURE_COS * np.linalg.norm(before) * np.linalg.norm(after):
+                return False  # a face would turn over or cut across a fold
+            if max(np.linalg.norm(at - self.p[v]) for v in t if v != b) > longest:
+                return False
+        if len(self.neighbours(a) | self.neighbours(b)) <= 3:
+            return False
+        for i in shared:
+            self.kill_face(i)
+        for i in list(self.vf[a]):
+            t = [b if v == a else v for v in self.f[i]]
+            self.kill_face(i)
+            self.add_face(t)
+        self.p[b] = at
+        self.gone[a] = True
+        return True
+
+    def flip(self, a: int, b: int, boundary: set[int]) -> bool:
+        """Flip edge (a, b) when that brings the four vertices' valences nearer 6 (4 on the boundary)."""
+        shared = self.edge_faces(a, b)
+        if len(shared) != 2:
+            return False
+        t1, t2 = (self.f[i] for i in shared)
+        c = next(v for v in t1 if v not in (a, b))
+        d = next(v for v in t2 if v not in (a, b))
+        if d in self.neighbours(c):
+            return False
+        val = {v: len(self.neighbours(v)) for v in (a, b, c, d)}
+        target = {v: 4 if v in boundary else 6 for v in (a, b, c, d)}
+        dev = sum((val[v] - target[v]) ** 2 for v in val)
+        val[a] -= 1
+        val[b] -= 1
+        val[c] += 1
+        val[d] += 1
+        if sum((val[v] - target[v]) ** 2 for v in val) >= dev or min(val[a], val[b]) < 3:
+            return False
+        k = next(k for k in range(3) if t1[k] == a and t1[(k + 1) % 3] == b or t1[k] == b and t1[(k + 1) % 3] == a)
+        u, v = t1[k], t1[(k + 1) % 3]  # t1 runs u -> v -> c, t2 runs v -> u -> d
+        n1, n2 = [c, u, d], [d, v, c]
+        if np.dot(self.normal(t1), self.normal(t2)) <= _FEATURE_COS * np.linalg.norm(self.normal(t1)) * np.linalg.norm(self.normal(t2)):
+            return False  # a crease: flipping would cut across it
+        ref = self.normal(t1) + self.normal(t2)
+        if any(np.dot(self.normal(n), ref) <= 0 for n in (n1, n2)):
+            return False
+        for i in shared:
+            self.kill_face(i)
+        self.add_face(n1)
+        self.add_face(n2)
+        return True
+
+    def compact(self) -> Mesh:
+        keep = [i for i, g in enumerate(self.gone) if not g]
+        remap = np.full(len(self.p), -1, dtype=np.int64)
+        remap[keep] = np.arange(len(keep))
+        faces = np.array([self.f[i] for i in range(len(self.f)) if self.live[i]], dtype=np.int64)
+        return Mesh(np.array([self.p[i] for i in keep]), remap[faces])
+
+
+def _project(template: Mesh, centroids, boundary_segments, tree_b, points: np.ndarray, on_boundary: np.ndarray) -> np.ndarray:
+    """Points back onto the template: its surface, and for boundary vertices its boundary polyline."""
+    out = _closest_faces(template, centroids, points)[1]
+    if on_boundary.any():
+        q = points[on_boundary]
+        k = min(8, len(boundary_segments))
+        _, cand = tree_b.query(q, k=k)
+        cand = cand.reshape(len(q), k)
+        s0, s1 = boundary_segments[cand, 0], boundary_segments[cand, 1]  # (n, k, 3)
+        d = s1 - s0
+        t = (((q[:, None] - s0) * d).sum(-1) / (d * d).sum(-1).clip(1e-300)).clip(0, 1)
+        near = s0 + t[..., None] * d
+        best = ((near - q[:, None]) ** 2).sum(-1).argmin(axis=1)
+        out[on_boundary] = near[np.arange(len(q)), best]
+    return out
+
+
+def _isotropic_pass(m: _Editable, length: float, project, rounds: int) -> None:
+    """Botsch and Kobbelt's loop: split edges over 4/3 of the target length, collapse those under 4/5,
+    flip towards valence 6, relax each vertex in its tangent plane, project back onto the surface."""
+    hi, lo = 4 / 3 * length, 4 / 5 * length
+    for _ in range(rounds):
+        for a, b in m.edges():
+            if np.linalg.norm(m.p[a] - m.p[b]) > hi:
+                m.split(a, b)
+        boundary = m.boundary_vertices()
+        for a, b in m.edges():
+            if m.gone[a] or m.gone[b] or not m.edge_faces(a, b):
+                continue
+            if np.linalg.norm(m.p[a] - m.p[b]) < lo:
+                if a in boundary and b not in boundary:
+                    a, b = b, a
+                at = m.p[b] if (b in boundary) != (a in boundary) else (m.p[a] + m.p[b]) / 2
+                m.collapse(a, b, at, boundary, hi)
+        boundary = m.boundary_vertices()
+        for a, b in m.edges():
+            if not (m.gone[a] or m.gone[b]):
+                m.flip(a, b, boundary)
+        alive = [v for v in range(len(m.p)) if not m.gone[v]]
+        P = np.array([m.p[v] for v in alive])
+        index = {v: i for i, v in enumerate(alive)}
+        faces = np.array([[index[v] for v in m.f[j]] for j in range(len(m.f)) if m.live[j]])
+
+        def normals_of(X):
+            return np.cross(X[faces[:, 1]] - X[faces[:, 0]], X[faces[:, 2]] - X[faces[:, 0]])
+
+        normals = np.zeros_like(P)
+        for k in range(3):
+            np.add.at(normals, faces[:, k], normals_of(P))
+        target = P.copy()
+        for i, v in enumerate(alive):
+            nbrs = m.neighbours(v)
+            if v in boundary:
+                ring = [u for u in nbrs if u in boundary and len(m.edge_faces(u, v)) == 1]
+                if len(ring) == 2:
+                    target[i] = (m.p[ring[0]] + m.p[ring[1]]) / 2
+            elif nbrs:
+                target[i] = np.mean([m.p[u] for u in nbrs], axis=0)
+        n = normals / np.linalg.norm(normals, axis=1, keepdims=True).clip(1e-300)
+        step = target - P
+        on_b = np.array([v in boundary for v in alive])
+        step[~on_b] -= (step[~on_b] * n[~on_b]).sum(1, keepdims=True) * n[~on_b]
+        new = project(P + 0.5 * step, on_b)
+        # undo the move of every vertex of a face that it would turn over
+        bad = (normals_of(P) * normals_of(new)).sum(1) <= 0
+        new[np.unique(faces[bad])] = P[np.unique(faces[bad])]
+        for i, v in enumerate(alive):
+            m.p[v] = new[i]
+
+
+def isotropic(template: Mesh, n_vertices: int, rounds: int = 8) -> Remeshing:
+    """Remesh ``template`` to about ``n_vertices`` vertices of even spacing (isotropic remeshing).
+
+    Starting from :func:`decimate`'s mesh (or, where it finds none, a finer one or the template itself), Botsch and Kobbelt's loop (split, collapse, flip towards
+    valence 6, tangential relaxation, projection onto the template surface and its boundary) evens
+    out the edges at the length that ``n_vertices`` equilateral triangles would have; the vertices
+    are kept as barycentric points of template faces, so :meth:`Remeshing.apply` carries the
+    connectivity to every shape of a collection. Where quadric collapse keeps vertices where the
+    surface bends, this one spreads them evenly: two kinds of coarse copy for training.
+    """
+    from scipy.spatial import cKDTree
+
+    n_vertices = _check_target("isotropic", template, n_vertices)
+    V = len(template.verts)
+    n_components = int(template.components().max()) + 1
+    centroids = cKDTree(template.verts[template.faces].mean(axis=1))
+    b = template.boundary_edges()
+    segments = template.verts[b]  # (B, 2, 3)
+    tree_b = cKDTree(segments.mean(axis=1)) if len(b) else None
+
+    def project(points, on_boundary):
+        return _project(template, centroids, segments, tree_b, points, on_boundary & (tree_b is not None))
+
+    start = template  # when quadric collapse finds no clean mesh, the loop's own collapses start from the template
+    for n_start in (n_vertices, 2 * n_vertices, 4 * n_vertices):
+        if n_start < V:
+            try:
+                start = decimate(template, n_start).apply(template.verts)
+                break
+            except InvalidShapeError:
+                continue
+    length = float(np.sqrt(2 * template.area / (np.sqrt(3) * n_vertices)))
+    best = None
+    for _ in range(4):  # the length that gives about n_vertices
+        m = _Editable(start.verts, start.faces)
+        _isotropic_pass(m, length, project, rounds)
+        mesh = m.compact()
+        if best is None or abs(len(mesh.verts) - n_vertices) < abs(len(best.verts) - n_vertices):
+            best = mesh
+        if abs(len(mesh.verts) - n_vertices) <= 0.03 * n_vertices:
+            break
+        length *= np.sqrt(len(mesh.verts) / n_vertices)
+    out = _on_template(template, centroids, best.verts, best.faces)
+    mesh = out.apply(template.verts)
+    problems = [p for p in mesh_problems(mesh) if "connected components" not in p]
+    if problems or int(mesh.components().max()) + 1 > n_components or abs(len(mesh.verts) - n_vertices) > 0.1 * n_vertices:
+        raise InvalidShapeError(
+            f"isotropic: could not remesh the {V}-vertex template to about {n_vertices} even vertices "
+            f"({problems[0] if problems else f'{len(mesh.verts)} vertices'}); is the template a clean manifold mesh?"
+        )
+    return out
 
 
 # -- remeshers of other libraries: test copies that no part of training makes ------------------------
@@ -292,18 +578,28 @@ def hearshape_decimate(mesh: Mesh, n_vertices: int) -> Mesh:
     return decimate(mesh, n_vertices).apply(mesh.verts)
 
 
+def hearshape_isotropic(mesh: Mesh, n_vertices: int) -> Mesh:
+    """:func:`isotropic` applied to ``mesh`` itself."""
+    return isotropic(mesh, n_vertices).apply(mesh.verts)
+
+
+#: hearshape's own remeshers, which training copies may come from: each gives a :class:`Remeshing`
+#: of a template, carried to every shape of a collection
+IN_HOUSE = {"hearshape": decimate, "hearshape-isotropic": isotropic}
+
+
 def remesh_family(meshes: list[Mesh], n_vertices: int, method: str, template: Mesh | None = None) -> list[Mesh]:
     """Every mesh of a family remeshed to about ``n_vertices`` by ``method``.
 
     The size parameter is searched once, on ``template`` (default: the first mesh), and applied to
     every mesh; a mesh whose output misses the target by more than 10% is searched on its own.
-    ``"hearshape"`` gives every mesh the template's coarse connectivity (:func:`decimate`), which
-    needs the meshes in one connectivity.
+    hearshape's own remeshers (:data:`IN_HOUSE`) give every mesh the template's coarse connectivity,
+    which needs the meshes in one connectivity.
     """
     _check_method(method)
     template = meshes[0] if template is None else template
-    if method == "hearshape":
-        r = decimate(template, n_vertices)
+    if method in IN_HOUSE:
+        r = IN_HOUSE[method](template, n_vertices)
         return [r.apply(m.verts) for m in meshes]
     remesher = REMESHERS[method]
     _, param = remesher.fit(template, n_vertices)
@@ -351,6 +647,7 @@ def surface_gap(coarse: Mesh, full: Mesh, n_samples: int = 4000, seed: int = 0) 
 
 REMESHERS = {
     "hearshape": hearshape_decimate,
+    "hearshape-isotropic": hearshape_isotropic,
     "open3d-quadric": open3d_quadric,
     "open3d-clustering": open3d_clustering,
 }
@@ -368,8 +665,9 @@ UNSEEN = ("open3d-quadric", "open3d-clustering")
 def remesh(mesh: Mesh, n_vertices: int, method: str = "hearshape") -> Mesh:
     """``mesh`` remeshed to about ``n_vertices`` vertices by ``method``, a name of :data:`REMESHERS`.
 
-    ``"hearshape"`` is :func:`decimate` (quadric edge collapse, new vertices put back on the surface),
-    the remesher that datasets make their training copies with; ``"open3d-quadric"`` and
+    ``"hearshape"`` is :func:`decimate` (quadric edge collapse, new vertices put back on the surface)
+    and ``"hearshape-isotropic"`` is :func:`isotropic` (even edges), the two remeshers that datasets
+    make their training copies with; ``"open3d-quadric"`` and
     ``"open3d-clustering"`` are open3d's two simplifiers, which no part of training uses (the unseen
     remeshers of :func:`hearshape.evaluate.evaluate`). The output is cleaned into a FEM domain
     (manifold, no degenerate faces, one connected piece when the input has one).
