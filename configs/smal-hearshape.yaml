@@ -30,9 +30,11 @@ data:
     k: 30
     batch_size: 16
     # hearshape's recipe (the data module's defaults, written out): pi reads, half the time, the
-    # spectrum of a remeshed, jittered copy of the shape with multiplicative noise on it
+    # spectrum of a remeshed, jittered copy of the shape with multiplicative noise on it; the
+    # copies' connectivities come in turn from quadric collapse and from isotropic remeshing
     alt_fraction: 0.5
     n_train_remeshes: 24
+    train_remeshers: [hearshape, hearshape-isotropic]
     remesh_jitter: 0.3
     spectrum_noise: 0.05
     align: rigid

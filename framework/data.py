@@ -136,6 +136,29 @@ def random_rotation(rng: np.random.Generator, mode: str) -> np.ndarray:
     return q if np.linalg.det(q) > 0 else -q
 
 
+def _train_remeshing(template: Mesh, kind: str, n_vertices: int):
+    """One connectivity of the training copies by ``kind`` (a name of :data:`hearshape.remesh.IN_HOUSE`);
+    where that kind cannot remesh this template at this size, hearshape's other remesher, with a warning."""
+    import warnings
+
+    from hearshape.remesh import IN_HOUSE
+
+    try:
+        return IN_HOUSE[kind](template, n_vertices)
+    except InvalidShapeError as e:
+        error = e
+    for other, remesher in IN_HOUSE.items():
+        if other == kind:
+            continue
+        try:
+            out = remesher(template, n_vertices)
+        except InvalidShapeError:
+            continue
+        warnings.warn(f"training copies: {error}; this connectivity comes from the {other!r} remesher instead", stacklevel=3)
+        return out
+    raise error
+
+
 def _jitter(mesh: Mesh, amount: float, rng: np.random.Generator) -> Mesh:
     """``mesh`` with each vertex moved in a random direction by up to ``amount`` times the mean edge length;
     the unmoved mesh when a move would leave a face degenerate."""
@@ -207,6 +230,11 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         ``n_train_remeshes`` connectivities of 200 to 1000 vertices, drawn at random
     n_train_remeshes
         coarse connectivities the training copies are spread over
+    train_remeshers
+        hearshape's own remeshers (names of :data:`hearshape.remesh.IN_HOUSE`) that make those
+        connectivities, taken in turn: ``"hearshape"`` (quadric collapse, vertices where the surface
+        bends) and ``"hearshape-isotropic"`` (even edges); copies of several kinds teach pi less of
+        one remesher's bias
     remesh_max
         the training copies' vertex counts are drawn log-uniformly from 200 to this (at most
         the template's count less one)
@@ -254,6 +282,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         alt_fraction: float = 0.5,
         remesh: bool = True,
         n_train_remeshes: int = 24,
+        train_remeshers: tuple[str, ...] | list[str] = ("hearshape", "hearshape-isotropic"),
         remesh_max: int = 1000,
         remesh_jitter: float = 0.3,
         spectrum_noise: float = 0.05,
@@ -280,12 +309,15 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self.remesh_max = int(remesh_max)
         if self.remesh_jitter < 0 or self.spectrum_noise < 0:
             raise InvalidOptionError(f"remesh_jitter and spectrum_noise should be at least 0, got {remesh_jitter} and {spectrum_noise}")
-        from hearshape.remesh import REMESHERS
+        from hearshape.remesh import IN_HOUSE, REMESHERS
 
+        self.train_remeshers = tuple(train_remeshers)
+        if not self.train_remeshers or any(r not in IN_HOUSE for r in self.train_remeshers):
+            raise InvalidOptionError(f"train_remeshers should name one or more of {sorted(IN_HOUSE)}, got {list(self.train_remeshers)}")
         self.test_remeshers = tuple(test_remeshers)
-        unknown = [r for r in self.test_remeshers if r not in REMESHERS or r == "hearshape"]
+        unknown = [r for r in self.test_remeshers if r not in REMESHERS or r in IN_HOUSE]
         if unknown:
-            raise InvalidOptionError(f"test_remeshers should name remeshers of {sorted(set(REMESHERS) - {'hearshape'})}, got {unknown}")
+            raise InvalidOptionError(f"test_remeshers should name remeshers of other libraries, {sorted(set(REMESHERS) - set(IN_HOUSE))}, got {unknown}")
         from hearshape.align import ALIGN
 
         if align not in ALIGN:
@@ -383,7 +415,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             rng = np.random.default_rng(self.seed + 2)
             # log-uniform targets, off the test resolutions' exact counts
             targets = np.exp(rng.uniform(np.log(200), np.log(hi), self.n_train_remeshes)).astype(int)
-            remeshings = [decimate(template, int(n)) for n in targets]
+            kinds = [self.train_remeshers[j % len(self.train_remeshers)] for j in range(len(targets))]
+            remeshings = [_train_remeshing(template, kind, int(n)) for kind, n in zip(kinds, targets)]
             which = rng.integers(0, len(remeshings), len(c.train))
             c.train_alt = [remeshings[j].apply(v) for j, v in zip(which, c.train)]
             if self.remesh_jitter > 0:

@@ -8,7 +8,7 @@ from scipy import sparse
 
 import hearshape
 from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError
-from hearshape.remesh import REMESHERS, UNSEEN, decimate, remesh, remesh_family, surface_gap
+from hearshape.remesh import IN_HOUSE, REMESHERS, UNSEEN, decimate, isotropic, remesh, remesh_family, surface_gap
 from hearshape.shapes import Mesh, mesh_problems
 from hearshape.testing import icosphere
 
@@ -42,6 +42,52 @@ def test_decimate_the_coma_face_to_the_papers_resolutions():
         assert abs(len(coarse.verts) - n) <= 0.1 * n and not mesh_problems(coarse)
 
 
+def _edge_spread(mesh: Mesh) -> float:
+    e = mesh.verts[mesh.edges()[0]]
+    lengths = np.linalg.norm(e[:, 0] - e[:, 1], axis=1)
+    return float(lengths.std() / lengths.mean())
+
+
+def test_isotropic_evens_the_edges_on_the_template_surface_and_keeps_its_boundary():
+    sphere = icosphere(4)  # 2562 vertices
+    bumpy = Mesh(sphere.verts * (1 + 0.3 * np.maximum(sphere.verts[:, 2:], 0) ** 4), sphere.faces)
+    r = isotropic(bumpy, 400)
+    coarse = r.apply(bumpy.verts)
+    assert abs(r.n_vertices - 400) <= 40 and not mesh_problems(coarse)
+    # decimation keeps vertices where the bump bends; the isotropic remesh spreads them evenly
+    assert _edge_spread(coarse) < 0.5 * _edge_spread(decimate(bumpy, 400).apply(bumpy.verts))
+    gap = surface_gap(coarse, bumpy)
+    assert gap["distance"] < 0.01 and gap["boundary_ratio"] == 1.0
+    # a surface with a boundary keeps it: a curved square patch
+    n = 40
+    x, y = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
+    idx = np.arange(n * n).reshape(n, n)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    patch = Mesh(np.stack([x.ravel(), y.ravel(), 0.15 * (np.sin(3 * x) * np.cos(2 * y)).ravel()], axis=1),
+                 np.concatenate([np.stack([a, b, d], axis=1), np.stack([a, d, c], axis=1)]))
+    cut = isotropic(patch, 300).apply(patch.verts)
+    gap = surface_gap(cut, patch)
+    assert not mesh_problems(cut) and abs(gap["boundary_ratio"] - 1) < 0.05 and abs(gap["area_ratio"] - 1) < 0.02
+    assert _edge_spread(cut) < 0.25
+    # the connectivity follows any shape of the collection, like decimate's
+    assert np.allclose(r.apply(bumpy.verts * [2, 1, 1]).verts, coarse.verts * [2, 1, 1])
+    with pytest.raises(InvalidOptionError, match="between 4 and 2561"):
+        isotropic(bumpy, 3000)
+
+
+def test_isotropic_starts_from_the_template_where_the_decimation_finds_no_clean_mesh(monkeypatch):
+    # fast_simplification can leave non-manifold edges at some targets (lion-00.off at 500 vertices)
+    sphere = icosphere(3)  # 642 vertices
+
+    def refuse(template, n):
+        raise InvalidShapeError("decimate: no clean mesh")
+
+    monkeypatch.setattr(hearshape.remesh, "decimate", refuse)
+    coarse = isotropic(sphere, 200).apply(sphere.verts)
+    assert abs(len(coarse.verts) - 200) <= 20 and not mesh_problems(coarse) and _edge_spread(coarse) < 0.25
+    assert surface_gap(coarse, sphere)["distance"] < 0.01
+
+
 @pytest.mark.parametrize("method", UNSEEN)
 def test_other_libraries_remeshers_give_clean_meshes_that_converge_to_the_surface(method):
     sphere = icosphere(4)  # 2562 vertices
@@ -61,13 +107,13 @@ def test_other_libraries_remeshers_give_clean_meshes_that_converge_to_the_surfac
 def test_remesh_refuses_an_unknown_method_and_names_the_known_ones():
     with pytest.raises(InvalidOptionError, match="open3d-quadric"):
         remesh(icosphere(2), 50, "isotropic")
-    assert set(UNSEEN) < set(REMESHERS) and "hearshape" not in UNSEEN
+    assert set(UNSEEN) < set(REMESHERS) and not set(IN_HOUSE) & set(UNSEEN)
 
 
 def test_remesh_family_searches_once_and_fits_every_shape():
     sphere = icosphere(3)
     family = [Mesh(sphere.verts * [1 + 0.1 * i, 1, 1 - 0.05 * i], sphere.faces) for i in range(4)]
-    for method in ("open3d-quadric", "open3d-clustering", "hearshape"):
+    for method in ("open3d-quadric", "open3d-clustering", "hearshape", "hearshape-isotropic"):
         out = remesh_family(family, 200, method)
         assert len(out) == 4 and all(abs(len(m.verts) - 200) <= 20 and not mesh_problems(m) for m in out)
         # each copy is the remesh of its own shape: it spans that shape's extent
@@ -120,6 +166,43 @@ def test_template_datasets_get_remeshed_copies_below_their_vertex_count(tmp_path
     assert len(c.train_alt) == 6 and all(200 <= len(m.verts) < 642 for m in c.train_alt)
     off = SyntheticShapes(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, remesh=False, **SMALL)
     assert not off.collection.test_remeshed and not off.collection.train_alt
+
+
+def test_training_copies_come_from_each_named_kind_of_remesher_in_turn(tmp_path, monkeypatch):
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    hearshape.save(tmp_path / "t.ply", icosphere(3))
+    kw = dict(template=str(tmp_path / "t.ply"), n_train=12, n_test=2, n_train_remeshes=4, remesh_jitter=0.0,
+              test_remeshers=[], **SMALL)
+    one = SyntheticShapes(train_remeshers=["hearshape"], **kw).collection.train_alt
+    two = SyntheticShapes(train_remeshers=["hearshape", "hearshape-isotropic"], **kw).collection.train_alt
+    # the same targets; half of the connectivities are now even-edged
+    spread_one = sorted({round(_edge_spread(m), 6) for m in one})
+    spread_two = sorted({round(_edge_spread(m), 6) for m in two})
+    assert len(spread_two) >= 2 and spread_two[0] < 0.6 * spread_one[0]
+    assert all(not mesh_problems(m) for m in two)
+    # where one of hearshape's remeshers cannot remesh a template, its connectivities come from the other, with a warning
+    def refuse(template, n):
+        raise InvalidShapeError("cannot")
+
+    for refused, other in (("hearshape-isotropic", "hearshape"), ("hearshape", "hearshape-isotropic")):
+        with monkeypatch.context() as m:
+            m.setitem(hearshape.remesh.IN_HOUSE, refused, refuse)
+            with pytest.warns(UserWarning, match=f"cannot; this connectivity comes from the '{other}' remesher instead"):
+                fallback = SyntheticShapes(train_remeshers=["hearshape", "hearshape-isotropic"], **kw).collection.train_alt
+        spread = sorted({round(_edge_spread(m), 6) for m in fallback})
+        if other == "hearshape":  # the same decimations as the one-kind copies
+            assert spread == spread_one
+        else:  # every connectivity even-edged
+            assert len(spread) >= 2 and spread[-1] < 0.6 * spread_one[0]
+    monkeypatch.setitem(hearshape.remesh.IN_HOUSE, "hearshape", refuse)
+    monkeypatch.setitem(hearshape.remesh.IN_HOUSE, "hearshape-isotropic", refuse)
+    with pytest.raises(InvalidShapeError, match="cannot"):
+        SyntheticShapes(train_remeshers=["hearshape"], **kw).collection
+    with pytest.raises(InvalidOptionError, match="train_remeshers should name one or more of"):
+        SyntheticShapes(train_remeshers=["open3d-quadric"], **kw)
+    with pytest.raises(InvalidOptionError, match="remeshers of other libraries"):
+        SyntheticShapes(**{**kw, "test_remeshers": ["hearshape-isotropic"]})
 
 
 def test_synthetic_template_units(tmp_path):

@@ -316,4 +316,5 @@ def test_the_papers_configs_are_exactly_the_papers_recipe_and_hearshapes_have_th
             assert all(data.get(k) == v for k, v in PAPER_RECIPE.items()), (config.name, data)
         if config.stem.endswith("-hearshape"):
             assert data["spectrum_noise"] > 0 and data["n_train_remeshes"] > 0, config.name
+            assert set(data["train_remeshers"]) == {"hearshape", "hearshape-isotropic"}, config.name  # copies of two kinds
     assert {c.stem for c in CONFIGS} >= {"coma-dense", "coma-hearshape", "smal-dense", "smal-hearshape"}
