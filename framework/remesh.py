@@ -412,9 +412,11 @@ def isotropic(template: Mesh, n_vertices: int, rounds: int = 8) -> Remeshing:
 def _clean(o3d_mesh, name: str, n_components: int) -> Mesh:
     """open3d's output as a FEM domain: no degenerate or repeated faces, and no non-manifold edges.
 
-    Faces at non-manifold edges are removed (open3d keeps the larger ones), and each hole that this
-    removal opens is closed again by a fan around its centroid, so the repair changes no boundary of
-    the surface; one connected piece is kept when the input has one.
+    Vertex clustering folds thin parts into sheets that meet along edges of three or more faces, and
+    into fins (two faces on the same three vertices, back to back). Fins are removed, then the faces
+    at non-manifold edges (open3d keeps the larger ones), and every hole that these removals open is
+    closed again (:func:`_close_opened_holes`), so the repair changes no boundary of open3d's output;
+    one connected piece is kept when the input has one.
     """
     from hearshape.shapes import largest_component, repair
 
@@ -422,13 +424,17 @@ def _clean(o3d_mesh, name: str, n_components: int) -> Mesh:
     m.remove_degenerate_triangles()
     m.remove_duplicated_triangles()
     m.remove_unreferenced_vertices()
-    before = Mesh(np.asarray(m.vertices, dtype=np.float64), np.asarray(m.triangles, dtype=np.int64)) if len(m.triangles) else None
+    if len(m.triangles) == 0:
+        raise InvalidShapeError(f"{name}: the remesher left no faces")
+    before = Mesh(np.asarray(m.vertices, dtype=np.float64), np.asarray(m.triangles, dtype=np.int64))
+    _, inverse, counts = np.unique(np.sort(before.faces, axis=1), axis=0, return_inverse=True, return_counts=True)
+    m.remove_triangles_by_mask(counts[inverse.ravel()] > 1)  # fins: both faces of each back-to-back pair
     m.remove_non_manifold_edges()
     v, f = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.triangles, dtype=np.int64)
-    if len(f) == 0 or before is None:
-        raise InvalidShapeError(f"{name}: the remesher left no faces")
     if len(f) < len(before.faces):
         v, f = _close_opened_holes(v, f, before)
+    if len(f) == 0:
+        raise InvalidShapeError(f"{name}: the remesher left no faces")
     out = repair(Mesh(v, f))
     if n_components == 1 and int(out.components().max()) > 0:
         out = largest_component(out)[0]
@@ -438,53 +444,124 @@ def _clean(o3d_mesh, name: str, n_components: int) -> Mesh:
     return out
 
 
-def _boundary_loops(faces: np.ndarray) -> list[list[int]]:
-    """The boundary loops of a triangle mesh, each as its vertices in order: walks of half-edges whose
-    reverse no face has (so, unlike :meth:`Mesh.boundary_edges`, a side that two faces traverse the
-    same way counts, as vertex clustering's flipped faces leave them); a vertex where two loops touch
-    ends the walk."""
-    half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    key = {tuple(e) for e in half.tolist()}
-    nxt: dict[int, int] = {}
-    for a, b in half.tolist():
-        if (b, a) not in key:
-            nxt[a] = b
-    loops, seen = [], set()
-    for start in nxt:
-        if start in seen:
+def _free_edges(faces: np.ndarray) -> np.ndarray:
+    """The edges (sorted vertex pairs) that exactly one face has."""
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    edges, counts = np.unique(e, axis=0, return_counts=True)
+    return edges[counts == 1]
+
+
+def _holes(cycle: list[int], old: set, lost: dict[int, set[int]]) -> list[list[int]]:
+    """The holes to fill in a simple cycle of free edges: none when it is all the surface's own
+    boundary (``old``); the cycle itself when it has none of it; else, for each run of new edges from
+    p to q, the run closed by the boundary edges that the removals took away between q and p
+    (``lost``, searched breadth first), so that filling the hole gives the boundary back."""
+    ring = list(zip(cycle, cycle[1:] + cycle[:1]))
+    is_old = [(min(a, b), max(a, b)) in old for a, b in ring]
+    if all(is_old):
+        return []
+    if not any(is_old):
+        return [cycle]
+    k = is_old.index(True)
+    ring, is_old = ring[k:] + ring[:k], is_old[k:] + is_old[:k]  # start on an old edge
+    holes, run = [], []
+    for (a, b), o in zip(ring + ring[:1], is_old + is_old[:1]):
+        if not o:
+            run.append((a, b))
             continue
-        loop, u = [], start
-        while u not in seen and u in nxt:
-            seen.add(u)
-            loop.append(u)
-            u = nxt[u]
-        if u == start and len(loop) >= 3:
-            loops.append(loop)
-    return loops
+        if run:
+            p, q = run[0][0], run[-1][1]
+            back = _shortest_path(lost, q, p)
+            if back is not None and len(run) + len(back) - 1 >= 3:
+                holes.append([edge[0] for edge in run] + back[:-1])
+            run = []
+    return holes
+
+
+def _shortest_path(graph: dict[int, set[int]], source: int, target: int, limit: int = 64) -> list[int] | None:
+    """The vertices from ``source`` to ``target`` (both included) along ``graph``'s edges, fewest edges first."""
+    if source == target:
+        return None
+    parent, frontier = {source: None}, [source]
+    for _ in range(limit):
+        nxt = []
+        for u in frontier:
+            for w in graph.get(u, ()):
+                if w not in parent:
+                    parent[w] = u
+                    if w == target:
+                        path = [w]
+                        while parent[path[-1]] is not None:
+                            path.append(parent[path[-1]])
+                        return path[::-1]
+                    nxt.append(w)
+        if not nxt:
+            return None
+        frontier = nxt
+    return None
 
 
 def _close_opened_holes(v: np.ndarray, f: np.ndarray, before: Mesh) -> tuple[np.ndarray, np.ndarray]:
-    """Fill the boundary loops of (v, f) that no boundary of ``before`` runs along (the holes that
-    removing faces opened): one new vertex at each loop's centroid, a fan of faces to it."""
-    old_boundary = {tuple(sorted(e)) for e in before.boundary_edges().tolist()}
-    uses = {}
-    for a, b in np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]).tolist():
-        e = (min(a, b), max(a, b))
-        uses[e] = uses.get(e, 0) + 1
-    verts, faces = [v], [f]
-    n = len(v)
-    for loop in _boundary_loops(f):
-        ring = list(zip(loop, loop[1:] + loop[:1]))
-        keys = [(min(a, b), max(a, b)) for a, b in ring]
-        # a loop along an old boundary is the surface's own; one whose edges are not all free is pinched
-        if any(e in old_boundary for e in keys) or any(uses.get(e, 0) != 1 for e in keys) or len(set(loop)) < len(loop):
-            continue
-        for e in keys:
-            uses[e] += 1
-        verts.append(v[loop].mean(axis=0, keepdims=True))
-        faces.append(np.array([[b, a, n] for a, b in ring], dtype=np.int64))  # reversed: the fan continues the surface's orientation
-        n += 1
-    return np.concatenate(verts), np.concatenate(faces)
+    """Close the holes of (v, f) that no boundary of ``before`` runs along (those that removing faces opened).
+
+    Faces left with no neighbour are dropped first. The free edges then form closed walks (every
+    vertex has an even number of them), which may pass a vertex more than once where the removal
+    pinched the surface; each walk is cut into simple cycles at its repeated vertices, and each cycle
+    is filled: a triangle for three edges, else a fan around a new vertex at its centroid. Each new
+    face runs against its neighbour across the rim, as the surface's orientation goes.
+    """
+    free = {tuple(e) for e in _free_edges(f).tolist()}
+    alone = np.array([all((min(a, b), max(a, b)) in free for a, b in ((x, y), (y, z), (z, x))) for x, y, z in f.tolist()], dtype=bool)
+    f = f[~alone]
+    old = {tuple(e) for e in _free_edges(before.faces).tolist()}
+    direction = {(min(a, b), max(a, b)): (a, b) for a, b in np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]).tolist()}
+    adjacent: dict[int, set[int]] = {}
+    for a, b in _free_edges(f).tolist():
+        adjacent.setdefault(a, set()).add(b)
+        adjacent.setdefault(b, set()).add(a)
+
+    # the surface's own boundary edges that the removals took away, to give them back
+    lost: dict[int, set[int]] = {}
+    for a, b in old - set(direction):
+        lost.setdefault(a, set()).add(b)
+        lost.setdefault(b, set()).add(a)
+
+    def against(a: int, b: int, c: int) -> list[int]:
+        if (min(a, b), max(a, b)) not in direction:  # a given-back boundary edge: follow the fan's order
+            return [a, b, c]
+        x, y = direction[(min(a, b), max(a, b))]
+        return [y, x, c]
+
+    verts, new_faces, n = [v], [], len(v)
+    for start in sorted(adjacent):
+        path, at = [start], {start: 0}
+        while path:
+            u = path[-1]
+            if not adjacent[u]:  # this walk is done (or, with an odd count, ends here unfilled)
+                at.pop(path.pop(), None)
+                continue
+            w = min(adjacent[u])
+            adjacent[u].discard(w)
+            adjacent[w].discard(u)
+            if w not in at:
+                at[w] = len(path)
+                path.append(w)
+                continue
+            cycle = path[at[w]:]  # back at a vertex of the walk: a simple cycle
+            for x in cycle[1:]:
+                del at[x]
+            del path[at[w] + 1:]
+            for hole in _holes(cycle, old, lost):
+                ring = list(zip(hole, hole[1:] + hole[:1]))
+                if len(hole) == 3:
+                    new_faces.append(against(*hole))
+                else:
+                    verts.append(v[hole].mean(axis=0, keepdims=True))
+                    new_faces.extend(against(a, b, n) for a, b in ring)
+                    n += 1
+    if new_faces:
+        f = np.concatenate([f, np.asarray(new_faces, dtype=np.int64)])
+    return np.concatenate(verts), f
 
 
 def _search(make, n_vertices: int, lo: float, hi: float, increasing: bool, name: str, steps: int = 24):

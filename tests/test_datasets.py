@@ -104,6 +104,50 @@ def test_other_libraries_remeshers_give_clean_meshes_that_converge_to_the_surfac
         remesh(sphere, 3000, method)
 
 
+def test_the_clustering_repair_closes_every_hole_it_opens():
+    # vertex clustering folds a body's thin parts (fingers, toes) into non-manifold sheets; removing
+    # those faces pinches holes that must be closed again, or the unseen copies are another surface
+    body = hearshape.load(data_file("faust/tr_reg_000.off"))
+    for n in (1000, 500, 200):
+        coarse = remesh(body, n, "open3d-clustering")
+        assert not mesh_problems(coarse) and len(coarse.boundary_edges()) == 0, n
+    # the face keeps about its own boundary (open3d's output has 1.01x of it at 1000 vertices)
+    face = hearshape.load(data_file("coma/flame_template.obj"))
+    assert abs(surface_gap(remesh(face, 1000, "open3d-clustering"), face)["boundary_ratio"] - 1) < 0.1
+
+
+def test_closing_holes_that_meet_at_a_vertex():
+    from hearshape.remesh import _close_opened_holes
+
+    sphere = icosphere(3)
+    f = sphere.faces
+    # two faces that share only vertex 0, and the face beside one of them: two holes pinched at vertex 0
+    at0 = np.flatnonzero((f == 0).any(axis=1))
+    first = f[at0[0]]
+    apart = next(i for i in at0[1:] if len(set(f[i]) & set(first)) == 1)
+    beside = next(i for i in range(len(f)) if i not in at0 and len(set(f[i]) & set(f[apart])) == 2)
+    keep = np.ones(len(f), dtype=bool)
+    keep[[at0[0], apart, beside]] = False
+    v, closed = _close_opened_holes(sphere.verts, f[keep], sphere)
+    mesh = Mesh(v, closed)
+    assert len(Mesh(sphere.verts, f[keep]).boundary_edges()) == 7
+    assert not mesh_problems(mesh) and len(mesh.boundary_edges()) == 0
+    assert len(v) == len(sphere.verts) + 1  # a triangle for the 3-edge hole, a fan for the 4-edge one
+    # a hole that opens onto the surface's own boundary is closed back to that boundary
+    cap = Mesh(sphere.verts, np.delete(f, at0, axis=0))  # the sphere with a hole around vertex 0
+    rim = {tuple(e) for e in np.sort(cap.boundary_edges(), axis=1).tolist()}
+
+    def rim_points(m: Mesh) -> set:
+        return {frozenset(map(tuple, m.verts[e].round(9).tolist())) for e in m.boundary_edges()}
+
+    on_rim = next(i for i, t in enumerate(cap.faces.tolist())
+                  if any(tuple(sorted(e)) in rim for e in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))))
+    v, closed = _close_opened_holes(cap.verts, np.delete(cap.faces, on_rim, axis=0), cap)
+    again = hearshape.repair(Mesh(v, closed))  # vertex 0 has no face left
+    assert not mesh_problems(again)
+    assert len(rim) == 5 and rim_points(again) == rim_points(cap)
+
+
 def test_remesh_refuses_an_unknown_method_and_names_the_known_ones():
     with pytest.raises(InvalidOptionError, match="open3d-quadric"):
         remesh(icosphere(2), 50, "isotropic")
