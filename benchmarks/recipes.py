@@ -1,7 +1,7 @@
 """Training recipes against unseen remeshers on the CoMA-like face: the table "What was tried for
 unseen remeshers" of docs/benchmarks.md (printed, not written there).
 
-    python benchmarks/recipes.py [--steps 6000] [--recipes earlier jitter noise hearshape resolution] [--threads 1]
+    python benchmarks/recipes.py [--steps 6000] [--recipes earlier jitter noise one-kind hearshape resolution] [--threads 1] [--seed 0]
 
 Each recipe trains the paper's network (Adam 1e-4, batch 16) for ``--steps`` on 600 training shapes of
 the CoMA-like family and reports its full-resolution error and, over it, the errors from hearshape's
@@ -23,18 +23,20 @@ from spectra import DATA, ROOT  # noqa: E402
 
 from hearshape.data import PAPER_RECIPE  # noqa: E402
 
-JITTERED = {"n_train_remeshes": 24, "remesh_jitter": 0.3}
+ONE_KIND = {"train_remeshers": ["hearshape"]}  # the copies' connectivities all by quadric collapse (before 2026-12-20)
+JITTERED = {"n_train_remeshes": 24, "remesh_jitter": 0.3, **ONE_KIND}
 RECIPES = {  # data module options, model options
     "paper": (PAPER_RECIPE, {}),
-    "earlier": ({"n_train_remeshes": 6, "remesh_jitter": 0.0, "spectrum_noise": 0.0}, {}),
+    "earlier": ({"n_train_remeshes": 6, "remesh_jitter": 0.0, "spectrum_noise": 0.0, **ONE_KIND}, {}),
     "jitter": ({**JITTERED, "spectrum_noise": 0.0}, {}),
-    "noise": ({"n_train_remeshes": 6, "remesh_jitter": 0.0, "spectrum_noise": 0.05}, {}),
-    "hearshape": ({}, {}),  # the data module's defaults: 24 jittered copies, noise 0.05 on them
+    "noise": ({"n_train_remeshes": 6, "remesh_jitter": 0.0, "spectrum_noise": 0.05, **ONE_KIND}, {}),
+    "one-kind": ({**JITTERED, "spectrum_noise": 0.05}, {}),  # hearshape's recipe until 2026-12-20
+    "hearshape": ({}, {}),  # the data module's defaults: 24 jittered copies of two kinds (quadric, isotropic), noise 0.05
     "resolution": ({**JITTERED, "spectrum_noise": 0.05, "remesh_max": 3930}, {"resolution_input": True}),
 }
 
 
-def run(name: str, steps: int) -> dict:
+def run(name: str, steps: int, out: Path, seed: int = 0) -> dict:
     import lightning as L
 
     from hearshape.autoencoder import SpectralAutoencoder
@@ -42,12 +44,13 @@ def run(name: str, steps: int) -> dict:
 
     data_options, model_options = RECIPES[name]
     data = face_family(600, 40, **data_options)
-    L.seed_everything(0, verbose=False)
+    L.seed_everything(seed, verbose=False)
     model = SpectralAutoencoder(data.n_vertices, k=30, latent_dim=30, lr=1e-4, **model_options)
     trainer = L.Trainer(max_steps=steps, max_epochs=-1, logger=False, enable_checkpointing=False, enable_model_summary=False,
                         check_val_every_n_epoch=10**6, accelerator="cpu", devices=1)
     t = time.perf_counter()
     trainer.fit(model, datamodule=data)
+    trainer.save_checkpoint(out / f"{name}{'' if seed == 0 else f'-seed{seed}'}.ckpt")
     m = evaluate(model.eval(), data)
     m["train_seconds"] = time.perf_counter() - t
     return m
@@ -64,8 +67,9 @@ def row(name: str, m: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=6000)
-    ap.add_argument("--recipes", nargs="+", choices=sorted(RECIPES), default=["earlier", "jitter", "noise", "hearshape", "resolution"])
+    ap.add_argument("--recipes", nargs="+", choices=sorted(RECIPES), default=["earlier", "jitter", "noise", "one-kind", "hearshape", "resolution"])
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    ap.add_argument("--seed", type=int, default=0, help="the network's initialization and batch order (the family stays the same)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "recipes"))
     args = ap.parse_args(argv)
     if not (DATA / "coma" / "pose.mat").exists():
@@ -79,8 +83,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     print("| recipe | full, x 1e-5 | seen 500 / 200 | open3d quadric | open3d clustering |\n|---|---|---|---|---|")
     for name in args.recipes:
-        m = run(name, args.steps)
-        (out / f"{name}.json").write_text(json.dumps(m, indent=1))
+        m = run(name, args.steps, out, args.seed)
+        (out / f"{name}{'' if args.seed == 0 else f'-seed{args.seed}'}.json").write_text(json.dumps(m, indent=1))
         print(row(name, m), flush=True)
     return 0
 
