@@ -380,10 +380,23 @@ def main(args: list[str] | None = None) -> int:
     except Exception as exc:
         from jsonargparse import ArgumentError
 
-        if isinstance(exc, ArgumentError):
-            print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+        cause = _hearshape_cause(exc)
+        if isinstance(exc, ArgumentError) or cause is not None:
+            print(f"{PROG}: error: {_one_line(cause or exc)}", file=sys.stderr)
             return 2
         raise
+
+
+def _hearshape_cause(exc: BaseException) -> HearshapeError | None:
+    """The HearshapeError that ``exc`` was raised from, if any: jsonargparse wraps the errors of the
+    classes it instantiates (a data module refusing an option) in its own."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, HearshapeError):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
 
 
 def run() -> None:

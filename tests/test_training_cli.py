@@ -229,6 +229,13 @@ def test_fit_bad_option_is_one_line(tmp_path):
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("hearshape: error:"), proc.stderr
+    # a value the data module itself refuses (jsonargparse wraps its error in its own): one line too, nothing written
+    proc = _cli(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--data.init_args.train_remeshers", "[open3d-quadric]"],
+                cwd=tmp_path)
+    errors = [line for line in proc.stderr.strip().splitlines() if "error" in line.lower() or "Traceback" in line]
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert errors == ["hearshape: error: train_remeshers should name one or more of ['hearshape', 'hearshape-isotropic'], got ['open3d-quadric']"]
+    assert not list(tmp_path.iterdir())
 
 
 def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch):
