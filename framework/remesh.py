@@ -22,6 +22,7 @@ __all__ = ["Remeshing", "decimate", "isotropic", "remesh", "remesh_family", "sur
 # and slightly different targets usually do not, so decimate tries these in turn
 _AGGRESSIVENESS = (5, 3, 7, 4, 6, 2, 8)
 _TARGET_SHIFTS = (0, 0.01, -0.01, 0.02, -0.02, 0.04, -0.04, 0.07, -0.07, 0.1, -0.1)
+_REPAIR_TRIES = 12  # decimations with non-manifold edges that decimate tries to repair, once none came clean
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,7 @@ def decimate(template: Mesh, n_vertices: int) -> Remeshing:
     n_components = int(template.components().max()) + 1
     centroids = cKDTree(template.verts[template.faces].mean(axis=1))
     # collapse from the template, else in two stages through twice the target: both land on the template
-    sources = [template.verts]
+    sources, later = [template.verts], []
     if 2 * n_vertices < V:
         sources.append(None)
     for source in sources:
@@ -102,21 +103,68 @@ def decimate(template: Mesh, n_vertices: int) -> Remeshing:
                     src_verts.astype(np.float32), src_faces.astype(np.int32),
                     target_reduction=1 - target / len(src_verts), agg=agg,
                 )
-                if len(f) == 0 or abs(len(v) - target) > max(2, 0.03 * target):
+                if len(f) == 0:
+                    continue
+                near = abs(len(v) - n_vertices) <= 0.1 * n_vertices
+                if abs(len(v) - target) > max(2, 0.03 * target):
+                    if near:
+                        later.append((v, f))
                     continue
                 out = _on_template(template, centroids, v, f)
-                try:
-                    mesh = out.apply(template.verts)
-                except InvalidShapeError:
-                    continue
-                problems = [p for p in mesh_problems(mesh) if "connected components" not in p]
-                if not problems and int(mesh.components().max()) + 1 <= n_components:
+                if _fits(out, template, n_components):
                     return out
+                if near:
+                    later.append((v, f))
+    # last, the outputs within 10% of the target, their non-manifold edges repaired
+    for v, f in later[:_REPAIR_TRIES]:
+        try:
+            v, f = _manifold(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64))
+        except InvalidShapeError:
+            continue
+        out = _on_template(template, centroids, v, f)
+        if abs(out.n_vertices - n_vertices) <= 0.1 * n_vertices and _fits(out, template, n_components):
+            return out
     raise InvalidShapeError(
         f"decimate: could not remesh the {V}-vertex template to about {n_vertices} vertices without "
         "non-manifold edges or degenerate faces; is the template itself a clean manifold mesh? "
         "(the remeshers 'hearshape-isotropic' and 'open3d-quadric' may still remesh it)"
     )
+
+
+def _fits(out: Remeshing, template: Mesh, n_components: int) -> bool:
+    """Whether ``out`` on the template is a FEM domain with no more pieces than the template."""
+    try:
+        mesh = out.apply(template.verts)
+    except InvalidShapeError:
+        return False
+    problems = [p for p in mesh_problems(mesh) if "connected components" not in p]
+    return not problems and int(mesh.components().max()) + 1 <= n_components
+
+
+def _manifold(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(v, f) with no non-manifold edge: fins and, at each edge of more than two faces, the smallest
+    faces removed until two remain; the holes this opens closed again (:func:`_close_opened_holes`)."""
+    before = Mesh(v, f)
+    _, inverse, counts = np.unique(np.sort(f, axis=1), axis=0, return_inverse=True, return_counts=True)
+    keep = counts[inverse.ravel()] == 1  # fins: both faces of each back-to-back pair
+    area = np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    edge_faces: dict[tuple[int, int], list[int]] = {}
+    for i, t in enumerate(f.tolist()):
+        if keep[i]:
+            for a, b in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0])):
+                edge_faces.setdefault((min(a, b), max(a, b)), []).append(i)
+    for faces in edge_faces.values():
+        alive = [i for i in faces if keep[i]]
+        if len(alive) > 2:
+            for i in sorted(alive, key=lambda i: area[i])[: len(alive) - 2]:
+                keep[i] = False
+    if not keep.any():
+        raise InvalidShapeError("no faces left after removing the non-manifold ones")
+    v, f = _close_opened_holes(v, f[keep], before)
+    used = np.zeros(len(v), dtype=bool)
+    used[f.ravel()] = True
+    index = np.cumsum(used) - 1
+    return v[used], index[f]
 
 
 def _closest_faces(template: Mesh, centroids, points: np.ndarray, candidates: int = 16) -> tuple[np.ndarray, np.ndarray]:

@@ -42,6 +42,30 @@ def test_decimate_the_coma_face_to_the_papers_resolutions():
         assert abs(len(coarse.verts) - n) <= 0.1 * n and not mesh_problems(coarse)
 
 
+def test_decimate_repairs_the_non_manifold_edges_that_quadric_collapse_leaves_on_real_meshes():
+    # fast_simplification leaves 3 to 6 non-manifold edges on lion-00 at 500 vertices at every setting
+    lion = hearshape.load(data_file("animals/lion-00.off"))
+    coarse = decimate(lion, 500).apply(lion.verts)
+    assert abs(len(coarse.verts) - 500) <= 50 and not mesh_problems(coarse) and len(coarse.boundary_edges()) == 0
+    assert surface_gap(coarse, lion)["distance"] < 0.005
+
+
+def test_manifold_repair_removes_fins_and_extra_sheets_and_closes_what_it_opens():
+    from hearshape.remesh import _manifold
+
+    sphere = icosphere(3)
+    a, b, c = sphere.faces[0]
+    # a small flap on the edge (a, b): a third face there; and a fin: face 5 again, back to back
+    tip = (sphere.verts[a] + sphere.verts[b]) / 2 * 1.01
+    verts = np.vstack([sphere.verts, tip])
+    faces = np.vstack([sphere.faces, [[b, a, len(sphere.verts)]], sphere.faces[5][::-1]])
+    assert mesh_problems(Mesh(verts, faces))
+    v, f = _manifold(verts, faces)
+    fixed = Mesh(v, f)
+    assert not mesh_problems(fixed) and len(fixed.boundary_edges()) == 0 and len(v) == len(sphere.verts)
+    assert abs(fixed.area - sphere.area) < 1e-9
+
+
 def _edge_spread(mesh: Mesh) -> float:
     e = mesh.verts[mesh.edges()[0]]
     lengths = np.linalg.norm(e[:, 0] - e[:, 1], axis=1)
