@@ -14,6 +14,12 @@ residuals and latent distances, so a loaded model can say how far an input lies 
 
 The reference sums each term over the batch; hearshape averages over the batch instead, which Adam
 does not see (a constant factor) and which keeps logged losses comparable across batch sizes.
+
+The learning rate is the paper's constant one unless ``lr_schedule="cosine"``: a cosine decay from
+``lr`` to ``lr * lr_final`` over the training budget, whichever of the trainer's ``max_steps``,
+``max_epochs`` and ``max_time`` ends it first, so a run of N minutes decays over those minutes.
+A fixed-rate Adam ends wherever its last steps happened to land; the decay ends at a minimum
+(docs/learning.md, "The learning-rate schedule").
 """
 
 from __future__ import annotations
@@ -21,13 +27,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Literal
 
+import math
+
 import lightning as L
 import torch
 
+from hearshape.errors import InvalidOptionError
 from hearshape.model import SpectralModel, chamfer
 from hearshape.nn import Decoder, Encoder, Mapper
 
-__all__ = ["SpectralAutoencoder"]
+__all__ = ["SpectralAutoencoder", "training_budget"]
 
 
 class SpectralAutoencoder(SpectralModel, L.LightningModule):
@@ -42,6 +51,10 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
     w_recon, w_rho, w_pi, w_decode_pi : loss weights
     w_cycle
         weight of the IJCV paper's optional cycle term ``mean_k (rho(pi(lam)) - lam)^2`` (off by default)
+    lr_schedule
+        ``"constant"`` (the paper's) or ``"cosine"``: decay to ``lr * lr_final`` over the training budget
+    lr_final
+        the cosine schedule's last learning rate, as a fraction of ``lr`` (in [0, 1])
     """
 
     def __init__(
@@ -62,7 +75,13 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
         spectrum_transform: Literal["raw", "log", "standardize"] = "raw",
         scale_shapes: bool = True,
         resolution_input: bool = False,
+        lr_schedule: Literal["constant", "cosine"] = "constant",
+        lr_final: float = 0.01,
     ):
+        if lr_schedule not in ("constant", "cosine"):
+            raise InvalidOptionError(f"lr_schedule should be 'constant' or 'cosine', got {lr_schedule!r}")
+        if not 0.0 <= lr_final <= 1.0:
+            raise InvalidOptionError(f"lr_final should be a fraction of lr in [0, 1], got {lr_final!r}")
         super().__init__(n_vertices, k, latent_dim, encoder, decoder, pi, rho,
                          spectrum_transform=spectrum_transform, scale_shapes=scale_shapes, resolution_input=resolution_input)
         self.save_hyperparameters()
@@ -128,4 +147,36 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
         return self._shared_step(batch, "test")
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.hparams.lr)
+        opt = torch.optim.Adam(self.parameters(), lr=self.hparams.lr)
+        if self.hparams.get("lr_schedule", "constant") == "constant":
+            return opt
+        budget = training_budget(self.trainer)  # fails now, not after the first epoch, when nothing ends the run
+        final = self.hparams.lr_final
+
+        def factor(_):
+            return final + (1.0 - final) * 0.5 * (1.0 + math.cos(math.pi * budget()))
+
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+
+def training_budget(trainer) -> Callable[[], float]:
+    """A function that returns how much of ``trainer``'s budget is spent, in [0, 1]: the larger of
+    the steps taken over the steps the run will take (``max_steps``, or ``max_epochs`` of batches)
+    and the time spent over ``max_time``. Raises InvalidOptionError when none of them ends the run."""
+    from lightning.pytorch.callbacks import Timer
+
+    total = float(trainer.estimated_stepping_batches)  # inf when neither max_steps nor max_epochs ends the run
+    timer = next((c for c in trainer.callbacks if isinstance(c, Timer) and c.time_remaining("train") is not None), None)
+    if not math.isfinite(total) and timer is None:
+        raise InvalidOptionError("lr_schedule 'cosine' decays over the training budget, and this trainer has none: "
+                                 "give it max_steps, max_epochs or max_time")
+
+    def spent() -> float:
+        done = trainer.global_step / total if math.isfinite(total) and total > 0 else 0.0
+        if timer is not None:
+            elapsed = timer.time_elapsed("train")
+            done = max(done, elapsed / max(elapsed + timer.time_remaining("train"), 1e-9))  # over max_time
+        return min(1.0, max(0.0, done))
+
+    return spent

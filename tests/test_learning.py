@@ -197,6 +197,64 @@ def test_a_model_that_reads_the_resolution_takes_it_from_each_mesh(tmp_path):
     assert len(loaded.calibration["heldout_cycle_residual"]) == 2 * len(data._val_idx)
 
 
+def _lr_after(model, **trainer_options):
+    import lightning as L
+    from lightning.pytorch.callbacks import LearningRateMonitor
+
+    data = SyntheticShapes(n_train=24, n_test=3, discretization="LinearFEM", k=6, spectra_workers=1, cache=False,
+                           batch_size=8, test_remeshers=[])
+    seen = []
+
+    class Record(L.Callback):
+        def on_train_batch_end(self, trainer, *args):
+            seen.append(trainer.optimizers[0].param_groups[0]["lr"])
+
+    trainer = L.Trainer(logger=False, enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                        num_sanity_val_steps=0, limit_val_batches=0, callbacks=[Record()], **trainer_options)
+    trainer.fit(model, datamodule=data)
+    return seen
+
+
+def test_the_cosine_schedule_decays_to_its_floor_over_max_steps_or_max_epochs():
+    steps = _lr_after(SpectralAutoencoder(642, k=6, latent_dim=6, lr=1e-3, lr_schedule="cosine", lr_final=0.1), max_steps=20)
+    assert len(steps) == 20
+    assert steps[0] < 1e-3 and steps[0] > 0.99e-3  # after one of 20 steps
+    assert all(a > b for a, b in zip(steps, steps[1:]))  # falls at every step
+    assert steps[9] == pytest.approx(1e-4 + 0.9e-3 * 0.5 * (1 + np.cos(np.pi * 10 / 20)))
+    assert steps[-1] == pytest.approx(1e-4)  # lr * lr_final once the budget is spent
+    # max_epochs: 24 training shapes less the held-out ones, batch 8, the same decay over every epoch's batches
+    epochs = _lr_after(SpectralAutoencoder(642, k=6, latent_dim=6, lr=1e-3, lr_schedule="cosine", lr_final=0.0), max_epochs=3)
+    assert epochs[-1] == pytest.approx(0.0, abs=1e-12) and len(epochs) % 3 == 0
+    constant = _lr_after(SpectralAutoencoder(642, k=6, latent_dim=6, lr=1e-3), max_steps=5)
+    assert constant == [1e-3] * 5  # the paper's
+
+
+def test_the_cosine_schedule_follows_max_time_and_refuses_a_run_without_end():
+    import time
+
+    from lightning.pytorch.callbacks import Timer
+
+    from hearshape.autoencoder import training_budget
+
+    class Run:  # what training_budget reads of a trainer
+        estimated_stepping_batches, global_step = float("inf"), 0
+        callbacks = [Timer(duration={"seconds": 2})]
+
+    run = Run()
+    run.callbacks[0].on_train_start(run, None)
+    spent = training_budget(run)
+    time.sleep(0.5)
+    assert 0.2 < spent() < 0.5  # a quarter of 2 s, whatever the steps say
+    run.estimated_stepping_batches, run.global_step = 10.0, 9  # steps end it first: the larger of the two
+    assert training_budget(run)() == pytest.approx(0.9)
+    run.callbacks = []
+    run.estimated_stepping_batches = float("inf")
+    with pytest.raises(InvalidOptionError, match="give it max_steps, max_epochs or max_time"):
+        training_budget(run)
+    with pytest.raises(InvalidOptionError, match="give it max_steps, max_epochs or max_time"):
+        _lr_after(SpectralAutoencoder(642, k=6, latent_dim=6, lr_schedule="cosine"), max_steps=-1, max_epochs=-1)
+
+
 def test_training_copies_carry_their_vertex_count_and_only_they_get_noise():
     data = SyntheticShapes(n_train=24, n_test=3, discretization="LinearFEM", k=6, spectra_workers=1, cache=False,
                            alt_fraction=1.0, spectrum_noise=0.2, test_remeshers=[])
@@ -286,6 +344,10 @@ def test_bad_model_options():
         SpectralAutoencoder(10, spectrum_transform="sqrt")
     with pytest.raises(InvalidOptionError, match="n_vertices should be a positive integer"):
         SpectralAutoencoder(0)
+    with pytest.raises(InvalidOptionError, match="lr_schedule should be 'constant' or 'cosine', got 'linear'"):
+        SpectralAutoencoder(10, lr_schedule="linear")
+    with pytest.raises(InvalidOptionError, match=r"lr_final should be a fraction of lr in \[0, 1\], got 2"):
+        SpectralAutoencoder(10, lr_final=2)
 
 
 @pytest.mark.parametrize("transform", ["raw", "log", "standardize"])
