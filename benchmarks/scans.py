@@ -2,7 +2,7 @@
 reconstruction + cubic FEM, from full samples and from one- and three-view scans with and without
 depth noise; writes its section of docs/benchmarks.md.
 
-    python benchmarks/scans.py [--family demo|coma] [--n-eval 12] [--steps 2000]
+    python benchmarks/scans.py [--family demo|coma] [--n-eval 12] [--steps 2000] [--transform standardize] [--lr-schedule cosine] [--print-only]
 
 ``--family demo``: the demo's synthetic family (600 training shapes); ``--family coma``: the
 CoMA-like family on the real face (600 training shapes, 40 held out, cubic FEM, as in
@@ -12,8 +12,9 @@ benchmarks/coma_like.py). A PointNet model trained with
 one-view and a three-view scan, at noise 0 and 0.5% of the shape's size) gets a spectrum by three
 routes: the model's rho(E(P)), the PointCloudLaplacian of the same points, and CubicFEM of the
 mesh that ``hearshape.reconstruct`` rebuilds from them, beside the nearest neighbour (the spectrum
-of the training shape nearest to the points in Chamfer distance). rho learns standardized
-spectra on the face (its raw eigenvalues reach about 1e4 m^-2), raw ones on the demo family. Error: the sum over k of relative errors
+of the training shape nearest to the points in Chamfer distance). The model is the demo's point-cloud
+recipe unless told: rho learns standardized spectra (the face's raw eigenvalues reach about 1e4
+m^-2) and the learning rate decays (cosine, 1e-3 to 1e-5). Error: the sum over k of relative errors
 against the true surface's cubic FEM spectrum.
 """
 
@@ -38,6 +39,9 @@ def main() -> None:
     ap.add_argument("--family", choices=sorted(MARKERS), default="demo")
     ap.add_argument("--n-eval", type=int, default=12)
     ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--transform", choices=["raw", "log", "standardize"], default="standardize", help="what rho learns")
+    ap.add_argument("--lr-schedule", choices=["constant", "cosine"], default="cosine")
+    ap.add_argument("--print-only", action="store_true", help="print the section, leave docs/benchmarks.md alone")
     args = ap.parse_args()
     import hearshape
     from hearshape.demo import train
@@ -57,9 +61,9 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     # the face's raw eigenvalues (m^-2, up to about 1e4) leave rho's linear output far from them in
     # minutes of training; standardized, rho learns them (docs/benchmarks.md, the CoMA-like section)
-    transform = "standardize" if args.family == "coma" else "raw"
+    transform = args.transform
     model = train(data, encoder="PointNetEncoder", max_steps=args.steps, out=out, name="scans", progress=False,
-                  spectrum_transform=transform)
+                  spectrum_transform=transform, lr_schedule=args.lr_schedule)
     c = data.collection
     nn = NearestNeighbour(data.evals["train"], c.train)
     n_points = c.train_points.shape[1]
@@ -96,8 +100,8 @@ def main() -> None:
     one = float(np.mean(rows["1-view scan, noise 0%"]["model"])) / base
     begin, end = MARKERS[args.family]
     section = f"""{begin}
-`python benchmarks/scans.py --family {args.family} --n-eval {args.n_eval} --steps {args.steps}` on {machine()}: a PointNet model of {FAMILY[args.family]} trained on a mix of Poisson-disk
-samples and 1- to 3-view scans with 0.5% depth noise (rho's target spectra: {transform}); the sum over k = {k} of relative eigenvalue errors on {args.n_eval} held-out shapes, mean,
+`python benchmarks/scans.py --family {args.family} --n-eval {args.n_eval} --steps {args.steps} --transform {transform} --lr-schedule {args.lr_schedule}` on {machine()}: a PointNet model of {FAMILY[args.family]} trained on a mix of Poisson-disk
+samples and 1- to 3-view scans with 0.5% depth noise (rho's target spectra: {transform}; learning rate: {args.lr_schedule}); the sum over k = {k} of relative eigenvalue errors on {args.n_eval} held-out shapes, mean,
 {n_points} points per input.
 
 | input | model rho(E(P)) | point-cloud Laplacian | reconstruction + CubicFEM | nearest neighbour | model against full samples |
@@ -106,7 +110,8 @@ samples and 1- to 3-view scans with 0.5% depth noise (rho's target spectra: {tra
 
 The model errs {one:.2f}x on one-view scans what it errs on full samples (goal at most 1.2x).
 {end}"""
-    write_section(section, begin, end, heading=f"Spectra from scans, {FAMILY[args.family]}")
+    if not args.print_only:
+        write_section(section, begin, end, heading=f"Spectra from scans, {FAMILY[args.family]}")
     print(section)
 
 

@@ -71,10 +71,12 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
     seconds["spectra"] = time.perf_counter() - t
     t = time.perf_counter()
     dense = train(data, max_steps=steps, out=out, name="model", progress=progress)
-    # rho of the point model learns standardized spectra: on raw eigenvalues its spectrum error swung from
-    # 0.41 to 0.85 over four seeds (above the nearest neighbour's 0.68 at the demo's own seed), 0.44 and 0.50 so
+    # rho of the point model learns standardized spectra, and its learning rate decays (cosine, to 1% of 1e-3):
+    # at a constant rate its spectrum error ended anywhere from 0.22 to 0.71 over four seeds (the nearest
+    # neighbour's is 0.68), with the decay from 0.18 to 0.25 (docs/learning.md, "The learning-rate schedule").
+    # The dense model keeps the constant rate: the decay made it 3% worse at two seeds of two.
     points = train(data, encoder="PointNetEncoder", max_steps=steps, out=out, name="pointcloud", progress=progress,
-                   spectrum_transform="standardize")
+                   spectrum_transform="standardize", lr_schedule="cosine")
     seconds["train"] = time.perf_counter() - t
     metrics = evaluate(dense, data, point_model=points, fit_surface=DEMO_FITS)
     metrics["seconds"] = seconds
