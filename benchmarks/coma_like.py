@@ -66,11 +66,11 @@ def run(recipe: str, args, out: Path) -> dict:
     t = time.perf_counter()
     trainer.fit(model, datamodule=data)
     seconds["train"] = time.perf_counter() - t
+    trainer.save_checkpoint(out / f"{recipe}.ckpt")  # first: saving calibrates the model (its confidence, its gate)
     model.eval()
     metrics = evaluate(model, data, fit_surface=args.fit_surface)
     metrics.update(seconds=seconds, epochs=int(trainer.current_epoch), steps=int(trainer.global_step), recipe=recipe,
                    remeshed_vertices={r: len(m[0].verts) for r, m in data.collection.test_remeshed.items()})
-    trainer.save_checkpoint(out / f"{recipe}.ckpt")
     if args.fit_surface and recipe == args.recipes[0] and not args.quick:
         draw_surface_fit(model, data, ROOT / "docs" / "images" / "coma_surface_fit.png")
     (out / recipe).mkdir(parents=True, exist_ok=True)

@@ -6,7 +6,9 @@ Losses (the reference implementation's, PAPER.md), weights in config:
   distance instead for point encoders, whose input has no vertex order);
 - ``w_rho * mean_k (rho(E(X)) - lam)^2`` and ``w_pi * mean_d (pi(lam) - E(X))^2``, both 1e-4;
 - optionally ``w_decode_pi * ||D(pi(lam)) - X||^2`` and the IJCV paper's cycle term
-  ``w_cycle * mean_k (rho(pi(lam)) - lam)^2``, both off by default.
+  ``w_cycle * mean_k (rho(pi(lam)) - lam)^2``, both off by default;
+- with ``exact_pi``, ``w_pi * mean_d (pi_exact(lam) - E(X))^2`` on the shape's own spectrum, the
+  code held fixed (the second mapper follows the encoder, it does not shape it).
 
 Every checkpoint also records the training codes and the held-out (validation) spectra's cycle
 residuals and latent distances, so a loaded model can say how far an input lies from what it knows
@@ -44,8 +46,8 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
 
     Parameters
     ----------
-    n_vertices, k, latent_dim, encoder, decoder, pi, rho, spectrum_transform, scale_shapes : as
-        :class:`hearshape.model.SpectralModel`
+    n_vertices, k, latent_dim, encoder, decoder, pi, rho, spectrum_transform, scale_shapes,
+    resolution_input, exact_pi : as :class:`hearshape.model.SpectralModel`
     lr
         Adam's learning rate
     w_recon, w_rho, w_pi, w_decode_pi : loss weights
@@ -75,6 +77,7 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
         spectrum_transform: Literal["raw", "log", "standardize"] = "raw",
         scale_shapes: bool = True,
         resolution_input: bool = False,
+        exact_pi: bool = False,
         lr_schedule: Literal["constant", "cosine"] = "constant",
         lr_final: float = 0.01,
     ):
@@ -83,7 +86,8 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
         if not 0.0 <= lr_final <= 1.0:
             raise InvalidOptionError(f"lr_final should be a fraction of lr in [0, 1], got {lr_final!r}")
         super().__init__(n_vertices, k, latent_dim, encoder, decoder, pi, rho,
-                         spectrum_transform=spectrum_transform, scale_shapes=scale_shapes, resolution_input=resolution_input)
+                         spectrum_transform=spectrum_transform, scale_shapes=scale_shapes, resolution_input=resolution_input,
+                         exact_pi=exact_pi)
         self.save_hyperparameters()
 
     # -- data statistics, from the datamodule, and the checkpoint -------------------------------------
@@ -120,6 +124,10 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
         hp = self.hparams
         loss = hp.w_recon * recon.mean() + hp.w_rho * loss_rho.mean() + hp.w_pi * loss_pi.mean()
         logs = {"loss_recon": recon.mean(), "loss_rho": loss_rho.mean(), "loss_pi": loss_pi.mean()}
+        if self.exact_pi:  # the paper's pi beside the robust one: the shape's own exact spectrum, following the codes
+            loss_exact = ((self.pi_exact(self.transform(batch["evals"])) - z.detach()) ** 2).mean(dim=1)
+            loss = loss + hp.w_pi * loss_exact.mean()
+            logs["loss_pi_exact"] = loss_exact.mean()
         if hp.get("w_cycle", 0.0):
             loss_cycle = ((self.rho(z_pi) - lam) ** 2).mean(dim=1)
             loss = loss + hp.w_cycle * loss_cycle.mean()

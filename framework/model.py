@@ -173,6 +173,13 @@ class SpectralModel(torch.nn.Module):
         ``log(max(1, V_template / V_input))`` (0 for a spectrum given without a vertex count), so that
         it can trust a full-resolution spectrum fully and a coarse mesh's spectrum as far as coarse
         meshes deserve (hearshape's recipe; the paper's pi reads the eigenvalues only)
+    exact_pi
+        a second mapper, ``pi_exact``, learns from the shapes' own exact spectra only (the paper's
+        recipe) beside ``pi``, which the data module may also feed coarse copies and noise. At
+        inference each spectrum takes ``pi_exact``'s answer where the two answers lie within the
+        held-out spectra's 99th percentile of their distance (``calibration["exact_gate"]``, set at
+        the end of training), else ``pi``'s: the exact spectrum of a family shape gets the sharper
+        answer, a coarse or foreign one the robust answer
     """
 
     def __init__(
@@ -187,6 +194,7 @@ class SpectralModel(torch.nn.Module):
         spectrum_transform: Literal["raw", "log", "standardize"] = "raw",
         scale_shapes: bool = True,
         resolution_input: bool = False,
+        exact_pi: bool = False,
     ):
         super().__init__()
         if spectrum_transform not in SPECTRUM_TRANSFORMS:
@@ -201,6 +209,8 @@ class SpectralModel(torch.nn.Module):
         self.resolution_input = bool(resolution_input)
         self.pi = _component("pi", pi)(self.k + self.resolution_input, self.latent_dim)
         self.rho = _component("rho", rho)(self.latent_dim, self.k)
+        self.exact_pi = bool(exact_pi)
+        self.pi_exact = _component("pi", pi)(self.k, self.latent_dim) if self.exact_pi else None
         self.register_buffer("mean_shape", torch.zeros(self.n_vertices, 3))
         self.register_buffer("shape_scale", torch.ones(()))
         self.register_buffer("spectrum_mean", torch.zeros(self.k))
@@ -335,9 +345,19 @@ class SpectralModel(torch.nn.Module):
         resolution of the mesh it came from (``vertices``: a count, or one per spectrum) when the
         model reads it."""
         t = self.transform(evals)
+        exact = self.pi_exact(t) if self.exact_pi and not self.training else None
         if self.resolution_input:
             t = torch.cat([t, self.resolution(vertices, len(t)).to(t)[:, None]], dim=1)
-        return self.pi(t)
+        z = self.pi(t)
+        gate = self.calibration.get("exact_gate")
+        if exact is None or gate is None:
+            return z  # training (pi and pi_exact learn apart), or no gate calibrated yet: the robust answer
+        take = self.answer_gap(exact, z) <= float(np.asarray(gate).reshape(-1)[0])
+        return torch.where(take[:, None], exact, z)
+
+    def answer_gap(self, z1: torch.Tensor, z2: torch.Tensor) -> torch.Tensor:
+        """(B,) mean distance between the vertices of ``D(z1)`` and ``D(z2)``, in the data's units."""
+        return (self.decode(z1) - self.decode(z2)).norm(dim=2).mean(dim=1)
 
     def forward(self, evals: torch.Tensor, vertices=None) -> torch.Tensor:
         """Shapes from spectra: ``D(pi(lam))``, (B, k) -> (B, V, 3)."""
@@ -457,11 +477,29 @@ class SpectralModel(torch.nn.Module):
         codes = self._eval(lambda: torch.cat([self.encode(x[i:i + batch_size]) for i in range(0, len(x), batch_size)]))
         self.calibration = {"train_codes": codes.cpu().numpy()}
         held = np.asarray(heldout_spectra, dtype=np.float64)
+        if self.exact_pi and len(held):
+            self._calibrate_gate(held, heldout_vertices)  # first: the residuals below are of the gated answers
         if len(held):
             lam = torch.from_numpy(self.check_spectrum(held)).to(self._tensor_device())
             z = self._eval(lambda: self.pi_of(lam, heldout_vertices))
             self.calibration["heldout_cycle_residual"] = np.sort(self.cycle_residual(held, heldout_vertices))
             self.calibration["heldout_latent_distance"] = np.sort(self.latent_distance(z))
+
+    def _calibrate_gate(self, held: np.ndarray, vertices) -> None:
+        """``exact_gate``: the 99th percentile of the distance between pi_exact's and pi's answers over
+        the held-out spectra of full-resolution meshes (those given without a vertex count, or with the
+        template's), the exact spectra that pi_exact should answer."""
+        exact = np.ones(len(held), bool) if vertices is None else np.asarray(vertices, float).reshape(-1) >= self.n_vertices
+        if not exact.any():
+            return
+        lam = torch.from_numpy(self.check_spectrum(held[exact])).to(self._tensor_device())
+
+        def gaps():
+            t = self.transform(lam)
+            r = torch.cat([t, torch.zeros(len(t), 1).to(t)], dim=1) if self.resolution_input else t
+            return self.answer_gap(self.pi_exact(t), self.pi(r))
+
+        self.calibration["exact_gate"] = np.array([np.quantile(self._eval(gaps).cpu().numpy(), 0.99)])
 
     def confidence(self, x, vertices=None) -> dict[str, Any]:
         """How far an input (spectrum, mesh or point cloud, by the one rule) lies from what the model knows.

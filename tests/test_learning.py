@@ -255,6 +255,55 @@ def test_the_cosine_schedule_follows_max_time_and_refuses_a_run_without_end():
         _lr_after(SpectralAutoencoder(642, k=6, latent_dim=6, lr_schedule="cosine"), max_steps=-1, max_epochs=-1)
 
 
+def test_exact_pi_answers_exact_spectra_and_leaves_the_rest_to_pi(tmp_path):
+    import lightning as L
+
+    data = SyntheticShapes(n_train=40, n_test=4, discretization="LinearFEM", k=6, spectra_workers=1, cache=False,
+                           batch_size=8, spectrum_noise=0.05)
+    model = SpectralAutoencoder(data.n_vertices, k=6, latent_dim=6, lr=1e-3, exact_pi=True)
+    trainer = L.Trainer(max_steps=60, logger=False, enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False)
+    trainer.fit(model, datamodule=data)
+    assert "exact_gate" not in model.calibration  # until the checkpoint calibrates it, pi alone answers
+    lam = torch.tensor(data.evals["test"], dtype=torch.float32)
+    model.eval()
+    with torch.no_grad():
+        robust, exact = model.pi(model.transform(lam)), model.pi_exact(model.transform(lam))
+        gaps = model.answer_gap(exact, robust).numpy()
+    np.testing.assert_allclose(model.recover(lam.numpy()), model.decode(robust).detach().numpy(), atol=1e-6)
+    trainer.save_checkpoint(tmp_path / "e.ckpt")
+    gate = float(model.calibration["exact_gate"][0])
+    held = data.evals["train"][data._val_idx]
+    with torch.no_grad():
+        t = model.transform(torch.tensor(held, dtype=torch.float32))
+        held_gaps = model.answer_gap(model.pi_exact(t), model.pi(t)).numpy()
+    assert gate == pytest.approx(np.quantile(held_gaps, 0.99), rel=1e-5)  # of the held-out exact spectra
+    # each spectrum takes pi_exact's answer where the two agree within the gate, pi's elsewhere
+    model.calibration["exact_gate"] = np.array([np.median(gaps)])
+    take = gaps <= np.median(gaps)
+    assert 0 < take.sum() < len(take)
+    want = np.where(take[:, None, None], model.decode(exact).detach().numpy(), model.decode(robust).detach().numpy())
+    np.testing.assert_allclose(model.recover(lam.numpy()), want, atol=1e-6)
+    loaded = hearshape.load_model(tmp_path / "e.ckpt")
+    assert loaded.exact_pi and float(loaded.calibration["exact_gate"][0]) == pytest.approx(gate)
+    # the second mapper learns from the training loss and follows the codes: it does not move the encoder
+    model.train()
+    model.log_dict = model.log = lambda *a, **k: None  # the step outside a trainer's loop
+    batch = next(iter(data.train_dataloader()))
+
+    def grads():
+        model.zero_grad()
+        model._shared_step(batch, "train").backward()
+        return [p.grad.clone() for p in model.encoder.parameters()], [p.grad for p in model.pi_exact.parameters()]
+
+    enc, mapper = grads()
+    assert any(g is not None and g.abs().sum() > 0 for g in mapper)
+    with torch.no_grad():
+        for p in model.pi_exact.parameters():
+            p.add_(0.1 * torch.randn_like(p))
+    for a, b in zip(enc, grads()[0]):
+        torch.testing.assert_close(a, b)
+
+
 def test_training_copies_carry_their_vertex_count_and_only_they_get_noise():
     data = SyntheticShapes(n_train=24, n_test=3, discretization="LinearFEM", k=6, spectra_workers=1, cache=False,
                            alt_fraction=1.0, spectrum_noise=0.2, test_remeshers=[])
