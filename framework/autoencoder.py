@@ -38,7 +38,7 @@ from hearshape.errors import InvalidOptionError
 from hearshape.model import SpectralModel, chamfer
 from hearshape.nn import Decoder, Encoder, Mapper
 
-__all__ = ["SpectralAutoencoder", "training_budget"]
+__all__ = ["SpectralAutoencoder", "check_budget", "training_budget"]
 
 
 class SpectralAutoencoder(SpectralModel, L.LightningModule):
@@ -172,13 +172,9 @@ def training_budget(trainer) -> Callable[[], float]:
     """A function that returns how much of ``trainer``'s budget is spent, in [0, 1]: the larger of
     the steps taken over the steps the run will take (``max_steps``, or ``max_epochs`` of batches)
     and the time spent over ``max_time``. Raises InvalidOptionError when none of them ends the run."""
-    from lightning.pytorch.callbacks import Timer
-
+    check_budget(trainer)
     total = float(trainer.estimated_stepping_batches)  # inf when neither max_steps nor max_epochs ends the run
-    timer = next((c for c in trainer.callbacks if isinstance(c, Timer) and c.time_remaining("train") is not None), None)
-    if not math.isfinite(total) and timer is None:
-        raise InvalidOptionError("lr_schedule 'cosine' decays over the training budget, and this trainer has none: "
-                                 "give it max_steps, max_epochs or max_time")
+    timer = _timer(trainer)
 
     def spent() -> float:
         done = trainer.global_step / total if math.isfinite(total) and total > 0 else 0.0
@@ -188,3 +184,18 @@ def training_budget(trainer) -> Callable[[], float]:
         return min(1.0, max(0.0, done))
 
     return spent
+
+
+def _timer(trainer):
+    from lightning.pytorch.callbacks import Timer
+
+    return next((c for c in trainer.callbacks if isinstance(c, Timer) and c.time_remaining("train") is not None), None)
+
+
+def check_budget(trainer) -> None:
+    """Raise InvalidOptionError unless one of ``trainer``'s max_steps, max_epochs and max_time ends its
+    run (what the cosine schedule decays over); the CLI asks before fit starts, so nothing is written."""
+    steps, epochs = getattr(trainer, "max_steps", -1), getattr(trainer, "max_epochs", -1)
+    if (steps is None or steps == -1) and (epochs is None or epochs == -1) and _timer(trainer) is None:
+        raise InvalidOptionError("lr_schedule 'cosine' decays over the training budget, and this trainer has none: "
+                                 "give it max_steps, max_epochs or max_time")

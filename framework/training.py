@@ -77,6 +77,13 @@ def make_cli(args: list[str], run: bool = True):
                 default = self._parser(self.subcommand).get_defaults().trainer.callbacks
                 cfg.callbacks = [c for c in cfg.callbacks if c not in default] or None
 
+        def before_fit(self):
+            # a schedule that decays over the run needs the run to end: refused before anything is written
+            if getattr(self.model.hparams, "get", lambda *_: None)("lr_schedule") == "cosine":
+                from hearshape.autoencoder import check_budget
+
+                check_budget(self.trainer)
+
         def instantiate_trainer(self, **kwargs):
             # the step-aware progress bar (hearshape.progress), unless the config names a bar or turns it off
             from lightning.pytorch.callbacks import ProgressBar

@@ -236,6 +236,12 @@ def test_fit_bad_option_is_one_line(tmp_path):
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
     assert errors == ["hearshape: error: train_remeshers should name one or more of ['hearshape', 'hearshape-isotropic'], got ['open3d-quadric']"]
     assert not list(tmp_path.iterdir())
+    # a schedule that needs an end, given a trainer without one: refused as fit starts, one line, nothing written
+    proc = _cli(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--model.lr_schedule", "cosine",
+                 "--trainer.max_steps", "-1", "--trainer.max_epochs", "-1", *SMALL], cwd=tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].startswith("hearshape: error: lr_schedule 'cosine' decays over the training budget")
+    assert not list(tmp_path.iterdir())
 
 
 def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch):
