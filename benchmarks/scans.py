@@ -59,11 +59,8 @@ def main() -> None:
         data = demo_family(**points)
     out = Path(f"runs/bench-scans-{args.family}")
     out.mkdir(parents=True, exist_ok=True)
-    # the face's raw eigenvalues (m^-2, up to about 1e4) leave rho's linear output far from them in
-    # minutes of training; standardized, rho learns them (docs/benchmarks.md, the CoMA-like section)
-    transform = args.transform
     model = train(data, encoder="PointNetEncoder", max_steps=args.steps, out=out, name="scans", progress=False,
-                  spectrum_transform=transform, lr_schedule=args.lr_schedule)
+                  spectrum_transform=args.transform, lr_schedule=args.lr_schedule)
     c = data.collection
     nn = NearestNeighbour(data.evals["train"], c.train)
     n_points = c.train_points.shape[1]
@@ -100,8 +97,8 @@ def main() -> None:
     one = float(np.mean(rows["1-view scan, noise 0%"]["model"])) / base
     begin, end = MARKERS[args.family]
     section = f"""{begin}
-`python benchmarks/scans.py --family {args.family} --n-eval {args.n_eval} --steps {args.steps} --transform {transform} --lr-schedule {args.lr_schedule}` on {machine()}: a PointNet model of {FAMILY[args.family]} trained on a mix of Poisson-disk
-samples and 1- to 3-view scans with 0.5% depth noise (rho's target spectra: {transform}; learning rate: {args.lr_schedule}); the sum over k = {k} of relative eigenvalue errors on {args.n_eval} held-out shapes, mean,
+`python benchmarks/scans.py --family {args.family} --n-eval {args.n_eval} --steps {args.steps} --transform {args.transform} --lr-schedule {args.lr_schedule}` on {machine()}: a PointNet model of {FAMILY[args.family]} trained on a mix of Poisson-disk
+samples and 1- to 3-view scans with 0.5% depth noise (rho's target spectra: {args.transform}; learning rate: {args.lr_schedule}); the sum over k = {k} of relative eigenvalue errors on {args.n_eval} held-out shapes, mean,
 {n_points} points per input.
 
 | input | model rho(E(P)) | point-cloud Laplacian | reconstruction + CubicFEM | nearest neighbour | model against full samples |

@@ -26,10 +26,9 @@ A fixed-rate Adam ends wherever its last steps happened to land; the decay ends 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Literal
-
-import math
 
 import lightning as L
 import torch

@@ -74,7 +74,7 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
     # rho of the point model learns standardized spectra, and its learning rate decays (cosine, to 1% of 1e-3):
     # at a constant rate its spectrum error ended anywhere from 0.22 to 0.71 over four seeds (the nearest
     # neighbour's is 0.68), with the decay from 0.18 to 0.25 (docs/learning.md, "The learning-rate schedule").
-    # The dense model keeps the constant rate: the decay made it 3% worse at two seeds of two.
+    # The dense model keeps the constant rate: the decay made it 3% to 4% worse at two seeds of three, 3% better at the third.
     points = train(data, encoder="PointNetEncoder", max_steps=steps, out=out, name="pointcloud", progress=progress,
                    spectrum_transform="standardize", lr_schedule="cosine")
     seconds["train"] = time.perf_counter() - t

@@ -343,17 +343,24 @@ class SpectralModel(torch.nn.Module):
     def pi_of(self, evals: torch.Tensor, vertices=None) -> torch.Tensor:
         """Latent codes (B, d) from eigenvalues (B, k): pi of the transformed spectrum, with the
         resolution of the mesh it came from (``vertices``: a count, or one per spectrum) when the
-        model reads it."""
-        t = self.transform(evals)
-        exact = self.pi_exact(t) if self.exact_pi and not self.training else None
-        if self.resolution_input:
-            t = torch.cat([t, self.resolution(vertices, len(t)).to(t)[:, None]], dim=1)
-        z = self.pi(t)
+        model reads it; with ``exact_pi``, out of training and once calibrated, pi_exact's code where
+        the two answers lie within the gate."""
         gate = self.calibration.get("exact_gate")
-        if exact is None or gate is None:
-            return z  # training (pi and pi_exact learn apart), or no gate calibrated yet: the robust answer
+        # training (pi and pi_exact learn apart), or no gate calibrated yet: the robust answer alone
+        gated = self.exact_pi and not self.training and gate is not None
+        z, exact = self._codes(evals, vertices, exact=gated)
+        if not gated:
+            return z
         take = self.answer_gap(exact, z) <= float(np.asarray(gate).reshape(-1)[0])
         return torch.where(take[:, None], exact, z)
+
+    def _codes(self, evals: torch.Tensor, vertices=None, exact: bool = False):
+        """``(pi's codes, pi_exact's codes or None)`` of eigenvalues (B, k), ungated."""
+        t = self.transform(evals)
+        z_exact = self.pi_exact(t) if exact else None
+        if self.resolution_input:
+            t = torch.cat([t, self.resolution(vertices, len(t)).to(t)[:, None]], dim=1)
+        return self.pi(t), z_exact
 
     def answer_gap(self, z1: torch.Tensor, z2: torch.Tensor) -> torch.Tensor:
         """(B,) mean distance between the vertices of ``D(z1)`` and ``D(z2)``, in the data's units."""
@@ -477,9 +484,9 @@ class SpectralModel(torch.nn.Module):
         codes = self._eval(lambda: torch.cat([self.encode(x[i:i + batch_size]) for i in range(0, len(x), batch_size)]))
         self.calibration = {"train_codes": codes.cpu().numpy()}
         held = np.asarray(heldout_spectra, dtype=np.float64)
-        if self.exact_pi and len(held):
-            self._calibrate_gate(held, heldout_vertices)  # first: the residuals below are of the gated answers
         if len(held):
+            if self.exact_pi:
+                self._calibrate_gate(held, heldout_vertices)  # first: the residuals below are of the gated answers
             lam = torch.from_numpy(self.check_spectrum(held)).to(self._tensor_device())
             z = self._eval(lambda: self.pi_of(lam, heldout_vertices))
             self.calibration["heldout_cycle_residual"] = np.sort(self.cycle_residual(held, heldout_vertices))
@@ -493,13 +500,8 @@ class SpectralModel(torch.nn.Module):
         if not exact.any():
             return
         lam = torch.from_numpy(self.check_spectrum(held[exact])).to(self._tensor_device())
-
-        def gaps():
-            t = self.transform(lam)
-            r = torch.cat([t, torch.zeros(len(t), 1).to(t)], dim=1) if self.resolution_input else t
-            return self.answer_gap(self.pi_exact(t), self.pi(r))
-
-        self.calibration["exact_gate"] = np.array([np.quantile(self._eval(gaps).cpu().numpy(), 0.99)])
+        gaps = self._eval(lambda: self.answer_gap(*self._codes(lam, exact=True)))  # at the template's resolution
+        self.calibration["exact_gate"] = np.array([np.quantile(gaps.cpu().numpy(), 0.99)])
 
     def confidence(self, x, vertices=None) -> dict[str, Any]:
         """How far an input (spectrum, mesh or point cloud, by the one rule) lies from what the model knows.

@@ -79,7 +79,7 @@ def make_cli(args: list[str], run: bool = True):
 
         def before_fit(self):
             # a schedule that decays over the run needs the run to end: refused before anything is written
-            if getattr(self.model.hparams, "get", lambda *_: None)("lr_schedule") == "cosine":
+            if self.model.hparams.get("lr_schedule") == "cosine":
                 from hearshape.autoencoder import check_budget
 
                 check_budget(self.trainer)

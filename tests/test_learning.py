@@ -199,7 +199,6 @@ def test_a_model_that_reads_the_resolution_takes_it_from_each_mesh(tmp_path):
 
 def _lr_after(model, **trainer_options):
     import lightning as L
-    from lightning.pytorch.callbacks import LearningRateMonitor
 
     data = SyntheticShapes(n_train=24, n_test=3, discretization="LinearFEM", k=6, spectra_workers=1, cache=False,
                            batch_size=8, test_remeshers=[])
