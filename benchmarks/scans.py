@@ -2,13 +2,14 @@
 reconstruction + cubic FEM, from full samples and from one- and three-view scans with and without
 depth noise; writes its section of docs/benchmarks.md.
 
-    python benchmarks/scans.py [--family demo|coma] [--n-eval 12] [--steps 2000] [--transform standardize] [--lr-schedule cosine] [--print-only]
+    python benchmarks/scans.py [--family demo|coma] [--n-eval 12] [--steps 2000] [--transform standardize] [--lr-schedule cosine] [--point-samples 8] [--print-only]
 
 ``--family demo``: the demo's synthetic family (600 training shapes); ``--family coma``: the
 CoMA-like family on the real face (600 training shapes, 40 held out, cubic FEM, as in
 benchmarks/coma_like.py). A PointNet model trained with
-``point_sampling="mixed"`` (per shape, Poisson-disk samples or a scan of 1 to 3 random views with
-0.5% depth noise) for ``--steps`` steps. On ``--n-eval`` held-out shapes, each input (500 Poisson-disk samples; a
+``point_sampling="mixed"`` (per input, Poisson-disk samples or a scan of 1 to 3 random views with
+0.5% depth noise; ``--point-samples`` such inputs for each training shape, one at random each time
+the shape is batched) for ``--steps`` steps. On ``--n-eval`` held-out shapes, each input (500 Poisson-disk samples; a
 one-view and a three-view scan, at noise 0 and 0.5% of the shape's size) gets a spectrum by three
 routes: the model's rho(E(P)), the PointCloudLaplacian of the same points, and CubicFEM of the
 mesh that ``hearshape.reconstruct`` rebuilds from them, beside the nearest neighbour (the spectrum
@@ -41,6 +42,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--transform", choices=["raw", "log", "standardize"], default="standardize", help="what rho learns")
     ap.add_argument("--lr-schedule", choices=["constant", "cosine"], default="cosine")
+    ap.add_argument("--point-samples", type=int, default=8, help="point inputs drawn per training shape")
     ap.add_argument("--print-only", action="store_true", help="print the section, leave docs/benchmarks.md alone")
     args = ap.parse_args()
     import hearshape
@@ -48,7 +50,7 @@ def main() -> None:
     from hearshape.evaluate import NearestNeighbour, spectrum_error
     from hearshape.shapes import Mesh, PointCloud
 
-    points = {"point_sampling": "mixed", "scan_views": 3, "scan_noise": 0.005}
+    points = {"point_sampling": "mixed", "scan_views": 3, "scan_noise": 0.005, "point_samples": args.point_samples}
     if args.family == "coma":
         from coma_like import face_family
 
@@ -97,8 +99,8 @@ def main() -> None:
     one = float(np.mean(rows["1-view scan, noise 0%"]["model"])) / base
     begin, end = MARKERS[args.family]
     section = f"""{begin}
-`python benchmarks/scans.py --family {args.family} --n-eval {args.n_eval} --steps {args.steps} --transform {args.transform} --lr-schedule {args.lr_schedule}` on {machine()}: a PointNet model of {FAMILY[args.family]} trained on a mix of Poisson-disk
-samples and 1- to 3-view scans with 0.5% depth noise (rho's target spectra: {args.transform}; learning rate: {args.lr_schedule}); the sum over k = {k} of relative eigenvalue errors on {args.n_eval} held-out shapes, mean,
+`python benchmarks/scans.py --family {args.family} --n-eval {args.n_eval} --steps {args.steps} --transform {args.transform} --lr-schedule {args.lr_schedule} --point-samples {args.point_samples}` on {machine()}: a PointNet model of {FAMILY[args.family]} trained on a mix of Poisson-disk
+samples and 1- to 3-view scans with 0.5% depth noise, {args.point_samples} drawn per training shape (rho's target spectra: {args.transform}; learning rate: {args.lr_schedule}); the sum over k = {k} of relative eigenvalue errors on {args.n_eval} held-out shapes, mean,
 {n_points} points per input.
 
 | input | model rho(E(P)) | point-cloud Laplacian | reconstruction + CubicFEM | nearest neighbour | model against full samples |

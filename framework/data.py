@@ -55,6 +55,8 @@ class Collection:
         remesher name -> resolution name -> how far those copies lie from the surface
         (:func:`hearshape.remesh.surface_gap`, mean over up to 8 shapes, measured before the move)
     train_points, test_points : (n, N, 3) point samples of each surface (the point encoder's input)
+    train_point_pool : (n, S, N, 3) further draws of the training shapes' point inputs, or None;
+        a training batch takes one of them at random for each shape (``train_points`` is the first)
     train_meshes, test_meshes : the surfaces whose spectra are computed, when they are not
         ``Mesh(train[i], faces)`` (a collection of many connectivities)
     names : ``"train"`` / ``"test"`` -> a name per shape (its file), used in error messages
@@ -76,6 +78,7 @@ class Collection:
     unseen_surface: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     train_points: np.ndarray | None = None
     test_points: np.ndarray | None = None
+    train_point_pool: np.ndarray | None = None
     train_meshes: list[Mesh] = field(default_factory=list)
     test_meshes: list[Mesh] = field(default_factory=list)
     names: dict[str, list[str]] = field(default_factory=dict)
@@ -174,8 +177,10 @@ def _jitter(mesh: Mesh, amount: float, rng: np.random.Generator) -> Mesh:
 
 class _Split(torch.utils.data.Dataset):
     def __init__(self, tensors: dict[str, torch.Tensor], alt: torch.Tensor | None, alt_fraction: float, seed: int,
-                 rotate: str = "none", noise: float = 0.0, alt_vertices: torch.Tensor | None = None):
+                 rotate: str = "none", noise: float = 0.0, alt_vertices: torch.Tensor | None = None,
+                 point_pool: torch.Tensor | None = None):
         self.t = tensors
+        self.point_pool = point_pool
         self.alt = alt
         self.alt_fraction = alt_fraction
         self.rotate = rotate
@@ -188,6 +193,8 @@ class _Split(torch.utils.data.Dataset):
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         item = {k: v[i] for k, v in self.t.items()}
+        if self.point_pool is not None:  # one of the shape's point inputs, a fresh pick each time
+            item["points"] = self.point_pool[i, self.rng.integers(self.point_pool.shape[1])]
         use_alt = self.alt is not None and self.rng.random() < self.alt_fraction
         item["evals_in"] = self.alt[i] if use_alt else item["evals"]
         item["vertices_in"] = self.alt_vertices[i] if use_alt else torch.tensor(float(item["verts"].shape[0]))
@@ -266,6 +273,11 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         ``"mixed"``: per shape at random, Poisson-disk samples or a scan of 1 to ``scan_views`` views;
         every sample has the dataset's point count (scans are resampled to it)
     scan_views, scan_noise : the cameras and the depth noise of ``point_sampling="scan"``
+    point_samples
+        with ``point_sampling`` other than ``"dataset"``: how many inputs are drawn for each training
+        shape (each its own samples, or its own scan with its own cameras); every time a shape comes
+        in a training batch, one of them at random. 1: one fixed input a shape. Validation and test
+        shapes keep one
     seed
         every random choice of the dataset
     """
@@ -292,6 +304,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         point_sampling: Literal["dataset", "poisson_disk", "uniform", "scan", "mixed"] = "dataset",
         scan_views: int = 1,
         scan_noise: float = 0.0,
+        point_samples: int = 1,
         seed: int = 0,
     ):
         super().__init__()
@@ -328,6 +341,9 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         if point_sampling not in POINT_SAMPLING:
             raise InvalidOptionError(f"point_sampling should be one of {POINT_SAMPLING}, got {point_sampling!r}")
         self.point_sampling, self.scan_views, self.scan_noise = point_sampling, int(scan_views), float(scan_noise)
+        if isinstance(point_samples, bool) or int(point_samples) != point_samples or point_samples < 1:
+            raise InvalidOptionError(f"point_samples should be a whole number of at least 1, got {point_samples!r}")
+        self.point_samples = int(point_samples)
         self.seed = int(seed)
         self._collection: Collection | None = None
         self.evals: dict[str, np.ndarray] = {}
@@ -378,27 +394,32 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         c.test_remeshed = {res: [Mesh(t(m.verts), m.faces) for t, m in zip(test_moves, ms)] for res, ms in c.test_remeshed.items()}
 
     def _sample_points(self, c: Collection) -> None:
-        """The point encoder's inputs as surface samples or depth scans of each shape (open3d), seeded."""
-        from hearshape.pointclouds import sample, scan
-
+        """The point encoder's inputs as surface samples or depth scans of each shape (open3d), seeded;
+        ``point_samples`` draws for each training shape."""
         rng = np.random.default_rng(self.seed + 3)
         for part in ("train", "test"):
             n = getattr(c, f"{part}_points").shape[1]
             meshes = list(getattr(c, f"{part}_meshes")) or [Mesh(v, c.faces) for v in getattr(c, part)]
-            out = []
-            for i, m in enumerate(meshes):
-                how = self.point_sampling
-                if how == "mixed":
-                    how = "poisson_disk" if rng.random() < 1 / (self.scan_views + 1) else "scan"
-                if how == "scan":
-                    n_views = self.scan_views if self.point_sampling == "scan" else int(rng.integers(1, self.scan_views + 1))
-                    views = rng.standard_normal((n_views, 3))
-                    pts = scan(m, views, resolution=96, noise=self.scan_noise, seed=self.seed + i).points
-                    pts = pts[rng.choice(len(pts), n, replace=len(pts) < n)]
-                else:
-                    pts = sample(m, n, how, seed=self.seed + i).points
-                out.append(pts)
-            setattr(c, f"{part}_points", np.stack(out))
+            setattr(c, f"{part}_points", np.stack([self._draw_points(m, n, rng, self.seed + i) for i, m in enumerate(meshes)]))
+            if part == "train" and self.point_samples > 1:
+                more = np.random.default_rng(self.seed + 5)
+                draws = [[self._draw_points(m, n, more, int(np.random.SeedSequence([self.seed, s, i]).generate_state(1)[0] >> 1))
+                          for s in range(1, self.point_samples)] for i, m in enumerate(meshes)]
+                c.train_point_pool = np.concatenate([c.train_points[:, None], np.array(draws)], axis=1)
+
+    def _draw_points(self, m: Mesh, n: int, rng: np.random.Generator, seed: int) -> np.ndarray:
+        """One point input of ``n`` points for the surface ``m``, as ``point_sampling`` says."""
+        from hearshape.pointclouds import sample, scan
+
+        how = self.point_sampling
+        if how == "mixed":
+            how = "poisson_disk" if rng.random() < 1 / (self.scan_views + 1) else "scan"
+        if how == "scan":
+            n_views = self.scan_views if self.point_sampling == "scan" else int(rng.integers(1, self.scan_views + 1))
+            views = rng.standard_normal((n_views, 3))
+            pts = scan(m, views, resolution=96, noise=self.scan_noise, seed=seed).points
+            return pts[rng.choice(len(pts), n, replace=len(pts) < n)]
+        return sample(m, n, how, seed=seed).points
 
     def _add_remeshed(self, c: Collection) -> None:
         from hearshape.remesh import decimate
@@ -510,8 +531,11 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         if alt and "train_alt" in self.evals:
             alt_evals = torch.as_tensor(self.evals["train_alt"][idx], dtype=torch.float32)
             alt_vertices = torch.tensor([float(c.train_alt[i].n_points) for i in idx])
+        pool = None
+        if alt and part == "train" and c.train_point_pool is not None:
+            pool = torch.as_tensor(c.train_point_pool[idx], dtype=torch.float32)
         return _Split(t, alt_evals, self.alt_fraction, self.seed, rotate=self.rotate if alt else "none",
-                      noise=self.spectrum_noise if alt else 0.0, alt_vertices=alt_vertices)
+                      noise=self.spectrum_noise if alt else 0.0, alt_vertices=alt_vertices, point_pool=pool)
 
     def _loader(self, ds, shuffle: bool):
         trainer = getattr(self, "trainer", None)

@@ -548,6 +548,34 @@ def test_point_inputs_from_surface_samples_or_scans():
         SyntheticShapes(point_sampling="lidar", **kw)
 
 
+def test_several_point_inputs_per_training_shape_a_fresh_pick_each_batch():
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    kw = dict(SMALL, n_train=10, n_test=3, remesh=False, point_sampling="mixed", scan_views=2)
+    one = SyntheticShapes(**kw).collection
+    assert one.train_point_pool is None
+    data = SyntheticShapes(point_samples=4, **kw)
+    data.setup("fit")
+    c = data.collection
+    n, N = one.train_points.shape[:2]
+    assert c.train_point_pool.shape == (n, 4, N, 3)
+    # the first draw is the one-draw dataset's input, so point_samples=1 configs repeat as before
+    assert np.array_equal(c.train_point_pool[:, 0], one.train_points) and np.array_equal(c.train_points, one.train_points)
+    assert np.array_equal(c.test_points, one.test_points)
+    pool = c.train_point_pool[data._train_idx[0]]
+    assert all(not np.allclose(pool[a], pool[b]) for a in range(4) for b in range(a))
+    train = data.train_dataloader().dataset
+    gaps = np.array([[np.abs(x - p).max() for p in pool] for x in (train[0]["points"].numpy() for _ in range(40))])
+    assert gaps.min(axis=1).max() < 1e-6  # each pick is one of the shape's draws ...
+    assert len(set(gaps.argmin(axis=1))) > 1  # ... and not always the same one
+    val = data.val_dataloader().dataset
+    assert np.array_equal(val[0]["points"].numpy(), val[0]["points"].numpy())
+    assert np.allclose(val[0]["points"].numpy(), c.train_points[data._val_idx[0]], atol=1e-6)
+    for bad in (0, 2.5, True):
+        with pytest.raises(InvalidOptionError, match="point_samples should be a whole number of at least 1"):
+            SyntheticShapes(point_samples=bad, **kw)
+
+
 def test_synthetic_contours_are_one_sampling_of_a_family_with_resampled_copies(tmp_path):
     from hearshape.plugins.datasets.contours import SyntheticContours, resample
 
