@@ -1,7 +1,7 @@
 """The paper's CoMA setup on a CoMA-like family, with the paper's recipe and hearshape's, from seen and
 unseen remeshers; writes its section of docs/benchmarks.md.
 
-    python benchmarks/coma_like.py [--minutes 25] [--n-train 1853] [--n-test 100] [--recipes paper hearshape] [--quick]
+    python benchmarks/coma_like.py [--minutes 25] [--n-train 1853] [--n-test 100] [--recipes paper hearshape hearshape-exact] [--quick]
 
 The synthetic generator deforms the real CoMA face (../shared/data/coma/pose.mat, 3931 vertices,
 the paper's eyeless FLAME topology) in metres; 1853 training shapes and a held-out subject of 100,
@@ -12,7 +12,9 @@ The network is the paper's exactly: the 3931-vertex MLP autoencoder, pi and rho,
 batch 16, the reference's loss weights, trained for ``--minutes`` of wall time on this CPU per recipe:
 - ``paper``: the paper's recipe, pi reads each shape's own spectrum only (``hearshape.data.PAPER_RECIPE``);
 - ``hearshape``: the data module's defaults, pi reads, part of the time, spectra of remeshed,
-  jittered training copies and spectra with multiplicative noise.
+  jittered training copies and spectra with multiplicative noise;
+- ``hearshape-exact``: the same, with ``exact_pi``: a second mapper learns the exact spectra alone,
+  and answers the spectra of template-resolution meshes that it and pi agree on (docs/learning.md).
 Reported beside the paper's Table 1 (x 1e-5 m^2).
 """
 
@@ -58,7 +60,7 @@ def run(recipe: str, args, out: Path) -> dict:
     data = face_family(args.n_train, args.n_test, **(PAPER_RECIPE if recipe == "paper" else {}))
     seconds["spectra"] = time.perf_counter() - t
     L.seed_everything(0, verbose=False)
-    model = SpectralAutoencoder(data.n_vertices, k=30, latent_dim=30, lr=1e-4)
+    model = SpectralAutoencoder(data.n_vertices, k=30, latent_dim=30, lr=1e-4, exact_pi=recipe == "hearshape-exact")
     trainer = L.Trainer(
         max_time={"minutes": args.minutes}, max_epochs=-1, logger=CSVLogger(out / "logs", name=recipe),
         enable_checkpointing=False, enable_model_summary=False, check_val_every_n_epoch=25, accelerator="cpu", devices=1,
@@ -124,7 +126,8 @@ def main(argv=None) -> int:
     ap.add_argument("--minutes", type=float, default=25.0, help="training wall time per recipe")
     ap.add_argument("--n-train", type=int, default=1853)
     ap.add_argument("--n-test", type=int, default=100)
-    ap.add_argument("--recipes", nargs="+", choices=["paper", "hearshape"], default=["paper", "hearshape"])
+    ap.add_argument("--recipes", nargs="+", choices=["paper", "hearshape", "hearshape-exact"],
+                    default=["paper", "hearshape", "hearshape-exact"])
     ap.add_argument("--fit-surface", type=int, default=10,
                     help="also fit each answer to its input's surface (superres --fit surface) on this many held-out shapes")
     ap.add_argument("--refit", action="store_true",
@@ -158,7 +161,7 @@ def write_doc(results: dict, args) -> None:
     any_m = next(iter(results.values()))
     lines = [
         BEGIN,
-        f"`python benchmarks/coma_like.py --n-train {args.n_train} --n-test {args.n_test} --minutes {args.minutes:g}` on {machine()}.",
+        f"`python benchmarks/coma_like.py --n-train {args.n_train} --n-test {args.n_test} --minutes {args.minutes:g} --recipes {' '.join(args.recipes)}` on {machine()}.",
         "",
         f"{args.n_train} training shapes and a held-out subject of {any_m['n_test']}, deformed from the real CoMA face",
         "(3931 vertices) in metres; cubic FEM, k = 30. Each recipe trains the paper's network for "

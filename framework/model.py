@@ -178,8 +178,9 @@ class SpectralModel(torch.nn.Module):
         recipe) beside ``pi``, which the data module may also feed coarse copies and noise. At
         inference each spectrum takes ``pi_exact``'s answer where the two answers lie within the
         held-out spectra's 99th percentile of their distance (``calibration["exact_gate"]``, set at
-        the end of training), else ``pi``'s: the exact spectrum of a family shape gets the sharper
-        answer, a coarse or foreign one the robust answer
+        the end of training) and the spectrum does not come from a mesh coarser than the template
+        (a vertex count given, below the template's), else ``pi``'s: the exact spectrum of a family
+        shape gets the sharper answer, a coarse or foreign one the robust answer
     """
 
     def __init__(
@@ -344,7 +345,7 @@ class SpectralModel(torch.nn.Module):
         """Latent codes (B, d) from eigenvalues (B, k): pi of the transformed spectrum, with the
         resolution of the mesh it came from (``vertices``: a count, or one per spectrum) when the
         model reads it; with ``exact_pi``, out of training and once calibrated, pi_exact's code where
-        the two answers lie within the gate."""
+        the two answers lie within the gate and ``vertices`` (where given) is the template's count or more."""
         gate = self.calibration.get("exact_gate")
         # training (pi and pi_exact learn apart), or no gate calibrated yet: the robust answer alone
         gated = self.exact_pi and not self.training and gate is not None
@@ -352,6 +353,9 @@ class SpectralModel(torch.nn.Module):
         if not gated:
             return z
         take = self.answer_gap(exact, z) <= float(np.asarray(gate).reshape(-1)[0])
+        if vertices is not None:  # pi_exact learned the template's resolution only: a coarser mesh never takes it
+            v = torch.as_tensor(vertices, dtype=torch.float32, device=take.device).reshape(-1).expand(len(take))
+            take = take & (v >= self.n_vertices)
         return torch.where(take[:, None], exact, z)
 
     def _codes(self, evals: torch.Tensor, vertices=None, exact: bool = False):

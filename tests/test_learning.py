@@ -282,6 +282,12 @@ def test_exact_pi_answers_exact_spectra_and_leaves_the_rest_to_pi(tmp_path):
     assert 0 < take.sum() < len(take)
     want = np.where(take[:, None, None], model.decode(exact).detach().numpy(), model.decode(robust).detach().numpy())
     np.testing.assert_allclose(model.recover(lam.numpy()), want, atol=1e-6)
+    # the template's vertex count (or more) keeps the gate's choice; a coarser mesh's spectrum always takes pi's
+    V = data.n_vertices
+    np.testing.assert_allclose(model.recover(lam.numpy(), vertices=V), want, atol=1e-6)
+    np.testing.assert_allclose(model.recover(lam.numpy(), vertices=V - 1), model.decode(robust).detach().numpy(), atol=1e-6)
+    mixed = np.where(take, V - 1, V)  # one count per spectrum: the coarse ones lose pi_exact's answer
+    np.testing.assert_allclose(model.recover(lam.numpy(), vertices=mixed), model.decode(robust).detach().numpy(), atol=1e-6)
     loaded = hearshape.load_model(tmp_path / "e.ckpt")
     assert loaded.exact_pi and float(loaded.calibration["exact_gate"][0]) == pytest.approx(gate)
     # the second mapper learns from the training loss and follows the codes: it does not move the encoder

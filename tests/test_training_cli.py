@@ -330,4 +330,7 @@ def test_the_papers_configs_are_exactly_the_papers_recipe_and_hearshapes_have_th
         if config.stem.endswith("-hearshape"):
             assert data["spectrum_noise"] > 0 and data["n_train_remeshes"] > 0, config.name
             assert set(data["train_remeshers"]) == {"hearshape", "hearshape-isotropic"}, config.name  # copies of two kinds
+            assert yaml.safe_load(text)["model"]["exact_pi"] is True, config.name  # and the exact spectra's own mapper
+        elif text.startswith("# The paper's"):
+            assert not yaml.safe_load(text)["model"].get("exact_pi", False), config.name
     assert {c.stem for c in CONFIGS} >= {"coma-dense", "coma-hearshape", "smal-dense", "smal-hearshape"}
