@@ -2,7 +2,7 @@
 reconstruction + cubic FEM, from full samples and from one- and three-view scans with and without
 depth noise; writes its section of docs/benchmarks.md.
 
-    python benchmarks/scans.py [--family demo|coma] [--n-eval 12] [--steps 2000] [--transform standardize] [--lr-schedule cosine] [--point-samples 8] [--print-only]
+    python benchmarks/scans.py [--family demo|coma] [--n-eval 12] [--steps 2000] [--transform standardize] [--lr-schedule cosine] [--point-samples 1] [--print-only]
 
 ``--family demo``: the demo's synthetic family (600 training shapes); ``--family coma``: the
 CoMA-like family on the real face (600 training shapes, 40 held out, cubic FEM, as in
@@ -42,7 +42,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--transform", choices=["raw", "log", "standardize"], default="standardize", help="what rho learns")
     ap.add_argument("--lr-schedule", choices=["constant", "cosine"], default="cosine")
-    ap.add_argument("--point-samples", type=int, default=8, help="point inputs drawn per training shape")
+    ap.add_argument("--point-samples", type=int, default=1, help="point inputs drawn per training shape")
     ap.add_argument("--print-only", action="store_true", help="print the section, leave docs/benchmarks.md alone")
     args = ap.parse_args()
     import hearshape
