@@ -51,16 +51,18 @@ def run(recipe: str, args, out: Path) -> dict:
     import lightning as L
     from lightning.pytorch.loggers import CSVLogger
 
+    from recipes import RECIPES  # one definition of each recipe, recipes.py's
+
     from hearshape.autoencoder import SpectralAutoencoder
-    from hearshape.data import PAPER_RECIPE
     from hearshape.evaluate import evaluate, write_report
 
+    data_options, model_options = RECIPES[recipe]
     seconds = {}
     t = time.perf_counter()
-    data = face_family(args.n_train, args.n_test, **(PAPER_RECIPE if recipe == "paper" else {}))
+    data = face_family(args.n_train, args.n_test, **data_options)
     seconds["spectra"] = time.perf_counter() - t
     L.seed_everything(0, verbose=False)
-    model = SpectralAutoencoder(data.n_vertices, k=30, latent_dim=30, lr=1e-4, exact_pi=recipe == "hearshape-exact")
+    model = SpectralAutoencoder(data.n_vertices, k=30, latent_dim=30, lr=1e-4, **model_options)
     trainer = L.Trainer(
         max_time={"minutes": args.minutes}, max_epochs=-1, logger=CSVLogger(out / "logs", name=recipe),
         enable_checkpointing=False, enable_model_summary=False, check_val_every_n_epoch=25, accelerator="cpu", devices=1,

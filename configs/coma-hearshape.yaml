@@ -19,7 +19,7 @@ model:
   spectrum_transform: raw
   # a second pi learns the exact spectra alone and answers the template-resolution spectra that
   # both mappers agree on; every coarser mesh keeps the robust pi's answer. Measured on the CoMA-like face:
-  # full resolution below the paper's recipe, copies within about 25% of one robust pi's
+  # full resolution below the paper's recipe, 12% to 35% more error on the copies than one robust pi
   exact_pi: true
 data:
   class_path: CoMA

@@ -531,8 +531,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         if alt and "train_alt" in self.evals:
             alt_evals = torch.as_tensor(self.evals["train_alt"][idx], dtype=torch.float32)
             alt_vertices = torch.tensor([float(c.train_alt[i].n_points) for i in idx])
-        pool = None
-        if alt and part == "train" and c.train_point_pool is not None:
+        pool = None  # the training loader (alt) draws among each shape's point inputs; the others keep the first
+        if alt and c.train_point_pool is not None:
             pool = torch.as_tensor(c.train_point_pool[idx], dtype=torch.float32)
         return _Split(t, alt_evals, self.alt_fraction, self.seed, rotate=self.rotate if alt else "none",
                       noise=self.spectrum_noise if alt else 0.0, alt_vertices=alt_vertices, point_pool=pool)

@@ -353,10 +353,13 @@ class SpectralModel(torch.nn.Module):
         if not gated:
             return z
         take = self.answer_gap(exact, z) <= float(np.asarray(gate).reshape(-1)[0])
-        if vertices is not None:  # pi_exact learned the template's resolution only: a coarser mesh never takes it
-            v = torch.as_tensor(vertices, dtype=torch.float32, device=take.device).reshape(-1).expand(len(take))
-            take = take & (v >= self.n_vertices)
+        take = take & self._template_resolution(vertices, len(take))  # pi_exact learned that resolution only
         return torch.where(take[:, None], exact, z)
+
+    def _template_resolution(self, vertices, batch: int) -> torch.Tensor:
+        """(B,) whether each spectrum is of the template's resolution: no vertex count given, or at
+        least the template's (what pi_exact is calibrated on and may answer)."""
+        return self.resolution(vertices, batch) == 0
 
     def _codes(self, evals: torch.Tensor, vertices=None, exact: bool = False):
         """``(pi's codes, pi_exact's codes or None)`` of eigenvalues (B, k), ungated."""
@@ -500,7 +503,7 @@ class SpectralModel(torch.nn.Module):
         """``exact_gate``: the 99th percentile of the distance between pi_exact's and pi's answers over
         the held-out spectra of full-resolution meshes (those given without a vertex count, or with the
         template's), the exact spectra that pi_exact should answer."""
-        exact = np.ones(len(held), bool) if vertices is None else np.asarray(vertices, float).reshape(-1) >= self.n_vertices
+        exact = self._template_resolution(vertices, len(held)).cpu().numpy()
         if not exact.any():
             return
         lam = torch.from_numpy(self.check_spectrum(held[exact])).to(self._tensor_device())

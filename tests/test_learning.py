@@ -288,6 +288,10 @@ def test_exact_pi_answers_exact_spectra_and_leaves_the_rest_to_pi(tmp_path):
     np.testing.assert_allclose(model.recover(lam.numpy(), vertices=V - 1), model.decode(robust).detach().numpy(), atol=1e-6)
     mixed = np.where(take, V - 1, V)  # one count per spectrum: the coarse ones lose pi_exact's answer
     np.testing.assert_allclose(model.recover(lam.numpy(), vertices=mixed), model.decode(robust).detach().numpy(), atol=1e-6)
+    one = int(np.flatnonzero(take)[0])  # a spectrum the gate gives pi_exact, from a coarser mesh than the others
+    counts, want_one = np.full(len(take), V), want.copy()
+    counts[one], want_one[one] = V - 1, model.decode(robust[one:one + 1]).detach().numpy()[0]
+    np.testing.assert_allclose(model.recover(lam.numpy(), vertices=counts), want_one, atol=1e-6)
     loaded = hearshape.load_model(tmp_path / "e.ckpt")
     assert loaded.exact_pi and float(loaded.calibration["exact_gate"][0]) == pytest.approx(gate)
     # the second mapper learns from the training loss and follows the codes: it does not move the encoder
