@@ -82,10 +82,10 @@ def run(recipe: str, args, out: Path) -> dict:
     return metrics
 
 
-def refit(args, out: Path) -> dict:
-    """The last run's metrics with their surface-fit rows computed again from its checkpoints (the
-    fit changed, the training did not); the figure drawn again."""
-    from hearshape.evaluate import surface_fit_rows
+def reevaluate(args, out: Path) -> dict:
+    """The last run's checkpoints evaluated again (the evaluation changed, the training did not): every
+    row of its metrics but the training's own figures (steps, epochs, seconds); the figure drawn again."""
+    from hearshape.evaluate import evaluate
     from hearshape.model import read_checkpoint
 
     results = json.loads((out / "metrics.json").read_text())
@@ -93,8 +93,8 @@ def refit(args, out: Path) -> dict:
     data.setup("test")
     for recipe in results:
         model = read_checkpoint(out / f"{recipe}.ckpt").eval()
-        results[recipe]["surface_fit"] = surface_fit_rows(model, data, args.fit_surface)
-        if recipe == next(iter(results)):
+        results[recipe].update(evaluate(model, data, fit_surface=args.fit_surface))
+        if recipe == next(iter(results)) and args.fit_surface:
             draw_surface_fit(model, data, ROOT / "docs" / "images" / "coma_surface_fit.png")
     return results
 
@@ -132,8 +132,8 @@ def main(argv=None) -> int:
                     default=["paper", "hearshape", "hearshape-exact"])
     ap.add_argument("--fit-surface", type=int, default=10,
                     help="also fit each answer to its input's surface (superres --fit surface) on this many held-out shapes")
-    ap.add_argument("--refit", action="store_true",
-                    help="no training: the surface-fit rows again from the last run's checkpoints and metrics in --out")
+    ap.add_argument("--reevaluate", action="store_true",
+                    help="no training: evaluate the last run's checkpoints in --out again (its training figures kept)")
     ap.add_argument("--quick", action="store_true", help="a small run that checks the script (no doc update)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "coma_like"))
     args = ap.parse_args(argv)
@@ -145,8 +145,8 @@ def main(argv=None) -> int:
         args.n_train, args.n_test, args.minutes, args.fit_surface = 60, 8, 0.3, min(args.fit_surface, 2)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    if args.refit:
-        results = refit(args, out)
+    if args.reevaluate:
+        results = reevaluate(args, out)
     else:
         results = {recipe: run(recipe, args, out) for recipe in args.recipes}
     (out / "metrics.json").write_text(json.dumps(results, indent=1))
@@ -163,7 +163,8 @@ def write_doc(results: dict, args) -> None:
     any_m = next(iter(results.values()))
     lines = [
         BEGIN,
-        f"`python benchmarks/coma_like.py --n-train {args.n_train} --n-test {args.n_test} --minutes {args.minutes:g} --recipes {' '.join(args.recipes)}` on {machine()}.",
+        f"`python benchmarks/coma_like.py --n-train {args.n_train} --n-test {args.n_test} --minutes {args.minutes:g} --recipes {' '.join(results)}`"
+        + (f", evaluated again (`--reevaluate`) from that run's checkpoints on {machine()}." if args.reevaluate else f" on {machine()}."),
         "",
         f"{args.n_train} training shapes and a held-out subject of {any_m['n_test']}, deformed from the real CoMA face",
         "(3931 vertices) in metres; cubic FEM, k = 30. Each recipe trains the paper's network for "
@@ -191,6 +192,9 @@ def write_doc(results: dict, args) -> None:
     for name, u in m.get("unseen", {}).items():
         nn_full = se["nearest_neighbour"]["full"]
         lines.append(row(f"nearest neighbour, {name} (unseen)", {"full": nn_full, **u["nearest_neighbour"]}, nn_full))
+    if "area_loss" in m:
+        for name, loss in [("seen remesher", m["area_loss"])] + [(f"{u} (unseen)", v["area_loss"]) for u, v in m.get("unseen", {}).items()]:
+            lines.append(f"| area lost alone, {name} | - | " + " | ".join(e5(loss[c]) for c in cols[1:]) + " | - | - |")
     lines.append("| paper, CoMA, k = 30 (own remesher) | " + " | ".join(f"{PAPER['model'][c]:.2f}" for c in cols)
                  + f" | {1.71 / 1.61:.2f} | {2.13 / 1.61:.2f} |")
     lines.append("| paper, nearest neighbour | " + " | ".join(f"{PAPER['nearest_neighbour'][c]:.2f}" for c in cols)
@@ -206,7 +210,7 @@ def write_doc(results: dict, args) -> None:
     fits = {r: m["surface_fit"] for r, m in results.items() if m.get("surface_fit")}
     if fits:
         n = next(iter(fits.values()))["n"]
-        lines += ["", ("`--refit`: these rows computed again from the run's checkpoints. " if args.refit else "")
+        lines += ["", ""
                   + f"Fitted to the input's surface (`superres --fit surface`, hearshape.surface_fit), the first {n} held-out",
                   "shapes, x 1e-5 m^2; the spectrum-only answer on the same shapes beside it, and each over the",
                   "recipe's spectrum-only full-resolution error on them; seconds per fit in the last column:", "",

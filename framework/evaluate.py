@@ -20,12 +20,30 @@ import torch
 
 from hearshape.data import RESOLUTIONS, unseen_job
 
-__all__ = ["NearestNeighbour", "shape_error", "spectrum_error", "evaluate", "write_report"]
+__all__ = ["NearestNeighbour", "area_loss_error", "shape_error", "spectrum_error", "evaluate", "write_report"]
 
 
 def shape_error(pred: np.ndarray, true: np.ndarray) -> float:
     """Mean over shapes and vertices of ``||pred - true||^2``; (n, V, 3) each."""
     return float(((np.asarray(pred) - np.asarray(true)) ** 2).sum(axis=-1).mean())
+
+
+def area_loss_error(true: np.ndarray, faces: np.ndarray, copies: list) -> float:
+    """The shape error of the ground truth itself, each shape scaled about its centroid to the area of
+    its remeshed copy: what an answer that reads a copy's size faithfully, and all else exactly, errs.
+
+    A coarse remesh loses area (chords cut the curved surface, folds fuse), and its eigenvalues rise by
+    about the area it lost (lam ~ 1 / area); an answer from that spectrum alone comes out that much
+    smaller, unless it learned that remesher's loss. So this is the part of a copy's error that no
+    spectrum-only answer can avoid honestly. ``true`` (n, V, 3) in the connectivity ``faces``;
+    ``copies`` the n remeshed meshes.
+    """
+    from hearshape.shapes import Mesh
+
+    true = np.asarray(true, dtype=np.float64)
+    ratio = np.array([copy.area / Mesh(t, faces).area for t, copy in zip(true, copies)])
+    centre = true.mean(axis=1, keepdims=True)
+    return shape_error(centre + (true - centre) * np.sqrt(ratio)[:, None, None], true)
 
 
 def spectrum_error(pred: np.ndarray, true: np.ndarray) -> float:
@@ -85,18 +103,26 @@ def evaluate(model, data, point_model=None, fit_surface: int = 0) -> dict[str, A
                            "remeshed_by": f"{c.test_remeshed_by} ({'seen' if c.test_remeshed_seen else 'unseen'})"}
     sources = {"full": (data.evals["test"], None)} | {
         r: (data.evals[f"test_{r}"], [m.n_points for m in c.test_remeshed[r]]) for r in c.test_remeshed if f"test_{r}" in data.evals}
+    meshes = c.template_kind == "mesh"
+    if meshes and c.test_remeshed:
+        out["area_loss"] = {}
     for name, (evals, vertices) in sources.items():
         out["shape_error"]["model"][name] = shape_error(model.recover(evals, vertices), true)
         out["shape_error"]["nearest_neighbour"][name] = shape_error(nn.recover(evals), true)
+        if meshes and name != "full":
+            out["area_loss"][name] = area_loss_error(true, c.faces, c.test_remeshed[name])
     if c.test_unseen:
         out["unseen"] = {}
         for remesher, copies in c.test_unseen.items():
-            row = {"model": {}, "nearest_neighbour": {}, "vertices": {}, "surface": dict(c.unseen_surface.get(remesher, {}))}
+            row = {"model": {}, "nearest_neighbour": {}, "vertices": {}, "area_loss": {},
+                   "surface": dict(c.unseen_surface.get(remesher, {}))}
             for res, meshes in copies.items():
                 evals, vertices = data.evals[unseen_job(remesher, res)], [m.n_points for m in meshes]
                 row["model"][res] = shape_error(model.recover(evals, vertices), true)
                 row["nearest_neighbour"][res] = shape_error(nn.recover(evals), true)
                 row["vertices"][res] = float(np.mean(vertices))
+                if meshes:
+                    row["area_loss"][res] = area_loss_error(true, c.faces, copies[res])
             out["unseen"][remesher] = row
     if fit_surface:
         out["surface_fit"] = surface_fit_rows(model, data, int(fit_surface))
@@ -224,6 +250,19 @@ def _unseen_table(metrics: dict[str, Any]) -> list[str]:
         gap = (f"area {u['surface'][last]['area_ratio']:.3f}, boundary {u['surface'][last]['boundary_ratio']:.2f}"
                if last else "")
         lines.append(f"| {name} (unseen) | " + " | ".join(cell(u["model"], u["nearest_neighbour"], r) for r in res) + f" | {gap} |")
+    losses = {own: metrics.get("area_loss", {})} | {f"{name} (unseen)": u.get("area_loss", {}) for name, u in unseen.items()}
+    if any(losses.values()):
+        lines += [
+            "",
+            "The area a copy lost, alone: the error of the ground truth scaled to each copy's area (what an",
+            "answer that reads the copy's size faithfully, and all else exactly, errs), and over the model's",
+            "full-resolution error.",
+            "",
+            "| remesher | " + " | ".join(f"{r} vertices" for r in res) + " |",
+            "|---|" + "---|" * len(res),
+        ]
+        for name, loss in losses.items():
+            lines.append(f"| {name} | " + " | ".join(f"{loss[r]:.4g} ({loss[r] / full:.2f}x)" if r in loss else "-" for r in res) + " |")
     return lines
 
 

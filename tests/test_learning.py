@@ -15,6 +15,7 @@ from hearshape.autoencoder import SpectralAutoencoder
 from hearshape.model import SpectrumSpec, chamfer
 from hearshape.plugins.datasets.synthetic import SyntheticShapes, deform, fibonacci_sphere
 from hearshape.remesh import UNSEEN
+from hearshape.shapes import Mesh
 
 REG = hearshape.default_registry()
 ROOT = Path(__file__).resolve().parents[1]
@@ -157,6 +158,9 @@ def test_tiny_model_beats_the_nearest_neighbour_on_held_out_shapes(tiny):
     for row in m["unseen"].values():
         assert set(row["model"]) == set(row["nearest_neighbour"]) == {"500", "200"}
         assert all(0.8 < row["surface"][r]["area_ratio"] <= 1.01 for r in row["surface"])
+        # the part of each copy's error its lost area alone gives: a copy of less area errs more
+        assert set(row["area_loss"]) == {"500", "200"} and 0 < row["area_loss"]["500"] < row["area_loss"]["200"]
+    assert set(m["area_loss"]) == set(RESOLUTIONS) and all(v > 0 for v in m["area_loss"].values())
 
 
 def test_checkpoint_round_trip(tiny, tmp_path):
@@ -395,6 +399,22 @@ def test_report_shows_seen_and_unseen_remeshers_in_separate_rows(tmp_path):
     text = write_report(metrics, tmp_path).read_text()
     assert "| the dataset's own remesher (seen) | 1.2 (1.20x; NN 4) |" in text
     assert "| open3d-quadric (unseen) | 3 (3.00x; NN 5) | area 0.950, boundary 1.00 |" in text
+    assert "The area a copy lost" not in text  # no area-loss figures, no table of them
+    metrics["unseen"]["open3d-quadric"]["area_loss"] = {"200": 0.5}
+    text = write_report(metrics, tmp_path).read_text()
+    assert "| open3d-quadric (unseen) | 0.5 (0.50x) |" in text and "| the dataset's own remesher (seen) | - |" in text
+
+
+def test_area_loss_error_is_the_truth_shrunk_to_its_copys_area():
+    from hearshape.evaluate import area_loss_error
+
+    mesh = hearshape.shapes.icosphere(2)
+    true = np.stack([mesh.verts + [1.0, 2.0, 3.0], 2 * mesh.verts])  # the centroid is the pivot
+    copies = [Mesh(0.9 * mesh.verts, mesh.faces), Mesh(mesh.verts, mesh.faces)]  # areas 0.81 and 0.25 of the truths'
+    radius2 = (mesh.verts ** 2).sum(1).mean()
+    expected = (0.1 ** 2 * radius2 + (2 - 1) ** 2 * radius2) / 2  # shrunk by 0.9, and from radius 2 to 1
+    assert area_loss_error(true, mesh.faces, copies) == pytest.approx(expected, rel=1e-9)
+    assert area_loss_error(true[:1], mesh.faces, [Mesh(mesh.verts + 5.0, mesh.faces)]) == pytest.approx(0, abs=1e-20)
 
 
 def test_bad_model_options():
