@@ -14,7 +14,10 @@ from pathlib import Path
 
 from hearshape.errors import HearshapeError, ShapeIOError, UnknownComponentError
 
-__all__ = ["load_model", "register_model", "sha256"]
+__all__ = ["check_ckpt_path", "ckpt_hyperparameters", "load_model", "read_ckpt", "register_model", "sha256"]
+
+#: the names Lightning resolves itself for ``--ckpt_path``
+LIGHTNING_CKPT_NAMES = ("last", "best", "hpc", "registry")
 
 
 def sha256(path: str | os.PathLike) -> str:
@@ -111,3 +114,75 @@ def register_model(name: str, checkpoint: str | os.PathLike, *, registry_path: s
     with atomic_path(reg_file, overwrite=True) as tmp:
         tmp.write_text(new)
     return entry
+
+
+def read_ckpt(path: str | os.PathLike) -> dict:
+    """A Lightning checkpoint's contents, or one line that says why not (``--ckpt_path`` in the message).
+
+    hearshape's checkpoints carry their networks' classes, so they load as :func:`hearshape.model.read_checkpoint`
+    loads them (``weights_only=False``: a checkpoint is trusted like the code that trains it).
+    """
+    import torch
+
+    where = f"--ckpt_path {path}"
+    if not Path(path).is_file():
+        raise ShapeIOError(f"{where}: no such checkpoint file")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:
+        raise ShapeIOError(f"{where}: not a readable checkpoint ({type(exc).__name__})") from None
+    if not isinstance(ckpt, dict) or not isinstance(ckpt.get("state_dict"), dict):
+        raise ShapeIOError(f"{where}: not a Lightning checkpoint (no state_dict)")
+    return ckpt
+
+
+def ckpt_hyperparameters(ckpt: dict) -> dict:
+    """The model options a checkpoint was trained with, as a config would give them: network classes
+    (what ``hearshape demo`` and the Python API store) as ``class_path`` entries, unset networks left
+    to the config."""
+    out = {}
+    for key, value in dict(ckpt.get("hyper_parameters") or {}).items():
+        if key == "_instantiator" or value is None:
+            continue
+        out[key] = {"class_path": f"{value.__module__}.{value.__qualname__}"} if isinstance(value, type) else value
+    return out
+
+
+def check_ckpt_path(path: str | os.PathLike, model, datamodule=None) -> list[str]:
+    """Refuse, in one line, a ``--ckpt_path`` that Lightning would fail on with a traceback; return the
+    warnings to print (a checkpoint whose spectra differ from the data's).
+
+    Lightning's own checks come late and long: a missing file, a file that is not a checkpoint, or a
+    checkpoint of other networks (another k, latent size or width) end in a FileNotFoundError, an
+    unpickling error or a ``size mismatch`` traceback. Here they are a :class:`ShapeIOError` or a
+    :class:`HearshapeError` that names the file and, for other networks, the first parameter that
+    differs and how to get the networks that fit (the config of the run that wrote it).
+    """
+    where = f"--ckpt_path {path}"
+    ckpt = read_ckpt(path)
+    state = ckpt["state_dict"]
+    own = model.state_dict()
+    wrong = [(k, tuple(state[k].shape), tuple(v.shape)) for k, v in own.items()
+             if k in state and hasattr(state[k], "shape") and tuple(state[k].shape) != tuple(v.shape)]
+    missing = [k for k in own if k not in state]
+    if wrong or missing:
+        what = (f"{wrong[0][0]} is {wrong[0][1]} in the checkpoint and {wrong[0][2]} here" if wrong
+                else f"it has no {missing[0]}")
+        more = len(wrong) + len(missing) - 1
+        raise HearshapeError(
+            f"{where}: its networks do not fit the model this command builds: {what}"
+            + (f" (and {more} more)" if more > 0 else "")
+            + "; give the config the checkpoint was trained with (config.yaml in its run folder)"
+        )
+    warnings = []
+    meta = ckpt.get("hearshape") or {}
+    if datamodule is not None and meta.get("spectrum") and hasattr(datamodule, "discretization"):
+        from hearshape.model import SpectrumSpec
+
+        trained = SpectrumSpec.from_dict(meta["spectrum"])
+        d = datamodule.discretization
+        here = SpectrumSpec(d.name, dict(d.options), datamodule.k, datamodule.normalize)
+        if here != trained:
+            warnings.append(f"{where} was trained on {trained.describe()} spectra and this data computes "
+                            f"{here.describe()} ones: its errors here measure that change too")
+    return warnings

@@ -9,6 +9,7 @@ checkpoint there, and save their full config beside the logs, never over the use
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 __all__ = ["make_cli", "load_model", "register_model", "sha256"]
@@ -49,6 +50,7 @@ def make_cli(args: list[str], run: bool = True):
 
     from hearshape.data import ShapeDataModule
     from hearshape.autoencoder import SpectralAutoencoder
+    from hearshape.errors import HearshapeError
     from hearshape.registry import default_registry
 
     import warnings
@@ -83,6 +85,40 @@ def make_cli(args: list[str], run: bool = True):
                 from hearshape.autoencoder import check_budget
 
                 check_budget(self.trainer)
+
+        def _parse_ckpt_path(self):
+            # Lightning reads the checkpoint's hyperparameters into the config with weights_only=True,
+            # which fails with a traceback on a missing or foreign file and on hearshape's own
+            # checkpoints (they carry their networks' classes): read here, refused in one line
+            from hearshape.checkpoints import LIGHTNING_CKPT_NAMES, ckpt_hyperparameters, read_ckpt
+
+            if not self.config.get("subcommand"):
+                return
+            path = self.config[self.config.subcommand].get("ckpt_path")
+            if not path or str(path) in LIGHTNING_CKPT_NAMES:
+                return
+            hparams = ckpt_hyperparameters(read_ckpt(path))
+            if "_class_path" in hparams:
+                hparams = {"class_path": hparams.pop("_class_path"), "dict_kwargs": hparams}
+            if hparams:
+                try:
+                    self.config = self.parser.parse_object({self.config.subcommand: {"model": hparams}}, self.config)
+                except (SystemExit, Exception) as exc:
+                    raise HearshapeError(f"--ckpt_path {path}: its model options do not parse here ({exc})") from None
+
+        def _prepare_subcommand_kwargs(self, subcommand):
+            # a --ckpt_path that Lightning would fail on late, with a traceback, is refused first in one
+            # line; hearshape's checkpoints (which carry their networks' classes) load as read_checkpoint does
+            from hearshape.checkpoints import LIGHTNING_CKPT_NAMES, check_ckpt_path
+
+            kwargs = super()._prepare_subcommand_kwargs(subcommand)
+            path = kwargs.get("ckpt_path")
+            if path is not None and str(path) not in LIGHTNING_CKPT_NAMES:
+                for line in check_ckpt_path(path, self.model, self.datamodule):
+                    print(f"hearshape: warning: {line}", file=sys.stderr)
+                if "weights_only" in self._subcommand_method_arguments[subcommand] and kwargs.get("weights_only") is None:
+                    kwargs["weights_only"] = False
+            return kwargs
 
         def instantiate_trainer(self, **kwargs):
             # the step-aware progress bar (hearshape.progress), unless the config names a bar or turns it off

@@ -256,6 +256,30 @@ def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch):
     assert (reports[0].parent / "error_vs_resolution.png").exists() and (reports[0].parent / "recovered.png").exists()
 
 
+def test_a_ckpt_path_lightning_cannot_use_is_one_line(trained, tmp_path, monkeypatch, capsys):
+    _, ckpt = trained
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "garbage.ckpt").write_bytes(b"not a checkpoint")
+    base = ["test", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--trainer.enable_progress_bar", "false", *SMALL]
+    cases = {
+        "missing.ckpt": "--ckpt_path missing.ckpt: no such checkpoint file",
+        "garbage.ckpt": "--ckpt_path garbage.ckpt: not a readable checkpoint (UnpicklingError)",
+    }
+    for path, message in cases.items():
+        assert main([*base, "--ckpt_path", path]) == 2
+        assert capsys.readouterr().err.strip().splitlines() == [f"hearshape: error: {message}"]
+    # a checkpoint of other networks (it read k = 8 eigenvalues; this model reads 6)
+    assert main([*base, "--ckpt_path", str(ckpt), "--data.init_args.k", "6"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "its networks do not fit the model this command builds: " in err[0], err
+    assert "in the checkpoint and" in err[0] and "config.yaml in its run folder" in err[0]
+    assert not list(tmp_path.glob("runs/**/report.md"))
+    # spectra of another discretization than the checkpoint's: it runs, and says so in one line
+    assert main([*base, "--ckpt_path", str(ckpt), "--data.init_args.discretization", "CubicFEM"]) == 0
+    warned = [line for line in capsys.readouterr().err.splitlines() if line.startswith("hearshape: warning:")]
+    assert len(warned) == 1 and "trained on LinearFEM" in warned[0] and "computes CubicFEM" in warned[0], warned
+
+
 @pytest.mark.slow
 def test_ddp_two_cpu_processes(tmp_path):
     proc = _cli(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--trainer.strategy", "ddp",
