@@ -169,8 +169,10 @@ def cmd_spectrum(cfg, disc) -> int:
     if out is not None:
         if out.suffix.lower() != ".npz":
             raise CLIError(f"--out should name a .npz file, got {cfg.out}")
+        if out.is_dir():
+            raise CLIError(f"{out} is a folder; name a .npz file to write (in it, or beside it)")
         if out.exists() and not cfg.overwrite:
-            raise CLIError(f"{out} exists; pass --overwrite to replace it")
+            raise CLIError(f"{out} exists; pass --overwrite true to replace it")
     shapes = [load(p, force=cfg.force) for p in cfg.paths]
     share = _distributed_share(cfg)
     try:

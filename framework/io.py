@@ -271,8 +271,10 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator
     Refuses to replace an existing file unless ``overwrite``; on an error nothing is left behind.
     """
     dest = Path(path)
+    if dest.is_dir():
+        raise ShapeIOError(f"{dest} is a folder; name a file to write (in it, or beside it)")
     if dest.exists() and not overwrite:
-        raise ShapeIOError(f"{dest} exists; pass overwrite=True (CLI: --overwrite) to replace it")
+        raise ShapeIOError(f"{dest} exists; pass overwrite=True (CLI: --overwrite true) to replace it")
     if not dest.parent.exists():
         raise ShapeIOError(f"{dest.parent}: no such folder")
     fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.", suffix=dest.suffix)

@@ -229,6 +229,8 @@ def check_positive(name: str, value, minimum: int = 1) -> int:
 def check_free(*paths, overwrite: bool) -> None:
     """Refuse before any work when an output exists and may not be replaced."""
     for p in paths:
+        if p is not None and Path(p).is_dir():
+            raise ShapeIOError(f"{p} is a folder; name a file to write (in it, or beside it)")
         if p is not None and Path(p).exists() and not overwrite:
             raise ShapeIOError(f"{p} exists; pass --overwrite true to replace it")
 

@@ -57,6 +57,14 @@ def test_out_file_written_and_never_overwritten(mesh_file, tmp_path, capsys):
     assert main(["spectrum", mesh_file, "-k", "5", "--out", str(out), "--overwrite", "true"]) == 0
     with np.load(out) as z:
         assert z["eigenvalues"].shape == (1, 5)
+    # a folder by the output's name is refused before any work, --overwrite or not, and left as it was
+    folder = tmp_path / "folder.npz"
+    folder.mkdir()
+    (folder / "mine.txt").write_text("the user's")
+    capsys.readouterr()
+    assert main(["spectrum", mesh_file, "-k", "4", "--out", str(folder), "--overwrite", "true"]) == 2
+    assert capsys.readouterr().err.strip() == f"hearshape: error: {folder} is a folder; name a .npz file to write (in it, or beside it)"
+    assert [f.name for f in folder.iterdir()] == ["mine.txt"]
 
 
 def test_presets_and_config_files(mesh_file, tmp_path, capsys):

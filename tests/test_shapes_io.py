@@ -34,6 +34,10 @@ def test_save_refuses_to_overwrite(tmp_path):
     assert path.read_bytes() == before
     hearshape.save(path, Mesh(SPHERE.verts * 2, SPHERE.faces), overwrite=True)
     assert path.read_bytes() != before
+    (tmp_path / "d.ply").mkdir()
+    with pytest.raises(ShapeIOError, match="d.ply is a folder; name a file"):
+        hearshape.save(tmp_path / "d.ply", SPHERE, overwrite=True)
+    assert (tmp_path / "d.ply").is_dir() and not list((tmp_path / "d.ply").iterdir())
 
 
 def test_point_clouds_and_contours_from_files(tmp_path):

@@ -1,5 +1,8 @@
 """hearshape.spectrum and hearshape.spectra: options, eigenvectors, determinism, parallelism, cache."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -111,6 +114,25 @@ def test_disconnected_point_cloud_is_a_clear_error():
     pts = np.vstack([a, a + 100.0])
     with pytest.raises(SpectrumError, match="2 zero eigenvalues"):
         hearshape.spectrum(hearshape.PointCloud(pts), "PointCloudLaplacian", k=5)
+
+
+def test_points_on_a_line_are_a_clear_error_not_a_crash(tmp_path):
+    # robust_laplacian's triangulations fail an assert (a RuntimeError) on collinear points, noisy or not
+    t = np.linspace(0, 1, 200)[:, None]
+    line = t * [1.0, 2.0, 0.0]
+    for pts in (line, line + 1e-9 * np.random.default_rng(0).standard_normal(line.shape)):
+        with pytest.raises(InvalidShapeError, match="200 points lie on a line"):
+            hearshape.spectrum(hearshape.PointCloud(pts), "PointCloudLaplacian", k=5)
+    # a thin band is a surface: it gets a spectrum
+    band = np.hstack([t, np.random.default_rng(1).uniform(0, 0.05, (200, 1)), np.zeros((200, 1))])
+    assert np.all(hearshape.spectrum(hearshape.PointCloud(band), "PointCloudLaplacian", k=5).eigenvalues > 0)
+    # and on the command line: one line, exit 2, nothing written
+    np.savetxt(tmp_path / "line.xyz", line)
+    proc = subprocess.run([sys.executable, "-m", "hearshape", "spectrum", str(tmp_path / "line.xyz"), "-k", "5",
+                           "--discretization", "PointCloudLaplacian", "--out", str(tmp_path / "s.npz")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0 and "lie on a line" in proc.stderr, proc.stderr
+    assert not (tmp_path / "s.npz").exists()
 
 
 # -- many at once -----------------------------------------------------------------------------------

@@ -222,6 +222,9 @@ def test_recover_bad_inputs_are_one_line(trained, tmp_path):
         assert not out.exists()
     proc = _cli(["recover", "--model", str(tmp_path / "missing.ckpt"), "--mesh", str(mesh), "--out", str(tmp_path / "y.ply")])
     assert proc.returncode == 2 and "no such checkpoint" in proc.stderr
+    (tmp_path / "d.ply").mkdir()  # a folder by the output's name: refused before the work, even with --overwrite
+    proc = _cli(["recover", "--model", str(ckpt), "--mesh", str(mesh), "--out", str(tmp_path / "d.ply"), "--overwrite", "true"])
+    assert proc.returncode == 2 and proc.stderr.strip() == f"hearshape: error: {tmp_path / 'd.ply'} is a folder; name a file to write (in it, or beside it)"
 
 
 def test_fit_bad_option_is_one_line(tmp_path):

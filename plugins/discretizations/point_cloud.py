@@ -54,7 +54,19 @@ class PointCloudLaplacian(Discretization):
             )
         # centred first: far from the origin, the local triangulations lose digits (2% off at a shift of
         # the shape's size), and a Laplacian cannot depend on where the shape stands
-        L, M = robust_laplacian.point_cloud_laplacian(
-            np.array(points) - points.mean(axis=0), mollify_factor=self.mollify_factor, n_neighbors=self.n_neighbors
-        )
+        centred = np.array(points) - points.mean(axis=0)
+        spread = np.linalg.svd(centred, compute_uv=False)  # the cloud's extent along its principal axes
+        if spread[1] <= 1e-6 * spread[0]:
+            raise InvalidShapeError(
+                f"{self.name}: the {len(points)} points lie on a line (their second principal extent is "
+                f"{spread[1] / spread[0]:.1e} of the first); a Laplace-Beltrami spectrum needs points that sample a surface"
+            )
+        try:
+            L, M = robust_laplacian.point_cloud_laplacian(centred, mollify_factor=self.mollify_factor, n_neighbors=self.n_neighbors)
+        except RuntimeError as exc:  # geometry-central's asserts, where the local triangulations fail
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise InvalidShapeError(
+                f"{self.name}: robust_laplacian could not triangulate the neighbourhoods of these {len(points)} points "
+                f"({first}); do they sample a surface? Points along a curve, or a few far from the rest, do not"
+            ) from None
         return sparse.csr_array(L), sparse.csr_array(M)
