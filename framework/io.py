@@ -3,7 +3,8 @@
 | extension | gives |
 |---|---|
 | .ply | Mesh, or PointCloud when the file has no faces |
-| .obj .off .stl | Mesh (trimesh, with ``process=False``: vertices kept as they are, in order) |
+| .obj .off | Mesh (trimesh, with ``process=False``: vertices kept as they are, in order) |
+| .stl | Mesh; STL stores each triangle's corners apart, so corners at the same position are merged (in the order they first come) |
 | .xyz .txt | PointCloud from the first three columns, or Contour from two columns |
 | .xyzn .xyzrgb .pts | PointCloud from the first three columns (normals, colours, intensities dropped); a .pts count line is skipped |
 | .pcd | PointCloud (open3d: ASCII, binary or compressed); written as binary PCD |
@@ -95,6 +96,20 @@ def _trimesh(p: Path) -> Shape:
             raise ShapeIOError("file holds no vertices")
         return PointCloud(np.asarray(loaded.vertices))
     return Mesh(np.asarray(loaded.vertices), np.asarray(loaded.faces))
+
+
+def _stl(p: Path) -> Shape:
+    """STL has no shared vertices (each triangle lists its three corners), so a mesh read as it is has
+    three vertices per triangle and no edge in common: corners at exactly the same position are one
+    vertex, numbered in the order they first come."""
+    shape = _trimesh(p)
+    if not isinstance(shape, Mesh):
+        return shape
+    _, first, inverse = np.unique(shape.verts, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")  # unique positions, by where each first comes
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return Mesh(shape.verts[first[order]], rank[inverse.ravel()][shape.faces])
 
 
 _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
@@ -251,7 +266,7 @@ READERS = {
     ".ply": _ply,
     ".obj": _trimesh,
     ".off": _trimesh,
-    ".stl": _trimesh,
+    ".stl": _stl,
     ".xyz": _text,
     ".txt": _text,
     ".pts": _pts,

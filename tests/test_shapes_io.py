@@ -19,8 +19,14 @@ def test_mesh_round_trip(tmp_path, ext):
     path = hearshape.save(tmp_path / f"s{ext}", SPHERE)
     back = hearshape.load(path)
     assert isinstance(back, Mesh)
-    if ext == ".stl":  # STL stores triangles, not shared vertices: compare the geometry
+    if ext == ".stl":  # STL stores triangles, not shared vertices: corners merged back into the same mesh
         assert back.area == pytest.approx(SPHERE.area, rel=1e-6)
+        assert back.verts.shape == SPHERE.verts.shape and back.faces.shape == SPHERE.faces.shape
+        assert hearshape.shapes.mesh_problems(back) == []
+        same = {tuple(np.round(v, 5)) for v in back.verts} == {tuple(np.round(v, 5)) for v in SPHERE.verts}
+        assert same
+        np.testing.assert_allclose(hearshape.spectrum(back, "LinearFEM", k=5).eigenvalues,
+                                   hearshape.spectrum(SPHERE, "LinearFEM", k=5).eigenvalues, rtol=1e-5)
     else:
         np.testing.assert_allclose(back.verts, SPHERE.verts, atol=1e-6)
         np.testing.assert_array_equal(back.faces, SPHERE.faces)
