@@ -39,7 +39,7 @@ import typing
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Optional
+from typing import Any, ClassVar, Literal, Optional
 
 import numpy as np
 
@@ -218,6 +218,20 @@ def as_shape(x):
     if not isinstance(s, Shape):
         raise InvalidShapeError(f"expected a shape here, got a spectrum of {len(s)} eigenvalues")
     return s
+
+
+def prepared(x, *, repair: bool = False, components: str = "error"):
+    """An input as the command line's ``--repair`` and ``--components`` ask: a mesh repaired
+    (:func:`hearshape.repair`) and cut to its largest piece where asked; anything else as it is."""
+    from hearshape.shapes import Mesh, largest_component, repair as repair_mesh
+
+    if not isinstance(x, Mesh):
+        return x
+    if repair:
+        x = repair_mesh(x)
+    if components == "largest" and x.components().max() > 0:
+        x = largest_component(x)[0]
+    return x
 
 
 def check_positive(name: str, value, minimum: int = 1) -> int:
@@ -445,6 +459,10 @@ class Task(abc.ABC):
         for action in p._actions:  # the options' help, from the docstring's Parameters
             if action.dest in documented:  # the whole text, whatever jsonargparse made of it
                 action.help = documented[action.dest]
+        p.add_argument("--repair", type=bool, default=False,
+                       help="merge repeated vertices and drop degenerate faces of every input mesh first (hearshape.repair)")
+        p.add_argument("--components", type=Literal["error", "largest"], default="error",
+                       help="an input mesh in several pieces: refused (error), or its largest piece kept (largest)")
         p.add_argument("--out", type=str, required=True, help=cls.out_help)
         p.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")
         p.add_argument("--figure", type=Optional[str], default=None,
@@ -502,6 +520,7 @@ class Task(abc.ABC):
         # spectrum files are checked against the discretization the task reads with
         with model_discretization(model, task.discretization if getattr(cls.__call__, "reads_spectra", False) else None):
             inputs, options = cls.inputs(cfg, model), cls.input_options(cfg)
+        inputs = tuple(prepared(x, repair=cfg.repair, components=cfg.components) for x in inputs)
         result = task(model, *inputs, **options)
         from hearshape.io import atomic_path
 

@@ -227,6 +227,32 @@ def test_recover_bad_inputs_are_one_line(trained, tmp_path):
     assert proc.returncode == 2 and proc.stderr.strip() == f"hearshape: error: {tmp_path / 'd.ply'} is a folder; name a file to write (in it, or beside it)"
 
 
+def test_model_commands_repair_and_keep_the_largest_piece_when_asked(trained, tmp_path):
+    # what the error messages recommend works on the model commands too, as on `hearshape spectrum`
+    _, ckpt = trained
+    from hearshape.testing import icosphere
+
+    ico = icosphere(2)
+    n_template = int(hearshape.load_model(ckpt).faces.max()) + 1
+    corners = ico.verts[ico.faces].reshape(-1, 3)  # a triangle soup: every corner its own vertex
+    soup = hearshape.save(tmp_path / "soup.ply", hearshape.Mesh(corners, np.arange(len(corners)).reshape(-1, 3)))
+    two = hearshape.save(tmp_path / "two.ply", hearshape.Mesh(np.vstack([ico.verts, 0.2 * ico.verts + 5]),
+                                                    np.vstack([ico.faces, ico.faces + len(ico.verts)])))
+    for command, mesh, fix, word in (("recover", soup, ["--repair", "true"], "--repair"),
+                                     ("superres", two, ["--components", "largest"], "--components largest")):
+        out = tmp_path / f"{command}.ply"
+        proc = _cli([command, "--model", str(ckpt), "--mesh", str(mesh), "--out", str(out)])
+        assert proc.returncode == 2 and word in proc.stderr and not out.exists(), proc.stderr
+        proc = _cli([command, "--model", str(ckpt), "--mesh", str(mesh), "--out", str(out), *fix])
+        assert proc.returncode == 0, proc.stderr
+        assert len(hearshape.load(out).verts) == n_template
+    # the repaired soup's answer is the icosphere's own
+    a = hearshape.load(tmp_path / "recover.ply").verts
+    proc = _cli(["recover", "--model", str(ckpt), "--mesh", str(hearshape.save(tmp_path / "ico.ply", ico)), "--out", str(tmp_path / "ico_out.ply")])
+    assert proc.returncode == 0, proc.stderr
+    np.testing.assert_allclose(a, hearshape.load(tmp_path / "ico_out.ply").verts, atol=1e-5)
+
+
 def test_fit_bad_option_is_one_line(tmp_path):
     proc = _cli(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--model.encoder", "PointNetEncodr"], cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
