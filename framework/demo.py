@@ -60,7 +60,13 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
     from hearshape.shapes import Mesh
     from hearshape.tasks import SuperResolution
 
+    from hearshape.task import check_positive
+
+    steps = check_positive("steps", steps)  # 0 would train nothing, -1 would train without end
+    n_train, n_test = check_positive("n_train", n_train, 2), check_positive("n_test", n_test)
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ShapeIOError(f"{out} is a file; --out names the results folder")
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise ShapeIOError(f"{out} exists and is not empty; pass --overwrite true to replace its results")
     out.mkdir(parents=True, exist_ok=True)

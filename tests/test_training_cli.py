@@ -341,6 +341,15 @@ def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, caps
     assert sorted((tmp_path / "cache").rglob("*.npz")) == cached
 
 
+def test_demo_refuses_a_budget_that_trains_nothing_or_forever(tmp_path, capsys):
+    for flag, value, message in (("--steps", "0", "steps should be an integer of at least 1, got 0"),
+                                 ("--steps", "-1", "steps should be an integer of at least 1, got -1"),
+                                 ("--n_test", "0", "n_test should be an integer of at least 1, got 0")):
+        assert main(["demo", "--out", str(tmp_path / "demo"), flag, value]) == 2
+        assert capsys.readouterr().err.strip() == f"hearshape: error: {message}"
+    assert not (tmp_path / "demo").exists()
+
+
 def test_register_a_trained_model_and_recover_by_name(trained, tmp_path, monkeypatch, capsys):
     _, ckpt = trained
     reg = tmp_path / "registry.yaml"
