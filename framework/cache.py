@@ -54,6 +54,7 @@ class SpectrumCache:
 
     def __init__(self, root: str | os.PathLike):
         self.root = Path(root)
+        self.unwritable = False  # said once: a cache that cannot be written is skipped, never fatal
 
     def path(self, key: str) -> Path:
         return self.root / key[:2] / f"{key}.npz"
@@ -75,14 +76,23 @@ class SpectrumCache:
             return None
         return arrays, info
 
-    def put(self, key: str, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
+    def put(self, key: str, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Path | None:
         """Store ``arrays`` (names other than ``meta`` and ``checksum``) and ``meta`` under ``key``,
-        replacing what was there."""
+        replacing what was there; None (and one warning per cache) where the folder cannot be written
+        (a file in its place, no permission, a full disk): the answer is computed either way."""
         if {"meta", "checksum"} & set(arrays):
             raise ValueError(f"array names 'meta' and 'checksum' are the cache's own, got {sorted(arrays)}")
         path = self.path(key)
-        path.parent.mkdir(parents=True, exist_ok=True)
         text = json.dumps(meta, default=str)
-        with atomic_path(path, overwrite=True) as tmp:
-            np.savez(tmp, meta=text, checksum=_checksum(arrays, text), **arrays)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with atomic_path(path, overwrite=True) as tmp:
+                np.savez(tmp, meta=text, checksum=_checksum(arrays, text), **arrays)
+        except OSError as exc:
+            if not self.unwritable:
+                log.warning("hearshape: warning: the spectrum cache %s cannot be written (%s: %s); computing without it "
+                            "(set HEARSHAPE_CACHE_DIR to a folder you can write, or pass --cache false)",
+                            self.root, type(exc).__name__, exc.strerror or exc)
+            self.unwritable = True
+            return None
         return path

@@ -180,6 +180,20 @@ def test_spectra_cache_hit_miss_and_corrupt_entry(tmp_path):
     assert not list(cache.rglob(".*"))  # no temporary file left behind
 
 
+def test_a_cache_that_cannot_be_written_is_skipped_with_one_warning(tmp_path, caplog):
+    shapes = shapes_to_batch(3)
+    blocked = tmp_path / "a_file"
+    blocked.write_text("the user's")  # HEARSHAPE_CACHE_DIR pointed at a file by mistake
+    with caplog.at_level("WARNING", logger="hearshape.cache"):
+        got = hearshape.spectra(shapes, "LinearFEM", k=6, cache=blocked / "spectra", progress=False, workers=1)
+    plain = hearshape.spectra(shapes, "LinearFEM", k=6, cache=False, progress=False)
+    for a, b in zip(got, plain):
+        np.testing.assert_array_equal(a.eigenvalues, b.eigenvalues)
+    warned = [r.getMessage() for r in caplog.records if "cannot be written" in r.getMessage()]
+    assert len(warned) == 1 and "NotADirectoryError" in warned[0] and "--cache false" in warned[0], warned
+    assert blocked.read_text() == "the user's"
+
+
 def test_spectra_names_the_shape_that_failed(tmp_path):
     good = shapes_to_batch(1)[0]
     bad = Mesh(np.vstack([good.verts, [[5.0, 5, 5]]]), good.faces)  # an unreferenced vertex
