@@ -379,6 +379,9 @@ def main(args: list[str] | None = None) -> int:
     except HearshapeError as exc:
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: outputs are written atomically, so nothing half-written is left
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
     except Exception as exc:
         from jsonargparse import ArgumentError
 

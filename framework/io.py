@@ -188,7 +188,8 @@ def _open3d_points(p: Path) -> Shape:
     from hearshape.pointclouds import open3d
 
     o3d = open3d()
-    pcd = o3d.io.read_point_cloud(str(p), format="auto", remove_nan_points=True, remove_infinite_points=True)
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):  # its own "Read PCD failed" line: ours says it
+        pcd = o3d.io.read_point_cloud(str(p), format="auto", remove_nan_points=True, remove_infinite_points=True)
     points = np.asarray(pcd.points, dtype=np.float64)
     if len(points) == 0:
         raise ShapeIOError(f"open3d read no points from it (not a {p.suffix[1:].upper()} point cloud, or an empty one)")
@@ -302,11 +303,24 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator
             os.unlink(tmp)
 
 
+#: what each kind of shape can be written as (a mesh's faces or a contour's order would be lost otherwise)
+WRITES = {Mesh: (".ply", ".obj", ".off", ".stl", ".npz"), PointCloud: (".ply", ".pcd", ".xyz", ".txt", ".npz"),
+          Contour: (".xyz", ".txt", ".npz")}
+
+
 def save(path: str | os.PathLike, shape: Shape, *, overwrite: bool = False) -> Path:
     """Write a shape: meshes and point clouds as PLY (binary, NumPy), OBJ, OFF or STL (trimesh), point
     clouds as PCD (open3d), point clouds and contours as XYZ/TXT columns, any shape as NPZ."""
+    if isinstance(path, Shape) and isinstance(shape, (str, os.PathLike)):
+        raise InvalidShapeError(f"save(path, shape): the path comes first, got save({path.noun}, {str(shape)!r})")
+    if not isinstance(shape, Shape):
+        raise InvalidShapeError(f"save: expected a Mesh, PointCloud or Contour to write, got a {type(shape).__name__}"
+                                + (" (wrap points in hearshape.PointCloud)" if isinstance(shape, np.ndarray) else ""))
     dest = Path(path)
     ext = dest.suffix.lower()
+    formats = next(f for kind, f in WRITES.items() if isinstance(shape, kind))
+    if ext not in formats:
+        raise ShapeIOError(f"{dest}: a {shape.noun} is written as {', '.join(formats)}; got {ext or 'no extension'}")
     with atomic_path(dest, overwrite=overwrite) as tmp:
         if ext == ".npz":
             if isinstance(shape, Mesh):

@@ -381,7 +381,10 @@ class SpectralModel(torch.nn.Module):
 
     def check_spectrum(self, evals) -> np.ndarray:
         """(k,) or (B, k) eigenvalues as float32 (B, k); anything else is a clear error."""
-        a = np.asarray(evals, dtype=np.float64)
+        try:
+            a = np.asarray(evals, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InvalidOptionError(f"expected a spectrum of k={self.k} eigenvalues (numbers), got {_what(evals)}") from None
         if a.ndim == 1:
             a = a[None]
         if a.ndim != 2 or a.shape[1] != self.k:
@@ -409,9 +412,18 @@ class SpectralModel(torch.nn.Module):
     def recover(self, evals, vertices=None) -> np.ndarray:
         """Shapes from spectra in one forward pass: (k,) or (B, k) eigenvalues to (B, V, 3) vertices.
 
+        A mesh or point cloud (or a list of them) is read as every task reads it
+        (:meth:`code_of`: a mesh through its own spectrum and vertex count, points through the encoder).
+
         ``vertices``: the vertex count of the mesh each spectrum came from (one, or one per spectrum),
         for a model that reads the resolution; None: the template's.
         """
+        from hearshape.shapes import Shape
+
+        shapes = [evals] if isinstance(evals, Shape) else list(evals) if isinstance(evals, (list, tuple)) and evals and all(
+            isinstance(x, Shape) for x in evals) else None
+        if shapes is not None:  # meshes or point clouds: each through the one rule of every task (code_of)
+            return np.stack([self.vertices_of(self.code_of(x)) for x in shapes])
         a = torch.from_numpy(self.check_spectrum(evals)).to(self._tensor_device())
         return self._eval(lambda: self(a, vertices).cpu().numpy().astype(np.float64))
 
@@ -570,6 +582,13 @@ class SpectralModel(torch.nn.Module):
             x = torch.tensor(np.array(shape.verts), dtype=torch.float32, device=self._tensor_device())[None]
         est = self._eval(lambda: self.untransform(self.rho(self.encode(x)))[0].cpu().numpy().astype(np.float64))
         return np.sort(est)  # rho's outputs need not ascend; a spectrum does, and pi was trained on ascending ones
+
+
+def _what(x) -> str:
+    """An input's kind, for messages: ``a Mesh``, ``a str ('abc')``."""
+    if isinstance(x, str):
+        return f"a str ({x!r})"
+    return f"a {getattr(x, 'noun', None) or type(x).__name__}"
 
 
 def read_checkpoint(path: str | os.PathLike) -> SpectralModel:

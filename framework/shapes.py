@@ -9,6 +9,7 @@ int64 copies, so a shape is a value: its :meth:`Shape.digest` never changes.
 from __future__ import annotations
 
 import hashlib
+import os
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -294,8 +295,16 @@ def repair(mesh: Mesh) -> Mesh:
     """Merge vertices at identical positions, drop degenerate faces and unreferenced vertices.
 
     The explicit fix for the problems that :func:`mesh_problems` reports; hearshape never applies it
-    on its own.
+    on its own. ``mesh``: a Mesh, or a path that :func:`hearshape.load` reads as one.
     """
+    if isinstance(mesh, (str, os.PathLike)):
+        from hearshape.io import load
+
+        mesh = load(mesh)
+    if not isinstance(mesh, Mesh):
+        raise InvalidShapeError(f"repair fixes meshes; got a {getattr(mesh, 'noun', None) or type(mesh).__name__}"
+                                + (" (a point cloud has no faces to repair; numpy.unique(points, axis=0) drops repeated points)"
+                                   if isinstance(mesh, PointCloud) else ""))
     uniq, inverse = np.unique(mesh.verts, axis=0, return_inverse=True)
     inverse = inverse.ravel()
     faces = inverse[mesh.faces]
@@ -363,7 +372,7 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True) -> list[str]:
             shown = ", ".join(f"({u}, {v})" for u, v in edges[bad[:5]])
             return [
                 f"mesh has {bad.size} non-manifold edges shared by more than two faces "
-                f"(first: {shown})"
+                f"(first: {shown}); where a face is repeated, hearshape.repair(mesh) or --repair removes it"
             ]
     n_comp = int(mesh.components().max()) + 1
     if n_comp > 1:

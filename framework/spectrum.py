@@ -95,6 +95,8 @@ def resolve_discretization(discretization: str | Discretization | type | dict, r
 def _prepare(shape: Shape, components: str, repair: bool) -> tuple[Shape, np.ndarray | None]:
     if components not in COMPONENTS:
         raise InvalidOptionError(f"components should be one of {COMPONENTS}, got {components!r}")
+    if not isinstance(repair, (bool, np.bool_)):
+        raise InvalidOptionError(f"repair should be True or False, got {repair!r}")
     if not isinstance(shape, Mesh):
         return shape, None
     if repair:
@@ -242,6 +244,9 @@ def spectra(
     Shapes of one connectivity (a template dataset) share their assembly's pattern
     (:func:`hearshape.fem.pattern`): it is built once, in each worker process.
     """
+    if isinstance(shapes, (str, os.PathLike, Shape)):
+        raise InvalidOptionError(f"spectra takes a list of shapes or paths, got one {'path' if not isinstance(shapes, Shape) else shapes.noun}"
+                                 "; pass [it], or use hearshape.spectrum for one shape")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InvalidOptionError(f"workers should be a positive integer, got {workers!r}")
     if isinstance(world_size, bool) or not isinstance(world_size, int) or world_size < 1:

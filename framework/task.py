@@ -32,6 +32,7 @@ import contextlib
 import functools
 import inspect
 import json
+import os
 import shutil
 import sys
 import tempfile
@@ -220,6 +221,26 @@ def as_shape(x):
     return s
 
 
+def as_model(model, task: type):
+    """A task's model: a SpectralModel as it is, a checkpoint path or registered name loaded
+    (:func:`hearshape.load_model`), None where the task can run without one; else a clear error."""
+    from hearshape.model import SpectralModel
+
+    if isinstance(model, (str, os.PathLike)):
+        from hearshape.checkpoints import load_model
+
+        return load_model(model)
+    needs = getattr(task, "needs_model", "required")
+    if model is None and needs == "required":
+        raise InvalidOptionError(f"{task.__name__} needs a model: a SpectralModel, a checkpoint path or a registered name, got None")
+    if model is not None and not isinstance(model, SpectralModel):
+        raise InvalidOptionError(f"{task.__name__}: the model should be a SpectralModel, a checkpoint path or a registered name, "
+                                 f"got a value of type {type(model).__name__}")
+    if model is not None and needs == "none":
+        raise InvalidOptionError(f"{task.__name__} runs without a model; pass None")
+    return model
+
+
 def prepared(x, *, repair: bool = False, components: str = "error"):
     """An input as the command line's ``--repair`` and ``--components`` ask: a mesh repaired
     (:func:`hearshape.repair`) and cut to its largest piece where asked; anything else as it is."""
@@ -243,7 +264,8 @@ def check_positive(name: str, value, minimum: int = 1) -> int:
 def check_free(*paths, overwrite: bool) -> None:
     """Refuse before any work when an output exists and may not be replaced."""
     for p in paths:
-        if p is not None and Path(p).is_dir():
+        if p is not None and Path(p).is_dir() and Path(p).suffix.lower() in SHAPE_SUFFIXES + FIGURE_SUFFIXES:
+            # named like a file: a folder there is a mistake (a folder --out of many results has no suffix)
             raise ShapeIOError(f"{p} is a folder; name a file to write (in it, or beside it)")
         if p is not None and Path(p).exists() and not overwrite:
             raise ShapeIOError(f"{p} exists; pass --overwrite true to replace it")
@@ -414,6 +436,21 @@ class Task(abc.ABC):
     def __call__(self, model, *inputs) -> Result:
         """Run the task on shapes, spectra or codes; returns a Result."""
 
+    def __init_subclass__(cls, **kwargs):
+        # every task's __call__ takes its model as a SpectralModel, a checkpoint path or a registered
+        # name, and says in words when it needs one and got none (or something else)
+        super().__init_subclass__(**kwargs)
+        call = cls.__dict__.get("__call__")
+        if call is None or getattr(call, "takes_model_names", False) or getattr(call, "__isabstractmethod__", False):
+            return
+
+        @functools.wraps(call)
+        def checked(self, model, *inputs, **kw):
+            return call(self, as_model(model, type(self)), *inputs, **kw)
+
+        checked.takes_model_names = True
+        cls.__call__ = checked
+
     @classmethod
     @abc.abstractmethod
     def add_inputs(cls, parser) -> None:
@@ -517,6 +554,13 @@ class Task(abc.ABC):
             from hearshape.checkpoints import load_model
 
             model = load_model(cfg.model)
+            suffix = Path(str(cfg.out)).suffix.lower()
+            if cls.out_kind in ("shape", None) and suffix in SHAPE_SUFFIXES and getattr(model, "template_kind", None) == "mesh":
+                from hearshape.io import WRITES
+                from hearshape.shapes import Mesh
+
+                if suffix not in WRITES[Mesh]:  # before the work: this model's answers are meshes
+                    raise ShapeIOError(f"{cfg.out}: this model's answers are meshes, written as {', '.join(WRITES[Mesh])}; got {suffix}")
         # spectrum files are checked against the discretization the task reads with
         with model_discretization(model, task.discretization if getattr(cls.__call__, "reads_spectra", False) else None):
             inputs, options = cls.inputs(cfg, model), cls.input_options(cfg)

@@ -70,7 +70,7 @@ def test_point_cloud_files(tmp_path, sphere):
     p = hearshape.sample(sphere, 200)
     hearshape.save(tmp_path / "p.pcd", p)
     assert np.allclose(hearshape.load(tmp_path / "p.pcd").points, p.points)
-    with pytest.raises(ShapeIOError, match="a PCD file holds a point cloud"):
+    with pytest.raises(ShapeIOError, match="a mesh is written as .ply, .obj, .off, .stl, .npz; got .pcd"):
         hearshape.save(tmp_path / "m.pcd", sphere)
     rows = np.c_[p.points, np.ones((200, 3))]  # x y z and normals or colours, dropped
     for name in ("p.xyzn", "p.xyzrgb"):

@@ -85,6 +85,34 @@ def test_superres_gives_the_template_resolution_in_correspondence(tiny):
         task(model, PointCloud(c.test_points[0]))
 
 
+def test_the_python_api_takes_what_a_user_would_pass_and_names_what_it_cannot(tiny, tmp_path):
+    data, model, ckpt = tiny
+    c = data.collection
+    mesh = c.test_remeshed["500"][0]
+    # a task's model as a checkpoint path; model.recover of meshes, as every task reads them
+    by_path = SuperResolution()(str(ckpt), mesh)
+    np.testing.assert_allclose(by_path.shape.verts, SuperResolution()(model, mesh).shape.verts, atol=1e-6)
+    np.testing.assert_allclose(model.recover(mesh)[0], by_path.shape.verts, atol=1e-6)
+    assert model.recover([mesh, c.test_remeshed["200"][0]]).shape == (2, 642, 3)
+    refused = [
+        (lambda: SuperResolution()(None, mesh), "SuperResolution needs a model: .* got None"),
+        (lambda: SuperResolution()(3, mesh), "should be a SpectralModel, .* got a value of type int"),
+        (lambda: model.recover("abc"), r"expected a spectrum of k=12 eigenvalues \(numbers\), got a str \('abc'\)"),
+        (lambda: hearshape.save(tmp_path / "x.ply", mesh.verts), "expected a Mesh, PointCloud or Contour .* got a ndarray"),
+        (lambda: hearshape.save(mesh, str(tmp_path / "x.ply")), "the path comes first"),
+        (lambda: hearshape.repair(PointCloud(mesh.verts)), "repair fixes meshes; got a point cloud"),
+        (lambda: hearshape.spectra(str(tmp_path / "x.ply"), "LinearFEM", k=3), "spectra takes a list of shapes or paths, got one path"),
+        (lambda: hearshape.spectrum(mesh, "LinearFEM", k=3, repair="no"), "repair should be True or False, got 'no'"),
+    ]
+    for call, message in refused:
+        with pytest.raises((InvalidOptionError, InvalidShapeError), match=message):
+            call()
+    assert not (tmp_path / "x.ply").exists()
+    # repair reads a path as load does
+    path = hearshape.save(tmp_path / "m.ply", mesh)
+    assert np.array_equal(hearshape.repair(path).faces, hearshape.repair(mesh).faces)
+
+
 def test_one_rule_for_point_clouds_in_every_task(tiny_points):
     """A point cloud enters through the point encoder, z = E(P), in recover, superres, interpolate,
     style transfer and edit-spectrum alike; a mesh through pi of its spectrum."""

@@ -109,7 +109,7 @@ class Recover(Task):
         parser.add_argument("--spectrum", type=Optional[str], default=None,
                             help="a spectrum file (.npy, .npz, .json, .jsonl, .txt; see docs/tasks.md)")
         parser.add_argument("--index", type=Optional[int], default=None,
-                            help="which spectrum of a file that holds several (default: every one, into a folder)")
+                            help="which spectrum of a file that holds several, from 0 (-1: the last; default: every one, into a folder)")
         parser.add_argument("--mesh", nargs="+", type=str, default=None, help="meshes of any connectivity, recovered from their spectra")
         parser.add_argument("--points", nargs="+", type=str, default=None,
                             help="point clouds (a mesh file gives its vertices), through the point encoder")
