@@ -512,7 +512,7 @@ def test_contours_train_recover_and_super_resolve_end_to_end(tmp_path, capsys):
     assert isinstance(fine, hearshape.Contour) and fine.points.shape == (40, 2)
     assert shape_error(fine.points[None], c.test[:1, :, :2]) < 2 * se["model"]["20"] + 1e-3
     assert main(["recover", "--model", str(ckpt), "--mesh", str(tmp_path / "coarse.txt"), "--out", str(tmp_path / "r.ply")]) == 2
-    assert "contour cannot be written as .ply" in capsys.readouterr().err and not (tmp_path / "r.ply").exists()
+    assert "a contour is written as .xyz, .txt, .npz; got .ply" in capsys.readouterr().err and not (tmp_path / "r.ply").exists()
     np.savetxt(tmp_path / "other.txt", c.test_remeshed["10"][1].points)
     assert main(["recover", "--model", str(ckpt), "--mesh", str(tmp_path / "coarse.txt"), str(tmp_path / "other.txt"),
                  "--out", str(tmp_path / "many")]) == 0  # several contours: a folder of two-column files
