@@ -153,6 +153,15 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
     def test_step(self, batch, batch_idx):
         return self._shared_step(batch, "test")
 
+    def predict_step(self, batch, batch_idx):
+        """What the model answers for a batch: ``recovered``, the shapes ``D(pi(lam))`` from the
+        shapes' spectra (a point-cloud model: ``D(E(P))`` from their points, and ``spectrum``, its
+        estimate ``rho(E(P))``)."""
+        if self.point_input:
+            z = self.encode(batch["points"])
+            return {"recovered": self.decode(z), "spectrum": self.untransform(self.rho(z))}
+        return {"recovered": self(batch["evals"])}
+
     def configure_optimizers(self):
         opt = torch.optim.Adam(self.parameters(), lr=self.hparams.lr)
         if self.hparams.get("lr_schedule", "constant") == "constant":

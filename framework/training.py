@@ -134,6 +134,22 @@ def make_cli(args: list[str], run: bool = True):
                 kwargs.setdefault("callbacks", [*callbacks, progress_bar()])
             return super().instantiate_trainer(**kwargs)
 
+        def predict(self, **kwargs):
+            # the answers, kept: predictions.npz in the run's folder (Lightning alone returns and drops them)
+            import numpy as np
+            import torch
+
+            from hearshape.io import atomic_path
+
+            batches = self.trainer.predict(**kwargs) or []
+            arrays = {key: torch.cat([b[key] for b in batches]).cpu().numpy() for key in (batches[0] if batches else {})}
+            out = Path(self.trainer.log_dir or ".")
+            out.mkdir(parents=True, exist_ok=True)
+            with atomic_path(out / "predictions.npz") as tmp:
+                np.savez(tmp, faces=np.asarray(self.model.template_faces), **arrays)
+            shown = ", ".join(f"{k} {tuple(v.shape)}" for k, v in arrays.items())
+            print(f"predictions: {out / 'predictions.npz'} ({shown}, on the data's test split)")
+
         def after_test(self):
             from hearshape.evaluate import evaluate, write_report
 

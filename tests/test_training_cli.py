@@ -289,6 +289,23 @@ def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch):
     assert (reports[0].parent / "error_vs_resolution.png").exists() and (reports[0].parent / "recovered.png").exists()
 
 
+def test_predict_writes_the_answers_of_the_test_split(trained, tmp_path, monkeypatch, capsys):
+    _, ckpt = trained
+    monkeypatch.chdir(tmp_path)
+    assert main(["predict", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--ckpt_path", str(ckpt),
+                 "--trainer.enable_progress_bar", "false", *SMALL]) == 0
+    found = list(tmp_path.glob("runs/**/predictions.npz"))
+    assert len(found) == 1 and "predictions:" in capsys.readouterr().out
+    model = hearshape.load_model(ckpt)
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    data = SyntheticShapes(n_train=24, n_test=4, discretization="LinearFEM", k=8, spectra_workers=1)
+    data.setup("test")
+    with np.load(found[0]) as z:
+        assert z["recovered"].shape == (4, 642, 3) and np.array_equal(z["faces"], model.faces)
+        np.testing.assert_allclose(z["recovered"], model.recover(data.evals["test"]), atol=1e-5)
+
+
 def test_a_ckpt_path_lightning_cannot_use_is_one_line(trained, tmp_path, monkeypatch, capsys):
     _, ckpt = trained
     monkeypatch.chdir(tmp_path)
