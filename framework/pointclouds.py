@@ -157,6 +157,19 @@ def scan(mesh, views=1, resolution: int = 64, noise: float = 0.0, *, distance: f
     return PointCloud(np.unique(points, axis=0))
 
 
+#: the octree depths open3d's Poisson reconstruction runs at: depth 1 aborts the process, depths past
+#: 16 (65536 cells across) exhaust memory or crash it
+DEPTHS = (2, 16)
+
+
+def check_depth(depth) -> int:
+    """A Poisson octree depth, checked before open3d sees it (a bad one aborts the process)."""
+    lo, hi = DEPTHS
+    if isinstance(depth, bool) or not isinstance(depth, (int, np.integer)) or not lo <= depth <= hi:
+        raise InvalidOptionError(f"depth should be an integer from {lo} to {hi} (8: about 256 cells across), got {depth!r}")
+    return int(depth)
+
+
 def reconstruct(points, depth: int = 8, *, n_neighbors: int = 30, trim: float = 0.02):
     """A mesh from a point cloud: normals estimated from ``n_neighbors`` neighbours and oriented
     consistently, then screened Poisson reconstruction (open3d) at octree ``depth``; the vertices of
@@ -180,6 +193,7 @@ def reconstruct(points, depth: int = 8, *, n_neighbors: int = 30, trim: float = 
         raise InvalidShapeError(f"reconstruct needs more than n_neighbors={n_neighbors} points, got {points.n_points}")
     if not 0 <= trim < 0.5:
         raise InvalidOptionError(f"trim should lie in [0, 0.5), got {trim!r}")
+    depth = check_depth(depth)
     o3d = open3d()
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.array(points.points, dtype=np.float64)))
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(int(n_neighbors)))

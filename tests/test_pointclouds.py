@@ -140,3 +140,21 @@ def test_remesh_subcommand_writes_the_other_librarys_remesh_and_refuses_bad_targ
     assert main(["remesh", str(mesh), "--vertices", "5000", "--out", str(tmp_path / "big.ply")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "between 4 and 2561" in err[0] and not (tmp_path / "big.ply").exists()
+    # a point cloud is no input for a remesher: one line, as sample and scan say it
+    pts = hearshape.save(tmp_path / "p.xyz", hearshape.PointCloud(icosphere(2).verts))
+    assert main(["remesh", str(pts), "--vertices", "50", "--out", str(tmp_path / "rp.ply")]) == 2
+    assert capsys.readouterr().err.strip() == "hearshape: error: remesh takes a mesh, got a point cloud (hearshape reconstruct makes a mesh of points)"
+
+
+def test_reconstruct_refuses_an_octree_depth_that_would_abort_open3d(tmp_path, sphere, capsys):
+    from hearshape.cli import main
+    from hearshape.pointclouds import reconstruct
+
+    pts = hearshape.save(tmp_path / "p.xyz", hearshape.PointCloud(sphere.verts))
+    for depth in (0, 1, 17, 30, -1):  # 1 aborted the process, 30 crashed it, -1 was open3d's TypeError
+        assert main(["reconstruct", str(pts), "--depth", str(depth), "--out", str(tmp_path / "r.ply")]) == 2
+        assert capsys.readouterr().err.strip() == f"hearshape: error: depth should be an integer from 2 to 16 (8: about 256 cells across), got {depth}"
+    assert not (tmp_path / "r.ply").exists()
+    assert isinstance(reconstruct(hearshape.PointCloud(sphere.verts), depth=2), Mesh)  # the range's ends run
+    with pytest.raises(InvalidOptionError, match="depth should be an integer"):
+        reconstruct(hearshape.PointCloud(sphere.verts), depth=2.5)

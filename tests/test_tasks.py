@@ -632,6 +632,15 @@ def test_fmap_gives_the_same_map_every_run(tiny, monkeypatch):
     assert np.array_equal(first, second)
 
 
+def test_a_k_final_beyond_the_meshes_is_refused_before_the_eigensolves(tiny):
+    from hearshape.plugins.tasks import match
+
+    data, _, _ = tiny
+    a, b = data.collection.test_remeshed["500"][:2]
+    with pytest.raises(InvalidOptionError, match=f"k_final=1000 needs as many eigenfunctions, but the first mesh has {len(a.verts)} vertices"):
+        match.Match(method="fmap", k_final=1000)(None, a, b)
+
+
 def test_candidates_are_refined_to_k_select_and_the_chosen_map_to_k_final(tiny, monkeypatch):
     """The orientation test compares candidates refined to k_select; only the chosen one goes on,
     on every vertex, to k_final."""

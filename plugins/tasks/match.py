@@ -275,6 +275,10 @@ class Match(Task):
         for which, s in (("first", a), ("second", b)):
             if not isinstance(s, Mesh):
                 raise InvalidShapeError(f"match takes two meshes; the {which} is a {s.noun}")
+        for which, s in (("first", a), ("second", b)):
+            if self.k_final > len(s.verts) - 1:  # refused before the eigensolves, not by ZoomOut after them
+                raise InvalidOptionError(f"k_final={self.k_final} needs as many eigenfunctions, but the {which} mesh has "
+                                         f"{len(s.verts)} vertices; ask for k_final <= {len(s.verts) - 1}")
         if landmarks is not None:
             landmarks = check_landmarks(landmarks, len(a.verts), len(b.verts))
             if method != "fmap":

@@ -6,6 +6,7 @@ from typing import Literal
 
 import numpy as np
 
+from hearshape.errors import InvalidShapeError
 from hearshape.task import Result, Task, as_shape
 
 
@@ -114,7 +115,11 @@ class Remesh(_FromMesh):
     def __call__(self, model, mesh) -> Result:
         from hearshape.remesh import remesh, surface_gap
 
+        from hearshape.shapes import Mesh
+
         mesh = as_shape(mesh)
+        if not isinstance(mesh, Mesh):
+            raise InvalidShapeError(f"remesh takes a mesh, got a {mesh.noun} (hearshape reconstruct makes a mesh of points)")
         out = remesh(mesh, self.vertices, self.method)
         gap = surface_gap(out, mesh)
         return Result("Remesh", shapes={"mesh": out}, info={"method": self.method, **gap},
@@ -141,7 +146,9 @@ class Reconstruct(Task):
     out_help = "the mesh (.ply, .obj, .off)"
 
     def __init__(self, depth: int = 8, n_neighbors: int = 30, trim: float = 0.02):
-        self.depth, self.n_neighbors, self.trim = depth, n_neighbors, trim
+        from hearshape.pointclouds import check_depth
+
+        self.depth, self.n_neighbors, self.trim = check_depth(depth), n_neighbors, trim
 
     def __call__(self, model, points) -> Result:
         from hearshape.pointclouds import reconstruct
