@@ -423,6 +423,9 @@ class Task(abc.ABC):
 
     command: ClassVar[str]
     needs_model: ClassVar[str] = "required"
+    #: whether the command offers ``--repair`` and ``--components`` for its input meshes: not where the
+    #: result indexes the input's own vertices (a map, per-vertex labels), which repairing renumbers
+    prepares_inputs: ClassVar[bool] = True
     out_help: ClassVar[str] = "the result (.ply)"
     #: what ``--out`` receives, so that a wrong path is refused before any work: ``"shape"`` (one
     #: shape file), ``"arrays"`` (an ``.npz``), or None where it depends on the inputs (one file or
@@ -496,10 +499,11 @@ class Task(abc.ABC):
         for action in p._actions:  # the options' help, from the docstring's Parameters
             if action.dest in documented:  # the whole text, whatever jsonargparse made of it
                 action.help = documented[action.dest]
-        p.add_argument("--repair", type=bool, default=False,
-                       help="merge repeated vertices and drop degenerate faces of every input mesh first (hearshape.repair)")
-        p.add_argument("--components", type=Literal["error", "largest"], default="error",
-                       help="an input mesh in several pieces: refused (error), or its largest piece kept (largest)")
+        if cls.prepares_inputs:
+            p.add_argument("--repair", type=bool, default=False,
+                           help="merge repeated vertices and drop degenerate faces of every input mesh first (hearshape.repair)")
+            p.add_argument("--components", type=Literal["error", "largest"], default="error",
+                           help="an input mesh in several pieces: refused (error), or its largest piece kept (largest)")
         p.add_argument("--out", type=str, required=True, help=cls.out_help)
         p.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")
         p.add_argument("--figure", type=Optional[str], default=None,
@@ -564,7 +568,8 @@ class Task(abc.ABC):
         # spectrum files are checked against the discretization the task reads with
         with model_discretization(model, task.discretization if getattr(cls.__call__, "reads_spectra", False) else None):
             inputs, options = cls.inputs(cfg, model), cls.input_options(cfg)
-        inputs = tuple(prepared(x, repair=cfg.repair, components=cfg.components) for x in inputs)
+        if cls.prepares_inputs:
+            inputs = tuple(prepared(x, repair=cfg.repair, components=cfg.components) for x in inputs)
         result = task(model, *inputs, **options)
         from hearshape.io import atomic_path
 

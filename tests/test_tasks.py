@@ -632,6 +632,14 @@ def test_fmap_gives_the_same_map_every_run(tiny, monkeypatch):
     assert np.array_equal(first, second)
 
 
+def test_repair_is_offered_where_the_answer_does_not_index_the_inputs_vertices():
+    for name in TASKS:
+        cls = hearshape.default_registry().get("task", name)
+        dests = {a.dest for a in cls.parser()._actions}
+        offered = {"repair", "components"} <= dests
+        assert offered == (cls.command not in ("match", "segment")), cls.command
+
+
 def test_a_k_final_beyond_the_meshes_is_refused_before_the_eigensolves(tiny):
     from hearshape.plugins.tasks import match
 

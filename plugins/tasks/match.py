@@ -214,6 +214,7 @@ class Match(Task):
     """
 
     command = "match"
+    prepares_inputs = False  # its answer indexes the input's own vertices
     out_kind = "arrays"
     needs_model = "optional"
     discretization_default = {"class_path": "hearshape.plugins.discretizations.linear_fem.LinearFEM", "init_args": {"mass": "lumped"}}

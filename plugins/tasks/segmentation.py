@@ -128,6 +128,7 @@ class SegmentationTransfer(Task):
     """
 
     command = "segment"
+    prepares_inputs = False  # its answer indexes the input's own vertices
     out_kind = "arrays"
     out_help = "the labels (.npz: labels, one per input vertex or point; template_labels)"
 
