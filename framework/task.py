@@ -550,6 +550,7 @@ class Task(abc.ABC):
         """The command: refuse existing outputs, load the model, read the inputs, call, save, draw, print."""
         check_free(*cls.outputs(cfg), overwrite=cfg.overwrite)
         _check_out_kind(cls, cfg.out)
+        _check_folder(str(cfg.out).rstrip("/\\") or cfg.out)  # a file, or a folder of results: where it goes must exist
         if cfg.figure:
             check_figure(cfg.figure)
         task = cls.from_config(cfg)

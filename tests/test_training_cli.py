@@ -225,6 +225,10 @@ def test_recover_bad_inputs_are_one_line(trained, tmp_path):
     (tmp_path / "d.ply").mkdir()  # a folder by the output's name: refused before the work, even with --overwrite
     proc = _cli(["recover", "--model", str(ckpt), "--mesh", str(mesh), "--out", str(tmp_path / "d.ply"), "--overwrite", "true"])
     assert proc.returncode == 2 and proc.stderr.strip() == f"hearshape: error: {tmp_path / 'd.ply'} is a folder; name a file to write (in it, or beside it)"
+    # a folder of results (two inputs) inside a folder that does not exist: refused, nothing made
+    proc = _cli(["recover", "--model", str(ckpt), "--mesh", str(mesh), str(mesh), "--out", str(tmp_path / "nodir" / "sub")])
+    assert proc.returncode == 2 and "its folder" in proc.stderr and "does not exist" in proc.stderr, proc.stderr
+    assert not (tmp_path / "nodir").exists()
     # a point format for a model whose answers are meshes: refused before the work
     proc = _cli(["recover", "--model", str(ckpt), "--mesh", str(mesh), "--out", str(tmp_path / "r.xyz")])
     assert proc.returncode == 2 and "this model's answers are meshes, written as .ply, .obj, .off, .stl, .npz; got .xyz" in proc.stderr
