@@ -82,6 +82,8 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
     ):
         if lr_schedule not in ("constant", "cosine"):
             raise InvalidOptionError(f"lr_schedule should be 'constant' or 'cosine', got {lr_schedule!r}")
+        if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not 0 < lr < float("inf"):
+            raise InvalidOptionError(f"lr should be a positive number, got {lr!r}")
         if not 0.0 <= lr_final <= 1.0:
             raise InvalidOptionError(f"lr_final should be a fraction of lr in [0, 1], got {lr_final!r}")
         super().__init__(n_vertices, k, latent_dim, encoder, decoder, pi, rho,

@@ -274,9 +274,18 @@ def cmd_explore(cfg) -> int:
 
 
 def run_lightning(args: list[str]) -> int:
+    import re
+
     from hearshape.training import make_cli
 
-    make_cli(args)
+    try:
+        make_cli(args)
+    except RuntimeError as exc:  # Lightning's refusal to save a run's config over an existing one, in words
+        found = re.search(r"SaveConfigCallback expected (.+?) to NOT exist", str(exc))
+        if found is None:
+            raise
+        raise CLIError(f"{found.group(1)} exists: a run there already saved its config, which this run would replace; "
+                       "give another --trainer.logger.init_args.version or --trainer.default_root_dir") from None
     return 0
 
 

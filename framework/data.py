@@ -308,12 +308,21 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         seed: int = 0,
     ):
         super().__init__()
+        from hearshape.task import check_positive
+
         self.discretization = resolve_discretization(discretization)
         self.k = int(k)
         self.normalize = normalize
-        self.batch_size = int(batch_size)
-        self.spectra_workers = int(spectra_workers)
+        self.batch_size = check_positive("batch_size", batch_size)
+        self.spectra_workers = check_positive("spectra_workers", spectra_workers)
         self.cache = cache
+        for name, value, hi in (("val_fraction", val_fraction, 1.0), ("alt_fraction", alt_fraction, 1.0 + 1e-12)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < hi:
+                raise InvalidOptionError(f"{name} should be a fraction in [0, 1{')' if name == 'val_fraction' else ']'}, got {value!r}")
+        if not scan_noise >= 0:
+            raise InvalidOptionError(f"scan_noise should be at least 0, got {scan_noise!r}")
+        check_positive("scan_views", scan_views)
+        check_positive("n_train_remeshes", n_train_remeshes, 0)
         self.val_fraction = float(val_fraction)
         self.alt_fraction = float(alt_fraction)
         self.remesh = bool(remesh)

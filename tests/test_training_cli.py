@@ -261,6 +261,34 @@ def test_model_commands_repair_and_keep_the_largest_piece_when_asked(trained, tm
     np.testing.assert_allclose(a, hearshape.load(tmp_path / "ico_out.ply").verts, atol=1e-5)
 
 
+def test_fit_bad_values_are_one_line_before_anything_is_written(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    base = ["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), *SMALL, "--trainer.max_steps", "2"]
+    cases = {
+        ("--data.init_args.batch_size", "0"): "batch_size should be an integer of at least 1, got 0",
+        ("--model.lr", "-1"): "lr should be a positive number, got -1.0",
+        ("--data.init_args.val_fraction", "1.5"): "val_fraction should be a fraction in [0, 1), got 1.5",
+        ("--data.init_args.scan_views", "-1"): "scan_views should be an integer of at least 1, got -1",
+    }
+    for (flag, value), message in cases.items():
+        assert main([*base, flag, value]) == 2, flag
+        err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("hearshape:")]
+        assert err == [f"hearshape: error: {message}"], (flag, err)
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_run_folder_that_holds_a_config_is_one_line_and_kept(trained, monkeypatch, capsys):
+    tmp, ckpt = trained
+    run = ckpt.parent.parent
+    before = (run / "config.yaml").read_bytes()
+    monkeypatch.chdir(tmp)
+    assert main(["fit", "--config", str(run / "config.yaml"), "--trainer.logger.init_args.version", run.name,
+                 "--trainer.max_steps", "2", "--trainer.enable_progress_bar", "false"]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("hearshape:")]
+    assert len(err) == 1 and "config.yaml exists: a run there already saved its config" in err[0], err
+    assert (run / "config.yaml").read_bytes() == before
+
+
 def test_fit_bad_option_is_one_line(tmp_path):
     proc = _cli(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--model.encoder", "PointNetEncodr"], cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
