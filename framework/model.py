@@ -544,7 +544,17 @@ class SpectralModel(torch.nn.Module):
             lam = x
         else:  # a point cloud: its spectrum is rho of the code just computed, as estimate_spectrum gives it
             lam = np.sort(self._eval(lambda: self.untransform(self.rho(z)))[0].cpu().numpy().astype(np.float64))
-        out: dict[str, Any] = {"cycle_residual": float(self.cycle_residual(lam, vertices)[0])}
+        if not np.all(lam > 0):  # rho's estimate is no spectrum (an under-trained point model): no residual to rank
+            out: dict[str, Any] = {"cycle_residual": None, "cycle_residual_percentile": None,
+                                   "note": "rho(E(P)) has eigenvalues <= 0, so it is no spectrum: the input lies outside what the model knows"}
+            dist = self.latent_distance(z)
+            out["latent_distance"] = None if dist is None else float(dist[0])
+            ref = self.calibration.get("heldout_latent_distance")
+            out["latent_distance_percentile"] = (None if ref is None or len(ref) == 0 or dist is None else
+                                                 float(100.0 * np.searchsorted(ref, out["latent_distance"], side="right") / len(ref)))
+            out["beyond_99th"] = True
+            return out
+        out = {"cycle_residual": float(self.cycle_residual(lam, vertices)[0])}
         dist = self.latent_distance(z)
         out["latent_distance"] = None if dist is None else float(dist[0])
         beyond = False

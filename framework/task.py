@@ -341,13 +341,16 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
     def pct(v):
         return "" if v is None else f" (percentile {v:.0f} of held-out)"
 
+    def residual(f):
+        return "undefined (rho gives eigenvalues <= 0)" if f["cycle_residual"] is None else f"{f['cycle_residual']:.3g}"
+
     c = found[0]
     dist = "" if c["latent_distance"] is None else f", latent distance {c['latent_distance']:.3g}{pct(c['latent_distance_percentile'])}"
-    line = f"confidence: cycle residual {c['cycle_residual']:.3g}{pct(c['cycle_residual_percentile'])}{dist}"
+    line = f"confidence: cycle residual {residual(c)}{pct(c['cycle_residual_percentile'])}{dist}"
     if len(found) > 1:
         line = f"confidence: {sum(not f['beyond_99th'] for f in found)} of {len(found)} inputs within the held-out spectra's 99th percentile"
     warnings = [f"{n}: pi and rho disagree on its spectrum beyond the 99th percentile of the held-out spectra "
-                f"(cycle residual {f['cycle_residual']:.3g}): it lies outside what the model was trained on, and the "
+                f"(cycle residual {residual(f)}): it lies outside what the model was trained on, and the "
                 "answer may be far from the shape" for n, f in zip(names, found) if f["beyond_99th"]]
     return info, line, warnings
 

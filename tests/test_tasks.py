@@ -113,6 +113,21 @@ def test_the_python_api_takes_what_a_user_would_pass_and_names_what_it_cannot(ti
     assert np.array_equal(hearshape.repair(path).faces, hearshape.repair(mesh).faces)
 
 
+def test_a_point_model_whose_rho_gives_no_spectrum_still_answers_and_says_so(tiny_points):
+    # an under-trained point model: rho(E(P)) has eigenvalues <= 0; D(E(P)) does not need them
+    data, model, _ = tiny_points
+    P = PointCloud(data.collection.test_points[0])
+    hook = model.rho.register_forward_hook(lambda module, args, out: -out.abs() - 1)
+    try:
+        result = Recover()(model, P)
+    finally:
+        hook.remove()
+    assert np.allclose(result.shape.verts, Recover()(model, P).shape.verts, atol=1e-6)  # the same shape as without the hook
+    c = result.info["confidence"]
+    assert c["cycle_residual"] is None and c["beyond_99th"] and "eigenvalues <= 0" in c["note"]
+    assert len(result.warnings) == 1 and "undefined (rho gives eigenvalues <= 0)" in result.warnings[0]
+
+
 def test_one_rule_for_point_clouds_in_every_task(tiny_points):
     """A point cloud enters through the point encoder, z = E(P), in recover, superres, interpolate,
     style transfer and edit-spectrum alike; a mesh through pi of its spectrum."""
