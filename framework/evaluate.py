@@ -103,13 +103,13 @@ def evaluate(model, data, point_model=None, fit_surface: int = 0) -> dict[str, A
                            "remeshed_by": f"{c.test_remeshed_by} ({'seen' if c.test_remeshed_seen else 'unseen'})"}
     sources = {"full": (data.evals["test"], None)} | {
         r: (data.evals[f"test_{r}"], [m.n_points for m in c.test_remeshed[r]]) for r in c.test_remeshed if f"test_{r}" in data.evals}
-    meshes = c.template_kind == "mesh"
-    if meshes and c.test_remeshed:
+    templated = c.template_kind == "mesh"  # shapes in the template's connectivity, whose areas the copies' compare with
+    if templated and c.test_remeshed:
         out["area_loss"] = {}
     for name, (evals, vertices) in sources.items():
         out["shape_error"]["model"][name] = shape_error(model.recover(evals, vertices), true)
         out["shape_error"]["nearest_neighbour"][name] = shape_error(nn.recover(evals), true)
-        if meshes and name != "full":
+        if templated and name != "full":
             out["area_loss"][name] = area_loss_error(true, c.faces, c.test_remeshed[name])
     if c.test_unseen:
         out["unseen"] = {}
@@ -121,7 +121,7 @@ def evaluate(model, data, point_model=None, fit_surface: int = 0) -> dict[str, A
                 row["model"][res] = shape_error(model.recover(evals, vertices), true)
                 row["nearest_neighbour"][res] = shape_error(nn.recover(evals), true)
                 row["vertices"][res] = float(np.mean(vertices))
-                if meshes:
+                if templated:
                     row["area_loss"][res] = area_loss_error(true, c.faces, copies[res])
             out["unseen"][remesher] = row
     if fit_surface:

@@ -405,6 +405,27 @@ def test_report_shows_seen_and_unseen_remeshers_in_separate_rows(tmp_path):
     assert "| open3d-quadric (unseen) | 0.5 (0.50x) |" in text and "| the dataset's own remesher (seen) | - |" in text
 
 
+def test_evaluating_a_collection_without_a_template_leaves_the_area_loss_out(tmp_path):
+    # ShapeNet-like folders: every shape its own connectivity, compared as point samples; their unseen
+    # copies have no template to shrink (this crashed `hearshape test` on such a model)
+    from helpers import write_shapenet
+    from hearshape.data import unseen_job
+    from hearshape.plugins.datasets.shapenet import ShapeNet
+    from hearshape.plugins.encoders.pointnet import PointNetEncoder
+
+    write_shapenet(tmp_path / "sn")
+    data = ShapeNet(path=str(tmp_path / "sn"), n_points=64, n_target=128, discretization="LinearFEM", k=8, spectra_workers=1)
+    data.setup("fit")
+    c = data.collection
+    assert c.template_kind == "points"
+    c.test_unseen = {"open3d-quadric": {"500": list(c.test_meshes)}}
+    data.evals[unseen_job("open3d-quadric", "500")] = data.evals["test"]
+    model = SpectralAutoencoder(data.n_vertices, k=8, encoder=PointNetEncoder)
+    m = evaluate(model, data)
+    assert "area_loss" not in m and m["unseen"]["open3d-quadric"]["area_loss"] == {}
+    assert m["unseen"]["open3d-quadric"]["model"]["500"] == pytest.approx(m["shape_error"]["model"]["full"])
+
+
 def test_area_loss_error_is_the_truth_shrunk_to_its_copys_area():
     from hearshape.evaluate import area_loss_error
 
