@@ -9,6 +9,7 @@ shared cache, waits for the others, then reads them all.
 from __future__ import annotations
 
 import abc
+import logging
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -21,6 +22,8 @@ from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.model import SpectrumSpec
 from hearshape.shapes import Mesh, Shape
 from hearshape.spectrum import resolve_discretization, spectra
+
+log = logging.getLogger(__name__)
 
 __all__ = ["ShapeDataModule", "Collection", "RESOLUTIONS", "PAPER_RECIPE"]
 
@@ -455,7 +458,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
     def _add_unseen(self, c: Collection) -> None:
         """Test copies by other libraries' remeshers, permuted and moved: what a user's own meshes look like."""
         from hearshape.align import Similarity
-        from hearshape.remesh import remesh_family, surface_gap
+        from hearshape.remesh import RemeshError, remesh_family, surface_gap
 
         meshes = list(c.test_meshes) or [Mesh(v, c.faces) for v in c.test]
         template = Mesh(c.train.mean(axis=0), c.faces) if len(c.faces) else None
@@ -465,7 +468,14 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             for res in RESOLUTIONS:
                 if all(int(res) < len(m.verts) for m in meshes):
                     out = []
-                    coarse = remesh_family(meshes, int(res), name, template=template)
+                    try:
+                        coarse = remesh_family(meshes, int(res), name, template=template)
+                    except RemeshError as exc:  # one odd mesh of a user's folder: that row of the report goes, not the run
+                        given = c.names.get("test", [])
+                        shape = given[exc.index] if exc.index < len(given) else f"test shape {exc.index}"
+                        log.warning("hearshape: warning: no %s copies at %s vertices for the evaluation: %s: %s; that row is left out",
+                                    name, res, shape, exc.reason)
+                        continue
                     # how far the copies lie from the surface, before they move (8 shapes are enough to say)
                     gaps = [surface_gap(m, f, n_samples=1000) for m, f in zip(coarse[:8], meshes[:8])]
                     c.unseen_surface.setdefault(name, {})[res] = {k: float(np.mean([g[k] for g in gaps])) for k in gaps[0]}

@@ -727,17 +727,31 @@ def remesh_family(meshes: list[Mesh], n_vertices: int, method: str, template: Me
         r = IN_HOUSE[method](template, n_vertices)
         return [r.apply(m.verts) for m in meshes]
     remesher = REMESHERS[method]
-    _, param = remesher.fit(template, n_vertices)
+    try:
+        _, param = remesher.fit(template, n_vertices)
+    except InvalidShapeError:  # the template's own search failed: every mesh searches its own
+        param = None
     out = []
-    for m in meshes:
+    for i, m in enumerate(meshes):
         try:
-            mesh = remesher.make(m, param)
+            mesh = remesher.make(m, param) if param is not None else None
         except InvalidShapeError:
             mesh = None
         if mesh is None or abs(len(mesh.verts) - n_vertices) > 0.1 * n_vertices:
-            mesh = remesher(m, n_vertices)
+            try:
+                mesh = remesher(m, n_vertices)
+            except InvalidShapeError as exc:
+                raise RemeshError(i, str(exc)) from None
         out.append(mesh)
     return out
+
+
+class RemeshError(InvalidShapeError):
+    """A mesh of a family that a remesher could not bring to the vertex count asked: ``index`` says which."""
+
+    def __init__(self, index: int, message: str):
+        super().__init__(f"mesh {index} of the family: {message}")
+        self.index, self.reason = index, message
 
 
 def surface_gap(coarse: Mesh, full: Mesh, n_samples: int = 4000, seed: int = 0) -> dict[str, float]:

@@ -446,8 +446,24 @@ def test_shapenet_bad_mesh_is_named(tmp_path):
     s = icosphere(1)
     hearshape.save(tmp_path / "sn" / "bowl" / "broken.off", Mesh(np.r_[s.verts, [[5.0, 5, 5]]], s.faces))
     data = ShapeNet(str(tmp_path / "sn"), n_points=64, n_target=128, **SMALL)
-    with pytest.raises(InvalidShapeError, match=r"broken.off.*unreferenced"):
+    with pytest.raises(InvalidShapeError, match=r"broken.off: mesh has 1 unreferenced .* or --data.init_args.repair true"):
         data.setup("fit")
+    # the option the message names: repaired as it is read, nothing else changes
+    fixed = ShapeNet(str(tmp_path / "sn"), n_points=64, n_target=128, repair=True, **SMALL)
+    fixed.setup("fit")
+    names = fixed.collection.names["train"] + fixed.collection.names["test"]
+    meshes = fixed.collection.train_meshes + fixed.collection.test_meshes
+    broken = meshes[next(i for i, n in enumerate(names) if n.endswith("broken.off"))]
+    assert len(broken.verts) == len(s.verts)
+    # two pieces: refused by default, the largest kept when asked
+    hearshape.save(tmp_path / "sn" / "bowl" / "broken.off", Mesh(np.r_[s.verts, s.verts * 0.1 + 5], np.r_[s.faces, s.faces + len(s.verts)]),
+                   overwrite=True)
+    with pytest.raises(InvalidShapeError, match=r"broken.off: mesh has 2 connected components.*--data.init_args.components largest"):
+        ShapeNet(str(tmp_path / "sn"), n_points=64, n_target=128, **SMALL).collection
+    two = ShapeNet(str(tmp_path / "sn"), n_points=64, n_target=128, components="largest", **SMALL).collection
+    assert sum(len(m.verts) == len(s.verts) for m in two.train_meshes + two.test_meshes) >= 1
+    with pytest.raises(InvalidOptionError, match="repair should be true or false"):
+        ShapeNet(str(tmp_path / "sn"), repair="yes", **SMALL)
 
 
 # spectra under DDP: tests/test_distributed.py runs two gloo processes

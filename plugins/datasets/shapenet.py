@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
 from hearshape.data import Collection, ShapeDataModule
 from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError
 from hearshape.io import READERS
-from hearshape.shapes import Mesh, area_samples
+from hearshape.shapes import Mesh, area_samples, mesh_problems
+from hearshape.task import prepared
 
 __all__ = ["ShapeNet", "sample_surface"]
 
@@ -40,11 +42,22 @@ class ShapeNet(ShapeDataModule):
         points per reconstruction target (the decoder's output size)
     test_fraction
         share of each category in the test split
+    repair
+        merge repeated vertices and drop degenerate faces and unreferenced vertices of every mesh as it
+        is read (:func:`hearshape.repair`; each shape has its own connectivity, so nothing else changes)
+    components
+        ``"error"`` (a mesh in several pieces is refused, naming its file) or ``"largest"`` (its
+        largest piece is kept)
     """
 
     def __init__(self, path: str, categories: list[str] | None = None, n_points: int = 500, n_target: int = 2048,
-                 test_fraction: float = 0.1, **kwargs):
+                 test_fraction: float = 0.1, repair: bool = False, components: Literal["error", "largest"] = "error", **kwargs):
         super().__init__(**kwargs)
+        if not isinstance(repair, (bool, np.bool_)):
+            raise InvalidOptionError(f"repair should be true or false, got {repair!r}")
+        if components not in ("error", "largest"):
+            raise InvalidOptionError(f"components should be 'error' or 'largest', got {components!r}")
+        self.repair, self.components = bool(repair), components
         if not 0 < test_fraction < 1:
             raise InvalidOptionError(f"test_fraction should be in (0, 1), got {test_fraction}")
         self.path = str(path)
@@ -89,6 +102,14 @@ class ShapeNet(ShapeDataModule):
                     raise InvalidShapeError(f"{f}: {exc}") from None
                 if not isinstance(mesh, Mesh):
                     raise InvalidShapeError(f"{f}: expected a mesh, got a {mesh.noun}")
+                try:
+                    mesh = prepared(mesh, repair=self.repair, components=self.components)
+                except InvalidShapeError as exc:
+                    raise InvalidShapeError(f"{f}: {exc}") from None
+                problems = mesh_problems(mesh, manifold=False)
+                if problems:  # said here, with this dataset's own options, rather than by the spectra later
+                    raise InvalidShapeError(f"{f}: " + problems[0].replace(" or --repair", " or --data.init_args.repair true")
+                                            .replace("(CLI: --components largest)", "(--data.init_args.components largest)"))
                 split["test" if i in test else "train"].append(mesh)
                 names["test" if i in test else "train"].append(str(f))
         if not split["test"]:
