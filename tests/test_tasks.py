@@ -647,6 +647,20 @@ def test_fmap_gives_the_same_map_every_run(tiny, monkeypatch):
     assert np.array_equal(first, second)
 
 
+def test_edits_and_weights_that_cannot_give_a_spectrum_or_a_descent_are_refused_in_words(tiny):
+    from hearshape.tasks import Isospectralize
+
+    data, model, _ = tiny
+    lam = data.evals["test"][0]
+    with pytest.raises(InvalidOptionError, match="should stay positive .* eigenvalue 0 is now"):
+        EditSpectrum(scale=["0:12*-1"])(model, lam)
+    with pytest.raises(InvalidOptionError, match=r"scale: expected 'LO:HI\*FACTOR', got 'abc'"):
+        EditSpectrum(scale=["abc"])
+    for name in ("w_smooth", "w_volume", "w_displacement", "w_code"):
+        with pytest.raises(InvalidOptionError, match=f"{name} should be a number of at least 0, got -1"):
+            Isospectralize(**{name: -1})
+
+
 def test_repair_is_offered_where_the_answer_does_not_index_the_inputs_vertices():
     for name in TASKS:
         cls = hearshape.default_registry().get("task", name)

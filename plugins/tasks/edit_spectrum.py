@@ -38,7 +38,7 @@ class EditSpectrum(Task):
                  discretization: Optional[Discretization] = None):
         self.discretization = resolve_optional_discretization(discretization)
         self.scale = []
-        for band, factor in parse_index_values(scale, "scale", "*"):
+        for band, factor in parse_index_values(scale, "scale", "*", "LO:HI*FACTOR"):
             lo, colon, hi = band.partition(":")
             if not (colon and lo.strip().isdigit() and hi.strip().isdigit()):
                 raise InvalidOptionError(f"scale: expected 'LO:HI*FACTOR', got {band!r}")
@@ -61,6 +61,10 @@ class EditSpectrum(Task):
             if not 0 <= i < k:
                 raise InvalidOptionError(f"eigenvalue index should be in 0..{k - 1}, got {i}")
             lam[i] = value
+        if np.any(lam <= 0):
+            i = int(np.flatnonzero(lam <= 0)[0])
+            raise InvalidOptionError(f"the edited spectrum should stay positive (the zero eigenvalue is dropped), but eigenvalue {i} "
+                                     f"is now {lam[i]:.4g}; scale by a positive factor, or set a positive value")
         bad = np.flatnonzero(np.diff(lam) < 0)
         if bad.size:
             i = int(bad[0])
@@ -104,8 +108,9 @@ class EditSpectrum(Task):
         return (read_input(cfg.spectrum, model, spectrum=True) if cfg.spectrum else read_input(cfg.mesh, model),)
 
 
-def parse_index_values(items, what: str, sep: str) -> list[tuple[str, float]]:
-    """``["3=12.5", "0:10*1.1"]``-style options to (left, value) pairs, with a clear error."""
+def parse_index_values(items, what: str, sep: str, form: str = "") -> list[tuple[str, float]]:
+    """``["3=12.5", "0:10*1.1"]``-style options to (left, value) pairs, with a clear error that shows
+    ``form`` (default ``INDEX<sep>VALUE``)."""
     if isinstance(items, str):
         items = [items]
     out = []
@@ -116,5 +121,5 @@ def parse_index_values(items, what: str, sep: str) -> list[tuple[str, float]]:
                 raise ValueError
             out.append((left.strip(), float(right)))
         except ValueError:
-            raise InvalidOptionError(f"{what}: expected 'INDEX{sep}VALUE', got {item!r}") from None
+            raise InvalidOptionError(f"{what}: expected '{form or 'INDEX' + sep + 'VALUE'}', got {item!r}") from None
     return out

@@ -133,6 +133,9 @@ class Isospectralize(Task):
             if not np.isfinite(v) or v < 0 or (name == "lr" and v == 0):
                 raise InvalidOptionError(f"{name} should be a {'positive number' if name == 'lr' else 'number of at least 0'}, got {v!r}")
         self.lr, self.tolerance = float(lr), float(tolerance)
+        for name, v in (("w_smooth", w_smooth), ("w_volume", w_volume), ("w_displacement", w_displacement), ("w_code", w_code)):
+            if not np.isfinite(v) or v < 0:  # a negative weight rewards roughness: the solver's matrix stops being definite
+                raise InvalidOptionError(f"{name} should be a number of at least 0, got {v!r}")
         self.w = {"smooth": float(w_smooth), "volume": float(w_volume), "displacement": float(w_displacement)}
         if mode not in MODES:
             raise InvalidOptionError(f"mode should be one of {MODES}, got {mode!r}")
