@@ -148,3 +148,14 @@ def test_help_and_version():
         assert proc.returncode == 0 and "usage" in proc.stdout.lower()
     proc = subprocess.run([sys.executable, "-m", "hearshape", "--version"], capture_output=True, text=True)
     assert proc.stdout.strip() == f"hearshape {hearshape.__version__}"
+
+
+def test_ctrl_c_is_one_line_and_exit_130(monkeypatch, capsys):
+    import hearshape.cli as cli
+
+    def interrupted(cfg):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "cmd_list", interrupted)
+    assert main(["list"]) == 130
+    assert capsys.readouterr().err.strip() == "hearshape: interrupted"
