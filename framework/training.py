@@ -86,6 +86,21 @@ def make_cli(args: list[str], run: bool = True):
 
                 check_budget(self.trainer)
 
+        def _run_subcommand(self, subcommand):
+            # a run that fails (on its data, say) leaves no empty version folder behind: Lightning's
+            # logger makes it before hearshape reads the data; a folder with anything in it stays
+            try:
+                super()._run_subcommand(subcommand)
+            except BaseException:
+                folder = Path(self.trainer.log_dir) if getattr(self, "trainer", None) is not None and self.trainer.log_dir else None
+                # the empty folders this run made (runs/lightning_logs/version_N), never one that was there before it
+                before = getattr(self, "_folders_before", None)
+                while (before is not None and folder is not None and folder.is_dir() and folder.resolve() not in before
+                       and not any(folder.iterdir())):
+                    folder.rmdir()
+                    folder = folder.parent
+                raise
+
         def _parse_ckpt_path(self):
             # Lightning reads the checkpoint's hyperparameters into the config with weights_only=True,
             # which fails with a traceback on a missing or foreign file and on hearshape's own
@@ -132,7 +147,11 @@ def make_cli(args: list[str], run: bool = True):
             extra = [self._get(self.config_init, c) for c in self._parser(self.subcommand).callback_keys]
             if cfg.get("enable_progress_bar") is not False and not any(isinstance(c, ProgressBar) for c in callbacks + extra):
                 kwargs.setdefault("callbacks", [*callbacks, progress_bar()])
-            return super().instantiate_trainer(**kwargs)
+            trainer = super().instantiate_trainer(**kwargs)
+            if trainer.log_dir:  # what exists before the run (the logger makes its folders later): a failed run removes only its own
+                here = Path(trainer.log_dir).resolve()
+                self._folders_before = {p for p in (here, *here.parents) if p.exists()}
+            return trainer
 
         def predict(self, **kwargs):
             # the answers, kept: predictions.npz in the run's folder (Lightning alone returns and drops them)

@@ -1,6 +1,7 @@
 import os
 from pathlib import Path
 
+import lightning.pytorch  # noqa: F401  first here: its log handler binds to the real stderr, not to one test's capsys
 import numpy as np
 import pytest
 

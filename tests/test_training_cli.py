@@ -277,6 +277,17 @@ def test_fit_bad_values_are_one_line_before_anything_is_written(tmp_path, monkey
     assert not list(tmp_path.iterdir())
 
 
+def test_a_run_that_fails_on_its_data_leaves_no_empty_folders_but_keeps_the_users(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    args = ["fit", "--config", str(ROOT / "configs" / "coma-dense.yaml"), "--data.init_args.path", str(tmp_path / "missing")]
+    assert main(args) == 2
+    assert "is not a folder" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())  # runs/lightning_logs/version_0 was made by the logger, and is gone again
+    (tmp_path / "runs").mkdir()  # the user's own (empty) folder stays
+    assert main(args) == 2
+    assert [p.name for p in tmp_path.iterdir()] == ["runs"] and not list((tmp_path / "runs").iterdir())
+
+
 def test_a_run_folder_that_holds_a_config_is_one_line_and_kept(trained, monkeypatch, capsys):
     tmp, ckpt = trained
     run = ckpt.parent.parent
