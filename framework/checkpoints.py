@@ -148,7 +148,7 @@ def ckpt_hyperparameters(ckpt: dict) -> dict:
     return out
 
 
-def check_ckpt_path(path: str | os.PathLike, model, datamodule=None) -> list[str]:
+def check_ckpt_path(path: str | os.PathLike, model, datamodule=None, ckpt: dict | None = None) -> list[str]:
     """Refuse, in one line, a ``--ckpt_path`` that Lightning would fail on with a traceback; return the
     warnings to print (a checkpoint whose spectra differ from the data's).
 
@@ -156,10 +156,11 @@ def check_ckpt_path(path: str | os.PathLike, model, datamodule=None) -> list[str
     checkpoint of other networks (another k, latent size or width) end in a FileNotFoundError, an
     unpickling error or a ``size mismatch`` traceback. Here they are a :class:`ShapeIOError` or a
     :class:`HearshapeError` that names the file and, for other networks, the first parameter that
-    differs and how to get the networks that fit (the config of the run that wrote it).
+    differs and how to get the networks that fit (the config of the run that wrote it). ``ckpt``: the
+    file's contents where they were read already (:func:`read_ckpt`).
     """
     where = f"--ckpt_path {path}"
-    ckpt = read_ckpt(path)
+    ckpt = read_ckpt(path) if ckpt is None else ckpt
     state = ckpt["state_dict"]
     own = model.state_dict()
     wrong = [(k, tuple(state[k].shape), tuple(v.shape)) for k, v in own.items()

@@ -319,9 +319,13 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self.batch_size = check_positive("batch_size", batch_size)
         self.spectra_workers = check_positive("spectra_workers", spectra_workers)
         self.cache = cache
-        for name, value, hi in (("val_fraction", val_fraction, 1.0), ("alt_fraction", alt_fraction, 1.0 + 1e-12)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < hi:
-                raise InvalidOptionError(f"{name} should be a fraction in [0, 1{')' if name == 'val_fraction' else ']'}, got {value!r}")
+        def fraction(v) -> bool:
+            return not isinstance(v, bool) and isinstance(v, (int, float)) and 0 <= v <= 1
+
+        if not fraction(val_fraction) or val_fraction == 1:  # every shape held out: nothing left to train on
+            raise InvalidOptionError(f"val_fraction should be a fraction in [0, 1), got {val_fraction!r}")
+        if not fraction(alt_fraction):
+            raise InvalidOptionError(f"alt_fraction should be a fraction in [0, 1], got {alt_fraction!r}")
         if not scan_noise >= 0:
             raise InvalidOptionError(f"scan_noise should be at least 0, got {scan_noise!r}")
         check_positive("scan_views", scan_views)

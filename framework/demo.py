@@ -58,9 +58,8 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
     from hearshape.io import save
     from hearshape.registry import default_registry
     from hearshape.shapes import Mesh
-    from hearshape.tasks import SuperResolution
-
     from hearshape.task import check_positive
+    from hearshape.tasks import SuperResolution
 
     steps = check_positive("steps", steps)  # 0 would train nothing, -1 would train without end
     n_train, n_test = check_positive("n_train", n_train, 2), check_positive("n_test", n_test)

@@ -331,28 +331,18 @@ def save(path: str | os.PathLike, shape: Shape, *, overwrite: bool = False) -> P
                 np.savez(tmp, points=shape.points)
         elif ext in (".xyz", ".txt") and isinstance(shape, (PointCloud, Contour)):
             np.savetxt(tmp, shape.points, fmt="%.17g")
-        elif ext == ".pcd":
-            if isinstance(shape, Mesh) or not isinstance(shape, PointCloud):
-                raise ShapeIOError(f"{dest}: a PCD file holds a point cloud, got a {shape.noun}; write .ply or .npz")
+        elif ext == ".pcd":  # a point cloud: WRITES refused the others
             from hearshape.pointclouds import open3d
 
             o3d = open3d()
             pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.array(shape.points, dtype=np.float64)))
             if not o3d.io.write_point_cloud(str(tmp), pcd, write_ascii=False):
                 raise ShapeIOError(f"{dest}: open3d could not write it")
-        elif ext == ".ply" and isinstance(shape, (Mesh, PointCloud)):
+        elif ext == ".ply":  # a mesh or a point cloud
             _write_ply(tmp, shape.verts if isinstance(shape, Mesh) else shape.points,
                        shape.faces if isinstance(shape, Mesh) else None)
-        elif ext in (".ply", ".obj", ".off", ".stl"):
+        else:  # .obj, .off, .stl: a mesh
             import trimesh
 
-            if isinstance(shape, Mesh):
-                geom = trimesh.Trimesh(shape.verts, shape.faces, process=False)
-            elif isinstance(shape, PointCloud) and ext == ".ply":
-                geom = trimesh.PointCloud(shape.points)
-            else:
-                raise ShapeIOError(f"a {shape.noun} cannot be written as {ext}; use {'.txt, .xyz or .npz' if isinstance(shape, Contour) else '.npz'}")
-            geom.export(str(tmp), file_type=ext[1:])
-        else:
-            raise ShapeIOError(f"{dest}: unknown format {ext or '(no extension)'} for writing; use .ply or .npz")
+            trimesh.Trimesh(shape.verts, shape.faces, process=False).export(str(tmp), file_type=ext[1:])
     return dest

@@ -420,9 +420,8 @@ class SpectralModel(torch.nn.Module):
         """
         from hearshape.shapes import Shape
 
-        shapes = [evals] if isinstance(evals, Shape) else list(evals) if isinstance(evals, (list, tuple)) and evals and all(
-            isinstance(x, Shape) for x in evals) else None
-        if shapes is not None:  # meshes or point clouds: each through the one rule of every task (code_of)
+        shapes = [evals] if isinstance(evals, Shape) else list(evals) if isinstance(evals, (list, tuple)) else []
+        if shapes and all(isinstance(x, Shape) for x in shapes):  # each through the one rule of every task (code_of)
             return np.stack([self.vertices_of(self.code_of(x)) for x in shapes])
         a = torch.from_numpy(self.check_spectrum(evals)).to(self._tensor_device())
         return self._eval(lambda: self(a, vertices).cpu().numpy().astype(np.float64))
@@ -544,20 +543,15 @@ class SpectralModel(torch.nn.Module):
             lam = x
         else:  # a point cloud: its spectrum is rho of the code just computed, as estimate_spectrum gives it
             lam = np.sort(self._eval(lambda: self.untransform(self.rho(z)))[0].cpu().numpy().astype(np.float64))
-        if not np.all(lam > 0):  # rho's estimate is no spectrum (an under-trained point model): no residual to rank
-            out: dict[str, Any] = {"cycle_residual": None, "cycle_residual_percentile": None,
-                                   "note": "rho(E(P)) has eigenvalues <= 0, so it is no spectrum: the input lies outside what the model knows"}
-            dist = self.latent_distance(z)
-            out["latent_distance"] = None if dist is None else float(dist[0])
-            ref = self.calibration.get("heldout_latent_distance")
-            out["latent_distance_percentile"] = (None if ref is None or len(ref) == 0 or dist is None else
-                                                 float(100.0 * np.searchsorted(ref, out["latent_distance"], side="right") / len(ref)))
-            out["beyond_99th"] = True
-            return out
-        out = {"cycle_residual": float(self.cycle_residual(lam, vertices)[0])}
+        out: dict[str, Any] = {}
+        if np.all(lam > 0):
+            out["cycle_residual"] = float(self.cycle_residual(lam, vertices)[0])
+        else:  # rho's estimate is no spectrum (an under-trained point model): no residual to rank, and flagged
+            out["cycle_residual"] = None
+            out["note"] = "rho(E(P)) has eigenvalues <= 0, so it is no spectrum: the input lies outside what the model knows"
         dist = self.latent_distance(z)
         out["latent_distance"] = None if dist is None else float(dist[0])
-        beyond = False
+        beyond = out["cycle_residual"] is None
         for name in ("cycle_residual", "latent_distance"):
             ref = self.calibration.get(f"heldout_{name}")
             if ref is None or len(ref) == 0 or out[name] is None:

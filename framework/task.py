@@ -243,16 +243,11 @@ def as_model(model, task: type):
 
 def prepared(x, *, repair: bool = False, components: str = "error"):
     """An input as the command line's ``--repair`` and ``--components`` ask: a mesh repaired
-    (:func:`hearshape.repair`) and cut to its largest piece where asked; anything else as it is."""
-    from hearshape.shapes import Mesh, largest_component, repair as repair_mesh
+    (:func:`hearshape.repair`) and cut to its largest piece where asked, as ``hearshape.spectrum``
+    prepares it; anything else as it is."""
+    from hearshape.spectrum import _prepare
 
-    if not isinstance(x, Mesh):
-        return x
-    if repair:
-        x = repair_mesh(x)
-    if components == "largest" and x.components().max() > 0:
-        x = largest_component(x)[0]
-    return x
+    return _prepare(x, components, repair)[0]
 
 
 def check_positive(name: str, value, minimum: int = 1) -> int:

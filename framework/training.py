@@ -112,7 +112,8 @@ def make_cli(args: list[str], run: bool = True):
             path = self.config[self.config.subcommand].get("ckpt_path")
             if not path or str(path) in LIGHTNING_CKPT_NAMES:
                 return
-            hparams = ckpt_hyperparameters(read_ckpt(path))
+            self._ckpt = (str(path), read_ckpt(path))  # read once: the checks below use it again
+            hparams = ckpt_hyperparameters(self._ckpt[1])
             if "_class_path" in hparams:
                 hparams = {"class_path": hparams.pop("_class_path"), "dict_kwargs": hparams}
             if hparams:
@@ -129,7 +130,9 @@ def make_cli(args: list[str], run: bool = True):
             kwargs = super()._prepare_subcommand_kwargs(subcommand)
             path = kwargs.get("ckpt_path")
             if path is not None and str(path) not in LIGHTNING_CKPT_NAMES:
-                for line in check_ckpt_path(path, self.model, self.datamodule):
+                read, self._ckpt = getattr(self, "_ckpt", None), None  # not kept through the run: its weights are Lightning's to load
+                ckpt = read[1] if read is not None and read[0] == str(path) else None
+                for line in check_ckpt_path(path, self.model, self.datamodule, ckpt=ckpt):
                     print(f"hearshape: warning: {line}", file=sys.stderr)
                 if "weights_only" in self._subcommand_method_arguments[subcommand] and kwargs.get("weights_only") is None:
                     kwargs["weights_only"] = False
