@@ -36,15 +36,44 @@ PAPER = {"model": {"full": 1.61, "1000": 1.62, "500": 1.71, "200": 2.13},
          "nearest_neighbour": {"full": 4.47, "1000": 4.63, "500": 4.01, "200": 2.65}}
 
 
-def face_family(n_train: int, n_test: int, discretization: str = "CubicFEM", k: int = 30, **options):
+def face_family(n_train: int, n_test: int, discretization: str = "CubicFEM", k: int = 30, oracle: str | None = None, **options):
     """The CoMA-like family on the real face, its spectra computed (cached; cubic FEM, k = 30 unless
-    told); ``options`` are the data module's (a recipe)."""
+    told); ``options`` are the data module's (a recipe). ``oracle``: a remesher of
+    ``hearshape.remesh.REMESHERS`` that makes the training copies instead of the data module's own
+    (each training shape remeshed on its own, to one of 24 vertex counts from 200 to 1000): what a recipe
+    could reach if it had seen the test's remesher, a bound, never a recipe."""
     from hearshape.plugins.datasets.synthetic import SyntheticShapes
 
-    data = SyntheticShapes(template=str(DATA / "coma" / "pose.mat"), units="template", n_train=n_train, n_test=n_test,
+    cls = SyntheticShapes if oracle is None else _oracle_copies(SyntheticShapes, oracle)
+    data = cls(template=str(DATA / "coma" / "pose.mat"), units="template", n_train=n_train, n_test=n_test,
                            discretization=discretization, k=k, batch_size=16, spectra_workers=2, **options)
     data.setup("fit")
     return data
+
+
+def _oracle_copies(base, remesher: str):
+    """``base`` with its training copies made by ``remesher`` (each shape its own connectivity)."""
+    import numpy as np
+
+    from hearshape.remesh import remesh_family
+    from hearshape.shapes import Mesh
+
+    class Oracle(base):
+        def _add_remeshed(self, c):
+            if not c.train_alt and self.n_train_remeshes > 0:
+                # 24 vertex counts, log-uniform, each searched once on the mean shape (remesh_family)
+                rng = np.random.default_rng(self.seed + 2)
+                targets = np.exp(rng.uniform(np.log(200), np.log(1000), 24)).astype(int)
+                which = rng.integers(0, len(targets), len(c.train))
+                template = Mesh(c.train.mean(axis=0), c.faces)
+                c.train_alt = [None] * len(c.train)
+                for j, n in enumerate(targets):
+                    idx = np.flatnonzero(which == j)
+                    for i, m in zip(idx, remesh_family([Mesh(c.train[i], c.faces) for i in idx], int(n), remesher, template)):
+                        c.train_alt[i] = m
+            super()._add_remeshed(c)
+
+    return Oracle
 
 
 def run(recipe: str, args, out: Path) -> dict:
