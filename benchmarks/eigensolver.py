@@ -9,7 +9,8 @@ LinearFEM and CubicFEM and n = 11, 21, 31 and 46 eigenpairs: how often the fast 
 (``hearshape.eigen.GUARD_FAST`` more pairs, tolerance ``TOL_FAST``) misses a copy against the careful
 settings (``GUARD`` more, full precision; a dense solve where D < 3000), whether every miss is flagged
 as a cluster (the signal for the careful second run), whether the mass diagonal gives the shape
-away as symmetric (the careful settings at once), and the largest difference of what
+away as symmetric (the careful settings at once), whether the eigenvalue count (``eigenvalue_count``)
+catches every miss of the fast run and shows no short run whole, and the largest difference of what
 ``smallest_eigenpairs`` returns, eigenvectors asked for or not. On the real meshes of ../shared/data:
 the closest pair of eigenvalues (how far they stay from the cluster threshold) and the shift-invert
 steps of each setting. On the CoMA face, a FAUST body and the cat: each installed factorization's
@@ -116,7 +117,14 @@ def sweep() -> dict:
     from hearshape import eigen
 
     out = {"cases": 0, "missed": 0, "missed_unflagged": 0, "worst_miss": 0.0, "worst_result": 0.0, "results": 0,
-           "problems": 0, "looked_symmetric": 0}
+           "problems": 0, "looked_symmetric": 0, "first_missed": 0, "first_caught": 0, "first_shown": 0,
+           "shown_wrong": 0, "first_uncounted": 0, "first_alarm": 0, "arpack_runs": 0}
+    arpack = eigen._arpack
+
+    def spy(*args):
+        out["arpack_runs"] += 1
+        return arpack(*args)
+
     for name, p, L, M, D, sigma in problems(symmetric_shapes()):
         out["problems"] += 1
         out["looked_symmetric"] += eigen._looks_symmetric(M)
@@ -132,11 +140,27 @@ def sweep() -> dict:
                 out["missed"] += 1
                 out["worst_miss"] = max(out["worst_miss"], float(err))
                 out["missed_unflagged"] += not eigen._clustered(fast)
+            # what the count says of the fast run (which a shape whose symmetry the diagonal does not
+            # give away takes first): a miss it showed whole would be a wrong answer
+            missed = bool(err > 1e-9)
+            shown = eigen._certified(L, M, fast, n, "auto")
+            out["first_missed"] += missed
+            out["clustered_fast"] = out.get("clustered_fast", 0) + eigen._clustered(fast)
+            out["first_caught"] += missed and shown is False
+            out["first_uncounted"] += shown is None
+            out["first_alarm"] += not missed and shown is False  # the wanted whole, a guard's copy missing
+            out["first_shown"] += bool(shown)
+            out["shown_wrong"] += missed and bool(shown)
             for vectors in (False, True):
                 w, _ = eigen.smallest_eigenpairs(L, M, n, sigma=sigma, vectors=vectors)
                 out["results"] += 1
                 out["worst_result"] = max(out["worst_result"], float(np.max(np.abs(w[1:] / ref[1:] - 1))))
-                w, _ = hidden_symmetry(L, M, n, sigma, vectors)
+                eigen._arpack = spy
+                try:
+                    w, _ = hidden_symmetry(L, M, n, sigma, vectors)
+                finally:
+                    eigen._arpack = arpack
+                out["hidden_solves"] = out.get("hidden_solves", 0) + (D > eigen.DENSE_LIMIT)
                 out["worst_hidden"] = max(out.get("worst_hidden", 0.0), float(np.max(np.abs(w[1:] / ref[1:] - 1))))
     return out
 
@@ -236,6 +260,17 @@ def render(sw: dict, rows: list[dict], info: str, frows: list[dict] | None = Non
         f"dense solve by at most {sw['worst_result']:.0e} relative over all {sw['results']}; were the diagonal not "
         f"to give the symmetry away (the fast run, then the careful one where it shows a cluster), by at most "
         f"{sw['worst_hidden']:.0e}.",
+        "",
+        f"The count (`hearshape.eigen.eigenvalue_count`, Sylvester's inertia over an `L D L^T` factorization "
+        f"of `L - tau M`, `tau` in the first gap of at least {eigen.CERTIFY_GAP:g} from the n-th eigenvalue on), "
+        f"which a fast run with a cluster goes through before any second run: of the fast runs above, it caught "
+        f"**{sw['first_caught']} of the {sw['first_missed']}** misses and showed **{sw['first_shown']}** of the "
+        f"{sw['cases']} runs whole, **{sw['shown_wrong']}** of them wrongly; {sw['first_alarm']} were whole but "
+        f"missed a copy among their guards below the count's shift (a second run they did not need), and "
+        f"{sw['first_uncounted']} found no gap to count in. Were the diagonal not to give the symmetry away, "
+        f"`smallest_eigenpairs` would take {sw['arpack_runs'] / sw['hidden_solves']:.2f} ARPACK runs a sparse "
+        f"solve (over {sw['hidden_solves']}); without the count, every fast run with a cluster took a second "
+        f"({sw['clustered_fast']} of the {sw['cases']} fast runs above held one).",
         "",
         "Real meshes, 31 eigenpairs: whether the mass diagonal looks symmetric, the closest two "
         f"eigenvalues (relative; a cluster is {eigen.CLUSTER_RTOL:g}), the shift-invert steps of each setting, "

@@ -33,7 +33,7 @@ from scipy.sparse import linalg as splinalg
 
 from hearshape.errors import InvalidOptionError, SpectrumError
 
-__all__ = ["FACTORIZATIONS", "RITZ_RTOL", "Eigenpairs", "Factor", "RitzPairs", "available_factorizations", "check_ritz_rtol", "factorize",
+__all__ = ["FACTORIZATIONS", "RITZ_RTOL", "Eigenpairs", "Factor", "RitzPairs", "available_factorizations", "check_ritz_rtol", "eigenvalue_count", "factorize",
            "laplace_eigenpairs", "laplace_shift", "ritz_eigenpairs", "smallest_eigenpairs"]
 
 ZERO_RTOL = 1e-8  # an eigenvalue below this fraction of the largest one computed counts as zero
@@ -46,20 +46,23 @@ DENSE_LIMIT = 600  # below this many degrees of freedom a dense solver is faster
 #   tolerance TOL_FAST, which leaves the eigenvalues as exact as a full-precision run (their error
 #   is the square of the residual's) but stops before rounding has surfaced every copy of a repeat;
 # - then, only where the first run's eigenvalues hold a cluster (two within CLUSTER_RTOL: exact
-#   repeats, which only a symmetric shape has), again over the same factorization with GUARD more
+#   repeats, which only a symmetric shape has) and a count (below) does not show them whole, again
+#   over the same factorization with GUARD more
 #   and full precision, the settings that find every copy on the icospheres, boxes, cylinders and
 #   tori of the tests. A shape without exact symmetry pays one fast run.
 # A problem whose mass-matrix diagonal takes fewer than SYMMETRIC_DISTINCT of its values distinct
 # (its nodes fall into orbits of a large symmetry group: 0.2% to 2.5% on those test shapes, 67% to
 # 100% on the real meshes, 18% and 30% on the tests' bumpy sphere with its two mirror planes, which
-# repeat no eigenvalue) takes the careful settings at once: it would need them anyway. This only
-# saves the fast run; the cluster check is what keeps the answer right.
+# repeat no eigenvalue) takes the careful settings at once: it would need them anyway. A fast run
+# that holds a cluster first goes through eigenvalue_count, which counts the eigenvalues below a
+# shift past the window (Sylvester's inertia): a window it shows whole needs no second run.
 GUARD = 10
 GUARD_FAST = 4
 TOL_FAST = 1e-8
 CLUSTER_RTOL = 1e-6
 SYMMETRIC_DISTINCT = 0.1
 FAST_FIRST = True  # False: every sparse solve takes the careful settings at once (benchmarks time both)
+CERTIFY_GAP = 1e-4  # a count's shift lies mid-way in a gap of the found eigenvalues at least this wide (relative)
 
 # Lanczos vectors ARPACK keeps beyond the m wanted (its default keeps m + 1 more). Its basis is the
 # largest buffer of a big spectrum (D x ncv doubles: 245 MB at D = 368642 with the default). Where
@@ -263,10 +266,7 @@ def _shift_invert_solver(L: sparse.csr_array, M: sparse.csr_array, sigma: float,
     the triangular halves of ``A`` where the factorization gives them. ``A`` and the Schur
     complement live only here: each is released once what follows it is built, before the
     eigensolver's vectors are."""
-    if L.nnz == M.nnz and np.array_equal(L.indptr, M.indptr) and np.array_equal(L.indices, M.indices):  # one pattern (hearshape.fem)
-        A = sparse.csr_array((L.data - sigma * M.data, L.indices, L.indptr), shape=L.shape)
-    else:
-        A = (L - sigma * M).tocsr()
+    A = _shifted(L, M, sigma)
     parts = _condense(A)
     if parts is None:
         return factorize(A, factorization)
@@ -307,6 +307,85 @@ def _shift_invert_solver(L: sparse.csr_array, M: sparse.csr_array, sigma: float,
     return Factor(solve, rinv, rinv_t)
 
 
+def eigenvalue_count(L: sparse.sparray, M: sparse.sparray, tau: float, factorization: str = "auto") -> int | None:
+    """How many eigenvalues of ``L u = lam M u`` lie below ``tau``, counted, not computed.
+
+    Sylvester's law of inertia: ``L - tau M`` has as many negative eigenvalues as the pencil has
+    eigenvalues below ``tau``, and as many as the pivots of its ``L D L^T`` factorization that are
+    negative. The factorization is CHOLMOD's simplicial ``L D L^T`` (cvxopt) where cvxopt is
+    installed (``factorization`` ``"auto"`` or ``"cvxopt"``), else SuperLU's with diagonal pivots
+    only (the other factorizations give no pivots); the eliminated interior nodes of
+    :func:`_condense` add their own pivots, the diagonal. Neither pivots off the diagonal, so the
+    count is only trusted where the factorization solves ``(L - tau M) x = b`` to a backward error
+    of :data:`COUNT_BACKWARD` for a random ``b``; None where it does not (or hits a zero pivot):
+    ``tau`` then lies too close to an eigenvalue to say. A count costs about one factorization.
+    """
+    if factorization != "auto" and factorization not in FACTORIZATIONS:
+        raise InvalidOptionError(f"factorization should be 'auto' or one of {sorted(FACTORIZATIONS)}, got {factorization!r}")
+    cvx = factorization == "cvxopt" or (factorization == "auto" and "cvxopt" in available_factorizations())
+    L, M = sparse.csr_array(L), sparse.csr_array(M)
+    A = _shifted(L, M, tau)
+    parts = _condense(A)
+    negative, S = 0, A
+    if parts is not None:
+        _, _, d, _, S = parts
+        if not np.all(d != 0):
+            return None
+        negative = int(np.sum(d < 0))
+    pivots = _pivots(S, "cvxopt" if cvx else "superlu")
+    return None if pivots is None else negative + int(np.sum(pivots < 0))
+
+
+COUNT_BACKWARD = 1e-10
+
+
+def _pivots(A: sparse.csr_array, how: str) -> np.ndarray | None:
+    """The pivots ``D`` of a symmetric ``P A P^T = L D L^T`` without off-diagonal pivoting, or None
+    where one is zero or the factorization's backward error exceeds :data:`COUNT_BACKWARD`."""
+    b = np.random.default_rng(1).standard_normal(A.shape[0])
+    if how == "cvxopt":
+        import cvxopt
+        from cvxopt import cholmod
+
+        X = _cvxopt_lower(A)
+        saved = dict(cholmod.options)
+        cholmod.options.clear()
+        cholmod.options["supernodal"] = 0  # simplicial L D L^T: it takes negative pivots
+        try:
+            F = cholmod.symbolic(X, uplo="L")
+            cholmod.numeric(X, F)
+        except ArithmeticError:  # a zero pivot
+            return None
+        finally:
+            cholmod.options.clear()
+            cholmod.options.update(saved)
+        d = cvxopt.matrix(1.0, (A.shape[0], 1))
+        cholmod.solve(F, d, sys=6)  # D^-1
+        x = cvxopt.matrix(b)
+        cholmod.solve(F, x, sys=0)
+        pivots, x = 1.0 / np.asarray(d).ravel(), np.asarray(x).ravel()
+    else:
+        try:
+            lu = splinalg.splu(sparse.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                               options={"SymmetricMode": True})
+        except RuntimeError:  # exactly singular
+            return None
+        if not np.array_equal(lu.perm_r, lu.perm_c):  # a pivot off the diagonal: no L D L^T
+            return None
+        pivots, x = lu.U.diagonal(), lu.solve(b)
+    scale = np.abs(A).max() * np.abs(x).max() + np.abs(b).max()
+    if not np.all(np.isfinite(x)) or np.abs(A @ x - b).max() > COUNT_BACKWARD * scale:
+        return None
+    return pivots
+
+
+def _shifted(L: sparse.csr_array, M: sparse.csr_array, shift: float) -> sparse.csr_array:
+    """``L - shift M``, on the one pattern where the two share it (hearshape.fem's assemblies)."""
+    if L.nnz == M.nnz and np.array_equal(L.indptr, M.indptr) and np.array_equal(L.indices, M.indices):
+        return sparse.csr_array((L.data - shift * M.data, L.indices, L.indptr), shape=L.shape)
+    return (L - shift * M).tocsr()
+
+
 def smallest_eigenpairs(
     L: sparse.sparray,
     M: sparse.sparray,
@@ -339,8 +418,9 @@ def smallest_eigenpairs(
     evals : (n,) float64 ascending
     evecs : (D, n) float64 M-orthonormal, or None
         On the sparse path ARPACK is asked for :data:`GUARD_FAST` more pairs, then, where those hold
-        an exact repeat, for :data:`GUARD` more at full precision (at once where the mass matrix
-        looks symmetric, :func:`_looks_symmetric`); the extra ones are dropped here.
+        an exact repeat that :func:`eigenvalue_count` does not show whole, for :data:`GUARD` more at
+        full precision (at once where the mass matrix looks symmetric, :func:`_looks_symmetric`); the
+        extra ones are dropped here.
     """
     D = L.shape[0]
     if n > D:
@@ -357,13 +437,28 @@ def smallest_eigenpairs(
     L, M = sparse.csr_array(L), sparse.csr_array(M)
     factor = _shift_invert_solver(L, M, sigma, factorization)
     v0 = np.random.default_rng(0).standard_normal(D)  # fixed: the same answer on every run
+    # the fast run; where it holds a repeat that a count does not show whole, the careful settings
+    # (at once where the mass matrix looks symmetric)
     if FAST_FIRST and not _looks_symmetric(M):
         w, U = _arpack(L, M, factor, n, sigma, v0, vectors, GUARD_FAST, tol)
-        if not _clustered(w):
+        if not _clustered(w) or _certified(L, M, w, n, factorization):
             return w[:n], (None if U is None else U[:, :n])
         del U
     w, U = _arpack(L, M, factor, n, sigma, v0, vectors, GUARD, 0.0)
     return w[:n], (None if U is None else U[:, :n])
+
+
+def _certified(L, M, w: np.ndarray, n: int, factorization: str) -> bool | None:
+    """Whether the ascending eigenvalues ``w`` (``n`` wanted, then guards) are every eigenvalue below
+    the middle of their first gap from the ``n``-th on (at least :data:`CERTIFY_GAP` relative), as
+    :func:`eigenvalue_count` counts them there: True, False (the count says some are missing), or
+    None (no such gap among the guards, or no count to be had)."""
+    wide = np.flatnonzero((w[n:] - w[n - 1:-1]) >= CERTIFY_GAP * np.abs(w[n:]))
+    if not len(wide):
+        return None
+    j = n + int(wide[0])
+    count = eigenvalue_count(L, M, 0.5 * (w[j - 1] + w[j]), factorization)
+    return None if count is None else count == j
 
 
 def _arpack(L, M, factor: Factor, n: int, sigma: float, v0: np.ndarray, vectors: bool, guard: int, tol: float):

@@ -7,6 +7,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 import hearshape
+from conftest import data_file
 from hearshape import InvalidOptionError, Mesh, SpectrumError, eigen, fem
 from hearshape.testing import example_shape, icosphere
 
@@ -135,14 +136,15 @@ def test_a_symmetric_shape_takes_the_careful_settings_and_no_copy_is_lost(monkey
     """icosphere(3), LinearFEM, k = 30: the fast run alone comes back with copies of repeated
     eigenvalues missing (errors of 50% where the next eigenvalue took their place). Its mass
     matrix's diagonal repeats, so it takes the careful settings at once; and were that not seen,
-    the fast run's repeats would send it through them second. Both find every copy."""
+    the fast run's repeats would send it to the count, which finds it short, and through the careful
+    settings second. Both find every copy."""
     L, M = REGISTRY.create("discretization", "LinearFEM").assemble(icosphere(3))
     dense = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[0, 30])
     sigma = -1e-3 / float(M.sum())
     factor = eigen._shift_invert_solver(L, M, sigma, "auto")
     v0 = np.random.default_rng(0).standard_normal(L.shape[0])
-    fast, _ = eigen._arpack(L, M, factor, 31, sigma, v0, False, eigen.GUARD_FAST, eigen.TOL_FAST)  # the fast run alone
-    fast = fast[:31]
+    fast_guarded, _ = eigen._arpack(L, M, factor, 31, sigma, v0, False, eigen.GUARD_FAST, eigen.TOL_FAST)  # the fast run alone
+    fast = fast_guarded[:31]
     assert np.max(np.abs(fast[1:] / dense[1:] - 1)) > 1e-3, "the fast run found every copy: this test no longer tests the careful settings"
     assert eigen._looks_symmetric(M)
     runs = _runs(monkeypatch)
@@ -152,7 +154,73 @@ def test_a_symmetric_shape_takes_the_careful_settings_and_no_copy_is_lost(monkey
     monkeypatch.setattr(eigen, "_looks_symmetric", lambda M: False)  # a symmetric shape the diagonal does not give away
     w, _ = eigen.smallest_eigenpairs(L, M, 31, sigma=sigma)
     assert runs[1:] == [(eigen.GUARD_FAST, eigen.TOL_FAST), (eigen.GUARD, 0.0)]
+    assert eigen._certified(L, M, fast_guarded, 31, "auto") is False
     np.testing.assert_allclose(w[1:], dense[1:], rtol=1e-9)
+
+
+def _dense(L, M) -> np.ndarray:
+    return scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True)
+
+
+@pytest.mark.parametrize("factorization", ["auto", "superlu"])
+@pytest.mark.parametrize("order", [1, 3])
+def test_the_count_of_eigenvalues_below_a_shift_is_the_dense_solves(order, factorization):
+    """Sylvester's inertia over L D L^T, on a closed sphere and an open disc (whose boundary the
+    condensation treats apart), P1 and P3 (the interior nodes eliminated first), from the low
+    end of the spectrum to beyond its middle."""
+    from hearshape.shapes import largest_component
+
+    sphere = example_shape(Mesh)
+    disc, _ = largest_component(Mesh(sphere.verts, sphere.faces[sphere.verts[sphere.faces].mean(axis=1)[:, 2] < 0.3]))  # a cap cut off
+    for mesh in (icosphere(2), disc):
+        L, M, _ = fem.assemble(mesh.verts, mesh.faces, order)
+        w = _dense(L, M)
+        for i in (1, 7, 30, len(w) // 2):
+            if w[i] - w[i - 1] > 1e-6 * w[i]:
+                tau = 0.5 * (w[i - 1] + w[i])
+                assert eigen.eigenvalue_count(L, M, tau, factorization) == i, (mesh, i)
+        assert eigen.eigenvalue_count(L, M, -1.0, factorization) == 0
+        assert eigen.eigenvalue_count(L, M, 2 * w[-1], factorization) == len(w)
+
+
+def test_a_count_refuses_a_factorization_it_does_not_know():
+    L, M, _ = fem.assemble(icosphere(1).verts, icosphere(1).faces, 1)
+    with pytest.raises(InvalidOptionError, match="factorization should be"):
+        eigen.eigenvalue_count(L, M, 1.0, "lapack")
+
+
+def test_the_count_tells_a_complete_window_from_one_missing_a_copy():
+    """icosphere(3), LinearFEM: the first 31 eigenvalues and guards, whole, are shown complete;
+    with one copy of a five-fold eigenvalue dropped (the next one in its place) they are not."""
+    L, M, _ = fem.assemble(icosphere(3).verts, icosphere(3).faces, 1)
+    w = _dense(L, M)[:41]
+    assert eigen._certified(L, M, w, 31, "auto") is True
+    missing = np.delete(_dense(L, M)[:42], 27)
+    assert abs(missing[26] - missing[27]) < 1e-9 * missing[27]  # 27 was one copy of a repeat
+    assert eigen._certified(L, M, missing, 31, "auto") is False
+    assert eigen._certified(L, M, w[:31], 31, "auto") is None  # no guards: no gap to count in
+
+
+def test_a_fast_run_with_repeats_that_the_count_shows_whole_needs_no_second_run(monkeypatch):
+    """icosphere(3), LinearFEM, 16 eigenpairs, its symmetry not seen: the fast run holds repeats,
+    has found every copy, and the count shows it; no careful run follows."""
+    L, M, _ = fem.assemble(icosphere(3).verts, icosphere(3).faces, 1)
+    sigma = -1e-3 / float(M.sum())
+    monkeypatch.setattr(eigen, "_looks_symmetric", lambda M: False)
+    runs = _runs(monkeypatch)
+    w, _ = eigen.smallest_eigenpairs(L, M, 16, sigma=sigma)
+    assert runs == [(eigen.GUARD_FAST, eigen.TOL_FAST)]
+    assert eigen._clustered(w)
+    np.testing.assert_allclose(w[1:], _dense(L, M)[1:16], rtol=1e-9)
+
+
+@pytest.mark.parametrize("rel", ["coma/pose.mat", "faust/tr_reg_000.off", "smal/horse.off"])
+def test_no_eigenvalue_is_missed_on_real_meshes_too_large_for_a_dense_solve(rel):
+    """CubicFEM, k = 30, on the CoMA face, a FAUST body and the SMAL horse (D = 35193 to 61994): the
+    count below the middle of the gap after the 31st eigenvalue (the zero one included) is 31."""
+    L, M = REGISTRY.create("discretization", "CubicFEM").assemble(hearshape.load(data_file(rel)))
+    w, _ = eigen.smallest_eigenpairs(L, M, 32, sigma=eigen.laplace_shift(float(M.sum())))
+    assert eigen.eigenvalue_count(L, M, 0.5 * (w[30] + w[31])) == 31
 
 
 def test_symmetric_meshes_are_told_from_others_by_their_mass_diagonal(cubic):
