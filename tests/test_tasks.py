@@ -926,6 +926,8 @@ def test_segmentation_transfer_carries_the_templates_parts_to_a_moved_remesh(tin
     assert fmap.info["method"] == "fmap" and fmap["labels"].shape == truth.shape
     # without labels: the template's own geodesic parts
     assert len(np.unique(SegmentationTransfer(parts=4)(model, copy)["template_labels"])) == 4
+    with pytest.raises(InvalidOptionError, match="labels or a number of parts, not both"):
+        SegmentationTransfer(parts=4)(model, copy, labels=labels)
     with pytest.raises(InvalidOptionError, match="labels for a template of"):
         SegmentationTransfer()(model, copy, labels=labels[:-1])
     with pytest.raises(InvalidShapeError, match="got a spectrum"):
@@ -952,6 +954,10 @@ def test_segment_subcommand_reads_labels_and_refuses_bad_ones(tiny, tmp_path, ca
     assert main(["segment", str(f), "--model", str(ckpt), "--labels", str(tmp_path / "short.npy"), "--out", str(tmp_path / "x.npz")]) == 2
     err = capsys.readouterr().err
     assert "10 labels for a template of" in err and "Traceback" not in err and not (tmp_path / "x.npz").exists()
+    assert main(["segment", str(f), "--model", str(ckpt), "--labels", str(tmp_path / "labels.txt"), "--parts", "4",
+                 "--out", str(tmp_path / "x.npz")]) == 2
+    err = capsys.readouterr().err
+    assert "not both" in err and "Traceback" not in err and not (tmp_path / "x.npz").exists()
     (tmp_path / "bad.txt").write_text("1\nleft\n")
     assert main(["segment", str(f), "--model", str(ckpt), "--labels", str(tmp_path / "bad.txt"), "--out", str(tmp_path / "x.npz")]) == 2
     assert "one integer label per line" in capsys.readouterr().err

@@ -102,6 +102,9 @@ def carry_labels(labels: np.ndarray, recovered, points, align: str = "rigid"):
     return transfer(labels, recovered.verts, reg.transform(pts)), reg
 
 
+DEFAULT_PARTS = 8
+
+
 class SegmentationTransfer(Task):
     """Part labels on the template carried to any mesh or point cloud, through its recovery.
 
@@ -123,7 +126,7 @@ class SegmentationTransfer(Task):
     ----------
     method : ``hearshape`` (through the recovery) or ``fmap`` (a functional map to the template, the baseline; meshes only)
     align : how the input is registered onto its recovery before labels are read across: ``auto`` (rigid for meshes, refine for point clouds), ``rigid`` (from any pose), ``refine`` (from its own pose), ``none`` (trust that it lies in the model's frame)
-    parts : without labels, split the template into this many geodesic parts
+    parts : without labels, split the template into this many geodesic parts (default 8); not with labels, which say the parts
     discretization : where the spectra of meshes come from (default: the model's own, with which it was trained); a different one is warned of
     """
 
@@ -133,7 +136,7 @@ class SegmentationTransfer(Task):
     out_help = "the labels (.npz: labels, one per input vertex or point; template_labels)"
 
     def __init__(self, method: Literal["hearshape", "fmap"] = "hearshape", align: Literal["auto", "rigid", "refine", "none"] = "auto",
-                 parts: int = 8, discretization: Optional[Discretization] = None):
+                 parts: Optional[int] = None, discretization: Optional[Discretization] = None):
         from hearshape.task import check_positive
 
         if method not in METHODS:
@@ -141,7 +144,7 @@ class SegmentationTransfer(Task):
         if align not in ALIGN:
             raise InvalidOptionError(f"align should be one of {ALIGN}, got {align!r}")
         self.method, self.align = method, align
-        self.parts = check_positive("parts", parts, 2)
+        self.parts = None if parts is None else check_positive("parts", parts, 2)
         self.discretization = resolve_optional_discretization(discretization)
 
     def template(self, model):
@@ -166,7 +169,10 @@ class SegmentationTransfer(Task):
         template = self.template(model)
         shown = x  # drawn in the model's frame, registered, when it was
         if labels is None:
-            labels = geodesic_parts(template, self.parts)
+            labels = geodesic_parts(template, DEFAULT_PARTS if self.parts is None else self.parts)
+        elif self.parts is not None:
+            raise InvalidOptionError(f"segmentation transfer takes the template's labels or a number of parts, not both "
+                                     f"(labels given, and parts={self.parts}); the labels say the parts")
         labels = check_labels(labels, len(template.verts), where="the template's labels")
         info: dict = {"method": self.method, "parts": int(len(np.unique(labels)))}
         warnings: list[str] = []
