@@ -50,10 +50,10 @@ def _spectrum_parser() -> ArgumentParser:
     p.add_argument("--normalize", type=Literal["none", "area"], default="none", help="'area' makes spectra scale-invariant")
     p.add_argument("--format", type=Literal["table", "json"], default="table", help="stdout format")
     p.add_argument("--out", type=Optional[str], default=None, help="also write every spectrum to this .npz file")
-    p.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")
+    p.add_argument("--overwrite", type=bool, nargs="?", const=True, default=False, help="replace --out if it exists")
     p.add_argument("--workers", type=int, default=1, help="parallel processes")
     p.add_argument("--components", type=Literal["error", "largest"], default="error", help="meshes of several components")
-    p.add_argument("--repair", type=bool, default=False, help="merge duplicate vertices, drop degenerate faces first")
+    p.add_argument("--repair", type=bool, nargs="?", const=True, default=False, help="merge duplicate vertices, drop degenerate faces first")
     p.add_argument("--force", type=Optional[Literal[FORCE]], default=None, help="read every file as this shape type")
     p.add_argument("--cache", type=bool, default=True, help="reuse spectra cached in $HEARSHAPE_CACHE_DIR")
     p.add_argument(
@@ -75,7 +75,7 @@ def _demo_parser() -> ArgumentParser:
     p.add_argument("--n_train", type=int, default=600, help="training shapes")
     p.add_argument("--n_test", type=int, default=48, help="held-out shapes")
     p.add_argument("--steps", type=int, default=2000, help="training steps of each model")
-    p.add_argument("--overwrite", type=bool, default=False, help="replace an earlier demo's results in --out")
+    p.add_argument("--overwrite", type=bool, nargs="?", const=True, default=False, help="replace an earlier demo's results in --out")
     return p
 
 
@@ -84,7 +84,7 @@ def _register_parser() -> ArgumentParser:
     p.add_argument("name", type=str, help="the name hearshape recover --model NAME will use")
     p.add_argument("checkpoint", type=str, help="a checkpoint written by hearshape fit or hearshape demo")
     p.add_argument("--registry", type=Optional[str], default=None, help="the registry file (default: $HEARSHAPE_REGISTRY, else the project's)")
-    p.add_argument("--overwrite", type=bool, default=False, help="replace a model registered under the same name")
+    p.add_argument("--overwrite", type=bool, nargs="?", const=True, default=False, help="replace a model registered under the same name")
     return p
 
 

@@ -498,12 +498,12 @@ class Task(abc.ABC):
             if action.dest in documented:  # the whole text, whatever jsonargparse made of it
                 action.help = documented[action.dest]
         if cls.prepares_inputs:
-            p.add_argument("--repair", type=bool, default=False,
+            p.add_argument("--repair", type=bool, nargs="?", const=True, default=False,
                            help="merge repeated vertices and drop degenerate faces of every input mesh first (hearshape.repair)")
             p.add_argument("--components", type=Literal["error", "largest"], default="error",
                            help="an input mesh in several pieces: refused (error), or its largest piece kept (largest)")
         p.add_argument("--out", type=str, required=True, help=cls.out_help)
-        p.add_argument("--overwrite", type=bool, default=False, help="replace --out if it exists")
+        p.add_argument("--overwrite", type=bool, nargs="?", const=True, default=False, help="replace --out if it exists")
         p.add_argument("--figure", type=Optional[str], default=None,
                        help="also draw the result to this PNG (or .pdf, .svg, .jpg), in a folder that exists")
         return p

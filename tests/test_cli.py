@@ -57,6 +57,10 @@ def test_out_file_written_and_never_overwritten(mesh_file, tmp_path, capsys):
     assert main(["spectrum", mesh_file, "-k", "5", "--out", str(out), "--overwrite", "true"]) == 0
     with np.load(out) as z:
         assert z["eigenvalues"].shape == (1, 5)
+    assert main(["spectrum", mesh_file, "-k", "6", "--out", str(out), "--overwrite"]) == 0  # a bare flag, as users type it
+    with np.load(out) as z:
+        assert z["eigenvalues"].shape == (1, 6)
+    assert main(["spectrum", mesh_file, "-k", "3", "--out", str(out), "--overwrite", "false"]) == 2
     # a folder by the output's name is refused before any work, --overwrite or not, and left as it was
     folder = tmp_path / "folder.npz"
     folder.mkdir()
