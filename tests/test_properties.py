@@ -124,11 +124,30 @@ def test_no_eigenvalue_missed_against_a_dense_solve(disc, seed, kind, amplitude,
         mp.setattr(eigen, "DENSE_LIMIT", 0)  # every size takes the sparse path
         mp.setattr(eigen, "_condense", spy)
         w = hearshape.spectrum(mesh, disc, k=k).eigenvalues
-    assert len(solvers) == 1, "the sparse path did not run"
+    assert solvers, "the sparse path did not run"  # the solver's condensation first (a count after it condenses too)
     assert solvers[0] is not None or disc != "CubicFEM", "the P3 interior nodes should have been condensed"
     dense = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[0, k])
     assert abs(dense[0]) <= 1e-8 * dense[k]
     np.testing.assert_allclose(w, dense[1:], rtol=1e-8)
+
+
+@SETTINGS
+@pytest.mark.parametrize("disc", MESH_DISCS)
+@given(seed=seeds, kind=st.sampled_from(["sphere", "square"]), amplitude=st.sampled_from([0.0, 0.4]),
+       where=st.floats(0.0, 1.0), s=st.floats(1e-2, 1e2))
+def test_the_eigenvalue_count_is_the_dense_solves_at_every_shift_and_scale(disc, seed, kind, amplitude, where, s):
+    """Sylvester's count below a shift anywhere in the spectrum (mid-way between two distinct
+    eigenvalues) is the dense solve's, and it is the same count for the shape scaled by s at the
+    shift scaled by 1 / s^2."""
+    mesh = random_mesh(np.random.default_rng(seed), kind, amplitude, disc)
+    L, M = hearshape.default_registry().create("discretization", disc).assemble(mesh)
+    w = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True)
+    gaps = np.flatnonzero(np.diff(w) > 1e-6 * w[-1])
+    i = int(gaps[min(int(where * len(gaps)), len(gaps) - 1)]) + 1  # w[i - 1] < tau < w[i]
+    tau = 0.5 * (w[i - 1] + w[i])
+    assert eigen.eigenvalue_count(L, M, tau) == i
+    Ls, Ms = hearshape.default_registry().create("discretization", disc).assemble(Mesh(mesh.verts * s, mesh.faces))
+    assert eigen.eigenvalue_count(Ls, Ms, tau / s**2) == i
 
 
 @SETTINGS
