@@ -8,6 +8,7 @@ output file.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Literal, Optional
@@ -391,6 +392,8 @@ def main(args: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C: outputs are written atomically, so nothing half-written is left
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `hearshape spectrum ... | head`: the reader has all it wanted
+        return BROKEN_PIPE
     except Exception as exc:
         from jsonargparse import ArgumentError
 
@@ -413,6 +416,17 @@ def _hearshape_cause(exc: BaseException) -> HearshapeError | None:
     return None
 
 
+BROKEN_PIPE = 141  # what a shell reports for a writer stopped by SIGPIPE
+
+
 def run() -> None:
-    """Console-script entry point."""
-    sys.exit(main())
+    """Console-script entry point. Output cut short by its reader (``| head``) ends quietly, as it
+    would for any Unix tool: exit 141, no traceback, no "Exception ignored" at shutdown."""
+    try:
+        code = main()
+        sys.stdout.flush()
+    except BrokenPipeError:
+        code = BROKEN_PIPE
+    if code == BROKEN_PIPE:  # the interpreter's last flush would fail again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    sys.exit(code)

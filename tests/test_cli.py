@@ -154,6 +154,21 @@ def test_help_and_version():
     assert proc.stdout.strip() == f"hearshape {hearshape.__version__}"
 
 
+def test_output_cut_short_by_its_reader_ends_quietly(mesh_file, tmp_path):
+    """`hearshape spectrum ... | head`: the reader closes the pipe before the table comes; no
+    traceback, no "Exception ignored" at shutdown, the exit status a shell gives SIGPIPE."""
+    import os
+
+    read, write = os.pipe()
+    os.close(read)  # a reader that is already gone
+    try:
+        proc = subprocess.run([sys.executable, "-m", "hearshape", "spectrum", mesh_file, "-k", "4"], stdout=write,
+                              stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write)
+    assert proc.returncode == 141 and proc.stderr == "", proc.stderr
+
+
 def test_ctrl_c_is_one_line_and_exit_130(monkeypatch, capsys):
     import hearshape.cli as cli
 
