@@ -82,6 +82,9 @@ class SpectrumSpec:
     options: Mapping[str, Any] = field(default_factory=dict)
     k: int = 30
     normalize: Literal["none", "area"] = "none"
+    #: whose spectra these are, for messages: the model's own, or a task's other discretization
+    #: (:func:`hearshape.task.model_discretization`); not part of what the spec is
+    trained: SpectrumSpec | None = field(default=None, compare=False, repr=False)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> SpectrumSpec:
@@ -118,7 +121,11 @@ class SpectrumSpec:
         ours = {"discretization": self.discretization, "k": self.k, "normalize": self.normalize, "options": dict(self.options)}
         for key, value in theirs.items():
             if value is not None and value != ours[key]:
-                raise InvalidOptionError(f"{source}: the spectrum's {key} is {value!r}, the model was trained on {ours[key]!r}")
+                if self.trained is None:
+                    raise InvalidOptionError(f"{source}: the spectrum's {key} is {value!r}, the model was trained on {ours[key]!r}")
+                own = self.trained.to_dict()[key]
+                raise InvalidOptionError(f"{source}: the spectrum's {key} is {value!r}, the task reads {ours[key]!r} "
+                                         f"(its discretization option; the model was trained on {own!r})")
 
     def label(self) -> str:
         """The discretization with its options, ``LinearFEM(mass=consistent, nonmanifold=error)``."""

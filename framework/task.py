@@ -298,7 +298,7 @@ def model_discretization(model, discretization):
     from dataclasses import replace
 
     own = model.spectrum_spec
-    use = replace(own, discretization=discretization.name, options=dict(discretization.options))
+    use = replace(own, discretization=discretization.name, options=dict(discretization.options), trained=own)
     warning = None
     if use != own:
         warning = (f"the model was trained on {own.label()} spectra and reads {use.label()} ones here: "

@@ -787,6 +787,13 @@ def test_every_task_that_computes_spectra_takes_a_discretization(tiny, tmp_path,
     assert "the model was trained on 'LinearFEM'" in capsys.readouterr().err
     assert main(["recover", "--model", str(ckpt), "--spectrum", str(tmp_path / "s.npz"), "--discretization", "CubicFEM",
                  "--out", str(tmp_path / "r.ply")]) == 0
+    # a file that matches the model but not the discretization the task was told to read says which is which
+    assert main(["spectrum", str(f), "--discretization", "LinearFEM", "-k", "12", "--out", str(tmp_path / "own.npz")]) == 0
+    capsys.readouterr()
+    assert main(["recover", "--model", str(ckpt), "--spectrum", str(tmp_path / "own.npz"), "--discretization", "CubicFEM",
+                 "--out", str(tmp_path / "r2.ply")]) == 2
+    assert ("the spectrum's discretization is 'LinearFEM', the task reads 'CubicFEM' (its discretization option; "
+            "the model was trained on 'LinearFEM')") in capsys.readouterr().err
 
 
 def test_a_preset_on_a_task_subcommand_is_a_clear_error(capsys):
