@@ -370,10 +370,10 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True) -> list[str]:
         bad = np.flatnonzero(count > 2)
         if bad.size:
             shown = ", ".join(f"({u}, {v})" for u, v in edges[bad[:5]])
-            return [
-                f"mesh has {bad.size} non-manifold edges shared by more than two faces "
-                f"(first: {shown}); where a face is repeated, hearshape.repair(mesh) or --repair removes it"
-            ]
+            repeated = len(mesh.faces) - len(np.unique(np.sort(mesh.faces, axis=1), axis=0))
+            hint = (f"; {repeated} faces are repeats of others, which hearshape.repair(mesh) (CLI: --repair, where a "
+                    "command takes it) removes") if repeated else ""
+            return [f"mesh has {bad.size} non-manifold edges shared by more than two faces (first: {shown}){hint}"]
     n_comp = int(mesh.components().max()) + 1
     if n_comp > 1:
         return [

@@ -152,7 +152,9 @@ def test_mesh_problems_in_order():
     two = Mesh(np.vstack([v, v + 5]), np.vstack([f, f + len(v)]))
     assert "2 connected components" in mesh_problems(two)[0]
     fin = Mesh(np.vstack([v, [[2.0, 0, 0]]]), np.vstack([f, [[f[0, 0], f[0, 1], len(v)]]]))
-    assert "1 non-manifold edges" in mesh_problems(fin)[0]
+    assert "1 non-manifold edges" in mesh_problems(fin)[0] and "repair" not in mesh_problems(fin)[0]
+    repeated = Mesh(v, np.vstack([f, f[:1, ::-1]]))  # a face twice: three edges of three faces each
+    assert "1 faces are repeats of others, which hearshape.repair(mesh)" in mesh_problems(repeated)[0]
 
 
 @pytest.mark.parametrize(
