@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Optional
 
 __all__ = ["make_cli", "load_model", "register_model", "sha256"]
 
@@ -63,6 +64,9 @@ def make_cli(args: list[str], run: bool = True):
 
     class HearshapeCLI(LightningCLI):
         def add_arguments_to_parser(self, parser):
+            # for --help only: hearshape.cli expands --preset NAME into --config <its YAML> before this parser runs
+            parser.add_argument("--preset", type=Optional[str], default=None,
+                                help="a named configuration of registry.yaml (hearshape --help lists them), read as --config")
             parser.link_arguments("data.init_args.k", "model.k")
             parser.link_arguments("data.n_vertices", "model.n_vertices", apply_on="instantiate")
             # the registry's classes, not the model's Python defaults, so configs show them with their options
@@ -73,8 +77,12 @@ def make_cli(args: list[str], run: bool = True):
             parser.set_defaults({"trainer.callbacks": [_component(ModelCheckpoint, save_last=True, save_on_train_epoch_end=True)]})
 
         def before_instantiate_classes(self):
+            top = self.config.get(str(self.subcommand), self.config)
+            if top.get("preset") is not None:  # only a config file can bring it here: the CLI expanded its own
+                raise HearshapeError(f"preset: {top.preset!r} in a config file is not read; give --preset {top.preset} on "
+                                     "the command line, or copy that preset's YAML (hearshape --help lists where)")
             # --trainer.enable_checkpointing false drops the default checkpoint callback, which Lightning would refuse
-            cfg = self.config.get(str(self.subcommand), self.config).trainer
+            cfg = top.trainer
             if cfg.enable_checkpointing is False and isinstance(cfg.callbacks, list):
                 default = self._parser(self.subcommand).get_defaults().trainer.callbacks
                 cfg.callbacks = [c for c in cfg.callbacks if c not in default] or None

@@ -108,6 +108,20 @@ def test_spectrum_preset_on_fit_is_a_clear_error(capsys):
     assert "is for 'hearshape spectrum', not 'hearshape fit'" in capsys.readouterr().err
 
 
+def test_fit_help_names_presets_and_a_config_file_cannot_hide_one(tmp_path, monkeypatch, capsys):
+    """--preset shows in `hearshape fit --help`; a config file that names one (which only the command
+    line expands) is one line, not a preset silently ignored."""
+    with pytest.raises(SystemExit):
+        main(["fit", "--help"])
+    assert "--preset PRESET" in capsys.readouterr().out
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.yaml").write_text("preset: coma-dense\n")
+    assert main(["fit", "--config", str(tmp_path / "mine.yaml"), "--data", "SyntheticShapes", *SMALL,
+                 "--trainer.fast_dev_run", "true"]) == 2
+    err = capsys.readouterr().err
+    assert "preset: 'coma-dense' in a config file is not read; give --preset coma-dense" in err and "Traceback" not in err
+
+
 def test_print_config_and_component_swap(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     # with no config: the default networks, loggers and checkpointing, each as class_path with its options
