@@ -322,6 +322,9 @@ def eigenvalue_count(L: sparse.sparray, M: sparse.sparray, tau: float, factoriza
     """
     if factorization != "auto" and factorization not in FACTORIZATIONS:
         raise InvalidOptionError(f"factorization should be 'auto' or one of {sorted(FACTORIZATIONS)}, got {factorization!r}")
+    if factorization == "cvxopt" and "cvxopt" not in available_factorizations():
+        raise InvalidOptionError(f"factorization 'cvxopt' is not installed (pip install hearshape[cvxopt]); available here: "
+                                 f"{available_factorizations()}")
     cvx = factorization == "cvxopt" or (factorization == "auto" and "cvxopt" in available_factorizations())
     L, M = sparse.csr_array(L), sparse.csr_array(M)
     A = _shifted(L, M, tau)
