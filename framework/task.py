@@ -44,7 +44,7 @@ from typing import Any, ClassVar, Literal, Optional
 
 import numpy as np
 
-from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError
+from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError, SpectrumError
 
 __all__ = ["Task", "Result", "as_input", "as_shape", "read_input", "check_free", "check_positive", "template_shape",
            "model_discretization", "reads_spectra", "RESULT_MARKER"]
@@ -544,6 +544,11 @@ class Task(abc.ABC):
         return [cfg.out, cfg.figure]
 
     @classmethod
+    def input_files(cls, cfg) -> list:
+        """The shape files the command reads, where it reads one or more (their errors name them)."""
+        return []
+
+    @classmethod
     def main(cls, cfg) -> int:
         """The command: refuse existing outputs, load the model, read the inputs, call, save, draw, print."""
         check_free(*cls.outputs(cfg), overwrite=cfg.overwrite)
@@ -567,9 +572,15 @@ class Task(abc.ABC):
         # spectrum files are checked against the discretization the task reads with
         with model_discretization(model, task.discretization if getattr(cls.__call__, "reads_spectra", False) else None):
             inputs, options = cls.inputs(cfg, model), cls.input_options(cfg)
-        if cls.prepares_inputs:
-            inputs = tuple(prepared(x, repair=cfg.repair, components=cfg.components) for x in inputs)
-        result = task(model, *inputs, **options)
+        files = [str(f) for f in cls.input_files(cfg) if f]
+        try:
+            if cls.prepares_inputs:
+                inputs = tuple(prepared(x, repair=cfg.repair, components=cfg.components) for x in inputs)
+            result = task(model, *inputs, **options)
+        except (InvalidShapeError, SpectrumError) as exc:  # a shape refused on its way: one input file, named
+            if len(files) == 1 and files[0] not in str(exc):
+                exc.args = (f"{files[0]}: {exc}", *exc.args[1:])
+            raise
         from hearshape.io import atomic_path
 
         # the figure first, beside its place: a drawing that fails leaves no result, a save that fails no figure

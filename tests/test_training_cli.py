@@ -265,6 +265,7 @@ def test_model_commands_repair_and_keep_the_largest_piece_when_asked(trained, tm
         out = tmp_path / f"{command}.ply"
         proc = _cli([command, "--model", str(ckpt), "--mesh", str(mesh), "--out", str(out)])
         assert proc.returncode == 2 and word in proc.stderr and not out.exists(), proc.stderr
+        assert f"error: {mesh}: " in proc.stderr or f"error: {Path(mesh).stem}: " in proc.stderr, proc.stderr  # the input named
         proc = _cli([command, "--model", str(ckpt), "--mesh", str(mesh), "--out", str(out), *fix])
         assert proc.returncode == 0, proc.stderr
         assert len(hearshape.load(out).verts) == n_template

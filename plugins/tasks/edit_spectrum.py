@@ -102,6 +102,10 @@ class EditSpectrum(Task):
         return [cfg.out, sidecar_path(Path(cfg.out), "spectrum"), cfg.figure]
 
     @classmethod
+    def input_files(cls, cfg) -> list:
+        return [cfg.mesh]
+
+    @classmethod
     def inputs(cls, cfg, model) -> tuple:
         if (cfg.mesh is None) == (cfg.spectrum is None):
             raise InvalidOptionError("give exactly one of --mesh FILE and --spectrum FILE")

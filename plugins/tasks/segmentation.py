@@ -219,6 +219,10 @@ class SegmentationTransfer(Task):
         parser.add_argument("--points", type=bool, default=False, help="read the file as a point cloud (a mesh file gives its vertices)")
 
     @classmethod
+    def input_files(cls, cfg) -> list:
+        return [cfg.shape]
+
+    @classmethod
     def inputs(cls, cfg, model) -> tuple:
         from hearshape.io import load
 

@@ -83,3 +83,7 @@ class SuperResolution(Task):
     @classmethod
     def inputs(cls, cfg, model) -> tuple:
         return (as_shape(cfg.mesh),)
+
+    @classmethod
+    def input_files(cls, cfg) -> list:
+        return [cfg.mesh]
