@@ -105,29 +105,40 @@ def _cvxopt_lower(A: sparse.csr_array):
     return cvxopt.spmatrix(cvxopt.matrix(C.data), cvxopt.matrix(C.row.astype(np.int64)), cvxopt.matrix(C.col.astype(np.int64)), A.shape)
 
 
-def _cvxopt(A: sparse.csr_array) -> Factor:
+def _cholmod_factor(A: sparse.csr_array, supernodal: int):
+    """CHOLMOD's ``P A P^T = L D L^T`` of the symmetric ``A`` (cvxopt), and ``D^-1`` (ones where the
+    factor is supernodal ``L L^T``); ArithmeticError at a pivot CHOLMOD cannot take. ``supernodal``:
+    CHOLMOD's option, 0 (simplicial ``L D L^T``, which takes negative pivots) or 1 (CHOLMOD chooses);
+    whatever a caller set globally is put back after."""
     import cvxopt
     from cvxopt import cholmod
 
     X = _cvxopt_lower(A)
-    # CHOLMOD chooses (supernodal 1): simplicial P A P^T = L D L^T where the factor is sparse (P1: its
-    # solves are 1.5x faster than the supernodal one's), supernodal L L^T (D = I) where it is dense
-    # enough (P3); whatever a caller set globally, which is put back after
     saved = dict(cholmod.options)
     cholmod.options.clear()
-    cholmod.options["supernodal"] = 1
+    cholmod.options["supernodal"] = supernodal
     try:
         F = cholmod.symbolic(X, uplo="L")
         cholmod.numeric(X, F)
-    except ArithmeticError as exc:
-        raise SpectrumError(f"the shifted operator is not positive definite (CHOLMOD stopped at column {exc.args[0]})") from None
     finally:
         cholmod.options.clear()
         cholmod.options.update(saved)
-    del X
     d_inv = cvxopt.matrix(1.0, (A.shape[0], 1))
-    cholmod.solve(F, d_inv, sys=6)  # D^-1 (ones where the factor is L L^T)
-    d_inv = np.asarray(d_inv).ravel()
+    cholmod.solve(F, d_inv, sys=6)
+    return F, np.asarray(d_inv).ravel()
+
+
+def _cvxopt(A: sparse.csr_array) -> Factor:
+    import cvxopt
+    from cvxopt import cholmod
+
+    # CHOLMOD chooses (supernodal 1): simplicial P A P^T = L D L^T where the factor is sparse (P1: its
+    # solves are 1.5x faster than the supernodal one's), supernodal L L^T (D = I) where it is dense
+    # enough (P3)
+    try:
+        F, d_inv = _cholmod_factor(A, 1)
+    except ArithmeticError as exc:
+        raise SpectrumError(f"the shifted operator is not positive definite (CHOLMOD stopped at column {exc.args[0]})") from None
     if not np.all(d_inv > 0):
         raise SpectrumError("the shifted operator is not positive definite (a non-positive pivot in CHOLMOD's L D L^T)")
     scale = np.sqrt(d_inv)  # D^-1/2
@@ -350,23 +361,13 @@ def _pivots(A: sparse.csr_array, how: str) -> np.ndarray | None:
         import cvxopt
         from cvxopt import cholmod
 
-        X = _cvxopt_lower(A)
-        saved = dict(cholmod.options)
-        cholmod.options.clear()
-        cholmod.options["supernodal"] = 0  # simplicial L D L^T: it takes negative pivots
         try:
-            F = cholmod.symbolic(X, uplo="L")
-            cholmod.numeric(X, F)
+            F, d_inv = _cholmod_factor(A, 0)  # simplicial L D L^T: it takes negative pivots
         except ArithmeticError:  # a zero pivot
             return None
-        finally:
-            cholmod.options.clear()
-            cholmod.options.update(saved)
-        d = cvxopt.matrix(1.0, (A.shape[0], 1))
-        cholmod.solve(F, d, sys=6)  # D^-1
         x = cvxopt.matrix(b)
         cholmod.solve(F, x, sys=0)
-        pivots, x = 1.0 / np.asarray(d).ravel(), np.asarray(x).ravel()
+        pivots, x = 1.0 / d_inv, np.asarray(x).ravel()
     else:
         try:
             lu = splinalg.splu(sparse.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
