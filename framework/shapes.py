@@ -332,12 +332,15 @@ def _count_repeated_rows(a: np.ndarray) -> int:
     return int(np.all(s[1:] == s[:-1], axis=1).sum())
 
 
-def mesh_problems(mesh: Mesh, *, manifold: bool = True) -> list[str]:
+def mesh_problems(mesh: Mesh, *, manifold: bool = True, repair_flag: str = "--repair",
+                  components_flag: str = "--components largest") -> list[str]:
     """What keeps a mesh from being a valid FEM domain, as sentences; empty when it is valid.
 
     Checked in order: unreferenced vertices, degenerate faces, vertices at identical positions,
     non-manifold edges (when ``manifold``), several connected components. Only the first problem found
-    is reported, since later checks are meaningless on such a mesh.
+    is reported, since later checks are meaningless on such a mesh. ``repair_flag`` and
+    ``components_flag``: how the command line that reads the mesh spells the way out (a dataset's
+    ``--data.init_args.repair true``).
     """
     n = len(mesh.verts)
     used = np.zeros(n, dtype=bool)
@@ -346,7 +349,7 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True) -> list[str]:
         idx = np.flatnonzero(~used)
         return [
             f"mesh has {idx.size} unreferenced vertices (first: {idx[:5].tolist()}); "
-            "remove them with hearshape.repair(mesh) or --repair"
+            f"remove them with hearshape.repair(mesh) or {repair_flag}"
         ]
     f = mesh.faces
     repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
@@ -355,14 +358,14 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True) -> list[str]:
         idx = np.flatnonzero(degenerate)
         return [
             f"mesh has {idx.size} zero-area faces (first: {idx[:5].tolist()}); "
-            "remove them with hearshape.repair(mesh) or --repair"
+            f"remove them with hearshape.repair(mesh) or {repair_flag}"
         ]
     n_distinct = n - _count_repeated_rows(mesh.verts)
     if n_distinct < n:
         return [
             f"mesh has {n - n_distinct} vertices at the same position as another vertex "
             f"({n} vertices, {n_distinct} distinct positions): the surface is cut along seams; "
-            "merge them with hearshape.repair(mesh) or --repair"
+            f"merge them with hearshape.repair(mesh) or {repair_flag}"
         ]
     if manifold:
         edges, face_edges = mesh.edges()
@@ -371,14 +374,14 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True) -> list[str]:
         if bad.size:
             shown = ", ".join(f"({u}, {v})" for u, v in edges[bad[:5]])
             repeated = len(mesh.faces) - len(np.unique(np.sort(mesh.faces, axis=1), axis=0))
-            hint = (f"; {repeated} faces are repeats of others, which hearshape.repair(mesh) (CLI: --repair, where a "
+            hint = (f"; {repeated} faces are repeats of others, which hearshape.repair(mesh) (CLI: {repair_flag}, where a "
                     "command takes it) removes") if repeated else ""
             return [f"mesh has {bad.size} non-manifold edges shared by more than two faces (first: {shown}){hint}"]
     n_comp = int(mesh.components().max()) + 1
     if n_comp > 1:
         return [
             f"mesh has {n_comp} connected components; expected one. Pass components='largest' "
-            "(CLI: --components largest) to use the largest, or split the mesh first"
+            f"(CLI: {components_flag}) to use the largest, or split the mesh first"
         ]
     return []
 

@@ -106,10 +106,10 @@ class ShapeNet(ShapeDataModule):
                     mesh = prepared(mesh, repair=self.repair, components=self.components)
                 except InvalidShapeError as exc:
                     raise InvalidShapeError(f"{f}: {exc}") from None
-                problems = mesh_problems(mesh, manifold=False)
+                problems = mesh_problems(mesh, manifold=False, repair_flag="--data.init_args.repair true",
+                                         components_flag="--data.init_args.components largest")
                 if problems:  # said here, with this dataset's own options, rather than by the spectra later
-                    raise InvalidShapeError(f"{f}: " + problems[0].replace(" or --repair", " or --data.init_args.repair true")
-                                            .replace("(CLI: --components largest)", "(--data.init_args.components largest)"))
+                    raise InvalidShapeError(f"{f}: {problems[0]}")
                 split["test" if i in test else "train"].append(mesh)
                 names["test" if i in test else "train"].append(str(f))
         if not split["test"]:
