@@ -117,8 +117,8 @@ def sweep() -> dict:
     from hearshape import eigen
 
     out = {"cases": 0, "missed": 0, "missed_unflagged": 0, "worst_miss": 0.0, "worst_result": 0.0, "results": 0,
-           "problems": 0, "looked_symmetric": 0, "first_missed": 0, "first_caught": 0, "first_shown": 0,
-           "shown_wrong": 0, "first_uncounted": 0, "first_alarm": 0, "arpack_runs": 0}
+           "problems": 0, "looked_symmetric": 0, "clustered_fast": 0, "count_caught": 0, "count_shown": 0,
+           "shown_wrong": 0, "count_none": 0, "count_alarm": 0, "arpack_runs": 0, "hidden_solves": 0, "worst_hidden": 0.0}
     arpack = eigen._arpack
 
     def spy(*args):
@@ -135,21 +135,20 @@ def sweep() -> dict:
                 ref = careful_alone(L, M, n, sigma)[0]
             fast, _ = fast_alone(L, M, n, sigma)
             err = np.max(np.abs(fast[1:n] / ref[1:] - 1))
+            missed = bool(err > 1e-9)
             out["cases"] += 1
-            if err > 1e-9:
+            out["clustered_fast"] += eigen._clustered(fast)
+            if missed:
                 out["missed"] += 1
                 out["worst_miss"] = max(out["worst_miss"], float(err))
                 out["missed_unflagged"] += not eigen._clustered(fast)
             # what the count says of the fast run (which a shape whose symmetry the diagonal does not
             # give away takes first): a miss it showed whole would be a wrong answer
-            missed = bool(err > 1e-9)
             shown = eigen._certified(L, M, fast, n, "auto")
-            out["first_missed"] += missed
-            out["clustered_fast"] = out.get("clustered_fast", 0) + eigen._clustered(fast)
-            out["first_caught"] += missed and shown is False
-            out["first_uncounted"] += shown is None
-            out["first_alarm"] += not missed and shown is False  # the wanted whole, a guard's copy missing
-            out["first_shown"] += bool(shown)
+            out["count_caught"] += missed and shown is False
+            out["count_none"] += shown is None
+            out["count_alarm"] += not missed and shown is False  # the wanted whole, a guard's copy missing
+            out["count_shown"] += bool(shown)
             out["shown_wrong"] += missed and bool(shown)
             for vectors in (False, True):
                 w, _ = eigen.smallest_eigenpairs(L, M, n, sigma=sigma, vectors=vectors)
@@ -160,8 +159,8 @@ def sweep() -> dict:
                     w, _ = hidden_symmetry(L, M, n, sigma, vectors)
                 finally:
                     eigen._arpack = arpack
-                out["hidden_solves"] = out.get("hidden_solves", 0) + (D > eigen.DENSE_LIMIT)
-                out["worst_hidden"] = max(out.get("worst_hidden", 0.0), float(np.max(np.abs(w[1:] / ref[1:] - 1))))
+                out["hidden_solves"] += D > eigen.DENSE_LIMIT
+                out["worst_hidden"] = max(out["worst_hidden"], float(np.max(np.abs(w[1:] / ref[1:] - 1))))
     return out
 
 
@@ -264,10 +263,10 @@ def render(sw: dict, rows: list[dict], info: str, frows: list[dict] | None = Non
         f"The count (`hearshape.eigen.eigenvalue_count`, Sylvester's inertia over an `L D L^T` factorization "
         f"of `L - tau M`, `tau` in the first gap of at least {eigen.CERTIFY_GAP:g} from the n-th eigenvalue on), "
         f"which a fast run with a cluster goes through before any second run: of the fast runs above, it caught "
-        f"**{sw['first_caught']} of the {sw['first_missed']}** misses and showed **{sw['first_shown']}** of the "
-        f"{sw['cases']} runs whole, **{sw['shown_wrong']}** of them wrongly; {sw['first_alarm']} were whole but "
+        f"**{sw['count_caught']} of the {sw['missed']}** misses and showed **{sw['count_shown']}** of the "
+        f"{sw['cases']} runs whole, **{sw['shown_wrong']}** of them wrongly; {sw['count_alarm']} were whole but "
         f"missed a copy among their guards below the count's shift (a second run they did not need), and "
-        f"{sw['first_uncounted']} found no gap to count in. Were the diagonal not to give the symmetry away, "
+        f"{sw['count_none']} found no gap to count in. Were the diagonal not to give the symmetry away, "
         f"`smallest_eigenpairs` would take {sw['arpack_runs'] / sw['hidden_solves']:.2f} ARPACK runs a sparse "
         f"solve (over {sw['hidden_solves']}); without the count, every fast run with a cluster took a second "
         f"({sw['clustered_fast']} of the {sw['cases']} fast runs above held one).",
