@@ -1,7 +1,7 @@
 """Training recipes against unseen remeshers on the CoMA-like face: the table "What was tried for
 unseen remeshers" of docs/benchmarks.md (printed, not written there).
 
-    python benchmarks/recipes.py [--steps 6000] [--recipes earlier jitter noise one-kind hearshape resolution hearshape-cosine hearshape-exact oracle-quadric] [--threads 1] [--seed 0]
+    python benchmarks/recipes.py [--steps 6000] [--recipes earlier jitter noise one-kind hearshape resolution hearshape-cosine hearshape-exact three-kinds quadric-isotropic oracle-quadric] [--threads 1] [--seed 0]
 
 Each recipe trains the paper's network (Adam 1e-4, batch 16) for ``--steps`` on 600 training shapes of
 the CoMA-like family and reports its full-resolution error and, over it, the errors from hearshape's
@@ -35,6 +35,9 @@ RECIPES = {  # data module options, model options
     "resolution": ({**JITTERED, "spectrum_noise": 0.05, "remesh_max": 3930}, {"resolution_input": True}),
     "hearshape-cosine": ({}, {"lr_schedule": "cosine"}),  # the learning rate decays from 1e-4 to 1e-6 over --steps
     "hearshape-exact": ({}, {"exact_pi": True}),  # and a second pi on the exact spectra only, gated (docs/learning.md)
+    # copies of each shape decimated by its own quadrics (hearshape.remesh.quadric), beside the template's connectivities
+    "three-kinds": ({"train_remeshers": ["hearshape", "hearshape-isotropic", "hearshape-quadric"]}, {}),
+    "quadric-isotropic": ({"train_remeshers": ["hearshape-quadric", "hearshape-isotropic"]}, {}),
     # an oracle, not a recipe: the training copies come from the unseen open3d quadric decimation
     # itself (each training shape on its own, 24 vertex counts from 200 to 1000), so its test column bounds what
     # any recipe could reach from those copies in this budget (face_family(oracle="open3d-quadric"))

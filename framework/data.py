@@ -142,17 +142,19 @@ def random_rotation(rng: np.random.Generator, mode: str) -> np.ndarray:
     return q if np.linalg.det(q) > 0 else -q
 
 
-def _train_remeshing(template: Mesh, kind: str, n_vertices: int):
+def _train_remeshing(template: Mesh, kind: str, n_vertices: int, error: InvalidShapeError | None = None):
     """One connectivity of the training copies by ``kind`` (a name of :data:`hearshape.remesh.IN_HOUSE`);
-    where that kind cannot remesh this template at this size, hearshape's other remesher, with a warning."""
+    where that kind cannot remesh this template at this size (or already failed on a shape, ``error``;
+    the remeshers of :data:`hearshape.remesh.PER_SHAPE`), hearshape's other remesher, with a warning."""
     import warnings
 
     from hearshape.remesh import IN_HOUSE
 
-    try:
-        return IN_HOUSE[kind](template, n_vertices)
-    except InvalidShapeError as e:
-        error = e
+    if error is None:
+        try:
+            return IN_HOUSE[kind](template, n_vertices)
+        except InvalidShapeError as e:
+            error = e
     for other, remesher in IN_HOUSE.items():
         if other == kind:
             continue
@@ -241,10 +243,13 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
     n_train_remeshes
         coarse connectivities the training copies are spread over
     train_remeshers
-        hearshape's own remeshers (names of :data:`hearshape.remesh.IN_HOUSE`) that make those
-        connectivities, taken in turn: ``"hearshape"`` (quadric collapse, vertices where the surface
-        bends) and ``"hearshape-isotropic"`` (even edges); copies of several kinds teach pi less of
-        one remesher's bias
+        hearshape's own remeshers that make those connectivities, taken in turn: of
+        :data:`hearshape.remesh.IN_HOUSE`, ``"hearshape"`` (quadric collapse of the mean shape,
+        vertices on its surface where it bends) and ``"hearshape-isotropic"`` (even edges), one
+        connectivity carried to every shape; of :data:`hearshape.remesh.PER_SHAPE`,
+        ``"hearshape-quadric"`` (each shape decimated by its own quadrics, new vertices at the
+        quadric optimum, as most decimators leave them); copies of several kinds teach pi less of one
+        remesher's bias
     remesh_max
         the training copies' vertex counts are drawn log-uniformly from 200 to this (at most
         the template's count less one)
@@ -338,15 +343,16 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self.remesh_max = int(remesh_max)
         if self.remesh_jitter < 0 or self.spectrum_noise < 0:
             raise InvalidOptionError(f"remesh_jitter and spectrum_noise should be at least 0, got {remesh_jitter} and {spectrum_noise}")
-        from hearshape.remesh import IN_HOUSE, REMESHERS
+        from hearshape.remesh import IN_HOUSE, PER_SHAPE, REMESHERS
 
+        own = {**IN_HOUSE, **PER_SHAPE}
         self.train_remeshers = tuple(train_remeshers)
-        if not self.train_remeshers or any(r not in IN_HOUSE for r in self.train_remeshers):
-            raise InvalidOptionError(f"train_remeshers should name one or more of {sorted(IN_HOUSE)}, got {list(self.train_remeshers)}")
+        if not self.train_remeshers or any(r not in own for r in self.train_remeshers):
+            raise InvalidOptionError(f"train_remeshers should name one or more of {sorted(own)}, got {list(self.train_remeshers)}")
         self.test_remeshers = tuple(test_remeshers)
-        unknown = [r for r in self.test_remeshers if r not in REMESHERS or r in IN_HOUSE]
+        unknown = [r for r in self.test_remeshers if r not in REMESHERS or r in own]
         if unknown:
-            raise InvalidOptionError(f"test_remeshers should name remeshers of other libraries, {sorted(set(REMESHERS) - set(IN_HOUSE))}, got {unknown}")
+            raise InvalidOptionError(f"test_remeshers should name remeshers of other libraries, {sorted(set(REMESHERS) - set(own))}, got {unknown}")
         from hearshape.align import ALIGN
 
         if align not in ALIGN:
@@ -438,7 +444,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         return sample(m, n, how, seed=seed).points
 
     def _add_remeshed(self, c: Collection) -> None:
-        from hearshape.remesh import decimate
+        from hearshape.remesh import PER_SHAPE, decimate
 
         V = c.train.shape[1]
         template = Mesh(c.train.mean(axis=0), c.faces)
@@ -453,9 +459,21 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             # log-uniform targets, off the test resolutions' exact counts
             targets = np.exp(rng.uniform(np.log(200), np.log(hi), self.n_train_remeshes)).astype(int)
             kinds = [self.train_remeshers[j % len(self.train_remeshers)] for j in range(len(targets))]
-            remeshings = [_train_remeshing(template, kind, int(n)) for kind, n in zip(kinds, targets)]
+            remeshings = [None if kind in PER_SHAPE else _train_remeshing(template, kind, int(n)) for kind, n in zip(kinds, targets)]
             which = rng.integers(0, len(remeshings), len(c.train))
-            c.train_alt = [remeshings[j].apply(v) for j, v in zip(which, c.train)]
+            fallback: dict[int, object] = {}
+
+            def copy(j: int, v: np.ndarray) -> Mesh:
+                if remeshings[j] is not None:
+                    return remeshings[j].apply(v)
+                try:  # a remesher of each shape on its own
+                    return PER_SHAPE[kinds[j]](Mesh(v, c.faces), int(targets[j]))
+                except InvalidShapeError as e:
+                    if j not in fallback:
+                        fallback[j] = _train_remeshing(template, kinds[j], int(targets[j]), error=e)
+                    return fallback[j].apply(v)
+
+            c.train_alt = [copy(j, v) for j, v in zip(which, c.train)]
             if self.remesh_jitter > 0:
                 c.train_alt = [_jitter(m, self.remesh_jitter * rng.random(), rng) for m in c.train_alt]
 

@@ -16,7 +16,7 @@ import numpy as np
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.shapes import Mesh, mesh_problems
 
-__all__ = ["Remeshing", "decimate", "isotropic", "remesh", "remesh_family", "surface_gap", "IN_HOUSE", "REMESHERS", "UNSEEN"]
+__all__ = ["Remeshing", "decimate", "isotropic", "quadric", "remesh", "remesh_family", "surface_gap", "IN_HOUSE", "PER_SHAPE", "REMESHERS", "UNSEEN"]
 
 # quadric collapse sometimes leaves a non-manifold edge or a sliver; other aggressiveness settings
 # and slightly different targets usually do not, so decimate tries these in turn
@@ -129,6 +129,70 @@ def decimate(template: Mesh, n_vertices: int) -> Remeshing:
         "non-manifold edges or degenerate faces; is the template itself a clean manifold mesh? "
         "(the remeshers 'hearshape-isotropic' and 'open3d-quadric' may still remesh it)"
     )
+
+
+def quadric(mesh: Mesh, n_vertices: int) -> Mesh:
+    """``mesh`` decimated on its own geometry by quadric edge collapse (within 10%, usually 2%).
+
+    Unlike :func:`decimate`, which remeshes a template once and carries that connectivity to every
+    shape, this simplifies each mesh by its own quadrics and leaves the new vertices at the quadric
+    optimum, off the surface, where most decimators leave them. Tried and checked as :func:`decimate`
+    does (other settings, then two stages through twice the target, then the closest outputs with
+    their non-manifold edges repaired); deterministic for a given mesh.
+    """
+    n_vertices = _check_target("quadric", mesh, n_vertices)
+    n_components = int(mesh.components().max()) + 1
+
+    def clean(out: Mesh) -> bool:
+        problems = [p for p in mesh_problems(out) if "connected components" not in p]
+        return not problems and int(out.components().max()) + 1 <= n_components
+
+    later: list[tuple[np.ndarray, np.ndarray]] = []
+    out = _quadric_tries(mesh, n_vertices, clean, later)
+    if out is None and 2 * n_vertices < len(mesh.verts):  # in two stages
+        try:
+            half = quadric(mesh, 2 * n_vertices)
+        except InvalidShapeError:
+            half = None
+        if half is not None:
+            out = _quadric_tries(half, n_vertices, clean, later)
+    for v, f in later[:_REPAIR_TRIES] if out is None else ():
+        try:
+            candidate = Mesh(*_manifold(v, f))
+        except InvalidShapeError:
+            continue
+        if abs(len(candidate.verts) - n_vertices) <= 0.1 * n_vertices and clean(candidate):
+            return candidate
+    if out is None:
+        raise InvalidShapeError(
+            f"quadric: every setting left non-manifold edges or degenerate faces when decimating the "
+            f"{len(mesh.verts)}-vertex mesh to about {n_vertices} vertices; the remeshers 'hearshape' and "
+            "'hearshape-isotropic' may still remesh it"
+        )
+    return out
+
+
+def _quadric_tries(mesh: Mesh, n_vertices: int, clean, later: list) -> Mesh | None:
+    """The first clean output of fast_simplification over the settings of :func:`decimate` near the
+    target; the outputs within 10% that were not clean go to ``later``."""
+    import fast_simplification
+
+    verts, faces = mesh.verts.astype(np.float32), mesh.faces.astype(np.int32)
+    for agg in _AGGRESSIVENESS:
+        for shift in _TARGET_SHIFTS:
+            target = n_vertices * (1 + shift)
+            v, f = fast_simplification.simplify(verts, faces, target_reduction=1 - target / len(verts), agg=agg)
+            if len(f) == 0 or abs(len(v) - n_vertices) > 0.1 * n_vertices:
+                continue
+            v, f = np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)
+            try:
+                out = Mesh(v, f)
+            except InvalidShapeError:
+                continue
+            if abs(len(v) - target) <= max(2, 0.03 * target) and clean(out):
+                return out
+            later.append((v, f))
+    return None
 
 
 def _fits(out: Remeshing, template: Mesh, n_components: int) -> bool:
@@ -712,6 +776,10 @@ def hearshape_isotropic(mesh: Mesh, n_vertices: int) -> Mesh:
 #: of a template, carried to every shape of a collection
 IN_HOUSE = {"hearshape": decimate, "hearshape-isotropic": isotropic}
 
+#: hearshape's own remeshers that training copies may also come from, each shape remeshed on its own
+#: (a :class:`Mesh` per shape, its own connectivity)
+PER_SHAPE = {"hearshape-quadric": quadric}
+
 
 def remesh_family(meshes: list[Mesh], n_vertices: int, method: str, template: Mesh | None = None) -> list[Mesh]:
     """Every mesh of a family remeshed to about ``n_vertices`` by ``method``.
@@ -719,13 +787,21 @@ def remesh_family(meshes: list[Mesh], n_vertices: int, method: str, template: Me
     The size parameter is searched once, on ``template`` (default: the first mesh), and applied to
     every mesh; a mesh whose output misses the target by more than 10% is searched on its own.
     hearshape's own remeshers (:data:`IN_HOUSE`) give every mesh the template's coarse connectivity,
-    which needs the meshes in one connectivity.
+    which needs the meshes in one connectivity; those of :data:`PER_SHAPE` remesh each mesh on its own.
     """
     _check_method(method)
     template = meshes[0] if template is None else template
     if method in IN_HOUSE:
         r = IN_HOUSE[method](template, n_vertices)
         return [r.apply(m.verts) for m in meshes]
+    if method in PER_SHAPE:
+        out = []
+        for i, m in enumerate(meshes):
+            try:
+                out.append(PER_SHAPE[method](m, n_vertices))
+            except InvalidShapeError as exc:
+                raise RemeshError(i, str(exc)) from None
+        return out
     remesher = REMESHERS[method]
     try:
         _, param = remesher.fit(template, n_vertices)
@@ -787,6 +863,7 @@ def surface_gap(coarse: Mesh, full: Mesh, n_samples: int = 4000, seed: int = 0) 
 REMESHERS = {
     "hearshape": hearshape_decimate,
     "hearshape-isotropic": hearshape_isotropic,
+    "hearshape-quadric": quadric,
     "open3d-quadric": open3d_quadric,
     "open3d-clustering": open3d_clustering,
 }
@@ -806,7 +883,8 @@ def remesh(mesh: Mesh, n_vertices: int, method: str = "hearshape") -> Mesh:
 
     ``"hearshape"`` is :func:`decimate` (quadric edge collapse, new vertices put back on the surface)
     and ``"hearshape-isotropic"`` is :func:`isotropic` (even edges), the two remeshers that datasets
-    make their training copies with; ``"open3d-quadric"`` and
+    make their training copies with by default; ``"hearshape-quadric"`` is :func:`quadric` (each mesh
+    by its own quadrics, new vertices off the surface), which they may also use; ``"open3d-quadric"`` and
     ``"open3d-clustering"`` are open3d's two simplifiers, which no part of training uses (the unseen
     remeshers of :func:`hearshape.evaluate.evaluate`). The output is cleaned into a FEM domain
     (manifold, no degenerate faces, one connected piece when the input has one).

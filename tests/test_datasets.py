@@ -8,7 +8,7 @@ from scipy import sparse
 
 import hearshape
 from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError
-from hearshape.remesh import IN_HOUSE, REMESHERS, UNSEEN, decimate, isotropic, remesh, remesh_family, surface_gap
+from hearshape.remesh import IN_HOUSE, PER_SHAPE, REMESHERS, UNSEEN, decimate, isotropic, quadric, remesh, remesh_family, surface_gap
 from hearshape.shapes import Mesh, mesh_problems
 from hearshape.testing import icosphere
 
@@ -112,8 +112,8 @@ def test_isotropic_starts_from_the_template_where_the_decimation_finds_no_clean_
     assert surface_gap(coarse, sphere)["distance"] < 0.01
 
 
-@pytest.mark.parametrize("method", UNSEEN)
-def test_other_libraries_remeshers_give_clean_meshes_that_converge_to_the_surface(method):
+@pytest.mark.parametrize("method", [*UNSEEN, *PER_SHAPE])
+def test_remeshers_of_each_mesh_give_clean_meshes_that_converge_to_the_surface(method):
     sphere = icosphere(4)  # 2562 vertices
     gaps = {}
     for n in (1000, 200):
@@ -173,19 +173,44 @@ def test_closing_holes_that_meet_at_a_vertex():
 
 
 def test_remesh_refuses_an_unknown_method_and_names_the_known_ones():
+    import typing
+
+    from hearshape.plugins.tasks.pointclouds import Remesh
+
     with pytest.raises(InvalidOptionError, match="open3d-quadric"):
         remesh(icosphere(2), 50, "isotropic")
-    assert set(UNSEEN) < set(REMESHERS) and not set(IN_HOUSE) & set(UNSEEN)
+    # the command line offers every remesher there is
+    assert set(typing.get_args(typing.get_type_hints(Remesh.__init__)["method"])) == set(REMESHERS)
+    assert set(UNSEEN) < set(REMESHERS) and not (set(IN_HOUSE) | set(PER_SHAPE)) & set(UNSEEN)
 
 
 def test_remesh_family_searches_once_and_fits_every_shape():
     sphere = icosphere(3)
     family = [Mesh(sphere.verts * [1 + 0.1 * i, 1, 1 - 0.05 * i], sphere.faces) for i in range(4)]
-    for method in ("open3d-quadric", "open3d-clustering", "hearshape", "hearshape-isotropic"):
+    for method in ("open3d-quadric", "open3d-clustering", "hearshape", "hearshape-isotropic", "hearshape-quadric"):
         out = remesh_family(family, 200, method)
         assert len(out) == 4 and all(abs(len(m.verts) - 200) <= 20 and not mesh_problems(m) for m in out)
         # each copy is the remesh of its own shape: it spans that shape's extent
         assert np.allclose([np.ptp(m.verts[:, 0]) for m in out], [np.ptp(f.verts[:, 0]) for f in family], rtol=0.05)
+
+
+def test_quadric_decimates_each_shape_on_its_own_with_vertices_off_the_surface():
+    sphere = icosphere(3)  # 642 vertices
+    stretched = Mesh(sphere.verts * [1.6, 1, 0.7], sphere.faces)
+    out = quadric(stretched, 200)
+    assert abs(len(out.verts) - 200) <= 20 and not mesh_problems(out)
+    assert np.array_equal(out.faces, quadric(stretched, 200).faces)  # deterministic
+    # its own connectivity, not the sphere's decimation carried over
+    assert not np.array_equal(out.faces, quadric(sphere, 200).faces)
+    # the new vertices sit at the quadric optimum, off the input's surface: outside the ellipsoid that the
+    # input's vertices lie on, where decimate puts them back on the input's faces, its chords
+    def level(m):
+        return ((m.verts / [1.6, 1, 0.7]) ** 2).sum(axis=1)
+
+    assert (level(out) > 1 + 1e-4).mean() > 0.2
+    assert level(decimate(stretched, 200).apply(stretched.verts)).max() < 1 + 1e-9
+    with pytest.raises(InvalidOptionError, match="between 4 and 641"):
+        quadric(sphere, 642)
 
 
 def test_test_copies_from_unseen_remeshers_are_permuted_moved_and_isospectral_enough(tmp_path):
@@ -271,6 +296,50 @@ def test_training_copies_come_from_each_named_kind_of_remesher_in_turn(tmp_path,
         SyntheticShapes(train_remeshers=["open3d-quadric"], **kw)
     with pytest.raises(InvalidOptionError, match="remeshers of other libraries"):
         SyntheticShapes(**{**kw, "test_remeshers": ["hearshape-isotropic"]})
+
+
+@pytest.mark.parametrize("relative, n", [("faust/tr_reg_000.off", 200), ("smal/horse.off", 200), ("animals/lion-00.off", 500)])
+def test_quadric_reaches_targets_where_every_plain_setting_leaves_non_manifold_edges(relative, n):
+    # on these real meshes every aggressiveness and target shift of fast_simplification alone leaves
+    # non-manifold edges or a sliver (the remeshers benchmark of 2026-12-24): the two stages and the repair reach them
+    from hearshape.remesh import _quadric_tries
+
+    mesh = hearshape.load(data_file(relative))
+    n_components = int(mesh.components().max()) + 1
+
+    def clean(m):
+        return not [p for p in mesh_problems(m) if "connected components" not in p] and int(m.components().max()) + 1 <= n_components
+
+    assert _quadric_tries(mesh, n, clean, []) is None
+    out = quadric(mesh, n)
+    assert abs(len(out.verts) - n) <= 0.1 * n and clean(out)
+    assert surface_gap(out, mesh)["area_ratio"] > 0.95
+
+
+def test_training_copies_of_a_per_shape_remesher_each_have_their_own_connectivity(tmp_path, monkeypatch):
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    hearshape.save(tmp_path / "t.ply", icosphere(3))
+    kw = dict(template=str(tmp_path / "t.ply"), n_train=12, n_test=2, n_train_remeshes=2, remesh_jitter=0.0,
+              test_remeshers=[], **SMALL)
+    carried = SyntheticShapes(train_remeshers=["hearshape"], **kw).collection.train_alt
+    each = SyntheticShapes(train_remeshers=["hearshape-quadric"], **kw).collection
+    # the same two targets, but a connectivity per shape instead of two for all
+    assert len({m.faces.tobytes() for m in carried}) <= 2
+    assert len({m.faces.tobytes() for m in each.train_alt}) > 2
+    assert all(not mesh_problems(m) for m in each.train_alt)
+    assert sorted({len(m.verts) // 40 for m in each.train_alt}) == sorted({len(m.verts) // 40 for m in carried})
+    # a shape its remesher cannot decimate gets the template's decimation at that target, with one warning a target
+    def refuse(mesh, n):
+        raise InvalidShapeError("cannot")
+
+    monkeypatch.setitem(hearshape.remesh.PER_SHAPE, "hearshape-quadric", refuse)
+    with pytest.warns(UserWarning, match="cannot; this connectivity comes from the 'hearshape' remesher instead") as caught:
+        fallback = SyntheticShapes(train_remeshers=["hearshape-quadric"], **kw).collection.train_alt
+    assert len([w for w in caught if "cannot" in str(w.message)]) <= 2
+    assert [m.faces.tobytes() for m in fallback] == [m.faces.tobytes() for m in carried]
+    with pytest.raises(InvalidOptionError, match="remeshers of other libraries"):
+        SyntheticShapes(**{**kw, "test_remeshers": ["hearshape-quadric"]})
 
 
 def test_synthetic_template_units(tmp_path):

@@ -97,7 +97,9 @@ class Remesh(_FromMesh):
     Test what a model does with meshes from remeshers it never saw: ``open3d-quadric`` (quadric
     error decimation) and ``open3d-clustering`` (vertex clustering, repaired to a manifold) are
     the remeshers no part of training uses; ``hearshape`` (quadric collapse onto the surface) and
-    ``hearshape-isotropic`` (even edges) are the ones training copies come from.
+    ``hearshape-isotropic`` (even edges) are the ones training copies come from by default, and
+    ``hearshape-quadric`` (the mesh decimated by its own quadrics, vertices off the surface) one they
+    may come from.
 
     Parameters
     ----------
@@ -109,7 +111,7 @@ class Remesh(_FromMesh):
     out_help = "the remeshed mesh (.ply, .obj, .off)"
 
     def __init__(self, vertices: int = 500,
-                 method: Literal["hearshape", "hearshape-isotropic", "open3d-quadric", "open3d-clustering"] = "open3d-quadric"):
+                 method: Literal["hearshape", "hearshape-isotropic", "hearshape-quadric", "open3d-quadric", "open3d-clustering"] = "open3d-quadric"):
         self.vertices, self.method = vertices, method
 
     def __call__(self, model, mesh) -> Result:
