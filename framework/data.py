@@ -167,6 +167,11 @@ def _train_remeshing(template: Mesh, kind: str, n_vertices: int, error: InvalidS
     raise error
 
 
+def _is_fraction(v) -> bool:
+    """Whether ``v`` is a number (not a bool) in [0, 1]."""
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and 0 <= v <= 1
+
+
 def _jitter(mesh: Mesh, amount: float, rng: np.random.Generator) -> Mesh:
     """``mesh`` with each vertex moved in a random direction by up to ``amount`` times the mean edge length;
     the unmoved mesh when a move would leave a face degenerate."""
@@ -324,12 +329,9 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self.batch_size = check_positive("batch_size", batch_size)
         self.spectra_workers = check_positive("spectra_workers", spectra_workers)
         self.cache = cache
-        def fraction(v) -> bool:
-            return not isinstance(v, bool) and isinstance(v, (int, float)) and 0 <= v <= 1
-
-        if not fraction(val_fraction) or val_fraction == 1:  # every shape held out: nothing left to train on
+        if not _is_fraction(val_fraction) or val_fraction == 1:  # every shape held out: nothing left to train on
             raise InvalidOptionError(f"val_fraction should be a fraction in [0, 1), got {val_fraction!r}")
-        if not fraction(alt_fraction):
+        if not _is_fraction(alt_fraction):
             raise InvalidOptionError(f"alt_fraction should be a fraction in [0, 1], got {alt_fraction!r}")
         if not scan_noise >= 0:
             raise InvalidOptionError(f"scan_noise should be at least 0, got {scan_noise!r}")
