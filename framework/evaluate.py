@@ -92,7 +92,8 @@ def evaluate(model, data, point_model=None, fit_surface: int = 0) -> dict[str, A
     and the baseline at ``full`` and every resolution of the dataset's own remesher (seen in
     training), ``unseen`` (per remesher that training never used: the errors at each resolution,
     the copies' mean vertex count and how far they lie from the surface, :func:`hearshape.remesh.surface_gap`),
-    ``spectrum_error`` when a point model and point samples are given, and ``n_test``.
+    ``spectrum_error`` when a point model and point samples are given, ``mean_shape`` (the error of
+    the mean training shape, the answer that hears nothing) and ``n_test``.
     """
     data.setup("test")
     c = data.collection
@@ -106,6 +107,8 @@ def evaluate(model, data, point_model=None, fit_surface: int = 0) -> dict[str, A
     templated = c.template_kind == "mesh"  # shapes in the template's connectivity, whose areas the copies' compare with
     if templated and c.test_remeshed:
         out["area_loss"] = {}
+    # the answer that hears nothing: the mean training shape, the same for every input
+    out["mean_shape"] = shape_error(np.broadcast_to(c.train[train_idx].mean(axis=0), true.shape), true)
     for name, (evals, vertices) in sources.items():
         out["shape_error"]["model"][name] = shape_error(model.recover(evals, vertices), true)
         out["shape_error"]["nearest_neighbour"][name] = shape_error(nn.recover(evals), true)
@@ -195,6 +198,9 @@ def write_report(metrics: dict[str, Any], out_dir: str | Path, title: str = "hea
     for who, label in (("model", "hearshape"), ("nearest_neighbour", "nearest neighbour")):
         lines.append(f"| {label} | " + " | ".join(f"{se[who][c]:.4g}" for c in cols) + " |")
     lines.append("| hearshape / nearest neighbour | " + " | ".join(f"{se['model'][c] / se['nearest_neighbour'][c]:.2f}" for c in cols) + " |")
+    if "mean_shape" in metrics:  # metrics of earlier releases have no such row
+        lines += ["", f"The mean training shape, the same answer for every input (a spectrum that told nothing), errs "
+                      f"{metrics['mean_shape']:.4g}: hearshape's full-resolution error is {se['model']['full'] / metrics['mean_shape']:.2f}x of it."]
     if "200" in se["model"]:
         lines += ["", f"Error from 200-vertex remeshes over the full-resolution error: {se['model']['200'] / se['model']['full']:.2f}x."]
     if metrics.get("unseen"):

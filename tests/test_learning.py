@@ -403,6 +403,9 @@ def test_report_shows_seen_and_unseen_remeshers_in_separate_rows(tmp_path):
     metrics["unseen"]["open3d-quadric"]["area_loss"] = {"200": 0.5}
     text = write_report(metrics, tmp_path).read_text()
     assert "| open3d-quadric (unseen) | 0.5 (0.50x) |" in text and "| the dataset's own remesher (seen) | - |" in text
+    assert "mean training shape" not in text  # metrics of earlier releases have none
+    metrics["mean_shape"] = 4.0
+    assert "errs 4: hearshape's full-resolution error is 0.25x of it." in write_report(metrics, tmp_path).read_text()
 
 
 def test_evaluating_a_collection_without_a_template_leaves_the_area_loss_out(tmp_path):
@@ -519,9 +522,15 @@ def test_contours_train_recover_and_super_resolve_end_to_end(tmp_path, capsys):
     trainer.fit(model, datamodule=data)
     ckpt = tmp_path / "contours.ckpt"
     trainer.save_checkpoint(ckpt)
-    se = evaluate(model.eval(), data)["shape_error"]
+    m = evaluate(model.eval(), data)
+    se = m["shape_error"]
     assert set(se["model"]) == {"full", "20", "10"}
     assert se["model"]["full"] < 0.7 * se["nearest_neighbour"]["full"], se
+    # the answer that hears nothing: the mean of the shapes trained on, and the model hears more than it
+    c = data.collection
+    mean = c.train[data._train_idx].mean(axis=0)
+    assert m["mean_shape"] == pytest.approx(shape_error(np.broadcast_to(mean, c.test.shape), c.test))
+    assert se["model"]["full"] < m["mean_shape"]
     loaded = hearshape.load_model(ckpt)
     assert loaded.template_kind == "contour" and len(loaded.faces) == 0
     c = data.collection

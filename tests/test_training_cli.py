@@ -325,7 +325,7 @@ def test_fit_bad_option_is_one_line(tmp_path):
                 cwd=tmp_path)
     errors = [line for line in proc.stderr.strip().splitlines() if "error" in line.lower() or "Traceback" in line]
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
-    assert errors == ["hearshape: error: train_remeshers should name one or more of ['hearshape', 'hearshape-isotropic'], got ['open3d-quadric']"]
+    assert errors == ["hearshape: error: train_remeshers should name one or more of ['hearshape', 'hearshape-isotropic', 'hearshape-quadric'], got ['open3d-quadric']"]
     assert not list(tmp_path.iterdir())
     # a schedule that needs an end, given a trainer without one: refused as fit starts, one line, nothing written
     proc = _cli(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--model.lr_schedule", "cosine",
