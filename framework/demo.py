@@ -17,6 +17,7 @@ from hearshape.errors import ShapeIOError
 
 __all__ = ["run_demo", "train"]
 
+DEMO_NOISE = 0.0  # spectrum_noise of the demo's data (the data module's default is 0.05)
 DEMO_FITS = 8  # held-out shapes whose answers the report also fits to their inputs' surfaces (superres --fit surface)
 
 
@@ -71,7 +72,11 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
     out.mkdir(parents=True, exist_ok=True)
     seconds = {}
     t = time.perf_counter()
-    data = default_registry().create("dataset", "SyntheticShapes", n_train=n_train, n_test=n_test, batch_size=16)
+    # hearshape's recipe without the noise on the copies' spectra: this family's copies lie 0.6% from the exact
+    # spectra (the face's 4%), and at 2000 steps noise of 5% left the model 2x worse on every copy and at
+    # full resolution, seen and unseen remeshers alike (docs/benchmarks.md, "What make demo gives")
+    data = default_registry().create("dataset", "SyntheticShapes", n_train=n_train, n_test=n_test, batch_size=16,
+                                     spectrum_noise=DEMO_NOISE)
     data.setup("fit")
     seconds["spectra"] = time.perf_counter() - t
     t = time.perf_counter()

@@ -401,7 +401,20 @@ def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, caps
     monkeypatch.setenv("HEARSHAPE_CACHE_DIR", str(tmp_path / "cache"))
     out = tmp_path / "demo"
     args = ["demo", "--out", str(out), "--n_train", "24", "--n_test", "4", "--steps", "20"]
+    from hearshape.registry import Registry
+
+    created, create = [], Registry.create
+
+    def spy(self, kind, name, /, **kwargs):
+        obj = create(self, kind, name, **kwargs)
+        created.append(obj)
+        return obj
+
+    monkeypatch.setattr(Registry, "create", spy)
     assert main(args) == 0
+    # hearshape's recipe without the noise on the copies' spectra (the demo family's copies lie close to the exact ones)
+    (data,) = [o for o in created if hasattr(o, "spectrum_noise")]
+    assert data.spectrum_noise == 0 and data.alt_fraction > 0 and data.collection.train_alt
     for name in ["model.ckpt", "pointcloud.ckpt", "report.md", "metrics.json", "recovered.png", "superres.png", "error_vs_resolution.png"]:
         assert (out / name).exists(), name
     assert len(list((out / "test").glob("*.ply"))) == 4 and len(list((out / "recovered").glob("*.ply"))) == 4
