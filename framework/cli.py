@@ -243,7 +243,8 @@ def cmd_demo(cfg) -> int:
     print((Path(cfg.out) / "report.md").read_text())
     se = metrics["shape_error"]
     print(f"results in {cfg.out}/: model.ckpt, pointcloud.ckpt, report.md, metrics.json, test/, recovered/, *.png")
-    print(f"model / nearest neighbour at full resolution: {se['model']['full'] / se['nearest_neighbour']['full']:.2f}")
+    print(f"model / nearest neighbour at full resolution: {se['model']['full'] / se['nearest_neighbour']['full']:.2f}; "
+          f"model / the mean training shape: {se['model']['full'] / metrics['mean_shape']:.2f}")
     return 0
 
 

@@ -415,6 +415,11 @@ def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, caps
     # hearshape's recipe without the noise on the copies' spectra (the demo family's copies lie close to the exact ones)
     (data,) = [o for o in created if hasattr(o, "spectrum_noise")]
     assert data.spectrum_noise == 0 and data.alt_fraction > 0 and data.collection.train_alt
+    # the last line puts the model beside both baselines
+    m = json.loads((out / "metrics.json").read_text())
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last == (f"model / nearest neighbour at full resolution: {m['shape_error']['model']['full'] / m['shape_error']['nearest_neighbour']['full']:.2f}; "
+                    f"model / the mean training shape: {m['shape_error']['model']['full'] / m['mean_shape']:.2f}")
     for name in ["model.ckpt", "pointcloud.ckpt", "report.md", "metrics.json", "recovered.png", "superres.png", "error_vs_resolution.png"]:
         assert (out / name).exists(), name
     assert len(list((out / "test").glob("*.ply"))) == 4 and len(list((out / "recovered").glob("*.ply"))) == 4
