@@ -76,59 +76,28 @@ def decimate(template: Mesh, n_vertices: int) -> Remeshing:
     The result is checked as a FEM domain (manifold, no degenerate faces, no more components than
     the template); deterministic for a given template.
     """
-    import fast_simplification
     from scipy.spatial import cKDTree
 
     n_vertices = _check_target("decimate", template, n_vertices)
     V = len(template.verts)
     n_components = int(template.components().max()) + 1
     centroids = cKDTree(template.verts[template.faces].mean(axis=1))
-    # collapse from the template, else in two stages through twice the target: both land on the template
-    sources, later = [template.verts], []
-    if 2 * n_vertices < V:
-        sources.append(None)
-    for source in sources:
-        if source is None:
-            try:
-                source = decimate(template, 2 * n_vertices).apply(template.verts)
-            except InvalidShapeError:
-                continue
-            src_verts, src_faces = source.verts, source.faces
-        else:
-            src_verts, src_faces = template.verts, template.faces
-        for agg in _AGGRESSIVENESS:
-            for shift in _TARGET_SHIFTS:
-                target = n_vertices * (1 + shift)
-                v, f = fast_simplification.simplify(
-                    src_verts.astype(np.float32), src_faces.astype(np.int32),
-                    target_reduction=1 - target / len(src_verts), agg=agg,
-                )
-                if len(f) == 0:
-                    continue
-                near = abs(len(v) - n_vertices) <= 0.1 * n_vertices
-                if abs(len(v) - target) > max(2, 0.03 * target):
-                    if near:
-                        later.append((v, f))
-                    continue
-                out = _on_template(template, centroids, v, f)
-                if _fits(out, template, n_components):
-                    return out
-                if near:
-                    later.append((v, f))
-    # last, the outputs within 10% of the target, their non-manifold edges repaired
-    for v, f in later[:_REPAIR_TRIES]:
-        try:
-            v, f = _manifold(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64))
-        except InvalidShapeError:
-            continue
+
+    def on_template(v, f):  # every output lands on the template's surface
         out = _on_template(template, centroids, v, f)
-        if abs(out.n_vertices - n_vertices) <= 0.1 * n_vertices and _fits(out, template, n_components):
-            return out
-    raise InvalidShapeError(
-        f"decimate: could not remesh the {V}-vertex template to about {n_vertices} vertices without "
-        "non-manifold edges or degenerate faces; is the template itself a clean manifold mesh? "
-        "(the remeshers 'hearshape-isotropic' and 'open3d-quadric' may still remesh it)"
-    )
+        return out if _fits(out, template, n_components) else None
+
+    def finer():
+        return decimate(template, 2 * n_vertices).apply(template.verts)
+
+    out = _collapse_search(template, n_vertices, on_template, finer if 2 * n_vertices < V else None)
+    if out is None:
+        raise InvalidShapeError(
+            f"decimate: could not remesh the {V}-vertex template to about {n_vertices} vertices without "
+            "non-manifold edges or degenerate faces; is the template itself a clean manifold mesh? "
+            "(the remeshers 'hearshape-isotropic' and 'open3d-quadric' may still remesh it)"
+        )
+    return out
 
 
 def quadric(mesh: Mesh, n_vertices: int) -> Mesh:
@@ -143,26 +112,19 @@ def quadric(mesh: Mesh, n_vertices: int) -> Mesh:
     n_vertices = _check_target("quadric", mesh, n_vertices)
     n_components = int(mesh.components().max()) + 1
 
-    def clean(out: Mesh) -> bool:
-        problems = [p for p in mesh_problems(out) if "connected components" not in p]
-        return not problems and int(out.components().max()) + 1 <= n_components
+    def as_it_is(v, f):
+        if abs(len(v) - n_vertices) > 0.1 * n_vertices:
+            return None
+        try:
+            out = Mesh(v, f)
+        except InvalidShapeError:
+            return None
+        return out if _is_domain(out, n_components) else None
 
-    later: list[tuple[np.ndarray, np.ndarray]] = []
-    out = _quadric_tries(mesh, n_vertices, clean, later)
-    if out is None and 2 * n_vertices < len(mesh.verts):  # in two stages
-        try:
-            half = quadric(mesh, 2 * n_vertices)
-        except InvalidShapeError:
-            half = None
-        if half is not None:
-            out = _quadric_tries(half, n_vertices, clean, later)
-    for v, f in later[:_REPAIR_TRIES] if out is None else ():
-        try:
-            candidate = Mesh(*_manifold(v, f))
-        except InvalidShapeError:
-            continue
-        if abs(len(candidate.verts) - n_vertices) <= 0.1 * n_vertices and clean(candidate):
-            return candidate
+    def finer():
+        return quadric(mesh, 2 * n_vertices)
+
+    out = _collapse_search(mesh, n_vertices, as_it_is, finer if 2 * n_vertices < len(mesh.verts) else None)
     if out is None:
         raise InvalidShapeError(
             f"quadric: every setting left non-manifold edges or degenerate faces when decimating the "
@@ -172,27 +134,56 @@ def quadric(mesh: Mesh, n_vertices: int) -> Mesh:
     return out
 
 
-def _quadric_tries(mesh: Mesh, n_vertices: int, clean, later: list) -> Mesh | None:
-    """The first clean output of fast_simplification over the settings of :func:`decimate` near the
-    target; the outputs within 10% that were not clean go to ``later``."""
+def _collapse_search(source: Mesh, n_vertices: int, accept, finer=None):
+    """The first output of fast_simplification's quadric collapses that ``accept(v, f)`` takes (it
+    returns the result, or None to refuse), or None.
+
+    Tried in turn: ``source`` at every aggressiveness and target shift (an output within 3% of its
+    shifted target); where none is taken and ``finer`` is given, the same from ``finer()`` (the
+    remesher's own output at twice the target; skipped where it raises InvalidShapeError); last, the
+    outputs of either within 10% of ``n_vertices`` that were not taken, their non-manifold edges
+    repaired (:func:`_manifold`).
+    """
     import fast_simplification
 
-    verts, faces = mesh.verts.astype(np.float32), mesh.faces.astype(np.int32)
-    for agg in _AGGRESSIVENESS:
-        for shift in _TARGET_SHIFTS:
-            target = n_vertices * (1 + shift)
-            v, f = fast_simplification.simplify(verts, faces, target_reduction=1 - target / len(verts), agg=agg)
-            if len(f) == 0 or abs(len(v) - n_vertices) > 0.1 * n_vertices:
-                continue
-            v, f = np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)
-            try:
-                out = Mesh(v, f)
-            except InvalidShapeError:
-                continue
-            if abs(len(v) - target) <= max(2, 0.03 * target) and clean(out):
+    later: list[tuple[np.ndarray, np.ndarray]] = []
+    for stage in (lambda: source, finer):
+        if stage is None:
+            continue
+        try:
+            mesh = stage()
+        except InvalidShapeError:
+            continue
+        verts, faces = mesh.verts.astype(np.float32), mesh.faces.astype(np.int32)
+        for agg in _AGGRESSIVENESS:
+            for shift in _TARGET_SHIFTS:
+                target = n_vertices * (1 + shift)
+                v, f = fast_simplification.simplify(verts, faces, target_reduction=1 - target / len(verts), agg=agg)
+                if len(f) == 0:
+                    continue
+                v, f = np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)
+                if abs(len(v) - target) <= max(2, 0.03 * target):
+                    out = accept(v, f)
+                    if out is not None:
+                        return out
+                if abs(len(v) - n_vertices) <= 0.1 * n_vertices:
+                    later.append((v, f))
+    for v, f in later[:_REPAIR_TRIES]:
+        try:
+            v, f = _manifold(v, f)
+        except InvalidShapeError:
+            continue
+        if abs(len(v) - n_vertices) <= 0.1 * n_vertices:
+            out = accept(v, f)
+            if out is not None:
                 return out
-            later.append((v, f))
     return None
+
+
+def _is_domain(mesh: Mesh, n_components: int) -> bool:
+    """Whether ``mesh`` is a FEM domain (manifold, no degenerate faces) of at most ``n_components`` pieces."""
+    problems = [p for p in mesh_problems(mesh) if "connected components" not in p]
+    return not problems and int(mesh.components().max()) + 1 <= n_components
 
 
 def _fits(out: Remeshing, template: Mesh, n_components: int) -> bool:
@@ -201,8 +192,7 @@ def _fits(out: Remeshing, template: Mesh, n_components: int) -> bool:
         mesh = out.apply(template.verts)
     except InvalidShapeError:
         return False
-    problems = [p for p in mesh_problems(mesh) if "connected components" not in p]
-    return not problems and int(mesh.components().max()) + 1 <= n_components
+    return _is_domain(mesh, n_components)
 
 
 def _manifold(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -794,19 +784,12 @@ def remesh_family(meshes: list[Mesh], n_vertices: int, method: str, template: Me
     if method in IN_HOUSE:
         r = IN_HOUSE[method](template, n_vertices)
         return [r.apply(m.verts) for m in meshes]
-    if method in PER_SHAPE:
-        out = []
-        for i, m in enumerate(meshes):
-            try:
-                out.append(PER_SHAPE[method](m, n_vertices))
-            except InvalidShapeError as exc:
-                raise RemeshError(i, str(exc)) from None
-        return out
-    remesher = REMESHERS[method]
-    try:
-        _, param = remesher.fit(template, n_vertices)
-    except InvalidShapeError:  # the template's own search failed: every mesh searches its own
-        param = None
+    remesher, param = REMESHERS[method], None
+    if method not in PER_SHAPE:  # a size parameter, searched once on the template
+        try:
+            _, param = remesher.fit(template, n_vertices)
+        except InvalidShapeError:  # the template's own search failed: every mesh searches its own
+            pass
     out = []
     for i, m in enumerate(meshes):
         try:

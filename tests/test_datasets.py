@@ -299,18 +299,23 @@ def test_training_copies_come_from_each_named_kind_of_remesher_in_turn(tmp_path,
 
 
 @pytest.mark.parametrize("relative, n", [("faust/tr_reg_000.off", 200), ("smal/horse.off", 200), ("animals/lion-00.off", 500)])
-def test_quadric_reaches_targets_where_every_plain_setting_leaves_non_manifold_edges(relative, n):
+def test_quadric_reaches_targets_where_every_plain_setting_leaves_non_manifold_edges(relative, n, monkeypatch):
     # on these real meshes every aggressiveness and target shift of fast_simplification alone leaves
     # non-manifold edges or a sliver (the remeshers benchmark of 2026-12-24): the two stages and the repair reach them
-    from hearshape.remesh import _quadric_tries
+    from hearshape.remesh import _collapse_search, _is_domain
 
     mesh = hearshape.load(data_file(relative))
     n_components = int(mesh.components().max()) + 1
 
     def clean(m):
-        return not [p for p in mesh_problems(m) if "connected components" not in p] and int(m.components().max()) + 1 <= n_components
+        return _is_domain(m, n_components)
 
-    assert _quadric_tries(mesh, n, clean, []) is None
+    def no_repair(v, f):
+        raise InvalidShapeError("no repair")
+
+    with monkeypatch.context() as m:  # the plain settings on the mesh itself: no second stage, no repair
+        m.setattr(hearshape.remesh, "_manifold", no_repair)
+        assert _collapse_search(mesh, n, lambda v, f: Mesh(v, f) if clean(Mesh(v, f)) else None) is None
     out = quadric(mesh, n)
     assert abs(len(out.verts) - n) <= 0.1 * n and clean(out)
     assert surface_gap(out, mesh)["area_ratio"] > 0.95
