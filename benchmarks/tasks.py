@@ -22,6 +22,7 @@ Uses the demo's dataset (SyntheticShapes 600/48, cubic FEM, k = 30) and its two 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
@@ -131,7 +132,9 @@ def main(argv=None) -> int:
         a, b = c.test_remeshed["1000"][p], c.test_remeshed["500"][(p + 1) % len(c.test)]
         for name, (m, model) in methods.items():
             t = time.perf_counter()
-            p2p = m(model, a, b)["p2p"]
+            # the nearest neighbour is no SpectralModel: it goes past the model check of Match.__call__
+            run = m if not isinstance(model, NearestAnswer) else functools.partial(type(m).__call__.__wrapped__, m)
+            p2p = run(model, a, b)["p2p"]
             seconds[name] += time.perf_counter() - t
             errs[name].append(geodesic_errors(p2p, truth, b))
     res["matching"] = {}

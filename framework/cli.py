@@ -53,6 +53,8 @@ def _spectrum_parser() -> ArgumentParser:
     p.add_argument("--out", type=Optional[str], default=None, help="also write every spectrum to this .npz file")
     p.add_argument("--overwrite", type=bool, nargs="?", const=True, default=False, help="replace --out if it exists")
     p.add_argument("--workers", type=int, default=1, help="parallel processes")
+    p.add_argument("--threads", type=Optional[int], default=None,
+                   help="BLAS threads of this process (default: the libraries' own; under torchrun, the machine's cores shared among its ranks)")
     p.add_argument("--components", type=Literal["error", "largest"], default="error", help="meshes of several components")
     p.add_argument("--repair", type=bool, nargs="?", const=True, default=False, help="merge duplicate vertices, drop degenerate faces first")
     p.add_argument("--force", type=Optional[Literal[FORCE]], default=None, help="read every file as this shape type")
@@ -180,7 +182,7 @@ def cmd_spectrum(cfg, disc) -> int:
         results = spectra(
             shapes, disc, k=cfg.k, normalize=cfg.normalize, components=cfg.components, repair=cfg.repair,
             workers=cfg.workers, cache=cfg.cache, progress=sys.stderr.isatty(), factorization=cfg.factorization,
-            names=cfg.paths, **share,
+            names=cfg.paths, threads=cfg.threads, **share,
         )
     finally:
         if share:

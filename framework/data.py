@@ -21,7 +21,7 @@ from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.model import SpectrumSpec
 from hearshape.shapes import Mesh, Shape
-from hearshape.spectrum import resolve_discretization, spectra
+from hearshape.spectrum import rank_threads, resolve_discretization, spectra
 
 log = logging.getLogger(__name__)
 
@@ -551,7 +551,9 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         flat_names = [n for job in jobs for n in names[job]]
         share = {}
         if world > 1:  # each rank fills its share of the cache, waits for the others, then reads everything
-            share = dict(rank=rank, world_size=world, barrier=lambda: trainer.strategy.barrier("hearshape-spectra"))
+            # the ranks on this machine share its cores (Lightning's launcher leaves each library every core)
+            share = dict(rank=rank, world_size=world, barrier=lambda: trainer.strategy.barrier("hearshape-spectra"),
+                         threads=rank_threads(world, local=getattr(trainer, "num_devices", None)))
         out = iter(self._spectra(flat, flat_names, progress=rank == 0, **share))
         self.evals = {job: np.stack([next(out).eigenvalues for _ in shapes]) for job, shapes in jobs.items()}
         c = self.collection

@@ -203,6 +203,34 @@ def _worker_init() -> None:
         pass
 
 
+def rank_threads(world_size: int, local: int | None = None) -> int:
+    """The BLAS and OpenMP threads of one of ``world_size`` processes that compute spectra at once:
+    this machine's cores shared among the ``local`` processes on it (None: torchrun's
+    ``LOCAL_WORLD_SIZE``, else all ``world_size``, the most there can be), at least 1."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if local is None:
+        local = int(os.environ.get("LOCAL_WORLD_SIZE") or world_size)
+    return max(1, cores // max(1, local))
+
+
+def _thread_limit(threads: int | None):
+    """A context in which this process's BLAS and OpenMP libraries run ``threads`` threads (the
+    factorizations' libraries imported first, so that the limit reaches them too); none where None."""
+    import contextlib
+
+    if threads is None:
+        return contextlib.nullcontext()
+    import importlib
+
+    from threadpoolctl import threadpool_limits
+
+    from hearshape.eigen import _MODULES, available_factorizations
+
+    for name in available_factorizations():
+        importlib.import_module(_MODULES[name])
+    return threadpool_limits(threads)
+
+
 def _compute(item: Shape | str | os.PathLike, config: dict[str, Any]) -> Spectrum:
     return spectrum(item, **config)
 
@@ -224,6 +252,7 @@ def spectra(
     rank: int = 0,
     world_size: int = 1,
     barrier: Callable[[], None] | None = None,
+    threads: int | None = None,
 ) -> list[Spectrum]:
     """Spectra of many shapes, in input order, computed by ``workers`` processes, with a cache.
 
@@ -241,6 +270,12 @@ def spectra(
     Every rank returns all of them. It needs the cache (``cache`` a path all ranks see) and the same
     ``shapes`` on every rank. Each rank logs what it computed to the ``hearshape.spectra`` logger.
 
+    ``threads``: how many BLAS and OpenMP threads this process computes with (threadpoolctl; each of
+    ``workers`` runs one). None: as the libraries set themselves for one process, and with
+    ``world_size > 1`` :func:`rank_threads`, the machine's cores shared among the ranks on it: ranks
+    that each run every core's worth of threads oversubscribe the machine (two ranks of two OpenBLAS
+    threads on two cores computed face spectra 3x slower than capped, docs/discretizations.md).
+
     Shapes of one connectivity (a template dataset) share their assembly's pattern
     (:func:`hearshape.fem.pattern`): it is built once, in each worker process.
     """
@@ -253,10 +288,15 @@ def spectra(
         raise InvalidOptionError(f"world_size should be a positive integer, got {world_size!r}")
     if isinstance(rank, bool) or not isinstance(rank, int) or not 0 <= rank < world_size:
         raise InvalidOptionError(f"rank should be an integer from 0 to world_size - 1 = {world_size - 1}, got {rank!r}")
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+        raise InvalidOptionError(f"threads should be a positive integer or None, got {threads!r}")
+    if threads is None and world_size > 1:
+        threads = rank_threads(world_size)
     options = dict(discretization=discretization, k=k, normalize=normalize, eigenvectors=eigenvectors,
                    components=components, repair=repair, workers=workers, cache=cache, factorization=factorization)
     if world_size == 1:
-        return _spectra(list(shapes), names=names, progress=progress, **options)
+        with _thread_limit(threads):
+            return _spectra(list(shapes), names=names, progress=progress, **options)
     if not cache:
         raise InvalidOptionError("spectra across processes (world_size > 1) meet in the cache: pass cache=True or a path every rank sees, not False")
     if barrier is None:
@@ -264,10 +304,11 @@ def spectra(
     items = list(shapes)
     names = names if names is not None else _default_names(items)
     share = list(range(rank, len(items), world_size))
-    _spectra([items[i] for i in share], names=[names[i] for i in share], progress=progress,
-             report=f"rank {rank} of {world_size}: its share", **options)
-    barrier()
-    return _spectra(items, names=names, progress=False, report=f"rank {rank} of {world_size}: all, after the barrier", **options)
+    with _thread_limit(threads):
+        _spectra([items[i] for i in share], names=[names[i] for i in share], progress=progress,
+                 report=f"rank {rank} of {world_size}: its share", **options)
+        barrier()
+        return _spectra(items, names=names, progress=False, report=f"rank {rank} of {world_size}: all, after the barrier", **options)
 
 
 def _spectra(items: list, *, discretization, k, normalize, eigenvectors, components, repair, workers, cache,

@@ -90,6 +90,10 @@ def test_workers_and_cache_flags(mesh_file, tmp_path, capsys):
     assert main(["spectrum", *files, "-k", "4", "--cache", "false", "--format", "json", "--discretization", "LinearFEM"]) == 0
     seq = [json.loads(l)["eigenvalues"] for l in capsys.readouterr().out.splitlines()]
     np.testing.assert_allclose(par, seq, rtol=1e-12)  # BLAS threads differ between the two: round-off only
+    assert main(["spectrum", *files, "-k", "4", "--cache", "false", "--threads", "1", "--format", "json",
+                 "--discretization", "LinearFEM"]) == 0
+    one = [json.loads(l)["eigenvalues"] for l in capsys.readouterr().out.splitlines()]
+    np.testing.assert_allclose(one, seq, rtol=1e-10)
 
 
 def test_components_and_repair_flags(capsys):
@@ -121,6 +125,7 @@ BAD = [
     (["spectrum", "{mesh}", "--normalize", "volume"], "volume"),
     (["spectrum", "{mesh}", "--format", "xml"], "xml"),
     (["spectrum", "{mesh}", "--workers", "0"], "workers should be a positive integer"),
+    (["spectrum", "{mesh}", "--threads", "0"], "threads should be a positive integer or None, got 0"),
     (["spectrum", "{empty}"], "file is empty"),
     (["spectrum", "{nan}"], "NaN or inf"),
     (["spectrum", "{mesh}", "--out", "{dir}/x.txt"], "--out should name a .npz file"),

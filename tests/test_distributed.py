@@ -2,6 +2,7 @@
 both end with every spectrum, through the datamodule (as `hearshape fit` under DDP) and through
 `hearshape spectrum` under torchrun."""
 
+import importlib
 import json
 import logging
 import os
@@ -74,8 +75,8 @@ def test_ddp_ranks_share_the_datasets_spectra(tmp_path):
         assert _computed(lines[1]) == (0, total)  # after the barrier: all read from the cache, none computed
         evals = np.load(tmp_path / f"rank{rank}.npz")
         assert set(evals.files) == set(alone.evals)
-        for job, want in alone.evals.items():
-            np.testing.assert_allclose(evals[job], want, rtol=1e-12)
+        for job, want in alone.evals.items():  # the ranks share the cores, so their BLAS rounds otherwise
+            np.testing.assert_allclose(evals[job], want, rtol=1e-10)
     assert sum(shares) == total  # disjoint shares that cover the dataset
 
 
@@ -114,3 +115,46 @@ def test_spectra_across_processes_refuses_what_cannot_work():
         hearshape.spectra(shapes, "LinearFEM", k=3, rank=2, world_size=2, barrier=lambda: None)
     with pytest.raises(InvalidOptionError, match="world_size should be a positive integer, got 0"):
         hearshape.spectra(shapes, "LinearFEM", k=3, world_size=0)
+    with pytest.raises(InvalidOptionError, match="threads should be a positive integer or None, got 0"):
+        hearshape.spectra(shapes, "LinearFEM", k=3, threads=0)
+
+
+def _cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+def test_rank_threads_share_the_machines_cores(monkeypatch):
+    from hearshape.spectrum import rank_threads
+
+    monkeypatch.delenv("LOCAL_WORLD_SIZE", raising=False)
+    assert rank_threads(2, local=1) == _cores()
+    assert rank_threads(2) == max(1, _cores() // 2)  # no word of the ranks on this machine: all of them, at most
+    assert rank_threads(10 ** 6) == 1
+    monkeypatch.setenv("LOCAL_WORLD_SIZE", "1")  # torchrun: one rank on this machine, however many in all
+    assert rank_threads(64) == _cores()
+
+
+def test_spectra_compute_with_the_threads_asked_and_ranks_share_the_cores(tmp_path, monkeypatch):
+    """The BLAS threads while each spectrum is computed: as asked, and for one rank of two the
+    machine's cores shared; the process's own setting comes back after the call."""
+    from threadpoolctl import threadpool_info
+
+    sp = importlib.import_module("hearshape.spectrum")  # the module, which the function hearshape.spectrum hides
+
+    def blas_threads():
+        return {lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
+
+    seen = []
+    compute = sp._compute
+    monkeypatch.setattr(sp, "_compute", lambda item, config: (seen.append(blas_threads()), compute(item, config))[1])
+    monkeypatch.delenv("LOCAL_WORLD_SIZE", raising=False)
+    before = blas_threads()
+    shapes = [icosphere(1), icosphere(2)]
+    hearshape.spectra(shapes, "LinearFEM", k=3, cache=False, progress=False, threads=1)
+    assert seen == [{1}, {1}]
+    assert blas_threads() == before
+    seen.clear()
+    hearshape.spectra(shapes, "LinearFEM", k=3, cache=tmp_path, progress=False, rank=0, world_size=2, barrier=lambda: None)
+    # rank 0's share, then the shape the other rank did not put in the cache (this barrier waits for no one)
+    assert seen == [{max(1, _cores() // 2)}] * 2
+    assert blas_threads() == before
