@@ -8,7 +8,8 @@ as the machine has cores (torchrun sets ``OMP_NUM_THREADS=1``; Lightning's own l
 (``hearshape.spectrum.rank_threads``). This times CubicFEM k = 30 on the family of
 ``benchmarks/spectra.py`` (deformed copies of the CoMA face, one connectivity): one process alone, and
 ``--ranks`` processes as ranks of one job (each its share into a fresh cache, then a barrier), with
-every core's worth of threads each (what they ran with before) and with the cores shared. Seconds
+every core's worth of threads each (what they ran with before) and with the cores shared. Every
+process has imported and built the pattern before its clock starts, and writes a fresh cache. Seconds
 from the ranks' common start to the last one done; medians of ``--repeats``; the runs round-robin.
 """
 
@@ -34,7 +35,7 @@ def ranks_run(n: int, world: int, threads) -> float:
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")
-    start, done = ctx.Barrier(world), ctx.Barrier(world)
+    start, done = ctx.Barrier(world, timeout=1800), ctx.Barrier(world, timeout=1800)  # a rank that dies frees the others
     results = ctx.Queue()
     with tempfile.TemporaryDirectory() as cache:
         procs = [ctx.Process(target=_timed_rank, args=(rank, world, threads, start, done, cache, n, results))
@@ -46,7 +47,9 @@ def ranks_run(n: int, world: int, threads) -> float:
         except Exception:  # a rank died before it put its time
             times = []
         for p in procs:
-            p.join()
+            p.join(timeout=60)
+            if p.is_alive():
+                p.terminate()
         if any(p.exitcode for p in procs) or len(times) != world:
             raise RuntimeError(f"a rank failed (exit codes {[p.exitcode for p in procs]})")
     return max(times)
@@ -54,8 +57,11 @@ def ranks_run(n: int, world: int, threads) -> float:
 
 def _timed_rank(rank, world, threads, start, done, cache, n, results) -> None:
     import hearshape
+    from hearshape.spectrum import _load_factorizations
 
     shapes = family(n)
+    _load_factorizations()
+    hearshape.spectrum(shapes[0], "CubicFEM", k=30)  # imports and the pattern, before the clock, as alone's
     start.wait()
     t = time.perf_counter()
     hearshape.spectra(shapes, "CubicFEM", k=30, cache=cache, progress=False, rank=rank, world_size=world,
@@ -67,9 +73,10 @@ def alone_run(n: int) -> float:
     import hearshape
 
     shapes = family(n)
-    t = time.perf_counter()
-    hearshape.spectra(shapes, "CubicFEM", k=30, cache=False, progress=False)
-    return time.perf_counter() - t
+    with tempfile.TemporaryDirectory() as cache:  # a fresh cache written, as the ranks write theirs
+        t = time.perf_counter()
+        hearshape.spectra(shapes, "CubicFEM", k=30, cache=cache, progress=False)
+        return time.perf_counter() - t
 
 
 def main() -> None:
@@ -83,6 +90,9 @@ def main() -> None:
     from hearshape.spectrum import rank_threads
 
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    from hearshape.spectrum import _load_factorizations
+
+    _load_factorizations()
     hearshape.spectrum(family(1)[0], "CubicFEM", k=30)  # imports and the pattern, before the clock
     runs = {"alone": [], "every core each": [], "cores shared": []}
     for _ in range(args.repeats):

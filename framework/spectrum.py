@@ -209,8 +209,24 @@ def rank_threads(world_size: int, local: int | None = None) -> int:
     ``LOCAL_WORLD_SIZE``, else all ``world_size``, the most there can be), at least 1."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     if local is None:
-        local = int(os.environ.get("LOCAL_WORLD_SIZE") or world_size)
+        given = os.environ.get("LOCAL_WORLD_SIZE", "")
+        local = int(given) if given.isdigit() and int(given) > 0 else world_size  # unset or unreadable: the safe side
     return max(1, cores // max(1, local))
+
+
+def _load_factorizations() -> None:
+    """Import the factorizations' libraries that are installed, so that a thread limit reaches their
+    BLAS and OpenMP too (threadpoolctl limits the libraries already loaded); one that fails to import
+    is left to the factorization that asks for it."""
+    import importlib
+
+    from hearshape.eigen import _MODULES, available_factorizations
+
+    for name in available_factorizations():
+        try:
+            importlib.import_module(_MODULES[name])
+        except ImportError:
+            pass
 
 
 def _thread_limit(threads: int | None):
@@ -220,14 +236,9 @@ def _thread_limit(threads: int | None):
 
     if threads is None:
         return contextlib.nullcontext()
-    import importlib
-
     from threadpoolctl import threadpool_limits
 
-    from hearshape.eigen import _MODULES, available_factorizations
-
-    for name in available_factorizations():
-        importlib.import_module(_MODULES[name])
+    _load_factorizations()
     return threadpool_limits(threads)
 
 
@@ -274,7 +285,7 @@ def spectra(
     ``workers`` runs one). None: as the libraries set themselves for one process, and with
     ``world_size > 1`` :func:`rank_threads`, the machine's cores shared among the ranks on it: ranks
     that each run every core's worth of threads oversubscribe the machine (two ranks of two OpenBLAS
-    threads on two cores computed face spectra 3x slower than capped, docs/discretizations.md).
+    threads on two cores computed face spectra 4.4x slower than capped, docs/discretizations.md).
 
     Shapes of one connectivity (a template dataset) share their assembly's pattern
     (:func:`hearshape.fem.pattern`): it is built once, in each worker process.

@@ -1,5 +1,6 @@
 """The hearshape command as a user runs it: output formats, files, and every error as one line."""
 
+import importlib
 import json
 import subprocess
 import sys
@@ -83,17 +84,22 @@ def test_presets_and_config_files(mesh_file, tmp_path, capsys):
     assert rec["discretization"] == "ContourLaplacian" and rec["options"] == {"order": 3} and rec["n_dofs"] == 120
 
 
-def test_workers_and_cache_flags(mesh_file, tmp_path, capsys):
+def test_workers_and_cache_flags(mesh_file, tmp_path, capsys, monkeypatch):
     files = [mesh_file, str(hearshape.save(tmp_path / "b.ply", hearshape.Mesh(icosphere(2).verts * 3, icosphere(2).faces)))]
     assert main(["spectrum", *files, "-k", "4", "--workers", "2", "--format", "json", "--discretization", "LinearFEM"]) == 0
     par = [json.loads(l)["eigenvalues"] for l in capsys.readouterr().out.splitlines()]
     assert main(["spectrum", *files, "-k", "4", "--cache", "false", "--format", "json", "--discretization", "LinearFEM"]) == 0
     seq = [json.loads(l)["eigenvalues"] for l in capsys.readouterr().out.splitlines()]
     np.testing.assert_allclose(par, seq, rtol=1e-12)  # BLAS threads differ between the two: round-off only
+    module = importlib.import_module("hearshape.spectrum")
+    asked, real = [], module.spectra
+    monkeypatch.setattr(module, "spectra", lambda *a, **kw: (asked.append(kw.get("threads")), real(*a, **kw))[1])
     assert main(["spectrum", *files, "-k", "4", "--cache", "false", "--threads", "1", "--format", "json",
                  "--discretization", "LinearFEM"]) == 0
     one = [json.loads(l)["eigenvalues"] for l in capsys.readouterr().out.splitlines()]
     np.testing.assert_allclose(one, seq, rtol=1e-10)
+    assert main(["spectrum", *files, "-k", "4", "--cache", "false", "--discretization", "LinearFEM"]) == 0
+    assert asked == [1, None]  # the flag reaches spectra; without it, the libraries' own setting
 
 
 def test_components_and_repair_flags(capsys):

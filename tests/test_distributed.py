@@ -132,29 +132,44 @@ def test_rank_threads_share_the_machines_cores(monkeypatch):
     assert rank_threads(10 ** 6) == 1
     monkeypatch.setenv("LOCAL_WORLD_SIZE", "1")  # torchrun: one rank on this machine, however many in all
     assert rank_threads(64) == _cores()
+    for unreadable in ("abc", "0", "-3"):  # the safe side: every rank on this machine
+        monkeypatch.setenv("LOCAL_WORLD_SIZE", unreadable)
+        assert rank_threads(10 ** 6) == 1
 
 
 def test_spectra_compute_with_the_threads_asked_and_ranks_share_the_cores(tmp_path, monkeypatch):
-    """The BLAS threads while each spectrum is computed: as asked, and for one rank of two the
-    machine's cores shared; the process's own setting comes back after the call."""
+    """What each spectrum is computed under: the limit asked for (threadpoolctl's, seen from inside
+    the computation on every BLAS library that can thread), and for one rank of two the machine's
+    cores shared; the process's own setting comes back after the call."""
+    import threadpoolctl
     from threadpoolctl import threadpool_info
 
     sp = importlib.import_module("hearshape.spectrum")  # the module, which the function hearshape.spectrum hides
+    sp._load_factorizations()  # every BLAS the computation will use is loaded before the baseline is read
 
-    def blas_threads():
-        return {lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
+    def blas_threads():  # per library; a build without threads (cvxopt's own OpenBLAS) always says 1
+        return {lib["filepath"]: lib["num_threads"] for lib in threadpool_info()
+                if lib["user_api"] == "blas" and lib.get("threading_layer") != "disabled"}
 
-    seen = []
+    limits, seen = [], []
+    real = threadpoolctl.threadpool_limits
+    monkeypatch.setattr(threadpoolctl, "threadpool_limits", lambda n: (limits.append(n), real(n))[1])
     compute = sp._compute
     monkeypatch.setattr(sp, "_compute", lambda item, config: (seen.append(blas_threads()), compute(item, config))[1])
     monkeypatch.delenv("LOCAL_WORLD_SIZE", raising=False)
     before = blas_threads()
     shapes = [icosphere(1), icosphere(2)]
     hearshape.spectra(shapes, "LinearFEM", k=3, cache=False, progress=False, threads=1)
-    assert seen == [{1}, {1}]
+    assert limits == [1]
+    assert seen == [{lib: 1 for lib in before}] * 2
     assert blas_threads() == before
-    seen.clear()
+    limits.clear(), seen.clear()
     hearshape.spectra(shapes, "LinearFEM", k=3, cache=tmp_path, progress=False, rank=0, world_size=2, barrier=lambda: None)
+    share = max(1, _cores() // 2)
+    assert limits == [share]
     # rank 0's share, then the shape the other rank did not put in the cache (this barrier waits for no one)
-    assert seen == [{max(1, _cores() // 2)}] * 2
+    assert seen == [{lib: share for lib in before}] * 2
     assert blas_threads() == before
+    limits.clear()
+    hearshape.spectra(shapes, "LinearFEM", k=3, cache=False, progress=False)
+    assert limits == []  # one process alone keeps the libraries' own setting
