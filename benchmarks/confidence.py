@@ -69,14 +69,9 @@ def other_families(n: int = 12) -> list:
 
 def demo_family(**options):
     """The demo's synthetic family (its spectra cached); ``options`` go to the data module."""
-    from hearshape.registry import default_registry
+    from hearshape.demo import demo_data
 
-    from hearshape.demo import DEMO_NOISE
-
-    data = default_registry().create("dataset", "SyntheticShapes", n_train=600, n_test=48, batch_size=16,
-                                     **{"spectrum_noise": DEMO_NOISE, **options})
-    data.setup("fit")
-    return data
+    return demo_data(**options)
 
 
 def measure(model, data, outside: list) -> tuple[list, dict]:

@@ -96,12 +96,11 @@ def round_cuber(quick: bool, images: Path) -> dict:
 
 def demo_family(n: int, quick: bool) -> dict:
     from hearshape.evaluate import shape_error
-    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+    from hearshape.demo import demo_data
     from hearshape.shapes import Mesh
     from hearshape.tasks import Isospectralize
 
-    data = SyntheticShapes(n_train=120 if quick else 600, n_test=8 if quick else 48, batch_size=16)
-    data.setup("fit")
+    data = demo_data(120 if quick else 600, 8 if quick else 48)
     c, idx = data.collection, data._train_idx
     train, train_evals, faces = c.train[idx], data.evals["train"][idx], c.faces
     w = 1.0 / np.arange(1, train_evals.shape[1] + 1)

@@ -41,7 +41,8 @@ def main(argv=None) -> int:
     from scipy.spatial import cKDTree
     from scipy.spatial.transform import Rotation
 
-    from hearshape.plugins.datasets.synthetic import SyntheticShapes, fibonacci_sphere
+    from hearshape.demo import demo_data
+    from hearshape.plugins.datasets.synthetic import fibonacci_sphere
     from hearshape.plugins.tasks.match import geodesic_errors
     from hearshape.remesh import remesh
     from hearshape.shapes import Mesh
@@ -62,8 +63,7 @@ def main(argv=None) -> int:
 
         data = face_family(600, 40, **PAPER_RECIPE)
     else:
-        data = SyntheticShapes(n_train=120 if args.quick else 600, n_test=8 if args.quick else 48, batch_size=16)
-        data.setup("fit")
+        data = demo_data(120 if args.quick else 600, 8 if args.quick else 48)
     c = data.collection
     sphere_truth = cKDTree(fibonacci_sphere(500)).query(fibonacci_sphere(1000))[1]
 

@@ -44,11 +44,9 @@ def family(name: str, n_train: int, n_test: int, paper: bool):
         from hearshape.data import PAPER_RECIPE
 
         return face_family(n_train, n_test, **(PAPER_RECIPE if paper else {}))
-    from hearshape.registry import default_registry
+    from hearshape.demo import demo_data
 
-    data = default_registry().create("dataset", "SyntheticShapes", n_train=600, n_test=48, batch_size=16)
-    data.setup("fit")
-    return data
+    return demo_data()
 
 
 def moved(mesh, rng):

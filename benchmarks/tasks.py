@@ -37,7 +37,7 @@ BEGIN, END = "<!-- tasks:begin -->", "<!-- tasks:end -->"
 
 
 def models(args, data, out: Path):
-    from hearshape.demo import train
+    from hearshape.demo import train_demo_models
     from hearshape.training import load_model
 
     src = Path(args.models)
@@ -47,8 +47,7 @@ def models(args, data, out: Path):
         except Exception as exc:  # an older demo's checkpoint: train afresh
             print(f"not using {src}: {exc}", file=sys.stderr)
     steps = 300 if args.quick else 2000
-    dense = train(data, max_steps=steps, out=out, name="model", progress=False)
-    points = train(data, encoder="PointNetEncoder", max_steps=steps, out=out, name="pointcloud", progress=False)
+    dense, points = train_demo_models(data, steps=steps, out=out, progress=False)
     return dense, points, f"trained here, {steps} steps each"
 
 
@@ -67,8 +66,9 @@ def main(argv=None) -> int:
     import torch
     from scipy.spatial import cKDTree
 
+    from hearshape.demo import demo_data
     from hearshape.evaluate import NearestNeighbour, evaluate, shape_error, spectrum_error
-    from hearshape.plugins.datasets.synthetic import N_IDENTITY, SyntheticShapes, fibonacci_sphere
+    from hearshape.plugins.datasets.synthetic import N_IDENTITY, fibonacci_sphere
     from hearshape.plugins.tasks.match import cumulative_curve, geodesic_errors
     from hearshape.tasks import EditSpectrum, Isospectralize, Match, StyleTransfer
     from hearshape.shapes import Mesh
@@ -77,8 +77,7 @@ def main(argv=None) -> int:
     out = ROOT / "benchmarks" / "results" / "tasks"
     out.mkdir(parents=True, exist_ok=True)
     n_train, n_test = (120, 8) if args.quick else (600, 48)
-    data = SyntheticShapes(n_train=n_train, n_test=n_test, batch_size=16)
-    data.setup("fit")
+    data = demo_data(n_train, n_test)
     dense, points, source = models(args, data, out)
     c = data.collection
     torch.set_num_threads(1)

@@ -15,8 +15,11 @@ from pathlib import Path
 
 from hearshape.errors import ShapeIOError
 
-__all__ = ["run_demo", "train"]
+__all__ = ["demo_data", "run_demo", "train", "train_demo_models"]
 
+# hearshape's recipe without the noise on the copies' spectra: this family's copies lie 0.6% from the exact
+# spectra (the face's 4%), and at 2000 steps noise of 5% left the model 2x worse on every copy and at
+# full resolution, seen and unseen remeshers alike (docs/benchmarks.md, "What make demo gives")
 DEMO_NOISE = 0.0  # spectrum_noise of the demo's data (the data module's default is 0.05)
 DEMO_FITS = 8  # held-out shapes whose answers the report also fits to their inputs' surfaces (superres --fit surface)
 
@@ -52,12 +55,35 @@ def train(data, *, encoder: str = "MLPEncoder", max_steps: int = 2000, lr: float
     return model.eval()
 
 
+def demo_data(n_train: int = 600, n_test: int = 48, **options):
+    """The demo's data module (SyntheticShapes, batch 16, no noise on its copies' spectra), set up;
+    ``options`` go to the data module (``point_sampling=...``) over the demo's own."""
+    from hearshape.registry import default_registry
+
+    data = default_registry().create("dataset", "SyntheticShapes", n_train=n_train, n_test=n_test,
+                                     **{"batch_size": 16, "spectrum_noise": DEMO_NOISE, **options})
+    data.setup("fit")
+    return data
+
+
+def train_demo_models(data, *, steps: int = 2000, out: Path, progress: bool = True):
+    """The demo's two models trained on ``data`` for ``steps`` steps each: the dense model
+    (``model.ckpt`` in ``out``) and the point-cloud one (``pointcloud.ckpt``)."""
+    dense = train(data, max_steps=steps, out=out, name="model", progress=progress)
+    # rho of the point model learns standardized spectra, and its learning rate decays (cosine, to 1% of 1e-3):
+    # at a constant rate its spectrum error ended anywhere from 0.22 to 0.71 over four seeds (the nearest
+    # neighbour's is 0.68), with the decay from 0.18 to 0.25 (docs/learning.md, "The learning-rate schedule").
+    # The dense model keeps the constant rate: the decay made it 3% to 4% worse at two seeds of three, 3% better at the third.
+    points = train(data, encoder="PointNetEncoder", max_steps=steps, out=out, name="pointcloud", progress=progress,
+                   spectrum_transform="standardize", lr_schedule="cosine")
+    return dense, points
+
+
 def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int = 48, steps: int = 2000,
              overwrite: bool = False, progress: bool = True) -> dict:
     """Run the whole job; returns the metrics (also in ``out/metrics.json``)."""
     from hearshape.evaluate import evaluate, write_report
     from hearshape.io import save
-    from hearshape.registry import default_registry
     from hearshape.shapes import Mesh
     from hearshape.task import check_positive
     from hearshape.tasks import SuperResolution
@@ -72,21 +98,10 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
     out.mkdir(parents=True, exist_ok=True)
     seconds = {}
     t = time.perf_counter()
-    # hearshape's recipe without the noise on the copies' spectra: this family's copies lie 0.6% from the exact
-    # spectra (the face's 4%), and at 2000 steps noise of 5% left the model 2x worse on every copy and at
-    # full resolution, seen and unseen remeshers alike (docs/benchmarks.md, "What make demo gives")
-    data = default_registry().create("dataset", "SyntheticShapes", n_train=n_train, n_test=n_test, batch_size=16,
-                                     spectrum_noise=DEMO_NOISE)
-    data.setup("fit")
+    data = demo_data(n_train, n_test)
     seconds["spectra"] = time.perf_counter() - t
     t = time.perf_counter()
-    dense = train(data, max_steps=steps, out=out, name="model", progress=progress)
-    # rho of the point model learns standardized spectra, and its learning rate decays (cosine, to 1% of 1e-3):
-    # at a constant rate its spectrum error ended anywhere from 0.22 to 0.71 over four seeds (the nearest
-    # neighbour's is 0.68), with the decay from 0.18 to 0.25 (docs/learning.md, "The learning-rate schedule").
-    # The dense model keeps the constant rate: the decay made it 3% to 4% worse at two seeds of three, 3% better at the third.
-    points = train(data, encoder="PointNetEncoder", max_steps=steps, out=out, name="pointcloud", progress=progress,
-                   spectrum_transform="standardize", lr_schedule="cosine")
+    dense, points = train_demo_models(data, steps=steps, out=out, progress=progress)
     seconds["train"] = time.perf_counter() - t
     metrics = evaluate(dense, data, point_model=points, fit_surface=DEMO_FITS)
     metrics["seconds"] = seconds
