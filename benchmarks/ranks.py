@@ -16,7 +16,6 @@ from the ranks' common start to the last one done; medians of ``--repeats``; the
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import tempfile
 import time
@@ -87,9 +86,9 @@ def main() -> None:
     ap.add_argument("--print-only", action="store_true", help="print the section, leave docs/benchmarks.md alone")
     args = ap.parse_args()
     import hearshape
-    from hearshape.spectrum import rank_threads
+    from hearshape.spectrum import _cores, rank_threads
 
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    cores = _cores()
     from hearshape.spectrum import _load_factorizations
 
     _load_factorizations()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import time
@@ -203,11 +204,16 @@ def _worker_init() -> None:
         pass
 
 
+def _cores() -> int:
+    """The cores this process may run on (its CPU affinity, where the system has one)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def rank_threads(world_size: int, local: int | None = None) -> int:
     """The BLAS and OpenMP threads of one of ``world_size`` processes that compute spectra at once:
     this machine's cores shared among the ``local`` processes on it (None: torchrun's
     ``LOCAL_WORLD_SIZE``, else all ``world_size``, the most there can be), at least 1."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cores = _cores()
     if local is None:
         given = os.environ.get("LOCAL_WORLD_SIZE", "")
         local = int(given) if given.isdigit() and int(given) > 0 else world_size  # unset or unreadable: the safe side
@@ -232,8 +238,6 @@ def _load_factorizations() -> None:
 def _thread_limit(threads: int | None):
     """A context in which this process's BLAS and OpenMP libraries run ``threads`` threads (the
     factorizations' libraries imported first, so that the limit reaches them too); none where None."""
-    import contextlib
-
     if threads is None:
         return contextlib.nullcontext()
     from threadpoolctl import threadpool_limits

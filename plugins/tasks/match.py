@@ -265,7 +265,7 @@ class Match(Task):
         return self.discretization or default_discretization()
 
     def __call__(self, model, a, b, landmarks=None, names: tuple[str, str] = ("the first mesh", "the second mesh")) -> Result:
-        """``model``: anything with ``shape_of(mesh) -> (V, 3)`` (a trained model), or None;
+        """``model``: a SpectralModel (its ``shape_of(mesh) -> (V, 3)``), a checkpoint path or a registered name, or None;
         ``landmarks``: (p, 2) vertex indices, first mesh then second, or None."""
         from hearshape.shapes import Mesh
 
