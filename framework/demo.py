@@ -25,9 +25,10 @@ DEMO_FITS = 8  # held-out shapes whose answers the report also fits to their inp
 
 
 def train(data, *, encoder: str = "MLPEncoder", max_steps: int = 2000, lr: float = 1e-3, out: Path, name: str,
-          spectrum_transform: str = "raw", progress: bool = True, **model_options):
+          spectrum_transform: str = "raw", progress: bool = True, seed: int | None = None, **model_options):
     """Fit a SpectralAutoencoder on ``data`` with Lightning; returns the trained model (eval mode).
-    ``model_options`` go to the model (``w_cycle=...``, ...)."""
+    ``seed`` seeds the network's start and batch order (None: the data's seed); ``model_options`` go to
+    the model (``w_cycle=...``, ...)."""
     import lightning as L
     from lightning.pytorch.loggers import CSVLogger
 
@@ -36,7 +37,7 @@ def train(data, *, encoder: str = "MLPEncoder", max_steps: int = 2000, lr: float
     from hearshape.registry import default_registry
 
     enc = default_registry().get("encoder", encoder)
-    L.seed_everything(data.seed, verbose=False)
+    L.seed_everything(data.seed if seed is None else seed, verbose=False)
     model = SpectralAutoencoder(data.n_vertices, k=data.k, encoder=enc, lr=lr, spectrum_transform=spectrum_transform,
                                 **model_options)
     trainer = L.Trainer(

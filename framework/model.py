@@ -549,7 +549,7 @@ class SpectralModel(torch.nn.Module):
         if isinstance(x, np.ndarray):
             lam = x
         else:  # a point cloud: its spectrum is rho of the code just computed, as estimate_spectrum gives it
-            lam = np.sort(self._eval(lambda: self.untransform(self.rho(z)))[0].cpu().numpy().astype(np.float64))
+            lam = self.spectrum_of_code(z)
         out: dict[str, Any] = {}
         if np.all(lam > 0):
             out["cycle_residual"] = float(self.cycle_residual(lam, vertices)[0])
@@ -591,8 +591,13 @@ class SpectralModel(torch.nn.Module):
                     f"{len(shape.verts)}; recover from its spectrum instead (hearshape recover --mesh)"
                 )
             x = torch.tensor(np.array(shape.verts), dtype=torch.float32, device=self._tensor_device())[None]
-        est = self._eval(lambda: self.untransform(self.rho(self.encode(x)))[0].cpu().numpy().astype(np.float64))
-        return np.sort(est)  # rho's outputs need not ascend; a spectrum does, and pi was trained on ascending ones
+        return self.spectrum_of_code(self._eval(lambda: self.encode(x)))
+
+    def spectrum_of_code(self, z: torch.Tensor) -> np.ndarray:
+        """``rho(z)`` for one code (1, d), sorted ascending, (k,) float64: rho's outputs need not ascend;
+        a spectrum does, and pi was trained on ascending ones."""
+        z = torch.as_tensor(z).to(self._tensor_device()).float().reshape(1, -1)
+        return np.sort(self._eval(lambda: self.untransform(self.rho(z)))[0].cpu().numpy().astype(np.float64))
 
 
 def _what(x) -> str:

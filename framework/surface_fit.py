@@ -17,6 +17,15 @@ motion of the input, until the decoded surface and the input's surface lie on ea
   scan covers part of the shape), and samples of the input to the decoded surface; each sample's
   nearest partner is found again at every iteration (ICP's rule), and partners farther than
   ``trim`` times the median distance are left out (holes, parts a scan does not see);
+- optionally (``prior``), a prior on the code: a scan says nothing of what its cameras did not
+  see, and a fit free to move the code decodes the seen part onto the points and the unseen part
+  anywhere. The code's distance from the start, in the training codes' own metric (Mahalanobis,
+  their covariance from the checkpoint's calibration), is then a third term, weighted ``prior``
+  times the start's mean squared distance, over d (so the weight has no units and no point count
+  in it). It is off by default because what it buys depends on the decoder: on the demo family's
+  noisy scans (weight 0.3) it brought the fitted shape closer than the fit without it at each of
+  four trainings, and on the CoMA-like face it took back what the fit gains (docs/benchmarks.md,
+  "Spectra from scans");
 - Gauss-Newton steps on the code (d) and the motion (6, or 7 with a scale) together, damped (Levenberg-Marquardt,
   Marquardt's scaling); the decoder's Jacobian comes from forward-mode differentiation, d passes.
 
@@ -35,7 +44,7 @@ import torch
 from hearshape.align import Similarity, _rotation, register, surface_samples
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 
-__all__ = ["SurfaceFit", "fit_surface", "curved_samples", "check_fit_options", "FIT"]
+__all__ = ["SurfaceFit", "fit_surface", "curved_samples", "check_fit_options", "check_fit_prior", "FIT"]
 
 FIT = ("none", "surface")  # what the tasks' ``fit`` option takes
 INPUT_SAMPLES, DECODED_SAMPLES = 20_000, 4_000  # the input's surface as partners; the decoded surface's samples
@@ -56,6 +65,9 @@ class SurfaceFit:
         data's units (over the partners kept)
     start_distance : the same at the start, after registration and before the fit
     iterations : Gauss-Newton steps taken
+    prior : the code prior's weight the fit used (0: none; see :func:`fit_surface`)
+    code_distance : the fitted code's Mahalanobis distance from the start over the training codes
+        (None for a model without them)
     """
 
     vertices: np.ndarray
@@ -64,6 +76,8 @@ class SurfaceFit:
     distance: float
     start_distance: float
     iterations: int
+    prior: float = 0.0
+    code_distance: float | None = None
 
     def registered(self, shape):
         """``shape`` (the fit's input, a Mesh or PointCloud) moved into the template's frame by
@@ -76,7 +90,8 @@ class SurfaceFit:
 
     def summary(self) -> dict:
         """The distances and steps, JSON-ready (what the tasks write into a result's info)."""
-        return {"distance": self.distance, "start_distance": self.start_distance, "iterations": self.iterations}
+        return {"distance": self.distance, "start_distance": self.start_distance, "iterations": self.iterations,
+                "prior": self.prior, "code_distance": self.code_distance}
 
 
 def check_fit_options(fit: str, iterations, curved) -> tuple[str, int, bool]:
@@ -88,6 +103,13 @@ def check_fit_options(fit: str, iterations, curved) -> tuple[str, int, bool]:
     if not isinstance(curved, bool):
         raise InvalidOptionError(f"fit_curved should be true or false, got {curved!r}")
     return fit, check_positive("fit_iterations", iterations), curved
+
+
+def check_fit_prior(prior, name: str = "prior") -> float:
+    """The code prior's weight (:func:`fit_surface`), checked: a finite number >= 0."""
+    if isinstance(prior, bool) or not isinstance(prior, (int, float)) or not 0 <= prior < float("inf"):
+        raise InvalidOptionError(f"{name} should be a non-negative number (the code prior's weight; 0: none), got {prior!r}")
+    return float(prior)
 
 
 def _barycentric(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
@@ -163,8 +185,21 @@ def _trimmed(d: np.ndarray, trim: float) -> np.ndarray:
     return (d <= trim * max(float(np.median(d)), 1e-300)).astype(np.float64)
 
 
+def _code_whitening(model) -> np.ndarray | None:
+    """``W`` (d, d) with ``|W (z - z0)|`` the Mahalanobis distance over the model's training codes
+    (their covariance, from the checkpoint's calibration; a ridge of 1e-6 of its mean variance keeps
+    it positive definite); None for a model without them."""
+    codes = (getattr(model, "calibration", None) or {}).get("train_codes")
+    if codes is None or len(codes) < 2:
+        return None
+    codes = np.asarray(codes, dtype=np.float64)
+    cov = np.atleast_2d(np.cov(codes.T))
+    cov += 1e-6 * max(float(np.trace(cov)) / len(cov), 1e-300) * np.eye(len(cov))
+    return np.linalg.inv(np.linalg.cholesky(cov))
+
+
 def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: int = 30, trim: float = 3.0,
-                curved: bool = True, seed: int = 0) -> SurfaceFit:
+                curved: bool = True, seed: int = 0, prior: float = 0.0) -> SurfaceFit:
     """The code of ``model``'s decoder, and a rigid motion of ``shape``, that bring the decoded surface
     onto ``shape``'s (see the module docstring).
 
@@ -181,6 +216,8 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
         (:func:`curved_samples`), which follow a coarse mesh's curvature; False: its flat faces (a
         mesh with sharp creases, whose averaged normals would round them)
     seed : the samples' seed
+    prior : the weight of the code's distance from the start (module docstring; 0: none). A model
+        without training codes in its calibration fits without it (``SurfaceFit.prior`` says 0)
     """
     from hearshape.shapes import Mesh, PointCloud
 
@@ -192,6 +229,7 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
         raise InvalidOptionError(f"iterations should be a non-negative integer, got {iterations!r}")
     if not trim > 1:
         raise InvalidOptionError(f"trim should be above 1 (a multiple of the median distance), got {trim!r}")
+    prior = check_fit_prior(prior)
     from scipy.spatial import cKDTree
 
     z = (model.code_of(shape) if code is None else code).detach().to(model._tensor_device()).float().reshape(1, -1)
@@ -199,6 +237,10 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
     x, jac = _decode(model, z), _decoder_jacobian(model, z)
     # the input, registered onto the start's surface: the fit then moves it only a little
     mesh_input = isinstance(shape, Mesh)
+    whiten = _code_whitening(model)
+    prior = float(prior) if whiten is not None else 0.0
+    z0 = z.detach().cpu().numpy().astype(np.float64).ravel()
+    prior_weight = 0.0  # set from the start's distance below
     # spectra normalized by area do not hear size: the motion then has a scale too, started at the start's area
     free_scale = mesh_input and model.spectrum_spec.normalize == "area"
     target, target_normals = surface_samples(Mesh(x, faces), 50_000, seed=seed)  # the start's surface, to register onto
@@ -217,9 +259,10 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
     face_of, bary = _template_samples(model, DECODED_SAMPLES, seed)
     corners = faces[face_of]  # (S, 3)
 
-    def residuals(x: np.ndarray, move: Similarity, jac: np.ndarray | None):
+    def residuals(x: np.ndarray, move: Similarity, jac: np.ndarray | None, code: np.ndarray):
         """The stacked weighted residuals (n,) and, with ``jac``, their Jacobian (n, d + 6, + 1 with a
-        free scale) in (code, rotation about the moved points' centroid, translation, log scale)."""
+        free scale) in (code, rotation about the moved points' centroid, translation, log scale); the
+        code prior's rows (d) come last, and only where it has a weight."""
         tri = x[corners]  # (S, 3, 3) each sample's triangle
         y = np.einsum("sc,scj->sj", bary, tri)  # (S, 3) decoded samples
         m = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -250,8 +293,15 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
                 cols = [np.einsum("sj,sjd->sd", n, jy), -np.cross(q - centre, n), -n]
                 cols += [-((q - centre) * n).sum(1, keepdims=True)] if free_scale else []
                 jrows.append(w[:, None] * np.hstack(cols))
+        if prior_weight > 0:  # the code's distance from the start, in the training codes' metric
+            rows.append(prior_weight * (whiten @ (code - z0)))
+            if jac is not None:
+                jrows.append(np.hstack([prior_weight * whiten, np.zeros((len(z0), jrows[0].shape[1] - len(z0)))]))
         r = np.concatenate(rows)
         return r, (np.vstack(jrows) if jac is not None else None), centre, kept
+
+    def data_rms(r: np.ndarray, kept: list[float]) -> float:
+        return _rms(r[: len(r) - (len(z0) if prior_weight > 0 else 0)], kept)
 
     def moved(move: Similarity, step: np.ndarray, centre: np.ndarray) -> Similarity:
         """``move`` followed by the small rotation ``step[:3]`` and scaling ``exp(step[6])`` (with a free
@@ -259,8 +309,11 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
         R, grow = _rotation(step[:3]), float(np.exp(step[6])) if free_scale else 1.0
         return Similarity(R @ move.rotation, grow * move.scale, grow * (move.translation - centre) @ R.T + centre + step[3:6])
 
-    r, J, centre, kept = residuals(x, move, jac)
+    r, J, centre, kept = residuals(x, move, jac, z0)
     start_rms = _rms(r, kept)
+    if prior > 0:  # weighted by the start's mean squared distance, over d: no units, no point count
+        prior_weight = float(np.sqrt(prior * float(r @ r) / len(z0)))
+        r, J, centre, kept = residuals(x, move, jac, z0)
     cost = float(r @ r)
     damping, taken = 1e-3, 0
     for _ in range(int(iterations)):
@@ -271,7 +324,7 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
             z_new = z + torch.as_tensor(step[: z.shape[1]], dtype=z.dtype, device=z.device)[None]
             move_new = moved(move, step[z.shape[1]:], centre)
             x_new = _decode(model, z_new)
-            r_new, _, _, kept_new = residuals(x_new, move_new, None)
+            r_new, _, _, kept_new = residuals(x_new, move_new, None, z_new.detach().cpu().numpy().astype(np.float64).ravel())
             cost_new = float(r_new @ r_new)
             if cost_new < cost:
                 break
@@ -284,10 +337,12 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
         if gain < 1e-4:
             break
         # the Jacobian at the step taken; its residuals are the trial's (partners are found in every call)
-        r, J, centre, _ = residuals(x, move, _decoder_jacobian(model, z))
+        r, J, centre, _ = residuals(x, move, _decoder_jacobian(model, z), z.detach().cpu().numpy().astype(np.float64).ravel())
     # x, r and kept always belong to (z, move): the answer and its distance need no further pass
-    return SurfaceFit(vertices=x, code=z.detach(), transform=move, distance=_rms(r, kept),
-                      start_distance=start_rms, iterations=taken)
+    zf = z.detach().cpu().numpy().astype(np.float64).ravel()
+    return SurfaceFit(vertices=x, code=z.detach(), transform=move, distance=data_rms(r, kept),
+                      start_distance=start_rms, iterations=taken, prior=prior,
+                      code_distance=None if whiten is None else float(np.linalg.norm(whiten @ (zf - z0))))
 
 
 def _rms(r: np.ndarray, kept: list[float]) -> float:

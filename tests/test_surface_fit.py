@@ -123,6 +123,43 @@ def test_a_partial_point_cloud_fits_by_its_points_alone(tiny):
     assert after < 0.05 * before, (before, after)
 
 
+def test_the_code_prior_holds_the_code_where_the_points_say_nothing(tiny):
+    """With a prior, the fit of a half shape from a far start moves the code less the heavier the
+    prior (the distance in the training codes' metric that it reports), and a prior far heavier than
+    the points keeps the answer at the start; the distance it reports is the points' alone."""
+    data, model, _ = tiny
+    truth = _decoded(model, model.code_of(data.evals["test"][1]))
+    points = PointCloud(truth[truth[:, 0] > np.median(truth[:, 0])])
+    start = model.code_of(data.evals["test"][7])
+    fits = {w: fit_surface(model, points, start, prior=w) for w in (0.0, 1.0, 1e6)}
+    moved = {w: fits[w].code_distance for w in fits}
+    assert moved[0.0] > moved[1.0] > moved[1e6] >= 0, moved
+    assert moved[1e6] < 0.01 * moved[0.0], moved
+    assert [fits[w].prior for w in fits] == [0.0, 1.0, 1e6] and fits[1.0].summary()["prior"] == 1.0
+    stuck = shape_error(fits[1e6].vertices[None], _decoded(model, start)[None])
+    assert stuck < 1e-3 * shape_error(truth[None], _decoded(model, start)[None])
+    # the whitening is the training codes' own: their Mahalanobis distance, recomputed here
+    codes = np.asarray(model.calibration["train_codes"], dtype=np.float64)
+    step = (fits[1.0].code - start).numpy().astype(np.float64).ravel()
+    assert fits[1.0].code_distance == pytest.approx(np.sqrt(step @ np.linalg.solve(np.cov(codes.T), step)), rel=1e-3)
+    # the fit only stops where a step gains too little: the points' distance at the end is no worse
+    assert fits[1e6].distance <= fits[1e6].start_distance * (1 + 1e-9)
+    assert fits[0.0].distance < fits[1.0].distance  # the prior's rows are not in the distance: the free fit fits closer
+
+
+def test_a_model_without_training_codes_fits_without_the_prior(tiny):
+    import copy
+
+    data, model, _ = tiny
+    bare = copy.deepcopy(model)
+    bare.calibration = {}
+    points = PointCloud(_decoded(model, model.code_of(data.evals["test"][2])))
+    start = model.code_of(data.evals["test"][6])
+    fit = fit_surface(bare, points, start, prior=10.0)
+    assert fit.prior == 0.0 and fit.code_distance is None
+    assert np.allclose(fit.vertices, fit_surface(model, points, start).vertices)
+
+
 def test_no_iterations_answer_the_start(tiny):
     data, model, _ = tiny
     low = data.collection.test_remeshed["500"][0]
@@ -143,6 +180,14 @@ def test_bad_options_and_inputs_are_refused(tiny):
         fit_surface(model, Contour(np.c_[np.cos(np.linspace(0, 6, 40)), np.sin(np.linspace(0, 6, 40))]))
     with pytest.raises(InvalidOptionError, match="fit should be one of"):
         SuperResolution(fit="mesh")
+    for bad in (-1.0, float("nan"), float("inf"), True, "1"):
+        with pytest.raises(InvalidOptionError, match="prior should be a non-negative number"):
+            fit_surface(model, low, prior=bad)
+    from hearshape.tasks import EstimateSpectrum, Recover
+
+    for task in (SuperResolution, Recover, EstimateSpectrum):
+        with pytest.raises(InvalidOptionError, match="fit_prior should be a non-negative number"):
+            task(fit="surface", fit_prior=-0.5)
 
 
 def test_superres_fit_surface_from_python_and_the_command_line(tiny, tmp_path, capsys):

@@ -181,6 +181,27 @@ def test_estimate_spectrum_from_points(tiny_points, tiny):
         EstimateSpectrum()(model, PointCloud(c.test_points[0][:5]))
 
 
+def test_estimate_spectrum_fitted_to_the_points(tiny_points):
+    """``fit="surface"``: rho at the code fitted to the points (the same fit as fit_surface's), the
+    one-pass estimate kept as ``unfitted``, and the fit's distances in ``info``."""
+    from hearshape.surface_fit import fit_surface
+
+    data, model, _ = tiny_points
+    c = data.collection
+    points, truth = PointCloud(c.test_points[3]), Mesh(c.test[3], c.faces)
+    plain = EstimateSpectrum()(model, points, truth)
+    for prior in (0.0, 0.3):
+        est = EstimateSpectrum(fit="surface", fit_prior=prior)(model, points, truth)
+        assert set(est.arrays) == {"model", "unfitted", "point_cloud_laplacian", "truth"}
+        assert np.allclose(est["unfitted"], plain["model"])
+        assert np.allclose(est["model"], model.spectrum_of_code(fit_surface(model, points, prior=prior).code))
+        assert np.all(np.diff(est["model"]) >= 0) and not np.allclose(est["model"], est["unfitted"])
+        fit = est.info["surface_fit"]
+        assert fit["prior"] == prior and fit["distance"] < fit["start_distance"] and fit["iterations"] >= 1
+        assert est.info["error_unfitted"] == pytest.approx(plain.info["error_model"])
+        assert "surface fit: rms distance to the points" in est.message
+
+
 def test_interpolation_ends_are_the_inputs_recoveries(tiny):
     data, model, _ = tiny
     c = data.collection
@@ -311,6 +332,13 @@ def test_estimate_spectrum_subcommand(tiny_points, tmp_path, capsys):
         scores = json.loads(str(z["info"]))
         assert scores["error_model"] < scores["error_point_cloud_laplacian"], scores
     assert "error" in capsys.readouterr().out and (tmp_path / "s.png").exists()
+    assert main(["estimate-spectrum", "--model", str(ckpt), "--points", str(pts), "--fit", "surface", "--fit_prior", "0.3",
+                 "--out", str(tmp_path / "f.npz")]) == 0
+    with np.load(tmp_path / "f.npz") as z:
+        assert {"model", "unfitted"} <= set(z.files) and json.loads(str(z["info"]))["surface_fit"]["prior"] == 0.3
+    assert main(["estimate-spectrum", "--model", str(ckpt), "--points", str(pts), "--fit", "surface", "--fit_prior", "-1",
+                 "--out", str(tmp_path / "bad.npz")]) == 2
+    assert "fit_prior should be a non-negative number" in capsys.readouterr().err and not (tmp_path / "bad.npz").exists()
 
 
 # -- isospectralization ----------------------------------------------------------------------------

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Literal, Optional
 
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidShapeError
@@ -17,19 +17,34 @@ class EstimateSpectrum(Task):
     normalization; with a ``truth`` mesh also its spectrum (``truth``) and each estimate's error
     (sum over k of relative errors) in ``info``.
 
+    With ``fit="surface"`` the code E(P) is then fitted to the points (the decoded surface onto
+    them, and their pose; with ``fit_prior``, a prior keeps the code near E(P) where the points say
+    nothing: :func:`hearshape.surface_fit.fit_surface`), and ``model`` is rho at the fitted code;
+    ``unfitted`` keeps rho(E(P)), and ``info["surface_fit"]`` the fit's distances. How much it
+    gains depends on the model's decoder and the input (docs/benchmarks.md, "Spectra from scans").
+
     Parameters
     ----------
     n_neighbors : neighbours of the point-cloud Laplacian computed beside the model
     discretization : where the spectra of meshes come from (default: the model's own, with which it was trained); a different one is warned of
+    fit : ``"none"``: rho(E(P)), one forward pass; ``"surface"``: rho at the code fitted to the points
+    fit_iterations : at most this many Gauss-Newton steps of the fit
+    fit_prior : the weight of a prior that keeps each fitted code near its start where the input says
+        nothing (a partial scan's unseen side; :func:`hearshape.surface_fit.fit_surface`); 0: none
     """
 
     command = "estimate-spectrum"
     out_kind = "arrays"
     out_help = "the spectra (.npz: model, point_cloud_laplacian[, truth])"
 
-    def __init__(self, n_neighbors: int = 30, discretization: Optional[Discretization] = None):
+    def __init__(self, n_neighbors: int = 30, discretization: Optional[Discretization] = None,
+                 fit: Literal["none", "surface"] = "none", fit_iterations: int = 30, fit_prior: float = 0.0):
+        from hearshape.surface_fit import check_fit_options, check_fit_prior
+
         self.n_neighbors = int(n_neighbors)
         self.discretization = resolve_optional_discretization(discretization)
+        self.fit, self.fit_iterations, _ = check_fit_options(fit, fit_iterations, True)
+        self.fit_prior = check_fit_prior(fit_prior, "fit_prior")
 
     @reads_spectra
     def __call__(self, model, points, truth=None) -> Result:
@@ -46,19 +61,27 @@ class EstimateSpectrum(Task):
             raise InvalidShapeError(f"estimate-spectrum takes a point cloud, got a {shape.noun}")
         spec = model.spectrum_spec
         est = {"model": model.spectrum_of(shape)}
+        info, fitted = {}, None
+        if self.fit == "surface":
+            from hearshape.surface_fit import fit_surface
+
+            fitted = fit_surface(model, shape, iterations=self.fit_iterations, prior=self.fit_prior)
+            est["unfitted"] = est["model"]
+            est["model"] = model.spectrum_of_code(fitted.code)
+            info["surface_fit"] = fitted.summary()
         disc = {"class_path": "PointCloudLaplacian", "init_args": {"n_neighbors": self.n_neighbors}}
         est["point_cloud_laplacian"] = spectrum(shape, disc, k=spec.k, normalize=spec.normalize).eigenvalues
-        info = {}
+        names = [n for n in ("model", "unfitted", "point_cloud_laplacian") if n in est]
         if truth is not None:
             truth = as_shape(truth)
             if not isinstance(truth, Mesh):
                 raise InvalidShapeError(f"the true surface should be a mesh, got a {truth.noun}")
             est["truth"] = spec.compute(truth)
-            info = {f"error_{name}": spectrum_error(est[name][None], est["truth"][None]) for name in ("model", "point_cloud_laplacian")}
+            info.update({f"error_{name}": spectrum_error(est[name][None], est["truth"][None]) for name in names})
         conf, line, warnings = confidence_report(model, [shape], ["points"])
         info.update(conf)
         lines = []
-        for name in ("model", "point_cloud_laplacian"):
+        for name in names:
             score = f"  error {info[f'error_{name}']:.3f}" if "truth" in est else ""
             lines.append(f"{name:22s} " + " ".join(f"{x:.4g}" for x in est[name][:6]) + f" ...{score}")
 
@@ -67,6 +90,10 @@ class EstimateSpectrum(Task):
 
             spectra_plot(est, path)
 
+        if fitted is not None:
+            lines.append(f"surface fit: rms distance to the points {fitted.distance:.4g} (from {fitted.start_distance:.4g}), "
+                         f"{fitted.iterations} steps, the code {fitted.code_distance if fitted.code_distance is not None else float('nan'):.3g} "
+                         "(Mahalanobis) from E(P)")
         return Result("EstimateSpectrum", arrays=est, info=info, message="\n".join(lines + [line]), draw=draw, warnings=warnings)
 
     @classmethod

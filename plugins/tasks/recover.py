@@ -33,18 +33,21 @@ class Recover(Task):
     fit_curved : read a mesh input as curved PN triangles through its vertex normals (which follow a
         coarse mesh's curvature); false: its flat faces, for meshes with sharp creases
     fit_iterations : at most this many Gauss-Newton steps of each surface fit
+    fit_prior : the weight of a prior that keeps each fitted code near its start where the input says
+        nothing (a partial scan's unseen side; :func:`hearshape.surface_fit.fit_surface`); 0: none
     """
 
     command = "recover"
     out_help = "the recovered shape (.ply, .obj, .off, .npz); with several inputs, a new folder of them"
 
     def __init__(self, workers: int = 1, discretization: Optional[Discretization] = None,
-                 fit: Literal["none", "surface"] = "none", fit_iterations: int = 30, fit_curved: bool = True):
-        from hearshape.surface_fit import check_fit_options
+                 fit: Literal["none", "surface"] = "none", fit_iterations: int = 30, fit_curved: bool = True, fit_prior: float = 0.0):
+        from hearshape.surface_fit import check_fit_options, check_fit_prior
 
         self.workers = check_positive("workers", workers)
         self.discretization = resolve_optional_discretization(discretization)
         self.fit, self.fit_iterations, self.fit_curved = check_fit_options(fit, fit_iterations, fit_curved)
+        self.fit_prior = check_fit_prior(fit_prior, "fit_prior")
 
     @reads_spectra
     def __call__(self, model, *inputs, names: Optional[list[str]] = None, vertices: Optional[list] = None) -> Result:
@@ -82,7 +85,7 @@ class Recover(Task):
         if self.fit == "surface":
             from hearshape.surface_fit import fit_surface
 
-            fits = [fit_surface(model, x, codes[i:i + 1], iterations=self.fit_iterations, curved=self.fit_curved)
+            fits = [fit_surface(model, x, codes[i:i + 1], iterations=self.fit_iterations, curved=self.fit_curved, prior=self.fit_prior)
                     for i, x in enumerate(originals)]
             shown = [f.registered(x) for f, x in zip(fits[:4], originals[:4])]  # drawn where they lie on the answers
             verts = np.stack([f.vertices for f in fits])

@@ -29,6 +29,8 @@ class SuperResolution(Task):
     fit_curved : read a mesh input as curved PN triangles through its vertex normals (which follow a
         coarse mesh's curvature); false: its flat faces, for meshes with sharp creases
     fit_iterations : at most this many Gauss-Newton steps of the surface fit
+    fit_prior : the weight of a prior that keeps each fitted code near its start where the input says
+        nothing (a partial scan's unseen side; :func:`hearshape.surface_fit.fit_surface`); 0: none
     """
 
     command = "superres"
@@ -36,11 +38,12 @@ class SuperResolution(Task):
     out_help = "the template-resolution mesh (.ply)"
 
     def __init__(self, discretization: Optional[Discretization] = None, fit: Literal["none", "surface"] = "none",
-                 fit_iterations: int = 30, fit_curved: bool = True):
-        from hearshape.surface_fit import check_fit_options
+                 fit_iterations: int = 30, fit_curved: bool = True, fit_prior: float = 0.0):
+        from hearshape.surface_fit import check_fit_options, check_fit_prior
 
         self.discretization = resolve_optional_discretization(discretization)
         self.fit, self.fit_iterations, self.fit_curved = check_fit_options(fit, fit_iterations, fit_curved)
+        self.fit_prior = check_fit_prior(fit_prior, "fit_prior")
 
     @reads_spectra
     def __call__(self, model, shape) -> Result:
@@ -55,7 +58,7 @@ class SuperResolution(Task):
         if self.fit == "surface":
             from hearshape.surface_fit import fit_surface
 
-            fitted = fit_surface(model, low, code, iterations=self.fit_iterations, curved=self.fit_curved)
+            fitted = fit_surface(model, low, code, iterations=self.fit_iterations, curved=self.fit_curved, prior=self.fit_prior)
             verts = fitted.vertices
         else:
             verts = model.vertices_of(code)
