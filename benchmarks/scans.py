@@ -50,8 +50,11 @@ def main() -> None:
     ap.add_argument("--print-only", action="store_true", help="print the section, leave docs/benchmarks.md alone")
     args = ap.parse_args()
     import hearshape
+    from hearshape.surface_fit import check_fit_prior
+
+    check_fit_prior(args.fit_prior, "--fit-prior")  # before the training, not after it
     from hearshape.demo import train
-    from hearshape.evaluate import NearestNeighbour, spectrum_error
+    from hearshape.evaluate import NearestNeighbour, shape_error, spectrum_error
     from hearshape.shapes import Mesh, PointCloud
     from hearshape.surface_fit import fit_surface
 
@@ -90,11 +93,11 @@ def main() -> None:
                                        "reconstruction + CubicFEM": [], "nearest neighbour": []})
             r["model"].append(spectrum_error(model.spectrum_of(pts)[None], truth[None]))
             g = shapes.setdefault(name, {m: [] for m in ("model", "model + fit", fitted)})
-            g["model"].append(float(((model.vertices_of(model.code_of(pts)) - c.test[i]) ** 2).sum(1).mean()))
+            g["model"].append(shape_error(model.vertices_of(model.code_of(pts))[None], c.test[i][None]))
             for route, prior in (("model + fit", 0.0), (fitted, args.fit_prior)):
                 found = fit_surface(model, pts, prior=prior)
                 r[route].append(spectrum_error(model.spectrum_of_code(found.code)[None], truth[None]))
-                g[route].append(float(((found.vertices - c.test[i]) ** 2).sum(1).mean()))
+                g[route].append(shape_error(found.vertices[None], c.test[i][None]))
             r["nearest neighbour"].append(spectrum_error(nn.estimate_spectrum(pts.points[None]), truth[None]))
             pcl = hearshape.spectrum(pts, "PointCloudLaplacian", k=k).eigenvalues
             r["point-cloud Laplacian"].append(spectrum_error(pcl[None], truth[None]))
@@ -127,7 +130,7 @@ samples and 1- to 3-view scans with 0.5% depth noise, {args.point_samples} drawn
 The model errs {one["model"]:.2f}x on one-view scans what it errs on full samples (goal at most 1.2x);
 fitted to the points, {one["model + fit"]:.2f}x, and with the code prior {one[fitted]:.2f}x (each against its own full-sample error).
 
-The shapes of the same codes (`recover --points`, with `--fit surface` and `--fit-prior`): the mean
+The shapes of the same codes (`recover --points`, with `--fit surface` and `--fit_prior`): the mean
 squared distance of the decoded vertices to the truth's, in the template's correspondence:
 
 | input | D(E(P)) | fitted | fitted, prior {args.fit_prior:g} |

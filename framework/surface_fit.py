@@ -20,9 +20,9 @@ motion of the input, until the decoded surface and the input's surface lie on ea
 - optionally (``prior``), a prior on the code: a scan says nothing of what its cameras did not
   see, and a fit free to move the code decodes the seen part onto the points and the unseen part
   anywhere. The code's distance from the start, in the training codes' own metric (Mahalanobis,
-  their covariance from the checkpoint's calibration), is then a third term, weighted ``prior``
-  times the start's mean squared distance, over d (so the weight has no units and no point count
-  in it). It is off by default because what it buys depends on the decoder: on the demo family's
+  their covariance from the checkpoint's calibration), is then a third term, its squares weighted
+  ``prior`` times the start's cost over d (the start's cost: each term's mean squared distance,
+  summed; so the weight has no units and no point count in it). It is off by default because what it buys depends on the decoder: on the demo family's
   noisy scans (weight 0.3) it brought the fitted shape closer than the fit without it at each of
   four trainings, and on the CoMA-like face it took back what the fit gains (docs/benchmarks.md,
   "Spectra from scans");
@@ -49,6 +49,7 @@ __all__ = ["SurfaceFit", "fit_surface", "curved_samples", "check_fit_options", "
 FIT = ("none", "surface")  # what the tasks' ``fit`` option takes
 INPUT_SAMPLES, DECODED_SAMPLES = 20_000, 4_000  # the input's surface as partners; the decoded surface's samples
 FIT_POINTS = 3_000  # the input's points whose distance to the decoded surface the fit reads
+CODE_RIDGE = 1e-6  # added to the training codes' covariance, relative to its mean variance
 
 
 @dataclass(frozen=True)
@@ -107,7 +108,9 @@ def check_fit_options(fit: str, iterations, curved) -> tuple[str, int, bool]:
 
 def check_fit_prior(prior, name: str = "prior") -> float:
     """The code prior's weight (:func:`fit_surface`), checked: a finite number >= 0."""
-    if isinstance(prior, bool) or not isinstance(prior, (int, float)) or not 0 <= prior < float("inf"):
+    import numbers
+
+    if isinstance(prior, bool) or not isinstance(prior, numbers.Real) or not 0 <= prior < float("inf"):
         raise InvalidOptionError(f"{name} should be a non-negative number (the code prior's weight; 0: none), got {prior!r}")
     return float(prior)
 
@@ -188,14 +191,19 @@ def _trimmed(d: np.ndarray, trim: float) -> np.ndarray:
 def _code_whitening(model) -> np.ndarray | None:
     """``W`` (d, d) with ``|W (z - z0)|`` the Mahalanobis distance over the model's training codes
     (their covariance, from the checkpoint's calibration; a ridge of 1e-6 of its mean variance keeps
-    it positive definite); None for a model without them."""
+    it positive definite); None for a model without them, or with codes that are not finite."""
     codes = (getattr(model, "calibration", None) or {}).get("train_codes")
     if codes is None or len(codes) < 2:
         return None
     codes = np.asarray(codes, dtype=np.float64)
+    if not np.isfinite(codes).all():
+        return None
     cov = np.atleast_2d(np.cov(codes.T))
-    cov += 1e-6 * max(float(np.trace(cov)) / len(cov), 1e-300) * np.eye(len(cov))
-    return np.linalg.inv(np.linalg.cholesky(cov))
+    cov += CODE_RIDGE * max(float(np.trace(cov)) / len(cov), 1e-300) * np.eye(len(cov))
+    try:
+        return np.linalg.inv(np.linalg.cholesky(cov))
+    except np.linalg.LinAlgError:
+        return None
 
 
 def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: int = 30, trim: float = 3.0,
@@ -216,8 +224,8 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
         (:func:`curved_samples`), which follow a coarse mesh's curvature; False: its flat faces (a
         mesh with sharp creases, whose averaged normals would round them)
     seed : the samples' seed
-    prior : the weight of the code's distance from the start (module docstring; 0: none). A model
-        without training codes in its calibration fits without it (``SurfaceFit.prior`` says 0)
+    prior : the weight of the code's distance from the start (module docstring; 0: none). It needs the
+        training codes of the model's calibration (every checkpoint that training wrote has them)
     """
     from hearshape.shapes import Mesh, PointCloud
 
@@ -238,7 +246,9 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
     # the input, registered onto the start's surface: the fit then moves it only a little
     mesh_input = isinstance(shape, Mesh)
     whiten = _code_whitening(model)
-    prior = float(prior) if whiten is not None else 0.0
+    if prior > 0 and whiten is None:
+        raise InvalidOptionError("a code prior needs the model's training codes (its calibration, which training writes "
+                                 "into every checkpoint), and this model has none; fit with prior 0")
     z0 = z.detach().cpu().numpy().astype(np.float64).ravel()
     prior_weight = 0.0  # set from the start's distance below
     # spectra normalized by area do not hear size: the motion then has a scale too, started at the start's area
@@ -311,9 +321,9 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
 
     r, J, centre, kept = residuals(x, move, jac, z0)
     start_rms = _rms(r, kept)
-    if prior > 0:  # weighted by the start's mean squared distance, over d: no units, no point count
+    if prior > 0:  # weighted by the start's cost, over d: no units, no point count
         prior_weight = float(np.sqrt(prior * float(r @ r) / len(z0)))
-        r, J, centre, kept = residuals(x, move, jac, z0)
+        r, J = np.concatenate([r, np.zeros(len(z0))]), np.vstack([J, np.hstack([prior_weight * whiten, np.zeros((len(z0), J.shape[1] - len(z0)))])])
     cost = float(r @ r)
     damping, taken = 1e-3, 0
     for _ in range(int(iterations)):

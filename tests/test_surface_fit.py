@@ -139,15 +139,35 @@ def test_the_code_prior_holds_the_code_where_the_points_say_nothing(tiny):
     stuck = shape_error(fits[1e6].vertices[None], _decoded(model, start)[None])
     assert stuck < 1e-3 * shape_error(truth[None], _decoded(model, start)[None])
     # the whitening is the training codes' own: their Mahalanobis distance, recomputed here
+    from hearshape.surface_fit import CODE_RIDGE
+
     codes = np.asarray(model.calibration["train_codes"], dtype=np.float64)
+    cov = np.cov(codes.T)
+    cov += CODE_RIDGE * np.trace(cov) / len(cov) * np.eye(len(cov))
     step = (fits[1.0].code - start).numpy().astype(np.float64).ravel()
-    assert fits[1.0].code_distance == pytest.approx(np.sqrt(step @ np.linalg.solve(np.cov(codes.T), step)), rel=1e-3)
-    # the fit only stops where a step gains too little: the points' distance at the end is no worse
-    assert fits[1e6].distance <= fits[1e6].start_distance * (1 + 1e-9)
-    assert fits[0.0].distance < fits[1.0].distance  # the prior's rows are not in the distance: the free fit fits closer
+    assert fits[1.0].code_distance == pytest.approx(np.sqrt(step @ np.linalg.solve(cov, step)), rel=1e-6)
+    assert fits[0.0].distance < fits[1.0].distance  # the free fit lies closer on the points
 
 
-def test_a_model_without_training_codes_fits_without_the_prior(tiny):
+def test_the_reported_distance_is_the_points_alone(tiny, monkeypatch):
+    """The prior's rows are part of the cost, not of the distance: every distance the fit computes
+    reads as many residuals as the start's, which has no prior rows."""
+    import hearshape.surface_fit as sf
+
+    data, model, _ = tiny
+    truth = _decoded(model, model.code_of(data.evals["test"][1]))
+    points = PointCloud(truth[truth[:, 0] > np.median(truth[:, 0])])
+    start = model.code_of(data.evals["test"][7])
+    lengths, rms = [], sf._rms
+    monkeypatch.setattr(sf, "_rms", lambda r, kept: lengths.append(len(r)) or rms(r, kept))
+    fit = fit_surface(model, points, start, prior=1.0)
+    assert fit.iterations >= 1 and len(lengths) == 2 and lengths[0] == lengths[1], lengths
+    # and it is the distance of the answer: a fit from the answer, without steps or the prior, starts there
+    again = fit_surface(model, fit.registered(points), fit.code, iterations=0)
+    assert again.distance == pytest.approx(fit.distance, rel=0.05)
+
+
+def test_a_model_without_training_codes_refuses_the_prior(tiny):
     import copy
 
     data, model, _ = tiny
@@ -155,7 +175,9 @@ def test_a_model_without_training_codes_fits_without_the_prior(tiny):
     bare.calibration = {}
     points = PointCloud(_decoded(model, model.code_of(data.evals["test"][2])))
     start = model.code_of(data.evals["test"][6])
-    fit = fit_surface(bare, points, start, prior=10.0)
+    with pytest.raises(InvalidOptionError, match="needs the model's training codes"):
+        fit_surface(bare, points, start, prior=10.0)
+    fit = fit_surface(bare, points, start)  # without the prior it fits as any model does
     assert fit.prior == 0.0 and fit.code_distance is None
     assert np.allclose(fit.vertices, fit_surface(model, points, start).vertices)
 
@@ -183,6 +205,7 @@ def test_bad_options_and_inputs_are_refused(tiny):
     for bad in (-1.0, float("nan"), float("inf"), True, "1"):
         with pytest.raises(InvalidOptionError, match="prior should be a non-negative number"):
             fit_surface(model, low, prior=bad)
+    assert fit_surface(model, low, prior=np.float32(0.5), iterations=0).prior == 0.5  # numpy scalars are numbers
     from hearshape.tasks import EstimateSpectrum, Recover
 
     for task in (SuperResolution, Recover, EstimateSpectrum):
@@ -236,6 +259,9 @@ def test_recover_fits_each_mesh_and_refuses_a_spectrum(tiny):
     for low, name in zip(lows, ["a", "b"]):
         assert np.allclose(out[name].verts, fit_surface(model, low).vertices)
         assert out.info["surface_fit"][name]["distance"] < out.info["surface_fit"][name]["start_distance"]
+    held = Recover(fit="surface", fit_prior=1e6)(model, lows[0])  # the task hands its prior to the fit
+    assert held.info["surface_fit"]["shape_000"]["prior"] == 1e6
+    assert np.allclose(held.shape.verts, fit_surface(model, lows[0], prior=1e6).vertices)
     with pytest.raises(InvalidOptionError, match="a spectrum has none"):
         Recover(fit="surface")(model, data.evals["test"][0])
 

@@ -20,7 +20,8 @@ class EstimateSpectrum(Task):
     With ``fit="surface"`` the code E(P) is then fitted to the points (the decoded surface onto
     them, and their pose; with ``fit_prior``, a prior keeps the code near E(P) where the points say
     nothing: :func:`hearshape.surface_fit.fit_surface`), and ``model`` is rho at the fitted code;
-    ``unfitted`` keeps rho(E(P)), and ``info["surface_fit"]`` the fit's distances. How much it
+    ``unfitted`` keeps rho(E(P)), and ``info["surface_fit"]`` the fit's distances (the confidence
+    stays that of E(P), the code the model reads the points as). How much it
     gains depends on the model's decoder and the input (docs/benchmarks.md, "Spectra from scans").
 
     Parameters
@@ -35,7 +36,7 @@ class EstimateSpectrum(Task):
 
     command = "estimate-spectrum"
     out_kind = "arrays"
-    out_help = "the spectra (.npz: model, point_cloud_laplacian[, truth])"
+    out_help = "the spectra (.npz: model, point_cloud_laplacian[, unfitted][, truth])"
 
     def __init__(self, n_neighbors: int = 30, discretization: Optional[Discretization] = None,
                  fit: Literal["none", "surface"] = "none", fit_iterations: int = 30, fit_prior: float = 0.0):
@@ -91,9 +92,9 @@ class EstimateSpectrum(Task):
             spectra_plot(est, path)
 
         if fitted is not None:
+            moved = "" if fitted.code_distance is None else f", the code {fitted.code_distance:.3g} (Mahalanobis) from E(P)"
             lines.append(f"surface fit: rms distance to the points {fitted.distance:.4g} (from {fitted.start_distance:.4g}), "
-                         f"{fitted.iterations} steps, the code {fitted.code_distance if fitted.code_distance is not None else float('nan'):.3g} "
-                         "(Mahalanobis) from E(P)")
+                         f"{fitted.iterations} steps{moved}")
         return Result("EstimateSpectrum", arrays=est, info=info, message="\n".join(lines + [line]), draw=draw, warnings=warnings)
 
     @classmethod
