@@ -44,12 +44,16 @@ import torch
 from hearshape.align import Similarity, _rotation, register, surface_samples
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 
-__all__ = ["SurfaceFit", "fit_surface", "curved_samples", "check_fit_options", "check_fit_prior", "FIT"]
+__all__ = ["SurfaceFit", "fit_surface", "curved_samples", "check_fit_options", "check_fit_prior", "FIT", "SPECTRUM_PRIOR"]
 
 FIT = ("none", "surface")  # what the tasks' ``fit`` option takes
 INPUT_SAMPLES, DECODED_SAMPLES = 20_000, 4_000  # the input's surface as partners; the decoded surface's samples
 FIT_POINTS = 3_000  # the input's points whose distance to the decoded surface the fit reads
 CODE_RIDGE = 1e-6  # added to the training codes' covariance, relative to its mean variance
+# the prior of a fit whose answer is rho at the fitted code (estimate-spectrum): rho has learned the
+# codes near the training codes, so the prior keeps the code there; a shape's fit (recover, superres)
+# answers the decoded surface itself, and takes none unless asked (docs/benchmarks.md, "Spectra from scans")
+SPECTRUM_PRIOR = 0.3
 
 
 @dataclass(frozen=True)

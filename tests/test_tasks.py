@@ -189,7 +189,10 @@ def test_estimate_spectrum_fitted_to_the_points(tiny_points):
     data, model, _ = tiny_points
     c = data.collection
     points, truth = PointCloud(c.test_points[3]), Mesh(c.test[3], c.faces)
+    from hearshape.surface_fit import SPECTRUM_PRIOR
+
     plain = EstimateSpectrum()(model, points, truth)
+    assert EstimateSpectrum(fit="surface").fit_prior == SPECTRUM_PRIOR == 0.3  # a fit for rho keeps the code where rho learned
     for prior in (0.0, 0.3):
         est = EstimateSpectrum(fit="surface", fit_prior=prior)(model, points, truth)
         assert set(est.arrays) == {"model", "unfitted", "point_cloud_laplacian", "truth"}

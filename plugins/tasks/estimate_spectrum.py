@@ -18,8 +18,8 @@ class EstimateSpectrum(Task):
     (sum over k of relative errors) in ``info``.
 
     With ``fit="surface"`` the code E(P) is then fitted to the points (the decoded surface onto
-    them, and their pose; with ``fit_prior``, a prior keeps the code near E(P) where the points say
-    nothing: :func:`hearshape.surface_fit.fit_surface`), and ``model`` is rho at the fitted code;
+    them, and their pose; a prior, ``fit_prior``, keeps the code near E(P), where rho has learned:
+    :func:`hearshape.surface_fit.fit_surface`), and ``model`` is rho at the fitted code;
     ``unfitted`` keeps rho(E(P)), and ``info["surface_fit"]`` the fit's distances (the confidence
     stays that of E(P), the code the model reads the points as). How much it
     gains depends on the model's decoder and the input (docs/benchmarks.md, "Spectra from scans").
@@ -30,8 +30,9 @@ class EstimateSpectrum(Task):
     discretization : where the spectra of meshes come from (default: the model's own, with which it was trained); a different one is warned of
     fit : ``"none"``: rho(E(P)), one forward pass; ``"surface"``: rho at the code fitted to the points
     fit_iterations : at most this many Gauss-Newton steps of the fit
-    fit_prior : the weight of a prior that keeps each fitted code near its start where the input says
-        nothing (a partial scan's unseen side; :func:`hearshape.surface_fit.fit_surface`); 0: none
+    fit_prior : the weight of a prior that keeps the fitted code near E(P), where rho has learned to
+        read codes, and where the points say nothing (a scan's unseen side;
+        :func:`hearshape.surface_fit.fit_surface`); 0: none
     """
 
     command = "estimate-spectrum"
@@ -39,13 +40,13 @@ class EstimateSpectrum(Task):
     out_help = "the spectra (.npz: model, point_cloud_laplacian[, unfitted][, truth])"
 
     def __init__(self, n_neighbors: int = 30, discretization: Optional[Discretization] = None,
-                 fit: Literal["none", "surface"] = "none", fit_iterations: int = 30, fit_prior: float = 0.0):
+                 fit: Literal["none", "surface"] = "none", fit_iterations: int = 30, fit_prior: float = 0.3):
         from hearshape.surface_fit import check_fit_options, check_fit_prior
 
         self.n_neighbors = int(n_neighbors)
         self.discretization = resolve_optional_discretization(discretization)
         self.fit, self.fit_iterations, _ = check_fit_options(fit, fit_iterations, True)
-        self.fit_prior = check_fit_prior(fit_prior, "fit_prior")
+        self.fit_prior = check_fit_prior(fit_prior, "fit_prior")  # default: hearshape.surface_fit.SPECTRUM_PRIOR
 
     @reads_spectra
     def __call__(self, model, points, truth=None) -> Result:
