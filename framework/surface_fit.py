@@ -22,10 +22,14 @@ motion of the input, until the decoded surface and the input's surface lie on ea
   anywhere. The code's distance from the start, in the training codes' own metric (Mahalanobis,
   their covariance from the checkpoint's calibration), is then a third term, its squares weighted
   ``prior`` times the start's cost over d (the start's cost: each term's mean squared distance,
-  summed; so the weight has no units and no point count in it). It is off by default because what it buys depends on the decoder: on the demo family's
-  noisy scans (weight 0.3) it brought the fitted shape closer than the fit without it at each of
-  four trainings, and on the CoMA-like face it took back what the fit gains (docs/benchmarks.md,
-  "Spectra from scans");
+  summed; so the weight has no units and no point count in it). A fit for the spectrum, rho at the
+  fitted code (``estimate-spectrum --fit surface``), takes ``SPECTRUM_PRIOR`` by default: rho has
+  learned the codes near the training codes, and on the demo family and the CoMA-like face rho
+  read every kind of input better with the prior than without it, on the mean of each family's
+  runs (the free fit read full samples and noiseless one-view scans better at one demo seed of
+  four). A fit for the shape takes none by default: on the demo family's noisy scans the prior
+  brought the fitted shape closer than the fit without it at each of four trainings, and on the
+  CoMA-like face it took back what the free fit gains (docs/benchmarks.md, "Spectra from scans");
 - Gauss-Newton steps on the code (d) and the motion (6, or 7 with a scale) together, damped (Levenberg-Marquardt,
   Marquardt's scaling); the decoder's Jacobian comes from forward-mode differentiation, d passes.
 
