@@ -67,13 +67,6 @@ def other_families(n: int = 12) -> list:
     return out
 
 
-def demo_family(**options):
-    """The demo's synthetic family (its spectra cached); ``options`` go to the data module."""
-    from hearshape.demo import demo_data
-
-    return demo_data(**options)
-
-
 def measure(model, data, outside: list) -> tuple[list, dict]:
     """The in-family rows (name, n, median cycle residual, fraction beyond the 99th percentile) and, for
     the out-of-family shapes as they are and scaled to the family's area, their scores
@@ -116,7 +109,9 @@ def main() -> None:
     if not Path(args.model).exists():
         raise SystemExit(f"{args.model}: no model; run make demo first")
     model = hearshape.load_model(args.model)
-    data = demo_family()
+    from hearshape.demo import demo_data
+
+    data = demo_data()
     real = real_meshes()
     outside = real + other_families()
     rows, scores_out = measure(model, data, outside)

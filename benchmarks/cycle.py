@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from confidence import auroc, demo_family, measure, other_families, real_meshes  # noqa: E402
+from confidence import auroc, measure, other_families, real_meshes  # noqa: E402
 from spectra import machine, write_section  # noqa: E402
 
 BEGIN, END = "<!-- cycle:begin -->", "<!-- cycle:end -->"
@@ -29,10 +29,10 @@ def main() -> None:
     ap.add_argument("--weights", type=float, nargs="+", default=[0.0, 1.0])
     ap.add_argument("--steps", type=int, default=2000)
     args = ap.parse_args()
-    from hearshape.demo import train
+    from hearshape.demo import demo_data, train
     from hearshape.evaluate import evaluate
 
-    data = demo_family()
+    data = demo_data()
     outside = real_meshes() + other_families()
     out = Path("runs/bench-cycle")
     out.mkdir(parents=True, exist_ok=True)

@@ -64,9 +64,9 @@ def main() -> None:
 
         data = face_family(600, 40, **points)
     else:
-        from confidence import demo_family
+        from hearshape.demo import demo_data
 
-        data = demo_family(**points)
+        data = demo_data(**points)
     out = Path(f"runs/bench-scans-{args.family}")
     out.mkdir(parents=True, exist_ok=True)
     model = train(data, encoder="PointNetEncoder", max_steps=args.steps, out=out, name="scans", progress=False,
@@ -91,11 +91,12 @@ def main() -> None:
         for name, pts in inputs.items():
             r = rows.setdefault(name, {"model": [], "model + fit": [], fitted: [], "point-cloud Laplacian": [],
                                        "reconstruction + CubicFEM": [], "nearest neighbour": []})
-            r["model"].append(spectrum_error(model.spectrum_of(pts)[None], truth[None]))
+            code = model.code_of(pts)  # E(P), once: the one pass's spectrum and shape, and both fits' start
+            r["model"].append(spectrum_error(model.spectrum_of_code(code)[None], truth[None]))
             g = shapes.setdefault(name, {m: [] for m in ("model", "model + fit", fitted)})
-            g["model"].append(shape_error(model.vertices_of(model.code_of(pts))[None], c.test[i][None]))
+            g["model"].append(shape_error(model.vertices_of(code)[None], c.test[i][None]))
             for route, prior in (("model + fit", 0.0), (fitted, args.fit_prior)):
-                found = fit_surface(model, pts, prior=prior)
+                found = fit_surface(model, pts, code, prior=prior)
                 r[route].append(spectrum_error(model.spectrum_of_code(found.code)[None], truth[None]))
                 g[route].append(shape_error(found.vertices[None], c.test[i][None]))
             r["nearest neighbour"].append(spectrum_error(nn.estimate_spectrum(pts.points[None]), truth[None]))

@@ -173,6 +173,11 @@ def curved_samples(mesh, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]
     return out, normal / np.linalg.norm(normal, axis=1, keepdims=True).clip(1e-300)
 
 
+def _flat(z: torch.Tensor) -> np.ndarray:
+    """A code (1, d) as a float64 vector (d,)."""
+    return z.detach().cpu().numpy().astype(np.float64).ravel()
+
+
 def _decode(model, z: torch.Tensor) -> np.ndarray:
     """The decoded vertices (V, 3) at code ``z`` (1, d), float64."""
     with torch.no_grad():
@@ -257,7 +262,7 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
     if prior > 0 and whiten is None:
         raise InvalidOptionError("a code prior needs the model's training codes (its calibration, which training writes "
                                  "into every checkpoint), and this model has none; fit with prior 0")
-    z0 = z.detach().cpu().numpy().astype(np.float64).ravel()
+    z0 = _flat(z)
     prior_weight = 0.0  # set from the start's distance below
     # spectra normalized by area do not hear size: the motion then has a scale too, started at the start's area
     free_scale = mesh_input and model.spectrum_spec.normalize == "area"
@@ -277,7 +282,15 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
     face_of, bary = _template_samples(model, DECODED_SAMPLES, seed)
     corners = faces[face_of]  # (S, 3)
 
-    def residuals(x: np.ndarray, move: Similarity, jac: np.ndarray | None, code: np.ndarray):
+    def prior_rows(code: torch.Tensor, n_cols: int | None) -> tuple[np.ndarray, np.ndarray | None]:
+        """The prior's d residuals at ``code`` and, with ``n_cols``, their Jacobian (d, n_cols): the
+        code's columns, none of the motion's."""
+        rows = prior_weight * (whiten @ (_flat(code) - z0))
+        if n_cols is None:
+            return rows, None
+        return rows, np.hstack([prior_weight * whiten, np.zeros((len(z0), n_cols - len(z0)))])
+
+    def residuals(x: np.ndarray, move: Similarity, jac: np.ndarray | None, code: torch.Tensor):
         """The stacked weighted residuals (n,) and, with ``jac``, their Jacobian (n, d + 6, + 1 with a
         free scale) in (code, rotation about the moved points' centroid, translation, log scale); the
         code prior's rows (d) come last, and only where it has a weight."""
@@ -312,9 +325,9 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
                 cols += [-((q - centre) * n).sum(1, keepdims=True)] if free_scale else []
                 jrows.append(w[:, None] * np.hstack(cols))
         if prior_weight > 0:  # the code's distance from the start, in the training codes' metric
-            rows.append(prior_weight * (whiten @ (code - z0)))
-            if jac is not None:
-                jrows.append(np.hstack([prior_weight * whiten, np.zeros((len(z0), jrows[0].shape[1] - len(z0)))]))
+            pr, pj = prior_rows(code, jrows[0].shape[1] if jac is not None else None)
+            rows.append(pr)
+            jrows += [pj] if pj is not None else []
         r = np.concatenate(rows)
         return r, (np.vstack(jrows) if jac is not None else None), centre, kept
 
@@ -327,11 +340,12 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
         R, grow = _rotation(step[:3]), float(np.exp(step[6])) if free_scale else 1.0
         return Similarity(R @ move.rotation, grow * move.scale, grow * (move.translation - centre) @ R.T + centre + step[3:6])
 
-    r, J, centre, kept = residuals(x, move, jac, z0)
+    r, J, centre, kept = residuals(x, move, jac, z)
     start_rms = _rms(r, kept)
     if prior > 0:  # weighted by the start's cost, over d: no units, no point count
         prior_weight = float(np.sqrt(prior * float(r @ r) / len(z0)))
-        r, J = np.concatenate([r, np.zeros(len(z0))]), np.vstack([J, np.hstack([prior_weight * whiten, np.zeros((len(z0), J.shape[1] - len(z0)))])])
+        pr, pj = prior_rows(z, J.shape[1])  # zero at the start
+        r, J = np.concatenate([r, pr]), np.vstack([J, pj])
     cost = float(r @ r)
     damping, taken = 1e-3, 0
     for _ in range(int(iterations)):
@@ -342,7 +356,7 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
             z_new = z + torch.as_tensor(step[: z.shape[1]], dtype=z.dtype, device=z.device)[None]
             move_new = moved(move, step[z.shape[1]:], centre)
             x_new = _decode(model, z_new)
-            r_new, _, _, kept_new = residuals(x_new, move_new, None, z_new.detach().cpu().numpy().astype(np.float64).ravel())
+            r_new, _, _, kept_new = residuals(x_new, move_new, None, z_new)
             cost_new = float(r_new @ r_new)
             if cost_new < cost:
                 break
@@ -355,12 +369,11 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
         if gain < 1e-4:
             break
         # the Jacobian at the step taken; its residuals are the trial's (partners are found in every call)
-        r, J, centre, _ = residuals(x, move, _decoder_jacobian(model, z), z.detach().cpu().numpy().astype(np.float64).ravel())
+        r, J, centre, _ = residuals(x, move, _decoder_jacobian(model, z), z)
     # x, r and kept always belong to (z, move): the answer and its distance need no further pass
-    zf = z.detach().cpu().numpy().astype(np.float64).ravel()
     return SurfaceFit(vertices=x, code=z.detach(), transform=move, distance=data_rms(r, kept),
                       start_distance=start_rms, iterations=taken, prior=prior,
-                      code_distance=None if whiten is None else float(np.linalg.norm(whiten @ (zf - z0))))
+                      code_distance=None if whiten is None else float(np.linalg.norm(whiten @ (_flat(z) - z0))))
 
 
 def _rms(r: np.ndarray, kept: list[float]) -> float:

@@ -62,12 +62,13 @@ class EstimateSpectrum(Task):
         if not isinstance(shape, PointCloud):
             raise InvalidShapeError(f"estimate-spectrum takes a point cloud, got a {shape.noun}")
         spec = model.spectrum_spec
-        est = {"model": model.spectrum_of(shape)}
+        code = model.code_of(shape)  # E(P), once: the one pass's answer and the fit's start
+        est = {"model": model.spectrum_of_code(code)}
         info, fitted = {}, None
         if self.fit == "surface":
             from hearshape.surface_fit import fit_surface
 
-            fitted = fit_surface(model, shape, iterations=self.fit_iterations, prior=self.fit_prior)
+            fitted = fit_surface(model, shape, code, iterations=self.fit_iterations, prior=self.fit_prior)
             est["unfitted"] = est["model"]
             est["model"] = model.spectrum_of_code(fitted.code)
             info["surface_fit"] = fitted.summary()
