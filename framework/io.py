@@ -5,6 +5,7 @@
 | .ply | Mesh, or PointCloud when the file has no faces |
 | .obj .off | Mesh (trimesh, with ``process=False``: vertices kept as they are, in order) |
 | .stl | Mesh; STL stores each triangle's corners apart, so corners at the same position are merged (in the order they first come) |
+| .glb .gltf | Mesh (trimesh; a scene's meshes in their placed frames, as one); glTF splits a vertex wherever its normals or texture coordinates differ, so corners at the same position are merged as for STL; a scene of points only gives a PointCloud |
 | .xyz .txt | PointCloud from the first three columns, or Contour from two columns |
 | .xyzn .xyzrgb .pts | PointCloud from the first three columns (normals, colours, intensities dropped); a .pts count line is skipped |
 | .pcd | PointCloud (open3d: ASCII, binary or compressed); written as binary PCD |
@@ -88,7 +89,14 @@ def _trimesh(p: Path) -> Shape:
     if isinstance(loaded, trimesh.Scene):
         if not loaded.geometry:
             raise ShapeIOError("file holds no geometry")
-        loaded = loaded.to_mesh() if hasattr(loaded, "to_mesh") else loaded.dump(concatenate=True)
+        placed = loaded.dump()  # every geometry in the frame its node puts it in
+        meshes = [g for g in placed if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+        if not meshes:  # a scene of points only (a glTF of mode POINTS, say)
+            points = [np.asarray(g.vertices) for g in placed if len(getattr(g, "vertices", ()))]
+            if not points:
+                raise ShapeIOError("file holds no vertices")
+            return PointCloud(np.concatenate(points))
+        loaded = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
     if isinstance(loaded, trimesh.PointCloud):
         return PointCloud(np.asarray(loaded.vertices))
     if len(loaded.faces) == 0:
@@ -102,7 +110,20 @@ def _stl(p: Path) -> Shape:
     """STL has no shared vertices (each triangle lists its three corners), so a mesh read as it is has
     three vertices per triangle and no edge in common: corners at exactly the same position are one
     vertex, numbered in the order they first come."""
-    shape = _trimesh(p)
+    return _merge_corners(_trimesh(p))
+
+
+def _gltf(p: Path) -> Shape:
+    """glTF (``.glb``, ``.gltf``) through trimesh: the scene's meshes placed by their node transforms
+    and joined (``_trimesh``). A glTF vertex carries its normal and texture coordinates, so exporters
+    split a surface's vertex wherever those differ (UV seams, hard edges), which would cut the mesh
+    into pieces along them: corners at the same position are merged, as for STL."""
+    return _merge_corners(_trimesh(p))
+
+
+def _merge_corners(shape: Shape) -> Shape:
+    """A mesh whose corners at exactly the same position become one vertex, numbered in the order
+    they first come (a point cloud is returned as it is)."""
     if not isinstance(shape, Mesh):
         return shape
     _, first, inverse = np.unique(shape.verts, axis=0, return_index=True, return_inverse=True)
@@ -268,6 +289,8 @@ READERS = {
     ".obj": _trimesh,
     ".off": _trimesh,
     ".stl": _stl,
+    ".glb": _gltf,
+    ".gltf": _gltf,
     ".xyz": _text,
     ".txt": _text,
     ".pts": _pts,

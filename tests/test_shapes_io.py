@@ -32,6 +32,41 @@ def test_mesh_round_trip(tmp_path, ext):
         np.testing.assert_array_equal(back.faces, SPHERE.faces)
 
 
+@pytest.mark.parametrize("ext", [".glb", ".gltf"])
+def test_gltf_scene_with_seams_reads_as_one_mesh(tmp_path, ext):
+    """A glTF exporter splits a vertex wherever its normals or texture coordinates differ: half of the
+    sphere's faces here use copies of its vertices (a seam everywhere), and its node moves it. The
+    reader places the mesh by its node and merges the copies back into the sphere's own vertices."""
+    import trimesh
+
+    n = len(SPHERE.verts)
+    faces = SPHERE.faces.copy()
+    faces[::2] += n  # every other face on the copies: read as it is, the mesh falls apart
+    split = trimesh.Trimesh(np.vstack([SPHERE.verts, SPHERE.verts]), faces, process=False)
+    scene = trimesh.Scene()
+    scene.add_geometry(split, transform=trimesh.transformations.translation_matrix([1.0, 2.0, 3.0]))
+    scene.export(str(tmp_path / f"s{ext}"))
+    back = hearshape.load(tmp_path / f"s{ext}")
+    assert isinstance(back, Mesh) and back.verts.shape == SPHERE.verts.shape and back.faces.shape == SPHERE.faces.shape
+    assert mesh_problems(back) == []  # one closed surface again, no unreferenced copies
+    np.testing.assert_allclose(back.verts.mean(axis=0), SPHERE.verts.mean(axis=0) + [1.0, 2.0, 3.0], atol=1e-6)
+    np.testing.assert_allclose(hearshape.spectrum(back, "LinearFEM", k=5).eigenvalues,
+                               hearshape.spectrum(SPHERE, "LinearFEM", k=5).eigenvalues, rtol=1e-5)
+
+
+def test_gltf_of_points_and_of_nothing(tmp_path):
+    import trimesh
+
+    pts = np.random.default_rng(0).random((40, 3))
+    trimesh.Scene(trimesh.PointCloud(pts)).export(str(tmp_path / "p.glb"))
+    back = hearshape.load(tmp_path / "p.glb")
+    assert isinstance(back, PointCloud)
+    np.testing.assert_allclose(np.sort(back.points, axis=0), np.sort(pts, axis=0), atol=1e-6)
+    (tmp_path / "junk.glb").write_bytes(b"glTF not really" * 4)
+    with pytest.raises(ShapeIOError, match="junk.glb: cannot read as GLB"):
+        hearshape.load(tmp_path / "junk.glb")
+
+
 def test_save_refuses_to_overwrite(tmp_path):
     path = hearshape.save(tmp_path / "s.ply", SPHERE)
     before = path.read_bytes()
@@ -184,7 +219,7 @@ def test_every_shapenet_pair_gives_a_clear_answer():
         try:
             s = hearshape.spectrum(path, "CubicFEM", k=10)
         except InvalidShapeError as exc:
-            assert str(exc).startswith(f"CubicFEM: mesh has"), str(exc)
+            assert str(exc).startswith("CubicFEM: mesh has"), str(exc)
         else:
             assert np.all(s.eigenvalues > 0)
 
