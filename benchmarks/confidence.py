@@ -11,6 +11,14 @@ the isospectralization tutorial's closed shapes), and two synthetic families the
 shape is scored twice: as it is, and scaled to the family's mean area, where raw eigenvalue size
 gives nothing away. AUROC is the probability that an out-of-family shape scores higher than an
 in-family one (1: perfect, 0.5: chance).
+
+    python benchmarks/confidence.py --points-model runs/demo/pointcloud.ckpt [--points-data demo|scans] [--point-samples 1]
+
+does the same for a point-cloud model and point clouds (its own section): Poisson-disk samples, one-view
+and three-view scans of the held-out family and of every out-of-family shape, ranked among the held-out
+point clouds of the checkpoint's calibration (recomputed from the data it trained on, ``--points-data``:
+the demo's, or benchmarks/scans.py's mix of samples and scans, where a checkpoint predates it), and
+beside it how many the spectra's reference (what every point cloud was ranked against before) flagged.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from spectra import DATA, ROOT, machine, write_section  # noqa: E402
 
 BEGIN, END = "<!-- confidence:begin -->", "<!-- confidence:end -->"
+POINTS_BEGIN, POINTS_END = "<!-- confidence-points:begin -->", "<!-- confidence-points:end -->"
 
 
 def auroc(inside: np.ndarray, outside: np.ndarray) -> float:
@@ -100,12 +109,109 @@ def measure(model, data, outside: list) -> tuple[list, dict]:
     return rows, scores_out
 
 
+def point_inputs(mesh, n: int, seed: int):
+    """The three kinds of point cloud a user brings of ``mesh``: ``n`` Poisson-disk samples, and a
+    one-view and a three-view scan (cameras drawn from ``seed``), each resampled to ``n`` points."""
+    import hearshape
+    from hearshape.shapes import PointCloud
+
+    yield "samples", hearshape.sample(mesh, n, seed=seed)
+    for views in (1, 3):
+        s = hearshape.scan(mesh, views=np.random.default_rng(seed).standard_normal((views, 3)), resolution=96, seed=seed)
+        idx = np.random.default_rng(seed).choice(s.n_points, n, replace=s.n_points < n)
+        yield f"{views}-view scans", PointCloud(s.points[idx])
+
+
+def measure_points(model, data, outside: list) -> tuple[list, list]:
+    """In-family rows (kind, n, flagged) and out-of-family rows (how, kind, n, AUROC of the cycle
+    residual and of the code distance, flagged, flagged against the spectra's reference)."""
+    from hearshape.shapes import Mesh
+
+    c = data.collection
+    n = c.train_points.shape[1]
+    spectra_q99 = float(np.quantile(model.calibration["heldout_cycle_residual"], 0.99))
+
+    def scores(points) -> tuple[float, float, bool, bool]:
+        f = model.confidence(points)
+        cycle = np.inf if f["cycle_residual"] is None else f["cycle_residual"]
+        return cycle, f["latent_distance"], f["beyond_99th"], bool(cycle > spectra_q99)
+
+    inside: dict[str, list] = {}
+    for i in range(len(c.test)):
+        for kind, pts in point_inputs(Mesh(c.test[i], c.faces), n, i):
+            inside.setdefault(kind, []).append(scores(pts))
+    family_area = float(np.mean([Mesh(v, c.faces).area for v in c.train[:50]]))
+    out: dict[tuple, list] = {}
+    for j, (name, mesh) in enumerate(outside):
+        for how in ("as it is", "scaled to the family's area"):
+            m = mesh if how == "as it is" else Mesh(mesh.verts * np.sqrt(family_area / mesh.area), mesh.faces)
+            for kind, pts in point_inputs(m, n, j):
+                out.setdefault((how, kind), []).append(scores(pts))
+    rows_in = [(kind, len(v), np.mean([x[2] for x in v]), np.mean([x[3] for x in v])) for kind, v in inside.items()]
+    rows_out = []
+    for (how, kind), v in out.items():
+        a, b = np.array(inside[kind], dtype=float), np.array(v, dtype=float)
+        rows_out.append((how, kind, len(v), auroc(a[:, 0], b[:, 0]), auroc(a[:, 1], b[:, 1]), b[:, 2].mean(), b[:, 3].mean()))
+    return rows_in, rows_out
+
+
+def main_points(args, outside: list, real: list) -> None:
+    import hearshape
+    from hearshape.demo import demo_data
+
+    model = hearshape.load_model(args.points_model)
+    if not model.point_input:
+        raise SystemExit(f"{args.points_model}: a dense model; --points-model takes a point-cloud one")
+    options = {} if args.points_data == "demo" else {"point_sampling": "mixed", "scan_views": 3, "scan_noise": 0.005,
+                                                     "point_samples": args.point_samples}
+    data = demo_data(**options)
+    recalibrated = "heldout_points_latent_distance" not in model.calibration
+    if recalibrated:  # a checkpoint of before: its reference, from the data it trained on
+        model.calibrate(**data.calibration_data(point_input=True))
+    rows_in, rows_out = measure_points(model, data, outside)
+    held = len(model.calibration["heldout_points_latent_distance"])
+    trained = ("the demo's (`make demo`: Poisson-disk samples of the dataset)" if args.points_data == "demo" else
+               f"benchmarks/scans.py's (samples and 1- to 3-view scans, {args.point_samples} a shape)")
+    table_in = "\n".join(f"| {k} | {n} | {100 * f:.0f}% | {100 * g:.0f}% |" for k, n, f, g in rows_in)
+    table_out = "\n".join(f"| {how}, {k} | {n} | {a:.3f} | {b:.3f} | {100 * f:.0f}% | {100 * g:.0f}% |" for how, k, n, a, b, f, g in rows_out)
+    command = f"python benchmarks/confidence.py --points-model {args.points_model} --points-data {args.points_data}"
+    command += f" --point-samples {args.point_samples}" if args.points_data == "scans" else ""
+    begin, end = (POINTS_BEGIN, POINTS_END) if args.points_data == "demo" else (POINTS_BEGIN.replace("points", "points-scans"),
+                                                                               POINTS_END.replace("points", "points-scans"))
+    section = f"""{begin}
+`{command}` on {machine()}: a point-cloud model trained on {trained} point inputs; every point cloud
+of 500 points, ranked among the checkpoint's {held} held-out point clouds{' (recomputed: the checkpoint predates them)' if recalibrated else ''}, and
+flagged where its cycle residual or its code distance lies beyond their 99th percentile (what the
+commands warn by); the last column, where its cycle residual lies beyond the held-out *spectra*'s
+99th percentile (what every point cloud was ranked by before).
+
+| in-family point clouds (held-out family) | n | flagged | flagged against the spectra |
+|---|---|---|---|
+{table_in}
+
+| out-of-family point clouds ({len(outside)} shapes: {len(real)} real meshes, two synthetic families) | n | AUROC, cycle residual | AUROC, code distance | flagged | flagged against the spectra |
+|---|---|---|---|---|---|
+{table_out}
+{end}"""
+    write_section(section, begin, end, heading="Confidence for point clouds")
+    print(section)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default=str(ROOT / "runs" / "demo" / "model.ckpt"))
+    ap.add_argument("--points-model", default=None, help="a point-cloud checkpoint: its point clouds' section instead")
+    ap.add_argument("--points-data", choices=["demo", "scans"], default="demo", help="the data the point model trained on")
+    ap.add_argument("--point-samples", type=int, default=1, help="with --points-data scans: the inputs drawn a shape")
     args = ap.parse_args()
     import hearshape
 
+    if args.points_model is not None:
+        if not Path(args.points_model).exists():
+            raise SystemExit(f"{args.points_model}: no model; run make demo (or benchmarks/scans.py) first")
+        real = real_meshes()
+        main_points(args, real + other_families(), real)
+        return
     if not Path(args.model).exists():
         raise SystemExit(f"{args.model}: no model; run make demo first")
     model = hearshape.load_model(args.model)

@@ -604,15 +604,27 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
     def calibration_data(self, point_input: bool = False) -> dict[str, np.ndarray]:
         """What a model ranks later inputs against: the training shapes it encodes (points for a
         point encoder) and the validation split's spectra, held out from training, with those of
-        their remeshed copies (what a low-resolution input of the family looks like)."""
+        their remeshed copies (what a low-resolution input of the family looks like); for a point
+        encoder also the validation split's point inputs (``heldout_points``: every draw of each
+        shape, in the poses training gives them), what a point cloud of the family looks like."""
         c = self.collection
-        inputs = (c.train_points if point_input and c.train_points is not None else c.train)[self._train_idx]
+        points = point_input and c.train_points is not None
+        inputs = (c.train_points if points else c.train)[self._train_idx]
         held = [self.evals["train"][self._val_idx]]
         vertices = [np.full(len(self._val_idx), float(c.train.shape[1]))]
         if "train_alt" in self.evals:
             held.append(self.evals["train_alt"][self._val_idx])
             vertices.append(np.array([float(c.train_alt[i].n_points) for i in self._val_idx]))
-        return {"train_inputs": inputs, "heldout_spectra": np.concatenate(held), "heldout_vertices": np.concatenate(vertices)}
+        out = {"train_inputs": inputs, "heldout_spectra": np.concatenate(held), "heldout_vertices": np.concatenate(vertices)}
+        if points and len(self._val_idx):
+            pool = c.train_points[self._val_idx, None] if c.train_point_pool is None else c.train_point_pool[self._val_idx]
+            clouds = pool.reshape(-1, *pool.shape[2:])
+            if self.rotate != "none":  # the poses training shows the encoder (its loader's rotations)
+                rng = np.random.default_rng(self.seed + 5)
+                centre = clouds.mean(axis=1, keepdims=True)
+                clouds = np.stack([(p - m) @ random_rotation(rng, self.rotate).T + m for p, m in zip(clouds, centre)])
+            out["heldout_points"] = clouds
+        return out
 
     def model_info(self) -> dict[str, Any]:
         """What a model trained on this data records: template, centring, spectra, discretization."""

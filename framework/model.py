@@ -501,10 +501,13 @@ class SpectralModel(torch.nn.Module):
         ref = torch.as_tensor(np.asarray(codes), dtype=z.dtype, device=z.device)
         return torch.cdist(z.detach(), ref).min(dim=1).values.cpu().numpy().astype(np.float64)
 
-    def calibrate(self, train_inputs, heldout_spectra, batch_size: int = 256, heldout_vertices=None) -> None:
+    def calibrate(self, train_inputs, heldout_spectra, batch_size: int = 256, heldout_vertices=None,
+                  heldout_points=None) -> None:
         """Record the training codes E(X) and the held-out spectra's cycle residuals and latent
         distances (sorted), against which :meth:`confidence` ranks every later input
-        (``heldout_vertices``: the vertex count of each held-out spectrum's mesh)."""
+        (``heldout_vertices``: the vertex count of each held-out spectrum's mesh). A point-cloud model
+        given ``heldout_points`` (B, N, 3), point inputs of held-out shapes, records theirs too
+        (``heldout_points_*``: of ``rho(E(P))`` and ``E(P)``), against which it ranks point clouds."""
         x = torch.as_tensor(np.asarray(train_inputs), dtype=torch.float32, device=self._tensor_device())
         codes = self._eval(lambda: torch.cat([self.encode(x[i:i + batch_size]) for i in range(0, len(x), batch_size)]))
         self.calibration = {"train_codes": codes.cpu().numpy()}
@@ -516,6 +519,13 @@ class SpectralModel(torch.nn.Module):
             z = self._eval(lambda: self.pi_of(lam, heldout_vertices))
             self.calibration["heldout_cycle_residual"] = np.sort(self.cycle_residual(held, heldout_vertices))
             self.calibration["heldout_latent_distance"] = np.sort(self.latent_distance(z))
+        if heldout_points is not None and len(heldout_points) and self.point_input:
+            p = torch.as_tensor(np.asarray(heldout_points), dtype=torch.float32, device=self._tensor_device())
+            z = self._eval(lambda: torch.cat([self.encode(p[i:i + batch_size]) for i in range(0, len(p), batch_size)]))
+            lam = np.sort(self._eval(lambda: self.untransform(self.rho(z))).cpu().numpy().astype(np.float64), axis=1)  # as spectrum_of_code
+            valid = np.all(lam > 0, axis=1)  # rho's estimate is a spectrum (an under-trained model's may not be)
+            self.calibration["heldout_points_cycle_residual"] = np.sort(self.cycle_residual(lam[valid])) if valid.any() else np.zeros(0)
+            self.calibration["heldout_points_latent_distance"] = np.sort(self.latent_distance(z))
 
     def _calibrate_gate(self, held: np.ndarray, vertices) -> None:
         """``exact_gate``: the 99th percentile of the distance between pi_exact's and pi's answers over
@@ -532,17 +542,25 @@ class SpectralModel(torch.nn.Module):
         """How far an input (spectrum, mesh or point cloud, by the one rule) lies from what the model knows.
 
         Returns ``cycle_residual`` and ``latent_distance`` (see :meth:`cycle_residual`,
-        :meth:`latent_distance`), each with its percentile among the held-out spectra of training
-        (``*_percentile``, 0-100, None without a calibration), and ``beyond_99th``: whether the cycle
-        residual lies beyond the held-out spectra's 99th percentile. The latent distance is reported
-        but does not decide it: on the demo family it flagged a fifth of a held-out subject's spectra
-        and told other shapes apart with an AUROC of 0.60 to 0.78, where the cycle residual flagged none
-        of them and reached 0.98 to 1.00 (docs/benchmarks.md).
+        :meth:`latent_distance`), each with its percentile among the held-out inputs of training
+        (``*_percentile``, 0-100, None without a calibration), ``reference`` (which held-out inputs:
+        ``"spectra"``, or ``"point clouds"``) and ``beyond_99th``: whether the input lies beyond
+        their 99th percentile.
+
+        A spectrum or mesh is ranked among the held-out spectra, and the cycle residual alone
+        decides: on the demo family the latent distance flagged a fifth of a held-out subject's
+        spectra and told other shapes apart with an AUROC of 0.60 to 0.78, where the cycle residual
+        flagged none of them and reached 0.98 to 1.00 (docs/benchmarks.md). A point cloud, given a
+        model calibrated on held-out point clouds (every point-cloud checkpoint since 2026-12-24), is
+        ranked among those, and either number beyond their 99th percentile decides: ``rho(E(P))`` is
+        rho's own output, which pi reads back well whatever the points were, so the cycle residual
+        alone let most point clouds of other shapes by, and the code's distance catches them.
         """
-        from hearshape.shapes import Contour, Mesh
+        from hearshape.shapes import Contour, Mesh, PointCloud
         from hearshape.task import as_input
 
         x = as_input(x)
+        points = isinstance(x, PointCloud) and "heldout_points_latent_distance" in self.calibration
         if isinstance(x, (Mesh, Contour)):  # one eigensolve, shared by the code and the residual
             x, vertices = self.spectrum_spec.compute(x), x.n_points
         z = self.code_of(x, vertices)
@@ -559,14 +577,16 @@ class SpectralModel(torch.nn.Module):
         dist = self.latent_distance(z)
         out["latent_distance"] = None if dist is None else float(dist[0])
         beyond = out["cycle_residual"] is None
+        out["reference"] = "point clouds" if points else "spectra"
+        deciding = ("cycle_residual", "latent_distance") if points else ("cycle_residual",)
         for name in ("cycle_residual", "latent_distance"):
-            ref = self.calibration.get(f"heldout_{name}")
+            ref = self.calibration.get(f"heldout_points_{name}" if points else f"heldout_{name}")
             if ref is None or len(ref) == 0 or out[name] is None:
                 out[f"{name}_percentile"] = None
                 continue
             out[f"{name}_percentile"] = float(100.0 * np.searchsorted(ref, out[name], side="right") / len(ref))
-            if name == "cycle_residual":
-                beyond = out[name] > float(np.quantile(ref, 0.99))
+            if name in deciding:
+                beyond = beyond or out[name] > float(np.quantile(ref, 0.99))
         out["beyond_99th"] = bool(beyond)
         return out
 

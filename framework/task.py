@@ -329,7 +329,7 @@ def reads_spectra(call):
 def confidence_report(model, inputs: list, names: list[str], vertices: list | None = None) -> tuple[dict, str, list[str]]:
     """Each input's :meth:`~hearshape.model.SpectralModel.confidence` (``vertices``: each spectrum's
     mesh's vertex count, or None): the info to save, a summary line and a warning for each input
-    beyond the 99th percentile of the held-out spectra."""
+    beyond the 99th percentile of the held-out inputs (spectra, or point clouds for a point cloud)."""
     found = [model.confidence(x, v) for x, v in zip(inputs, vertices or [None] * len(inputs))]
     info = {"confidence": found[0] if len(found) == 1 else dict(zip(names, found))}
 
@@ -343,11 +343,19 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
     dist = "" if c["latent_distance"] is None else f", latent distance {c['latent_distance']:.3g}{pct(c['latent_distance_percentile'])}"
     line = f"confidence: cycle residual {residual(c)}{pct(c['cycle_residual_percentile'])}{dist}"
     if len(found) > 1:
-        line = f"confidence: {sum(not f['beyond_99th'] for f in found)} of {len(found)} inputs within the held-out spectra's 99th percentile"
-    warnings = [f"{n}: pi and rho disagree on its spectrum beyond the 99th percentile of the held-out spectra "
-                f"(cycle residual {residual(f)}): it lies outside what the model was trained on, and the "
-                "answer may be far from the shape" for n, f in zip(names, found) if f["beyond_99th"]]
-    return info, line, warnings
+        line = f"confidence: {sum(not f['beyond_99th'] for f in found)} of {len(found)} inputs within the held-out inputs' 99th percentile"
+    return info, line, [_beyond_warning(n, f, residual(f)) for n, f in zip(names, found) if f["beyond_99th"]]
+
+
+def _beyond_warning(name: str, found: dict, residual: str) -> str:
+    """The one line for an input beyond the held-out 99th percentile: what lies beyond it, of what."""
+    tail = "it lies outside what the model was trained on, and the answer may be far from the shape"
+    if found.get("reference") != "point clouds":
+        return f"{name}: pi and rho disagree on its spectrum beyond the 99th percentile of the held-out spectra (cycle residual {residual}): {tail}"
+    pct = {k: found.get(f"{k}_percentile") for k in ("cycle_residual", "latent_distance")}
+    dist = "undefined" if found["latent_distance"] is None else f"{found['latent_distance']:.3g}"
+    return (f"{name}: the point cloud lies beyond the 99th percentile of the held-out point clouds (code distance {dist}, "
+            f"percentile {pct['latent_distance'] or 0:.0f}; cycle residual {residual}, percentile {pct['cycle_residual'] or 0:.0f}): {tail}")
 
 
 def _docstring_parts(cls) -> tuple[str, dict[str, str]]:

@@ -889,6 +889,46 @@ def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, ca
     assert "confidence: cycle residual" in capsys.readouterr().out
 
 
+def test_a_point_cloud_is_ranked_among_held_out_point_clouds(tiny_points, tmp_path, capsys):
+    """A point-cloud checkpoint also carries its validation shapes' point inputs' cycle residuals and
+    code distances; a point cloud ranks among those, not among spectra (rho(E(P)) is rho's own
+    output, which pi reads back well from any points), and either number beyond their 99th
+    percentile warns in one line that says so."""
+    from hearshape.checkpoints import load_model
+    from hearshape.shapes import icosphere
+
+    data, _, ckpt = tiny_points
+    model = load_model(ckpt)
+    cal = model.calibration
+    for name in ("heldout_points_cycle_residual", "heldout_points_latent_distance"):
+        assert len(cal[name]) == len(data._val_idx) and np.all(np.diff(cal[name]) >= 0), name
+    c = data.collection
+    familiar = [model.confidence(PointCloud(p)) for p in c.test_points]
+    assert all(f["reference"] == "point clouds" for f in familiar)
+    # the family's point clouds rank among the held-out ones (a tiny model's 8 of them: its 99th
+    # percentile is about their largest, so some of the test subject's lie beyond it)
+    assert np.median([f["latent_distance_percentile"] for f in familiar]) < 100, familiar
+    s = icosphere(3)
+    scale = np.abs(c.train[0] - c.train[0].mean(0)).max() / 3.0
+    needle = Mesh(s.verts * [3.0, 0.25, 0.25] * scale + c.train[0].mean(0), s.faces)  # the family's size, nothing like its shapes
+    points = hearshape.sample(needle, c.test_points.shape[1], seed=0)
+    far = model.confidence(points)
+    assert far["beyond_99th"] and far["reference"] == "point clouds", far
+    assert far["latent_distance"] > max(cal["heldout_points_latent_distance"].max(), max(f["latent_distance"] for f in familiar)), far
+    path = hearshape.save(tmp_path / "needle.xyz", points)
+    capsys.readouterr()
+    assert main(["estimate-spectrum", "--model", str(ckpt), "--points", str(path), "--out", str(tmp_path / "s.npz")]) == 0
+    out, err = capsys.readouterr()
+    warning = [line for line in err.splitlines() if "warning" in line]
+    assert len(warning) == 1 and "beyond the 99th percentile of the held-out point clouds (code distance" in warning[0], err
+    with np.load(tmp_path / "s.npz") as z:
+        assert json.loads(str(z["info"]))["confidence"]["reference"] == "point clouds"
+    # a checkpoint written before the point clouds' calibration ranks them among the spectra, as it did
+    model.calibration = {k: v for k, v in cal.items() if not k.startswith("heldout_points_")}
+    old = model.confidence(points)
+    assert old["reference"] == "spectra" and old["beyond_99th"] == (old["cycle_residual"] > np.quantile(cal["heldout_cycle_residual"], 0.99))
+
+
 def test_a_mesh_input_costs_one_eigensolve(tiny, monkeypatch):
     """recover and superres answer and report their confidence from one spectrum of each mesh."""
     from hearshape import eigen
