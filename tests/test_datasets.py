@@ -611,6 +611,14 @@ def test_point_inputs_turn_at_random_when_asked(tmp_path):
     assert np.allclose(d0, d1, atol=1e-4)
     val = data.val_dataloader().dataset[0]
     assert np.allclose(val["points"].numpy(), data.collection.train_points[data._val_idx[0]], atol=1e-6)
+    # the confidence's reference point clouds come in the poses training shows the encoder: turned too
+    ref = data.calibration_data(point_input=True)["heldout_points"]
+    own = data.collection.train_points[data._val_idx]
+    assert ref.shape == own.shape and not np.allclose(ref, own, atol=1e-4)
+    assert np.allclose(ref.mean(axis=1), own.mean(axis=1), atol=1e-6)
+    assert np.allclose(np.linalg.norm(ref - ref.mean(axis=1, keepdims=True), axis=2),
+                       np.linalg.norm(own - own.mean(axis=1, keepdims=True), axis=2), atol=1e-6)
+    assert "heldout_points" not in data.calibration_data(point_input=False)  # a dense model has no use for them
     with pytest.raises(InvalidOptionError, match="rotate should be one of"):
         SyntheticShapes(rotate="x", **SMALL)
 
