@@ -293,6 +293,11 @@ def spectra(
 
     Shapes of one connectivity (a template dataset) share their assembly's pattern
     (:func:`hearshape.fem.pattern`): it is built once, in each worker process.
+
+    ``workers > 1`` starts processes (forkserver) that import the script that called it, as every
+    Python process pool does: a script calls it under ``if __name__ == "__main__":``. Where a worker
+    ends early (that guard missing, or killed for memory), the error says so; what was computed
+    before is in the cache.
     """
     if isinstance(shapes, (str, os.PathLike, Shape)):
         raise InvalidOptionError(f"spectra takes a list of shapes or paths, got one {'path' if not isinstance(shapes, Shape) else shapes.noun}"
@@ -365,13 +370,24 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
         else:
             import multiprocessing as mp
 
+            from concurrent.futures.process import BrokenProcessPool
+
             ctx = mp.get_context("forkserver")
-            with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx, initializer=_worker_init) as pool:
-                futures = {i: pool.submit(_compute, items[i], config) for i in todo}
-                for i, fut in futures.items():
-                    results[i] = _named(names[i], fut.result)
-                    _store(store, keys[i], results[i])
-                    bar.update(1)
+            try:
+                with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx, initializer=_worker_init) as pool:
+                    futures = {i: pool.submit(_compute, items[i], config) for i in todo}
+                    for i, fut in futures.items():
+                        results[i] = _named(names[i], fut.result)
+                        _store(store, keys[i], results[i])
+                        bar.update(1)
+            except BrokenProcessPool:
+                done = sum(r is not None for r in results) - (len(items) - len(todo))
+                raise HearshapeError(
+                    f"a worker process of spectra(workers={workers}) ended before its spectra were done ({done} of "
+                    f"{len(todo)} computed{', kept in the cache' if store is not None and done else ''}): it was killed "
+                    "(for memory?), or the calling script lacks the guard that worker processes need, since each "
+                    "imports the script that started it: put the script's top-level code under "
+                    "`if __name__ == \"__main__\":`, or pass workers=1") from None
     finally:
         bar.close()
     if report is not None:

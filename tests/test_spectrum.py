@@ -203,6 +203,20 @@ def test_spectra_names_the_shape_that_failed(tmp_path):
         hearshape.spectra([good, bad], "LinearFEM", k=4, cache=False, progress=False, workers=2, names=["a.ply", "b.ply"])
 
 
+def test_workers_of_a_script_without_the_main_guard_say_what_to_do(tmp_path):
+    """Worker processes import the script that started them: a script whose top level calls
+    spectra(workers=2) without the ``__main__`` guard breaks the pool, and the error says so (and
+    how to fix it) instead of ending in multiprocessing's BrokenProcessPool."""
+    script = tmp_path / "no_guard.py"
+    script.write_text("import hearshape\nfrom hearshape.testing import icosphere\n"
+                      "hearshape.spectra([icosphere(1), icosphere(2)], 'LinearFEM', k=4, workers=2, cache=False, progress=False)\n")
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("hearshape.errors.HearshapeError: a worker process of spectra(workers=2) ended"), proc.stderr[-2000:]
+    assert 'if __name__ == "__main__":' in last and "workers=1" in last
+
+
 def test_condensed_solver_equals_the_plain_factorization(sphere162):
     from hearshape import eigen
 
