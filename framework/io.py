@@ -106,18 +106,13 @@ def _trimesh(p: Path) -> Shape:
     return Mesh(np.asarray(loaded.vertices), np.asarray(loaded.faces))
 
 
-def _stl(p: Path) -> Shape:
-    """STL has no shared vertices (each triangle lists its three corners), so a mesh read as it is has
-    three vertices per triangle and no edge in common: corners at exactly the same position are one
-    vertex, numbered in the order they first come."""
-    return _merge_corners(_trimesh(p))
-
-
-def _gltf(p: Path) -> Shape:
-    """glTF (``.glb``, ``.gltf``) through trimesh: the scene's meshes placed by their node transforms
-    and joined (``_trimesh``). A glTF vertex carries its normal and texture coordinates, so exporters
-    split a surface's vertex wherever those differ (UV seams, hard edges), which would cut the mesh
-    into pieces along them: corners at the same position are merged, as for STL."""
+def _merged(p: Path) -> Shape:
+    """STL and glTF through trimesh, with corners at exactly the same position made one vertex
+    (numbered in the order they first come). STL has no shared vertices: each triangle lists its
+    three corners, so read as it is no edge would be shared. A glTF vertex carries its normal and
+    texture coordinates, so exporters split a surface's vertex wherever those differ (UV seams, hard
+    edges), which would cut the mesh into pieces along them; a glTF scene's meshes are placed by their
+    node transforms and joined (``_trimesh``)."""
     return _merge_corners(_trimesh(p))
 
 
@@ -288,9 +283,9 @@ READERS = {
     ".ply": _ply,
     ".obj": _trimesh,
     ".off": _trimesh,
-    ".stl": _stl,
-    ".glb": _gltf,
-    ".gltf": _gltf,
+    ".stl": _merged,
+    ".glb": _merged,
+    ".gltf": _merged,
     ".xyz": _text,
     ".txt": _text,
     ".pts": _pts,
