@@ -132,6 +132,12 @@ def unseen_job(remesher: str, res: str) -> str:
     return f"test_{remesher}@{res}"
 
 
+def turned(points, R):
+    """``points`` (N, 3), a NumPy array or a tensor, turned by ``R`` (3, 3) about their centroid."""
+    centre = points.mean(0)
+    return (points - centre) @ R.T + centre
+
+
 def random_rotation(rng: np.random.Generator, mode: str) -> np.ndarray:
     """A (3, 3) rotation: about z by a uniform angle, or uniform over SO(3) (QR of a Gaussian matrix)."""
     if mode == "z":
@@ -213,9 +219,7 @@ class _Split(torch.utils.data.Dataset):
             g = torch.as_tensor(self.rng.standard_normal(len(item["evals_in"])), dtype=item["evals_in"].dtype)
             item["evals_in"] = item["evals_in"] * (1 + level * g).clamp_min(0.5)
         if self.rotate != "none" and "points" in item:  # the point encoder sees any pose; targets stay aligned
-            R = torch.as_tensor(random_rotation(self.rng, self.rotate), dtype=item["points"].dtype)
-            centre = item["points"].mean(0)
-            item["points"] = (item["points"] - centre) @ R.T + centre
+            item["points"] = turned(item["points"], torch.as_tensor(random_rotation(self.rng, self.rotate), dtype=item["points"].dtype))
         return item
 
 
@@ -621,8 +625,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             clouds = pool.reshape(-1, *pool.shape[2:])
             if self.rotate != "none":  # the poses training shows the encoder (its loader's rotations)
                 rng = np.random.default_rng(self.seed + 5)
-                centre = clouds.mean(axis=1, keepdims=True)
-                clouds = np.stack([(p - m) @ random_rotation(rng, self.rotate).T + m for p, m in zip(clouds, centre)])
+                clouds = np.stack([turned(p, random_rotation(rng, self.rotate)) for p in clouds])
             out["heldout_points"] = clouds
         return out
 

@@ -508,8 +508,7 @@ class SpectralModel(torch.nn.Module):
         (``heldout_vertices``: the vertex count of each held-out spectrum's mesh). A point-cloud model
         given ``heldout_points`` (B, N, 3), point inputs of held-out shapes, records theirs too
         (``heldout_points_*``: of ``rho(E(P))`` and ``E(P)``), against which it ranks point clouds."""
-        x = torch.as_tensor(np.asarray(train_inputs), dtype=torch.float32, device=self._tensor_device())
-        codes = self._eval(lambda: torch.cat([self.encode(x[i:i + batch_size]) for i in range(0, len(x), batch_size)]))
+        codes = self._encode_all(train_inputs, batch_size)
         self.calibration = {"train_codes": codes.cpu().numpy()}
         held = np.asarray(heldout_spectra, dtype=np.float64)
         if len(held):
@@ -520,12 +519,16 @@ class SpectralModel(torch.nn.Module):
             self.calibration["heldout_cycle_residual"] = np.sort(self.cycle_residual(held, heldout_vertices))
             self.calibration["heldout_latent_distance"] = np.sort(self.latent_distance(z))
         if heldout_points is not None and len(heldout_points) and self.point_input:
-            p = torch.as_tensor(np.asarray(heldout_points), dtype=torch.float32, device=self._tensor_device())
-            z = self._eval(lambda: torch.cat([self.encode(p[i:i + batch_size]) for i in range(0, len(p), batch_size)]))
-            lam = np.sort(self._eval(lambda: self.untransform(self.rho(z))).cpu().numpy().astype(np.float64), axis=1)  # as spectrum_of_code
+            z = self._encode_all(heldout_points, batch_size)
+            lam = self._spectra_of_codes(z)
             valid = np.all(lam > 0, axis=1)  # rho's estimate is a spectrum (an under-trained model's may not be)
             self.calibration["heldout_points_cycle_residual"] = np.sort(self.cycle_residual(lam[valid])) if valid.any() else np.zeros(0)
             self.calibration["heldout_points_latent_distance"] = np.sort(self.latent_distance(z))
+
+    def _encode_all(self, inputs, batch_size: int) -> torch.Tensor:
+        """E of many inputs (B, V or N, 3), ``batch_size`` at a time: their codes (B, d)."""
+        x = torch.as_tensor(np.asarray(inputs), dtype=torch.float32, device=self._tensor_device())
+        return self._eval(lambda: torch.cat([self.encode(x[i:i + batch_size]) for i in range(0, len(x), batch_size)]))
 
     def _calibrate_gate(self, held: np.ndarray, vertices) -> None:
         """``exact_gate``: the 99th percentile of the distance between pi_exact's and pi's answers over
@@ -616,8 +619,12 @@ class SpectralModel(torch.nn.Module):
     def spectrum_of_code(self, z: torch.Tensor) -> np.ndarray:
         """``rho(z)`` for one code (1, d), sorted ascending, (k,) float64: rho's outputs need not ascend;
         a spectrum does, and pi was trained on ascending ones."""
-        z = torch.as_tensor(z).to(self._tensor_device()).float().reshape(1, -1)
-        return np.sort(self._eval(lambda: self.untransform(self.rho(z)))[0].cpu().numpy().astype(np.float64))
+        return self._spectra_of_codes(torch.as_tensor(z).reshape(1, -1))[0]
+
+    def _spectra_of_codes(self, z: torch.Tensor) -> np.ndarray:
+        """``rho`` of codes (B, d), each sorted ascending: (B, k) float64 (:meth:`spectrum_of_code`)."""
+        z = z.to(self._tensor_device()).float()
+        return np.sort(self._eval(lambda: self.untransform(self.rho(z))).cpu().numpy().astype(np.float64), axis=1)
 
 
 def _what(x) -> str:
