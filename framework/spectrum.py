@@ -381,7 +381,7 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
                         _store(store, keys[i], results[i])
                         bar.update(1)
             except BrokenProcessPool:
-                done = sum(r is not None for r in results) - (len(items) - len(todo))
+                done = sum(results[i] is not None for i in todo)
                 raise HearshapeError(
                     f"a worker process of spectra(workers={workers}) ended before its spectra were done ({done} of "
                     f"{len(todo)} computed{', kept in the cache' if store is not None and done else ''}): it was killed "

@@ -352,10 +352,13 @@ def _beyond_warning(name: str, found: dict, residual: str) -> str:
     tail = "it lies outside what the model was trained on, and the answer may be far from the shape"
     if found.get("reference") != "point clouds":
         return f"{name}: pi and rho disagree on its spectrum beyond the 99th percentile of the held-out spectra (cycle residual {residual}): {tail}"
-    pct = {k: found.get(f"{k}_percentile") for k in ("cycle_residual", "latent_distance")}
+    def pct(key):  # a number that has none (rho gave no spectrum, no training codes) shows none
+        v = found.get(f"{key}_percentile")
+        return "" if v is None else f", percentile {v:.0f}"
+
     dist = "undefined" if found["latent_distance"] is None else f"{found['latent_distance']:.3g}"
-    return (f"{name}: the point cloud lies beyond the 99th percentile of the held-out point clouds (code distance {dist}, "
-            f"percentile {pct['latent_distance'] or 0:.0f}; cycle residual {residual}, percentile {pct['cycle_residual'] or 0:.0f}): {tail}")
+    return (f"{name}: the point cloud lies beyond the 99th percentile of the held-out point clouds (code distance {dist}"
+            f"{pct('latent_distance')}; cycle residual {residual}{pct('cycle_residual')}): {tail}")
 
 
 def _docstring_parts(cls) -> tuple[str, dict[str, str]]:

@@ -126,6 +126,9 @@ def test_a_point_model_whose_rho_gives_no_spectrum_still_answers_and_says_so(tin
     c = result.info["confidence"]
     assert c["cycle_residual"] is None and c["beyond_99th"] and "eigenvalues <= 0" in c["note"]
     assert len(result.warnings) == 1 and "undefined (rho gives eigenvalues <= 0)" in result.warnings[0]
+    # ranked among the held-out point clouds: a residual that is undefined has no percentile to show
+    assert c["reference"] == "point clouds" and c["cycle_residual_percentile"] is None
+    assert "eigenvalues <= 0)):" in result.warnings[0] and "percentile 0" not in result.warnings[0], result.warnings[0]
 
 
 def test_one_rule_for_point_clouds_in_every_task(tiny_points):
