@@ -30,10 +30,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scans import point_inputs  # noqa: E402
 from spectra import DATA, ROOT, machine, write_section  # noqa: E402
 
 BEGIN, END = "<!-- confidence:begin -->", "<!-- confidence:end -->"
-POINTS_BEGIN, POINTS_END = "<!-- confidence-points:begin -->", "<!-- confidence-points:end -->"
+POINTS_MARKERS = {data: (f"<!-- confidence-{tag}:begin -->", f"<!-- confidence-{tag}:end -->")  # a section for each --points-data
+                  for data, tag in (("demo", "points"), ("scans", "points-scans"))}
 
 
 def auroc(inside: np.ndarray, outside: np.ndarray) -> float:
@@ -109,17 +111,8 @@ def measure(model, data, outside: list) -> tuple[list, dict]:
     return rows, scores_out
 
 
-def point_inputs(mesh, n: int, seed: int):
-    """The three kinds of point cloud a user brings of ``mesh``: ``n`` Poisson-disk samples, and a
-    one-view and a three-view scan (cameras drawn from ``seed``), each resampled to ``n`` points."""
-    import hearshape
-    from hearshape.shapes import PointCloud
-
-    yield "samples", hearshape.sample(mesh, n, seed=seed)
-    for views in (1, 3):
-        s = hearshape.scan(mesh, views=np.random.default_rng(seed).standard_normal((views, 3)), resolution=96, seed=seed)
-        idx = np.random.default_rng(seed).choice(s.n_points, n, replace=s.n_points < n)
-        yield f"{views}-view scans", PointCloud(s.points[idx])
+#: the point inputs of benchmarks/scans.py this measures (noiseless), and their rows' names here
+POINT_KINDS = {"full samples": "samples", "1-view scan, noise 0%": "1-view scans", "3-view scan, noise 0%": "3-view scans"}
 
 
 def measure_points(model, data, outside: list) -> tuple[list, list]:
@@ -138,15 +131,15 @@ def measure_points(model, data, outside: list) -> tuple[list, list]:
 
     inside: dict[str, list] = {}
     for i in range(len(c.test)):
-        for kind, pts in point_inputs(Mesh(c.test[i], c.faces), n, i):
-            inside.setdefault(kind, []).append(scores(pts))
+        for name, pts in point_inputs(Mesh(c.test[i], c.faces), n, i, noises=(0.0,)).items():
+            inside.setdefault(POINT_KINDS[name], []).append(scores(pts))
     family_area = float(np.mean([Mesh(v, c.faces).area for v in c.train[:50]]))
     out: dict[tuple, list] = {}
     for j, (name, mesh) in enumerate(outside):
         for how in ("as it is", "scaled to the family's area"):
             m = mesh if how == "as it is" else Mesh(mesh.verts * np.sqrt(family_area / mesh.area), mesh.faces)
-            for kind, pts in point_inputs(m, n, j):
-                out.setdefault((how, kind), []).append(scores(pts))
+            for name, pts in point_inputs(m, n, j, noises=(0.0,)).items():
+                out.setdefault((how, POINT_KINDS[name]), []).append(scores(pts))
     rows_in = [(kind, len(v), np.mean([x[2] for x in v]), np.mean([x[3] for x in v])) for kind, v in inside.items()]
     rows_out = []
     for (how, kind), v in out.items():
@@ -176,8 +169,7 @@ def main_points(args, outside: list, real: list) -> None:
     table_out = "\n".join(f"| {how}, {k} | {n} | {a:.3f} | {b:.3f} | {100 * f:.0f}% | {100 * g:.0f}% |" for how, k, n, a, b, f, g in rows_out)
     command = f"python benchmarks/confidence.py --points-model {args.points_model} --points-data {args.points_data}"
     command += f" --point-samples {args.point_samples}" if args.points_data == "scans" else ""
-    begin, end = (POINTS_BEGIN, POINTS_END) if args.points_data == "demo" else (POINTS_BEGIN.replace("points", "points-scans"),
-                                                                               POINTS_END.replace("points", "points-scans"))
+    begin, end = POINTS_MARKERS[args.points_data]
     section = f"""{begin}
 `{command}` on {machine()}: a point-cloud model trained on {trained} point inputs; every point cloud
 of 500 points, ranked among the checkpoint's {held} held-out point clouds{' (recomputed: the checkpoint predates them)' if recalibrated else ''}, and

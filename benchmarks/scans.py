@@ -37,6 +37,22 @@ MARKERS = {"demo": ("<!-- scans:begin -->", "<!-- scans:end -->"),
 FAMILY = {"demo": "the demo family", "coma": "the CoMA-like face"}
 
 
+def point_inputs(mesh, n: int, seed: int, noises=(0.0, 0.005)) -> dict:
+    """The point clouds a user brings of ``mesh``, by name: ``n`` Poisson-disk samples, and one-view and
+    three-view scans (cameras drawn from ``seed``) with each depth noise of ``noises``, resampled to ``n``."""
+    import hearshape
+    from hearshape.shapes import PointCloud
+
+    inputs = {"full samples": hearshape.sample(mesh, n, seed=seed)}
+    for views in (1, 3):
+        for noise in noises:
+            s = hearshape.scan(mesh, views=np.random.default_rng(seed).standard_normal((views, 3)), resolution=96,
+                               noise=noise, seed=seed)
+            idx = np.random.default_rng(seed).choice(s.n_points, n, replace=s.n_points < n)
+            inputs[f"{views}-view scan, noise {100 * noise:g}%"] = PointCloud(s.points[idx])
+    return inputs
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--family", choices=sorted(MARKERS), default="demo")
@@ -55,7 +71,7 @@ def main() -> None:
     check_fit_prior(args.fit_prior, "--fit-prior")  # before the training, not after it
     from hearshape.demo import train
     from hearshape.evaluate import NearestNeighbour, shape_error, spectrum_error
-    from hearshape.shapes import Mesh, PointCloud
+    from hearshape.shapes import Mesh
     from hearshape.surface_fit import fit_surface
 
     points = {"point_sampling": "mixed", "scan_views": 3, "scan_noise": 0.005, "point_samples": args.point_samples}
@@ -81,13 +97,7 @@ def main() -> None:
     for i in range(args.n_eval):
         mesh = Mesh(c.test[i], c.faces)
         truth = data.evals["test"][i]
-        inputs = {"full samples": hearshape.sample(mesh, n_points, seed=i)}
-        for views in (1, 3):
-            for noise in (0.0, 0.005):
-                s = hearshape.scan(mesh, views=np.random.default_rng(i).standard_normal((views, 3)), resolution=96,
-                                   noise=noise, seed=i)
-                idx = np.random.default_rng(i).choice(s.n_points, n_points, replace=s.n_points < n_points)
-                inputs[f"{views}-view scan, noise {100 * noise:g}%"] = PointCloud(s.points[idx])
+        inputs = point_inputs(mesh, n_points, i)
         for name, pts in inputs.items():
             r = rows.setdefault(name, {"model": [], "model + fit": [], fitted: [], "point-cloud Laplacian": [],
                                        "reconstruction + CubicFEM": [], "nearest neighbour": []})
