@@ -72,7 +72,7 @@ class SpectrumCache:
                     raise ValueError("checksum mismatch")
             info = json.loads(meta)
         except Exception as exc:  # a truncated, corrupt or foreign file: compute again
-            log.warning("ignoring corrupt cache entry %s (%s)", path, exc)
+            log.warning("hearshape: warning: ignoring the corrupt cache entry %s (%s); computing it again", path, exc)
             return None
         return arrays, info
 

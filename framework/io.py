@@ -298,6 +298,13 @@ READERS = {
 }
 
 
+def _umask() -> int:
+    """This process's umask (read by setting it, so set back at once)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[Path]:
     """A temporary path beside ``path`` that replaces it only when the block succeeds.
@@ -312,7 +319,14 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator
     if not dest.parent.exists():
         raise ShapeIOError(f"{dest.parent}: no such folder")
     fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.", suffix=dest.suffix)
-    os.close(fd)
+    try:
+        # mkstemp makes the file private (0600); a written file gets the mode of the file it replaces, or
+        # the mode any new file would (0644 under a umask of 022), so that outputs and a shared cache
+        # are as readable as the user's umask says
+        if hasattr(os, "fchmod"):  # POSIX
+            os.fchmod(fd, dest.stat().st_mode & 0o777 if dest.exists() else 0o666 & ~_umask())
+    finally:
+        os.close(fd)
     try:
         yield Path(tmp)
         os.replace(tmp, dest)

@@ -297,7 +297,10 @@ def spectra(
     ``workers > 1`` starts processes (forkserver) that import the script that called it, as every
     Python process pool does: a script calls it under ``if __name__ == "__main__":``. Where a worker
     ends early (that guard missing, or killed for memory), the error says so; what was computed
-    before is in the cache.
+    before is in the cache. Each spectrum is stored as it arrives; the first shape that fails, or
+    Ctrl-C, stops every worker at once. More workers than the cores this process may run on
+    (its CPU affinity) are capped at them, with a warning. A shape given twice (the same cache key)
+    is computed once.
     """
     if isinstance(shapes, (str, os.PathLike, Shape)):
         raise InvalidOptionError(f"spectra takes a list of shapes or paths, got one {'path' if not isinstance(shapes, Shape) else shapes.noun}"
@@ -349,6 +352,8 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
     results: list[Spectrum | None] = [None] * len(items)
     keys: list[str | None] = [None] * len(items)
     todo = []
+    same: dict[int, int] = {}  # a shape given again (the same key) -> where it is computed
+    first: dict[str, int] = {}
     for i, item in enumerate(items):
         if store is not None:
             try:
@@ -358,41 +363,68 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
             keys[i] = spectrum_key(shape, disc, config)
             results[i] = _cached(store, keys[i])
             items[i] = shape
+            if results[i] is None and keys[i] in first:
+                same[i] = first[keys[i]]
+                continue
+            first.setdefault(keys[i], i)
         if results[i] is None:
             todo.append(i)
+    n_workers = min(workers, len(todo))
+    if n_workers > _cores():
+        log.warning("hearshape: warning: workers=%d is more than the %d cores this process may run on, and each worker "
+                    "computes on one core; computing with %d", workers, _cores(), _cores())
+        n_workers = _cores()
     bar = _progress(len(todo), progress)
     try:
-        if workers == 1 or len(todo) <= 1:
+        if n_workers <= 1:
             for i in todo:
                 results[i] = _named(names[i], _compute, items[i], config)
                 _store(store, keys[i], results[i])
                 bar.update(1)
         else:
-            import multiprocessing as mp
-
-            from concurrent.futures.process import BrokenProcessPool
-
-            ctx = mp.get_context("forkserver")
-            try:
-                with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx, initializer=_worker_init) as pool:
-                    futures = {i: pool.submit(_compute, items[i], config) for i in todo}
-                    for i, fut in futures.items():
-                        results[i] = _named(names[i], fut.result)
-                        _store(store, keys[i], results[i])
-                        bar.update(1)
-            except BrokenProcessPool:
-                done = sum(results[i] is not None for i in todo)
-                raise HearshapeError(
-                    f"a worker process of spectra(workers={workers}) ended before its spectra were done ({done} of "
-                    f"{len(todo)} computed{', kept in the cache' if store is not None and done else ''}): it was killed "
-                    "(for memory?), or the calling script lacks the guard that worker processes need, since each "
-                    "imports the script that started it: put the script's top-level code under "
-                    "`if __name__ == \"__main__\":`, or pass workers=1") from None
+            _in_pool(n_workers, todo, items, config, names, results, lambda i: (_store(store, keys[i], results[i]), bar.update(1)),
+                     kept=store is not None, workers=workers)
     finally:
         bar.close()
+    for i, j in same.items():
+        results[i] = results[j]
     if report is not None:
         log.info("%s: computed %d of %d spectra, %d from the cache", report, len(todo), len(items), len(items) - len(todo))
     return results  # type: ignore[return-value]
+
+
+def _in_pool(n_workers: int, todo: list[int], items: list, config: dict, names: list[str], results: list,
+             done: Callable[[int], Any], *, kept: bool, workers: int) -> None:
+    """The spectra of ``items[i]`` for ``i`` in ``todo`` into ``results``, by ``n_workers`` processes,
+    ``done(i)`` as each arrives (in the order they finish). A shape that fails, or Ctrl-C, stops the
+    workers at once: what had arrived is kept (in the cache), the spectra under way are lost."""
+    import multiprocessing as mp
+    from concurrent.futures import as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    pool = ProcessPoolExecutor(n_workers, mp_context=mp.get_context("forkserver"), initializer=_worker_init)
+    futures = {pool.submit(_compute, items[i], config): i for i in todo}
+    try:
+        for fut in as_completed(futures):
+            i = futures[fut]
+            results[i] = _named(names[i], fut.result)
+            done(i)
+    except BrokenProcessPool:
+        pool.shutdown(wait=False, cancel_futures=True)
+        n = sum(results[i] is not None for i in todo)
+        raise HearshapeError(
+            f"a worker process of spectra(workers={workers}) ended before its spectra were done ({n} of "
+            f"{len(todo)} computed{', kept in the cache' if kept and n else ''}): it was killed "
+            "(for memory?), or the calling script lacks the guard that worker processes need, since each "
+            "imports the script that started it: put the script's top-level code under "
+            "`if __name__ == \"__main__\":`, or pass workers=1") from None
+    except BaseException:  # a shape failed, or Ctrl-C: stop now, not after every queued shape
+        running = list((getattr(pool, "_processes", None) or {}).values())  # shutdown forgets them
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in running:
+            proc.terminate()
+        raise
+    pool.shutdown(wait=True)
 
 
 def _default_names(items: list) -> list[str]:

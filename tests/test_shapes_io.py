@@ -81,6 +81,26 @@ def test_save_refuses_to_overwrite(tmp_path):
     assert (tmp_path / "d.ply").is_dir() and not list((tmp_path / "d.ply").iterdir())
 
 
+def test_written_files_take_the_umask_or_the_replaced_files_mode(tmp_path):
+    """Writes go through a private temporary file (mkstemp's 0600); what lands has the mode a new file
+    gets under the user's umask, or the mode of the file it replaces, so outputs and a shared cache stay
+    readable by whom the user's umask says."""
+    import os
+    import stat
+
+    old = os.umask(0o027)
+    try:
+        path = hearshape.save(tmp_path / "s.ply", SPHERE)
+        assert stat.S_IMODE(path.stat().st_mode) == 0o640
+        os.chmod(path, 0o604)
+        hearshape.save(path, SPHERE, overwrite=True)
+        assert stat.S_IMODE(path.stat().st_mode) == 0o604
+        hearshape.spectrum(SPHERE, "LinearFEM", k=3)  # the umask is the process's, set back after reading
+        assert os.umask(0o027) == 0o027
+    finally:
+        os.umask(old)
+
+
 def test_point_clouds_and_contours_from_files(tmp_path):
     pts = np.random.default_rng(0).standard_normal((50, 3))
     hearshape.save(tmp_path / "p.ply", PointCloud(pts))

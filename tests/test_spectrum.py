@@ -217,6 +217,89 @@ def test_workers_of_a_script_without_the_main_guard_say_what_to_do(tmp_path):
     assert 'if __name__ == "__main__":' in last and "workers=1" in last
 
 
+def _family(n, level=3):
+    base = icosphere(level)
+    return [Mesh(base.verts * (1 + 0.02 * (i + 1) * base.verts[:, :1] ** 2), base.faces) for i in range(n)]
+
+
+def test_a_shape_that_fails_stops_the_workers_and_keeps_what_arrived(tmp_path):
+    """With workers > 1 the first failure ends the call at once, not after the shapes queued behind
+    it, and every spectrum that had arrived is whole in the cache."""
+    import time
+
+    good = _family(80)
+    far = Mesh(good[0].verts + 5.0, good[0].faces)
+    two = Mesh(np.vstack([good[0].verts, far.verts]), np.vstack([good[0].faces, far.faces + len(good[0].verts)]))
+    start = time.perf_counter()
+    hearshape.spectrum(good[0], "CubicFEM", k=30)
+    one = time.perf_counter() - start
+    cache = tmp_path / "c"
+    start = time.perf_counter()
+    with pytest.raises(InvalidShapeError, match="^shape 0: CubicFEM: mesh has 2 connected components"):
+        hearshape.spectra([two, *good], "CubicFEM", k=30, workers=2, cache=cache, progress=False)
+    took = time.perf_counter() - start
+    # the queue behind the failure is 40 spectra a worker: computing it first would take far longer
+    assert took < 10 * one + 3, f"{took:.1f} s, one spectrum {one:.2f} s"
+    kept = list(cache.rglob("*.npz"))
+    assert len(kept) < len(good)
+    assert all(SpectrumCache(cache).get(f.stem) is not None for f in kept)  # whole, checksums right
+
+
+def test_a_shape_given_twice_is_computed_once(tmp_path, monkeypatch):
+    module = sys.modules["hearshape.spectrum"]
+
+    calls = []
+    real = module._compute
+    monkeypatch.setattr(module, "_compute", lambda item, config: calls.append(1) or real(item, config))
+    a, b = _family(2)
+    got = hearshape.spectra([a, b, a], "LinearFEM", k=5, cache=tmp_path / "c", progress=False)
+    assert len(calls) == 2
+    np.testing.assert_array_equal(got[0].eigenvalues, got[2].eigenvalues)
+
+
+def test_more_workers_than_cores_computes_with_the_cores_and_says_so(tmp_path, monkeypatch, caplog):
+    module = sys.modules["hearshape.spectrum"]
+
+    monkeypatch.setattr(module, "_cores", lambda: 1)
+    with caplog.at_level("WARNING", logger="hearshape.spectra"):
+        got = hearshape.spectra(_family(2), "LinearFEM", k=5, workers=64, cache=False, progress=False)
+    warned = [r.getMessage() for r in caplog.records]
+    assert any("workers=64 is more than the 1 cores" in m and "computing with 1" in m for m in warned), warned
+    assert [g.eigenvalues.shape for g in got] == [(5,), (5,)]
+
+
+def test_ctrl_c_stops_the_workers_of_the_command_at_once(tmp_path):
+    """SIGINT to the command (`kill -INT`, `timeout -s INT`; a terminal's Ctrl-C reaches its workers too)
+    during `hearshape spectrum --workers 2` ends it with exit code 130 without computing the queue
+    first, and leaves no output file; the spectra that had arrived are whole in the cache."""
+    import os
+    import signal
+    import time
+
+    paths = [hearshape.save(tmp_path / f"s{i}.ply", s) for i, s in enumerate(_family(60))]
+    cache = tmp_path / "cache"
+    env = dict(os.environ, HEARSHAPE_CACHE_DIR=str(cache))
+    out = tmp_path / "all.npz"
+    proc = subprocess.Popen([sys.executable, "-m", "hearshape", "spectrum", *map(str, paths), "--workers", "2",
+                             "--out", str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    deadline = time.monotonic() + 240
+    while not list(cache.rglob("*.npz")) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, proc.communicate()
+    os.kill(proc.pid, signal.SIGINT)
+    stopped = time.monotonic()
+    _, err = proc.communicate(timeout=240)
+    waited = time.monotonic() - stopped
+    assert proc.returncode == 130 and err.strip().splitlines()[-1] == "hearshape: interrupted", err[-2000:]
+    kept = list(cache.rglob("*.npz"))
+    assert 1 <= len(kept) < len(paths) and not out.exists()
+    assert not [f for f in tmp_path.rglob(".*") if f.is_file()]  # no temporary file left
+    assert all(SpectrumCache(cache / "spectra").get(f.stem) is not None for f in kept)
+    # the queue behind the interrupt (dozens of spectra) was not computed first: that would take far longer
+    assert waited < 10, f"{waited:.1f} s from SIGINT to exit"
+
+
 def test_condensed_solver_equals_the_plain_factorization(sphere162):
     from hearshape import eigen
 
