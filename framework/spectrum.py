@@ -204,6 +204,13 @@ def _worker_init() -> None:
         pass
 
 
+def _bootstrapping() -> bool:
+    """Whether this process is a new worker of a process pool still importing its parent's script."""
+    import multiprocessing as mp
+
+    return bool(getattr(mp.current_process(), "_inheriting", False))
+
+
 def _cores() -> int:
     """The cores this process may run on (its CPU affinity, where the system has one)."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
@@ -307,6 +314,10 @@ def spectra(
                                  "; pass [it], or use hearshape.spectrum for one shape")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InvalidOptionError(f"workers should be a positive integer, got {workers!r}")
+    if workers > 1 and _bootstrapping():
+        # a worker importing a script without the __main__ guard: leave quietly; the script's own
+        # process then says, in one error, what to do (multiprocessing would print a long traceback here)
+        raise SystemExit(1)
     if isinstance(world_size, bool) or not isinstance(world_size, int) or world_size < 1:
         raise InvalidOptionError(f"world_size should be a positive integer, got {world_size!r}")
     if isinstance(rank, bool) or not isinstance(rank, int) or not 0 <= rank < world_size:

@@ -215,6 +215,7 @@ def test_workers_of_a_script_without_the_main_guard_say_what_to_do(tmp_path):
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith("hearshape.errors.HearshapeError: a worker process of spectra(workers=2) ended"), proc.stderr[-2000:]
     assert 'if __name__ == "__main__":' in last and "workers=1" in last
+    assert "bootstrapping" not in proc.stderr and "forkserver.py" not in proc.stderr  # the workers leave quietly
 
 
 def _family(n, level=3):
