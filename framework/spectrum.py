@@ -211,6 +211,19 @@ def _bootstrapping() -> bool:
     return bool(getattr(mp.current_process(), "_inheriting", False))
 
 
+def _main_file() -> str | None:
+    import sys
+
+    return getattr(sys.modules.get("__main__"), "__file__", None)
+
+
+def _main_importable() -> bool:
+    """Whether worker processes can import the script that started this one: it has none (an
+    interactive session, ``python -c``, a notebook) or it is a file (not ``python - < script``)."""
+    main = _main_file()
+    return main is None or os.path.isfile(main)
+
+
 def _cores() -> int:
     """The cores this process may run on (its CPU affinity, where the system has one)."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
@@ -385,6 +398,10 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
         log.warning("hearshape: warning: workers=%d is more than the %d cores this process may run on, and each worker "
                     "computes on one core; computing with %d", workers, _cores(), _cores())
         n_workers = _cores()
+    if n_workers > 1 and not _main_importable():
+        log.warning("hearshape: warning: worker processes import the calling script, and this one (%s) is no file they "
+                    "can read (a script on standard input?); computing in this process", _main_file())
+        n_workers = 1
     bar = _progress(len(todo), progress)
     try:
         if n_workers <= 1:

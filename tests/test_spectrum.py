@@ -301,6 +301,19 @@ def test_ctrl_c_stops_the_workers_of_the_command_at_once(tmp_path):
     assert waited < 10, f"{waited:.1f} s from SIGINT to exit"
 
 
+def test_workers_of_a_script_on_standard_input_compute_in_this_process():
+    """`python - < script.py`: worker processes cannot import a script that is no file, and the call
+    computes in its own process with one warning instead of breaking the pool."""
+    script = ("import hearshape\nfrom hearshape.testing import icosphere\n"
+              "got = hearshape.spectra([icosphere(1), icosphere(2)], 'LinearFEM', k=4, workers=2, cache=False, progress=False)\n"
+              "print(len(got), got[1].eigenvalues.shape)\n")
+    proc = subprocess.run([sys.executable, "-"], input=script, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and proc.stdout.strip() == "2 (4,)", proc.stderr[-2000:]
+    assert proc.stderr.strip().splitlines() == ["hearshape: warning: worker processes import the calling script, and this one "
+                                                "(<stdin>) is no file they can read (a script on standard input?); computing in "
+                                                "this process"], proc.stderr
+
+
 def test_condensed_solver_equals_the_plain_factorization(sphere162):
     from hearshape import eigen
 
