@@ -397,6 +397,10 @@ def main(args: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:  # `hearshape spectrum ... | head`: the reader has all it wanted
         return BROKEN_PIPE
+    except OSError as exc:  # the system's refusal (no permission, a read-only or full disk), in one line
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"{PROG}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except Exception as exc:
         from jsonargparse import ArgumentError
 

@@ -19,6 +19,7 @@ keeps a mesh's vertices, ``"contour"`` takes the boundary loop of a flat mesh.
 
 from __future__ import annotations
 
+import logging
 import os
 import tempfile
 from collections.abc import Iterator
@@ -29,6 +30,8 @@ import numpy as np
 
 from hearshape.errors import InvalidShapeError, ShapeIOError
 from hearshape.shapes import Contour, Mesh, PointCloud, Shape, boundary_contour
+
+log = logging.getLogger(__name__)
 
 __all__ = ["load", "save", "atomic_path", "READERS"]
 
@@ -73,6 +76,8 @@ def _convert(shape: Shape, force: str | None, p: Path) -> Shape:
     if force is None or force == shape.kind:
         return shape
     if force == "points":
+        if isinstance(shape, Contour):
+            raise InvalidShapeError(f"{p}: holds 2 columns, a planar contour; expected points of 3 columns (x y z)")
         return PointCloud(shape.points)
     if force == "contour" and isinstance(shape, Mesh):
         try:
@@ -205,10 +210,18 @@ def _open3d_points(p: Path) -> Shape:
 
     o3d = open3d()
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):  # its own "Read PCD failed" line: ours says it
-        pcd = o3d.io.read_point_cloud(str(p), format="auto", remove_nan_points=True, remove_infinite_points=True)
+        pcd = o3d.io.read_point_cloud(str(p), format="auto", remove_nan_points=False, remove_infinite_points=False)
     points = np.asarray(pcd.points, dtype=np.float64)
     if len(points) == 0:
         raise ShapeIOError(f"open3d read no points from it (not a {p.suffix[1:].upper()} point cloud, or an empty one)")
+    finite = np.isfinite(points).all(axis=1)
+    if not finite.all():
+        # depth sensors' organized clouds (PCL's convention) mark the pixels without a return as NaN
+        if not finite.any():
+            raise ShapeIOError(f"every one of its {len(points)} points has a NaN or infinite coordinate")
+        log.warning("hearshape: warning: %s: left out %d of %d points with NaN or infinite coordinates "
+                    "(a depth sensor's pixels without a return)", p, int((~finite).sum()), len(points))
+        points = points[finite]
     return PointCloud(points)
 
 
@@ -220,8 +233,16 @@ def _points_array(a: np.ndarray) -> Shape:
     return PointCloud(a[:, :3])
 
 
+def _loadtxt(p: Path, **kw) -> np.ndarray:
+    import warnings
+
+    with warnings.catch_warnings():  # numpy's "input contained no data": ours below says it in one line
+        warnings.simplefilter("ignore", UserWarning)
+        return np.loadtxt(p, ndmin=2, comments=("#", "//"), **kw)
+
+
 def _text(p: Path) -> Shape:
-    a = np.loadtxt(p, ndmin=2, comments=("#", "//"))
+    a = _loadtxt(p)
     if a.size == 0:
         raise ShapeIOError("file holds no points")
     return _points_array(a)
@@ -232,7 +253,7 @@ def _pts(p: Path) -> Shape:
     with open(p) as f:
         first = f.readline().split()
     skip = 1 if len(first) == 1 and first[0].isdigit() else 0
-    a = np.loadtxt(p, ndmin=2, comments=("#", "//"), skiprows=skip)
+    a = _loadtxt(p, skiprows=skip)
     if a.size == 0:
         raise ShapeIOError("file holds no points")
     return _points_array(a)
@@ -298,6 +319,28 @@ READERS = {
 }
 
 
+def cannot_write(path: str | os.PathLike, exc: OSError) -> ShapeIOError:
+    """The error for a file or folder that cannot be written where it was asked (no permission, a
+    read-only or full disk), in one line."""
+    return ShapeIOError(f"cannot write {path}: {exc.strerror or exc}")
+
+
+def new_file_mode(replacing: Path | None = None) -> int:
+    """The permission bits a file written now should get: those of the file it replaces, else what the
+    umask leaves of 0666 (0644 under 022)."""
+    if replacing is not None and replacing.exists():
+        return replacing.stat().st_mode & 0o777
+    return 0o666 & ~_umask()
+
+
+def new_folder_mode(replacing: Path | None = None) -> int:
+    """The permission bits a folder made now should get: those of the folder it replaces, else what
+    the umask leaves of 0777 (0755 under 022)."""
+    if replacing is not None and replacing.exists():
+        return replacing.stat().st_mode & 0o777
+    return 0o777 & ~_umask()
+
+
 def _umask() -> int:
     """This process's umask (read by setting it, so set back at once)."""
     mask = os.umask(0o022)
@@ -318,13 +361,16 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator
         raise ShapeIOError(f"{dest} exists; pass overwrite=True (CLI: --overwrite true) to replace it")
     if not dest.parent.exists():
         raise ShapeIOError(f"{dest.parent}: no such folder")
-    fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.", suffix=dest.suffix)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.", suffix=dest.suffix)
+    except OSError as exc:
+        raise cannot_write(dest, exc) from None
     try:
         # mkstemp makes the file private (0600); a written file gets the mode of the file it replaces, or
         # the mode any new file would (0644 under a umask of 022), so that outputs and a shared cache
         # are as readable as the user's umask says
         if hasattr(os, "fchmod"):  # POSIX
-            os.fchmod(fd, dest.stat().st_mode & 0o777 if dest.exists() else 0o666 & ~_umask())
+            os.fchmod(fd, new_file_mode(dest))
     finally:
         os.close(fd)
     try:

@@ -581,6 +581,8 @@ class SpectralModel(torch.nn.Module):
         out["latent_distance"] = None if dist is None else float(dist[0])
         beyond = out["cycle_residual"] is None
         out["reference"] = "point clouds" if points else "spectra"
+        first = self.calibration.get("heldout_points_cycle_residual" if points else "heldout_cycle_residual")
+        out["reference_size"] = 0 if first is None else int(len(first))  # how many held-out inputs rank it
         deciding = ("cycle_residual", "latent_distance") if points else ("cycle_residual",)
         for name in ("cycle_residual", "latent_distance"):
             ref = self.calibration.get(f"heldout_points_{name}" if points else f"heldout_{name}")

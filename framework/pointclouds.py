@@ -67,11 +67,33 @@ def sample(mesh, n: int, method: str = "poisson_disk", *, seed: int = 0):
         raise InvalidOptionError(f"method should be one of {SAMPLING}, got {method!r}")
     if isinstance(n, bool) or int(n) != n or n < 1:
         raise InvalidOptionError(f"n should be a positive integer, got {n!r}")
+    need, free = int(n) * SAMPLE_BYTES[method], _free_memory()
+    if free is not None and need > free:  # refused in words, not killed by the system half-way
+        raise InvalidOptionError(f"n={int(n)} points by {method} need about {need / 2**30:.1f} GiB, more than the "
+                                 f"{free / 2**30:.1f} GiB free here; ask fewer points"
+                                 + (" or method='uniform'" if method != "uniform" else ""))
     o3d = open3d()
     o3d.utility.random.seed(int(seed))
     m = _legacy_mesh(mesh)
     pcd = m.sample_points_poisson_disk(int(n)) if method == "poisson_disk" else m.sample_points_uniformly(int(n))
     return PointCloud(np.asarray(pcd.points, dtype=np.float64))
+
+
+#: about what open3d's sampling holds a point (measured: peak resident memory over a million points,
+#: 2026-12-24; sample elimination keeps five candidates a point and their k-d tree)
+SAMPLE_BYTES = {"poisson_disk": 700, "uniform": 64}
+
+
+def _free_memory() -> int | None:
+    """The bytes this machine can still give (Linux's MemAvailable), or None where it does not say."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
 
 
 def _view_directions(views) -> np.ndarray:
@@ -123,8 +145,8 @@ def scan(mesh, views=1, resolution: int = 64, noise: float = 0.0, *, distance: f
     _check_mesh(mesh, "scan")
     if isinstance(resolution, bool) or int(resolution) != resolution or resolution < 2:
         raise InvalidOptionError(f"resolution should be an integer of at least 2, got {resolution!r}")
-    if not noise >= 0:
-        raise InvalidOptionError(f"noise should be a non-negative fraction of the shape's size, got {noise!r}")
+    if not (noise >= 0 and np.isfinite(noise)):
+        raise InvalidOptionError(f"noise should be a finite, non-negative fraction of the shape's size, got {noise!r}")
     o3d = open3d()
     verts = np.asarray(mesh.verts, dtype=np.float64)
     lo, hi = verts.min(0), verts.max(0)
@@ -132,8 +154,8 @@ def scan(mesh, views=1, resolution: int = 64, noise: float = 0.0, *, distance: f
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(np.array(mesh.faces, dtype=np.uint32)))
     rng = np.random.default_rng(seed)
-    if not distance > 1:
-        raise InvalidOptionError(f"distance should exceed 1 bounding radius (outside the shape), got {distance!r}")
+    if not (distance > 1 and np.isfinite(distance)):
+        raise InvalidOptionError(f"distance should be a finite number of bounding radii above 1 (outside the shape), got {distance!r}")
     distance = float(distance) * radius
     fov = float(np.degrees(2 * np.arcsin(min(1.0, 1.05 * radius / distance))))
     out = []
@@ -189,15 +211,25 @@ def reconstruct(points, depth: int = 8, *, n_neighbors: int = 30, trim: float = 
         points = PointCloud(points.verts)
     if not isinstance(points, PointCloud):
         raise InvalidShapeError(f"reconstruct takes a point cloud, got a {getattr(points, 'noun', type(points).__name__)}")
+    if isinstance(n_neighbors, bool) or int(n_neighbors) != n_neighbors or n_neighbors < 3:
+        raise InvalidOptionError(f"n_neighbors should be an integer of at least 3 (the points that give a normal), got {n_neighbors!r}")
     if points.n_points <= n_neighbors:
         raise InvalidShapeError(f"reconstruct needs more than n_neighbors={n_neighbors} points, got {points.n_points}")
+    spread = np.linalg.svd(points.points - points.points.mean(0), compute_uv=False)
+    if spread[2] <= 1e-9 * spread[0]:
+        kind = "one point" if spread[0] == 0 else "a line" if spread[1] <= 1e-9 * spread[0] else "a plane"
+        raise InvalidShapeError(f"the points lie on {kind}; reconstruct needs points that span three dimensions (a surface's samples)")
     if not 0 <= trim < 0.5:
         raise InvalidOptionError(f"trim should lie in [0, 0.5), got {trim!r}")
     depth = check_depth(depth)
     o3d = open3d()
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.array(points.points, dtype=np.float64)))
-    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(int(n_neighbors)))
-    pcd.orient_normals_consistent_tangent_plane(int(n_neighbors))
+    try:
+        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(int(n_neighbors)))
+        pcd.orient_normals_consistent_tangent_plane(int(n_neighbors))
+    except RuntimeError as exc:  # open3d's qhull, on points too nearly flat or repeated for its triangulation
+        raise InvalidShapeError(f"open3d could not orient normals on these points ({str(exc).splitlines()[0][:120]}); "
+                                "give points that sample a surface, without repeats") from None
     xyz, normals = np.asarray(pcd.points), np.asarray(pcd.normals)
     if np.mean(np.sum(normals * (xyz - xyz.mean(0)), axis=1)) < 0:  # consistent, but inward: Poisson wants outward
         pcd.normals = o3d.utility.Vector3dVector(-normals)

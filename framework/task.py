@@ -109,7 +109,7 @@ class Result:
         shapes: a new folder ``path`` with ``NAME.ply`` per shape (``NAME.txt`` for a contour) and ``result.npz``; an existing
         folder is replaced only with ``overwrite`` and only when an earlier Result wrote it.
         """
-        from hearshape.io import atomic_path, save
+        from hearshape.io import atomic_path, cannot_write, new_folder_mode, save
 
         p = Path(path)
         if len(self.shapes) == 1:
@@ -129,9 +129,14 @@ class Result:
         check_free(p, overwrite=overwrite)
         if p.exists() and not (p.is_dir() and ((p / RESULT_MARKER).exists() or not any(p.iterdir()))):
             raise ShapeIOError(f"{p} holds other files than an earlier hearshape result's; give a new folder")
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(dir=p.parent, prefix=f".{p.name}."))
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(dir=p.parent, prefix=f".{p.name}."))
+        except OSError as exc:
+            raise cannot_write(p, exc) from None
         try:  # a new folder beside the old, which replaces it only when every file is there
+            # mkdtemp's folder is private (0700): the result gets the old folder's mode, or the umask's
+            tmp.chmod(new_folder_mode(p))
             for name, shape in self.shapes.items():
                 save(tmp / f"{name}{shape_suffix(shape)}", shape)
             if self.arrays or self.info:
@@ -262,6 +267,9 @@ def check_free(*paths, overwrite: bool) -> None:
         if p is not None and Path(p).is_dir() and Path(p).suffix.lower() in SHAPE_SUFFIXES + FIGURE_SUFFIXES:
             # named like a file: a folder there is a mistake (a folder --out of many results has no suffix)
             raise ShapeIOError(f"{p} is a folder; name a file to write (in it, or beside it)")
+        if p is not None and Path(p).is_dir() and not overwrite:  # a folder of several results, or a file's name
+            raise ShapeIOError(f"{p} exists, a folder: for one shape name a file ({', '.join(SHAPE_SUFFIXES)}); for "
+                               "several, a new folder, or pass --overwrite true to replace an earlier result's folder")
         if p is not None and Path(p).exists() and not overwrite:
             raise ShapeIOError(f"{p} exists; pass --overwrite true to replace it")
 
@@ -344,7 +352,15 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
     line = f"confidence: cycle residual {residual(c)}{pct(c['cycle_residual_percentile'])}{dist}"
     if len(found) > 1:
         line = f"confidence: {sum(not f['beyond_99th'] for f in found)} of {len(found)} inputs within the held-out inputs' 99th percentile"
+    size = c.get("reference_size")
+    if size and size < FEW_HELD_OUT:  # a checkpoint of a small run: its percentiles rank among a handful
+        line += (f" (ranked among only {size} held-out {c.get('reference', 'spectra')}: a percentile of so few says little;"
+                 " a larger validation split gives more)")
     return info, line, [_beyond_warning(n, f, residual(f)) for n, f in zip(names, found) if f["beyond_99th"]]
+
+
+#: below this many held-out inputs, the confidence line says how few its percentiles rank among
+FEW_HELD_OUT = 20
 
 
 def _beyond_warning(name: str, found: dict, residual: str) -> str:

@@ -5,6 +5,8 @@ import json
 import subprocess
 import sys
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -189,3 +191,38 @@ def test_ctrl_c_is_one_line_and_exit_130(monkeypatch, capsys):
     monkeypatch.setattr(cli, "cmd_list", interrupted)
     assert main(["list"]) == 130
     assert capsys.readouterr().err.strip() == "hearshape: interrupted"
+
+
+def test_a_folder_that_cannot_be_written_is_one_line_and_exit_2(mesh_file, tmp_path, monkeypatch, capsys):
+    """A read-only folder, or one without permission, refuses the temporary file every output goes
+    through: the commands said so in a PermissionError traceback (exit 1); now one line, exit 2. So does
+    any other refusal of the system's (a full disk) while a command writes."""
+    import tempfile
+
+    import hearshape.cli as cli
+
+    def refused(*args, **kw):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refused)
+    monkeypatch.setattr(tempfile, "mkdtemp", refused)
+    out = tmp_path / "locked" / "p.pcd"
+    out.parent.mkdir()
+    for argv in (["sample", mesh_file, "--n", "50", "--out", str(out)],
+                 ["spectrum", mesh_file, "-k", "3", "--out", str(out.with_suffix(".npz"))]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"hearshape: error: cannot write {out.with_suffix(Path(argv[-1]).suffix)}: Permission denied"], err
+    assert not list(out.parent.iterdir())
+    from hearshape.task import Result
+
+    several = Result("Recover", shapes={"a": icosphere(1), "b": icosphere(1)})
+    with pytest.raises(hearshape.ShapeIOError, match=f"^cannot write {tmp_path / 'locked' / 'many'}: Permission denied$"):
+        several.save(tmp_path / "locked" / "many")  # a folder of results goes through mkdtemp
+
+    def full(cfg):
+        raise OSError(28, "No space left on device", "/data/out.npz")
+
+    monkeypatch.setattr(cli, "cmd_list", full)
+    assert main(["list"]) == 2
+    assert capsys.readouterr().err.strip() == "hearshape: error: /data/out.npz: No space left on device"

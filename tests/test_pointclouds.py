@@ -1,5 +1,8 @@
 """Point clouds through open3d: surface samples, depth scans, reconstruction, and PCD/PTS files."""
 
+import warnings
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -52,8 +55,13 @@ def test_an_empty_scan_is_a_clear_error():
         hearshape.scan(flat, views=np.array([[1.0, 1.0, 0.0]]), resolution=16)  # edge-on: every ray misses
     with pytest.raises(InvalidOptionError, match="views should be"):
         hearshape.scan(flat, views=np.zeros((2, 2)))
-    with pytest.raises(InvalidOptionError, match="distance should exceed 1"):
+    with pytest.raises(InvalidOptionError, match="distance should be a finite number of bounding radii above 1"):
         hearshape.scan(flat, distance=0.5)
+    for bad in (np.inf, np.nan):
+        with pytest.raises(InvalidOptionError, match="noise should be a finite, non-negative"):
+            hearshape.scan(flat, noise=bad)
+        with pytest.raises(InvalidOptionError, match="distance should be a finite"):
+            hearshape.scan(flat, distance=bad)
 
 
 def test_reconstruction_takes_a_scan_the_mesh_route(sphere):
@@ -64,6 +72,33 @@ def test_reconstruction_takes_a_scan_the_mesh_route(sphere):
     np.testing.assert_allclose(lam, [2, 2, 2], rtol=0.1)  # the unit sphere's l = 1 eigenvalues
     with pytest.raises(InvalidShapeError, match="more than n_neighbors=30 points"):
         hearshape.reconstruct(PointCloud(sphere.verts[:20]))
+
+
+def test_reconstruction_refuses_clouds_that_span_no_volume_and_neighbourhoods_that_give_no_normal(sphere):
+    """Repeated, collinear and coplanar points made open3d's qhull raise a RuntimeError, and
+    n_neighbors=0 crashed the process (exit 139): each is one clear error now."""
+    rng = np.random.default_rng(0)
+    flat = {"one point": np.zeros((200, 3)), "a line": np.c_[rng.random(200), np.zeros((200, 2))],
+            "a plane": np.c_[rng.random((200, 2)), np.zeros(200)]}
+    for kind, pts in flat.items():
+        with pytest.raises(InvalidShapeError, match=f"the points lie on {kind}; reconstruct needs points that span three"):
+            hearshape.reconstruct(PointCloud(pts))
+    cloud = hearshape.sample(sphere, 300)
+    for bad in (0, 2, -1, 2.5, True):
+        with pytest.raises(InvalidOptionError, match="n_neighbors should be an integer of at least 3"):
+            hearshape.reconstruct(cloud, n_neighbors=bad)
+
+
+def test_sampling_more_points_than_memory_holds_is_refused_in_words(sphere, monkeypatch):
+    from hearshape import pointclouds
+
+    monkeypatch.setattr(pointclouds, "_free_memory", lambda: 2**30)  # 1 GiB free
+    with pytest.raises(InvalidOptionError, match=r"n=100000000 points by poisson_disk need about 65\.2 GiB, more than the 1\.0 GiB free here; ask fewer points or method='uniform'"):
+        hearshape.sample(sphere, 100_000_000)
+    with pytest.raises(InvalidOptionError, match="by uniform need about 6.0 GiB"):
+        hearshape.sample(sphere, 100_000_000, method="uniform")
+    assert hearshape.sample(sphere, 1000).n_points == 1000  # what fits is sampled
+    assert pointclouds._free_memory() is not None or not Path("/proc/meminfo").exists()
 
 
 def test_point_cloud_files(tmp_path, sphere):
@@ -83,6 +118,34 @@ def test_point_cloud_files(tmp_path, sphere):
     (tmp_path / "bad.pcd").write_text("this is not a point cloud\n")
     with pytest.raises(ShapeIOError, match="bad.pcd: open3d read no points"):
         hearshape.load(tmp_path / "bad.pcd")
+    np.savetxt(tmp_path / "flat.xyz", p.points[:, :2])
+    with pytest.raises(InvalidShapeError, match="flat.xyz: holds 2 columns, a planar contour; expected points of 3 columns"):
+        hearshape.load(tmp_path / "flat.xyz", force="points")
+    (tmp_path / "comments.xyz").write_text("# x y z\n# nothing measured\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's own "input contained no data" is not shown beside ours
+        with pytest.raises(ShapeIOError, match="comments.xyz: file holds no points"):
+            hearshape.load(tmp_path / "comments.xyz")
+
+
+def test_a_sensors_pcd_with_missing_returns_loses_them_with_a_warning(tmp_path, sphere, caplog):
+    """Organized depth clouds (PCL's convention) mark pixels without a return as NaN: those points are
+    left out, with one warning that counts them; a cloud of nothing else is an error."""
+    p = hearshape.sample(sphere, 60).points.copy()
+    p[[3, 10]] = np.nan
+    p[20, 1] = np.inf
+    header = ("# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {n}\nHEIGHT 1\n"
+              "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA ascii\n")
+    (tmp_path / "depth.pcd").write_text(header.format(n=60) + "\n".join(" ".join(map(str, r)) for r in p) + "\n")
+    with caplog.at_level("WARNING", logger="hearshape.io"):
+        got = hearshape.load(tmp_path / "depth.pcd")
+    assert got.n_points == 57 and np.isfinite(got.points).all()
+    np.testing.assert_allclose(got.points, p[np.isfinite(p).all(axis=1)], rtol=1e-6)
+    said = [r.getMessage() for r in caplog.records]
+    assert len(said) == 1 and "depth.pcd: left out 3 of 60 points with NaN or infinite coordinates" in said[0], said
+    (tmp_path / "none.pcd").write_text(header.format(n=2) + "nan nan nan\nnan 0 0\n")
+    with pytest.raises(ShapeIOError, match="none.pcd: every one of its 2 points has a NaN"):
+        hearshape.load(tmp_path / "none.pcd")
 
 
 def test_a_scan_file_through_the_cli(tiny_points, tmp_path, capsys):
@@ -105,6 +168,16 @@ def test_a_scan_file_through_the_cli(tiny_points, tmp_path, capsys):
     few = hearshape.save(tmp_path / "few.pcd", PointCloud(scan.points[:5]))
     assert main(["recover", "--model", str(ckpt), "--points", str(few), "--out", str(tmp_path / "y.ply")]) == 2
     assert "too few points for this point-cloud model: 5" in capsys.readouterr().err and not (tmp_path / "y.ply").exists()
+    # of several inputs, the error names the one that is short
+    assert main(["recover", "--model", str(ckpt), "--points", str(tmp_path / "scan.pcd"), str(few), "--out", str(tmp_path / "y")]) == 2
+    assert "hearshape: error: few: too few points for this point-cloud model: 5" in capsys.readouterr().err
+    # enough for the model, too few for the point-cloud Laplacian beside it: the answer comes, the baseline is left out
+    twenty = hearshape.save(tmp_path / "twenty.pcd", PointCloud(scan.points[:20]))
+    assert main(["estimate-spectrum", "--model", str(ckpt), "--points", str(twenty), "--out", str(tmp_path / "t.npz")]) == 0
+    err = capsys.readouterr().err
+    assert "hearshape: warning: the point-cloud Laplacian beside the model's answer was left out:" in err and "--n_neighbors" in err
+    with np.load(tmp_path / "t.npz") as z:
+        assert "model" in z.files and "point_cloud_laplacian" not in z.files
 
 
 def test_sample_scan_reconstruct_subcommands(tmp_path, sphere, capsys):

@@ -95,6 +95,12 @@ def test_written_files_take_the_umask_or_the_replaced_files_mode(tmp_path):
         os.chmod(path, 0o604)
         hearshape.save(path, SPHERE, overwrite=True)
         assert stat.S_IMODE(path.stat().st_mode) == 0o604
+        from hearshape.task import Result
+
+        folder = tmp_path / "many"
+        Result("Recover", shapes={"a": SPHERE, "b": SPHERE}).save(folder)  # a folder of results: mkdtemp's 0700 before
+        assert stat.S_IMODE(folder.stat().st_mode) == 0o750
+        assert stat.S_IMODE((folder / "a.ply").stat().st_mode) == 0o640
         hearshape.spectrum(SPHERE, "LinearFEM", k=3)  # the umask is the process's, set back after reading
         assert os.umask(0o027) == 0o027
     finally:

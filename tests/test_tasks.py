@@ -13,7 +13,7 @@ from hearshape.cli import main
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.evaluate import NearestNeighbour, shape_error
 from hearshape.shapes import Mesh, PointCloud
-from hearshape.task import Result, Task
+from hearshape.task import Result, Task, confidence_report
 from hearshape.tasks import EditSpectrum, EstimateSpectrum, Interpolate, Recover, StyleTransfer, SuperResolution
 
 TASKS = hearshape.default_registry().names("task")
@@ -312,6 +312,8 @@ def test_task_subcommands_write_their_files(tiny, tmp_path, capsys):
     assert main(["interpolate", "--model", str(ckpt), str(low), str(other), "--out", str(keep), "--overwrite", "true",
                  "--figure", str(tmp_path / "keep.png")]) == 2
     assert "holds other files" in capsys.readouterr().err and (keep / "notes.txt").read_text() == "mine"
+    assert main(["superres", "--model", str(ckpt), "--mesh", str(low), "--out", str(keep)]) == 2  # one shape, a folder
+    assert "exists, a folder: for one shape name a file (.ply" in capsys.readouterr().err
     assert not (tmp_path / "keep.png").exists()  # drawn beside its place, and dropped when the save failed
     assert main(["interpolate", "--model", str(ckpt), str(low), str(other), "--steps", "2", "--out", str(tmp_path / "seq"),
                  "--overwrite", "true"]) == 0  # an earlier interpolation's folder may be replaced
@@ -908,6 +910,10 @@ def test_a_point_cloud_is_ranked_among_held_out_point_clouds(tiny_points, tmp_pa
     c = data.collection
     familiar = [model.confidence(PointCloud(p)) for p in c.test_points]
     assert all(f["reference"] == "point clouds" for f in familiar)
+    assert all(f["reference_size"] == len(data._val_idx) for f in familiar)
+    _, line, _ = confidence_report(model, [PointCloud(c.test_points[0])], ["t"])
+    few = len(data._val_idx) < 20  # a tiny model's handful: the line says how few its percentiles rank among
+    assert (f"ranked among only {len(data._val_idx)} held-out point clouds" in line) == few, line
     # the family's point clouds rank among the held-out ones (a tiny model's 8 of them: its 99th
     # percentile is about their largest, so some of the test subject's lie beyond it)
     assert np.median([f["latent_distance_percentile"] for f in familiar]) < 100, familiar
@@ -924,6 +930,7 @@ def test_a_point_cloud_is_ranked_among_held_out_point_clouds(tiny_points, tmp_pa
     out, err = capsys.readouterr()
     warning = [line for line in err.splitlines() if "warning" in line]
     assert len(warning) == 1 and "beyond the 99th percentile of the held-out point clouds (code distance" in warning[0], err
+    assert warning[0].startswith("hearshape: warning: needle: "), warning  # named by its file, as recover names its inputs
     with np.load(tmp_path / "s.npz") as z:
         assert json.loads(str(z["info"]))["confidence"]["reference"] == "point clouds"
     # a checkpoint written before the point clouds' calibration ranks them among the spectra, as it did

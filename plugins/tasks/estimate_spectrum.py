@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal, Optional
 
 from hearshape.discretization import Discretization
-from hearshape.errors import InvalidShapeError
+from hearshape.errors import InvalidShapeError, SpectrumError
 from hearshape.task import Result, Task, as_shape, confidence_report, reads_spectra, resolve_optional_discretization
 
 
@@ -49,7 +50,7 @@ class EstimateSpectrum(Task):
         self.fit_prior = check_fit_prior(fit_prior, "fit_prior")  # default: hearshape.surface_fit.SPECTRUM_PRIOR
 
     @reads_spectra
-    def __call__(self, model, points, truth=None) -> Result:
+    def __call__(self, model, points, truth=None, *, name: Optional[str] = None) -> Result:
         from hearshape.evaluate import spectrum_error
         from hearshape.shapes import Mesh, PointCloud
         from hearshape.spectrum import spectrum
@@ -73,7 +74,12 @@ class EstimateSpectrum(Task):
             est["model"] = model.spectrum_of_code(fitted.code)
             info["surface_fit"] = fitted.summary()
         disc = {"class_path": "PointCloudLaplacian", "init_args": {"n_neighbors": self.n_neighbors}}
-        est["point_cloud_laplacian"] = spectrum(shape, disc, k=spec.k, normalize=spec.normalize).eigenvalues
+        try:  # the baseline beside the answer: where it cannot take these points, the answer stands alone
+            est["point_cloud_laplacian"] = spectrum(shape, disc, k=spec.k, normalize=spec.normalize).eigenvalues
+            skipped = None
+        except (InvalidShapeError, SpectrumError) as exc:  # these points; a bad option stays an error
+            skipped = (f"the point-cloud Laplacian beside the model's answer was left out: {exc}"
+                       + (" (its --n_neighbors)" if "n_neighbors" in str(exc) else ""))
         names = [n for n in ("model", "unfitted", "point_cloud_laplacian") if n in est]
         if truth is not None:
             truth = as_shape(truth)
@@ -81,7 +87,8 @@ class EstimateSpectrum(Task):
                 raise InvalidShapeError(f"the true surface should be a mesh, got a {truth.noun}")
             est["truth"] = spec.compute(truth)
             info.update({f"error_{name}": spectrum_error(est[name][None], est["truth"][None]) for name in names})
-        conf, line, warnings = confidence_report(model, [shape], ["points"])
+        conf, line, warnings = confidence_report(model, [shape], [name or "points"])
+        warnings = warnings + ([skipped] if skipped else [])
         info.update(conf)
         lines = []
         for name in names:
@@ -110,3 +117,7 @@ class EstimateSpectrum(Task):
         from hearshape.io import load
 
         return (load(cfg.points, force="points"), as_shape(cfg.truth) if cfg.truth else None)
+
+    @classmethod
+    def input_options(cls, cfg) -> dict:
+        return {"name": Path(cfg.points).stem}  # what a warning calls the input, as recover does

@@ -53,6 +53,7 @@ class Recover(Task):
     def __call__(self, model, *inputs, names: Optional[list[str]] = None, vertices: Optional[list] = None) -> Result:
         import torch
 
+        from hearshape.spectrum import _named
         from hearshape.shapes import Contour, Mesh, Shape
 
         if not inputs:
@@ -79,7 +80,7 @@ class Recover(Task):
                             workers=self.workers, names=[names[i] for i in meshes], progress=True)
             for i, s in zip(meshes, found):
                 inputs[i] = s.eigenvalues
-        codes = torch.cat([model.code_of(x, v) for x, v in zip(inputs, vertices)])  # (B, d)
+        codes = torch.cat([_named(n, model.code_of, x, v) for n, x, v in zip(names, inputs, vertices)])  # (B, d)
         verts = model._eval(lambda: model.decode(codes).cpu().numpy().astype(np.float64))  # (B, V, 3)
         info, line, warnings = confidence_report(model, inputs, names, vertices)
         if self.fit == "surface":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal, Optional
 
 from hearshape.discretization import Discretization
@@ -46,7 +47,7 @@ class SuperResolution(Task):
         self.fit_prior = check_fit_prior(fit_prior, "fit_prior")
 
     @reads_spectra
-    def __call__(self, model, shape) -> Result:
+    def __call__(self, model, shape, *, name: Optional[str] = None) -> Result:
         from hearshape.shapes import Contour, Mesh
 
         low = as_shape(shape)
@@ -70,7 +71,7 @@ class SuperResolution(Task):
             shown, where = (fitted.registered(low), ", registered") if fitted is not None else (low, "")
             shape_grid([shown, high], path, titles=[f"input{where}, {low.n_points} vertices", f"output, {high.n_points} vertices"])
 
-        info, line, warnings = confidence_report(model, [given], ["input"], [vertices])
+        info, line, warnings = confidence_report(model, [given], [name or "input"], [vertices])
         if fitted is not None:
             info["surface_fit"] = {**fitted.summary(), "rotation": fitted.transform.rotation.tolist(),
                                    "translation": fitted.transform.translation.tolist()}
@@ -86,6 +87,10 @@ class SuperResolution(Task):
     @classmethod
     def inputs(cls, cfg, model) -> tuple:
         return (as_shape(cfg.mesh),)
+
+    @classmethod
+    def input_options(cls, cfg) -> dict:
+        return {"name": Path(cfg.mesh).stem}  # what a warning calls the input, as recover does
 
     @classmethod
     def input_files(cls, cfg) -> list:
