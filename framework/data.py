@@ -54,6 +54,9 @@ class Collection:
     test_unseen
         remesher name -> resolution name -> per test shape, a copy remeshed by another
         library's algorithm that no part of training uses, vertices permuted and moved rigidly
+        (and further copies of the dataset's own, such as the sphere's random Delaunay meshes)
+    seen_copies
+        the names in ``test_unseen`` whose remesher training does use (the report marks them seen)
     unseen_surface
         remesher name -> resolution name -> how far those copies lie from the surface
         (:func:`hearshape.remesh.surface_gap`, mean over up to 8 shapes, measured before the move)
@@ -78,6 +81,7 @@ class Collection:
     test_remeshed_by: str = "hearshape decimation"
     test_remeshed_seen: bool = True
     test_unseen: dict[str, dict[str, list[Mesh]]] = field(default_factory=dict)
+    seen_copies: set[str] = field(default_factory=set)
     unseen_surface: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     train_points: np.ndarray | None = None
     test_points: np.ndarray | None = None
@@ -403,7 +407,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             if self.test_remeshers and c.template_kind != "contour":  # other libraries' surface remeshers
                 self._add_unseen(c)
             if not (c.train_alt and self.alt_fraction > 0):  # then no remesher is seen in training
-                c.test_remeshed_seen = False
+                c.test_remeshed_seen, c.seen_copies = False, set()
             self._collection = c
         return self._collection
 
@@ -420,6 +424,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                 setattr(c, name, np.stack([t(p) for t, p in zip(ts, pts)]))
         c.train_alt = [Mesh(t(m.verts), m.faces) for t, m in zip(moves, c.train_alt)]
         c.test_remeshed = {res: [Mesh(t(m.verts), m.faces) for t, m in zip(test_moves, ms)] for res, ms in c.test_remeshed.items()}
+        c.test_unseen = {name: {res: [Mesh(t(m.verts), m.faces) for t, m in zip(test_moves, ms)] for res, ms in copies.items()}
+                         for name, copies in c.test_unseen.items()}  # a dataset's own further copies (the sphere's)
 
     def _sample_points(self, c: Collection) -> None:
         """The point encoder's inputs as surface samples or depth scans of each shape (open3d), seeded;

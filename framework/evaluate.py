@@ -118,7 +118,7 @@ def evaluate(model, data, point_model=None, fit_surface: int = 0) -> dict[str, A
         out["unseen"] = {}
         for remesher, copies in c.test_unseen.items():
             row = {"model": {}, "nearest_neighbour": {}, "vertices": {}, "area_loss": {},
-                   "surface": dict(c.unseen_surface.get(remesher, {}))}
+                   "surface": dict(c.unseen_surface.get(remesher, {})), "seen": remesher in c.seen_copies}
             for res, meshes in copies.items():
                 evals, vertices = data.evals[unseen_job(remesher, res)], [m.n_points for m in meshes]
                 row["model"][res] = shape_error(model.recover(evals, vertices), true)
@@ -206,7 +206,8 @@ def write_report(metrics: dict[str, Any], out_dir: str | Path, title: str = "hea
     if metrics.get("unseen"):
         lines += _unseen_table(metrics)
     if metrics.get("surface_fit"):
-        lines += _surface_fit_table(metrics["surface_fit"], metrics.get("remeshed_by", "the dataset's own remesher"))
+        lines += _surface_fit_table(metrics["surface_fit"], metrics.get("remeshed_by", "the dataset's own remesher"),
+                                    {name for name, u in (metrics.get("unseen") or {}).items() if u.get("seen")})
     if "spectrum_error" in metrics:
         sp = metrics["spectrum_error"]
         lines += [
@@ -229,6 +230,11 @@ def write_report(metrics: dict[str, Any], out_dir: str | Path, title: str = "hea
     return report
 
 
+def _labelled(name: str, row: dict[str, Any]) -> str:
+    """A remesher's row label: its name, and whether training reads copies by it."""
+    return f"{name} ({'seen' if row.get('seen') else 'unseen'})"
+
+
 def _unseen_table(metrics: dict[str, Any]) -> list[str]:
     """Seen and unseen remeshers in separate rows: each error, and over the model's own full-resolution error."""
     se, unseen = metrics["shape_error"], metrics["unseen"]
@@ -236,11 +242,11 @@ def _unseen_table(metrics: dict[str, Any]) -> list[str]:
     full = se["model"]["full"]
     lines = [
         "",
-        "By remesher: **seen** is the dataset's own remesher, whose copies training reads; **unseen** are",
-        "other libraries' algorithms that no part of training uses (vertices permuted, shape moved",
+        "By remesher: **seen** marks a remesher whose copies training reads; **unseen** ones no part of",
+        "training uses (other libraries' algorithms, their copies' vertices permuted and the shape moved",
         "rigidly). Each cell: the model's error, its ratio to the model's full-resolution error, and the",
         "nearest neighbour's error; the last column says how far the copies lie from the surface (area",
-        "and boundary length over the full mesh's, at the coarsest resolution).",
+        "and boundary length over the full mesh's, at the coarsest resolution), where it was measured.",
         "",
         "| remesher | " + " | ".join(f"{r} vertices" for r in res) + " | surface at the coarsest |",
         "|---|" + "---|" * (len(res) + 1),
@@ -255,8 +261,10 @@ def _unseen_table(metrics: dict[str, Any]) -> list[str]:
         last = list(u["surface"])[-1] if u["surface"] else None
         gap = (f"area {u['surface'][last]['area_ratio']:.3f}, boundary {u['surface'][last]['boundary_ratio']:.2f}"
                if last else "")
-        lines.append(f"| {name} (unseen) | " + " | ".join(cell(u["model"], u["nearest_neighbour"], r) for r in res) + f" | {gap} |")
-    losses = {own: metrics.get("area_loss", {})} | {f"{name} (unseen)": u.get("area_loss", {}) for name, u in unseen.items()}
+        lines.append(f"| {_labelled(name, u)} | " + " | ".join(cell(u["model"], u["nearest_neighbour"], r) for r in res) + f" | {gap} |")
+    if any(r not in u["model"] for u in unseen.values() for r in res) or any(r not in se["model"] for r in res):
+        lines += ["", "-: no copies at that resolution (a remesher that only coarsens, given shapes of fewer vertices)."]
+    losses = {own: metrics.get("area_loss", {})} | {_labelled(name, u): u.get("area_loss", {}) for name, u in unseen.items()}
     if any(losses.values()):
         lines += [
             "",
@@ -272,7 +280,7 @@ def _unseen_table(metrics: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _surface_fit_table(rows: dict[str, Any], own: str) -> list[str]:
+def _surface_fit_table(rows: dict[str, Any], own: str, seen: set[str] = frozenset()) -> list[str]:
     """The surface fit's errors beside the spectrum-only ones on the same shapes, each also over the
     spectrum-only full-resolution error."""
     only, fitted = rows["spectrum_only"], rows["fitted"]
@@ -289,7 +297,7 @@ def _surface_fit_table(rows: dict[str, Any], own: str) -> list[str]:
     for who in only:
         for label, errs in (("spectrum only", only[who]), ("surface fit", fitted[who])):
             cells = [f"{errs[r]:.4g} ({errs[r] / full:.3g}x)" if r in errs else "-" for r in res]
-            lines.append(f"| {own if who == 'own' else who + ' (unseen)'} | {label} | " + " | ".join(cells) + " |")
+            lines.append(f"| {own if who == 'own' else _labelled(who, {'seen': who in seen})} | {label} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -297,8 +305,8 @@ def _plot_resolution(metrics: dict[str, Any], path: Path) -> None:
     from hearshape.figures import error_plot
 
     se = metrics["shape_error"]
-    series = {"hearshape (seen remesher)": se["model"], "nearest neighbour": se["nearest_neighbour"]}
+    series = {f"hearshape ({metrics.get('remeshed_by', 'seen remesher')})": se["model"], "nearest neighbour": se["nearest_neighbour"]}
     for name, u in (metrics.get("unseen") or {}).items():
-        series[f"hearshape ({name}, unseen)"] = {"full": se["model"]["full"], **u["model"]}
+        series[f"hearshape ({_labelled(name, u)})"] = {"full": se["model"]["full"], **u["model"]}
     error_plot(series, path,
                xlabel="spectrum computed from (vertices)", title="Shape from spectrum, held-out subject")

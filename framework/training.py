@@ -83,6 +83,13 @@ def make_cli(args: list[str], run: bool = True):
                                      "the command line, or copy that preset's YAML (hearshape --help lists where)")
             # --trainer.enable_checkpointing false drops the default checkpoint callback, which Lightning would refuse
             cfg = top.trainer
+            # --trainer.default_root_dir D moves the default loggers too (Lightning puts a logger's files, the
+            # checkpoints and `test`'s report under its save_dir, which default_root_dir alone does not move)
+            if cfg.get("default_root_dir") not in (None, "runs") and isinstance(cfg.get("logger"), list):
+                for logger in cfg.logger:
+                    given = getattr(logger, "init_args", None)
+                    if given is not None and given.get("save_dir") == "runs":
+                        given.save_dir = cfg.default_root_dir
             if cfg.enable_checkpointing is False and isinstance(cfg.callbacks, list):
                 default = self._parser(self.subcommand).get_defaults().trainer.callbacks
                 cfg.callbacks = [c for c in cfg.callbacks if c not in default] or None

@@ -153,9 +153,13 @@ def test_tiny_model_beats_the_nearest_neighbour_on_held_out_shapes(tiny):
     se = m["shape_error"]
     assert set(se["model"]) == {"full", *RESOLUTIONS}
     assert se["model"]["full"] < 0.7 * se["nearest_neighbour"]["full"], se
-    # the unseen remeshers' copies are evaluated apart, each against the same ground truth
-    assert set(m["unseen"]) == set(UNSEEN)
-    for row in m["unseen"].values():
+    # the unseen remeshers' copies are evaluated apart, each against the same ground truth, and so are
+    # the sphere's copies by its training copies' own remesher (random Delaunay), marked seen
+    assert set(m["unseen"]) == {*UNSEEN, "random Delaunay"}
+    assert m["unseen"]["random Delaunay"]["seen"] and not any(m["unseen"][u]["seen"] for u in UNSEEN)
+    assert set(m["unseen"]["random Delaunay"]["model"]) == set(RESOLUTIONS)  # it refines as well as coarsens
+    for name in UNSEEN:
+        row = m["unseen"][name]
         assert set(row["model"]) == set(row["nearest_neighbour"]) == {"500", "200"}
         assert all(0.8 < row["surface"][r]["area_ratio"] <= 1.01 for r in row["surface"])
         # the part of each copy's error its lost area alone gives: a copy of less area errs more

@@ -345,6 +345,16 @@ def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch):
     metrics = json.loads((reports[0].parent / "metrics.json").read_text())
     assert set(metrics["shape_error"]["model"]) == {"full", "1000", "500", "200"}
     assert (reports[0].parent / "error_vs_resolution.png").exists() and (reports[0].parent / "recovered.png").exists()
+    # the sphere's own test copies (Fibonacci lattices, which training never reads), its training copies'
+    # remesher (random Delaunay) apart as seen, and the other libraries' as unseen
+    assert metrics["remeshed_by"] == "Fibonacci lattices (unseen)"
+    assert metrics["unseen"]["random Delaunay"]["seen"] and not metrics["unseen"]["open3d-quadric"]["seen"]
+    text = reports[0].read_text()
+    assert "| random Delaunay (seen) | 0." in text and "| open3d-quadric (unseen) | - |" in text
+    # --trainer.default_root_dir moves the default loggers' folder, and with it the report
+    assert main(["test", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--ckpt_path", str(ckpt),
+                 "--trainer.enable_progress_bar", "false", "--trainer.default_root_dir", "elsewhere", *SMALL]) == 0
+    assert len(list(tmp_path.glob("elsewhere/**/report.md"))) == 1 and len(list(tmp_path.glob("runs/**/report.md"))) == 1
 
 
 def test_predict_writes_the_answers_of_the_test_split(trained, tmp_path, monkeypatch, capsys):

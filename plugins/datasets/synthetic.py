@@ -68,15 +68,24 @@ def deform(x: np.ndarray, theta: np.ndarray, centers: np.ndarray) -> np.ndarray:
     return y
 
 
+def _mean_gap(copies: list[Mesh], meshes: list[Mesh]) -> dict[str, float]:
+    from hearshape.remesh import surface_gap
+
+    gaps = [surface_gap(m, f, n_samples=1000) for m, f in zip(copies, meshes)]
+    return {k: float(np.mean([g[k] for g in gaps])) for k in gaps[0]}
+
+
 class SyntheticShapes(ShapeDataModule):
     """Deformed spheres (or a template of yours), generated in code: the embedded default dataset.
 
     Ten continuous parameters, deterministic by seed, one connectivity. The test split is a held-out
     "subject": identities (the first 8 parameters) within ``test_radius`` of a fixed centre, where no
     training identity comes within ``2 * test_radius``. For the sphere template, test shapes also come
-    remeshed to about 1000, 500 and 200 vertices (Fibonacci lattices: a remesher training never sees;
-    the training copies that pi reads part of the time are random Delaunay meshes of 200-1000
-    vertices), and every shape comes with ``n_points`` points sampled on its surface.
+    remeshed to 1000, 500 and 200 vertices on Fibonacci lattices (even points: a remesher training
+    never sees; the training copies that pi reads part of the time are random Delaunay meshes of
+    200-1000 vertices, the convex hull of random points on the sphere) and, reported apart as seen,
+    by that random Delaunay remesher itself; every shape comes with ``n_points`` points sampled on
+    its surface.
 
     Parameters
     ----------
@@ -184,10 +193,19 @@ class SyntheticShapes(ShapeDataModule):
                 m = sphere_mesh(p / np.linalg.norm(p, axis=1, keepdims=True))
                 alt.append(Mesh(deform(m.verts, t, centers), m.faces))
             c.train_alt = alt
-            c.test_remeshed_by, c.test_remeshed_seen = "Fibonacci lattices", False  # the training copies are random Delaunay meshes
+            c.test_remeshed_by, c.test_remeshed_seen = "Fibonacci lattices", False  # even points: training never sees them
+            seen, draw = {}, np.random.default_rng(self.seed + 7)  # its own stream: the points below stay as they were
             for res in RESOLUTIONS:
                 m = sphere_mesh(fibonacci_sphere(int(res)))
                 c.test_remeshed[res] = [Mesh(deform(m.verts, t, centers), m.faces) for t in test_t]
+                seen[res] = []
+                for t in test_t:  # and the training copies' own remesher (random Delaunay) at each resolution
+                    p = draw.standard_normal((int(res), 3))
+                    m = sphere_mesh(p / np.linalg.norm(p, axis=1, keepdims=True))
+                    seen[res].append(Mesh(deform(m.verts, t, centers), m.faces))
+            c.test_unseen["random Delaunay"], c.seen_copies = seen, {"random Delaunay"}
+            c.unseen_surface["random Delaunay"] = {  # how far they lie from the surface, as for the other libraries'
+                res: _mean_gap(copies[:8], [Mesh(v, template.faces) for v in c.test[:8]]) for res, copies in seen.items()}
 
         def points(thetas):
             out = []
