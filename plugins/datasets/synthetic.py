@@ -204,8 +204,8 @@ class SyntheticShapes(ShapeDataModule):
                     m = sphere_mesh(p / np.linalg.norm(p, axis=1, keepdims=True))
                     seen[res].append(Mesh(deform(m.verts, t, centers), m.faces))
             c.test_unseen["random Delaunay"], c.seen_copies = seen, {"random Delaunay"}
-            c.unseen_surface["random Delaunay"] = {  # how far they lie from the surface, as for the other libraries'
-                res: _mean_gap(copies[:8], [Mesh(v, template.faces) for v in c.test[:8]]) for res, copies in seen.items()}
+            coarsest = RESOLUTIONS[-1]  # how far they lie from the surface where the report shows it, the coarsest
+            c.unseen_surface["random Delaunay"] = {coarsest: _mean_gap(seen[coarsest][:8], [Mesh(v, template.faces) for v in c.test[:8]])}
 
         def points(thetas):
             out = []
