@@ -421,7 +421,9 @@ def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, caps
         return obj
 
     monkeypatch.setattr(Registry, "create", spy)
+    monkeypatch.setattr("hearshape.demo.DEMO_FITS", 1)  # the report's surface-fit rows on one shape (44 fits were most of this test)
     assert main(args) == 0
+    assert json.loads((out / "metrics.json").read_text())["surface_fit"]["n"] == 1
     # hearshape's recipe without the noise on the copies' spectra (the demo family's copies lie close to the exact ones)
     (data,) = [o for o in created if hasattr(o, "spectrum_noise")]
     assert data.spectrum_noise == 0 and data.alt_fraction > 0 and data.collection.train_alt
