@@ -492,7 +492,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
     def _add_unseen(self, c: Collection) -> None:
         """Test copies by other libraries' remeshers, permuted and moved: what a user's own meshes look like."""
         from hearshape.align import Similarity
-        from hearshape.remesh import RemeshError, remesh_family, surface_gap
+        from hearshape.remesh import RemeshError, mean_surface_gap, remesh_family
 
         meshes = list(c.test_meshes) or [Mesh(v, c.faces) for v in c.test]
         template = Mesh(c.train.mean(axis=0), c.faces) if len(c.faces) else None
@@ -511,8 +511,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                                     name, res, shape, exc.reason)
                         continue
                     # how far the copies lie from the surface, before they move (8 shapes are enough to say)
-                    gaps = [surface_gap(m, f, n_samples=1000) for m, f in zip(coarse[:8], meshes[:8])]
-                    c.unseen_surface.setdefault(name, {})[res] = {k: float(np.mean([g[k] for g in gaps])) for k in gaps[0]}
+                    c.unseen_surface.setdefault(name, {})[res] = mean_surface_gap(coarse[:8], meshes[:8])
                     for m in coarse:
                         order = rng.permutation(len(m.verts))
                         move = Similarity(random_rotation(rng, "so3"), 1.0, rng.normal(0, 1, 3) * np.sqrt(m.area))

@@ -325,20 +325,12 @@ def cannot_write(path: str | os.PathLike, exc: OSError) -> ShapeIOError:
     return ShapeIOError(f"cannot write {path}: {exc.strerror or exc}")
 
 
-def new_file_mode(replacing: Path | None = None) -> int:
-    """The permission bits a file written now should get: those of the file it replaces, else what the
-    umask leaves of 0666 (0644 under 022)."""
+def new_file_mode(replacing: Path | None = None, *, folder: bool = False) -> int:
+    """The permission bits a file (or ``folder``) written now should get: those of the one it replaces,
+    else what the umask leaves of 0666 (0777 for a folder; 0644 and 0755 under 022)."""
     if replacing is not None and replacing.exists():
         return replacing.stat().st_mode & 0o777
-    return 0o666 & ~_umask()
-
-
-def new_folder_mode(replacing: Path | None = None) -> int:
-    """The permission bits a folder made now should get: those of the folder it replaces, else what
-    the umask leaves of 0777 (0755 under 022)."""
-    if replacing is not None and replacing.exists():
-        return replacing.stat().st_mode & 0o777
-    return 0o777 & ~_umask()
+    return (0o777 if folder else 0o666) & ~_umask()
 
 
 def _umask() -> int:

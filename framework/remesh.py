@@ -843,6 +843,12 @@ def surface_gap(coarse: Mesh, full: Mesh, n_samples: int = 4000, seed: int = 0) 
     }
 
 
+def mean_surface_gap(copies: list[Mesh], meshes: list[Mesh], n_samples: int = 1000) -> dict[str, float]:
+    """:func:`surface_gap` of each copy against its mesh, averaged: how far a remesher's copies lie from the surface."""
+    gaps = [surface_gap(m, f, n_samples=n_samples) for m, f in zip(copies, meshes)]
+    return {k: float(np.mean([g[k] for g in gaps])) for k in gaps[0]}
+
+
 REMESHERS = {
     "hearshape": hearshape_decimate,
     "hearshape-isotropic": hearshape_isotropic,

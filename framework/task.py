@@ -109,7 +109,7 @@ class Result:
         shapes: a new folder ``path`` with ``NAME.ply`` per shape (``NAME.txt`` for a contour) and ``result.npz``; an existing
         folder is replaced only with ``overwrite`` and only when an earlier Result wrote it.
         """
-        from hearshape.io import atomic_path, cannot_write, new_folder_mode, save
+        from hearshape.io import atomic_path, cannot_write, new_file_mode, save
 
         p = Path(path)
         if len(self.shapes) == 1:
@@ -136,7 +136,7 @@ class Result:
             raise cannot_write(p, exc) from None
         try:  # a new folder beside the old, which replaces it only when every file is there
             # mkdtemp's folder is private (0700): the result gets the old folder's mode, or the umask's
-            tmp.chmod(new_folder_mode(p))
+            tmp.chmod(new_file_mode(p, folder=True))
             for name, shape in self.shapes.items():
                 save(tmp / f"{name}{shape_suffix(shape)}", shape)
             if self.arrays or self.info:

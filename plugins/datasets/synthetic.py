@@ -68,11 +68,12 @@ def deform(x: np.ndarray, theta: np.ndarray, centers: np.ndarray) -> np.ndarray:
     return y
 
 
-def _mean_gap(copies: list[Mesh], meshes: list[Mesh]) -> dict[str, float]:
-    from hearshape.remesh import surface_gap
-
-    gaps = [surface_gap(m, f, n_samples=1000) for m, f in zip(copies, meshes)]
-    return {k: float(np.mean([g[k] for g in gaps])) for k in gaps[0]}
+def random_delaunay(rng: np.random.Generator, n: int, theta: np.ndarray, centers: np.ndarray) -> Mesh:
+    """The deformed sphere ``theta`` meshed on ``n`` random points (the convex hull of points drawn from
+    ``rng`` on the unit sphere): the remesher of the training copies."""
+    p = rng.standard_normal((n, 3))
+    m = sphere_mesh(p / np.linalg.norm(p, axis=1, keepdims=True))
+    return Mesh(deform(m.verts, theta, centers), m.faces)
 
 
 class SyntheticShapes(ShapeDataModule):
@@ -188,24 +189,19 @@ class SyntheticShapes(ShapeDataModule):
         if sphere:
             alt = []
             for t in train_t:
-                n = int(rng.integers(200, 1001))
-                p = rng.standard_normal((n, 3))
-                m = sphere_mesh(p / np.linalg.norm(p, axis=1, keepdims=True))
-                alt.append(Mesh(deform(m.verts, t, centers), m.faces))
+                alt.append(random_delaunay(rng, int(rng.integers(200, 1001)), t, centers))
             c.train_alt = alt
             c.test_remeshed_by, c.test_remeshed_seen = "Fibonacci lattices", False  # even points: training never sees them
             seen, draw = {}, np.random.default_rng(self.seed + 7)  # its own stream: the points below stay as they were
             for res in RESOLUTIONS:
                 m = sphere_mesh(fibonacci_sphere(int(res)))
                 c.test_remeshed[res] = [Mesh(deform(m.verts, t, centers), m.faces) for t in test_t]
-                seen[res] = []
-                for t in test_t:  # and the training copies' own remesher (random Delaunay) at each resolution
-                    p = draw.standard_normal((int(res), 3))
-                    m = sphere_mesh(p / np.linalg.norm(p, axis=1, keepdims=True))
-                    seen[res].append(Mesh(deform(m.verts, t, centers), m.faces))
+                seen[res] = [random_delaunay(draw, int(res), t, centers) for t in test_t]  # the training copies' remesher
             c.test_unseen["random Delaunay"], c.seen_copies = seen, {"random Delaunay"}
+            from hearshape.remesh import mean_surface_gap
+
             coarsest = RESOLUTIONS[-1]  # how far they lie from the surface where the report shows it, the coarsest
-            c.unseen_surface["random Delaunay"] = {coarsest: _mean_gap(seen[coarsest][:8], [Mesh(v, template.faces) for v in c.test[:8]])}
+            c.unseen_surface["random Delaunay"] = {coarsest: mean_surface_gap(seen[coarsest][:8], [Mesh(v, template.faces) for v in c.test[:8]])}
 
         def points(thetas):
             out = []
