@@ -91,6 +91,11 @@ class Collection:
     names: dict[str, list[str]] = field(default_factory=dict)
 
     @property
+    def seen_remeshers(self) -> list[str]:
+        """The names of the evaluation's copies whose remesher training reads (the report's seen rows)."""
+        return sorted(({self.test_remeshed_by} if self.test_remeshed and self.test_remeshed_seen else set()) | set(self.seen_copies))
+
+    @property
     def template_kind(self) -> str:
         """``"mesh"`` (one connectivity), ``"contour"`` (closed curves in one sampling) or ``"points"`` (many connectivities)."""
         from hearshape.shapes import Contour
@@ -460,6 +465,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
 
         V = c.train.shape[1]
         template = Mesh(c.train.mean(axis=0), c.faces)
+        own_test = not c.test_remeshed  # the test copies by hearshape's decimation, made here
         if not c.test_remeshed:
             for res in RESOLUTIONS:
                 if int(res) < V:
@@ -486,6 +492,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                     return fallback[j].apply(v)
 
             c.train_alt = [copy(j, v) for j, v in zip(which, c.train)]
+            if own_test:  # those copies are seen only where training's remeshers include the decimation
+                c.test_remeshed_seen = "hearshape" in kinds
             if self.remesh_jitter > 0:
                 c.train_alt = [_jitter(m, self.remesh_jitter * rng.random(), rng) for m in c.train_alt]
 
@@ -646,6 +654,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             "template_kind": c.template_kind,
             "spectrum": SpectrumSpec(d.name, dict(d.options), self.k, self.normalize),
             "dataset": type(self).__name__,
+            "seen_remeshers": c.seen_remeshers,
             "train_shapes": train,
             # a few spectra to start from, for the explorer: names are the split and the index
             "examples": {f"{part} {i}": self.evals[part][i].tolist()

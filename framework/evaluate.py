@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,8 @@ import torch
 from hearshape.data import RESOLUTIONS, unseen_job
 
 __all__ = ["NearestNeighbour", "area_loss_error", "shape_error", "spectrum_error", "evaluate", "write_report"]
+
+log = logging.getLogger(__name__)
 
 
 def shape_error(pred: np.ndarray, true: np.ndarray) -> float:
@@ -81,6 +84,23 @@ class NearestNeighbour:
         return self.evals[out]
 
 
+def _seen_remeshers(model, c) -> set[str]:
+    """Which of the evaluation's copies training read: what the checkpoint recorded of its own training
+    data, not what the test data's options say (a warning where the two disagree); the data's in
+    checkpoints before the record."""
+    said = set(c.seen_remeshers)
+    recorded = getattr(model, "seen_remeshers", None)
+    if recorded is None:
+        return said
+    recorded = set(recorded)
+    offered = {c.test_remeshed_by, *c.test_unseen} if c.test_remeshed else set(c.test_unseen)
+    if recorded & offered != said:
+        log.warning("hearshape: warning: this data's options would mark as seen in training %s, but the checkpoint's training read "
+                    "copies by %s; the report's seen and unseen labels follow the checkpoint",
+                    ", ".join(sorted(said)) or "no remesher", ", ".join(sorted(recorded)) or "no remesher")
+    return recorded
+
+
 def evaluate(model, data, point_model=None, fit_surface: int = 0) -> dict[str, Any]:
     """Table-1 metrics of ``model`` (and spectrum estimation of ``point_model``) on ``data``'s test split.
 
@@ -97,11 +117,12 @@ def evaluate(model, data, point_model=None, fit_surface: int = 0) -> dict[str, A
     """
     data.setup("test")
     c = data.collection
+    seen = _seen_remeshers(model, c)
     train_idx = data._train_idx
     nn = NearestNeighbour(data.evals["train"][train_idx], c.train[train_idx])
     true = c.test
     out: dict[str, Any] = {"shape_error": {"model": {}, "nearest_neighbour": {}}, "n_test": int(len(true)),
-                           "remeshed_by": f"{c.test_remeshed_by} ({'seen' if c.test_remeshed_seen else 'unseen'})"}
+                           "remeshed_by": f"{c.test_remeshed_by} ({'seen' if c.test_remeshed_by in seen else 'unseen'})"}
     sources = {"full": (data.evals["test"], None)} | {
         r: (data.evals[f"test_{r}"], [m.n_points for m in c.test_remeshed[r]]) for r in c.test_remeshed if f"test_{r}" in data.evals}
     templated = c.template_kind == "mesh"  # shapes in the template's connectivity, whose areas the copies' compare with
@@ -118,7 +139,7 @@ def evaluate(model, data, point_model=None, fit_surface: int = 0) -> dict[str, A
         out["unseen"] = {}
         for remesher, copies in c.test_unseen.items():
             row = {"model": {}, "nearest_neighbour": {}, "vertices": {}, "area_loss": {},
-                   "surface": dict(c.unseen_surface.get(remesher, {})), "seen": remesher in c.seen_copies}
+                   "surface": dict(c.unseen_surface.get(remesher, {})), "seen": remesher in seen}
             for res, meshes in copies.items():
                 evals, vertices = data.evals[unseen_job(remesher, res)], [m.n_points for m in meshes]
                 row["model"][res] = shape_error(model.recover(evals, vertices), true)

@@ -229,6 +229,7 @@ class SpectralModel(torch.nn.Module):
         self.template_kind = "mesh"  # "mesh", "contour" (a closed curve in the template's point order) or "points"
         self.dataset: str | None = None
         self.examples: dict[str, list[float]] = {}
+        self.seen_remeshers: list[str] | None = None  # the evaluation copies' remeshers that training read
         # what confidence() compares an input with: the training codes and the held-out spectra's values
         self.calibration: dict[str, np.ndarray] = {}
 
@@ -240,7 +241,8 @@ class SpectralModel(torch.nn.Module):
     # -- what the model carries -----------------------------------------------------------------------
 
     def attach(self, *, mean_shape, spectra, faces, spectrum: SpectrumSpec, dataset: str,
-               train_shapes=None, examples: dict | None = None, template_kind: str | None = None) -> None:
+               train_shapes=None, examples: dict | None = None, template_kind: str | None = None,
+               seen_remeshers: list[str] | None = None) -> None:
         """Record what the model needs to run without its data: template, centring and scale, spectrum statistics."""
         mean_shape = torch.as_tensor(np.asarray(mean_shape), dtype=torch.float32)
         if mean_shape.shape != (self.n_vertices, 3):
@@ -262,6 +264,7 @@ class SpectralModel(torch.nn.Module):
         self.template_kind = self._kind(template_kind)
         self.dataset = dataset
         self.examples = {name: list(map(float, ev)) for name, ev in (examples or {}).items()}
+        self.seen_remeshers = None if seen_remeshers is None else sorted(map(str, seen_remeshers))
 
     def _kind(self, given: str | None) -> str:
         """The template's kind as the data named it, else what its faces say (checkpoints before the field)."""
@@ -275,6 +278,7 @@ class SpectralModel(torch.nn.Module):
             "template_kind": self.template_kind,
             "dataset": self.dataset,
             "examples": dict(self.examples),
+            "seen_remeshers": self.seen_remeshers,
             # tensors, not NumPy arrays: Lightning resumes with torch.load(weights_only=True), which refuses NumPy
             "calibration": {k: torch.as_tensor(np.asarray(v)) for k, v in self.calibration.items()},
         }
@@ -290,6 +294,8 @@ class SpectralModel(torch.nn.Module):
         self.template_kind = self._kind(meta.get("template_kind"))
         self.dataset = meta.get("dataset")
         self.examples = dict(meta.get("examples") or {})
+        seen = meta.get("seen_remeshers")  # None in checkpoints before the field: the test data's options decide
+        self.seen_remeshers = None if seen is None else list(seen)
         self.calibration = {k: (v.numpy() if isinstance(v, torch.Tensor) else np.asarray(v))
                             for k, v in (meta.get("calibration") or {}).items()}
 

@@ -274,6 +274,10 @@ def test_training_copies_come_from_each_named_kind_of_remesher_in_turn(tmp_path,
     spread_two = sorted({round(_edge_spread(m), 6) for m in two})
     assert len(spread_two) >= 2 and spread_two[0] < 0.6 * spread_one[0]
     assert all(not mesh_problems(m) for m in two)
+    # the test copies by hearshape's decimation are seen only where training's copies include it
+    assert SyntheticShapes(train_remeshers=["hearshape"], **kw).collection.seen_remeshers == ["hearshape decimation"]
+    alone = SyntheticShapes(train_remeshers=["hearshape-isotropic"], **kw).collection
+    assert alone.test_remeshed and not alone.test_remeshed_seen and alone.seen_remeshers == []
     # where one of hearshape's remeshers cannot remesh a template, its connectivities come from the other, with a warning
     def refuse(template, n):
         raise InvalidShapeError("cannot")

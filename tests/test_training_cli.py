@@ -335,7 +335,7 @@ def test_fit_bad_option_is_one_line(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch):
+def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch, caplog):
     _, ckpt = trained
     monkeypatch.chdir(tmp_path)
     assert main(["test", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--ckpt_path", str(ckpt),
@@ -355,6 +355,13 @@ def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch):
     assert main(["test", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--ckpt_path", str(ckpt),
                  "--trainer.enable_progress_bar", "false", "--trainer.default_root_dir", "elsewhere", *SMALL]) == 0
     assert len(list(tmp_path.glob("elsewhere/**/report.md"))) == 1 and len(list(tmp_path.glob("runs/**/report.md"))) == 1
+    # the labels say what the checkpoint's training read, not what the test data's options would have it read
+    assert main(["test", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--ckpt_path", str(ckpt),
+                 "--trainer.enable_progress_bar", "false", "--trainer.default_root_dir", "no_copies",
+                 "--data.init_args.alt_fraction", "0", *SMALL]) == 0
+    text = next(tmp_path.glob("no_copies/**/report.md")).read_text()
+    assert "| random Delaunay (seen) | 0." in text
+    assert "the report's seen and unseen labels follow the checkpoint" in caplog.text
 
 
 def test_predict_writes_the_answers_of_the_test_split(trained, tmp_path, monkeypatch, capsys):
