@@ -73,8 +73,12 @@ presets:
     config: configs/synthetic.yaml
   contours:
     command: fit
-    summary: 2D contours - closed planar curves in one sampling, PlanarDomain spectra (the enclosed region), the paper's networks
+    summary: the paper's 2D contour setup, exactly - closed planar curves in one sampling, PlanarDomain spectra (the enclosed region), the paper's networks, no resampled copies
     config: configs/contours.yaml
+  contours-hearshape:
+    command: fit
+    summary: hearshape's recipe on 2D contours - as contours, pi also trained on resampled copies' spectra
+    config: configs/contours-hearshape.yaml
   coma-dense:
     command: fit
     summary: the paper's CoMA setup, exactly - eyeless faces, every 10th frame, held-out subject, MLP autoencoder, no remeshed copies

@@ -28,3 +28,9 @@ data:
     discretization: CubicFEM
     k: 30
     batch_size: 16
+    # exactly the paper's recipe (its meshes have many connectivities, so there are no remeshed
+    # copies to train on anyway): each shape's own spectrum
+    alt_fraction: 0.0
+    n_train_remeshes: 0
+    remesh_jitter: 0.0
+    spectrum_noise: 0.0

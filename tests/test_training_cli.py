@@ -496,19 +496,23 @@ def test_register_a_trained_model_and_recover_by_name(trained, tmp_path, monkeyp
     assert "no such checkpoint" in capsys.readouterr().err
 
 
-def test_the_papers_configs_are_exactly_the_papers_recipe_and_hearshapes_have_their_own_names():
+def test_the_papers_configs_are_exactly_the_papers_recipe_and_hearshapes_have_their_own_names(capsys):
     from hearshape.data import PAPER_RECIPE
 
     for config in CONFIGS:
         text = config.read_text()
         data = yaml.safe_load(text)["data"]["init_args"]
-        if text.startswith("# The paper's") and yaml.safe_load(text)["data"]["class_path"] in ("CoMA", "SMAL"):
-            # no remeshed training copies, no augmentation: what the paper trains on
-            assert all(data.get(k) == v for k, v in PAPER_RECIPE.items()), (config.name, data)
-        if config.stem.endswith("-hearshape"):
+        if text.startswith("# The paper's"):  # a config that says it is the paper's setup
+            # no remeshed or resampled training copies, no augmentation, the defaults included: what the paper trains on
+            resolved = yaml.safe_load(print_config(["--config", str(config)], capsys))["data"]["init_args"]
+            assert all(resolved.get(k) == v for k, v in PAPER_RECIPE.items()), (config.name, resolved)
+            assert not resolved.get("n_train_resamples", False), config.name
+        if config.stem.endswith("-hearshape") and "Contours" in yaml.safe_load(text)["data"]["class_path"]:
+            assert data["n_train_resamples"] and data["alt_fraction"] > 0 and data["spectrum_noise"] > 0, config.name
+        elif config.stem.endswith("-hearshape"):
             assert data["spectrum_noise"] > 0 and data["n_train_remeshes"] > 0, config.name
             assert set(data["train_remeshers"]) == {"hearshape", "hearshape-isotropic"}, config.name  # copies of two kinds
             assert yaml.safe_load(text)["model"]["exact_pi"] is True, config.name  # and the exact spectra's own mapper
         elif text.startswith("# The paper's"):
             assert not yaml.safe_load(text)["model"].get("exact_pi", False), config.name
-    assert {c.stem for c in CONFIGS} >= {"coma-dense", "coma-hearshape", "smal-dense", "smal-hearshape"}
+    assert {c.stem for c in CONFIGS} >= {"coma-dense", "coma-hearshape", "smal-dense", "smal-hearshape", "contours", "contours-hearshape"}
