@@ -249,10 +249,19 @@ def as_model(model, task: type):
 def prepared(x, *, repair: bool = False, components: str = "error"):
     """An input as the command line's ``--repair`` and ``--components`` ask: a mesh repaired
     (:func:`hearshape.repair`) and cut to its largest piece where asked, as ``hearshape.spectrum``
-    prepares it; anything else as it is."""
+    prepares it; anything else as it is. ``components="error"`` refuses a mesh of several pieces
+    here, whatever the task does with it (a remesh or a scan of it would only be refused later,
+    by the spectrum of what it made)."""
+    from hearshape.shapes import Mesh
     from hearshape.spectrum import _prepare
 
-    return _prepare(x, components, repair)[0]
+    x = _prepare(x, components, repair)[0]
+    if components == "error" and isinstance(x, Mesh) and len(x.faces):
+        n = int(x.components().max()) + 1
+        if n > 1:
+            raise InvalidShapeError(f"mesh has {n} connected components; expected one. Pass --components largest to use "
+                                    "the largest, or split the mesh first")
+    return x
 
 
 def check_positive(name: str, value, minimum: int = 1) -> int:

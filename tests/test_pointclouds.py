@@ -207,7 +207,8 @@ def test_remesh_subcommand_writes_the_other_librarys_remesh_and_refuses_bad_targ
     mesh = hearshape.save(tmp_path / "sphere.ply", icosphere(4))
     assert main(["remesh", str(mesh), "--vertices", "300", "--method", "open3d-clustering", "--out", str(tmp_path / "r.ply"),
                  "--figure", str(tmp_path / "r.png")]) == 0
-    assert "open3d-clustering: " in capsys.readouterr().out and (tmp_path / "r.png").stat().st_size > 10_000
+    said = capsys.readouterr().out
+    assert "open3d-clustering: " in said and "closed, as the input" in said and (tmp_path / "r.png").stat().st_size > 10_000
     out = hearshape.load(tmp_path / "r.ply")
     assert abs(out.n_points - 300) <= 9 and out.area == pytest.approx(4 * np.pi, rel=0.1)
     assert main(["remesh", str(mesh), "--vertices", "5000", "--out", str(tmp_path / "big.ply")]) == 2
@@ -216,7 +217,16 @@ def test_remesh_subcommand_writes_the_other_librarys_remesh_and_refuses_bad_targ
     # a point cloud is no input for a remesher: one line, as sample and scan say it
     pts = hearshape.save(tmp_path / "p.xyz", hearshape.PointCloud(icosphere(2).verts))
     assert main(["remesh", str(pts), "--vertices", "50", "--out", str(tmp_path / "rp.ply")]) == 2
-    assert capsys.readouterr().err.strip() == "hearshape: error: remesh takes a mesh, got a point cloud (hearshape reconstruct makes a mesh of points)"
+    assert capsys.readouterr().err.strip() == f"hearshape: error: {pts}: remesh takes a mesh, got a point cloud (hearshape reconstruct makes a mesh of points)"
+    # a mesh in two pieces is refused, as --components error says, before anything is written; largest keeps one
+    two = hearshape.Mesh(np.concatenate([icosphere(3).verts, icosphere(3).verts + 3]),
+                         np.concatenate([icosphere(3).faces, icosphere(3).faces + 642]))
+    pieces = hearshape.save(tmp_path / "two.ply", two)
+    assert main(["remesh", str(pieces), "--vertices", "300", "--out", str(tmp_path / "t.ply")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "two.ply: mesh has 2 connected components" in err[0] and not (tmp_path / "t.ply").exists()
+    assert main(["remesh", str(pieces), "--vertices", "300", "--components", "largest", "--out", str(tmp_path / "t.ply")]) == 0
+    assert int(hearshape.load(tmp_path / "t.ply").components().max()) == 0
 
 
 def test_reconstruct_refuses_an_octree_depth_that_would_abort_open3d(tmp_path, sphere, capsys):

@@ -33,6 +33,10 @@ class _FromMesh(Task):
     def inputs(cls, cfg, model) -> tuple:
         return (as_shape(cfg.mesh),)
 
+    @classmethod
+    def input_files(cls, cfg) -> list:
+        return [cfg.mesh]
+
 
 class Sample(_FromMesh):
     """Points on a mesh's surface (open3d): Poisson-disk or uniform by area, seeded.
@@ -124,10 +128,14 @@ class Remesh(_FromMesh):
             raise InvalidShapeError(f"remesh takes a mesh, got a {mesh.noun} (hearshape reconstruct makes a mesh of points)")
         out = remesh(mesh, self.vertices, self.method)
         gap = surface_gap(out, mesh)
+        if len(mesh.boundary_edges()):
+            boundary = f"boundary {gap['boundary_ratio']:.2f}x the input's"
+        else:  # a closed input has no boundary length to compare with
+            boundary = "closed, as the input" if not len(out.boundary_edges()) else "open, where the input is closed"
         return Result("Remesh", shapes={"mesh": out}, info={"method": self.method, **gap},
                       draw=_draw(mesh, out, [f"{mesh.n_points} vertices", f"{self.method}, {out.n_points} vertices"]),
-                      message=f"{self.method}: {out.n_points} vertices from {mesh.n_points}; area {gap['area_ratio']:.3f}x, "
-                              f"boundary {gap['boundary_ratio']:.2f}x the input's")
+                      message=f"{self.method}: {out.n_points} vertices from {mesh.n_points}; area {gap['area_ratio']:.3f}x the "
+                              f"input's, {boundary}")
 
 
 class Reconstruct(Task):
@@ -173,3 +181,7 @@ class Reconstruct(Task):
         from hearshape.io import load
 
         return (load(cfg.points, force="points"),)
+
+    @classmethod
+    def input_files(cls, cfg) -> list:
+        return [cfg.points]
