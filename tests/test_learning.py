@@ -490,6 +490,12 @@ def test_mesh_folder_splits_by_pattern_and_trains(tmp_path):
     assert batch["verts"].shape[1:] == (162, 3) and batch["evals"].shape[1] == 6
     glob_data = MeshFolder(str(tmp_path / "f" / "*.off"), test_pattern="shape_05*")
     assert glob_data.collection.test.shape[0] == 1
+    # notes and point clouds beside the meshes are skipped, with a word; the meshes are the same six
+    (tmp_path / "f" / "notes.txt").write_text("my notes\n")
+    hearshape.save(tmp_path / "f" / "scan.xyz", hearshape.PointCloud(np.random.default_rng(0).normal(size=(20, 3))))
+    with_notes = MeshFolder(str(tmp_path / "f"), test_pattern="*_test*")
+    assert [f.suffix for f in with_notes.files()] == [".off"] * 6
+    assert np.array_equal(with_notes.collection.train, c.train)
 
 
 def test_mesh_folder_errors_name_the_file(tmp_path):
@@ -508,6 +514,8 @@ def test_mesh_folder_errors_name_the_file(tmp_path):
         MeshFolder(str(tmp_path / "f")).collection
     with pytest.raises(InvalidOptionError, match="no mesh files"):
         MeshFolder(str(tmp_path / "empty*")).collection
+    with pytest.raises(InvalidOptionError, match="'.*nowhere' does not exist"):
+        MeshFolder(str(tmp_path / "nowhere")).collection
 
 
 def test_contours_train_recover_and_super_resolve_end_to_end(tmp_path, capsys):

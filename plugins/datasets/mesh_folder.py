@@ -6,14 +6,20 @@ from typing import Literal
 
 import fnmatch
 import glob
+import logging
 from pathlib import Path
 
 import numpy as np
 
 from hearshape.data import Collection, ShapeDataModule
 from hearshape.errors import InvalidOptionError, InvalidShapeError
-from hearshape.io import READERS, load
+from hearshape.io import load
 from hearshape.shapes import Mesh
+
+log = logging.getLogger(__name__)
+
+#: what a folder's meshes may be written as (point clouds, spectra and notes beside them are skipped)
+MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf", ".npz", ".mat")
 
 
 class MeshFolder(ShapeDataModule):
@@ -42,11 +48,20 @@ class MeshFolder(ShapeDataModule):
     def files(self) -> list[Path]:
         p = Path(self.path)
         if p.is_dir():
-            found = sorted(f for f in p.iterdir() if f.suffix.lower() in READERS and f.suffix.lower() != ".npy")
+            found = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in MESH_SUFFIXES)
+            others = sorted(f.name for f in p.iterdir() if f.is_file() and f.suffix.lower() not in MESH_SUFFIXES)
+            if others and found:  # notes, point clouds, spectra beside the meshes: not part of the collection
+                log.warning("hearshape: warning: MeshFolder: skipped %d file%s of %s that %s not in a mesh format (%s): %s",
+                            len(others), "s" * (len(others) > 1), self.path, "are" if len(others) > 1 else "is",
+                            ", ".join(MESH_SUFFIXES), ", ".join(others[:5]) + (", ..." if len(others) > 5 else ""))
+        elif p.is_file():
+            found = [p]
+        elif not glob.has_magic(self.path):
+            raise InvalidOptionError(f"MeshFolder: {self.path!r} does not exist: give a folder of meshes or a glob such as 'scans/*.off'")
         else:
-            found = sorted(Path(f) for f in glob.glob(self.path))
+            found = sorted(Path(f) for f in glob.glob(self.path) if Path(f).is_file())
         if not found:
-            raise InvalidOptionError(f"MeshFolder: no mesh files at {self.path!r}")
+            raise InvalidOptionError(f"MeshFolder: no mesh files ({', '.join(MESH_SUFFIXES)}) at {self.path!r}")
         return found
 
     @property
