@@ -129,6 +129,10 @@ class Result:
         check_free(p, overwrite=overwrite)
         if p.exists() and not (p.is_dir() and ((p / RESULT_MARKER).exists() or not any(p.iterdir()))):
             raise ShapeIOError(f"{p} holds other files than an earlier hearshape result's; give a new folder")
+        foreign = _not_written_by_result(p) if p.is_dir() else []
+        if foreign:  # the user's own files in an earlier result's folder: never deleted with it
+            raise ShapeIOError(f"{p} holds files that the earlier hearshape result there did not write ({', '.join(foreign[:5])}"
+                               f"{', ...' if len(foreign) > 5 else ''}); move them, or give a new folder")
         try:
             p.parent.mkdir(parents=True, exist_ok=True)
             tmp = Path(tempfile.mkdtemp(dir=p.parent, prefix=f".{p.name}."))
@@ -160,6 +164,19 @@ class Result:
             raise InvalidOptionError(f"the {self.task} result has no figure")
         self.draw(Path(path))
         return Path(path)
+
+
+def _not_written_by_result(folder: Path) -> list[str]:
+    """The names in an earlier Result's folder that its marker does not account for (sorted)."""
+    marker = folder / RESULT_MARKER
+    if not marker.exists():
+        return sorted(f.name for f in folder.iterdir())
+    try:
+        shapes = json.loads(marker.read_text()).get("shapes", [])
+    except (OSError, ValueError, AttributeError):
+        shapes = []
+    ours = {RESULT_MARKER, "result.npz"} | {f"{name}{suffix}" for name in shapes for suffix in (".ply", ".txt")}
+    return sorted(f.name for f in folder.iterdir() if f.name not in ours)
 
 
 def shape_suffix(shape) -> str:

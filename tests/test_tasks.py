@@ -318,6 +318,11 @@ def test_task_subcommands_write_their_files(tiny, tmp_path, capsys):
     assert main(["interpolate", "--model", str(ckpt), str(low), str(other), "--steps", "2", "--out", str(tmp_path / "seq"),
                  "--overwrite", "true"]) == 0  # an earlier interpolation's folder may be replaced
     assert sorted(p.name for p in (tmp_path / "seq").glob("*.ply")) == ["step_000.ply", "step_001.ply"]
+    # a file of the user's own put into an earlier result's folder: the folder is no longer replaced
+    (tmp_path / "seq" / "mynotes.txt").write_text("precious")
+    assert main(["interpolate", "--model", str(ckpt), str(low), str(other), "--steps", "2", "--out", str(tmp_path / "seq"),
+                 "--overwrite", "true"]) == 2
+    assert "did not write (mynotes.txt)" in capsys.readouterr().err and (tmp_path / "seq" / "mynotes.txt").read_text() == "precious"
     assert main(["style-transfer", "--model", str(ckpt), "--pose", str(low), "--style", str(other), "--steps", "50",
                  "--out", str(tmp_path / "st.ply")]) == 0
     assert "spectral distance" in capsys.readouterr().out
