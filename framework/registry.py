@@ -74,9 +74,35 @@ def build_plugin_manager(autoload: bool = True) -> pluggy.PluginManager:
     for module in BUILTIN_PLUGINS:
         pm.register(importlib.import_module(module), name=module)
     if autoload and not os.environ.get(AUTOLOAD_ENV):
-        pm.load_setuptools_entrypoints(ENTRY_POINT_GROUP)
-    pm.check_pending()
+        _load_entry_points(pm)
+    try:
+        pm.check_pending()
+    except pluggy.PluginValidationError as exc:  # a hook implementation of a name hearshape has no hook for
+        raise HearshapeError(f"plugin {pm.get_name(exc.plugin) or exc.plugin!r}: {exc}; {_WAY_OUT}") from None
     return pm
+
+
+#: how to run while an installed plugin is broken
+_WAY_OUT = f"fix or uninstall it, or set {AUTOLOAD_ENV}=1 to run without the installed plugins"
+
+
+def _load_entry_points(pm: pluggy.PluginManager) -> None:
+    """``pm.load_setuptools_entrypoints`` one entry point at a time, so that a plugin that fails to
+    import or to register is named in one line instead of a traceback through every command."""
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if pm.get_plugin(ep.name) is not None or pm.is_blocked(ep.name):
+            continue
+        try:
+            plugin = ep.load()
+        except Exception as exc:
+            raise HearshapeError(f"plugin {ep.name!r} ({ep.value}, entry-point group {ENTRY_POINT_GROUP!r}) failed to import: "
+                                 f"{type(exc).__name__}: {exc}; {_WAY_OUT}") from None
+        try:
+            pm.register(plugin, name=ep.name)
+        except (ValueError, pluggy.PluginValidationError) as exc:
+            raise HearshapeError(f"plugin {ep.name!r} ({ep.value}) could not register: {exc}; {_WAY_OUT}") from None
 
 
 class Registry:
@@ -101,7 +127,14 @@ class Registry:
             if self._pm is not None:
                 # each implementation is called on its own, so an error can name the plugin at fault
                 for impl in getattr(self._pm.hook, k.hook).get_hookimpls():
-                    for component in impl.function() or []:
+                    try:
+                        components = impl.function() or []
+                    except HearshapeError:
+                        raise
+                    except Exception as exc:  # a plugin's own bug: named, in one line
+                        raise HearshapeError(f"plugin {impl.plugin_name!r} failed in its hook {k.hook}: "
+                                             f"{type(exc).__name__}: {exc}; {_WAY_OUT}") from None
+                    for component in components:
                         self.add(k.name, component, plugin=impl.plugin_name)
         return self._components[k.name]
 

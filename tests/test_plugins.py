@@ -88,3 +88,33 @@ def test_a_third_party_task_is_a_subcommand_and_in_hearshape_tasks(installed, ti
     assert proc.stdout.split() == ["hearshape_umbrella", "2"], proc.stderr
     bad = run_cli(["reflect", "--model", str(ckpt), "--mesh", str(low), "--axis", "5", "--out", str(tmp_path / "x.ply")], installed)
     assert bad.returncode == 2 and "axis should be 0, 1 or 2" in bad.stderr and not (tmp_path / "x.ply").exists()
+
+
+def _site_with(tmp_path, module: str, body: str):
+    """A site folder holding one installed distribution whose ``hearshape`` entry point is ``module``."""
+    site = tmp_path / "site"
+    info = site / f"{module}-0.1.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {module}\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[hearshape]\n{module} = {module}\n")
+    (site / f"{module}.py").write_text(body)
+    return site
+
+
+@pytest.mark.parametrize("body, said", [
+    ("raise RuntimeError('boom at import')\n", "failed to import: RuntimeError: boom at import"),
+    ("import hearshape\n@hearshape.hookimpl\ndef hearshape_register_discretizaton():\n    return []\n", "unknown hook"),
+    ("import hearshape\n@hearshape.hookimpl\ndef hearshape_register_discretizations():\n    raise ValueError('hook exploded')\n",
+     "failed in its hook hearshape_register_discretizations: ValueError: hook exploded"),
+])
+def test_a_broken_installed_plugin_is_one_line_that_names_it(tmp_path, body, said):
+    site = _site_with(tmp_path, "broken_plugin", body)
+    out = run_cli(["list", "discretization"], site)
+    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "broken_plugin" in lines[0] and said in lines[0], lines
+    assert "HEARSHAPE_DISABLE_PLUGIN_AUTOLOAD=1" in lines[0]
+    # and the way out it names works
+    out = subprocess.run([sys.executable, "-m", "hearshape", "list", "discretization"], capture_output=True, text=True,
+                         env=dict(os.environ, PYTHONPATH=str(site), HEARSHAPE_DISABLE_PLUGIN_AUTOLOAD="1"))
+    assert out.returncode == 0 and "CubicFEM" in out.stdout, out.stderr

@@ -83,7 +83,7 @@ def test_a_misspelled_hook_fails_loudly(monkeypatch):
 
 def test_autoload_can_be_disabled(monkeypatch):
     calls = []
-    monkeypatch.setattr(pluggy.PluginManager, "load_setuptools_entrypoints", lambda self, group: calls.append(group))
+    monkeypatch.setattr("hearshape.registry._load_entry_points", lambda pm: calls.append("hearshape"))
     build_plugin_manager()
     assert calls == ["hearshape"]
     monkeypatch.setenv("HEARSHAPE_DISABLE_PLUGIN_AUTOLOAD", "1")
