@@ -124,7 +124,11 @@ def tasks() -> dict:
     for name in reg.names("task"):
         cls = reg.get("task", name)
         if cls.command in SUBCOMMANDS or cls.command in LIGHTNING or cls.command in out:
-            raise HearshapeError(f"task {name} takes the subcommand name {cls.command!r}, which is taken")
+            other = out.get(cls.command)
+            by = (f"by the task {other.__module__}.{other.__qualname__}" if other is not None
+                  else "by one of hearshape's own commands")
+            raise HearshapeError(f"task {cls.__module__}.{cls.__qualname__} takes the subcommand name {cls.command!r}, which is "
+                                 f"taken {by}; give one of them another command")
         out[cls.command] = cls
     return out
 

@@ -161,3 +161,19 @@ def test_every_parameter_help_carries_its_whole_docstring_description():
                 assert helps[name].startswith(" ".join(text.split())[:60]), f"{cls.__name__}.{name}: {helps[name]!r} for {text!r}"
                 checked += 1
     assert checked > 80, checked
+
+
+def test_a_task_that_takes_a_taken_subcommand_name_names_both(monkeypatch):
+    from hearshape import cli
+    from hearshape.plugins.tasks.recover import Recover
+
+    class Shift(Recover):
+        """A plugin's task that asks for the name of a built-in one."""
+
+    reg = Registry(build_plugin_manager(autoload=False))
+    reg.add("task", Shift, plugin="mine")
+    monkeypatch.setattr(cli, "default_registry", lambda: reg)
+    with pytest.raises(HearshapeError) as err:
+        cli.tasks()
+    said = str(err.value)
+    assert "'recover'" in said and "Shift" in said and "hearshape.plugins.tasks.recover.Recover" in said, said
