@@ -187,6 +187,8 @@ class Explorer:
 
     def serve(self, host: str = "127.0.0.1", port: int = 8080):
         """Start the viser server with the page's controls; returns it (``server.stop()`` ends it)."""
+        if isinstance(port, bool) or not isinstance(port, (int, np.integer)) or not 1 <= port <= 65535:
+            raise InvalidOptionError(f"port should be a TCP port from 1 to 65535, got {port!r}")  # viser's thread would hang on it
         import viser
         import viser.uplot
 

@@ -73,6 +73,7 @@ def test_explore_command_prints_its_address_and_serves(tiny, tmp_path):
         proc.terminate()
         proc.wait(timeout=30)
     assert main(["explore", "--model", str(tmp_path / "missing.ckpt")]) == 2
+    assert main(["explore", "--model", str(ckpt), "--port", "99999"]) == 2  # viser's thread hung on it, after a traceback
 
 
 
