@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 __all__ = ["make_cli", "load_model", "register_model", "sha256"]
 
@@ -42,6 +42,39 @@ def _loggers() -> list[dict]:
     except ImportError:
         pass
     return loggers
+
+
+def _leaves(value, prefix: str = "") -> dict[str, Any]:
+    """A config value (a jsonargparse Namespace, dict or plain value) as dotted key -> plain value."""
+    if hasattr(value, "as_dict"):
+        value = value.as_dict()
+    if isinstance(value, dict):
+        out: dict[str, Any] = {}
+        for k, v in value.items():
+            out.update(_leaves(v, f"{prefix}{k}."))
+        return out
+    return {prefix.rstrip("."): value} if prefix else {}
+
+
+def _say_where_last_is(trainer) -> None:
+    """``--ckpt_path last`` looks only in this run's checkpoint folder, a new ``version_N`` unless the
+    logger's version is fixed: where it finds nothing, Lightning starts from scratch (its choice, so
+    that a config can name ``last`` before the first run). Say so in one line, with the newest
+    ``last.ckpt`` of earlier runs to give instead."""
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    found = set()
+    for cb in trainer.checkpoint_callbacks:
+        if isinstance(cb, ModelCheckpoint):
+            found |= cb._find_last_checkpoints(trainer)
+    if found:
+        return
+    root = Path(trainer.log_dir).parent if trainer.log_dir else Path(trainer.default_root_dir)
+    earlier = sorted(root.glob("*/checkpoints/last*.ckpt"), key=lambda p: p.stat().st_mtime)
+    hint = (f"; to resume the newest earlier run, give its file: --ckpt_path {earlier[-1]}" if earlier
+            else f"; no earlier run under {root} has one either")
+    print(f"hearshape: warning: --ckpt_path last: this run's checkpoint folder has no last.ckpt (each run writes a new "
+          f"version_N folder unless the logger's version is fixed), so training starts from scratch{hint}", file=sys.stderr)
 
 
 def make_cli(args: list[str], run: bool = True):
@@ -132,10 +165,18 @@ def make_cli(args: list[str], run: bool = True):
             if "_class_path" in hparams:
                 hparams = {"class_path": hparams.pop("_class_path"), "dict_kwargs": hparams}
             if hparams:
+                given = _leaves(self.config[self.config.subcommand].get("model"))
                 try:
                     self.config = self.parser.parse_object({self.config.subcommand: {"model": hparams}}, self.config)
                 except (SystemExit, Exception) as exc:
                     raise HearshapeError(f"--ckpt_path {path}: its model options do not parse here ({exc})") from None
+                # Lightning's rule: the checkpoint's model options win; say so where they replace what was asked
+                now = _leaves(self.config[self.config.subcommand].get("model"))
+                changed = [f"model.{k} {given[k]!r} -> {now[k]!r}" for k in given if k in now and now[k] != given[k]]
+                if changed:
+                    print(f"hearshape: warning: --ckpt_path {path}: the checkpoint's model options replace the ones given: "
+                          f"{', '.join(changed[:4])}{' (and %d more)' % (len(changed) - 4) if len(changed) > 4 else ''}",
+                          file=sys.stderr)
 
         def _prepare_subcommand_kwargs(self, subcommand):
             # a --ckpt_path that Lightning would fail on late, with a traceback, is refused first in one
@@ -144,6 +185,11 @@ def make_cli(args: list[str], run: bool = True):
 
             kwargs = super()._prepare_subcommand_kwargs(subcommand)
             path = kwargs.get("ckpt_path")
+            if str(path) == "last":
+                _say_where_last_is(self.trainer)
+            if path is None and subcommand in ("validate", "test", "predict"):
+                print(f"hearshape: warning: {subcommand} without --ckpt_path runs the model as the config builds it, with "
+                      "untrained weights; give --ckpt_path FILE.ckpt to measure a trained model", file=sys.stderr)
             if path is not None and str(path) not in LIGHTNING_CKPT_NAMES:
                 read, self._ckpt = getattr(self, "_ckpt", None), None  # not kept through the run: its weights are Lightning's to load
                 ckpt = read[1] if read is not None and read[0] == str(path) else None

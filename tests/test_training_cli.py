@@ -175,15 +175,26 @@ def test_a_saved_config_reruns_and_resumes_the_step_count(trained, tmp_path, mon
     last = old / "runs" / "lightning_logs" / "version_0" / "checkpoints" / "last.ckpt"
     assert torch.load(last, weights_only=False)["global_step"] == 30
     capsys.readouterr()
-    assert main(["fit", "--config", str(saved), "--trainer.max_steps", "34", "--ckpt_path", str(last),
+    assert main(["fit", "--config", str(saved), "--trainer.max_steps", "34", "--ckpt_path", str(last), "--model.lr", "0.5",
                  "--trainer.log_every_n_steps", "1", "--trainer.enable_progress_bar", "true"]) == 0
     run = tmp_path / "runs" / "lightning_logs" / "version_0"
     assert torch.load(run / "checkpoints" / "last.ckpt", weights_only=False)["global_step"] == 34
     steps = [int(row["step"]) for row in csv.DictReader((run / "metrics.csv").open()) if row["step"]]
     assert steps == [31, 32, 33, 34], steps  # the four steps after the checkpoint's 30, none from 0
     # the bar counts steps against max_steps, from the checkpoint's step, never "Epoch 33/-2"
-    out = capsys.readouterr().out
+    out, err = capsys.readouterr()
     assert "34/34" in out and "/-" not in out, out[-2000:]
+    # the checkpoint's model options win (Lightning's rule), and the one given that they replace is named
+    warned = [line for line in err.splitlines() if "the checkpoint's model options replace" in line]
+    assert len(warned) == 1 and "model.lr 0.5 -> 0.001" in warned[0], err[-2000:]
+    assert yaml.safe_load((run / "config.yaml").read_text())["model"]["lr"] == 0.001
+    # --ckpt_path last finds no last.ckpt in the new run's folder: Lightning starts from scratch, and the
+    # warning names the newest earlier run's file to give instead
+    assert main(["fit", "--config", str(saved), "--trainer.max_steps", "2", "--ckpt_path", "last",
+                 "--trainer.enable_progress_bar", "false"]) == 0
+    warned = [line for line in capsys.readouterr().err.splitlines() if "--ckpt_path last:" in line]
+    assert len(warned) == 1 and "starts from scratch" in warned[0], warned
+    assert warned[0].endswith(f"--ckpt_path {Path('runs') / 'lightning_logs' / 'version_0' / 'checkpoints' / 'last.ckpt'}"), warned
 
 
 def test_recover_from_a_mesh_and_from_a_spectrum_file(trained, tmp_path, capsys):
@@ -393,6 +404,10 @@ def test_a_ckpt_path_lightning_cannot_use_is_one_line(trained, tmp_path, monkeyp
     for path, message in cases.items():
         assert main([*base, "--ckpt_path", path]) == 2
         assert capsys.readouterr().err.strip().splitlines() == [f"hearshape: error: {message}"]
+    # no checkpoint at all: it runs the untrained networks, and says so
+    assert main([*base, "--data.init_args.test_remeshers", "[]", "--trainer.default_root_dir", "untrained"]) == 0
+    warned = [line for line in capsys.readouterr().err.splitlines() if line.startswith("hearshape: warning:")]
+    assert any("test without --ckpt_path" in line and "untrained weights" in line for line in warned), warned
     # a checkpoint of other networks (it read k = 8 eigenvalues; this model reads 6)
     assert main([*base, "--ckpt_path", str(ckpt), "--data.init_args.k", "6"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
