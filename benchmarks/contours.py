@@ -32,11 +32,12 @@ BEGIN, END = "<!-- contours:begin -->", "<!-- contours:end -->"
 TEMPLATES = {"circle": None, "heart": DATA / "spectral_tutorial" / "heart.ply"}
 
 
-def run(family: str, discretization: str, args) -> dict:
+def run(family: str, discretization: str, args, recipe: str = "hearshape") -> dict:
     import lightning as L
     import torch
 
     from hearshape.autoencoder import SpectralAutoencoder
+    from hearshape.data import PAPER_RECIPE
     from hearshape.evaluate import evaluate
     from hearshape.plugins.datasets.contours import SyntheticContours
 
@@ -46,8 +47,11 @@ def run(family: str, discretization: str, args) -> dict:
     if discretization == "ContourLaplacian":  # cubic elements: 3N degrees of freedom, enough for k = 30 at 25 points
         discretization = ContourLaplacian(order=3)
     t = time.perf_counter()
+    # the paper's recipe: pi reads each curve's own spectrum only (configs/contours.yaml); hearshape's
+    # also a copy resampled to a random count, half of the time (the defaults, configs/contours-hearshape.yaml)
+    options = {**PAPER_RECIPE, "n_train_resamples": False} if recipe == "paper" else {}
     data = SyntheticContours(template=None if template is None else str(template), n_train=args.n_train, n_test=args.n_test,
-                             discretization=discretization, k=30, spectra_workers=2)
+                             discretization=discretization, k=30, spectra_workers=2, **options)
     data.setup("fit")
     spectra_s = time.perf_counter() - t
     L.seed_everything(0, verbose=False)
@@ -60,7 +64,7 @@ def run(family: str, discretization: str, args) -> dict:
     train_s = time.perf_counter() - t
     model.eval()
     m = evaluate(model, data)
-    return {"family": family, "discretization": data.discretization.name, "shape_error": m["shape_error"], "spectra_s": spectra_s,
+    return {"family": family, "discretization": data.discretization.name, "recipe": recipe, "shape_error": m["shape_error"], "spectra_s": spectra_s,
             "train_s": train_s, "model": model, "data": data}
 
 
@@ -70,6 +74,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n-train", type=int, default=600)
     ap.add_argument("--n-test", type=int, default=48)
     ap.add_argument("--families", nargs="+", choices=sorted(TEMPLATES), default=["circle", "heart"])
+    ap.add_argument("--recipes", nargs="+", choices=["paper", "hearshape"], default=["paper", "hearshape"],
+                    help="the training recipes (PlanarDomain rows; ContourLaplacian trains hearshape's only)")
     ap.add_argument("--quick", action="store_true", help="a small run that checks the script (no doc update)")
     args = ap.parse_args(argv)
     if args.quick:
@@ -83,12 +89,13 @@ def main(argv=None) -> int:
         if TEMPLATES[family] is not None and not TEMPLATES[family].exists():
             print(f"skipped {family}: {TEMPLATES[family]} is not here", file=sys.stderr)
             continue
-        for disc in ("PlanarDomain",) + (("ContourLaplacian",) if family == "circle" else ()):
-            print(f"{family}, {disc} ...", file=sys.stderr, flush=True)
-            r = run(family, disc, args)
+        plan = [("PlanarDomain", recipe) for recipe in args.recipes] + ([("ContourLaplacian", "hearshape")] if family == "circle" else [])
+        for disc, recipe in plan:
+            print(f"{family}, {disc}, {recipe}'s recipe ...", file=sys.stderr, flush=True)
+            r = run(family, disc, args, recipe)
             print(json.dumps({k: v for k, v in r.items() if k not in ("model", "data")}), flush=True)
             runs.append(r)
-            if disc == "PlanarDomain":
+            if disc == "PlanarDomain" and recipe == args.recipes[-1]:
                 c, model = r["data"].collection, r["model"]
                 contours_beside_truth(model.recover(r["data"].evals["test"][:4]), c.test[:4], images / f"contours_{family}.png")
                 if family == "circle":
@@ -103,15 +110,17 @@ def main(argv=None) -> int:
     lines = [BEGIN, f"`python benchmarks/contours.py --steps {args.steps} --n-train {args.n_train} --n-test {args.n_test}` on {machine()}. "
              f"`SyntheticContours` ({args.n_train} training curves, {args.n_test} in a held-out region, 100 points each), "
              "the paper's network, 30 eigenvalues; shape error (mean squared point distance) from the full curve and from "
-             "copies resampled by arc length to fewer points.", "",
-             "| family | spectra | method | " + " | ".join("full" if r == "full" else f"{r} points" for r in res) + " | spectra, s | training, s |",
-             "|---|---|---|" + "---|" * (len(res) + 2)]
+             "copies resampled by arc length to fewer points. Recipes: the paper's (`configs/contours.yaml`: pi reads each "
+             "curve's own spectrum only) and hearshape's (`configs/contours-hearshape.yaml`: also, half of the time, the "
+             "spectrum of the curve resampled to a random count).", "",
+             "| family | spectra | recipe | method | " + " | ".join("full" if r == "full" else f"{r} points" for r in res) + " | spectra, s | training, s |",
+             "|---|---|---|---|" + "---|" * (len(res) + 2)]
     for r in runs:
         se = r["shape_error"]
         for who, label in (("model", "hearshape"), ("nearest_neighbour", "nearest neighbour")):
-            lines.append(f"| {r['family']} | {r['discretization']} | {label} | " + " | ".join(e(se[who][x]) for x in res) +
+            lines.append(f"| {r['family']} | {r['discretization']} | {r['recipe']}'s | {label} | " + " | ".join(e(se[who][x]) for x in res) +
                          (f" | {r['spectra_s']:.0f} | {r['train_s']:.0f} |" if who == "model" else " | | |"))
-        lines.append(f"| {r['family']} | {r['discretization']} | hearshape / nearest neighbour | " +
+        lines.append(f"| {r['family']} | {r['discretization']} | {r['recipe']}'s | hearshape / nearest neighbour | " +
                      " | ".join(f"{se['model'][x] / se['nearest_neighbour'][x]:.2f}" for x in res) + " | | |")
     lines += ["", "![held-out curves of the circle family, recovered from their PlanarDomain spectra (red) over the truth (grey)]"
               "(images/contours_circle.png)", "", "![one held-out curve recovered from copies of 50 and 25 points]"
