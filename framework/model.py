@@ -587,8 +587,10 @@ class SpectralModel(torch.nn.Module):
         out["latent_distance"] = None if dist is None else float(dist[0])
         beyond = out["cycle_residual"] is None
         out["reference"] = "point clouds" if points else "spectra"
-        first = self.calibration.get("heldout_points_cycle_residual" if points else "heldout_cycle_residual")
-        out["reference_size"] = 0 if first is None else int(len(first))  # how many held-out inputs rank it
+        # how many held-out inputs rank it: the larger reference (an under-trained point model's held-out
+        # clouds may have no cycle residual, rho's estimate being no spectrum, and still their codes' distances)
+        refs = [self.calibration.get(f"heldout_points_{n}" if points else f"heldout_{n}") for n in ("cycle_residual", "latent_distance")]
+        out["reference_size"] = max((int(len(r)) for r in refs if r is not None), default=0)
         deciding = ("cycle_residual", "latent_distance") if points else ("cycle_residual",)
         for name in ("cycle_residual", "latent_distance"):
             ref = self.calibration.get(f"heldout_points_{name}" if points else f"heldout_{name}")

@@ -373,11 +373,18 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
     def residual(f):
         return "undefined (rho gives eigenvalues <= 0)" if f["cycle_residual"] is None else f"{f['cycle_residual']:.3g}"
 
+    def numbers(c):
+        dist = "" if c["latent_distance"] is None else f", latent distance {c['latent_distance']:.3g}{pct(c['latent_distance_percentile'])}"
+        return f"cycle residual {residual(c)}{pct(c['cycle_residual_percentile'])}{dist}"
+
     c = found[0]
-    dist = "" if c["latent_distance"] is None else f", latent distance {c['latent_distance']:.3g}{pct(c['latent_distance_percentile'])}"
-    line = f"confidence: cycle residual {residual(c)}{pct(c['cycle_residual_percentile'])}{dist}"
+    line = f"confidence: {numbers(c)}"
     if len(found) > 1:
         line = f"confidence: {sum(not f['beyond_99th'] for f in found)} of {len(found)} inputs within the held-out inputs' 99th percentile"
+        shown = min(len(found), SHOWN_INPUTS)  # each input's own numbers, as one input's line gives them
+        line += "".join(f"\n  {n}: {numbers(f)}" for n, f in zip(names[:shown], found[:shown]))
+        if shown < len(found):
+            line += f"\n  ... and {len(found) - shown} more (every input's numbers are in result.npz's info)"
     size = c.get("reference_size")
     if size and size < FEW_HELD_OUT:  # a checkpoint of a small run: its percentiles rank among a handful
         line += (f" (ranked among only {size} held-out {c.get('reference', 'spectra')}: a percentile of so few says little;"
@@ -387,6 +394,8 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
 
 #: below this many held-out inputs, the confidence line says how few its percentiles rank among
 FEW_HELD_OUT = 20
+#: how many inputs' own confidence numbers a command prints (all of them go into its result's info)
+SHOWN_INPUTS = 10
 
 
 def _beyond_warning(name: str, found: dict, residual: str) -> str:

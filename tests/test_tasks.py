@@ -897,6 +897,10 @@ def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, ca
     low = hearshape.save(tmp_path / "low.ply", data.collection.test_remeshed["1000"][0])
     assert main(["superres", "--model", str(ckpt), "--mesh", str(low), "--out", str(tmp_path / "h.ply")]) == 0
     assert "confidence: cycle residual" in capsys.readouterr().out
+    # several inputs: the count within the 99th percentile, then each input's own numbers, named
+    assert main(["recover", "--model", str(ckpt), "--mesh", str(path), str(low), "--out", str(tmp_path / "many")]) == 0
+    out = capsys.readouterr().out
+    assert "confidence: 1 of 2 inputs within" in out and "\n  needle: cycle residual" in out and "\n  low: cycle residual" in out, out
 
 
 def test_a_point_cloud_is_ranked_among_held_out_point_clouds(tiny_points, tmp_path, capsys):
@@ -916,6 +920,14 @@ def test_a_point_cloud_is_ranked_among_held_out_point_clouds(tiny_points, tmp_pa
     familiar = [model.confidence(PointCloud(p)) for p in c.test_points]
     assert all(f["reference"] == "point clouds" for f in familiar)
     assert all(f["reference_size"] == len(data._val_idx) for f in familiar)
+    # an under-trained model's held-out clouds may have no cycle residual (rho gave no spectrum): the
+    # size is that of the reference that does rank it, the codes' distances
+    kept = dict(cal)
+    try:
+        model.calibration = {**cal, "heldout_points_cycle_residual": np.zeros(0)}
+        assert model.confidence(PointCloud(c.test_points[0]))["reference_size"] == len(data._val_idx)
+    finally:
+        model.calibration = kept
     _, line, _ = confidence_report(model, [PointCloud(c.test_points[0])], ["t"])
     few = len(data._val_idx) < 20  # a tiny model's handful: the line says how few its percentiles rank among
     assert (f"ranked among only {len(data._val_idx)} held-out point clouds" in line) == few, line

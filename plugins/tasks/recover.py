@@ -145,9 +145,12 @@ class Recover(Task):
             evals, infos = read_spectra(cfg.spectrum)
             # hearshape spectrum's own files say how many vertices each mesh had (a model that reads the resolution uses it)
             counts = [info.get("n_vertices") for info in infos] if len(infos) == len(evals) else [None] * len(evals)
-            if cfg.index is not None or len(evals) == 1:
-                return {"names": [Path(cfg.spectrum).stem], "vertices": [counts[cfg.index or 0]]}
             paths = [info.get("path") for info in infos] if infos else []
+            if cfg.index is not None or len(evals) == 1:
+                i = cfg.index or 0  # the shape's own name where the file records it (hearshape spectrum's do)
+                name = (Path(paths[i]).stem if len(paths) == len(evals) and paths[i]
+                        else Path(cfg.spectrum).stem + (f"[{i}]" if len(evals) > 1 else ""))
+                return {"names": [name], "vertices": [counts[i]]}
             if len(paths) == len(evals) and all(paths):
                 return {"names": [Path(p).stem for p in paths], "vertices": counts}  # hearshape spectrum's own files name their shapes
             return {"names": [f"{Path(cfg.spectrum).stem}_{i:03d}" for i in range(len(evals))], "vertices": counts}
