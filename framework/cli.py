@@ -7,8 +7,10 @@ output file.
 
 from __future__ import annotations
 
+import difflib
 import json
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Literal, Optional
@@ -302,7 +304,50 @@ def run_lightning(args: list[str]) -> int:
 
 def _one_line(exc: BaseException) -> str:
     text = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
-    return text.replace('Parser key "', '"')
+    return _union_problem(text.replace('Parser key "', '"'))
+
+
+#: jsonargparse's message for a class option (``data: {class_path: ..., init_args: ...}``) that one of
+#: its Union's subtypes refuses: the subtypes tried, then each one's error, the class's and NoneType's
+_UNION = re.compile(r"^(?P<key>\S+): Does not validate against any of the Union subtypes .*?"
+                    r"Problem with given class_path '(?P<cls>[^']+)': (?P<why>.*?)(?: - Expected a <class 'NoneType'>.*)?$")
+
+
+#: the same for a class option typed as a callable (a model's encoder, decoder, pi and rho)
+_CALLABLE = re.compile(r"^(?P<key>\S+): Does not validate against any of the Union subtypes .*?"
+                       r"expects a function or a callable class: (?P<why>.*?)\. Got value: Namespace\(class_path='(?P<cls>[^']+)'.*$")
+
+
+def _union_problem(text: str) -> str:
+    """jsonargparse's long message for a class option's wrong init_args (a 1000-character line that
+    repeats the whole value) as what a user needs: the option, the class, the problem, and for an
+    unknown option the close matches among the class's own."""
+    found = _UNION.match(text) or _CALLABLE.match(text)
+    if not found:
+        return text
+    key, cls, why = found.group("key"), found.group("cls"), found.group("why").strip()
+    short = cls.rsplit(".", 1)[-1]
+    unknown = re.match(r"Option '([^']+)' is not accepted", why)
+    if unknown:
+        try:
+            import importlib
+            import inspect
+
+            module, _, name = cls.rpartition(".")
+            params = []
+            for klass in getattr(importlib.import_module(module), name).__mro__:  # **kwargs: the bases' options too
+                sig = inspect.signature(klass.__init__).parameters
+                params += [p for p, v in sig.items() if p != "self" and v.kind not in (v.VAR_POSITIONAL, v.VAR_KEYWORD)
+                           and p not in params]
+                if not any(v.kind == v.VAR_KEYWORD for v in sig.values()):
+                    break
+        except Exception:  # the class is jsonargparse's to find; the message stays as it was
+            params = []
+        close = difflib.get_close_matches(unknown.group(1), params, n=3)
+        hint = f" (did you mean {' or '.join(close)}?)" if close else ""
+        if params:
+            why = f"{short} takes no option {unknown.group(1)!r}{hint}; its options: {', '.join(params)}"
+    return f"{key} ({short}): {why}"
 
 
 COMPONENT_FLAGS = {

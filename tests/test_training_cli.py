@@ -326,6 +326,23 @@ def test_a_run_folder_that_holds_a_config_is_one_line_and_kept(trained, monkeypa
     assert (run / "config.yaml").read_bytes() == before
 
 
+def test_a_class_options_wrong_init_args_are_a_short_line_with_the_close_matches(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    config = ["fit", "--config", str(ROOT / "configs" / "synthetic.yaml")]
+    cases = {
+        ("--data.init_args.n_trian", "24"): ['"data" (SyntheticShapes): SyntheticShapes takes no option \'n_trian\' (did you mean n_train?); '
+                                             "its options: template,", " batch_size,"],  # the base data module's options too
+        ("--data.init_args.align", "bogus"): ['"data" (SyntheticShapes): "align": Expected a typing.Literal[\'none\'', "Got value: bogus"],
+        ("--model.encoder.init_args.hiden", "[3]"): ['"model.encoder" (MLPEncoder): MLPEncoder takes no option \'hiden\' (did you mean hidden?)'],
+    }
+    for extra, said in cases.items():
+        assert main([*config, *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and all(part in err[0] for part in said) and len(err[0]) < 700, err
+        assert "Union subtypes" not in err[0] and "NestedArg" not in err[0], err
+    assert not list(tmp_path.iterdir())
+
+
 def test_fit_bad_option_is_one_line(tmp_path):
     proc = _cli(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--model.encoder", "PointNetEncodr"], cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
