@@ -778,6 +778,12 @@ def test_match_refuses_bad_landmarks_and_names_the_mesh_it_cannot_discretize(tin
     assert main(["match", str(fa), str(ff), "--discretization.nonmanifold", "tufted", "--out", str(out)]) == 0
     with np.load(out) as z:
         assert z["p2p"].shape == (1000,) and z["p2p"].max() <= len(b.verts)
+    out.unlink()
+    # a vertex no face uses: the way out it names is one match has (it takes no --repair)
+    loose = hearshape.save(tmp_path / "loose.ply", Mesh(np.vstack([b.verts, [[9.0, 9, 9]]]), b.faces))
+    assert main(["match", str(fa), str(loose), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "unreferenced vertices" in err and "match takes no --repair" in err and "or --repair" not in err, err
     assert main(["match", str(ff), str(fa), "--out", str(tmp_path / "n.npz")]) == 2
     assert f"the first mesh, {ff}" in capsys.readouterr().err
 
