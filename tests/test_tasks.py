@@ -1072,3 +1072,17 @@ def test_segment_subcommand_reads_labels_and_refuses_bad_ones(tiny, tmp_path, ca
     (tmp_path / "bad.txt").write_text("1\nleft\n")
     assert main(["segment", str(f), "--model", str(ckpt), "--labels", str(tmp_path / "bad.txt"), "--out", str(tmp_path / "x.npz")]) == 2
     assert "one integer label per line" in capsys.readouterr().err
+
+
+def test_a_task_is_a_class_path_entry_in_a_users_own_parser_as_docs_tasks_md_says():
+    from jsonargparse import ArgumentParser
+
+    import hearshape.task
+
+    hearshape.default_registry().names("task")  # imports every registered task, so that short names resolve
+    parser = ArgumentParser()
+    parser.add_argument("--task", type=hearshape.task.Task)
+    for name in ("Interpolate", "hearshape.plugins.tasks.interpolate.Interpolate"):
+        cfg = parser.parse_string(f"task: {{class_path: {name}, init_args: {{steps: 7}}}}")
+        task = parser.instantiate_classes(cfg).task
+        assert type(task).__name__ == "Interpolate" and task.steps == 7
