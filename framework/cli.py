@@ -304,7 +304,28 @@ def run_lightning(args: list[str]) -> int:
 
 def _one_line(exc: BaseException) -> str:
     text = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
-    return _union_problem(text.replace('Parser key "', '"'))
+    return _required(_union_problem(text.replace('Parser key "', '"')))
+
+
+def _required(text: str) -> str:
+    """jsonargparse's "the following arguments are required: style-transfer.style" as the command
+    line spells them: ``--style`` for an option, ``MESH`` for a positional argument."""
+    found = re.match(r"^the following arguments are required: (.+)$", text)
+    if not found:
+        return text
+    names = []
+    for item in found.group(1).split(", "):
+        command, _, dest = item.strip().partition(".")
+        spelled = item
+        if dest:
+            try:
+                sub = build_parser(only=command)._subcommands_action._name_parser_map[command]
+                action = next(a for a in sub._actions if a.dest == dest)
+                spelled = max(action.option_strings, key=len) if action.option_strings else dest.upper()
+            except Exception:  # not a subcommand's: as jsonargparse said it
+                spelled = item
+        names.append(spelled)
+    return f"the following arguments are required: {', '.join(names)}"
 
 
 #: jsonargparse's message for a class option (``data: {class_path: ..., init_args: ...}``) that one of

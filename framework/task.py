@@ -281,6 +281,16 @@ def prepared(x, *, repair: bool = False, components: str = "error"):
     return x
 
 
+def _prepared_named(x, name, cfg):
+    """:func:`prepared` as the command line asks, its refusal naming the input's file."""
+    try:
+        return prepared(x, repair=cfg.repair, components=cfg.components)
+    except InvalidShapeError as exc:
+        if name and name not in str(exc):
+            exc.args = (f"{name}: {exc}", *exc.args[1:])
+        raise
+
+
 def check_positive(name: str, value, minimum: int = 1) -> int:
     if isinstance(value, bool) or int(value) != value or value < minimum:
         raise InvalidOptionError(f"{name} should be an integer of at least {minimum}, got {value!r}")
@@ -611,6 +621,13 @@ class Task(abc.ABC):
         return []
 
     @classmethod
+    def input_names(cls, cfg, n: int) -> list:
+        """What an error in preparing each of the ``n`` inputs calls it (its file, or None where the
+        error names it another way): the one file of :meth:`input_files`, else None for each."""
+        files = [str(f) for f in cls.input_files(cfg) if f]
+        return files if len(files) == n else [None] * n
+
+    @classmethod
     def main(cls, cfg) -> int:
         """The command: refuse existing outputs, load the model, read the inputs, call, save, draw, print."""
         check_free(*cls.outputs(cfg), overwrite=cfg.overwrite)
@@ -637,7 +654,7 @@ class Task(abc.ABC):
         files = [str(f) for f in cls.input_files(cfg) if f]
         try:
             if cls.prepares_inputs:
-                inputs = tuple(prepared(x, repair=cfg.repair, components=cfg.components) for x in inputs)
+                inputs = tuple(_prepared_named(x, name, cfg) for x, name in zip(inputs, cls.input_names(cfg, len(inputs))))
             result = task(model, *inputs, **options)
         except (InvalidShapeError, SpectrumError) as exc:  # a shape refused on its way: one input file, named
             if len(files) == 1 and files[0] not in str(exc):

@@ -345,6 +345,10 @@ def test_estimate_spectrum_subcommand(tiny_points, tmp_path, capsys):
         scores = json.loads(str(z["info"]))
         assert scores["error_model"] < scores["error_point_cloud_laplacian"], scores
     assert "error" in capsys.readouterr().out and (tmp_path / "s.png").exists()
+    # a true surface that no spectrum can be computed of: its file is named, nothing written
+    pieces = hearshape.save(tmp_path / "two.ply", Mesh(np.vstack([c.test[0], c.test[0] + 5]), np.vstack([c.faces, c.faces + len(c.test[0])])))
+    assert main(["estimate-spectrum", "--model", str(ckpt), "--points", str(pts), "--truth", str(pieces), "--out", str(tmp_path / "x.npz")]) == 2
+    assert f"{pieces}: mesh has 2 connected components" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
     assert main(["estimate-spectrum", "--model", str(ckpt), "--points", str(pts), "--fit", "surface", "--fit_prior", "0.3",
                  "--out", str(tmp_path / "f.npz")]) == 0
     with np.load(tmp_path / "f.npz") as z:
@@ -490,6 +494,9 @@ def test_the_reference_recipe_and_the_nearest_start(tmp_path, capsys):
     assert main(["isospectralize", "--target", str(tmp_path / "t.ply"), "--init", str(tmp_path / "empty"),
                  "--out", str(tmp_path / "e.ply")]) == 2
     assert "found no mesh in the folder" in capsys.readouterr().err and not (tmp_path / "e.ply").exists()
+    cloud = hearshape.save(tmp_path / "t.xyz", hearshape.PointCloud(target.verts))  # no FEM spectrum to match without a model
+    assert main(["isospectralize", "--target", str(cloud), "--init", str(folder), "--out", str(tmp_path / "e.ply")]) == 2
+    assert "the target should be a mesh or a spectrum without a model, got a point cloud" in capsys.readouterr().err
     # a target spectrum of another discretization than the recipe's: one line, nothing written
     assert main(["spectrum", str(tmp_path / "t.ply"), "--discretization", "CubicFEM", "--k", "8", "--out", str(tmp_path / "t.npz")]) == 0
     capsys.readouterr()

@@ -343,6 +343,12 @@ def test_a_class_options_wrong_init_args_are_a_short_line_with_the_close_matches
     assert not list(tmp_path.iterdir())
 
 
+def test_a_missing_argument_is_named_as_the_command_line_spells_it(capsys):
+    for argv, said in ((["style-transfer", "--pose", "a.ply", "--out", "s.ply"], "--style, --model"), (["remesh", "--out", "x.ply"], "MESH")):
+        assert main(argv) == 2
+        assert capsys.readouterr().err.strip() == f"hearshape: error: the following arguments are required: {said}"
+
+
 def test_fit_bad_option_is_one_line(tmp_path):
     proc = _cli(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--model.encoder", "PointNetEncodr"], cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr

@@ -50,7 +50,7 @@ class EstimateSpectrum(Task):
         self.fit_prior = check_fit_prior(fit_prior, "fit_prior")  # default: hearshape.surface_fit.SPECTRUM_PRIOR
 
     @reads_spectra
-    def __call__(self, model, points, truth=None, *, name: Optional[str] = None) -> Result:
+    def __call__(self, model, points, truth=None, *, name: Optional[str] = None, truth_name: Optional[str] = None) -> Result:
         from hearshape.evaluate import spectrum_error
         from hearshape.shapes import Mesh, PointCloud
         from hearshape.spectrum import spectrum
@@ -85,7 +85,10 @@ class EstimateSpectrum(Task):
             truth = as_shape(truth)
             if not isinstance(truth, Mesh):
                 raise InvalidShapeError(f"the true surface should be a mesh, got a {truth.noun}")
-            est["truth"] = spec.compute(truth)
+            try:
+                est["truth"] = spec.compute(truth)
+            except (InvalidShapeError, SpectrumError) as exc:  # the second input: say which
+                raise type(exc)(f"{truth_name or 'the true surface'}: {exc}") from None
             info.update({f"error_{name}": spectrum_error(est[name][None], est["truth"][None]) for name in names})
         conf, line, warnings = confidence_report(model, [shape], [name or "points"])
         warnings = warnings + ([skipped] if skipped else [])
@@ -120,4 +123,13 @@ class EstimateSpectrum(Task):
 
     @classmethod
     def input_options(cls, cfg) -> dict:
-        return {"name": Path(cfg.points).stem}  # what a warning calls the input, as recover does
+        # what a warning calls the input, as recover does, and an error the true surface's file
+        return {"name": Path(cfg.points).stem, "truth_name": cfg.truth}
+
+    @classmethod
+    def input_files(cls, cfg) -> list:
+        return [cfg.points, cfg.truth]  # one of them: its errors are named by it (the truth's name themselves)
+
+    @classmethod
+    def input_names(cls, cfg, n: int) -> list:
+        return [cfg.points, cfg.truth][:n]

@@ -203,6 +203,11 @@ class Isospectralize(Task):
         if isinstance(target, np.ndarray):
             lam_t = np.asarray(target, dtype=np.float64)
         else:
+            from hearshape.shapes import Mesh
+
+            if not isinstance(target, Mesh):  # the FEM spectrum the deformation differentiates needs a surface
+                raise InvalidShapeError(f"the target should be a mesh or a spectrum without a model, got a {target.noun} "
+                                        "(hearshape reconstruct makes a mesh of points)")
             lam_t = spectrum(target, _discretization(disc, mass), k=k_max).eigenvalues
         if len(lam_t) < k_max:
             raise InvalidOptionError(f"the target has {len(lam_t)} eigenvalues; the last stage needs {k_max}")
