@@ -250,7 +250,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
     cache
         the spectrum cache (see :func:`hearshape.spectra`)
     val_fraction
-        training shapes held out for validation
+        training shapes held out for validation (at least one, when above 0); 0 holds none out, so
+        no validation runs and the checkpoint's confidence has no held-out inputs to rank among
     alt_fraction
         how often pi reads the spectrum of a remeshed copy instead of the shape's own
     remesh
@@ -576,7 +577,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         c = self.collection
         n = len(c.train)
         order = np.random.default_rng(self.seed).permutation(n)
-        n_val = max(1, int(round(self.val_fraction * n))) if n > 1 else 0
+        n_val = max(1, int(round(self.val_fraction * n))) if n > 1 and self.val_fraction > 0 else 0  # 0: no validation split
         self._val_idx, self._train_idx = np.sort(order[:n_val]), np.sort(order[n_val:])
 
     def _split(self, idx: np.ndarray, part: str, alt: bool) -> _Split:

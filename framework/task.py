@@ -396,7 +396,9 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
         if shown < len(found):
             line += f"\n  ... and {len(found) - shown} more (every input's numbers are in result.npz's info)"
     size = c.get("reference_size")
-    if size and size < FEW_HELD_OUT:  # a checkpoint of a small run: its percentiles rank among a handful
+    if not size:  # a model trained with val_fraction 0, or a checkpoint from before the calibration
+        line += " (not ranked: the checkpoint holds no held-out inputs' values to rank it among, so nothing is flagged)"
+    elif size < FEW_HELD_OUT:  # a checkpoint of a small run: its percentiles rank among a handful
         line += (f" (ranked among only {size} held-out {c.get('reference', 'spectra')}: a percentile of so few says little;"
                  " a larger validation split gives more)")
     return info, line, [_beyond_warning(n, f, residual(f)) for n, f in zip(names, found) if f["beyond_99th"]]

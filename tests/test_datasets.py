@@ -274,6 +274,10 @@ def test_training_copies_come_from_each_named_kind_of_remesher_in_turn(tmp_path,
     spread_two = sorted({round(_edge_spread(m), 6) for m in two})
     assert len(spread_two) >= 2 and spread_two[0] < 0.6 * spread_one[0]
     assert all(not mesh_problems(m) for m in two)
+    # val_fraction 0 holds no shape out (it held one out all the same)
+    none_out = SyntheticShapes(train_remeshers=["hearshape"], val_fraction=0, **kw)
+    none_out.setup("fit")
+    assert len(none_out._val_idx) == 0 and len(none_out._train_idx) == 12
     # the test copies by hearshape's decimation are seen only where training's copies include it
     assert SyntheticShapes(train_remeshers=["hearshape"], **kw).collection.seen_remeshers == ["hearshape decimation"]
     alone = SyntheticShapes(train_remeshers=["hearshape-isotropic"], **kw).collection

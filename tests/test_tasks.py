@@ -939,6 +939,9 @@ def test_a_point_cloud_is_ranked_among_held_out_point_clouds(tiny_points, tmp_pa
     try:
         model.calibration = {**cal, "heldout_points_cycle_residual": np.zeros(0)}
         assert model.confidence(PointCloud(c.test_points[0]))["reference_size"] == len(data._val_idx)
+        model.calibration = {}  # trained with val_fraction 0: nothing to rank among, and the line says so
+        _, line, warned = confidence_report(model, [PointCloud(c.test_points[0])], ["t"])
+        assert "not ranked" in line and not warned, line
     finally:
         model.calibration = kept
     _, line, _ = confidence_report(model, [PointCloud(c.test_points[0])], ["t"])
