@@ -26,6 +26,7 @@ A fixed-rate Adam ends wherever its last steps happened to land; the decay ends 
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from typing import Literal
@@ -38,6 +39,8 @@ from hearshape.model import SpectralModel, chamfer
 from hearshape.nn import Decoder, Encoder, Mapper
 
 __all__ = ["SpectralAutoencoder", "check_budget", "training_budget"]
+
+log = logging.getLogger(__name__)
 
 
 class SpectralAutoencoder(SpectralModel, L.LightningModule):
@@ -97,6 +100,10 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
         dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
         if dm is not None and hasattr(dm, "model_info") and stage == "fit":
             self.attach(**dm.model_info())
+            if not self.point_input and getattr(dm, "rotate", "none") != "none":
+                log.warning("hearshape: warning: rotate %r turns the point encoder's inputs, and this model has none (its "
+                            "encoder reads the template's vertices, pi the spectra, which no rotation changes): it has no "
+                            "effect here; --model.encoder PointNetEncoder trains a point-cloud model", dm.rotate)
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None

@@ -605,7 +605,7 @@ def test_mesh_folder_aligns_a_collection_in_any_pose(tmp_path):
     assert np.allclose(data.evals["train"][0], own, rtol=1e-8)  # rigid alignment leaves spectra as they were
 
 
-def test_point_inputs_turn_at_random_when_asked(tmp_path):
+def test_point_inputs_turn_at_random_when_asked(tmp_path, caplog):
     from hearshape.plugins.datasets.synthetic import SyntheticShapes
 
     data = SyntheticShapes(n_train=24, n_test=4, rotate="so3", **SMALL)
@@ -629,6 +629,17 @@ def test_point_inputs_turn_at_random_when_asked(tmp_path):
     assert "heldout_points" not in data.calibration_data(point_input=False)  # a dense model has no use for them
     with pytest.raises(InvalidOptionError, match="rotate should be one of"):
         SyntheticShapes(rotate="x", **SMALL)
+    # a dense model trained on such data: the rotation does nothing for it, and it is told so
+    import lightning as L
+
+    from hearshape.autoencoder import SpectralAutoencoder
+
+    dense = SpectralAutoencoder(data.n_vertices, k=data.k)
+    trainer = L.Trainer(max_steps=1, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                        enable_model_summary=False, limit_val_batches=0)
+    with caplog.at_level("WARNING"):
+        trainer.fit(dense, datamodule=data)
+    assert "rotate 'so3' turns the point encoder's inputs, and this model has none" in caplog.text
 
 
 def test_point_inputs_from_surface_samples_or_scans():
