@@ -330,7 +330,7 @@ def _required(text: str) -> str:
 
 #: jsonargparse's message for a class option (``data: {class_path: ..., init_args: ...}``) that one of
 #: its Union's subtypes refuses: the subtypes tried, then each one's error, the class's and NoneType's
-_UNION = re.compile(r"^(?P<key>\S+): Does not validate against any of the Union subtypes .*?"
+_UNION = re.compile(r"^(?P<key>\S+): (?:Does not validate against any of the Union subtypes .*?)?"
                     r"Problem with given class_path '(?P<cls>[^']+)': (?P<why>.*?)(?: - Expected a <class 'NoneType'>.*)?$")
 
 

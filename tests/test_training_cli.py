@@ -343,6 +343,13 @@ def test_a_class_options_wrong_init_args_are_a_short_line_with_the_close_matches
     assert not list(tmp_path.iterdir())
 
 
+def test_a_discretizations_unknown_option_names_its_options(tmp_path, capsys):
+    mesh = hearshape.save(tmp_path / "s.ply", hearshape.testing.icosphere(2))
+    assert main(["spectrum", str(mesh), "--discretization", "LinearFEM", "--discretization.mas", "lumped"]) == 2
+    assert capsys.readouterr().err.strip() == ('hearshape: error: "discretization" (LinearFEM): LinearFEM takes no option '
+                                               "'mas' (did you mean mass?); its options: mass, nonmanifold")
+
+
 def test_a_missing_argument_is_named_as_the_command_line_spells_it(capsys):
     for argv, said in ((["style-transfer", "--pose", "a.ply", "--out", "s.ply"], "--style, --model"), (["remesh", "--out", "x.ply"], "MESH")):
         assert main(argv) == 2
