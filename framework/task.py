@@ -263,17 +263,17 @@ def as_model(model, task: type):
     return model
 
 
-def prepared(x, *, repair: bool = False, components: str = "error"):
+def prepared(x, *, repair: bool = False, components: str = "error", one_piece: bool = True):
     """An input as the command line's ``--repair`` and ``--components`` ask: a mesh repaired
     (:func:`hearshape.repair`) and cut to its largest piece where asked, as ``hearshape.spectrum``
     prepares it; anything else as it is. ``components="error"`` refuses a mesh of several pieces
-    here, whatever the task does with it (a remesh or a scan of it would only be refused later,
-    by the spectrum of what it made)."""
+    here where the task needs ``one_piece`` (a remesh of it would only be refused later, by the
+    spectrum of what it made)."""
     from hearshape.shapes import Mesh
     from hearshape.spectrum import _prepare
 
     x = _prepare(x, components, repair)[0]
-    if components == "error" and isinstance(x, Mesh) and len(x.faces):
+    if one_piece and components == "error" and isinstance(x, Mesh) and len(x.faces):
         n = int(x.components().max()) + 1
         if n > 1:
             raise InvalidShapeError(f"mesh has {n} connected components; expected one. Pass --components largest to use "
@@ -281,10 +281,10 @@ def prepared(x, *, repair: bool = False, components: str = "error"):
     return x
 
 
-def _prepared_named(x, name, cfg):
+def _prepared_named(x, name, cfg, one_piece: bool = True):
     """:func:`prepared` as the command line asks, its refusal naming the input's file."""
     try:
-        return prepared(x, repair=cfg.repair, components=cfg.components)
+        return prepared(x, repair=cfg.repair, components=cfg.components, one_piece=one_piece)
     except InvalidShapeError as exc:
         if name and name not in str(exc):
             exc.args = (f"{name}: {exc}", *exc.args[1:])
@@ -498,6 +498,9 @@ class Task(abc.ABC):
     #: whether the command offers ``--repair`` and ``--components`` for its input meshes: not where the
     #: result indexes the input's own vertices (a map, per-vertex labels), which repairing renumbers
     prepares_inputs: ClassVar[bool] = True
+    #: whether ``--components error`` (the default) refuses an input mesh in several pieces: not for a
+    #: command that works on any surface (sampling, scanning), which takes such a mesh whole
+    one_piece: ClassVar[bool] = True
     out_help: ClassVar[str] = "the result (.ply)"
     #: what ``--out`` receives, so that a wrong path is refused before any work: ``"shape"`` (one
     #: shape file), ``"arrays"`` (an ``.npz``), or None where it depends on the inputs (one file or
@@ -575,7 +578,9 @@ class Task(abc.ABC):
             p.add_argument("--repair", type=bool, nargs="?", const=True, default=False,
                            help="merge repeated vertices and drop degenerate faces of every input mesh first (hearshape.repair)")
             p.add_argument("--components", type=Literal["error", "largest"], default="error",
-                           help="an input mesh in several pieces: refused (error), or its largest piece kept (largest)")
+                           help="an input mesh in several pieces: refused (error), or its largest piece kept (largest)" if cls.one_piece
+                           else "an input mesh in several pieces: taken whole (error, the default: this command needs no single "
+                                "surface), or its largest piece kept (largest)")
         p.add_argument("--out", type=str, required=True, help=cls.out_help)
         p.add_argument("--overwrite", type=bool, nargs="?", const=True, default=False, help="replace --out if it exists")
         p.add_argument("--figure", type=Optional[str], default=None,
@@ -656,7 +661,7 @@ class Task(abc.ABC):
         files = [str(f) for f in cls.input_files(cfg) if f]
         try:
             if cls.prepares_inputs:
-                inputs = tuple(_prepared_named(x, name, cfg) for x, name in zip(inputs, cls.input_names(cfg, len(inputs))))
+                inputs = tuple(_prepared_named(x, name, cfg, cls.one_piece) for x, name in zip(inputs, cls.input_names(cfg, len(inputs))))
             result = task(model, *inputs, **options)
         except (InvalidShapeError, SpectrumError) as exc:  # a shape refused on its way: one input file, named
             if len(files) == 1 and files[0] not in str(exc):

@@ -49,6 +49,7 @@ class Sample(_FromMesh):
     """
 
     command = "sample"
+    one_piece = False  # every piece of the surface is sampled
     out_help = "the points (.pcd, .ply, .xyz, .npz)"
 
     def __init__(self, n: int = 2048, method: Literal["poisson_disk", "uniform"] = "poisson_disk", seed: int = 0):
@@ -79,6 +80,7 @@ class Scan(_FromMesh):
     """
 
     command = "scan"
+    one_piece = False  # the cameras see every piece
     out_help = "the scan (.pcd, .ply, .xyz, .npz)"
 
     def __init__(self, views: int = 1, resolution: int = 64, noise: float = 0.0, distance: float = 6.0, seed: int = 0):
