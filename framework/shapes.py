@@ -305,19 +305,30 @@ def repair(mesh: Mesh) -> Mesh:
         raise InvalidShapeError(f"repair fixes meshes; got a {getattr(mesh, 'noun', None) or type(mesh).__name__}"
                                 + (" (a point cloud has no faces to repair; numpy.unique(points, axis=0) drops repeated points)"
                                    if isinstance(mesh, PointCloud) else ""))
-    uniq, inverse = np.unique(mesh.verts, axis=0, return_inverse=True)
+    return _repair(mesh)[0]
+
+
+def _repair(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
+    """:func:`repair`, and for each vertex of the repaired mesh the input vertex it is (the first of
+    the ones merged into it). The vertices keep the input's order: a clean mesh comes back as it was."""
+    _, first, inverse = np.unique(mesh.verts, axis=0, return_index=True, return_inverse=True)
     inverse = inverse.ravel()
-    faces = inverse[mesh.faces]
-    merged = Mesh(uniq, faces)
+    order = np.argsort(first)  # the distinct positions in the order of their first occurrence
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    source = first[order]  # merged vertex -> input vertex
+    faces = rank[inverse][mesh.faces]
+    merged = Mesh(mesh.verts[source], faces)
     ok = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])
     ok &= merged.face_areas() > _area_tolerance(merged)
     if not ok.any():
         raise InvalidShapeError("repair removed every face: all faces of the mesh are degenerate")
     faces = faces[ok]
     # drop repeated faces (the same three vertices in any order)
-    _, first = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
-    faces = faces[np.sort(first)]
-    return _submesh(merged, faces)[0]
+    _, first_face = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
+    faces = faces[np.sort(first_face)]
+    out, kept = _submesh(merged, faces)
+    return out, source[kept]
 
 
 def _area_tolerance(mesh: Mesh) -> float:

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeError
-from hearshape.shapes import Mesh, Shape, largest_component, repair as repair_mesh
+from hearshape.shapes import Mesh, Shape, largest_component
 
 if TYPE_CHECKING:
     from hearshape.discretization import Discretization
@@ -42,7 +42,8 @@ class Spectrum:
     n_dofs : D, degrees of freedom of the discretization
     area : the shape's measure ``1 @ M @ 1`` (surface area; length for contours)
     eigenvectors : (V, k) float64 at the vertices, M-orthonormal on all D dofs, or None
-    vertices : (V,) int64 indices into the input's points, when components='largest' kept a subset
+    vertices : (V,) int64 indices into the input's points, when components='largest' kept a subset or
+        repair=True merged or dropped vertices (each vertex's first input vertex); None otherwise
     seconds : wall time of the computation
     """
 
@@ -100,11 +101,18 @@ def _prepare(shape: Shape, components: str, repair: bool) -> tuple[Shape, np.nda
         raise InvalidOptionError(f"repair should be True or False, got {repair!r}")
     if not isinstance(shape, Mesh):
         return shape, None
+    kept = None  # which input vertices the prepared mesh's are, where it has other vertices than the input's
     if repair:
-        shape = repair_mesh(shape)
+        from hearshape.shapes import _repair
+
+        repaired, source = _repair(shape)
+        if len(source) != len(shape.verts) or not np.array_equal(source, np.arange(len(source))):
+            kept = source
+        shape = repaired
     if components == "largest" and shape.components().max() > 0:
-        return largest_component(shape)
-    return shape, None
+        shape, part = largest_component(shape)
+        kept = part if kept is None else kept[part]
+    return shape, kept
 
 
 def spectrum(

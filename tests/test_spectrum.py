@@ -107,6 +107,25 @@ def test_repair_fixes_what_the_checks_refuse():
     assert np.all(s.eigenvalues > 0)
 
 
+def test_repair_keeps_the_vertex_order_and_maps_eigenvectors_to_the_input():
+    from hearshape.testing import icosphere
+
+    s = icosphere(2)
+    clean = Mesh(s.verts * [3.0, 1.0, 0.5], s.faces)
+    assert hearshape.repair(clean).verts.tobytes() == clean.verts.tobytes()  # a clean mesh is left as it is
+    a = hearshape.spectrum(clean, "LinearFEM", k=4, eigenvectors=True)
+    b = hearshape.spectrum(clean, "LinearFEM", k=4, eigenvectors=True, repair=True)
+    assert b.vertices is None and np.allclose(np.abs(a.eigenvectors[:, 0]), np.abs(b.eigenvectors[:, 0]), atol=1e-8)
+    # a seam: vertex 7 repeated at the end and used by one face; the repair merges it back, and
+    # ``vertices`` says which input vertex each row of the eigenvectors belongs to
+    n = len(clean.verts)
+    faces = clean.faces.copy()
+    faces[tuple(np.argwhere(faces == 7)[0])] = n
+    seam = Mesh(np.vstack([clean.verts, clean.verts[7]]), faces)
+    c = hearshape.spectrum(seam, "LinearFEM", k=4, eigenvectors=True, repair=True)
+    assert np.array_equal(c.vertices, np.arange(n)) and np.allclose(c.eigenvalues, a.eigenvalues, rtol=1e-10)
+
+
 def test_disconnected_point_cloud_is_a_clear_error():
     rng = np.random.default_rng(0)
     a = rng.standard_normal((200, 3))
