@@ -550,6 +550,9 @@ class SpectralModel(torch.nn.Module):
     def confidence(self, x, vertices=None) -> dict[str, Any]:
         """How far an input (spectrum, mesh or point cloud, by the one rule) lies from what the model knows.
 
+        ``x`` may also be a batch (a (B, k) array of spectra, or a list of inputs; ``vertices`` then
+        one count per input or None): a list of the answers, one per input.
+
         Returns ``cycle_residual`` and ``latent_distance`` (see :meth:`cycle_residual`,
         :meth:`latent_distance`), each with its percentile among the held-out inputs of training
         (``*_percentile``, 0-100, None without a calibration), ``reference`` (which held-out inputs:
@@ -568,6 +571,12 @@ class SpectralModel(torch.nn.Module):
         from hearshape.shapes import Contour, Mesh, PointCloud
         from hearshape.task import as_input
 
+        many = isinstance(x, (list, tuple)) or (isinstance(x, np.ndarray) and x.ndim == 2 and len(x) > 1)
+        if many or (isinstance(x, torch.Tensor) and x.ndim == 2 and len(x) > 1):  # a batch: one answer per input
+            counts = [None] * len(x) if vertices is None or np.ndim(vertices) == 0 else list(vertices)
+            if len(counts) != len(x):
+                raise InvalidOptionError(f"vertices should give one count per input, got {len(counts)} for {len(x)} inputs")
+            return [self.confidence(xi, vi) for xi, vi in zip(x, counts)]
         x = as_input(x)
         points = isinstance(x, PointCloud) and "heldout_points_latent_distance" in self.calibration
         if isinstance(x, (Mesh, Contour)):  # one eigensolve, shared by the code and the residual

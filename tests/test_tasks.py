@@ -897,6 +897,10 @@ def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, ca
     needle = Mesh(s.verts * [3.0, 0.25, 0.25], s.faces)  # a needle: nothing like a deformed sphere
     far = model.confidence(needle)
     assert far["beyond_99th"] and far["cycle_residual"] > np.max(cal["heldout_cycle_residual"]), far
+    # a batch gets one answer per input (it answered for the first row alone)
+    batch = model.confidence([data.evals["test"][0], needle])
+    assert [b["beyond_99th"] for b in batch] == [familiar[0]["beyond_99th"], True]
+    assert [b["cycle_residual"] for b in model.confidence(data.evals["test"][:3])] == [f["cycle_residual"] for f in familiar[:3]]
     assert far["latent_distance"] > np.median([c["latent_distance"] for c in familiar])
     path = hearshape.save(tmp_path / "needle.ply", needle)
     capsys.readouterr()
