@@ -1,6 +1,6 @@
 # hearshape's recipe on 2D contours: the paper's networks and PlanarDomain spectra (as contours.yaml),
 # pi also trained, half of the time, on the spectrum of the curve resampled by arc length to a random
-# point count (the data module's defaults: n_train_resamples, alt_fraction 0.5, spectrum_noise 0.05),
+# point count (the contour datasets' defaults: n_train_resamples, alt_fraction 0.5, no spectrum noise),
 # for robustness to other samplings. benchmarks/contours.py measures both recipes.
 # hearshape fit --config configs/contours-hearshape.yaml
 seed_everything: 0
@@ -29,4 +29,4 @@ data:
     batch_size: 16
     n_train_resamples: true
     alt_fraction: 0.5
-    spectrum_noise: 0.05
+    spectrum_noise: 0.0

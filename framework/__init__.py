@@ -40,18 +40,26 @@ _LAZY = {
 from hearshape.spectrum import Spectrum, spectra, spectrum  # noqa: E402
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
+#: submodules that are attributes after a plain ``import hearshape`` (``hearshape.remesh.remesh(...)``,
+#: ``hearshape.tasks.Match``), imported on first use
+_SUBMODULES = ("align", "cache", "checkpoints", "data", "eigen", "evaluate", "figures", "io", "model", "pointclouds",
+               "registry", "remesh", "shapes", "spectrum_files", "surface_fit", "task", "tasks", "testing")
 
+
+def __getattr__(name: str):
+    import importlib
+
+    if name in _LAZY:
         value = getattr(importlib.import_module(_LAZY[name]), name)
         globals()[name] = value
         return value
+    if name in _SUBMODULES:
+        return importlib.import_module(f"hearshape.{name}")
     raise AttributeError(f"module 'hearshape' has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+    return sorted(set(globals()) | set(_LAZY) | set(_SUBMODULES))
 
 
 def load_model(name_or_path, **kwargs):

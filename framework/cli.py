@@ -321,7 +321,7 @@ def _required(text: str) -> str:
             try:
                 sub = build_parser(only=command)._subcommands_action._name_parser_map[command]
                 action = next(a for a in sub._actions if a.dest == dest)
-                spelled = max(action.option_strings, key=len) if action.option_strings else dest.upper()
+                spelled = max(action.option_strings, key=len) if action.option_strings else (action.metavar or dest)
             except Exception:  # not a subcommand's: as jsonargparse said it
                 spelled = item
         names.append(spelled)
@@ -363,11 +363,12 @@ def _union_problem(text: str) -> str:
                 if not any(v.kind == v.VAR_KEYWORD for v in sig.values()):
                     break
         except Exception:  # the class is jsonargparse's to find; the message stays as it was
-            params = []
-        close = difflib.get_close_matches(unknown.group(1), params, n=3)
+            params = None
+        close = difflib.get_close_matches(unknown.group(1), params or [], n=3)
         hint = f" (did you mean {' or '.join(close)}?)" if close else ""
-        if params:
-            why = f"{short} takes no option {unknown.group(1)!r}{hint}; its options: {', '.join(params)}"
+        if params is not None:
+            why = (f"{short} takes no option {unknown.group(1)!r}{hint}; "
+                   + (f"its options: {', '.join(params)}" if params else "it takes no options"))
     return f"{key} ({short}): {why}"
 
 

@@ -131,7 +131,9 @@ class Registry:
                         components = impl.function() or []
                     except HearshapeError:
                         raise
-                    except Exception as exc:  # a plugin's own bug: named, in one line
+                    except Exception as exc:  # an installed plugin's own bug: named, in one line (hearshape's: its traceback)
+                        if impl.plugin_name in BUILTIN_PLUGINS:
+                            raise
                         raise HearshapeError(f"plugin {impl.plugin_name!r} failed in its hook {k.hook}: "
                                              f"{type(exc).__name__}: {exc}; {_WAY_OUT}") from None
                     for component in components:

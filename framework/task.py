@@ -263,28 +263,29 @@ def as_model(model, task: type):
     return model
 
 
-def prepared(x, *, repair: bool = False, components: str = "error", one_piece: bool = True):
+def prepared(x, *, repair: bool = False, components: str = "error"):
     """An input as the command line's ``--repair`` and ``--components`` ask: a mesh repaired
     (:func:`hearshape.repair`) and cut to its largest piece where asked, as ``hearshape.spectrum``
-    prepares it; anything else as it is. ``components="error"`` refuses a mesh of several pieces
-    here where the task needs ``one_piece`` (a remesh of it would only be refused later, by the
-    spectrum of what it made)."""
-    from hearshape.shapes import Mesh
+    prepares it; anything else as it is."""
     from hearshape.spectrum import _prepare
 
-    x = _prepare(x, components, repair)[0]
-    if one_piece and components == "error" and isinstance(x, Mesh) and len(x.faces):
-        n = int(x.components().max()) + 1
-        if n > 1:
-            raise InvalidShapeError(f"mesh has {n} connected components; expected one. Pass --components largest to use "
-                                    "the largest, or split the mesh first")
-    return x
+    return _prepare(x, components, repair)[0]
 
 
-def _prepared_named(x, name, cfg, one_piece: bool = True):
-    """:func:`prepared` as the command line asks, its refusal naming the input's file."""
+def _prepared_named(x, name, cfg, refuse_pieces: bool = False):
+    """:func:`prepared` as the command line asks, its refusal naming the input's file. ``refuse_pieces``:
+    ``--components error`` refuses a mesh of several pieces here, for a command that computes no
+    spectrum of it (whose own check would refuse it)."""
+    from hearshape.shapes import Mesh
+
     try:
-        return prepared(x, repair=cfg.repair, components=cfg.components, one_piece=one_piece)
+        x = prepared(x, repair=cfg.repair, components=cfg.components)
+        if refuse_pieces and cfg.components == "error" and isinstance(x, Mesh) and len(x.faces):
+            n = len(np.unique(x.components()[x.faces.ravel()]))  # pieces of the surface: a loose vertex is no piece
+            if n > 1:
+                raise InvalidShapeError(f"mesh has {n} connected components; expected one. Pass --components largest to "
+                                        "use the largest, or split the mesh first")
+        return x
     except InvalidShapeError as exc:
         if name and name not in str(exc):
             exc.args = (f"{name}: {exc}", *exc.args[1:])
@@ -391,16 +392,17 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
     line = f"confidence: {numbers(c)}"
     if len(found) > 1:
         line = f"confidence: {sum(not f['beyond_99th'] for f in found)} of {len(found)} inputs within the held-out inputs' 99th percentile"
-        shown = min(len(found), SHOWN_INPUTS)  # each input's own numbers, as one input's line gives them
-        line += "".join(f"\n  {n}: {numbers(f)}" for n, f in zip(names[:shown], found[:shown]))
-        if shown < len(found):
-            line += f"\n  ... and {len(found) - shown} more (every input's numbers are in result.npz's info)"
     size = c.get("reference_size")
     if not size:  # a model trained with val_fraction 0, or a checkpoint from before the calibration
-        line += " (not ranked: the checkpoint holds no held-out inputs' values to rank it among, so nothing is flagged)"
+        line += " (not ranked: the checkpoint holds no held-out inputs' values to rank among)"
     elif size < FEW_HELD_OUT:  # a checkpoint of a small run: its percentiles rank among a handful
         line += (f" (ranked among only {size} held-out {c.get('reference', 'spectra')}: a percentile of so few says little;"
                  " a larger validation split gives more)")
+    if len(found) > 1:  # then each input's own numbers, as one input's line gives them
+        shown = min(len(found), SHOWN_INPUTS)
+        line += "".join(f"\n  {n}: {numbers(f)}" for n, f in zip(names[:shown], found[:shown]))
+        if shown < len(found):
+            line += f"\n  ... and {len(found) - shown} more (every input's numbers are in result.npz's info)"
     return info, line, [_beyond_warning(n, f, residual(f)) for n, f in zip(names, found) if f["beyond_99th"]]
 
 
@@ -501,6 +503,9 @@ class Task(abc.ABC):
     #: whether ``--components error`` (the default) refuses an input mesh in several pieces: not for a
     #: command that works on any surface (sampling, scanning), which takes such a mesh whole
     one_piece: ClassVar[bool] = True
+    #: whether the command itself refuses such a mesh before its work (one that computes no spectrum
+    #: of its input, whose own check would: a remesh)
+    refuse_pieces: ClassVar[bool] = False
     out_help: ClassVar[str] = "the result (.ply)"
     #: what ``--out`` receives, so that a wrong path is refused before any work: ``"shape"`` (one
     #: shape file), ``"arrays"`` (an ``.npz``), or None where it depends on the inputs (one file or
@@ -661,7 +666,8 @@ class Task(abc.ABC):
         files = [str(f) for f in cls.input_files(cfg) if f]
         try:
             if cls.prepares_inputs:
-                inputs = tuple(_prepared_named(x, name, cfg, cls.one_piece) for x, name in zip(inputs, cls.input_names(cfg, len(inputs))))
+                inputs = tuple(_prepared_named(x, name, cfg, cls.refuse_pieces)
+                               for x, name in zip(inputs, cls.input_names(cfg, len(inputs))))
             result = task(model, *inputs, **options)
         except (InvalidShapeError, SpectrumError) as exc:  # a shape refused on its way: one input file, named
             if len(files) == 1 and files[0] not in str(exc):

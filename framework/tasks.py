@@ -11,10 +11,13 @@ from __future__ import annotations
 
 
 def __getattr__(name: str):
-    if name.startswith("__"):
-        raise AttributeError(name)
     from hearshape.errors import UnknownComponentError
     from hearshape.registry import default_registry
+
+    if name == "__all__":  # ``from hearshape.tasks import *``: every registered task
+        return default_registry().names("task")
+    if name.startswith("__"):
+        raise AttributeError(name)
 
     try:
         return default_registry().get("task", name)

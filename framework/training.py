@@ -56,7 +56,7 @@ def _leaves(value, prefix: str = "") -> dict[str, Any]:
     return {prefix.rstrip("."): value} if prefix else {}
 
 
-def _say_where_last_is(trainer) -> None:
+def _say_where_last_is(trainer, subcommand: str = "fit") -> None:
     """``--ckpt_path last`` looks only in this run's checkpoint folder, a new ``version_N`` unless the
     logger's version is fixed: where it finds nothing, Lightning starts from scratch (its choice, so
     that a config can name ``last`` before the first run). Say so in one line, with the newest
@@ -73,8 +73,11 @@ def _say_where_last_is(trainer) -> None:
     earlier = sorted(root.glob("*/checkpoints/last*.ckpt"), key=lambda p: p.stat().st_mtime)
     hint = (f"; to resume the newest earlier run, give its file: --ckpt_path {earlier[-1]}" if earlier
             else f"; no earlier run under {root} has one either")
+    then = "training starts from scratch" if subcommand == "fit" else f"{subcommand} runs untrained weights"
+    hint = hint.replace("to resume the newest earlier run", "to resume the newest earlier run" if subcommand == "fit"
+                        else "for the newest earlier run's weights")
     print(f"hearshape: warning: --ckpt_path last: this run's checkpoint folder has no last.ckpt (each run writes a new "
-          f"version_N folder unless the logger's version is fixed), so training starts from scratch{hint}", file=sys.stderr)
+          f"version_N folder unless the logger's version is fixed), so {then}{hint}", file=sys.stderr)
 
 
 def make_cli(args: list[str], run: bool = True):
@@ -186,7 +189,7 @@ def make_cli(args: list[str], run: bool = True):
             kwargs = super()._prepare_subcommand_kwargs(subcommand)
             path = kwargs.get("ckpt_path")
             if str(path) == "last":
-                _say_where_last_is(self.trainer)
+                _say_where_last_is(self.trainer, subcommand)
             if path is None and subcommand in ("validate", "test", "predict"):
                 print(f"hearshape: warning: {subcommand} without --ckpt_path runs the model as the config builds it, with "
                       "untrained weights; give --ckpt_path FILE.ckpt to measure a trained model", file=sys.stderr)

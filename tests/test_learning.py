@@ -493,6 +493,7 @@ def test_mesh_folder_splits_by_pattern_and_trains(tmp_path):
     # notes and point clouds beside the meshes are skipped, with a word; the meshes are the same six
     (tmp_path / "f" / "notes.txt").write_text("my notes\n")
     hearshape.save(tmp_path / "f" / "scan.xyz", hearshape.PointCloud(np.random.default_rng(0).normal(size=(20, 3))))
+    np.savez(tmp_path / "f" / "spectra.npz", eigenvalues=np.arange(1.0, 7.0))  # what hearshape spectrum --out writes
     with_notes = MeshFolder(str(tmp_path / "f"), test_pattern="*_test*")
     assert [f.suffix for f in with_notes.files()] == [".off"] * 6
     assert np.array_equal(with_notes.collection.train, c.train)

@@ -227,6 +227,9 @@ def test_remesh_subcommand_writes_the_other_librarys_remesh_and_refuses_bad_targ
     assert len(err) == 1 and "two.ply: mesh has 2 connected components" in err[0] and not (tmp_path / "t.ply").exists()
     assert main(["remesh", str(pieces), "--vertices", "300", "--components", "largest", "--out", str(tmp_path / "t.ply")]) == 0
     assert int(hearshape.load(tmp_path / "t.ply").components().max()) == 0
+    # a loose vertex is no second piece
+    loose = hearshape.save(tmp_path / "loose.ply", hearshape.Mesh(np.vstack([icosphere(3).verts, [[5.0, 5, 5]]]), icosphere(3).faces))
+    assert main(["remesh", str(loose), "--vertices", "300", "--out", str(tmp_path / "l.ply")]) == 0
     # sampling needs no single surface: every piece gets points
     assert main(["sample", str(pieces), "--n", "200", "--method", "uniform", "--out", str(tmp_path / "t.xyz")]) == 0
     pts = hearshape.load(tmp_path / "t.xyz").points

@@ -351,7 +351,7 @@ def test_a_discretizations_unknown_option_names_its_options(tmp_path, capsys):
 
 
 def test_a_missing_argument_is_named_as_the_command_line_spells_it(capsys):
-    for argv, said in ((["style-transfer", "--pose", "a.ply", "--out", "s.ply"], "--style, --model"), (["remesh", "--out", "x.ply"], "MESH")):
+    for argv, said in ((["style-transfer", "--pose", "a.ply", "--out", "s.ply"], "--style, --model"), (["remesh", "--out", "x.ply"], "mesh")):
         assert main(argv) == 2
         assert capsys.readouterr().err.strip() == f"hearshape: error: the following arguments are required: {said}"
 
@@ -553,7 +553,12 @@ def test_the_papers_configs_are_exactly_the_papers_recipe_and_hearshapes_have_th
             assert all(resolved.get(k) == v for k, v in PAPER_RECIPE.items()), (config.name, resolved)
             assert not resolved.get("n_train_resamples", False), config.name
         if config.stem.endswith("-hearshape") and "Contours" in yaml.safe_load(text)["data"]["class_path"]:
-            assert data["n_train_resamples"] and data["alt_fraction"] > 0 and data["spectrum_noise"] > 0, config.name
+            # the contour datasets' own defaults, which benchmarks/contours.py measures as hearshape's recipe
+            from hearshape.plugins.datasets.contours import SyntheticContours
+
+            default = SyntheticContours()
+            assert data["n_train_resamples"] and data["alt_fraction"] == default.alt_fraction > 0, config.name
+            assert data["spectrum_noise"] == default.spectrum_noise, config.name
         elif config.stem.endswith("-hearshape"):
             assert data["spectrum_noise"] > 0 and data["n_train_remeshes"] > 0, config.name
             assert set(data["train_remeshers"]) == {"hearshape", "hearshape-isotropic"}, config.name  # copies of two kinds

@@ -18,8 +18,9 @@ from hearshape.shapes import Mesh
 
 log = logging.getLogger(__name__)
 
-#: what a folder's meshes may be written as (point clouds, spectra and notes beside them are skipped)
-MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf", ".npz", ".mat")
+#: what a folder's meshes may be written as; other files beside them (notes, .xyz or .pcd point clouds,
+#: .npz spectra) are skipped. A glob reads what it matches (hearshape's own .npz meshes, say)
+MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf", ".mat")
 
 
 class MeshFolder(ShapeDataModule):

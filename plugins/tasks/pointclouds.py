@@ -114,6 +114,7 @@ class Remesh(_FromMesh):
     """
 
     command = "remesh"
+    refuse_pieces = True  # what it makes is for spectra, which refuse pieces: refused before the work
     out_help = "the remeshed mesh (.ply, .obj, .off)"
 
     def __init__(self, vertices: int = 500,
