@@ -127,6 +127,21 @@ def test_kinds_load_lazily_so_spectra_never_import_torch():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+def test_documented_submodules_are_attributes_after_a_plain_import():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, hearshape\n"
+        "assert 'hearshape.remesh' not in sys.modules and 'torch' not in sys.modules  # nothing imported before use\n"
+        "assert hearshape.remesh.remesh.__name__ == 'remesh' and hearshape.tasks.Match.__name__ == 'Match'\n"
+        "ns = {}\n"
+        "exec('from hearshape.tasks import *', ns)\n"
+        "assert {'Match', 'Recover', 'SuperResolution'} <= set(ns), sorted(ns)\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
 def test_default_registry_is_built_once():
     assert hearshape.default_registry() is hearshape.default_registry()
 
