@@ -53,6 +53,8 @@ def load(path: str | os.PathLike, *, force: str | None = None) -> Shape:
     """
     if force is not None and force not in FORCE:
         raise InvalidShapeError(f"force should be one of {FORCE} or None, got {force!r}")
+    if not isinstance(path, (str, os.PathLike)):
+        raise ShapeIOError(f"load reads a file: expected a path (str or os.PathLike), got a {type(path).__name__}")
     p = Path(path)
     if not p.exists():
         raise ShapeIOError(f"{p}: no such file")

@@ -393,7 +393,10 @@ class SpectralModel(torch.nn.Module):
     # -- use ------------------------------------------------------------------------------------------
 
     def check_spectrum(self, evals) -> np.ndarray:
-        """(k,) or (B, k) eigenvalues as float32 (B, k); anything else is a clear error."""
+        """(k,) or (B, k) eigenvalues as float32 (B, k); anything else is a clear error. A
+        :class:`hearshape.Spectrum` gives its eigenvalues once its discretization, options and
+        normalization are checked against the model's."""
+        evals = self._unwrap(evals)
         try:
             a = np.asarray(evals, dtype=np.float64)
         except (TypeError, ValueError):
@@ -409,6 +412,20 @@ class SpectralModel(torch.nn.Module):
         if np.any(np.diff(a, axis=1) < 0):
             raise InvalidOptionError("eigenvalues should ascend, got an unsorted spectrum")
         return a.astype(np.float32)
+
+    def _unwrap(self, x):
+        """A Spectrum's eigenvalues where it is the kind of spectrum the model reads; else a clear error."""
+        from hearshape.spectrum import Spectrum
+
+        if not isinstance(x, Spectrum):
+            return x
+        spec = self.spectrum_spec
+        own = dict(spec.build().options)  # the options with their defaults, as a Spectrum records them
+        if x.discretization != spec.discretization or dict(x.options) != own or x.normalize != spec.normalize:
+            got = SpectrumSpec(x.discretization, dict(x.options), x.k, x.normalize)
+            raise InvalidOptionError(f"this model reads {spec.describe()} spectra; this Spectrum is {got.describe()}: compute it "
+                                     "as the model does (model.spectrum_of(mesh)), or give the eigenvalues of your own choice as an array")
+        return x.eigenvalues
 
     def _eval(self, fn):
         was = self.training
@@ -432,11 +449,24 @@ class SpectralModel(torch.nn.Module):
         for a model that reads the resolution; None: the template's.
         """
         from hearshape.shapes import Shape
+        from hearshape.spectrum import Spectrum
 
+        if isinstance(evals, Spectrum):  # hearshape's own spectrum: its eigenvalues, its mesh's vertex count
+            vertices = evals.n_vertices if vertices is None else vertices
+            evals = self._unwrap(evals)
         shapes = [evals] if isinstance(evals, Shape) else list(evals) if isinstance(evals, (list, tuple)) else []
         if shapes and all(isinstance(x, Shape) for x in shapes):  # each through the one rule of every task (code_of)
             return np.stack([self.vertices_of(self.code_of(x)) for x in shapes])
         a = torch.from_numpy(self.check_spectrum(evals)).to(self._tensor_device())
+        if vertices is not None:  # one count, or one per spectrum: each a mesh's, at least a triangle's 3
+            try:
+                counts = np.asarray(vertices, dtype=np.float64)
+            except (TypeError, ValueError):
+                counts = None
+            if (counts is None or counts.ndim > 1 or (counts.ndim == 1 and len(counts) != len(a)) or not np.all(np.isfinite(counts))
+                    or np.any(counts < 3)):
+                raise InvalidOptionError(f"vertices should be the vertex count of each spectrum's mesh (one number of at least 3, "
+                                         f"or {len(a)} of them), got {vertices!r}")
         return self._eval(lambda: self(a, vertices).cpu().numpy().astype(np.float64))
 
     def _points(self, shape) -> torch.Tensor:

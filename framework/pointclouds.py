@@ -72,6 +72,9 @@ def sample(mesh, n: int, method: str = "poisson_disk", *, seed: int = 0):
         raise InvalidOptionError(f"n={int(n)} points by {method} need about {need / 2**30:.1f} GiB, more than the "
                                  f"{free / 2**30:.1f} GiB free here; ask fewer points"
                                  + (" or method='uniform'" if method != "uniform" else ""))
+    from hearshape.task import check_positive
+
+    check_positive("seed", seed, 0)
     o3d = open3d()
     o3d.utility.random.seed(int(seed))
     m = _legacy_mesh(mesh)
@@ -145,8 +148,11 @@ def scan(mesh, views=1, resolution: int = 64, noise: float = 0.0, *, distance: f
     _check_mesh(mesh, "scan")
     if isinstance(resolution, bool) or int(resolution) != resolution or resolution < 2:
         raise InvalidOptionError(f"resolution should be an integer of at least 2, got {resolution!r}")
-    if not (noise >= 0 and np.isfinite(noise)):
+    if isinstance(noise, bool) or not isinstance(noise, (int, float, np.number)) or not (noise >= 0 and np.isfinite(noise)):
         raise InvalidOptionError(f"noise should be a finite, non-negative fraction of the shape's size, got {noise!r}")
+    from hearshape.task import check_positive
+
+    check_positive("seed", seed, 0)
     o3d = open3d()
     verts = np.asarray(mesh.verts, dtype=np.float64)
     lo, hi = verts.min(0), verts.max(0)

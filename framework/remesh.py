@@ -9,6 +9,7 @@ coarse connectivity on any shape of the collection, at the cost of one small mat
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -823,6 +824,8 @@ def surface_gap(coarse: Mesh, full: Mesh, n_samples: int = 4000, seed: int = 0) 
 
     from hearshape.pointclouds import sample
 
+    coarse, full = _a_mesh(coarse, "surface_gap"), _a_mesh(full, "surface_gap")
+
     def boundary_length(m: Mesh) -> float:
         b = m.boundary_edges()
         return float(np.linalg.norm(m.verts[b[:, 0]] - m.verts[b[:, 1]], axis=1).sum())
@@ -879,6 +882,21 @@ def remesh(mesh: Mesh, n_vertices: int, method: str = "hearshape") -> Mesh:
     (manifold, no degenerate faces, one connected piece when the input has one).
     """
     _check_method(method)
-    if not 4 <= int(n_vertices) < len(mesh.verts):
-        raise InvalidOptionError(f"remesh: the target should be between 4 and {len(mesh.verts) - 1} vertices (the mesh has {len(mesh.verts)}), got {n_vertices}")
+    mesh = _a_mesh(mesh, "remesh")
+    if isinstance(n_vertices, bool) or not isinstance(n_vertices, (int, np.integer)) or not 4 <= n_vertices < len(mesh.verts):
+        raise InvalidOptionError(f"remesh: the target should be a whole number of vertices from 4 to {len(mesh.verts) - 1} "
+                                 f"(the mesh has {len(mesh.verts)}), got {n_vertices!r}")
     return REMESHERS[method](mesh, int(n_vertices))
+
+
+def _a_mesh(mesh, what: str) -> Mesh:
+    """A Mesh, or a path :func:`hearshape.load` reads as one; anything else refused, naming what came."""
+    if isinstance(mesh, (str, os.PathLike)):
+        from hearshape.io import load
+
+        mesh = load(mesh)
+    if not isinstance(mesh, Mesh):
+        noun = getattr(mesh, "noun", None) or type(mesh).__name__
+        raise InvalidShapeError(f"{what} takes a mesh, got a {noun}" + (" (hearshape.reconstruct makes a mesh of points)"
+                                                                        if noun == "point cloud" else ""))
+    return mesh

@@ -151,6 +151,8 @@ def spectrum(
         raise InvalidOptionError(f"k should be a positive integer, got {k!r}")
     if normalize not in NORMALIZE:
         raise InvalidOptionError(f"normalize should be one of {NORMALIZE}, got {normalize!r}")
+    if not isinstance(eigenvectors, (bool, np.bool_)):
+        raise InvalidOptionError(f"eigenvectors should be True or False, got {eigenvectors!r}")
     disc = resolve_discretization(discretization)
     shape, kept = _prepare(shape, components, repair)
     L, M = disc.assemble(shape)
@@ -347,6 +349,10 @@ def spectra(
         raise InvalidOptionError(f"threads should be a positive integer or None, got {threads!r}")
     if threads is None and world_size > 1:
         threads = rank_threads(world_size)
+    shapes = list(shapes)
+    if names is not None and (isinstance(names, str) or len(names) != len(shapes)):
+        given = "one string" if isinstance(names, str) else f"{len(names)} names"
+        raise InvalidOptionError(f"names should give one name per shape: {given} for {len(shapes)} shapes")
     options = dict(discretization=discretization, k=k, normalize=normalize, eigenvectors=eigenvectors,
                    components=components, repair=repair, workers=workers, cache=cache, factorization=factorization)
     if world_size == 1:

@@ -293,7 +293,7 @@ def _prepared_named(x, name, cfg, refuse_pieces: bool = False):
 
 
 def check_positive(name: str, value, minimum: int = 1) -> int:
-    if isinstance(value, bool) or int(value) != value or value < minimum:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or int(value) != value or value < minimum:
         raise InvalidOptionError(f"{name} should be an integer of at least {minimum}, got {value!r}")
     return int(value)
 
@@ -527,8 +527,15 @@ class Task(abc.ABC):
         if call is None or getattr(call, "takes_model_names", False) or getattr(call, "__isabstractmethod__", False):
             return
 
+        signature = inspect.signature(call)
+
         @functools.wraps(call)
         def checked(self, model, *inputs, **kw):
+            try:  # the inputs as the task takes them: a missing or extra one in words, not a bare TypeError
+                signature.bind(self, model, *inputs, **kw)
+            except TypeError as exc:
+                takes = ", ".join(str(p) for name, p in signature.parameters.items() if name != "self")
+                raise InvalidOptionError(f"{type(self).__name__}: {exc}; it takes ({takes})") from None
             return call(self, as_model(model, type(self)), *inputs, **kw)
 
         checked.takes_model_names = True

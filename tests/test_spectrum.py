@@ -386,3 +386,25 @@ def test_workers_run_one_thread_each(monkeypatch):
     _worker_init()
     assert [os.environ[n] for n in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")] == ["1"] * 3
     assert limits == [1]  # and the BLAS already loaded
+
+
+@pytest.mark.parametrize("call, error, said", [
+    (lambda m: hearshape.spectrum(m, "LinearFEM", k=3, eigenvectors="no"), InvalidOptionError, "eigenvectors should be True or False"),
+    (lambda m: hearshape.spectra([m, m], "LinearFEM", k=3, names=["a"], cache=False), InvalidOptionError, "1 names for 2 shapes"),
+    (lambda m: hearshape.default_registry().create("discretization", "PointCloudLaplacian", n_neighbors="x"), InvalidOptionError,
+     "n_neighbors should be an integer"),
+    (lambda m: hearshape.load(5), hearshape.ShapeIOError, "expected a path"),
+    (lambda m: hearshape.sample(m, 100, seed="a"), InvalidOptionError, "seed should be an integer"),
+    (lambda m: hearshape.remesh.remesh(m, "200"), InvalidOptionError, "a whole number of vertices"),
+    (lambda m: hearshape.remesh.remesh(m, 200.5), InvalidOptionError, "a whole number of vertices"),
+    (lambda m: hearshape.remesh.remesh(hearshape.PointCloud(m.verts), 200), InvalidShapeError, "remesh takes a mesh, got a point cloud"),
+    (lambda m: hearshape.remesh.surface_gap(m, hearshape.PointCloud(m.verts)), InvalidShapeError, "surface_gap takes a mesh"),
+])
+def test_the_python_api_refuses_bad_arguments_in_its_own_words(call, error, said):
+    with pytest.raises(error, match=said):
+        call(icosphere(3))
+
+
+def test_remesh_reads_a_path_as_the_other_functions_do(tmp_path):
+    path = hearshape.save(tmp_path / "s.ply", icosphere(3))
+    assert abs(hearshape.remesh.remesh(str(path), 300).n_points - 300) <= 9

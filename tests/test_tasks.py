@@ -1100,3 +1100,18 @@ def test_a_task_is_a_class_path_entry_in_a_users_own_parser_as_docs_tasks_md_say
         cfg = parser.parse_string(f"task: {{class_path: {name}, init_args: {{steps: 7}}}}")
         task = parser.instantiate_classes(cfg).task
         assert type(task).__name__ == "Interpolate" and task.steps == 7
+
+
+def test_a_model_takes_hearshapes_own_spectrum_and_checks_it(tiny):
+    from hearshape.tasks import Interpolate
+
+    data, model, _ = tiny
+    mesh = Mesh(data.collection.test[0], data.collection.faces)
+    own = hearshape.spectrum(mesh, model.spectrum_spec.build(), k=model.k)
+    assert np.allclose(model.recover(own), model.recover(own.eigenvalues, vertices=own.n_vertices))
+    with pytest.raises(InvalidOptionError, match="this model reads LinearFEM.*this Spectrum is CubicFEM"):
+        model.recover(hearshape.spectrum(mesh, "CubicFEM", k=model.k))
+    with pytest.raises(InvalidOptionError, match="vertices should be the vertex count"):
+        model.recover(own.eigenvalues, vertices=-1)
+    with pytest.raises(InvalidOptionError, match="Interpolate: missing a required argument: 'b'; it takes \\(model, a, b"):
+        Interpolate()(model, mesh)
