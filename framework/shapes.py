@@ -33,6 +33,10 @@ __all__ = [
 
 
 def _as_points(array, name: str, dims: tuple[int, ...]) -> np.ndarray:
+    given = array if isinstance(array, np.ndarray) else np.asarray(array) if isinstance(array, (list, tuple)) else None
+    kind = None if given is None else given.dtype  # (a torch tensor converts below, as it is)
+    if kind is not None and kind.kind not in "biuf":  # complex parts or strings are no coordinates to convert
+        raise InvalidShapeError(f"{name} should hold real numbers, got an array of dtype {np.dtype(kind)}")
     try:
         a = np.array(array, dtype=np.float64)  # a copy: the caller's array stays writable and ours can't change
     except (TypeError, ValueError) as exc:
@@ -104,6 +108,9 @@ class Mesh(Shape):
         if not np.issubdtype(faces.dtype, np.integer):
             if not np.issubdtype(faces.dtype, np.floating) or not np.all(faces == np.round(faces)):
                 raise InvalidShapeError(f"faces should hold integer indices, got dtype {faces.dtype}")
+        if faces.size and (float(faces.max()) >= 2**63 or float(faces.min()) < -(2**63)):  # beyond int64: no index of any mesh
+            raise InvalidShapeError(f"face indices should lie in [0, {len(verts) - 1}] for {len(verts)} vertices, "
+                                    f"got indices up to {faces.max()}")
         faces = np.array(faces, dtype=np.int64)
         lo, hi = int(faces.min()), int(faces.max())
         if lo < 0 or hi >= len(verts):

@@ -182,6 +182,9 @@ def test_real_meshes_load_with_their_vertex_counts():
         (np.eye(3), [[0, -1, 2]], r"got indices from -1 to 2"),
         (np.eye(3), [[0, 1.5, 2]], "integer indices"),
         ("abc", [[0, 1, 2]], "numeric array"),
+        (np.eye(3) + 1j, [[0, 1, 2]], "verts should hold real numbers, got an array of dtype complex128"),  # not cast away
+        (np.eye(3).astype(str), [[0, 1, 2]], "verts should hold real numbers"),
+        (np.eye(3), np.full((1, 3), 1e20), r"got indices up to 1e\+20"),  # not int64's wrapped-around values
     ],
 )
 def test_mesh_array_contracts(verts, faces, message):

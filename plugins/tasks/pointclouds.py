@@ -110,7 +110,8 @@ class Remesh(_FromMesh):
     Parameters
     ----------
     vertices : the target vertex count (reached within 3%, or the closest the remesher gets)
-    method : the remesher (:data:`hearshape.remesh.REMESHERS`)
+    method : the remesher (:data:`hearshape.remesh.REMESHERS`); open3d's quadric decimation by default, an
+        unseen remesher, where :func:`hearshape.remesh.remesh` defaults to hearshape's own
     """
 
     command = "remesh"
