@@ -884,7 +884,7 @@ def remesh(mesh: Mesh, n_vertices: int, method: str = "hearshape") -> Mesh:
     _check_method(method)
     mesh = _a_mesh(mesh, "remesh")
     if isinstance(n_vertices, bool) or not isinstance(n_vertices, (int, np.integer)) or not 4 <= n_vertices < len(mesh.verts):
-        raise InvalidOptionError(f"remesh: the target should be a whole number of vertices from 4 to {len(mesh.verts) - 1} "
+        raise InvalidOptionError(f"remesh: the target should be a whole number of vertices between 4 and {len(mesh.verts) - 1} "
                                  f"(the mesh has {len(mesh.verts)}), got {n_vertices!r}")
     return REMESHERS[method](mesh, int(n_vertices))
 

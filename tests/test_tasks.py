@@ -348,7 +348,7 @@ def test_estimate_spectrum_subcommand(tiny_points, tmp_path, capsys):
     # a true surface that no spectrum can be computed of: its file is named, nothing written
     pieces = hearshape.save(tmp_path / "two.ply", Mesh(np.vstack([c.test[0], c.test[0] + 5]), np.vstack([c.faces, c.faces + len(c.test[0])])))
     assert main(["estimate-spectrum", "--model", str(ckpt), "--points", str(pts), "--truth", str(pieces), "--out", str(tmp_path / "x.npz")]) == 2
-    assert f"{pieces}: mesh has 2 connected components" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
+    assert f"{pieces}: LinearFEM: mesh has 2 connected components" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
     assert main(["estimate-spectrum", "--model", str(ckpt), "--points", str(pts), "--fit", "surface", "--fit_prior", "0.3",
                  "--out", str(tmp_path / "f.npz")]) == 0
     with np.load(tmp_path / "f.npz") as z:
@@ -901,6 +901,7 @@ def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, ca
     batch = model.confidence([data.evals["test"][0], needle])
     assert [b["beyond_99th"] for b in batch] == [familiar[0]["beyond_99th"], True]
     assert [b["cycle_residual"] for b in model.confidence(data.evals["test"][:3])] == [f["cycle_residual"] for f in familiar[:3]]
+    assert model.confidence(list(map(float, data.evals["test"][0])))["cycle_residual"] == familiar[0]["cycle_residual"]  # one, as a list
     assert far["latent_distance"] > np.median([c["latent_distance"] for c in familiar])
     path = hearshape.save(tmp_path / "needle.ply", needle)
     capsys.readouterr()
