@@ -339,10 +339,18 @@ _CALLABLE = re.compile(r"^(?P<key>\S+): Does not validate against any of the Uni
                        r"expects a function or a callable class: (?P<why>.*?)\. Got value: Namespace\(class_path='(?P<cls>[^']+)'.*$")
 
 
+#: the same for an optional choice (``Optional[Literal[...]]``, such as ``hearshape list KIND``)
+_CHOICE = re.compile(r"^(?P<key>\S+): Does not validate against any of the Union subtypes .*?Errors: - Expected a "
+                     r"typing\.Literal\[(?P<choices>[^\]]*)\] - Expected a <class 'NoneType'>.*Given value: (?P<value>.*)$")
+
+
 def _union_problem(text: str) -> str:
     """jsonargparse's long message for a class option's wrong init_args (a 1000-character line that
     repeats the whole value) as what a user needs: the option, the class, the problem, and for an
     unknown option the close matches among the class's own."""
+    choice = _CHOICE.match(text)
+    if choice:
+        return f"{choice.group('key')}: expected one of {choice.group('choices')}, got {choice.group('value')!r}"
     found = _UNION.match(text) or _CALLABLE.match(text)
     if not found:
         return text

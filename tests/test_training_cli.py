@@ -350,6 +350,12 @@ def test_a_discretizations_unknown_option_names_its_options(tmp_path, capsys):
                                                "'mas' (did you mean mass?); its options: mass, nonmanifold")
 
 
+def test_an_optional_choice_out_of_its_list_is_one_short_line(capsys):
+    assert main(["list", "bogus"]) == 2
+    assert capsys.readouterr().err.strip() == ('hearshape: error: "kind": expected one of \'discretization\', \'encoder\', '
+                                               "'decoder', 'mapper', 'dataset', 'task', got 'bogus'")
+
+
 def test_a_missing_argument_is_named_as_the_command_line_spells_it(capsys):
     for argv, said in ((["style-transfer", "--pose", "a.ply", "--out", "s.ply"], "--style, --model"), (["remesh", "--out", "x.ply"], "mesh")):
         assert main(argv) == 2
