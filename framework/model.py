@@ -601,9 +601,9 @@ class SpectralModel(torch.nn.Module):
         from hearshape.shapes import Contour, Mesh, PointCloud
         from hearshape.task import as_input
 
-        many = ((isinstance(x, (list, tuple)) and not all(np.isscalar(v) for v in x))  # a list of numbers is one spectrum
-                or (isinstance(x, np.ndarray) and x.ndim == 2 and len(x) > 1))
-        if many or (isinstance(x, torch.Tensor) and x.ndim == 2 and len(x) > 1):  # a batch: one answer per input
+        rows = isinstance(x, (np.ndarray, torch.Tensor)) and x.ndim == 2 and len(x) > 1  # spectra (B, k)
+        inputs = isinstance(x, (list, tuple)) and not all(np.isscalar(v) for v in x)  # a list of numbers is one spectrum
+        if rows or inputs:  # a batch: one answer per input
             counts = [None] * len(x) if vertices is None or np.ndim(vertices) == 0 else list(vertices)
             if len(counts) != len(x):
                 raise InvalidOptionError(f"vertices should give one count per input, got {len(counts)} for {len(x)} inputs")

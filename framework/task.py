@@ -272,7 +272,7 @@ def prepared(x, *, repair: bool = False, components: str = "error"):
     return _prepare(x, components, repair)[0]
 
 
-def _prepared_named(x, name, cfg, refuse_pieces: bool = False):
+def _prepared_named(x, name, cfg, *, refuse_pieces: bool = False):
     """:func:`prepared` as the command line asks, its refusal naming the input's file. ``refuse_pieces``:
     ``--components error`` refuses a mesh of several pieces here, for a command that computes no
     spectrum of it (whose own check would refuse it)."""
@@ -500,12 +500,11 @@ class Task(abc.ABC):
     #: whether the command offers ``--repair`` and ``--components`` for its input meshes: not where the
     #: result indexes the input's own vertices (a map, per-vertex labels), which repairing renumbers
     prepares_inputs: ClassVar[bool] = True
-    #: whether ``--components error`` (the default) refuses an input mesh in several pieces: not for a
-    #: command that works on any surface (sampling, scanning), which takes such a mesh whole
-    one_piece: ClassVar[bool] = True
-    #: whether the command itself refuses such a mesh before its work (one that computes no spectrum
-    #: of its input, whose own check would: a remesh)
-    refuse_pieces: ClassVar[bool] = False
+    #: what ``--components error`` (the default) does with an input mesh in several pieces: ``"spectrum"``,
+    #: refused by the spectrum the command computes of it; ``"first"``, refused by the command before its
+    #: work (one that computes no spectrum of it, such as a remesh); ``"whole"``, taken as it is (a
+    #: command that works on any surface: sampling, scanning)
+    pieces: ClassVar[Literal["spectrum", "first", "whole"]] = "spectrum"
     out_help: ClassVar[str] = "the result (.ply)"
     #: what ``--out`` receives, so that a wrong path is refused before any work: ``"shape"`` (one
     #: shape file), ``"arrays"`` (an ``.npz``), or None where it depends on the inputs (one file or
@@ -590,8 +589,8 @@ class Task(abc.ABC):
             p.add_argument("--repair", type=bool, nargs="?", const=True, default=False,
                            help="merge repeated vertices and drop degenerate faces of every input mesh first (hearshape.repair)")
             p.add_argument("--components", type=Literal["error", "largest"], default="error",
-                           help="an input mesh in several pieces: refused (error), or its largest piece kept (largest)" if cls.one_piece
-                           else "an input mesh in several pieces: taken whole (error, the default: this command needs no single "
+                           help="an input mesh in several pieces: refused (error), or its largest piece kept (largest)"
+                           if cls.pieces != "whole" else "an input mesh in several pieces: taken whole (error, the default: this command needs no single "
                                 "surface), or its largest piece kept (largest)")
         p.add_argument("--out", type=str, required=True, help=cls.out_help)
         p.add_argument("--overwrite", type=bool, nargs="?", const=True, default=False, help="replace --out if it exists")
@@ -641,10 +640,10 @@ class Task(abc.ABC):
 
     @classmethod
     def input_names(cls, cfg, n: int) -> list:
-        """What an error in preparing each of the ``n`` inputs calls it (its file, or None where the
-        error names it another way): the one file of :meth:`input_files`, else None for each."""
-        files = [str(f) for f in cls.input_files(cfg) if f]
-        return files if len(files) == n else [None] * n
+        """What an error in preparing each of the ``n`` inputs calls it: its file, where
+        :meth:`input_files` gives one per input (None for an input not given), else None for each."""
+        files = cls.input_files(cfg)
+        return [str(f) if f else None for f in files] if len(files) == n else [None] * n
 
     @classmethod
     def main(cls, cfg) -> int:
@@ -673,7 +672,7 @@ class Task(abc.ABC):
         files = [str(f) for f in cls.input_files(cfg) if f]
         try:
             if cls.prepares_inputs:
-                inputs = tuple(_prepared_named(x, name, cfg, cls.refuse_pieces)
+                inputs = tuple(_prepared_named(x, name, cfg, refuse_pieces=cls.pieces == "first")
                                for x, name in zip(inputs, cls.input_names(cfg, len(inputs))))
             result = task(model, *inputs, **options)
         except (InvalidShapeError, SpectrumError) as exc:  # a shape refused on its way: one input file, named

@@ -71,11 +71,10 @@ def _say_where_last_is(trainer, subcommand: str = "fit") -> None:
         return
     root = Path(trainer.log_dir).parent if trainer.log_dir else Path(trainer.default_root_dir)
     earlier = sorted(root.glob("*/checkpoints/last*.ckpt"), key=lambda p: p.stat().st_mtime)
-    hint = (f"; to resume the newest earlier run, give its file: --ckpt_path {earlier[-1]}" if earlier
-            else f"; no earlier run under {root} has one either")
-    then = "training starts from scratch" if subcommand == "fit" else f"{subcommand} runs untrained weights"
-    hint = hint.replace("to resume the newest earlier run", "to resume the newest earlier run" if subcommand == "fit"
-                        else "for the newest earlier run's weights")
+    fit = subcommand == "fit"
+    then = "training starts from scratch" if fit else f"{subcommand} runs untrained weights"
+    what = "to resume the newest earlier run" if fit else "for the newest earlier run's weights"
+    hint = f"; {what}, give its file: --ckpt_path {earlier[-1]}" if earlier else f"; no earlier run under {root} has one either"
     print(f"hearshape: warning: --ckpt_path last: this run's checkpoint folder has no last.ckpt (each run writes a new "
           f"version_N folder unless the logger's version is fixed), so {then}{hint}", file=sys.stderr)
 

@@ -27,9 +27,9 @@ class PointCloudLaplacian(Discretization):
     accepts = (PointCloud, Mesh)
 
     def __init__(self, n_neighbors: int = 30, mollify_factor: float = 1e-5):
-        if isinstance(n_neighbors, bool) or not isinstance(n_neighbors, (int, np.integer, float)) or int(n_neighbors) != n_neighbors \
-                or n_neighbors < 3:
-            raise InvalidOptionError(f"n_neighbors should be an integer of at least 3, got {n_neighbors!r}")
+        from hearshape.task import check_positive
+
+        check_positive("n_neighbors", n_neighbors, 3)
         if isinstance(mollify_factor, bool) or not isinstance(mollify_factor, (int, float, np.number)) or not mollify_factor >= 0:
             raise InvalidOptionError(f"mollify_factor should be a non-negative number, got {mollify_factor!r}")
         self.n_neighbors = int(n_neighbors)

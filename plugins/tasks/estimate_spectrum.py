@@ -128,8 +128,4 @@ class EstimateSpectrum(Task):
 
     @classmethod
     def input_files(cls, cfg) -> list:
-        return [cfg.points, cfg.truth]  # one of them: its errors are named by it (the truth's name themselves)
-
-    @classmethod
-    def input_names(cls, cfg, n: int) -> list:
-        return [cfg.points, cfg.truth][:n]
+        return [cfg.points, cfg.truth]  # one per input: their errors are named by them

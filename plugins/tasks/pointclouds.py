@@ -49,7 +49,7 @@ class Sample(_FromMesh):
     """
 
     command = "sample"
-    one_piece = False  # every piece of the surface is sampled
+    pieces = "whole"  # every piece of the surface is sampled
     out_help = "the points (.pcd, .ply, .xyz, .npz)"
 
     def __init__(self, n: int = 2048, method: Literal["poisson_disk", "uniform"] = "poisson_disk", seed: int = 0):
@@ -80,7 +80,7 @@ class Scan(_FromMesh):
     """
 
     command = "scan"
-    one_piece = False  # the cameras see every piece
+    pieces = "whole"  # the cameras see every piece
     out_help = "the scan (.pcd, .ply, .xyz, .npz)"
 
     def __init__(self, views: int = 1, resolution: int = 64, noise: float = 0.0, distance: float = 6.0, seed: int = 0):
@@ -115,7 +115,7 @@ class Remesh(_FromMesh):
     """
 
     command = "remesh"
-    refuse_pieces = True  # what it makes is for spectra, which refuse pieces: refused before the work
+    pieces = "first"  # what it makes is for spectra, which refuse pieces: refused before the work
     out_help = "the remeshed mesh (.ply, .obj, .off)"
 
     def __init__(self, vertices: int = 500,
