@@ -343,6 +343,24 @@ def test_a_class_options_wrong_init_args_are_a_short_line_with_the_close_matches
     assert not list(tmp_path.iterdir())
 
 
+def test_a_typo_in_a_config_file_names_the_file_and_the_close_matches(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    config = ["fit", "--config", str(ROOT / "configs" / "synthetic.yaml")]
+    typos = {"model:\n  encodr: mlp\n": "model.encodr in {f}: model takes no option 'encodr' (did you mean encoder",
+             "trainer:\n  maxx_epochs: 2\n": "trainer.maxx_epochs in {f}: trainer takes no option 'maxx_epochs' (did you mean max_epochs",
+             "data:\n  init_args:\n    kk: 3\n": "\"data\" (SyntheticShapes) in {f}: SyntheticShapes takes no option 'kk' (did you mean k?"}
+    for i, (text, said) in enumerate(typos.items()):
+        typo = tmp_path / f"typo{i}.yaml"
+        typo.write_text(text)
+        assert main([*config, "--config", str(typo), "--print_config"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"hearshape: error: {said.format(f=typo)}"), err
+    assert main([*config, "--trainer.max_stepz", "3"]) == 2  # on the command line: the option it meant
+    assert capsys.readouterr().err.strip() == ("hearshape: error: unrecognized arguments: --trainer.max_stepz 3 "
+                                               "(did you mean --trainer.max_steps for --trainer.max_stepz?)")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["typo0.yaml", "typo1.yaml", "typo2.yaml"]
+
+
 def test_a_discretizations_unknown_option_names_its_options(tmp_path, capsys):
     mesh = hearshape.save(tmp_path / "s.ply", hearshape.testing.icosphere(2))
     assert main(["spectrum", str(mesh), "--discretization", "LinearFEM", "--discretization.mas", "lumped"]) == 2
