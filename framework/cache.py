@@ -10,7 +10,10 @@ temporary file renamed into place, so a reader never sees half an entry.
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import importlib
+import inspect
 import json
 import logging
 import os
@@ -22,19 +25,42 @@ import numpy as np
 from hearshape.io import atomic_path
 from hearshape.shapes import Shape
 
-__all__ = ["SpectrumCache", "spectrum_key", "CACHE_VERSION"]
+__all__ = ["SpectrumCache", "spectrum_key", "code_digest", "CACHE_VERSION"]
 
 CACHE_VERSION = 1
 log = logging.getLogger(__name__)
+# the modules of the core that every spectrum goes through; the discretization's own modules (its
+# class and bases) join them in code_digest
+SPECTRUM_MODULES = ("hearshape.eigen", "hearshape.fem", "hearshape.spectrum", "hearshape.shapes", "hearshape.discretization")
+
+
+@functools.lru_cache(maxsize=None)
+def code_digest(cls: type) -> str:
+    """sha256 of the source of the code that computes ``cls``'s spectra: the modules of ``cls`` and
+    its bases, and the core's :data:`SPECTRUM_MODULES`. It is part of every cache key, so a new
+    version of that code (an upgrade, an edit of one's own discretization) computes its spectra
+    again instead of reading the old code's (joblib's ``Memory`` keys on a function's code alike)."""
+    names = dict.fromkeys([*(c.__module__ for c in cls.__mro__ if c.__module__ not in ("builtins", "abc")), *SPECTRUM_MODULES])
+    h = hashlib.sha256()
+    for name in names:
+        try:
+            source = inspect.getsource(importlib.import_module(name))
+        except (ImportError, OSError, TypeError):  # no source to read (a class made at run time, a frozen module)
+            source = name
+        h.update(name.encode())
+        h.update(source.encode())
+    return h.hexdigest()
 
 
 def spectrum_key(shape: Shape, discretization, config: dict[str, Any]) -> str:
-    """sha256 of the shape's content and everything that changes its spectrum."""
+    """sha256 of the shape's content and everything that changes its spectrum: the discretization,
+    its options, the configuration, and the code that computes it (:func:`code_digest`)."""
     cls = type(discretization)
     payload = {
         "version": CACHE_VERSION,
         "shape": shape.digest(),
         "discretization": f"{cls.__module__}.{cls.__qualname__}",
+        "code": code_digest(cls),
         "options": discretization.options,
         **{k: config[k] for k in ("k", "normalize", "eigenvectors", "components", "repair")},
     }
@@ -71,8 +97,9 @@ class SpectrumCache:
                 if str(z["checksum"]) != _checksum(arrays, meta):
                     raise ValueError("checksum mismatch")
             info = json.loads(meta)
-        except Exception as exc:  # a truncated, corrupt or foreign file: compute again
-            log.warning("hearshape: warning: ignoring the corrupt cache entry %s (%s); computing it again", path, exc)
+        except Exception:  # a truncated, corrupt or foreign file: compute again
+            log.warning("hearshape: warning: the cache entry %s cannot be read (truncated or not hearshape's); "
+                        "computing it again", path)
             return None
         return arrays, info
 

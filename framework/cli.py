@@ -237,7 +237,7 @@ def _print_table(paths, results, disc) -> None:
     r0 = results[0]
     print(f"# {disc!r}, k={r0.k}, normalize={r0.normalize}")
     for i, (path, r) in enumerate(zip(paths, results)):
-        print(f"# [{i}] {path}: V={r.n_vertices} D={r.n_dofs} area={r.area:.6g} seconds={r.seconds:.3f}")
+        print(f"# [{i}] {path}: V={r.n_vertices} D={r.n_dofs} area={r.area:.6g} seconds={r.seconds:.3f}{' (cached)' * r.cached}")
     header = "  ".join(f"{f'[{i}]':>14}" for i in range(len(results)))
     print(f"{'i':>3}  {header}")
     for j in range(r0.k):
@@ -380,6 +380,73 @@ def _union_problem(text: str) -> str:
     return f"{key} ({short}): {why}"
 
 
+_NOT_ACCEPTED = re.compile(r"(?P<what>Group|Subcommand) '(?P<group>[^']+)' does not accept option '(?P<option>[^']+)'")
+_REFUSED = re.compile(r"""^(?:Parser key )?"?(?P<group>[\w.]+)"?:\s.*Option '(?P<option>[^']+)' is not accepted""", re.S)
+_UNRECOGNIZED = re.compile(r"^unrecognized arguments: (?P<rest>.*)$")
+SHOWN_OPTIONS = 20  # an unknown option's message lists at most this many of its group's options
+
+
+def explain_unknown(message: str, parser, args: list[str]) -> str | None:
+    """jsonargparse's "Group 'model' does not accept option 'encodr'" (a config file's typo) and
+    "unrecognized arguments: --model.encodr" as what a user needs: the config file that holds the
+    key, the close matches among the group's options, and the options themselves; None where the
+    message is neither."""
+    dests = sorted({a.dest for a in parser._actions if not a.dest.endswith(".help")})
+    found = _NOT_ACCEPTED.search(message)
+    if found:
+        group, option = found.group("group"), found.group("option")
+        # a group's keys are dotted below it (model.encoder); a subcommand's are its own (recover's figure)
+        prefix, key = (f"{group}.", [*group.split("."), option]) if found.group("what") == "Group" else ("", [option])
+        options = list(dict.fromkeys(d[len(prefix):].split(".")[0] for d in dests
+                                     if d.startswith(prefix) and d not in ("config", "print_config", "help")))
+        files = [f for f in _config_files(args) if _holds(f, key)]
+        said = f"{prefix}{option}{' in ' + ', '.join(files) if files else ''}: {group} takes no option {option!r}"
+        close = difflib.get_close_matches(option, options, n=3)
+        if close:
+            return f"{said} (did you mean {' or '.join(close)}?)"
+        shown = ", ".join(options[:SHOWN_OPTIONS]) + (f" and {len(options) - SHOWN_OPTIONS} more" if len(options) > SHOWN_OPTIONS else "")
+        return f"{said}; its options: {shown or 'none'}"
+    found = _REFUSED.search(message)
+    if found:
+        files = [f for f in _config_files(args) if _holds(f, [*found.group("group").split("."), found.group("option")])]
+        text = " ".join(line.strip() for line in message.splitlines() if line.strip())
+        return re.sub(r"^(\S+ \([^)]*\))", rf"\1 in {', '.join(files)}", _one_line(text), count=1) if files else None
+    found = _UNRECOGNIZED.search(message)
+    if found:
+        known = [s for a in parser._actions for s in a.option_strings if not s.endswith(".help")]
+        hints = []
+        for flag in found.group("rest").split():
+            close = difflib.get_close_matches(flag.partition("=")[0], known, n=1) if flag.startswith("--") else []
+            hints += [f"{close[0]} for {flag.partition('=')[0]}"] if close else []
+        return f"{message} (did you mean {', '.join(hints)}?)" if hints else None
+    return None
+
+
+def _config_files(args: list[str]) -> list[str]:
+    """The files given as ``--config FILE`` (or ``--config=FILE``), in order; YAML given inline is not a file."""
+    given = [v for a, v in zip(args, args[1:]) if a in ("-c", "--config")]
+    given += [a.partition("=")[2] for a in args if a.startswith("--config=")]
+    return [f for f in given if Path(f).is_file()]
+
+
+def _holds(path: str, keys: list[str]) -> bool:
+    """Whether the YAML file at ``path`` has the nested key ``keys`` (a class's ``init_args`` level
+    passed through, as configs write them)."""
+    import yaml
+
+    try:
+        node = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError):
+        return False
+    for key in keys:
+        if isinstance(node, dict) and key not in node and isinstance(node.get("init_args"), dict):
+            node = node["init_args"]
+        if not isinstance(node, dict) or key not in node:
+            return False
+        node = node[key]
+    return True
+
+
 COMPONENT_FLAGS = {
     "--discretization": "discretization",
     "--data": "dataset",
@@ -485,9 +552,19 @@ def main(args: list[str] | None = None) -> int:
 
         cause = _hearshape_cause(exc)
         if isinstance(exc, ArgumentError) or cause is not None:
-            print(f"{PROG}: error: {_one_line(cause or exc)}", file=sys.stderr)
+            print(f"{PROG}: error: {(cause is None and _explained(exc, args)) or _one_line(cause or exc)}", file=sys.stderr)
             return 2
         raise
+
+
+def _explained(exc: BaseException, args: list[str]) -> str | None:
+    """:func:`explain_unknown` for a subcommand of this parser (a task, ``spectrum``): None where it has nothing to add."""
+    command = args[0] if args and (args[0] in SUBCOMMANDS or args[0] in tasks()) else None
+    try:
+        sub = build_parser(only=command)._subcommands_action._name_parser_map[command] if command else None
+    except Exception:  # the parser is jsonargparse's; its own message stands
+        return None
+    return None if sub is None else explain_unknown(str(exc), sub, args)
 
 
 def _hearshape_cause(exc: BaseException) -> HearshapeError | None:

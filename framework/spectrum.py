@@ -44,7 +44,9 @@ class Spectrum:
     eigenvectors : (V, k) float64 at the vertices, M-orthonormal on all D dofs, or None
     vertices : (V,) int64 indices into the input's points, when components='largest' kept a subset or
         repair=True merged or dropped vertices (each vertex's first input vertex); None otherwise
-    seconds : wall time of the computation
+    seconds : wall time of the computation (for a spectrum read from the cache: of the computation
+        that stored it)
+    cached : whether the spectrum was read from the cache
     """
 
     eigenvalues: np.ndarray
@@ -58,6 +60,7 @@ class Spectrum:
     eigenvectors: np.ndarray | None = None
     vertices: np.ndarray | None = None
     seconds: float = field(default=0.0, compare=False)
+    cached: bool = field(default=False, compare=False)
 
     def to_json(self, **extra: Any) -> dict[str, Any]:
         """A JSON-ready dict, ``extra`` first (``hearshape spectrum --format json`` adds the path)."""
@@ -66,6 +69,7 @@ class Spectrum:
             out[key] = getattr(self, key)
         out["eigenvalues"] = self.eigenvalues.tolist()
         out["seconds"] = round(self.seconds, 6)
+        out["cached"] = self.cached
         return out
 
 
@@ -499,7 +503,7 @@ def _cached(store, key) -> Spectrum | None:
     if "eigenvalues" not in arrays or set(meta) != set(_CACHED_FIELDS):  # not an entry of ours: compute again
         return None
     arrays["eigenvalues"].setflags(write=False)
-    return Spectrum(**{n: arrays.get(n) for n in _CACHED_ARRAYS}, **meta)
+    return Spectrum(**{n: arrays.get(n) for n in _CACHED_ARRAYS}, **meta, cached=True)
 
 
 def _progress(total: int, enabled: bool):

@@ -9,8 +9,6 @@ checkpoint there, and save their full config beside the logs, never over the use
 
 from __future__ import annotations
 
-import difflib
-import re
 import sys
 from pathlib import Path
 from typing import Any, Optional
@@ -56,72 +54,6 @@ def _leaves(value, prefix: str = "") -> dict[str, Any]:
             out.update(_leaves(v, f"{prefix}{k}."))
         return out
     return {prefix.rstrip("."): value} if prefix else {}
-
-
-_NOT_ACCEPTED = re.compile(r"Group '(?P<group>[^']+)' does not accept option '(?P<option>[^']+)'")
-_REFUSED = re.compile(r"""^(?:Parser key )?"?(?P<group>[\w.]+)"?:\s.*Option '(?P<option>[^']+)' is not accepted""", re.S)
-_UNRECOGNIZED = re.compile(r"^unrecognized arguments: (?P<rest>.*)$")
-SHOWN_OPTIONS = 20  # an unknown option's message lists at most this many of its group's options
-
-
-def _explain_unknown(message: str, parser, args: list[str]) -> str | None:
-    """jsonargparse's "Group 'model' does not accept option 'encodr'" (a config file's typo) and
-    "unrecognized arguments: --model.encodr" as what a user needs: the config file that holds the
-    key, the close matches among the group's options, and the options themselves; None where the
-    message is neither."""
-    dests = sorted({a.dest for a in parser._actions if not a.dest.endswith(".help")})
-    found = _NOT_ACCEPTED.search(message)
-    if found:
-        group, option = found.group("group"), found.group("option")
-        options = list(dict.fromkeys(d[len(group) + 1:].split(".")[0] for d in dests if d.startswith(group + ".")))
-        files = [f for f in _config_files(args) if _holds(f, [*group.split("."), option])]
-        where = f" in {', '.join(files)}" if files else ""
-        close = difflib.get_close_matches(option, options, n=3)
-        if close:
-            return f"{group}.{option}{where}: {group} takes no option {option!r} (did you mean {' or '.join(close)}?)"
-        shown = ", ".join(options[:SHOWN_OPTIONS]) + (f" and {len(options) - SHOWN_OPTIONS} more" if len(options) > SHOWN_OPTIONS else "")
-        return f"{group}.{option}{where}: {group} takes no option {option!r}; its options: {shown or 'none'}"
-    found = _REFUSED.search(message)
-    if found:
-        from hearshape.cli import _one_line
-
-        files = [f for f in _config_files(args) if _holds(f, [*found.group("group").split("."), found.group("option")])]
-        text = " ".join(line.strip() for line in message.splitlines() if line.strip())
-        return re.sub(r"^(\S+ \([^)]*\))", rf"\1 in {', '.join(files)}", _one_line(text), count=1) if files else None
-    found = _UNRECOGNIZED.search(message)
-    if found:
-        known = [s for a in parser._actions for s in a.option_strings if not s.endswith(".help")]
-        hints = []
-        for flag in found.group("rest").split():
-            close = difflib.get_close_matches(flag.partition("=")[0], known, n=1) if flag.startswith("--") else []
-            hints += [f"{close[0]} for {flag.partition('=')[0]}"] if close else []
-        return f"{message} (did you mean {', '.join(hints)}?)" if hints else None
-    return None
-
-
-def _config_files(args: list[str]) -> list[str]:
-    """The files given as ``--config FILE`` (or ``--config=FILE``), in order; YAML given inline is not a file."""
-    given = [v for a, v in zip(args, args[1:]) if a in ("-c", "--config")]
-    given += [a.partition("=")[2] for a in args if a.startswith("--config=")]
-    return [f for f in given if Path(f).is_file()]
-
-
-def _holds(path: str, keys: list[str]) -> bool:
-    """Whether the YAML file at ``path`` has the nested key ``keys`` (a class's ``init_args`` level
-    passed through, as configs write them)."""
-    import yaml
-
-    try:
-        node = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError):
-        return False
-    for key in keys:
-        if isinstance(node, dict) and key not in node and isinstance(node.get("init_args"), dict):
-            node = node["init_args"]
-        if not isinstance(node, dict) or key not in node:
-            return False
-        node = node[key]
-    return True
 
 
 def _say_where_last_is(trainer, subcommand: str = "fit") -> None:
@@ -183,11 +115,13 @@ def make_cli(args: list[str], run: bool = True):
             # a typo in a config file or an option, as one line that names the file and the close matches
             from argparse import ArgumentError
 
+            from hearshape.cli import explain_unknown
+
             try:
                 super().parse_arguments(parser, args)
             except ArgumentError as exc:
                 sub = next((a for a in args or [] if a in self.subcommands()), None) if isinstance(args, list) else None
-                better = _explain_unknown(str(exc), self._parser(sub), args) if sub is not None else None
+                better = explain_unknown(str(exc), self._parser(sub), args) if sub is not None else None
                 if better is None:
                     raise
                 raise HearshapeError(better) from None

@@ -16,7 +16,7 @@ from hearshape.testing import icosphere
 
 from conftest import data_file
 
-KEYS = ["path", "discretization", "options", "k", "normalize", "n_vertices", "n_dofs", "area", "eigenvalues", "seconds"]
+KEYS = ["path", "discretization", "options", "k", "normalize", "n_vertices", "n_dofs", "area", "eigenvalues", "seconds", "cached"]
 
 
 @pytest.fixture
@@ -90,6 +90,9 @@ def test_workers_and_cache_flags(mesh_file, tmp_path, capsys, monkeypatch):
     files = [mesh_file, str(hearshape.save(tmp_path / "b.ply", hearshape.Mesh(icosphere(2).verts * 3, icosphere(2).faces)))]
     assert main(["spectrum", *files, "-k", "4", "--workers", "2", "--format", "json", "--discretization", "LinearFEM"]) == 0
     par = [json.loads(l)["eigenvalues"] for l in capsys.readouterr().out.splitlines()]
+    assert main(["spectrum", *files, "-k", "4", "--discretization", "LinearFEM"]) == 0  # read back: said so
+    heads = [line for line in capsys.readouterr().out.splitlines() if line.startswith("# [")]
+    assert len(heads) == 2 and all(line.endswith(" (cached)") for line in heads), heads
     assert main(["spectrum", *files, "-k", "4", "--cache", "false", "--format", "json", "--discretization", "LinearFEM"]) == 0
     seq = [json.loads(l)["eigenvalues"] for l in capsys.readouterr().out.splitlines()]
     np.testing.assert_allclose(par, seq, rtol=1e-12)  # BLAS threads differ between the two: round-off only

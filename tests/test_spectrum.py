@@ -408,3 +408,42 @@ def test_the_python_api_refuses_bad_arguments_in_its_own_words(call, error, said
 def test_remesh_reads_a_path_as_the_other_functions_do(tmp_path):
     path = hearshape.save(tmp_path / "s.ply", icosphere(3))
     assert abs(hearshape.remesh.remesh(str(path), 300).n_points - 300) <= 9
+
+
+PLUGIN_DISCRETIZATION = '''
+import hearshape
+from hearshape.plugins.discretizations.linear_fem import LinearFEM
+
+
+class Scaled(hearshape.Discretization):
+    """LinearFEM's matrices, the stiffness times FACTOR."""
+
+    def assemble(self, shape):
+        L, M = LinearFEM().assemble(shape)
+        return L * FACTOR, M
+
+
+FACTOR = {factor}
+'''
+
+
+def test_the_cache_reads_nothing_that_another_version_of_the_code_computed(tmp_path, monkeypatch):
+    import importlib
+
+    monkeypatch.syspath_prepend(str(tmp_path))
+    module = tmp_path / "my_discretization.py"
+    cache = tmp_path / "cache"
+    shape = icosphere(2)
+    got = []
+    for factor in (1.0, 2.0):  # the user edits their discretization between two runs
+        module.write_text(PLUGIN_DISCRETIZATION.format(factor=factor))
+        sys.modules.pop("my_discretization", None)
+        importlib.invalidate_caches()
+        disc = importlib.import_module("my_discretization").Scaled()
+        first = hearshape.spectra([shape], disc, k=5, cache=cache, progress=False)[0]
+        again = hearshape.spectra([shape], disc, k=5, cache=cache, progress=False)[0]
+        assert not first.cached and again.cached
+        np.testing.assert_array_equal(first.eigenvalues, again.eigenvalues)
+        got.append(first.eigenvalues)
+    np.testing.assert_allclose(got[1], 2 * got[0], rtol=1e-10)  # the new code's answer, not the cached one
+    assert len(list(cache.rglob("*.npz"))) == 2

@@ -358,7 +358,11 @@ def test_a_typo_in_a_config_file_names_the_file_and_the_close_matches(tmp_path, 
     assert main([*config, "--trainer.max_stepz", "3"]) == 2  # on the command line: the option it meant
     assert capsys.readouterr().err.strip() == ("hearshape: error: unrecognized arguments: --trainer.max_stepz 3 "
                                                "(did you mean --trainer.max_steps for --trainer.max_stepz?)")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["typo0.yaml", "typo1.yaml", "typo2.yaml"]
+    task = tmp_path / "typo3.yaml"  # a task's config file is its options, flat
+    task.write_text("figur: a.png\nzzz: 1\n")
+    assert main(["recover", "--config", str(task)]) == 2
+    assert capsys.readouterr().err.strip() == f"hearshape: error: figur in {task}: recover takes no option 'figur' (did you mean figure?)"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["typo0.yaml", "typo1.yaml", "typo2.yaml", "typo3.yaml"]
 
 
 def test_a_discretizations_unknown_option_names_its_options(tmp_path, capsys):
