@@ -22,6 +22,8 @@ eigenpairs at a shift scaled by the shape's measure, exactly one zero eigenvalue
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import numbers
 from collections.abc import Callable
 from typing import NamedTuple
@@ -436,7 +438,8 @@ def smallest_eigenpairs(
     if not 0 <= tol < 1:
         raise InvalidOptionError(f"tol should be at least 0 (full precision) and below 1, got {tol}")
     if D <= DENSE_LIMIT or n >= D - 1:
-        w, U = scipy.linalg.eigh(L.toarray(), M.toarray(), subset_by_index=[0, n - 1])
+        with _one_blas_thread() if D <= DENSE_LIMIT else contextlib.nullcontext():
+            w, U = scipy.linalg.eigh(L.toarray(), M.toarray(), subset_by_index=[0, n - 1])
         return w, (U if vectors else None)
     L, M = sparse.csr_array(L), sparse.csr_array(M)
     factor = _shift_invert_solver(L, M, sigma, factorization)
@@ -450,6 +453,22 @@ def smallest_eigenpairs(
         del U
     w, U = _arpack(L, M, factor, n, sigma, v0, vectors, GUARD, 0.0)
     return w[:n], (None if U is None else U[:, :n])
+
+
+@functools.lru_cache(maxsize=1)
+def _blas_controller():
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def _one_blas_thread():
+    """BLAS on one thread for a small dense solve, whatever the process's setting: a problem this small
+    gains nothing from a second thread, and where other work holds the cores the threads wait for
+    each other (2026-12-25, a loaded 2-core machine, 31 of 300 and of 600 eigenpairs: 7 to 16 ms on
+    one thread against 19 to 20 on two, and 31 to 50 against 70 to 90; an audit's 305 x 305 problem
+    took 2.9 s on two threads beside other work, 7 ms on one)."""
+    return _blas_controller().limit(limits=1, user_api="blas")
 
 
 def _certified(L, M, w: np.ndarray, n: int, factorization: str) -> bool | None:

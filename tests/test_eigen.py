@@ -365,3 +365,17 @@ def test_a_ritz_step_from_a_nearby_problems_eigenvectors_gives_its_eigenpairs(cu
         args = dict(n=8, basis=old.eigenvectors, sigma=sigma) | kw
         with pytest.raises(InvalidOptionError, match=match):
             eigen.ritz_eigenpairs(L1, M1, args["n"], args["basis"], sigma=args["sigma"])
+
+
+def test_a_small_dense_solve_runs_on_one_blas_thread_whatever_the_process_sets(monkeypatch):
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    L, M, _ = fem.assemble(icosphere(2).verts, icosphere(2).faces, 1)  # 162 dofs: the dense path
+    seen, real = [], scipy.linalg.eigh
+    monkeypatch.setattr(scipy.linalg, "eigh", lambda *a, **kw: (seen.append(
+        max(p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas")), real(*a, **kw))[1])
+    with threadpool_limits(2, user_api="blas"):
+        w, _ = eigen.smallest_eigenpairs(L, M, 10, sigma=-1e-3)
+        after = max(p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas")
+    assert seen == [1] and after > 1  # one thread inside, the process's setting back after
+    np.testing.assert_allclose(w, real(L.toarray(), M.toarray(), subset_by_index=[0, 9])[0], rtol=1e-12, atol=1e-12)
