@@ -175,6 +175,22 @@ class Mesh(Shape):
         _, labels = csgraph.connected_components(graph, directed=False)
         return labels.astype(np.int64)
 
+    def parts(self) -> np.ndarray:
+        """(F,) int64 label of each face's part: faces joined through shared edges. Parts that meet only
+        at single vertices (a pinch, two spheres touching at a point) are two parts of one component
+        (:meth:`components`): in the limit they are two surfaces, each with its own zero eigenvalue."""
+        from scipy import sparse
+        from scipy.sparse import csgraph
+
+        _, face_edges = self.edges()
+        n_faces, n_edges = len(self.faces), int(face_edges.max()) + 1
+        rows = np.repeat(np.arange(n_faces), 3)
+        graph = sparse.coo_array((np.ones(rows.size, dtype=np.int8), (rows, n_faces + face_edges.ravel())),
+                                 shape=(n_faces + n_edges, n_faces + n_edges))
+        _, labels = csgraph.connected_components(graph, directed=False)
+        _, parts = np.unique(labels[:n_faces], return_inverse=True)
+        return parts.astype(np.int64)
+
     def boundary_edges(self) -> np.ndarray:
         """(B, 2) int64 directed boundary edges (sides that belong to one face only)."""
         edges, face_edges = self.edges()
@@ -277,16 +293,16 @@ def triangle_areas_2d(corners: np.ndarray) -> np.ndarray:
 
 
 def largest_component(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
-    """The connected component of largest area.
+    """The connected component of largest area; of components whose parts meet only at single
+    vertices (:meth:`Mesh.parts`), the part of largest area.
 
     Returns
     -------
     mesh : Mesh, the component, vertices renumbered in their original order
     kept : (V',) int64 indices of the kept vertices in the input mesh
     """
-    labels = mesh.components()
-    face_label = labels[mesh.faces[:, 0]]
-    area = np.bincount(face_label, weights=mesh.face_areas(), minlength=labels.max() + 1)
+    face_label = mesh.parts()  # through shared edges: parts that meet only at a vertex are apart
+    area = np.bincount(face_label, weights=mesh.face_areas())
     best = int(np.argmax(area))
     return _submesh(mesh, mesh.faces[face_label == best])
 
@@ -355,7 +371,8 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True, repair_flag: str = "--re
     """What keeps a mesh from being a valid FEM domain, as sentences; empty when it is valid.
 
     Checked in order: unreferenced vertices, degenerate faces, vertices at identical positions,
-    non-manifold edges (when ``manifold``), several connected components. Only the first problem found
+    non-manifold edges (when ``manifold``), several connected components, parts that meet only at
+    single vertices (:meth:`Mesh.parts`). Only the first problem found
     is reported, since later checks are meaningless on such a mesh. ``repair_flag`` and
     ``components_flag``: how the command line that reads the mesh spells the way out (a dataset's
     ``--data.init_args.repair true``).
@@ -400,6 +417,18 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True, repair_flag: str = "--re
         return [
             f"mesh has {n_comp} connected components; expected one. Pass components='largest' "
             f"(CLI: {components_flag}) to use the largest, or split the mesh first"
+        ]
+    parts = mesh.parts()
+    n_parts = int(parts.max()) + 1
+    if n_parts > 1:
+        # the pinch vertices: those whose faces lie in more than one part
+        corner = np.unique(np.stack([mesh.faces.ravel(), np.repeat(parts, 3)], axis=1), axis=0)
+        pinch = np.unique(corner[:, 0][np.r_[False, corner[1:, 0] == corner[:-1, 0]]])
+        return [
+            f"mesh has {n_parts} parts that meet only at single vertices ({pinch.size} such {'vertex' if pinch.size == 1 else 'vertices'}, first: "
+            f"{pinch[:5].tolist()}); expected one surface: the operator would join them through those points, and "
+            f"its spectrum would hold an eigenvalue near zero for each part beyond the first. Pass "
+            f"components='largest' (CLI: {components_flag}) to use the largest part, or split the mesh first"
         ]
     return []
 

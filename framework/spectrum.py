@@ -113,7 +113,7 @@ def _prepare(shape: Shape, components: str, repair: bool) -> tuple[Shape, np.nda
         if len(source) != len(shape.verts) or not np.array_equal(source, np.arange(len(source))):
             kept = source
         shape = repaired
-    if components == "largest" and shape.components().max() > 0:
+    if components == "largest" and shape.parts().max() > 0:
         shape, part = largest_component(shape)
         kept = part if kept is None else kept[part]
     return shape, kept

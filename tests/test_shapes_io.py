@@ -228,6 +228,7 @@ def test_mesh_problems_in_order():
         ("shapenet/bowl_modelS.obj", "313 non-manifold edges"),
         ("shapenet/tub_tub_modelS.obj", "5504 unreferenced vertices"),
         ("coma/flame_template.obj", "3 connected components"),
+        ("shapenet/bowl_bowl_modelS.obj", "2 vertices at the same position"),  # and, repaired, parts that meet at 2 vertices
         ("animals/camel_gallop/camel-gallop-01.off", "5 non-manifold edges"),
     ],
 )
@@ -241,6 +242,28 @@ def test_repair_merges_a_triangle_soup():
     fixed = hearshape.repair(soup)
     # 60 separate triangles over 12 distinct positions: an icosahedron, each face three times
     assert fixed.verts.shape == (12, 3) and fixed.faces.shape == (20, 3) and mesh_problems(fixed) == []
+
+
+def test_parts_that_meet_at_one_vertex_are_two_surfaces():
+    a = icosphere(2)
+    top = int(np.argmax(a.verts[:, 2]))
+    mirrored = a.verts * [1, 1, -1] + [0, 0, 2 * a.verts[top, 2]]  # its own top vertex lands on a's top
+    faces = np.vstack([a.faces, a.faces[:, ::-1] + len(a.verts)])
+    faces[faces == len(a.verts) + top] = top
+    keep = np.delete(np.arange(2 * len(a.verts)), len(a.verts) + top)
+    remap = np.full(2 * len(a.verts), -1)
+    remap[keep] = np.arange(len(keep))
+    remap[len(a.verts) + top] = top
+    bowtie = Mesh(np.vstack([a.verts, mirrored])[keep], remap[faces])
+    assert bowtie.components().max() == 0 and np.bincount(bowtie.parts()).tolist() == [320, 320]
+    assert mesh_problems(bowtie) == [mesh_problems(bowtie)[0]] and mesh_problems(bowtie)[0].startswith(
+        f"mesh has 2 parts that meet only at single vertices (1 such vertex, first: [{top}])")
+    with pytest.raises(InvalidShapeError, match="2 parts that meet only at single vertices.*components='largest'"):
+        hearshape.spectrum(bowtie, "LinearFEM", k=4)
+    one = hearshape.spectrum(bowtie, "LinearFEM", k=4, components="largest")  # one sphere, its own spectrum
+    np.testing.assert_allclose(one.eigenvalues, hearshape.spectrum(a, "LinearFEM", k=4).eigenvalues, rtol=1e-10)
+    assert one.n_vertices == 162 and top in one.vertices
+    assert mesh_problems(a) == [] and a.parts().max() == 0
 
 
 def test_every_shapenet_pair_gives_a_clear_answer():
