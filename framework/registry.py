@@ -82,6 +82,28 @@ def build_plugin_manager(autoload: bool = True) -> pluggy.PluginManager:
     return pm
 
 
+#: the sizes a network kind's classes are built with, positionally, before their options
+NETWORK_SIZES = {"encoder": ("n_vertices", "latent_dim"), "decoder": ("n_vertices", "latent_dim"),
+                 "mapper": ("in_features", "out_features")}
+
+
+def _a(kind: str) -> str:
+    return f"{'an' if kind[0] in 'aeiou' else 'a'} {kind}"
+
+
+def _as_list(components, plugin: str, hook: str) -> list:
+    """A hook's answer as a list of classes: a list or tuple as it is, one class as a list of one,
+    None (a hook that registers nothing) as none; anything else is the plugin's mistake, in one line."""
+    if components is None:
+        return []
+    if inspect.isclass(components):
+        return [components]
+    if isinstance(components, (list, tuple)):
+        return list(components)
+    raise HearshapeError(f"plugin {plugin!r}: its hook {hook} returned {components!r}; expected a list of classes; "
+                         f"{_WAY_OUT}")
+
+
 #: how to run while an installed plugin is broken
 _WAY_OUT = f"fix or uninstall it, or set {AUTOLOAD_ENV}=1 to run without the installed plugins"
 
@@ -128,7 +150,7 @@ class Registry:
                 # each implementation is called on its own, so an error can name the plugin at fault
                 for impl in getattr(self._pm.hook, k.hook).get_hookimpls():
                     try:
-                        components = impl.function() or []
+                        components = impl.function()
                     except HearshapeError:
                         raise
                     except Exception as exc:  # an installed plugin's own bug: named, in one line (hearshape's: its traceback)
@@ -136,7 +158,7 @@ class Registry:
                             raise
                         raise HearshapeError(f"plugin {impl.plugin_name!r} failed in its hook {k.hook}: "
                                              f"{type(exc).__name__}: {exc}; {_WAY_OUT}") from None
-                    for component in components:
+                    for component in _as_list(components, impl.plugin_name, k.hook):
                         self.add(k.name, component, plugin=impl.plugin_name)
         return self._components[k.name]
 
@@ -146,16 +168,31 @@ class Registry:
         table = self._table(kind)
         if not (inspect.isclass(cls) and issubclass(cls, base)):
             raise HearshapeError(
-                f"plugin {plugin or '?'} registered {cls!r} as a {kind}; expected a subclass of "
+                f"plugin {plugin or '?'} registered {cls!r} as {_a(kind)}; expected a subclass of "
                 f"{base.__module__}.{base.__qualname__}"
             )
+        way_out = "" if plugin in BUILTIN_PLUGINS else f"; {_WAY_OUT}"
         if inspect.isabstract(cls):
-            raise HearshapeError(f"plugin {plugin or '?'} registered the abstract class {cls.__qualname__} as a {kind}")
+            missing = ", ".join(sorted(getattr(cls, "__abstractmethods__", ())))
+            raise HearshapeError(f"plugin {plugin or '?'} registered the abstract class {cls.__qualname__} as {_a(kind)}: "
+                                 f"it does not define {missing}{way_out}")
+        if "<locals>" in cls.__qualname__ and kind != "task":  # configs and checkpoints name a class by its import path
+            raise HearshapeError(f"plugin {plugin or '?'} registered {cls.__qualname__} as {_a(kind)}, a class defined inside "
+                                 f"a function: configs and checkpoints name a class by its import path (module.Class), "
+                                 f"so define it at the top level of a module (the hook may import that module){way_out}")
+        sizes = NETWORK_SIZES.get(kind)
+        if sizes is not None:
+            try:
+                inspect.signature(cls).bind(1, 1)
+            except TypeError:
+                raise HearshapeError(f"plugin {plugin or '?'} registered {cls.__qualname__} as {_a(kind)}, but it cannot be "
+                                     f"called as {cls.__name__}({', '.join(sizes)}): the model builds every {kind} with "
+                                     f"those two sizes first, then its options{way_out}") from None
         old = table.get(cls.__name__)
         if old is not None and old is not cls:
             raise DuplicateComponentError(
                 f"two {kind}s are named {cls.__name__}: {old.__module__}.{old.__qualname__} and "
-                f"{cls.__module__}.{cls.__qualname__}; rename one of them"
+                f"{cls.__module__}.{cls.__qualname__}; rename one of them{way_out}"
             )
         table[cls.__name__] = cls
 

@@ -519,7 +519,8 @@ def _clean(o3d_mesh, name: str, n_components: int) -> Mesh:
     into fins (two faces on the same three vertices, back to back). Fins are removed, then the faces
     at non-manifold edges (open3d keeps the larger ones), and every hole that these removals open is
     closed again (:func:`_close_opened_holes`), so the repair changes no boundary of open3d's output;
-    one connected piece is kept when the input has one.
+    one part is kept when the input has one piece (the largest: pieces apart, and parts that meet
+    only at a vertex, :meth:`Mesh.parts`).
     """
     from hearshape.shapes import largest_component, repair
 
@@ -539,9 +540,9 @@ def _clean(o3d_mesh, name: str, n_components: int) -> Mesh:
     if len(f) == 0:
         raise InvalidShapeError(f"{name}: the remesher left no faces")
     out = repair(Mesh(v, f))
-    if n_components == 1 and int(out.components().max()) > 0:
+    if n_components == 1 and int(out.parts().max()) > 0:  # pieces, or parts that a fused fold joins at a vertex
         out = largest_component(out)[0]
-    problems = [p for p in mesh_problems(out) if "connected components" not in p]
+    problems = [p for p in mesh_problems(out) if "connected components" not in p and "parts that meet only" not in p]
     if problems:
         raise InvalidShapeError(f"{name}: {problems[0]}")
     return out

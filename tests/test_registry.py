@@ -47,12 +47,12 @@ def test_a_registered_plugin_adds_components():
     assert ("discretization", "Other", __name__, "A test discretization.") in reg.rows("discretization")
 
 
-def test_duplicate_names_raise_naming_both_modules():
-    class LinearFEM(Other):  # noqa: F811 - the clash is the point
-        pass
+CLASH = type("LinearFEM", (Other,), {"__doc__": "A discretization that takes a built-in's name.", "__module__": __name__})
 
+
+def test_duplicate_names_raise_naming_both_modules():
     pm = build_plugin_manager(autoload=False)
-    pm.register(plugin("clash", [LinearFEM]))
+    pm.register(plugin("clash", [CLASH]))
     with pytest.raises(DuplicateComponentError, match=r"linear_fem\.LinearFEM and .*test_registry.*LinearFEM"):
         Registry.from_plugin_manager(pm).names("discretization")
 
@@ -62,6 +62,46 @@ def test_registering_a_non_component_fails_naming_the_plugin():
     pm.register(plugin("broken", [dict]))
     with pytest.raises(HearshapeError, match="plugin broken registered <class 'dict'> as a discretization"):
         Registry.from_plugin_manager(pm).get("discretization", "LinearFEM")
+
+
+class NoAssemble(hearshape.Discretization):
+    """Forgets assemble."""
+
+
+def test_a_plugins_mistakes_in_what_it_registers_are_one_line_each():
+    import torch
+
+    from hearshape.nn import Encoder
+
+    class Inside(Other):
+        """Defined in a function: no import path."""
+
+    class NoSizes(Encoder):
+        """Built as NoSizes(n_vertices, latent_dim) by the model: this one cannot be."""
+
+        def __init__(self, hidden=64):
+            torch.nn.Module.__init__(self)
+
+        def forward(self, x):
+            return x
+
+    NoSizes.__qualname__ = "NoSizes"  # at a module's top level, as a plugin would define it
+    cases = {
+        "a string": ("Other", "plugin 'p': its hook hearshape_register_discretizations returned 'Other'; expected a list of classes"),
+        "abstract": ([NoAssemble], "registered the abstract class NoAssemble as a discretization: it does not define assemble"),
+        "local": ([Inside], "a class defined inside a function: configs and checkpoints name a class by its import path"),
+    }
+    for what, (answer, said) in cases.items():
+        pm = build_plugin_manager(autoload=False)
+        pm.register(plugin("p", answer), name="p")
+        with pytest.raises(HearshapeError) as err:
+            Registry.from_plugin_manager(pm).names("discretization")
+        assert said in str(err.value) and "HEARSHAPE_DISABLE_PLUGIN_AUTOLOAD=1" in str(err.value), (what, str(err.value))
+    one = build_plugin_manager(autoload=False)
+    one.register(plugin("p", Other), name="p")  # one class, not in a list: taken as a list of one
+    assert Registry.from_plugin_manager(one).get("discretization", "Other") is Other
+    with pytest.raises(HearshapeError, match=r"NoSizes as an encoder, but it cannot be called as NoSizes\(n_vertices, latent_dim\)"):
+        Registry(build_plugin_manager(autoload=False)).add("encoder", NoSizes, plugin="p")
 
 
 def test_a_misspelled_hook_fails_loudly(monkeypatch):
