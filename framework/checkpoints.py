@@ -34,16 +34,14 @@ def load_model(name_or_path: str | os.PathLike, *, registry_path: str | os.PathL
     A registered model's file is checked against its sha256; a mismatch or an unreadable file is a
     clear error.
     """
-    import yaml
-
     from hearshape.model import read_checkpoint
-    from hearshape.registry import registry_file
+    from hearshape.registry import read_registry, registry_file
 
     path = Path(name_or_path)
     expected = None
     if path.suffix != ".ckpt" and not path.exists():
         reg_file = Path(registry_path) if registry_path else registry_file()
-        models = (yaml.safe_load(reg_file.read_text()) or {}).get("models") or {} if reg_file.exists() else {}
+        models = read_registry(reg_file)["models"]
         if str(name_or_path) not in models:
             known = ", ".join(sorted(models)) or "(none)"
             raise UnknownComponentError(
@@ -75,16 +73,16 @@ def register_model(name: str, checkpoint: str | os.PathLike, *, registry_path: s
     import yaml
 
     from hearshape.io import atomic_path
-    from hearshape.registry import registry_file
+    from hearshape.registry import read_registry, registry_file
 
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
         raise HearshapeError(f"a model name should be letters, digits, '_', '.' or '-', got {name!r}")
     reg_file = Path(registry_path) if registry_path else registry_file(writing=True)
+    models = dict(read_registry(reg_file)["models"])  # a malformed file: one line, and it stays as it is
     model = load_model(checkpoint)  # a clear error for anything that is not a hearshape checkpoint
     if model.spec is None:
         raise HearshapeError(f"{checkpoint}: this checkpoint carries no dataset or discretization (not trained on a hearshape dataset)")
     text = reg_file.read_text() if reg_file.exists() else ""
-    models = dict((yaml.safe_load(text) or {}).get("models") or {})
     if name in models and not overwrite:
         raise HearshapeError(f"{reg_file}: a model named {name!r} is registered already; pass --overwrite true to replace it")
     ckpt = Path(checkpoint).resolve()

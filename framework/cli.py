@@ -41,7 +41,7 @@ def _spectrum_parser() -> ArgumentParser:
 
     p = _parser(description="Laplace-Beltrami spectra of meshes, point clouds and contours.")
     p.add_argument("--config", action=ActionConfigFile, help="a YAML file (or string) of these options")
-    p.add_argument("--preset", type=Optional[str], default=None, help="a named config of registry.yaml (see --help)")
+    p.add_argument("--preset", type=Optional[str], default=None, help="a named config of registry.yaml (hearshape list preset shows them)")
     p.add_argument("paths", nargs="+", help="shape files (PLY, OBJ, OFF, STL, XYZ, NPY, NPZ, MAT)")
     p.add_argument(
         "--discretization",
@@ -68,9 +68,14 @@ def _spectrum_parser() -> ArgumentParser:
     return p
 
 
+LISTED = (*KINDS, "preset", "model")  # what `hearshape list KIND` shows: components, and registry.yaml's tables
+
+
 def _list_parser() -> ArgumentParser:
-    p = _parser(description="Registered components: kind, name, module, summary.")
-    p.add_argument("kind", nargs="?", type=Optional[Literal[tuple(KINDS)]], default=None, help="only this kind")
+    p = _parser(description="Registered components (kind, name, module, summary); with KIND preset or model, "
+                            "the presets or the registered models of registry.yaml.")
+    p.add_argument("kind", nargs="?", type=Optional[Literal[LISTED]], default=None,
+                   help="only this kind of component, or preset, or model")
     return p
 
 
@@ -161,11 +166,25 @@ def build_parser(only: str | None = None) -> ArgumentParser:
 
 
 def cmd_list(cfg) -> int:
-    rows = default_registry().rows(cfg.kind)
-    widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(("kind", "name", "module"))]
-    print(f"{'kind':{widths[0]}}  {'name':{widths[1]}}  {'module':{widths[2]}}  summary")
-    for kind, name, module, summary in rows:
-        print(f"{kind:{widths[0]}}  {name:{widths[1]}}  {module:{widths[2]}}  {summary}")
+    if cfg.kind in ("preset", "model"):
+        from hearshape.registry import read_registry, registry_file
+
+        file = registry_file()
+        table = read_registry(file)[f"{cfg.kind}s"]
+        if cfg.kind == "preset":
+            header = ("preset", "command", "summary")
+            rows = [(name, str(p["command"]), str(p.get("summary", ""))) for name, p in table.items()]
+        else:
+            header = ("model", "dataset", "discretization", "k", "file")
+            rows = [(name, str(m.get("dataset", "")), str((m.get("discretization") or {}).get("class_path", "")).rsplit(".", 1)[-1],
+                     str(m.get("k", "")), str(m["file"])) for name, m in table.items()]
+        print(f"# {file}" + ("" if rows else f": no {cfg.kind}s"))
+    else:
+        header = ("kind", "name", "module", "summary")
+        rows = default_registry().rows(cfg.kind)
+    widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(header[:-1])]
+    for row in (header, *rows):
+        print("  ".join(f"{cell:{w}}" for cell, w in zip(row, widths)) + f"  {row[-1]}")
     return 0
 
 
@@ -490,7 +509,8 @@ def _expand_presets(args: list[str]) -> list[str]:
             if not eq:
                 i += 1
                 value = args[i] if i < len(args) else ""
-            config = get_preset(value, command if command not in LIGHTNING else None)  # a task has no presets: an error
+            # validate, test and predict take fit's presets; a task has no presets: an error
+            config = get_preset(value, command if command not in LIGHTNING else "fit")
             if command in LIGHTNING and isinstance(config, dict):
                 raise HearshapeError(f"preset {value!r} is for 'hearshape {_preset_command(value)}', not 'hearshape {command}'")
             out += ["--config", str(config) if not isinstance(config, dict) else yaml.safe_dump(config)]

@@ -369,7 +369,10 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator
         os.close(fd)
     try:
         yield Path(tmp)
-        os.replace(tmp, dest)
+        try:
+            os.replace(tmp, dest)
+        except OSError as exc:  # said of the file the user named, not of the temporary one
+            raise cannot_write(dest, exc) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -272,20 +272,51 @@ def registry_file(*, writing: bool = False) -> Path:
     return PACKAGED_REGISTRY
 
 
-def load_presets(path: str | os.PathLike | None = None) -> dict[str, dict[str, Any]]:
-    """The ``presets`` table of registry.yaml: name -> {command, summary, config (a dict or a file)}."""
+def read_registry(file: str | os.PathLike) -> dict[str, dict[str, Any]]:
+    """registry.yaml's tables, ``presets`` and ``models`` (each name -> a mapping; an absent or empty
+    table is ``{}``), or one line that says what in the file is wrong: YAML that does not parse (with
+    its line), a file that is not a mapping, a table or an entry that is not one, a model without its
+    ``file``. A file that does not exist reads as empty."""
     import yaml
 
+    file = Path(file)
+    if not file.exists():
+        return {"presets": {}, "models": {}}
+    try:
+        data = yaml.safe_load(file.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise HearshapeError(f"{file}: not valid YAML{where} ({getattr(exc, 'problem', None) or exc}); "
+                             "a registry holds the mappings presets: and models:") from None
+    data = {} if data is None else data
+    if not isinstance(data, dict):
+        raise HearshapeError(f"{file}: expected a registry (a mapping with presets: and models:), got a {type(data).__name__}")
+    tables = {}
+    for table in ("presets", "models"):
+        entries = data.get(table) or {}
+        if not isinstance(entries, dict):
+            raise HearshapeError(f"{file}: {table}: expected a mapping of names to entries, got a {type(entries).__name__}")
+        for name, entry in entries.items():
+            if not isinstance(entry, dict):
+                raise HearshapeError(f"{file}: {table}.{name}: expected a mapping, got {entry!r}")
+        tables[table] = {str(name): entry for name, entry in entries.items()}
+    for name, entry in tables["models"].items():
+        if not isinstance(entry.get("file"), str):
+            raise HearshapeError(f"{file}: models.{name}: expected file: the checkpoint's path, got {entry.get('file')!r}")
+    for name, preset in tables["presets"].items():
+        missing = {"command", "config"} - set(preset)
+        if missing:
+            raise HearshapeError(f"{file}: preset {name!r} lacks {sorted(missing)}")
+    return tables
+
+
+def load_presets(path: str | os.PathLike | None = None) -> dict[str, dict[str, Any]]:
+    """The ``presets`` table of registry.yaml: name -> {command, summary, config (a dict or a file)}."""
     file = Path(path) if path else registry_file()
     if not file.exists():
         raise HearshapeError(f"{file}: no registry file (set {REGISTRY_ENV} to a registry.yaml)")
-    data = yaml.safe_load(file.read_text()) or {}
-    presets = data.get("presets") or {}
-    for name, preset in presets.items():
-        missing = {"command", "config"} - set(preset or {})
-        if missing:
-            raise HearshapeError(f"{file}: preset {name!r} lacks {sorted(missing)}")
-    return presets
+    return read_registry(file)["presets"]
 
 
 def get_preset(name: str, command: str | None = None, path: str | os.PathLike | None = None) -> dict[str, Any] | Path:
@@ -293,9 +324,12 @@ def get_preset(name: str, command: str | None = None, path: str | os.PathLike | 
     relative to the registry file). An unknown name raises with the close matches."""
     presets = load_presets(path)
     if name not in presets:
-        close = difflib.get_close_matches(name, list(presets), n=3)
+        # the presets of this command, where it has any (fit's for fit, spectrum's for spectrum)
+        here = [n for n, p in presets.items() if p["command"] == command] or list(presets)
+        close = difflib.get_close_matches(name, here, n=3)
         hint = f" Did you mean {' or '.join(map(repr, close))}?" if close else ""
-        raise UnknownComponentError(f"unknown preset {name!r}.{hint} Presets: {', '.join(sorted(presets))}")
+        which = f"Presets of hearshape {command}" if command and any(presets[n]["command"] == command for n in here) else "Presets"
+        raise UnknownComponentError(f"unknown preset {name!r}.{hint} {which}: {', '.join(sorted(here))}")
     preset = presets[name]
     if command and preset["command"] != command:
         raise HearshapeError(f"preset {name!r} is for 'hearshape {preset['command']}', not 'hearshape {command}'")

@@ -101,7 +101,7 @@ def make_cli(args: list[str], run: bool = True):
         def add_arguments_to_parser(self, parser):
             # for --help only: hearshape.cli expands --preset NAME into --config <its YAML> before this parser runs
             parser.add_argument("--preset", type=Optional[str], default=None,
-                                help="a named configuration of registry.yaml (hearshape --help lists them), read as --config")
+                                help="a named configuration of registry.yaml (hearshape list preset shows them), read as --config")
             parser.link_arguments("data.init_args.k", "model.k")
             parser.link_arguments("data.n_vertices", "model.n_vertices", apply_on="instantiate")
             # the registry's classes, not the model's Python defaults, so configs show them with their options
@@ -130,7 +130,7 @@ def make_cli(args: list[str], run: bool = True):
             top = self.config.get(str(self.subcommand), self.config)
             if top.get("preset") is not None:  # only a config file can bring it here: the CLI expanded its own
                 raise HearshapeError(f"preset: {top.preset!r} in a config file is not read; give --preset {top.preset} on "
-                                     "the command line, or copy that preset's YAML (hearshape --help lists where)")
+                                     "the command line, or copy that preset's YAML (hearshape list preset shows them; their files are in configs/)")
             # --trainer.enable_checkpointing false drops the default checkpoint callback, which Lightning would refuse
             cfg = top.trainer
             # --trainer.default_root_dir D moves the default loggers too (Lightning puts a logger's files, the

@@ -375,7 +375,7 @@ def test_a_discretizations_unknown_option_names_its_options(tmp_path, capsys):
 def test_an_optional_choice_out_of_its_list_is_one_short_line(capsys):
     assert main(["list", "bogus"]) == 2
     assert capsys.readouterr().err.strip() == ('hearshape: error: "kind": expected one of \'discretization\', \'encoder\', '
-                                               "'decoder', 'mapper', 'dataset', 'task', got 'bogus'")
+                                               "'decoder', 'mapper', 'dataset', 'task', 'preset', 'model', got 'bogus'")
 
 
 def test_a_missing_argument_is_named_as_the_command_line_spells_it(capsys):
@@ -558,6 +558,10 @@ def test_register_a_trained_model_and_recover_by_name(trained, tmp_path, monkeyp
     assert "registered already" in capsys.readouterr().err
     assert main(["register", "face", str(local), "--registry", str(reg), "--overwrite", "true"]) == 0
     monkeypatch.setenv("HEARSHAPE_REGISTRY", str(reg))
+    capsys.readouterr()
+    assert main(["list", "model"]) == 0
+    listed = capsys.readouterr().out.splitlines()
+    assert listed[0] == f"# {reg}" and listed[2].split() == ["face", "SyntheticShapes", "LinearFEM", "8", "models/face.ckpt"], listed
     spec = tmp_path / "s.npz"
     np.savez(spec, eigenvalues=np.linspace(1, 30, 8))
     assert main(["recover", "--model", "face", "--spectrum", str(spec), "--out", str(tmp_path / "r.ply")]) == 0
@@ -567,6 +571,29 @@ def test_register_a_trained_model_and_recover_by_name(trained, tmp_path, monkeyp
     assert "does not match the registry" in capsys.readouterr().err and not (tmp_path / "r2.ply").exists()
     assert main(["register", "face2", str(tmp_path / "nothing.ckpt"), "--registry", str(reg)]) == 2
     assert "no such checkpoint" in capsys.readouterr().err
+
+
+def test_a_malformed_registry_is_one_line_that_says_what_is_wrong_and_stays_as_it_was(tmp_path, monkeypatch, capsys):
+    spec = tmp_path / "s.npz"
+    np.savez(spec, eigenvalues=np.linspace(1, 30, 8))
+    cases = {"presets:\n  a: [1\nmodels: {}\n": "not valid YAML at line 3",
+             "- just\n- a list\n": "expected a registry (a mapping with presets: and models:), got a list",
+             "models: [1, 2]\n": "models: expected a mapping of names to entries, got a list",
+             "models: {x: 5}\n": "models.x: expected a mapping, got 5",
+             "models: {x: {sha256: abc}}\n": "models.x: expected file: the checkpoint's path, got None"}
+    reg = tmp_path / "registry.yaml"
+    monkeypatch.setenv("HEARSHAPE_REGISTRY", str(reg))
+    for text, said in cases.items():
+        reg.write_text(text)
+        for argv in (["register", "m", str(tmp_path / "any.ckpt"), "--registry", str(reg)],
+                     ["recover", "--model", "x", "--spectrum", str(spec), "--out", str(tmp_path / "r.ply")],
+                     ["spectrum", str(spec), "--preset", "linear-lumped-k30"], ["fit", "--preset", "synthetic", "--print_config"],
+                     ["list", "model"]):
+            assert main(argv) == 2, (text, argv)
+            err = capsys.readouterr().err.strip().splitlines()
+            assert err == [f"hearshape: error: {reg}: {said}" + err[0].partition(said)[2]] and said in err[0], (argv, err)
+        assert reg.read_text() == text
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["registry.yaml", "s.npz"]
 
 
 def test_the_papers_configs_are_exactly_the_papers_recipe_and_hearshapes_have_their_own_names(capsys):
