@@ -8,6 +8,7 @@ editable install copies nothing and keeps reading them from the checkout.
 
 import glob
 import os
+import shutil
 
 from setuptools import setup
 from setuptools.command.build_py import build_py
@@ -24,6 +25,8 @@ class BuildPyWithRegistry(build_py):
         super().run()
         if self.editable_mode:
             return
+        # what an earlier build copied goes first: a config deleted since must not ship from build/
+        shutil.rmtree(os.path.join(self.build_lib, "hearshape", "_data"), ignore_errors=True)
         for src, dst in self._registry_data():
             if not os.path.isfile(src):
                 raise FileError(f"{os.path.abspath(src)}: expected the registry file at the project root, found nothing")

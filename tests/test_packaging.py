@@ -44,6 +44,9 @@ def installed(tmp_path_factory) -> dict:
     """The wheel and the folder it was installed into with ``pip install --target``."""
     tmp = tmp_path_factory.mktemp("packaging")
     pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "--no-input", "-q"]
+    stale = ROOT / "build" / "lib" / "hearshape" / "_data" / "configs" / "deleted-since.yaml"
+    stale.parent.mkdir(parents=True, exist_ok=True)
+    stale.write_text("# what an earlier build copied of a config deleted since: the wheel must not ship it\n")
     subprocess.run([*pip, "wheel", str(ROOT), "--no-deps", "--no-build-isolation", "-w", str(tmp / "dist")],
                    check=True, capture_output=True, cwd=tmp)
     (wheel,) = (tmp / "dist").glob("hearshape-*.whl")
@@ -86,6 +89,7 @@ def test_wheel_carries_registry_and_configs(installed):
         for name in expected:
             assert f"hearshape/_data/{name}" in names, f"the wheel lacks hearshape/_data/{name}"
             assert whl.read(f"hearshape/_data/{name}") == (ROOT / name).read_bytes()
+        assert {n for n in names if n.startswith("hearshape/_data/")} == {f"hearshape/_data/{n}" for n in expected}
     assert not any(n.startswith(("framework/", "plugins/", "configs/")) or n == "registry.yaml" for n in names)
 
 
