@@ -717,7 +717,8 @@ def laplace_eigenpairs(
     if zeros != 1:
         raise SpectrumError(
             f"{what} has {zeros} zero eigenvalues{on}; expected one. The operator is disconnected "
-            "(several components, or points too far apart for their neighbourhoods)"
+            "(several components, or points too far apart for their neighbourhoods); components='largest' "
+            "(CLI: --components largest) keeps the largest piece"
         )
     keep = slice(0, k) if include_zero else slice(1, k + 1)
     evals = w[keep]

@@ -326,7 +326,7 @@ def repair(mesh: Mesh) -> Mesh:
         mesh = load(mesh)
     if not isinstance(mesh, Mesh):
         raise InvalidShapeError(f"repair fixes meshes; got a {getattr(mesh, 'noun', None) or type(mesh).__name__}"
-                                + (" (a point cloud has no faces to repair; numpy.unique(points, axis=0) drops repeated points)"
+                                + (" (a point cloud has no faces to repair; hearshape.spectrum(points, repair=True) merges its repeated points)"
                                    if isinstance(mesh, PointCloud) else ""))
     return _repair(mesh)[0]
 

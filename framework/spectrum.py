@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeError
-from hearshape.shapes import Mesh, Shape, largest_component
+from hearshape.shapes import Mesh, PointCloud, Shape, largest_component
 
 if TYPE_CHECKING:
     from hearshape.discretization import Discretization
@@ -103,6 +103,13 @@ def _prepare(shape: Shape, components: str, repair: bool) -> tuple[Shape, np.nda
         raise InvalidOptionError(f"components should be one of {COMPONENTS}, got {components!r}")
     if not isinstance(repair, (bool, np.bool_)):
         raise InvalidOptionError(f"repair should be True or False, got {repair!r}")
+    if isinstance(shape, PointCloud):
+        if not repair:
+            return shape, None
+        # a point cloud's repair: repeated points merged, the first of each kept, in the input's order
+        _, first = np.unique(shape.points, axis=0, return_index=True)
+        first = np.sort(first)
+        return (shape, None) if len(first) == len(shape.points) else (PointCloud(shape.points[first]), first)
     if not isinstance(shape, Mesh):
         return shape, None
     kept = None  # which input vertices the prepared mesh's are, where it has other vertices than the input's
@@ -140,8 +147,9 @@ def spectrum(
     normalize : ``"none"``, or ``"area"`` to multiply by ``area ** (2 / dim)`` (scale-invariant)
     eigenvectors : also return the eigenvectors at the vertices
     components : ``"error"`` refuses a mesh of several connected components; ``"largest"`` keeps the
-        one of largest area
-    repair : first merge duplicate vertices and drop degenerate faces and unreferenced vertices
+        one of largest area (of a point cloud: the piece of its operator's graph of largest mass)
+    repair : first merge duplicate vertices and drop degenerate faces and unreferenced vertices (of a
+        point cloud: merge repeated points)
     factorization : sparse factorization of the shift-invert solves, see :mod:`hearshape.eigen`
     """
     start = time.perf_counter()
@@ -160,6 +168,16 @@ def spectrum(
     disc = resolve_discretization(discretization)
     shape, kept = _prepare(shape, components, repair)
     L, M = disc.assemble(shape)
+    if components == "largest" and isinstance(shape, PointCloud) and L.shape[0] == shape.n_points:
+        # a point cloud's pieces are those of its operator's graph: the one of largest mass is kept
+        from scipy.sparse import csgraph
+
+        n, labels = csgraph.connected_components(L, directed=False)
+        if n > 1:
+            part = np.flatnonzero(labels == np.argmax(np.bincount(labels, weights=np.asarray(M.sum(axis=1)).ravel())))
+            shape = PointCloud(shape.points[part])
+            kept = part if kept is None else kept[part]
+            L, M = disc.assemble(shape)
     D = L.shape[0]
     from hearshape import eigen  # scipy's solvers load with the first spectrum, not with hearshape
 

@@ -447,3 +447,23 @@ def test_the_cache_reads_nothing_that_another_version_of_the_code_computed(tmp_p
         got.append(first.eigenvalues)
     np.testing.assert_allclose(got[1], 2 * got[0], rtol=1e-10)  # the new code's answer, not the cached one
     assert len(list(cache.rglob("*.npz"))) == 2
+
+
+def test_a_point_cloud_takes_repair_and_components_as_a_mesh_does():
+    rng = np.random.default_rng(0)
+    sphere = rng.standard_normal((400, 3))
+    sphere /= np.linalg.norm(sphere, axis=1, keepdims=True)
+    alone = hearshape.spectrum(hearshape.PointCloud(sphere), "PointCloudLaplacian", k=5)
+    two = hearshape.PointCloud(np.vstack([sphere, sphere[:150] * 0.5 + [5, 0, 0]]))  # and a smaller piece apart
+    with pytest.raises(SpectrumError, match="2 zero eigenvalues.*components='largest'"):
+        hearshape.spectrum(two, "PointCloudLaplacian", k=5)
+    largest = hearshape.spectrum(two, "PointCloudLaplacian", k=5, components="largest")
+    np.testing.assert_allclose(largest.eigenvalues, alone.eigenvalues, rtol=1e-10)
+    np.testing.assert_array_equal(largest.vertices, np.arange(400))
+    repeated = hearshape.PointCloud(np.vstack([sphere[:7], sphere]))  # the first 7 points twice
+    with pytest.raises(InvalidShapeError, match="7 points repeat another point's position; merge them with repair=True"):
+        hearshape.spectrum(repeated, "PointCloudLaplacian", k=5)
+    merged = hearshape.spectrum(repeated, "PointCloudLaplacian", k=5, repair=True)
+    np.testing.assert_allclose(merged.eigenvalues, alone.eigenvalues, rtol=1e-10)
+    np.testing.assert_array_equal(merged.vertices, np.r_[np.arange(7), np.arange(14, 407)])
+    assert hearshape.spectrum(hearshape.PointCloud(sphere), "PointCloudLaplacian", k=5, repair=True).vertices is None

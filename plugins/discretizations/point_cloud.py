@@ -51,7 +51,7 @@ class PointCloudLaplacian(Discretization):
         if n_distinct < len(points):
             raise InvalidShapeError(
                 f"{self.name}: {len(points) - n_distinct} points repeat another point's position; "
-                "remove the duplicates (numpy.unique(points, axis=0))"
+                "merge them with repair=True (CLI: --repair)"
             )
         # centred first: far from the origin, the local triangulations lose digits (2% off at a shift of
         # the shape's size), and a Laplacian cannot depend on where the shape stands
