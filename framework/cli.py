@@ -42,7 +42,7 @@ def _spectrum_parser() -> ArgumentParser:
     p = _parser(description="Laplace-Beltrami spectra of meshes, point clouds and contours.")
     p.add_argument("--config", action=ActionConfigFile, help="a YAML file (or string) of these options")
     p.add_argument("--preset", type=Optional[str], default=None, help="a named config of registry.yaml (hearshape list preset shows them)")
-    p.add_argument("paths", nargs="+", help="shape files (PLY, OBJ, OFF, STL, XYZ, NPY, NPZ, MAT)")
+    p.add_argument("paths", nargs="+", help="shape files (PLY, OBJ, OFF, STL, XYZ, PCD, NPY, NPZ, MAT), or folders of them")
     p.add_argument(
         "--discretization",
         type=Discretization,
@@ -201,6 +201,7 @@ def cmd_spectrum(cfg, disc) -> int:
             raise CLIError(f"{out} is a folder; name a .npz file to write (in it, or beside it)")
         if out.exists() and not cfg.overwrite:
             raise CLIError(f"{out} exists; pass --overwrite true to replace it")
+    cfg.paths = _expand_folders(cfg.paths)
     shapes = [load(p, force=cfg.force) for p in cfg.paths]
     share = _distributed_share(cfg)
     try:
@@ -225,6 +226,34 @@ def cmd_spectrum(cfg, disc) -> int:
     else:
         _print_table(cfg.paths, results, disc)
     return 0
+
+
+#: what a folder given to ``hearshape spectrum`` is read for: meshes and point clouds; NPY, NPZ and TXT
+#: hold anything (spectra, an earlier --out), so a folder's are left alone and name them one by one
+FOLDER_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf", ".mat", ".xyz", ".xyzn", ".xyzrgb", ".pts", ".pcd")
+
+
+def _expand_folders(paths: list[str]) -> list[str]:
+    """Each folder among ``paths`` as its shape files (not its subfolders), sorted by name; the other
+    files in it are named in one warning. A folder with no shape file is an error."""
+    out = []
+    for path in paths:
+        folder = Path(path)
+        if not folder.is_dir():
+            out.append(path)
+            continue
+        files = sorted(f for f in folder.iterdir() if f.is_file() and not f.name.startswith("."))
+        found = [f for f in files if f.suffix.lower() in FOLDER_SUFFIXES]
+        others = [f.name for f in files if f.suffix.lower() not in FOLDER_SUFFIXES]
+        if not found:
+            raise CLIError(f"{folder}: a folder with no shape file ({', '.join(s[1:].upper() for s in FOLDER_SUFFIXES)}); "
+                           "name NPY, NPZ or TXT files one by one")
+        if others:
+            shown = ", ".join(others[:5]) + (f" and {len(others) - 5} more" if len(others) > 5 else "")
+            print(f"{PROG}: warning: {folder}: skipping {len(others)} files that are not meshes or point clouds ({shown})",
+                  file=sys.stderr)
+        out += [str(f) for f in found]
+    return out
 
 
 def _distributed_share(cfg) -> dict:

@@ -229,3 +229,23 @@ def test_a_folder_that_cannot_be_written_is_one_line_and_exit_2(mesh_file, tmp_p
     monkeypatch.setattr(cli, "cmd_list", full)
     assert main(["list"]) == 2
     assert capsys.readouterr().err.strip() == "hearshape: error: /data/out.npz: No space left on device"
+
+
+def test_a_folder_is_its_shape_files(tmp_path, capsys):
+    folder = tmp_path / "shapes"
+    folder.mkdir()
+    hearshape.save(folder / "b.ply", icosphere(2))
+    hearshape.save(folder / "a.off", hearshape.Mesh(icosphere(2).verts * 2, icosphere(2).faces))
+    (folder / "README.txt").write_text("notes")  # TXT holds anything: named one by one, not read from a folder
+    (folder / "sub").mkdir()
+    assert main(["spectrum", str(folder), "-k", "3", "--format", "json", "--discretization", "LinearFEM"]) == 0
+    captured = capsys.readouterr()
+    rows = [json.loads(line) for line in captured.out.splitlines()]
+    assert [r["path"] for r in rows] == [str(folder / "a.off"), str(folder / "b.ply")]
+    np.testing.assert_allclose(rows[0]["eigenvalues"], np.array(rows[1]["eigenvalues"]) / 4, rtol=1e-10)
+    assert captured.err.strip() == f"hearshape: warning: {folder}: skipping 1 files that are not meshes or point clouds (README.txt)"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["spectrum", str(empty), "--out", str(tmp_path / "s.npz")]) == 2
+    assert capsys.readouterr().err.startswith(f"hearshape: error: {empty}: a folder with no shape file (PLY,")
+    assert not (tmp_path / "s.npz").exists()
