@@ -540,6 +540,10 @@ def _expand_presets(args: list[str]) -> list[str]:
                 value = args[i] if i < len(args) else ""
             # validate, test and predict take fit's presets; a task has no presets: an error
             config = get_preset(value, command if command not in LIGHTNING else "fit")
+            before = [a.partition("=")[0] for a in out if re.match(r"--?[A-Za-z]", a)]
+            if before:  # jsonargparse reads in order: the preset's values replace these wherever it sets them
+                print(f"{PROG}: warning: --preset {value} comes after {', '.join(before)}: where the preset sets "
+                      "those, its values replace them; give options after --preset to override it", file=sys.stderr)
             if command in LIGHTNING and isinstance(config, dict):
                 raise HearshapeError(f"preset {value!r} is for 'hearshape {_preset_command(value)}', not 'hearshape {command}'")
             out += ["--config", str(config) if not isinstance(config, dict) else yaml.safe_dump(config)]

@@ -78,6 +78,11 @@ def test_presets_and_config_files(mesh_file, tmp_path, capsys):
     assert main(["spectrum", mesh_file, "--preset", "linear-lumped-k30", "-k", "3", "--format", "json"]) == 0
     rec = json.loads(capsys.readouterr().out)
     assert rec["discretization"] == "LinearFEM" and rec["options"]["mass"] == "lumped" and rec["k"] == 3
+    assert main(["spectrum", mesh_file, "-k", "3", "--preset", "linear-lumped-k30", "--format", "json"]) == 0
+    captured = capsys.readouterr()  # the preset's k replaces the one before it, and says so
+    assert json.loads(captured.out)["k"] == 30 and captured.err.strip() == (
+        "hearshape: warning: --preset linear-lumped-k30 comes after -k: where the preset sets those, its values replace "
+        "them; give options after --preset to override it")
     cfg = tmp_path / "c.yaml"
     cfg.write_text("discretization:\n  class_path: ContourLaplacian\n  init_args: {order: 3}\nk: 4\n")
     np.save(tmp_path / "c.npy", np.stack([np.cos(np.linspace(0, 6, 40)), np.sin(np.linspace(0, 6, 40))], 1))
