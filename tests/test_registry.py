@@ -47,12 +47,12 @@ def test_a_registered_plugin_adds_components():
     assert ("discretization", "Other", __name__, "A test discretization.") in reg.rows("discretization")
 
 
-CLASH = type("LinearFEM", (Other,), {"__doc__": "A discretization that takes a built-in's name.", "__module__": __name__})
-
-
 def test_duplicate_names_raise_naming_both_modules():
+    # made here, not at the module's top level: a second Discretization named LinearFEM that outlived
+    # the test would make jsonargparse's class_path: LinearFEM ambiguous for every later test
+    clash = type("LinearFEM", (Other,), {"__doc__": "A discretization that takes a built-in's name.", "__module__": __name__})
     pm = build_plugin_manager(autoload=False)
-    pm.register(plugin("clash", [CLASH]))
+    pm.register(plugin("clash", [clash]))
     with pytest.raises(DuplicateComponentError, match=r"linear_fem\.LinearFEM and .*test_registry.*LinearFEM"):
         Registry.from_plugin_manager(pm).names("discretization")
 
@@ -64,14 +64,15 @@ def test_registering_a_non_component_fails_naming_the_plugin():
         Registry.from_plugin_manager(pm).get("discretization", "LinearFEM")
 
 
-class NoAssemble(hearshape.Discretization):
-    """Forgets assemble."""
-
-
 def test_a_plugins_mistakes_in_what_it_registers_are_one_line_each():
     import torch
 
     from hearshape.nn import Encoder
+
+    class NoAssemble(hearshape.Discretization):
+        """Forgets assemble."""
+
+    NoAssemble.__qualname__ = "NoAssemble"
 
     class Inside(Other):
         """Defined in a function: no import path."""
