@@ -33,6 +33,7 @@ import functools
 import inspect
 import json
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -261,6 +262,17 @@ def as_model(model, task: type):
     if model is not None and needs == "none":
         raise InvalidOptionError(f"{task.__name__} runs without a model; pass None")
     return model
+
+
+def _without_mesh_flags(text: str, command: str) -> str:
+    """An error's way out through ``--repair`` or ``--components largest`` (what ``hearshape spectrum``
+    and most tasks take) as a command without them can say it: fix the mesh first, in Python."""
+    why = f"hearshape {command} takes no --repair or --components: its answer numbers each input's own vertices"
+    text = text.replace("hearshape.repair(mesh) or --repair", f"hearshape.repair(mesh) and hearshape.save first ({why})")
+    text = text.replace("(CLI: --repair, where a command takes it)", "(then hearshape.save)")
+    return re.sub(r"Pass components='largest' \(CLI: --components largest\) to use the largest( part)?, or split the mesh first",
+                  lambda m: f"Keep the largest{m.group(1) or ''} with hearshape.largest_component(mesh)[0] and hearshape.save, "
+                            f"or split the mesh first ({why})", text)
 
 
 def prepared(x, *, repair: bool = False, components: str = "error"):
@@ -676,6 +688,8 @@ class Task(abc.ABC):
                                for x, name in zip(inputs, cls.input_names(cfg, len(inputs))))
             result = task(model, *inputs, **options)
         except (InvalidShapeError, SpectrumError) as exc:  # a shape refused on its way: one input file, named
+            if not cls.prepares_inputs:  # the way out a spectrum's error names is not this command's
+                exc.args = (_without_mesh_flags(str(exc), cls.command), *exc.args[1:])
             if len(files) == 1 and files[0] not in str(exc):
                 exc.args = (f"{files[0]}: {exc}", *exc.args[1:])
             raise

@@ -791,6 +791,13 @@ def test_match_refuses_bad_landmarks_and_names_the_mesh_it_cannot_discretize(tin
     assert main(["match", str(fa), str(loose), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "unreferenced vertices" in err and "match takes no --repair" in err and "or --repair" not in err, err
+    # a mesh in two pieces: the way out is Python's, not a --components match does not take
+    two = hearshape.save(tmp_path / "two.ply", Mesh(np.vstack([b.verts, b.verts + 5]), np.vstack([b.faces, b.faces + len(b.verts)])))
+    assert main(["match", str(fa), str(two), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert ("mesh has 2 connected components; expected one. Keep the largest with hearshape.largest_component(mesh)[0] "
+            "and hearshape.save, or split the mesh first (hearshape match takes no --repair or --components") in err, err
+    assert "CLI: --components" not in err and not out.exists()
     assert main(["match", str(ff), str(fa), "--out", str(tmp_path / "n.npz")]) == 2
     assert f"the first mesh, {ff}" in capsys.readouterr().err
 
