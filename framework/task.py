@@ -205,7 +205,7 @@ def write_npz(path: str | Path, *, overwrite: bool, **arrays) -> Path:
 
 def as_input(x):
     """A task's input as a Shape or a (k,) spectrum: Shapes and arrays pass, a Result gives its shape,
-    a path is read (a spectrum file as its first spectrum, anything else as a shape)."""
+    a path is read (a spectrum file as its spectrum, which must be its only one; anything else as a shape)."""
     from hearshape.shapes import Shape
 
     if isinstance(x, (Shape, np.ndarray)):
@@ -219,14 +219,21 @@ def as_input(x):
     raise InvalidShapeError(f"expected a Mesh, PointCloud, spectrum, Result or file path, got {type(x).__name__}")
 
 
-def read_input(path, model=None, *, spectrum: bool = False, index: int = 0):
+def read_input(path, model=None, *, spectrum: bool = False, index: int | None = None):
     """A task's input file: a spectrum file (checked against ``model.spectrum_spec`` when a model is
-    given) as its spectrum number ``index``, anything else as a shape; ``spectrum=True`` reads it
-    as a spectrum whatever it looks like (``--spectrum FILE``)."""
+    given) as its spectrum number ``index`` (None: the file must hold one), anything else as a shape;
+    ``spectrum=True`` reads it as a spectrum whatever it looks like (``--spectrum FILE``)."""
     from hearshape.io import load
-    from hearshape.spectrum_files import is_spectrum_file, read_spectrum
+    from hearshape.spectrum_files import is_spectrum_file, read_spectra, read_spectrum
 
     if spectrum or is_spectrum_file(path):
+        if index is None:
+            n = len(read_spectra(path)[0])
+            if n > 1:  # never the first of several without a word
+                raise ShapeIOError(f"{path}: holds {n} spectra; expected one here. Give the one you mean a file of its own "
+                                   f"(numpy.save('one.npy', numpy.load('{path}')['eigenvalues'][I]) for an NPZ of "
+                                   "hearshape spectrum --out), or recover them all with hearshape recover --spectrum (--index I for one)")
+            index = 0
         evals, info = read_spectrum(path, index)
         if model is not None:
             model.spectrum_spec.check(info, str(path))

@@ -208,8 +208,8 @@ def test_estimate_spectrum_fitted_to_the_points(tiny_points):
         assert "surface fit: rms distance to the points" in est.message
 
 
-def test_interpolation_ends_are_the_inputs_recoveries(tiny):
-    data, model, _ = tiny
+def test_interpolation_ends_are_the_inputs_recoveries(tiny, tmp_path, capsys):
+    data, model, ckpt = tiny
     c = data.collection
     a, b, d = c.test_remeshed["500"][0], c.test_remeshed["1000"][1], data.evals["test"][2]
     rec = lambda s: SuperResolution()(model, s).shape.verts  # noqa: E731
@@ -224,6 +224,14 @@ def test_interpolation_ends_are_the_inputs_recoveries(tiny):
         assert np.allclose(grid["row_2_col_2"].verts, model.recover(d)[0], atol=1e-5)
     with pytest.raises(InvalidOptionError, match="got 3"):
         Interpolate()(model, a, b, a)
+    two = tmp_path / "two.npz"  # two spectra in one file: never the first of them without a word
+    np.savez(two, eigenvalues=data.evals["test"][:2])
+    with pytest.raises(hearshape.ShapeIOError, match="two.npz: holds 2 spectra; expected one here"):
+        Interpolate()(model, str(two), b)
+    for argv, out in ((["interpolate", str(two), str(two)], "frames"), (["edit-spectrum", "--mesh", str(two)], "e.ply")):
+        assert main([*argv, "--model", str(ckpt), "--out", str(tmp_path / out)]) == 2
+        assert "holds 2 spectra; expected one here" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["two.npz"]
     with pytest.raises(InvalidOptionError, match="steps should be"):
         Interpolate(steps=1)
     with pytest.raises(InvalidOptionError, match="space should be"):
