@@ -10,8 +10,8 @@ import numpy as np
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
 from hearshape.task import (
-    Result, Task, as_input, read_input, reads_spectra, resolve_optional_discretization, sidecar_path,
-    template_shape,
+    Result, Task, as_input, confidence_report, read_input, reads_spectra, resolve_optional_discretization,
+    sidecar_path, template_shape,
 )
 
 
@@ -86,9 +86,12 @@ class EditSpectrum(Task):
             before = template_shape(model, model.recover(original)[0])
             shape_grid([before, shape], path, titles=["before the edit", "after"])
 
+        # how far the edited spectrum lies from what the model knows: an edit beyond it gets an answer the decoder saturates
+        info, line, warnings = confidence_report(model, [lam], ["the edited spectrum"])
+        bands, values = len(self.scale), len(self.set)
+        edited = f"edited {bands} band{'s' * (bands != 1)} and {values} eigenvalue{'s' * (values != 1)}"
         return Result("EditSpectrum", shapes={"edited": shape}, arrays={"eigenvalues": lam, "original": original},
-                      sidecar="spectrum", draw=draw,
-                      message=f"edited {len(self.scale)} bands and {len(self.set)} eigenvalues")
+                      sidecar="spectrum", draw=draw, info=info, warnings=warnings, message=f"{edited}\n{line}")
 
     @classmethod
     def add_inputs(cls, parser) -> None:

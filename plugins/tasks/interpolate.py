@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal, Optional
 
 import numpy as np
@@ -9,8 +10,8 @@ import numpy as np
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
 from hearshape.task import (
-    Result, Task, as_input, check_positive, read_input, reads_spectra, resolve_optional_discretization,
-    template_shape,
+    Result, Task, as_input, check_positive, confidence_report, read_input, reads_spectra,
+    resolve_optional_discretization, template_shape,
 )
 
 SPACES = ("latent", "spectrum")
@@ -56,8 +57,9 @@ class Interpolate(Task):
         return [template_shape(model, v.astype(np.float64)) for v in out]
 
     @reads_spectra
-    def __call__(self, model, a, b, c=None, d=None) -> Result:
+    def __call__(self, model, a, b, c=None, d=None, *, names: Optional[list[str]] = None) -> Result:
         inputs = [as_input(x) for x in (a, b, c, d) if x is not None]
+        names = list(names) if names is not None else [f"input {i + 1}" for i in range(len(inputs))]
         t = np.linspace(0, 1, self.steps)
         if len(inputs) == 2:
             shapes = self._decode(model, inputs, np.stack([1 - t, t], axis=1))
@@ -78,7 +80,9 @@ class Interpolate(Task):
             shape_grid(rows if len(rows) > 1 else rows[0], path)
 
         kind = "grid" if len(inputs) == 4 else "sequence"
-        return Result("Interpolate", shapes=named, draw=draw, message=f"{len(named)} shapes ({kind}, {self.space} space)")
+        info, line, warnings = confidence_report(model, inputs, names[:len(inputs)])  # the ends' own, as recover gives them
+        return Result("Interpolate", shapes=named, draw=draw, info=info, warnings=warnings,
+                      message=f"{len(named)} shapes ({kind}, {self.space} space)\n{line}")
 
     @classmethod
     def add_inputs(cls, parser) -> None:
@@ -89,4 +93,8 @@ class Interpolate(Task):
         if len(cfg.shapes) not in (2, 4):
             raise InvalidOptionError(f"interpolate takes 2 shapes (a sequence) or 4 (a grid), got {len(cfg.shapes)}")
         return tuple(read_input(p, model) for p in cfg.shapes)
+
+    @classmethod
+    def input_options(cls, cfg) -> dict:
+        return {"names": [Path(p).stem for p in cfg.shapes]}  # what a warning calls each input, as recover does
 

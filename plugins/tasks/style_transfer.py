@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Optional
 
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
 from hearshape.task import (
-    Result, Task, as_input, check_positive, reads_spectra, resolve_optional_discretization, template_shape,
+    Result, Task, as_input, check_positive, confidence_report, reads_spectra, resolve_optional_discretization,
+    template_shape,
 )
 
 
@@ -37,10 +39,11 @@ class StyleTransfer(Task):
         self.lr = float(lr)
 
     @reads_spectra
-    def __call__(self, model, pose, style) -> Result:
+    def __call__(self, model, pose, style, *, names: Optional[list[str]] = None) -> Result:
         import torch
 
         pose, style = as_input(pose), as_input(style)
+        names = list(names) if names is not None else ["the pose donor", "the style donor"]
         z0 = model.code_of(pose)  # (1, d)
         target = model.transform(torch.as_tensor(model.check_spectrum(model.spectrum_of(style))))
         was = model.training
@@ -73,9 +76,11 @@ class StyleTransfer(Task):
             shown = [(s, t) for s, t in ((pose, "pose donor"), (style, "style donor")) if isinstance(s, Shape)]
             shape_grid([s for s, _ in shown] + [shape], path, titles=[t for _, t in shown] + ["result"])
 
-        return Result("StyleTransfer", shapes={"styled": shape}, draw=draw,
-                      info={"spectral_distance_before": before, "spectral_distance_after": after},
-                      message=f"spectral distance to the style donor {before:.4g} -> {after:.4g}")
+        # both donors' own: a code read far from the training codes, or a spectrum rho cannot reach, tells why a transfer fails
+        info, line, warnings = confidence_report(model, [pose, style], names)
+        return Result("StyleTransfer", shapes={"styled": shape}, draw=draw, warnings=warnings,
+                      info={"spectral_distance_before": before, "spectral_distance_after": after, **info},
+                      message=f"spectral distance to the style donor {before:.4g} -> {after:.4g}\n{line}")
 
     @classmethod
     def add_inputs(cls, parser) -> None:
@@ -87,3 +92,7 @@ class StyleTransfer(Task):
         from hearshape.task import read_input
 
         return (read_input(cfg.pose, model), read_input(cfg.style, model))
+
+    @classmethod
+    def input_options(cls, cfg) -> dict:
+        return {"names": [Path(cfg.pose).stem, Path(cfg.style).stem]}  # what a warning calls each donor
