@@ -245,6 +245,9 @@ def test_edit_spectrum(tiny):
     assert np.allclose(same.shape.verts, model.recover(lam)[0]) and np.allclose(same["eigenvalues"], lam)
     scaled = EditSpectrum(scale=["0:4*1.1"])(model, lam)
     assert np.allclose(scaled["eigenvalues"][:4], 1.1 * lam[:4]) and np.allclose(scaled["eigenvalues"][4:], lam[4:])
+    far = EditSpectrum(scale=[f"0:{len(lam)}*50"])(model, lam)  # far past the family: the answer says so
+    assert far.info["confidence"]["beyond_99th"] and not same.info["confidence"]["beyond_99th"]
+    assert far.warnings == [w for w in far.warnings if w.startswith("the edited spectrum: pi and rho disagree")] != []
     assert not np.allclose(scaled.shape.verts, same.shape.verts)
     mid = (lam[2] + lam[4]) / 2
     assert EditSpectrum(set=[f"3={float(mid)!r}"])(model, lam)["eigenvalues"][3] == mid
