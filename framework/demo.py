@@ -9,6 +9,7 @@ cached spectra.
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -98,12 +99,21 @@ def run_demo(out: str | Path = "runs/demo", *, n_train: int = 600, n_test: int =
         raise ShapeIOError(f"{out} exists and is not empty; pass --overwrite true to replace its results")
     out.mkdir(parents=True, exist_ok=True)
     seconds = {}
+
+    def stage(text: str) -> None:  # one line a stage on stderr, so a log of the run (no terminal, no bars) says where it is
+        if progress:
+            print(f"hearshape demo: {text}", file=sys.stderr, flush=True)
+
     t = time.perf_counter()
+    stage(f"1/3 the data and its spectra ({n_train} training and {n_test} held-out shapes, their remeshed copies; cached after the first run)")
     data = demo_data(n_train, n_test)
     seconds["spectra"] = time.perf_counter() - t
     t = time.perf_counter()
+    stage(f"2/3 training the dense model and the point-cloud model ({steps} steps each; spectra took {seconds['spectra']:.0f} s)")
     dense, points = train_demo_models(data, steps=steps, out=out, progress=progress)
     seconds["train"] = time.perf_counter() - t
+    stage(f"3/3 evaluating on the held-out subject: every remesher, the baselines, {DEMO_FITS} surface fits, figures "
+          f"(training took {seconds['train']:.0f} s)")
     metrics = evaluate(dense, data, point_model=points, fit_surface=DEMO_FITS)
     metrics["seconds"] = seconds
     c = data.collection

@@ -509,7 +509,10 @@ def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, caps
     assert data.spectrum_noise == 0 and data.alt_fraction > 0 and data.collection.train_alt
     # the last line puts the model beside both baselines
     m = json.loads((out / "metrics.json").read_text())
-    last = capsys.readouterr().out.strip().splitlines()[-1]
+    captured = capsys.readouterr()
+    last = captured.out.strip().splitlines()[-1]
+    stages = [line for line in captured.err.splitlines() if line.startswith("hearshape demo: ")]
+    assert [line.split()[2] for line in stages] == ["1/3", "2/3", "3/3"], captured.err  # a log says where the run is
     assert last == (f"model / nearest neighbour at full resolution: {m['shape_error']['model']['full'] / m['shape_error']['nearest_neighbour']['full']:.2f}; "
                     f"model / the mean training shape: {m['shape_error']['model']['full'] / m['mean_shape']:.2f}")
     for name in ["model.ckpt", "pointcloud.ckpt", "report.md", "metrics.json", "recovered.png", "superres.png", "error_vs_resolution.png"]:
