@@ -1,6 +1,6 @@
 """Run docs/tasks.md's worked examples on the demo model and write their figures (and the demo's) into docs/images/.
 
-    python docs/make_task_examples.py [--demo runs/demo]
+    python docs/make_task_examples.py [--demo runs/demo] [--inputs-only]
 
 Needs ``make demo`` first (``runs/demo/model.ckpt``, ``pointcloud.ckpt`` and ``test/*.ply``). The
 inputs (a 200-vertex remesh, a point cloud, four held-out shapes, the mean shape) go to
@@ -20,6 +20,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--demo", default=str(ROOT / "runs" / "demo"))
+    ap.add_argument("--inputs-only", action="store_true",
+                    help="only write the examples' inputs into DEMO/tasks/ (without it, every command runs and rewrites docs/images/)")
     args = ap.parse_args(argv)
     demo = Path(args.demo)
     if not (demo / "model.ckpt").exists():
@@ -51,6 +53,9 @@ def main(argv=None) -> int:
     hearshape.save(inputs / "b_500_moved.ply", hearshape.Mesh(turn(b.verts), b.faces), overwrite=True)  # another pose
     hearshape.save(inputs / "mean.ply", hearshape.Mesh(c.train.mean(axis=0), c.faces), overwrite=True)
     hearshape.save(inputs / "truth_000.ply", hearshape.Mesh(c.test[0], c.faces), overwrite=True)
+    if args.inputs_only:
+        print(f"the examples' inputs are in {inputs}/: {', '.join(sorted(f.name for f in inputs.iterdir() if f.is_file()))}")
+        return 0
     img = ROOT / "docs" / "images"
     t, m, p = inputs, demo / "model.ckpt", demo / "pointcloud.ckpt"
     commands = [
