@@ -434,7 +434,7 @@ _UNRECOGNIZED = re.compile(r"^unrecognized arguments: (?P<rest>.*)$")
 SHOWN_OPTIONS = 20  # an unknown option's message lists at most this many of its group's options
 
 
-def explain_unknown(message: str, parser, args: list[str]) -> str | None:
+def explain_unknown(message: str, parser, args: list[str], *, training: bool = False) -> str | None:
     """jsonargparse's "Group 'model' does not accept option 'encodr'" (a config file's typo) and
     "unrecognized arguments: --model.encodr" as what a user needs: the config file that holds the
     key, the close matches among the group's options, and the options themselves; None where the
@@ -454,6 +454,12 @@ def explain_unknown(message: str, parser, args: list[str]) -> str | None:
             return f"{said} (did you mean {' or '.join(close)}?)"
         shown = ", ".join(options[:SHOWN_OPTIONS]) + (f" and {len(options) - SHOWN_OPTIONS} more" if len(options) > SHOWN_OPTIONS else "")
         return f"{said}; its options: {shown or 'none'}"
+    found = re.match(r"^the following arguments are required: (.+)$", message) if training else None
+    if found:  # a training command's: its data (or another group) as the command line spells it, and how to give it
+        names = [item.strip().partition(".")[2] or item.strip() for item in found.group(1).split(",")]
+        hint = ("; give the data with --config FILE.yaml (the configs/ of the checkout, or the config.yaml a run saved), "
+                "--preset NAME (hearshape list preset) or --data NAME (hearshape list dataset)") if "data" in names else ""
+        return f"the following arguments are required: {', '.join('--' + n for n in names)}{hint}"
     found = _REFUSED.search(message)
     if found:
         files = [f for f in _config_files(args) if _holds(f, [*found.group("group").split("."), found.group("option")])]

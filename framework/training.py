@@ -121,7 +121,7 @@ def make_cli(args: list[str], run: bool = True):
                 super().parse_arguments(parser, args)
             except ArgumentError as exc:
                 sub = next((a for a in args or [] if a in self.subcommands()), None) if isinstance(args, list) else None
-                better = explain_unknown(str(exc), self._parser(sub), args) if sub is not None else None
+                better = explain_unknown(str(exc), self._parser(sub), args, training=True) if sub is not None else None
                 if better is None:
                     raise
                 raise HearshapeError(better) from None

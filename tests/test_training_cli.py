@@ -382,6 +382,9 @@ def test_a_missing_argument_is_named_as_the_command_line_spells_it(capsys):
     for argv, said in ((["style-transfer", "--pose", "a.ply", "--out", "s.ply"], "--style, --model"), (["remesh", "--out", "x.ply"], "mesh")):
         assert main(argv) == 2
         assert capsys.readouterr().err.strip() == f"hearshape: error: the following arguments are required: {said}"
+    assert main(["test", "--ckpt_path", "model.ckpt"]) == 2  # a training command without its data: how to give it
+    assert capsys.readouterr().err.strip().startswith("hearshape: error: the following arguments are required: --data; "
+                                                      "give the data with --config FILE.yaml")
 
 
 def test_fit_bad_option_is_one_line(tmp_path):
