@@ -1134,3 +1134,15 @@ def test_a_model_takes_hearshapes_own_spectrum_and_checks_it(tiny):
         model.recover(own.eigenvalues, vertices=-1)
     with pytest.raises(InvalidOptionError, match="Interpolate: missing a required argument: 'b'; it takes \\(model, a, b"):
         Interpolate()(model, mesh)
+
+
+def test_recover_takes_index_only_with_a_spectrum_file_and_match_names_a_bad_file_once(tiny, tmp_path, capsys):
+    _, _, ckpt = tiny
+    mesh = hearshape.save(tmp_path / "a.ply", hearshape.testing.icosphere(2))
+    assert main(["recover", "--model", str(ckpt), "--mesh", str(mesh), "--index", "0", "--out", str(tmp_path / "r.ply")]) == 2
+    assert "--index picks one spectrum of a --spectrum file" in capsys.readouterr().err  # not ignored without a word
+    empty = tmp_path / "empty.ply"
+    empty.write_bytes(b"")
+    assert main(["match", str(mesh), str(empty), "--out", str(tmp_path / "m.npz")]) == 2
+    assert capsys.readouterr().err.strip() == f"hearshape: error: the second mesh, {empty}: file is empty"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.ply", "empty.ply"]

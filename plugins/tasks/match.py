@@ -371,7 +371,9 @@ class Match(Task):
             try:
                 out.append(as_shape(path))
             except HearshapeError as exc:
-                raise type(exc)(f"the {which} mesh, {path}: {exc}") from None
+                said = str(exc)  # the reader names the file already: said once
+                said = said[len(f"{path}: "):] if said.startswith(f"{path}: ") else said
+                raise type(exc)(f"the {which} mesh, {path}: {said}") from None
         return tuple(out)
 
     @classmethod

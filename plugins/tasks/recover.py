@@ -124,6 +124,8 @@ class Recover(Task):
 
         if sum([cfg.spectrum is not None, bool(cfg.mesh), bool(cfg.points)]) != 1:
             raise InvalidOptionError("give exactly one of --spectrum FILE, --mesh FILE... and --points FILE...")
+        if cfg.index is not None and cfg.spectrum is None:
+            raise InvalidOptionError("--index picks one spectrum of a --spectrum file; with --mesh or --points name the files to recover")
         if cfg.spectrum is not None:
             if cfg.index is not None:
                 return (read_input(cfg.spectrum, model, spectrum=True, index=cfg.index),)
