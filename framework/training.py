@@ -79,6 +79,13 @@ def _say_where_last_is(trainer, subcommand: str = "fit") -> None:
           f"version_N folder unless the logger's version is fixed), so {then}{hint}", file=sys.stderr)
 
 
+class _NoTip:
+    """Drops Lightning's "Tip:" lines (a cloud logger's advertisement) from its rank-zero log."""
+
+    def filter(self, record) -> bool:
+        return "Tip: For seamless cloud logging" not in record.getMessage()
+
+
 def make_cli(args: list[str], run: bool = True):
     """The LightningCLI of hearshape, parsing ``args`` (``["fit", "--config", ...]``)."""
     from lightning.pytorch.callbacks import ModelCheckpoint
@@ -93,6 +100,14 @@ def make_cli(args: list[str], run: bool = True):
 
     # main(args) passes the command line on purpose; Lightning warns when args equal sys.argv
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
+    # two lines of every run that ask nothing of a user: a deprecation inside Lightning's own use of
+    # torch's pytree, and an advertisement for a cloud logger
+    warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\)` is deprecated")
+    import logging
+
+    rank_zero = logging.getLogger("lightning.pytorch.utilities.rank_zero")
+    if not any(isinstance(f, _NoTip) for f in rank_zero.filters):
+        rank_zero.addFilter(_NoTip())
     registry = default_registry()
     for kind in NETWORK_KINDS + ("discretization",):
         registry.names(kind)  # import every component, so class names resolve in configs

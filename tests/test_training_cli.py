@@ -166,6 +166,18 @@ def test_fit_writes_checkpoint_csv_logs_and_its_config(trained):
     assert saved["data"]["init_args"]["n_train"] == 24
 
 
+def test_a_run_prints_no_cloud_logger_advertisement(trained):
+    import logging
+
+    from hearshape.training import _NoTip
+
+    record = lambda text: logging.LogRecord("lightning.pytorch.utilities.rank_zero", logging.INFO, "", 0, text, None, None)  # noqa: E731
+    kept = [f for f in logging.getLogger("lightning.pytorch.utilities.rank_zero").filters if isinstance(f, _NoTip)]
+    assert len(kept) == 1  # installed by the run, once however many runs
+    assert not kept[0].filter(record("💡 Tip: For seamless cloud logging and experiment tracking, try installing [litlogger]"))
+    assert kept[0].filter(record("GPU available: False, used: False"))
+
+
 def test_a_saved_config_reruns_and_resumes_the_step_count(trained, tmp_path, monkeypatch, capsys):
     import torch
 
