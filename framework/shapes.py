@@ -175,14 +175,16 @@ class Mesh(Shape):
         _, labels = csgraph.connected_components(graph, directed=False)
         return labels.astype(np.int64)
 
-    def parts(self) -> np.ndarray:
+    def parts(self, face_edges: np.ndarray | None = None) -> np.ndarray:
         """(F,) int64 label of each face's part: faces joined through shared edges. Parts that meet only
         at single vertices (a pinch, two spheres touching at a point) are two parts of one component
-        (:meth:`components`): in the limit they are two surfaces, each with its own zero eigenvalue."""
+        (:meth:`components`): in the limit they are two surfaces, each with its own zero eigenvalue.
+        ``face_edges``: :meth:`edges`' second answer, where the caller has it."""
         from scipy import sparse
         from scipy.sparse import csgraph
 
-        _, face_edges = self.edges()
+        if face_edges is None:
+            _, face_edges = self.edges()
         n_faces, n_edges = len(self.faces), int(face_edges.max()) + 1
         rows = np.repeat(np.arange(n_faces), 3)
         graph = sparse.coo_array((np.ones(rows.size, dtype=np.int8), (rows, n_faces + face_edges.ravel())),
@@ -402,8 +404,8 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True, repair_flag: str = "--re
             f"({n} vertices, {n_distinct} distinct positions): the surface is cut along seams; "
             f"merge them with hearshape.repair(mesh) or {repair_flag}"
         ]
+    edges, face_edges = mesh.edges()
     if manifold:
-        edges, face_edges = mesh.edges()
         count = np.bincount(face_edges.ravel(), minlength=len(edges))
         bad = np.flatnonzero(count > 2)
         if bad.size:
@@ -412,14 +414,14 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True, repair_flag: str = "--re
             hint = (f"; {repeated} faces are repeats of others, which hearshape.repair(mesh) (CLI: {repair_flag}, where a "
                     "command takes it) removes") if repeated else ""
             return [f"mesh has {bad.size} non-manifold edges shared by more than two faces (first: {shown}){hint}"]
-    n_comp = int(mesh.components().max()) + 1
+    parts = mesh.parts(face_edges)  # one part is one component (every vertex is on a face, checked above)
+    n_parts = int(parts.max()) + 1
+    n_comp = 1 if n_parts == 1 else int(mesh.components().max()) + 1
     if n_comp > 1:
         return [
             f"mesh has {n_comp} connected components; expected one. Pass components='largest' "
             f"(CLI: {components_flag}) to use the largest, or split the mesh first"
         ]
-    parts = mesh.parts()
-    n_parts = int(parts.max()) + 1
     if n_parts > 1:
         # the pinch vertices: those whose faces lie in more than one part
         corner = np.unique(np.stack([mesh.faces.ravel(), np.repeat(parts, 3)], axis=1), axis=0)
