@@ -17,6 +17,7 @@ import inspect
 import json
 import logging
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -38,15 +39,22 @@ SPECTRUM_MODULES = ("hearshape.eigen", "hearshape.fem", "hearshape.spectrum", "h
 def code_digest(cls: type) -> str:
     """sha256 of the source of the code that computes ``cls``'s spectra: the modules of ``cls`` and
     its bases, and the core's :data:`SPECTRUM_MODULES`. It is part of every cache key, so a new
-    version of that code (an upgrade, an edit of one's own discretization) computes its spectra
-    again instead of reading the old code's (joblib's ``Memory`` keys on a function's code alike)."""
+    version of that code (an upgrade of hearshape, an edit of one's own discretization) computes its
+    spectra again instead of reading the old code's (joblib's ``Memory`` keys on a function's code
+    alike). It reads the source as it is on disk when first asked in a process; a class without a
+    module file (defined in a notebook) is keyed on its own source. The libraries a discretization
+    calls (robust_laplacian, scipy) are not keyed: after upgrading them, pass ``cache=False`` once."""
     names = dict.fromkeys([*(c.__module__ for c in cls.__mro__ if c.__module__ not in ("builtins", "abc")), *SPECTRUM_MODULES])
     h = hashlib.sha256()
     for name in names:
+        module = sys.modules.get(name) or importlib.import_module(name)  # loaded already: never run again
         try:
-            source = inspect.getsource(importlib.import_module(name))
-        except (ImportError, OSError, TypeError):  # no source to read (a class made at run time, a frozen module)
-            source = name
+            source = inspect.getsource(module)
+        except (OSError, TypeError):  # no file (a notebook's __main__, a frozen module): the class's own source
+            try:
+                source = inspect.getsource(cls) if name == cls.__module__ else name
+            except (OSError, TypeError):
+                source = name
         h.update(name.encode())
         h.update(source.encode())
     return h.hexdigest()

@@ -228,14 +228,17 @@ def cmd_spectrum(cfg, disc) -> int:
     return 0
 
 
-#: what a folder given to ``hearshape spectrum`` is read for: meshes and point clouds; NPY, NPZ and TXT
-#: hold anything (spectra, an earlier --out), so a folder's are left alone and name them one by one
-FOLDER_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf", ".mat", ".xyz", ".xyzn", ".xyzrgb", ".pts", ".pcd")
+#: what a folder given to ``hearshape spectrum`` is not read for, of the formats hearshape reads: NPY,
+#: NPZ and TXT hold anything (spectra, an earlier --out), so a folder's are left alone
+FOLDER_SKIPS = (".npy", ".npz", ".txt")
 
 
 def _expand_folders(paths: list[str]) -> list[str]:
     """Each folder among ``paths`` as its shape files (not its subfolders), sorted by name; the other
     files in it are named in one warning. A folder with no shape file is an error."""
+    from hearshape.io import READERS
+
+    FOLDER_SUFFIXES = tuple(s for s in READERS if s not in FOLDER_SKIPS)
     out = []
     for path in paths:
         folder = Path(path)
@@ -524,10 +527,12 @@ def _check_names(args: list[str]) -> None:
                 default_registry().get(COMPONENT_FLAGS[key], value)
 
 
-def _preset_command(name: str) -> str:
+def _preset_command(name: str) -> str | None:
+    """The command a preset is for; None for a name no preset has (get_preset then says so)."""
     from hearshape.registry import load_presets
 
-    return load_presets()[name]["command"]
+    preset = load_presets().get(name)
+    return None if preset is None else preset["command"]
 
 
 def _expand_presets(args: list[str]) -> list[str]:
@@ -544,7 +549,9 @@ def _expand_presets(args: list[str]) -> list[str]:
             if not eq:
                 i += 1
                 value = args[i] if i < len(args) else ""
-            # validate, test and predict take fit's presets; a task has no presets: an error
+            # validate, test and predict take fit's presets (a refusal names the command given); a task has none
+            if command in LIGHTNING and command != "fit" and _preset_command(value) not in (None, "fit"):
+                raise HearshapeError(f"preset {value!r} is for 'hearshape {_preset_command(value)}', not 'hearshape {command}'")
             config = get_preset(value, command if command not in LIGHTNING else "fit")
             before = [a.partition("=")[0] for a in out if re.match(r"--?[A-Za-z]", a)]
             if before:  # jsonargparse reads in order: the preset's values replace these wherever it sets them

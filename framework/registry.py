@@ -183,7 +183,7 @@ class Registry:
         sizes = NETWORK_SIZES.get(kind)
         if sizes is not None:
             try:
-                inspect.signature(cls).bind(1, 1)
+                inspect.signature(cls).bind_partial(1, 1)  # its own options may be required: given by name
             except TypeError:
                 raise HearshapeError(f"plugin {plugin or '?'} registered {cls.__qualname__} as {_a(kind)}, but it cannot be "
                                      f"called as {cls.__name__}({', '.join(sizes)}): the model builds every {kind} with "

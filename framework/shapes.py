@@ -309,6 +309,14 @@ def largest_component(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
     return _submesh(mesh, mesh.faces[face_label == best])
 
 
+def in_pieces(mesh: Mesh) -> bool:
+    """Whether :func:`largest_component` would leave anything out: faces in more than one part
+    (:meth:`Mesh.parts`), or a vertex on no face."""
+    used = np.zeros(len(mesh.verts), dtype=bool)
+    used[mesh.faces.ravel()] = True
+    return not used.all() or int(mesh.parts().max()) > 0
+
+
 def _submesh(mesh: Mesh, faces: np.ndarray) -> tuple[Mesh, np.ndarray]:
     kept = np.unique(faces)
     remap = np.full(len(mesh.verts), -1, dtype=np.int64)

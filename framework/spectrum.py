@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeError
-from hearshape.shapes import Mesh, PointCloud, Shape, largest_component
+from hearshape.shapes import Mesh, PointCloud, Shape, in_pieces, largest_component
 
 if TYPE_CHECKING:
     from hearshape.discretization import Discretization
@@ -120,7 +120,7 @@ def _prepare(shape: Shape, components: str, repair: bool) -> tuple[Shape, np.nda
         if len(source) != len(shape.verts) or not np.array_equal(source, np.arange(len(source))):
             kept = source
         shape = repaired
-    if components == "largest" and shape.parts().max() > 0:
+    if components == "largest" and in_pieces(shape):  # pieces, parts joined at a vertex, loose vertices
         shape, part = largest_component(shape)
         kept = part if kept is None else kept[part]
     return shape, kept
@@ -172,7 +172,7 @@ def spectrum(
         # a point cloud's pieces are those of its operator's graph: the one of largest mass is kept
         from scipy.sparse import csgraph
 
-        n, labels = csgraph.connected_components(L, directed=False)
+        n, labels = csgraph.connected_components(L != 0, directed=False)  # stored zeros join nothing
         if n > 1:
             part = np.flatnonzero(labels == np.argmax(np.bincount(labels, weights=np.asarray(M.sum(axis=1)).ravel())))
             shape = PointCloud(shape.points[part])

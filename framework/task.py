@@ -231,8 +231,9 @@ def read_input(path, model=None, *, spectrum: bool = False, index: int | None = 
             n = len(read_spectra(path)[0])
             if n > 1:  # never the first of several without a word
                 raise ShapeIOError(f"{path}: holds {n} spectra; expected one here. Give the one you mean a file of its own "
-                                   f"(numpy.save('one.npy', numpy.load('{path}')['eigenvalues'][I]) for an NPZ of "
-                                   "hearshape spectrum --out), or recover them all with hearshape recover --spectrum (--index I for one)")
+                                   "(hearshape spectrum SHAPE --out one.npz), or in Python read it with "
+                                   "hearshape.spectrum_files.read_spectrum(path, index); hearshape recover --spectrum "
+                                   "reads them all (--index I for one)")
             index = 0
         evals, info = read_spectrum(path, index)
         if model is not None:
@@ -277,6 +278,8 @@ def _without_mesh_flags(text: str, command: str) -> str:
     why = f"hearshape {command} takes no --repair or --components: its answer numbers each input's own vertices"
     text = text.replace("hearshape.repair(mesh) or --repair", f"hearshape.repair(mesh) and hearshape.save first ({why})")
     text = text.replace("(CLI: --repair, where a command takes it)", "(then hearshape.save)")
+    text = text.replace("components='largest' (CLI: --components largest) keeps the largest piece",
+                        f"hearshape.spectrum(..., components='largest') keeps the largest piece ({why})")
     return re.sub(r"Pass components='largest' \(CLI: --components largest\) to use the largest( part)?, or split the mesh first",
                   lambda m: f"Keep the largest{m.group(1) or ''} with hearshape.largest_component(mesh)[0] and hearshape.save, "
                             f"or split the mesh first ({why})", text)

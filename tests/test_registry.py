@@ -53,8 +53,11 @@ def test_duplicate_names_raise_naming_both_modules():
     clash = type("LinearFEM", (Other,), {"__doc__": "A discretization that takes a built-in's name.", "__module__": __name__})
     pm = build_plugin_manager(autoload=False)
     pm.register(plugin("clash", [clash]))
-    with pytest.raises(DuplicateComponentError, match=r"linear_fem\.LinearFEM and .*test_registry.*LinearFEM"):
-        Registry.from_plugin_manager(pm).names("discretization")
+    try:
+        with pytest.raises(DuplicateComponentError, match=r"linear_fem\.LinearFEM and .*test_registry.*LinearFEM"):
+            Registry.from_plugin_manager(pm).names("discretization")
+    finally:  # jsonargparse skips <locals> classes: so it never finds this one among LinearFEMs while it lives on
+        clash.__qualname__ = "test_duplicate_names_raise_naming_both_modules.<locals>.LinearFEM"
 
 
 def test_registering_a_non_component_fails_naming_the_plugin():
@@ -103,6 +106,22 @@ def test_a_plugins_mistakes_in_what_it_registers_are_one_line_each():
     assert Registry.from_plugin_manager(one).get("discretization", "Other") is Other
     with pytest.raises(HearshapeError, match=r"NoSizes as an encoder, but it cannot be called as NoSizes\(n_vertices, latent_dim\)"):
         Registry(build_plugin_manager(autoload=False)).add("encoder", NoSizes, plugin="p")
+
+    class Required(Encoder):
+        """Its own option is required: given by name after the two sizes, it builds."""
+
+        def __init__(self, n_vertices, latent_dim, hidden):
+            super().__init__(n_vertices, latent_dim)
+
+        def forward(self, x):
+            return x
+
+    Required.__qualname__ = "Required"
+    reg = Registry(build_plugin_manager(autoload=False))
+    reg.add("encoder", Required, plugin="p")
+    assert reg.get("encoder", "Required") is Required
+    for cls in (NoAssemble, NoSizes, Required):  # back to <locals>, which jsonargparse's class lookup skips
+        cls.__qualname__ = f"test_a_plugins_mistakes_in_what_it_registers_are_one_line_each.<locals>.{cls.__name__}"
 
 
 def test_a_misspelled_hook_fails_loudly(monkeypatch):

@@ -264,6 +264,10 @@ def test_parts_that_meet_at_one_vertex_are_two_surfaces():
     np.testing.assert_allclose(one.eigenvalues, hearshape.spectrum(a, "LinearFEM", k=4).eigenvalues, rtol=1e-10)
     assert one.n_vertices == 162 and top in one.vertices
     assert mesh_problems(a) == [] and a.parts().max() == 0
+    loose = Mesh(np.vstack([a.verts, [[5.0, 5, 5]]]), a.faces)  # a vertex on no face, as OBJ exporters leave
+    kept = hearshape.spectrum(loose, "LinearFEM", k=4, components="largest")
+    np.testing.assert_allclose(kept.eigenvalues, one.eigenvalues, rtol=1e-10)
+    np.testing.assert_array_equal(kept.vertices, np.arange(162))
 
 
 def test_every_shapenet_pair_gives_a_clear_answer():

@@ -431,6 +431,7 @@ def test_the_cache_reads_nothing_that_another_version_of_the_code_computed(tmp_p
     import importlib
 
     monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)  # two edits in one second of one size: a .pyc would hide the second
     module = tmp_path / "my_discretization.py"
     cache = tmp_path / "cache"
     shape = icosphere(2)

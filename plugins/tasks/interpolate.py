@@ -96,5 +96,6 @@ class Interpolate(Task):
 
     @classmethod
     def input_options(cls, cfg) -> dict:
-        return {"names": [Path(p).stem for p in cfg.shapes]}  # what a warning calls each input, as recover does
+        names = [Path(p).stem for p in cfg.shapes]  # what a warning calls each input, as recover does
+        return {"names": names if len(set(names)) == len(names) else [f"{i + 1}_{n}" for i, n in enumerate(names)]}
 

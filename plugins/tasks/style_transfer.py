@@ -95,4 +95,4 @@ class StyleTransfer(Task):
 
     @classmethod
     def input_options(cls, cfg) -> dict:
-        return {"names": [Path(cfg.pose).stem, Path(cfg.style).stem]}  # what a warning calls each donor
+        return {"names": [f"{Path(cfg.pose).stem} (pose)", f"{Path(cfg.style).stem} (style)"]}  # what a warning calls each donor
