@@ -288,7 +288,9 @@ def _without_mesh_flags(text: str, command: str) -> str:
 def prepared(x, *, repair: bool = False, components: str = "error"):
     """An input as the command line's ``--repair`` and ``--components`` ask: a mesh repaired
     (:func:`hearshape.repair`) and cut to its largest piece where asked, as ``hearshape.spectrum``
-    prepares it; anything else as it is."""
+    prepares it; a point cloud with its repeated points merged where repair is asked (its pieces are
+    its operator's, which only the spectrum knows: ``hearshape.spectrum`` keeps the largest of them);
+    anything else as it is."""
     from hearshape.spectrum import _prepare
 
     return _prepare(x, components, repair)[0]
