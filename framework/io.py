@@ -216,6 +216,8 @@ def _open3d_points(p: Path) -> Shape:
     points = np.asarray(pcd.points, dtype=np.float64)
     if len(points) == 0:
         raise ShapeIOError(f"open3d read no points from it (not a {p.suffix[1:].upper()} point cloud, or an empty one)")
+    if p.suffix.lower() == ".pcd":
+        _check_ascii_pcd(p)
     finite = np.isfinite(points).all(axis=1)
     if not finite.all():
         # depth sensors' organized clouds (PCL's convention) mark the pixels without a return as NaN
@@ -225,6 +227,25 @@ def _open3d_points(p: Path) -> Shape:
                     "(a depth sensor's pixels without a return)", p, int((~finite).sum()), len(points))
         points = points[finite]
     return PointCloud(points)
+
+
+def _check_ascii_pcd(p: Path) -> None:
+    """An ASCII PCD must hold the rows its header counts: open3d fills the rows a truncated file
+    lacks with whatever memory held (values like 1e77), and says nothing."""
+    with open(p, "rb") as f:
+        head = f.read(4096)
+    if b"DATA ascii" not in head:
+        return
+    lines = p.read_bytes().splitlines()
+    end = next((i for i, line in enumerate(lines) if line.strip().startswith(b"DATA")), None)
+    header = {line.split()[0].upper(): line.split()[1:] for line in lines[:end or 0] if line.strip() and not line.startswith(b"#")}
+    try:
+        expected = int(header[b"POINTS"][0])
+    except (KeyError, IndexError, ValueError):
+        return
+    held = sum(1 for line in lines[end + 1:] if line.strip())
+    if held < expected:
+        raise ShapeIOError(f"its header says {expected} points and the file holds {held} rows: truncated")
 
 
 def _points_array(a: np.ndarray) -> Shape:

@@ -430,6 +430,25 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
     return info, line, [_beyond_warning(n, f, residual(f)) for n, f in zip(names, found) if f["beyond_99th"]]
 
 
+def frame_warning(model, points, name: str) -> str | None:
+    """One line where a point cloud given to the point encoder stands away from the training shapes'
+    frame: its centroid farther from theirs than their size, or its size (the rms distance of its
+    points from its centroid) off theirs by more than 2x. The encoder reads points where they stand,
+    so a scan in a camera's frame or in millimetres is read as another shape; ``--fit surface`` fits
+    the pose. None where the cloud lies in the frame (a rotation within it is not seen here)."""
+    mean = model.mean_shape.detach().cpu().numpy().astype(np.float64)
+    centre, size = mean.mean(axis=0), float(np.sqrt(((mean - mean.mean(axis=0)) ** 2).sum(axis=1).mean()))
+    pts = np.asarray(points.points, dtype=np.float64)
+    c = pts.mean(axis=0)
+    r = float(np.sqrt(((pts - c) ** 2).sum(axis=1).mean()))
+    off, ratio = float(np.linalg.norm(c - centre)) / size, r / size
+    if off <= 1 and 0.5 <= ratio <= 2:
+        return None
+    return (f"{name}: the points stand away from the training shapes' frame (centroid {off:.3g} of their size away, "
+            f"{ratio:.3g}x their size): the point encoder reads them where they stand, so give them in the training "
+            "shapes' frame and units, or pass --fit surface, which fits their pose")
+
+
 #: below this many held-out inputs, the confidence line says how few its percentiles rank among
 FEW_HELD_OUT = 20
 #: how many inputs' own confidence numbers a command prints (all of them go into its result's info)

@@ -146,6 +146,10 @@ def test_a_sensors_pcd_with_missing_returns_loses_them_with_a_warning(tmp_path, 
     (tmp_path / "none.pcd").write_text(header.format(n=2) + "nan nan nan\nnan 0 0\n")
     with pytest.raises(ShapeIOError, match="none.pcd: every one of its 2 points has a NaN"):
         hearshape.load(tmp_path / "none.pcd")
+    # a truncated file: open3d fills the rows it lacks with whatever memory held, and says nothing
+    (tmp_path / "cut.pcd").write_text(header.format(n=60) + "\n".join(" ".join(map(str, r)) for r in p[:2]) + "\n")
+    with pytest.raises(ShapeIOError, match="cut.pcd: its header says 60 points and the file holds 2 rows: truncated"):
+        hearshape.load(tmp_path / "cut.pcd")
 
 
 def test_a_scan_file_through_the_cli(tiny_points, tmp_path, capsys):
@@ -160,6 +164,10 @@ def test_a_scan_file_through_the_cli(tiny_points, tmp_path, capsys):
     assert main(["estimate-spectrum", "--model", str(ckpt), "--points", str(tmp_path / "scan.pcd"), "--out", str(tmp_path / "s.npz")]) == 0
     with np.load(tmp_path / "s.npz") as z:
         assert z["model"].shape == (12,) and np.all(np.diff(z["model"]) >= 0)
+    assert "stand away from the training shapes' frame" not in capsys.readouterr().err
+    far = hearshape.save(tmp_path / "mm.pcd", PointCloud(scan.points * 1000))  # the same scan in millimetres
+    assert main(["estimate-spectrum", "--model", str(ckpt), "--points", str(far), "--out", str(tmp_path / "mm.npz")]) == 0
+    assert "hearshape: warning: mm: the points stand away from the training shapes' frame" in capsys.readouterr().err
     (tmp_path / "bad.pcd").write_text("nothing here\n")
     capsys.readouterr()
     assert main(["recover", "--model", str(ckpt), "--points", str(tmp_path / "bad.pcd"), "--out", str(tmp_path / "x.ply")]) == 2

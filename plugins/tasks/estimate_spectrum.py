@@ -5,9 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal, Optional
 
+import numpy as np
+
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidShapeError, SpectrumError
-from hearshape.task import Result, Task, as_shape, confidence_report, reads_spectra, resolve_optional_discretization
+from hearshape.task import Result, Task, as_shape, confidence_report, frame_warning, reads_spectra, resolve_optional_discretization
 
 
 class EstimateSpectrum(Task):
@@ -90,8 +92,11 @@ class EstimateSpectrum(Task):
             except (InvalidShapeError, SpectrumError) as exc:  # the second input: say which
                 raise type(exc)(f"{truth_name or 'the true surface'}: {exc}") from None
             info.update({f"error_{name}": spectrum_error(est[name][None], est["truth"][None]) for name in names})
+        if not np.all(np.isfinite(est["model"])):  # never a file of NaN with exit code 0
+            raise SpectrumError(f"{name or 'the points'}: the model's answer is not finite; the points are far outside what it reads")
         conf, line, warnings = confidence_report(model, [shape], [name or "points"])
-        warnings = warnings + ([skipped] if skipped else [])
+        frame = frame_warning(model, shape, name or "points")
+        warnings = ([frame] if frame else []) + warnings + ([skipped] if skipped else [])
         info.update(conf)
         lines = []
         for name in names:

@@ -10,7 +10,7 @@ import numpy as np
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
 from hearshape.task import (
-    Result, Task, as_input, check_positive, confidence_report, read_input, reads_spectra,
+    Result, Task, as_input, check_positive, confidence_report, frame_warning, read_input, reads_spectra,
     resolve_optional_discretization, template_shape,
 )
 
@@ -54,7 +54,7 @@ class Recover(Task):
         import torch
 
         from hearshape.spectrum import _named
-        from hearshape.shapes import Contour, Mesh, Shape
+        from hearshape.shapes import Contour, Mesh, PointCloud, Shape
 
         if not inputs:
             raise InvalidOptionError("recover takes at least one spectrum, mesh or point cloud")
@@ -83,6 +83,8 @@ class Recover(Task):
         codes = torch.cat([_named(n, model.code_of, x, v) for n, x, v in zip(names, inputs, vertices)])  # (B, d)
         verts = model._eval(lambda: model.decode(codes).cpu().numpy().astype(np.float64))  # (B, V, 3)
         info, line, warnings = confidence_report(model, inputs, names, vertices)
+        framed = [frame_warning(model, x, n) for x, n in zip(originals, names) if isinstance(x, PointCloud)]
+        warnings = [w for w in framed if w] + warnings
         if self.fit == "surface":
             from hearshape.surface_fit import fit_surface
 
