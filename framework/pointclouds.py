@@ -71,7 +71,7 @@ def sample(mesh, n: int, method: str = "poisson_disk", *, seed: int = 0):
     if free is not None and need > free:  # refused in words, not killed by the system half-way
         raise InvalidOptionError(f"n={int(n)} points by {method} need about {need / 2**30:.1f} GiB, more than the "
                                  f"{free / 2**30:.1f} GiB free here; ask fewer points"
-                                 + (" or method='uniform'" if method != "uniform" else ""))
+                                 + (" or method='uniform' (CLI: --method uniform)" if method != "uniform" else ""))
     from hearshape.task import check_positive
 
     check_positive("seed", seed, 0)

@@ -503,8 +503,16 @@ def _list_options(cls) -> set[str]:
 def _check_out_kind(cls, out) -> None:
     """Refuse an ``--out`` that the task's result cannot be written to (``Task.out_kind``)."""
     suffix = Path(str(out)).suffix.lower()
-    if cls.out_kind == "shape" and suffix not in SHAPE_SUFFIXES:
-        raise ShapeIOError(f"{out}: expected a shape file ({', '.join(SHAPE_SUFFIXES)}) for the {cls.__name__} result, {cls.out_help}")
+    if cls.out_kind == "shape":
+        from hearshape.io import WRITES
+        from hearshape.shapes import Mesh, PointCloud
+
+        kind = {"mesh": Mesh, "points": PointCloud}.get(cls.out_shape)
+        allowed = SHAPE_SUFFIXES if kind is None else WRITES[kind]
+        if suffix not in allowed:
+            what = {"mesh": "a mesh file", "points": "a point-cloud file"}.get(cls.out_shape, "a shape file")
+            raise ShapeIOError(f"{out}: expected {what} ({', '.join(allowed)}) for the {cls.__name__} result"
+                               + (f", {cls.out_help}" if kind is None else ""))
     if cls.out_kind == "arrays" and suffix != ".npz":
         raise ShapeIOError(f"{out}: expected an .npz path for the {cls.__name__} result, {cls.out_help}")
     if cls.out_kind is not None:  # one file: written into a folder that exists
@@ -553,6 +561,9 @@ class Task(abc.ABC):
     #: shape file), ``"arrays"`` (an ``.npz``), or None where it depends on the inputs (one file or
     #: a folder); :meth:`Result.save` checks it again either way
     out_kind: ClassVar[Optional[str]] = None
+    #: for ``out_kind = "shape"``, the kind of shape written (``"mesh"`` or ``"points"``), so that a
+    #: refused ``--out`` lists the formats that shape is written as; None: any shape file
+    out_shape: ClassVar[Optional[str]] = None
     #: the command line's default of a ``discretization`` option whose Python default is None, as a
     #: ``class_path``/``init_args`` dict, so that ``--discretization.OPTION VALUE`` alone refines it
     discretization_default: ClassVar[Optional[dict]] = None

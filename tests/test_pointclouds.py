@@ -93,7 +93,7 @@ def test_sampling_more_points_than_memory_holds_is_refused_in_words(sphere, monk
     from hearshape import pointclouds
 
     monkeypatch.setattr(pointclouds, "_free_memory", lambda: 2**30)  # 1 GiB free
-    with pytest.raises(InvalidOptionError, match=r"n=100000000 points by poisson_disk need about 65\.2 GiB, more than the 1\.0 GiB free here; ask fewer points or method='uniform'"):
+    with pytest.raises(InvalidOptionError, match=r"n=100000000 points by poisson_disk need about 65\.2 GiB, more than the 1\.0 GiB free here; ask fewer points or method='uniform' \(CLI: --method uniform\)"):
         hearshape.sample(sphere, 100_000_000)
     with pytest.raises(InvalidOptionError, match="by uniform need about 6.0 GiB"):
         hearshape.sample(sphere, 100_000_000, method="uniform")
@@ -256,3 +256,15 @@ def test_reconstruct_refuses_an_octree_depth_that_would_abort_open3d(tmp_path, s
     assert isinstance(reconstruct(hearshape.PointCloud(sphere.verts), depth=2), Mesh)  # the range's ends run
     with pytest.raises(InvalidOptionError, match="depth should be an integer"):
         reconstruct(hearshape.PointCloud(sphere.verts), depth=2.5)
+
+
+def test_a_wrong_out_for_a_point_or_mesh_result_lists_what_that_shape_is_written_as(tmp_path, sphere, capsys):
+    from hearshape.cli import main
+
+    mesh = hearshape.save(tmp_path / "s.ply", sphere)
+    assert main(["scan", str(mesh), "--out", str(tmp_path / "scan.obj")]) == 2  # OBJ writes meshes, not points
+    assert capsys.readouterr().err.strip() == (f"hearshape: error: {tmp_path / 'scan.obj'}: expected a point-cloud file "
+                                               "(.ply, .pcd, .xyz, .txt, .npz) for the Scan result")
+    assert main(["sample", str(mesh), "--out", str(tmp_path / "points.stl")]) == 2
+    assert "expected a point-cloud file (.ply, .pcd, .xyz, .txt, .npz) for the Sample result" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.ply"]

@@ -51,6 +51,7 @@ class Sample(_FromMesh):
     command = "sample"
     pieces = "whole"  # every piece of the surface is sampled
     out_help = "the points (.pcd, .ply, .xyz, .npz)"
+    out_shape = "points"
 
     def __init__(self, n: int = 2048, method: Literal["poisson_disk", "uniform"] = "poisson_disk", seed: int = 0):
         self.n, self.method, self.seed = n, method, seed
@@ -82,6 +83,7 @@ class Scan(_FromMesh):
     command = "scan"
     pieces = "whole"  # the cameras see every piece
     out_help = "the scan (.pcd, .ply, .xyz, .npz)"
+    out_shape = "points"
 
     def __init__(self, views: int = 1, resolution: int = 64, noise: float = 0.0, distance: float = 6.0, seed: int = 0):
         self.views, self.resolution, self.noise, self.distance, self.seed = views, resolution, noise, distance, seed
@@ -117,6 +119,7 @@ class Remesh(_FromMesh):
     command = "remesh"
     pieces = "first"  # what it makes is for spectra, which refuse pieces: refused before the work
     out_help = "the remeshed mesh (.ply, .obj, .off)"
+    out_shape = "mesh"
 
     def __init__(self, vertices: int = 500,
                  method: Literal["hearshape", "hearshape-isotropic", "hearshape-quadric", "open3d-quadric", "open3d-clustering"] = "open3d-quadric"):
@@ -158,6 +161,7 @@ class Reconstruct(Task):
     needs_model = "none"
     out_kind = "shape"
     out_help = "the mesh (.ply, .obj, .off)"
+    out_shape = "mesh"
 
     def __init__(self, depth: int = 8, n_neighbors: int = 30, trim: float = 0.02):
         from hearshape.pointclouds import check_depth
