@@ -124,8 +124,9 @@ def scan(mesh, views=1, resolution: int = 64, noise: float = 0.0, *, distance: f
     """The points that depth cameras around ``mesh`` see, as one PointCloud.
 
     Each camera looks at the shape's centre from ``distance`` bounding radii away along its direction,
-    with a field of view that just holds the shape (from d radii a camera sees ``(1 - 1/d) / 2`` of a
-    sphere: 42% at the default 6), and casts ``resolution x resolution`` rays (open3d's
+    with a field of view that just holds the shape (from d of a sphere's own radii a camera sees
+    ``(1 - 1/d) / 2`` of it; the bounding radius, half the box's diagonal, is sqrt(3) of a sphere's, so
+    one view at the default 6 sees 45% of a sphere), and casts ``resolution x resolution`` rays (open3d's
     ``RaycastingScene``); every ray that hits gives a point. ``noise`` moves each point along its ray
     by a Gaussian of that standard deviation, as a fraction of the shape's size (its bounding-box
     diagonal), as depth sensors err.
