@@ -48,7 +48,7 @@ def auroc(inside: np.ndarray, outside: np.ndarray) -> float:
 
 def real_meshes() -> list:
     import hearshape
-    from hearshape.shapes import in_pieces, largest_component
+    from hearshape.shapes import largest_component
 
     out = []
     for pattern in ("faust/*.off", "smal/*.off", "animals/*.off", "animals/camel_gallop/*.off", "shapenet/*.obj",
@@ -56,8 +56,7 @@ def real_meshes() -> list:
         for path in sorted(DATA.glob(pattern)):
             try:
                 m = hearshape.repair(hearshape.load(path))
-                if in_pieces(m):  # pieces, or parts that meet at a vertex (a ShapeNet bowl, repaired)
-                    m = largest_component(m)[0]
+                m = largest_component(m)[0]  # pieces, or parts that meet at a vertex (a ShapeNet bowl, repaired)
                 out.append((path.relative_to(DATA).as_posix(), m))
             except hearshape.HearshapeError as exc:
                 print(f"skipped {path.name}: {exc}", file=sys.stderr)

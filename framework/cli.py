@@ -527,14 +527,6 @@ def _check_names(args: list[str]) -> None:
                 default_registry().get(COMPONENT_FLAGS[key], value)
 
 
-def _preset_command(name: str) -> str | None:
-    """The command a preset is for; None for a name no preset has (get_preset then says so)."""
-    from hearshape.registry import load_presets
-
-    preset = load_presets().get(name)
-    return None if preset is None else preset["command"]
-
-
 def _expand_presets(args: list[str]) -> list[str]:
     """``--preset NAME`` becomes ``--config <its YAML>`` in place, so later options still override it."""
     import yaml
@@ -549,16 +541,11 @@ def _expand_presets(args: list[str]) -> list[str]:
             if not eq:
                 i += 1
                 value = args[i] if i < len(args) else ""
-            # validate, test and predict take fit's presets (a refusal names the command given); a task has none
-            if command in LIGHTNING and command != "fit" and _preset_command(value) not in (None, "fit"):
-                raise HearshapeError(f"preset {value!r} is for 'hearshape {_preset_command(value)}', not 'hearshape {command}'")
-            config = get_preset(value, command if command not in LIGHTNING else "fit")
+            config = get_preset(value, command)  # a task has no presets: an error
             before = [a.partition("=")[0] for a in out if re.match(r"--?[A-Za-z]", a)]
             if before:  # jsonargparse reads in order: the preset's values replace these wherever it sets them
                 print(f"{PROG}: warning: --preset {value} comes after {', '.join(before)}: where the preset sets "
                       "those, its values replace them; give options after --preset to override it", file=sys.stderr)
-            if command in LIGHTNING and isinstance(config, dict):
-                raise HearshapeError(f"preset {value!r} is for 'hearshape {_preset_command(value)}', not 'hearshape {command}'")
             out += ["--config", str(config) if not isinstance(config, dict) else yaml.safe_dump(config)]
         else:
             out.append(args[i])

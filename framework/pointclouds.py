@@ -212,7 +212,7 @@ def reconstruct(points, depth: int = 8, *, n_neighbors: int = 30, trim: float = 
     n_neighbors : neighbours for the normals
     trim : fraction of the lowest-density vertices removed, in [0, 0.5)
     """
-    from hearshape.shapes import Mesh, PointCloud, in_pieces, largest_component
+    from hearshape.shapes import Mesh, PointCloud, largest_component
 
     if isinstance(points, Mesh):
         points = PointCloud(points.verts)
@@ -250,4 +250,4 @@ def reconstruct(points, depth: int = 8, *, n_neighbors: int = 30, trim: float = 
     if len(faces) == 0:
         raise InvalidShapeError("the reconstruction is empty; give more points or a lower depth")
     out = Mesh(np.asarray(mesh.vertices, dtype=np.float64), faces.astype(np.int64))
-    return largest_component(out)[0] if in_pieces(out) else out  # a trim can leave parts joined at a vertex
+    return largest_component(out)[0]  # a trim can leave pieces, or parts joined at a vertex

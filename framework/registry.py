@@ -319,19 +319,24 @@ def load_presets(path: str | os.PathLike | None = None) -> dict[str, dict[str, A
     return read_registry(file)["presets"]
 
 
+#: commands that take another command's presets: the training ones take fit's
+PRESET_COMMAND = {"validate": "fit", "test": "fit", "predict": "fit"}
+
+
 def get_preset(name: str, command: str | None = None, path: str | os.PathLike | None = None) -> dict[str, Any] | Path:
     """One preset's ``config``: a dict, or the path of a config file (a string in registry.yaml,
     relative to the registry file). An unknown name raises with the close matches."""
     presets = load_presets(path)
+    wanted = PRESET_COMMAND.get(command, command)  # the command whose presets this one takes
     if name not in presets:
-        # the presets of this command, where it has any (fit's for fit, spectrum's for spectrum)
-        here = [n for n, p in presets.items() if p["command"] == command] or list(presets)
-        close = difflib.get_close_matches(name, here, n=3)
+        # the presets of this command, where it has any (fit's for fit and test, spectrum's for spectrum)
+        own = [n for n, p in presets.items() if p["command"] == wanted]
+        close = difflib.get_close_matches(name, own or list(presets), n=3)
         hint = f" Did you mean {' or '.join(map(repr, close))}?" if close else ""
-        which = f"Presets of hearshape {command}" if command and any(presets[n]["command"] == command for n in here) else "Presets"
-        raise UnknownComponentError(f"unknown preset {name!r}.{hint} {which}: {', '.join(sorted(here))}")
+        which = f"Presets of hearshape {wanted}" if own else "Presets"
+        raise UnknownComponentError(f"unknown preset {name!r}.{hint} {which}: {', '.join(sorted(own or presets))}")
     preset = presets[name]
-    if command and preset["command"] != command:
+    if command and preset["command"] != wanted:
         raise HearshapeError(f"preset {name!r} is for 'hearshape {preset['command']}', not 'hearshape {command}'")
     config = preset["config"]
     if isinstance(config, str):

@@ -540,7 +540,7 @@ def _clean(o3d_mesh, name: str, n_components: int) -> Mesh:
     if len(f) == 0:
         raise InvalidShapeError(f"{name}: the remesher left no faces")
     out = repair(Mesh(v, f))
-    if n_components == 1 and int(out.parts().max()) > 0:  # pieces, or parts that a fused fold joins at a vertex
+    if n_components == 1:  # pieces, or parts that a fused fold joins at a vertex: the largest part
         out = largest_component(out)[0]
     problems = [p for p in mesh_problems(out) if "connected components" not in p and "parts that meet only" not in p]
     if problems:

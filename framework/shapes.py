@@ -296,7 +296,8 @@ def triangle_areas_2d(corners: np.ndarray) -> np.ndarray:
 
 def largest_component(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
     """The connected component of largest area; of components whose parts meet only at single
-    vertices (:meth:`Mesh.parts`), the part of largest area.
+    vertices (:meth:`Mesh.parts`), the part of largest area. Vertices on no face are left out; a mesh
+    of one part with every vertex on a face comes back whole (``kept`` is then every vertex).
 
     Returns
     -------
@@ -307,14 +308,6 @@ def largest_component(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
     area = np.bincount(face_label, weights=mesh.face_areas())
     best = int(np.argmax(area))
     return _submesh(mesh, mesh.faces[face_label == best])
-
-
-def in_pieces(mesh: Mesh) -> bool:
-    """Whether :func:`largest_component` would leave anything out: faces in more than one part
-    (:meth:`Mesh.parts`), or a vertex on no face."""
-    used = np.zeros(len(mesh.verts), dtype=bool)
-    used[mesh.faces.ravel()] = True
-    return not used.all() or int(mesh.parts().max()) > 0
 
 
 def _submesh(mesh: Mesh, faces: np.ndarray) -> tuple[Mesh, np.ndarray]:

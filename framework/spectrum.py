@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeError
-from hearshape.shapes import Mesh, PointCloud, Shape, in_pieces, largest_component
+from hearshape.shapes import Mesh, PointCloud, Shape, largest_component
 
 if TYPE_CHECKING:
     from hearshape.discretization import Discretization
@@ -120,9 +120,10 @@ def _prepare(shape: Shape, components: str, repair: bool) -> tuple[Shape, np.nda
         if len(source) != len(shape.verts) or not np.array_equal(source, np.arange(len(source))):
             kept = source
         shape = repaired
-    if components == "largest" and in_pieces(shape):  # pieces, parts joined at a vertex, loose vertices
-        shape, part = largest_component(shape)
-        kept = part if kept is None else kept[part]
+    if components == "largest":  # pieces, parts joined at a vertex, loose vertices
+        cut, part = largest_component(shape)
+        if len(part) < len(shape.verts):
+            shape, kept = cut, (part if kept is None else kept[part])
     return shape, kept
 
 

@@ -109,9 +109,17 @@ def read_spectra(path: str | os.PathLike) -> tuple[np.ndarray, list[dict[str, An
         raise ShapeIOError(f"{p}: cannot read as a {ext[1:]} spectrum file: {type(exc).__name__}: {exc}") from None
 
 
-def read_spectrum(path: str | os.PathLike, index: int = 0) -> tuple[np.ndarray, dict[str, Any]]:
-    """One spectrum of a file, (k,), and what is known of its making."""
+def read_spectrum(path: str | os.PathLike, index: int | None = 0) -> tuple[np.ndarray, dict[str, Any]]:
+    """One spectrum of a file, (k,), and what is known of its making; ``index`` None: the file's only
+    one (a file of several is refused, never read as its first)."""
     evals, infos = read_spectra(path)
+    if index is None:
+        if len(evals) > 1:
+            raise ShapeIOError(f"{path}: holds {len(evals)} spectra; expected one here. Give the one you mean a file of its own "
+                               "(hearshape spectrum SHAPE --out one.npz), or in Python read it with "
+                               "hearshape.spectrum_files.read_spectrum(path, index); hearshape recover --spectrum "
+                               "reads them all (--index I for one)")
+        index = 0
     if not -len(evals) <= index < len(evals):
         raise ShapeIOError(f"{path}: holds {len(evals)} spectra, index {index} is out of range")
     return evals[index], (infos[index] if infos else {})

@@ -224,17 +224,9 @@ def read_input(path, model=None, *, spectrum: bool = False, index: int | None = 
     given) as its spectrum number ``index`` (None: the file must hold one), anything else as a shape;
     ``spectrum=True`` reads it as a spectrum whatever it looks like (``--spectrum FILE``)."""
     from hearshape.io import load
-    from hearshape.spectrum_files import is_spectrum_file, read_spectra, read_spectrum
+    from hearshape.spectrum_files import is_spectrum_file, read_spectrum
 
     if spectrum or is_spectrum_file(path):
-        if index is None:
-            n = len(read_spectra(path)[0])
-            if n > 1:  # never the first of several without a word
-                raise ShapeIOError(f"{path}: holds {n} spectra; expected one here. Give the one you mean a file of its own "
-                                   "(hearshape spectrum SHAPE --out one.npz), or in Python read it with "
-                                   "hearshape.spectrum_files.read_spectrum(path, index); hearshape recover --spectrum "
-                                   "reads them all (--index I for one)")
-            index = 0
         evals, info = read_spectrum(path, index)
         if model is not None:
             model.spectrum_spec.check(info, str(path))

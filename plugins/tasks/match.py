@@ -72,11 +72,7 @@ def spectral_basis(mesh, k: int, discretization: Discretization | None = None, n
         pairs = eigen.laplace_eigenpairs(L, M, min(k, L.shape[0] - 1), vectors=True, include_zero=True,
                                          what=disc.name, where=f"on this mesh of {len(verts)} points")
     except HearshapeError as exc:
-        said = str(exc)
-        if "hearshape.repair(mesh) or --repair" in said:  # match has no --repair: its map numbers each mesh's own vertices
-            said = said.replace("hearshape.repair(mesh) or --repair", "hearshape.repair(mesh) and hearshape.save before "
-                                "matching (match takes no --repair: its map numbers each mesh's own vertices)")
-        raise type(exc)(f"{name}: {said}") from None
+        raise type(exc)(f"{name}: {exc}") from None  # the way out without --repair: Task.main says it
     V = len(verts)
     mass = sparse.csr_array(pairs.M) if L.shape[0] == V else default_discretization().assemble(unit)[1]
     return Basis(unit, pairs.eigenvalues, np.ascontiguousarray(pairs.eigenvectors[:V]), mass)
