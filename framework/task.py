@@ -47,7 +47,7 @@ import numpy as np
 
 from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError, SpectrumError
 
-__all__ = ["Task", "Result", "as_input", "as_shape", "read_input", "check_free", "check_positive", "template_shape",
+__all__ = ["Task", "Result", "as_input", "as_shape", "read_input", "check_free", "check_positive", "template_shape", "mesh_spectra",
            "model_discretization", "reads_spectra", "RESULT_MARKER"]
 
 RESULT_MARKER = ".hearshape-result"  # in every folder a Result writes; only such a folder is ever replaced
@@ -385,6 +385,30 @@ def reads_spectra(call):
 
     wrapper.reads_spectra = True
     return wrapper
+
+
+def mesh_spectra(model, inputs: list, names: list[str] | None = None, *, workers: int = 1,
+                 progress: bool = False) -> tuple[list, list]:
+    """The inputs with every mesh (and contour) replaced by its spectrum as the model reads it, and
+    each input's vertex count (a mesh's own, None for the rest): one eigensolve a mesh, which a task's
+    codes and confidence then share (:func:`hearshape.spectrum.spectra`: cached, ``workers``
+    processes, a progress bar where asked). Spectra and point clouds pass as they are."""
+    from hearshape.shapes import Contour, Mesh
+
+    inputs = list(inputs)
+    if names is None:  # what an error calls an input
+        names = ["the input"] if len(inputs) == 1 else [f"input {i + 1}" for i in range(len(inputs))]
+    vertices = [x.n_points if isinstance(x, (Mesh, Contour)) else None for x in inputs]
+    meshes = [i for i, x in enumerate(inputs) if isinstance(x, (Mesh, Contour))]
+    if meshes:
+        from hearshape.spectrum import spectra
+
+        spec = model.spectrum_spec
+        found = spectra([inputs[i] for i in meshes], spec.build(), k=spec.k, normalize=spec.normalize, workers=workers,
+                        names=[names[i] for i in meshes], progress=progress)
+        for i, s in zip(meshes, found):
+            inputs[i] = s.eigenvalues
+    return inputs, vertices
 
 
 def confidence_report(model, inputs: list, names: list[str], vertices: list | None = None) -> tuple[dict, str, list[str]]:

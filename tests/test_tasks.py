@@ -231,7 +231,7 @@ def test_interpolation_ends_are_the_inputs_recoveries(tiny, tmp_path, capsys):
     for argv, out in ((["interpolate", str(two), str(two)], "frames"), (["edit-spectrum", "--mesh", str(two)], "e.ply")):
         assert main([*argv, "--model", str(ckpt), "--out", str(tmp_path / out)]) == 2
         assert "holds 2 spectra; expected one here" in capsys.readouterr().err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["two.npz"]
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name != "cache") == ["two.npz"]  # (the spectra's cache: conftest's)
     with pytest.raises(InvalidOptionError, match="steps should be"):
         Interpolate(steps=1)
     with pytest.raises(InvalidOptionError, match="space should be"):
@@ -273,6 +273,43 @@ def test_style_transfer_moves_toward_the_style_donor(tiny):
     assert longer["spectral_distance_after"] < 0.9 * result["spectral_distance_after"]
     with pytest.raises(InvalidOptionError, match="lr should be positive"):
         StyleTransfer(lr=0)
+
+
+def test_each_mesh_input_is_solved_once(tiny, tmp_path, monkeypatch):
+    """A task that reads a mesh shares its one eigensolve between the code, the target and the
+    confidence (interpolate and style transfer solved every mesh twice); the answers are unchanged."""
+    import sys
+
+    spectrum_module = sys.modules["hearshape.spectrum"]  # (hearshape.spectrum is the function)
+    data, model, _ = tiny
+    c = data.collection
+    a, b = c.test_remeshed["500"][0], c.test_remeshed["1000"][1]
+    own = {"a": model.confidence(a), "b": model.confidence(b)}  # each mesh read on its own, as before
+    ends = (SuperResolution()(model, a).shape.verts, SuperResolution()(model, b).shape.verts)
+    solved = []
+    plain = spectrum_module.spectrum
+
+    def counted(shape, *args, **kwargs):
+        solved.append(shape)
+        return plain(shape, *args, **kwargs)
+
+    monkeypatch.setattr(spectrum_module, "spectrum", counted)
+    runs = {"sequence": (lambda: Interpolate(steps=3)(model, a, b), 2), "grid": (lambda: Interpolate(steps=2)(model, a, b, b, a), 2),  # a mesh given twice: solved once
+            "transfer": (lambda: StyleTransfer(steps=5)(model, a, b), 2), "superres": (lambda: SuperResolution()(model, a), 1),
+            "edit": (lambda: EditSpectrum()(model, b), 1)}
+    results = {}
+    for name, (call, n) in runs.items():
+        monkeypatch.setenv("HEARSHAPE_CACHE_DIR", str(tmp_path / name))  # an empty cache: every spectrum is solved here
+        del solved[:]
+        results[name] = call()
+        assert len(solved) == n, (name, len(solved))
+    seq, grid, transfer, superres, edit = results.values()
+    assert np.allclose(superres.shape.verts, ends[0]) and superres.info["confidence"] == own["a"]
+    assert np.allclose(edit.shape.verts, ends[1], atol=1e-5)
+    assert np.allclose(seq["step_000"].verts, ends[0], atol=1e-5) and np.allclose(seq["step_002"].verts, ends[1], atol=1e-5)
+    assert np.allclose(grid["row_1_col_0"].verts, ends[1], atol=1e-5)
+    assert seq.info["confidence"] == {"input 1": own["a"], "input 2": own["b"]}
+    assert transfer.info["confidence"] == {"the pose donor": own["a"], "the style donor": own["b"]}
 
 
 def test_tasks_compose_as_plain_python(tiny, tmp_path):

@@ -10,7 +10,7 @@ import numpy as np
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
 from hearshape.task import (
-    Result, Task, as_input, confidence_report, read_input, reads_spectra, resolve_optional_discretization,
+    Result, Task, as_input, confidence_report, mesh_spectra, read_input, reads_spectra, resolve_optional_discretization,
     sidecar_path, template_shape,
 )
 
@@ -76,7 +76,7 @@ class EditSpectrum(Task):
 
     @reads_spectra
     def __call__(self, model, source) -> Result:
-        original = model.spectrum_of(as_input(source))
+        original = model.spectrum_of(mesh_spectra(model, [as_input(source)])[0][0])
         lam = self.edit(original)
         shape = template_shape(model, model.recover(lam)[0])
 

@@ -10,7 +10,7 @@ import numpy as np
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
 from hearshape.task import (
-    Result, Task, as_input, check_positive, confidence_report, read_input, reads_spectra,
+    Result, Task, as_input, check_positive, confidence_report, mesh_spectra, read_input, reads_spectra,
     resolve_optional_discretization, template_shape,
 )
 
@@ -45,14 +45,14 @@ class Interpolate(Task):
         self.steps = check_positive("steps", steps, 2)
         self.space = space
 
-    def _decode(self, model, inputs: list, weights: np.ndarray) -> list:
-        """Shapes for convex weights (n, m) of m inputs."""
+    def _decode(self, model, inputs: list, vertices: list, weights: np.ndarray) -> list:
+        """Shapes for convex weights (n, m) of m inputs (meshes already their spectra, ``vertices`` their counts)."""
         import torch
 
         if self.space == "spectrum":
             evals = np.stack([model.spectrum_of(x) for x in inputs])  # (m, k)
             return [template_shape(model, v) for v in model.recover(weights @ evals)]
-        z = torch.cat([model.code_of(x) for x in inputs])  # (m, d)
+        z = torch.cat([model.code_of(x, v) for x, v in zip(inputs, vertices)])  # (m, d)
         out = model._eval(lambda: model.decode(torch.as_tensor(weights, dtype=z.dtype) @ z).cpu().numpy())
         return [template_shape(model, v.astype(np.float64)) for v in out]
 
@@ -60,15 +60,16 @@ class Interpolate(Task):
     def __call__(self, model, a, b, c=None, d=None, *, names: Optional[list[str]] = None) -> Result:
         inputs = [as_input(x) for x in (a, b, c, d) if x is not None]
         names = list(names) if names is not None else [f"input {i + 1}" for i in range(len(inputs))]
+        inputs, vertices = mesh_spectra(model, inputs, names)  # one eigensolve a mesh, for the codes and the confidence
         t = np.linspace(0, 1, self.steps)
         if len(inputs) == 2:
-            shapes = self._decode(model, inputs, np.stack([1 - t, t], axis=1))
+            shapes = self._decode(model, inputs, vertices, np.stack([1 - t, t], axis=1))
             named = {f"step_{i:03d}": s for i, s in enumerate(shapes)}
             rows = [shapes]
         elif len(inputs) == 4 and c is not None and d is not None:
             u, v = np.meshgrid(t, t)  # u across, v down
             w = np.stack([(1 - u) * (1 - v), u * (1 - v), (1 - u) * v, u * v], axis=-1).reshape(-1, 4)
-            flat = self._decode(model, inputs, w)
+            flat = self._decode(model, inputs, vertices, w)
             rows = [flat[i * self.steps:(i + 1) * self.steps] for i in range(self.steps)]
             named = {f"row_{i}_col_{j}": s for i, row in enumerate(rows) for j, s in enumerate(row)}
         else:
@@ -80,7 +81,7 @@ class Interpolate(Task):
             shape_grid(rows if len(rows) > 1 else rows[0], path)
 
         kind = "grid" if len(inputs) == 4 else "sequence"
-        info, line, warnings = confidence_report(model, inputs, names[:len(inputs)])  # the ends' own, as recover gives them
+        info, line, warnings = confidence_report(model, inputs, names[:len(inputs)], vertices)  # the ends' own, as recover gives them
         return Result("Interpolate", shapes=named, draw=draw, info=info, warnings=warnings,
                       message=f"{len(named)} shapes ({kind}, {self.space} space)\n{line}")
 

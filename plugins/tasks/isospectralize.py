@@ -9,7 +9,7 @@ import numpy as np
 
 from hearshape.eigen import RITZ_RTOL, check_ritz_rtol
 from hearshape.errors import InvalidOptionError, InvalidShapeError
-from hearshape.task import Result, Task, as_input, as_shape, check_positive, template_shape
+from hearshape.task import Result, Task, as_input, as_shape, check_positive, mesh_spectra, template_shape
 
 ORDERS = {"LinearFEM": 1, "CubicFEM": 3}
 DISCRETIZATIONS = {order: name for name, order in ORDERS.items()}
@@ -165,7 +165,7 @@ class Isospectralize(Task):
             if spec.normalize != "none":
                 raise InvalidOptionError("refinement matches raw eigenvalues; this model reads area-normalized spectra")
             disc, mass = spec.discretization, "consistent"
-            target = model.spectrum_of(target)
+            target = model.spectrum_of(mesh_spectra(model, [target])[0][0])  # a mesh through the cache, as every task reads it
             init = template_shape(model, model.recover(target)[0])
         elif not isinstance(target, np.ndarray):  # a shape: its spectrum once, for the start's choice and the run
             target = self._target(disc, target, mass)

@@ -10,7 +10,7 @@ import numpy as np
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
 from hearshape.task import (
-    Result, Task, as_input, check_positive, confidence_report, frame_warning, read_input, reads_spectra,
+    Result, Task, as_input, check_positive, confidence_report, frame_warning, mesh_spectra, read_input, reads_spectra,
     resolve_optional_discretization, template_shape,
 )
 
@@ -54,7 +54,7 @@ class Recover(Task):
         import torch
 
         from hearshape.spectrum import _named
-        from hearshape.shapes import Contour, Mesh, PointCloud, Shape
+        from hearshape.shapes import PointCloud, Shape
 
         if not inputs:
             raise InvalidOptionError("recover takes at least one spectrum, mesh or point cloud")
@@ -68,18 +68,11 @@ class Recover(Task):
                                      "give meshes or point clouds, or fit='none'")
         originals = list(inputs)  # the shapes, before their spectra replace them
         # each input's resolution, for a model that reads it: a mesh's own vertex count, else as given
-        vertices = list(vertices) if vertices is not None else [None] * len(inputs)
-        vertices = [x.n_points if isinstance(x, (Mesh, Contour)) else v for x, v in zip(inputs, vertices)]
+        given = list(vertices) if vertices is not None else [None] * len(inputs)
         shown = [x for x in inputs[:4] if isinstance(x, Shape)]  # drawn above the answers
-        meshes = [i for i, x in enumerate(inputs) if isinstance(x, (Mesh, Contour))]  # contours: through their spectra too
-        if meshes:  # their spectra once, in parallel, cached, with a progress bar; the code and the confidence share them
-            from hearshape.spectrum import spectra
-
-            spec = model.spectrum_spec
-            found = spectra([inputs[i] for i in meshes], spec.build(), k=spec.k, normalize=spec.normalize,
-                            workers=self.workers, names=[names[i] for i in meshes], progress=True)
-            for i, s in zip(meshes, found):
-                inputs[i] = s.eigenvalues
+        # the meshes' (and contours') spectra once, in parallel, cached, with a progress bar; the codes and the confidence share them
+        inputs, own = mesh_spectra(model, inputs, names, workers=self.workers, progress=True)
+        vertices = [v if o is None else o for o, v in zip(own, given)]
         codes = torch.cat([_named(n, model.code_of, x, v) for n, x, v in zip(names, inputs, vertices)])  # (B, d)
         verts = model._eval(lambda: model.decode(codes).cpu().numpy().astype(np.float64))  # (B, V, 3)
         info, line, warnings = confidence_report(model, inputs, names, vertices)

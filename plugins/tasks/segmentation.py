@@ -9,7 +9,7 @@ import numpy as np
 
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError
-from hearshape.task import Result, Task, as_input, confidence_report, reads_spectra, resolve_optional_discretization
+from hearshape.task import Result, Task, as_input, confidence_report, mesh_spectra, reads_spectra, resolve_optional_discretization
 
 METHODS = ("hearshape", "fmap")
 ALIGN = ("auto", "rigid", "refine", "none")
@@ -187,7 +187,7 @@ class SegmentationTransfer(Task):
             recovered = None
         else:
             # a mesh's spectrum once, shared by its recovery and its confidence (each would solve it again)
-            given, vertices = (model.spectrum_of(x), x.n_points) if isinstance(x, Mesh) else (x, None)
+            (given,), (vertices,) = mesh_spectra(model, [x], [name])
             recovered = Mesh(model.shape_of(given, vertices), template.faces)
             align = self.align if self.align != "auto" else ("rigid" if isinstance(x, Mesh) else "refine")
             out, reg = carry_labels(labels, recovered, x, align)

@@ -8,7 +8,7 @@ from typing import Optional
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
 from hearshape.task import (
-    Result, Task, as_input, check_positive, confidence_report, reads_spectra, resolve_optional_discretization,
+    Result, Task, as_input, check_positive, confidence_report, mesh_spectra, reads_spectra, resolve_optional_discretization,
     template_shape,
 )
 
@@ -44,8 +44,9 @@ class StyleTransfer(Task):
 
         pose, style = as_input(pose), as_input(style)
         names = list(names) if names is not None else ["the pose donor", "the style donor"]
-        z0 = model.code_of(pose)  # (1, d)
-        target = model.transform(torch.as_tensor(model.check_spectrum(model.spectrum_of(style))))
+        read, vertices = mesh_spectra(model, [pose, style], names)  # one eigensolve a mesh, for the code, the target and the confidence
+        z0 = model.code_of(read[0], vertices[0])  # (1, d)
+        target = model.transform(torch.as_tensor(model.check_spectrum(model.spectrum_of(read[1]))))
         was = model.training
         model.eval()
         frozen = [p for p in model.parameters() if p.requires_grad]
@@ -77,7 +78,7 @@ class StyleTransfer(Task):
             shape_grid([s for s, _ in shown] + [shape], path, titles=[t for _, t in shown] + ["result"])
 
         # both donors' own: a code read far from the training codes, or a spectrum rho cannot reach, tells why a transfer fails
-        info, line, warnings = confidence_report(model, [pose, style], names)
+        info, line, warnings = confidence_report(model, read, names, vertices)
         return Result("StyleTransfer", shapes={"styled": shape}, draw=draw, warnings=warnings,
                       info={"spectral_distance_before": before, "spectral_distance_after": after, **info},
                       message=f"spectral distance to the style donor {before:.4g} -> {after:.4g}\n{line}")

@@ -7,7 +7,7 @@ from typing import Literal, Optional
 
 from hearshape.discretization import Discretization
 from hearshape.task import (
-    Result, Task, as_shape, confidence_report, reads_spectra, resolve_optional_discretization,
+    Result, Task, as_shape, confidence_report, mesh_spectra, reads_spectra, resolve_optional_discretization,
     template_shape,
 )
 
@@ -48,12 +48,9 @@ class SuperResolution(Task):
 
     @reads_spectra
     def __call__(self, model, shape, *, name: Optional[str] = None) -> Result:
-        from hearshape.shapes import Contour, Mesh
-
         low = as_shape(shape)
-        spectral = isinstance(low, (Mesh, Contour))
-        given = model.spectrum_of(low) if spectral else low  # one eigensolve, for the answer and its confidence
-        vertices = low.n_points if spectral else None  # how coarse it is, for a model that reads it
+        # one eigensolve, for the answer and its confidence; a mesh's vertex count says how coarse it is, for a model that reads it
+        (given,), (vertices,) = mesh_spectra(model, [low], None if name is None else [name])
         code = model.code_of(given, vertices)
         fitted = None
         if self.fit == "surface":
