@@ -1,7 +1,7 @@
 """Training recipes against unseen remeshers on the CoMA-like face: the table "What was tried for
 unseen remeshers" of docs/benchmarks.md (printed, not written there).
 
-    python benchmarks/recipes.py [--steps 6000] [--recipes earlier jitter noise one-kind hearshape resolution hearshape-cosine hearshape-exact three-kinds quadric-isotropic oracle-quadric] [--threads 1] [--seed 0]
+    python benchmarks/recipes.py [--steps 6000] [--recipes earlier jitter noise one-kind hearshape hearshape-min120 resolution hearshape-cosine hearshape-exact three-kinds quadric-isotropic oracle-quadric] [--threads 1] [--seed 0]
 
 Each recipe trains the paper's network (Adam 1e-4, batch 16) for ``--steps`` on 600 training shapes of
 the CoMA-like family and reports its full-resolution error and, over it, the errors from hearshape's
@@ -33,6 +33,8 @@ RECIPES = {  # data module options, model options
     "one-kind": ({**JITTERED, "spectrum_noise": 0.05}, {}),  # hearshape's recipe until 2026-12-20
     "hearshape": ({}, {}),  # the data module's defaults: 24 jittered copies of two kinds (quadric, isotropic), noise 0.05
     "resolution": ({**JITTERED, "spectrum_noise": 0.05, "remesh_max": 3930}, {"resolution_input": True}),
+    # the copies' vertex counts reach below the coarsest test resolution (120 to 1000, not 200 to 1000)
+    "hearshape-min120": ({"remesh_min": 120}, {}),
     "hearshape-cosine": ({}, {"lr_schedule": "cosine"}),  # the learning rate decays from 1e-4 to 1e-6 over --steps
     "hearshape-exact": ({}, {"exact_pi": True}),  # and a second pi on the exact spectra only, gated (docs/learning.md)
     # copies of each shape decimated by its own quadrics (hearshape.remesh.quadric), beside the template's connectivities

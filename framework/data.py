@@ -258,7 +258,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         when the dataset gives no remeshed copies of its own, make them by decimating the mean
         training shape (:func:`hearshape.remesh.decimate`): test copies at 1000, 500 and 200 vertices
         (those below the template's count) and, for the training shapes, copies in one of
-        ``n_train_remeshes`` connectivities of 200 to 1000 vertices, drawn at random
+        ``n_train_remeshes`` connectivities of ``remesh_min`` to ``remesh_max`` vertices, drawn at random
     n_train_remeshes
         coarse connectivities the training copies are spread over
     train_remeshers
@@ -269,9 +269,10 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         ``"hearshape-quadric"`` (each shape decimated by its own quadrics, new vertices at the
         quadric optimum, as most decimators leave them); copies of several kinds teach pi less of one
         remesher's bias
+    remesh_min
+        the training copies' vertex counts are drawn log-uniformly from this to ``remesh_max``
     remesh_max
-        the training copies' vertex counts are drawn log-uniformly from 200 to this (at most
-        the template's count less one)
+        the training copies' largest vertex count (at most the template's count less one)
     remesh_jitter
         each training copy's vertices moved at random, by up to this fraction of the copy's
         mean edge length (the fraction drawn per copy, the directions per vertex): copies whose
@@ -322,6 +323,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         remesh: bool = True,
         n_train_remeshes: int = 24,
         train_remeshers: tuple[str, ...] | list[str] = ("hearshape", "hearshape-isotropic"),
+        remesh_min: int = 200,
         remesh_max: int = 1000,
         remesh_jitter: float = 0.3,
         spectrum_noise: float = 0.05,
@@ -356,7 +358,10 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self.remesh = bool(remesh)
         self.n_train_remeshes = int(n_train_remeshes)
         self.remesh_jitter, self.spectrum_noise = float(remesh_jitter), float(spectrum_noise)
+        self.remesh_min = check_positive("remesh_min", remesh_min, 4)
         self.remesh_max = int(remesh_max)
+        if self.remesh_max < self.remesh_min:
+            raise InvalidOptionError(f"remesh_max should be at least remesh_min ({remesh_min}), got {remesh_max}")
         if self.remesh_jitter < 0 or self.spectrum_noise < 0:
             raise InvalidOptionError(f"remesh_jitter and spectrum_noise should be at least 0, got {remesh_jitter} and {spectrum_noise}")
         from hearshape.remesh import IN_HOUSE, PER_SHAPE, REMESHERS
@@ -473,10 +478,11 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                     r = decimate(template, int(res))
                     c.test_remeshed[res] = [r.apply(v) for v in c.test]
         hi = min(self.remesh_max, V - 1)
-        if not c.train_alt and self.n_train_remeshes > 0 and hi > 200:
+        lo = min(self.remesh_min, hi)
+        if not c.train_alt and self.n_train_remeshes > 0 and hi > lo:
             rng = np.random.default_rng(self.seed + 2)
             # log-uniform targets, off the test resolutions' exact counts
-            targets = np.exp(rng.uniform(np.log(200), np.log(hi), self.n_train_remeshes)).astype(int)
+            targets = np.exp(rng.uniform(np.log(lo), np.log(hi), self.n_train_remeshes)).astype(int)
             kinds = [self.train_remeshers[j % len(self.train_remeshers)] for j in range(len(targets))]
             remeshings = [None if kind in PER_SHAPE else _train_remeshing(template, kind, int(n)) for kind, n in zip(kinds, targets)]
             which = rng.integers(0, len(remeshings), len(c.train))

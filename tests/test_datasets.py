@@ -259,6 +259,14 @@ def test_template_datasets_get_remeshed_copies_below_their_vertex_count(tmp_path
     assert len(c.train_alt) == 6 and all(200 <= len(m.verts) < 642 for m in c.train_alt)
     off = SyntheticShapes(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, remesh=False, **SMALL)
     assert not off.collection.test_remeshed and not off.collection.train_alt
+    # the training copies' counts span remesh_min to remesh_max
+    low = SyntheticShapes(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, n_train_remeshes=3, remesh_min=60,
+                          remesh_max=150, test_remeshers=[], **SMALL).collection
+    assert all(55 <= len(m.verts) <= 160 for m in low.train_alt), [len(m.verts) for m in low.train_alt]
+    for bad, match in (({"remesh_min": 2}, "remesh_min should be an integer of at least 4, got 2"),
+                       ({"remesh_min": 300, "remesh_max": 250}, "remesh_max should be at least remesh_min \\(300\\), got 250")):
+        with pytest.raises(InvalidOptionError, match=match):
+            SyntheticShapes(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, **bad, **SMALL)
 
 
 def test_training_copies_come_from_each_named_kind_of_remesher_in_turn(tmp_path, monkeypatch):
