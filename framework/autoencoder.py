@@ -48,11 +48,17 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
 
     Parameters
     ----------
-    n_vertices, k, latent_dim, encoder, decoder, pi, rho, spectrum_transform, scale_shapes,
-    resolution_input, exact_pi : as :class:`hearshape.model.SpectralModel`
+    {model_parameters}
     lr
         Adam's learning rate
-    w_recon, w_rho, w_pi, w_decode_pi : loss weights
+    w_recon
+        weight of the reconstruction loss ``||D(E(X)) - X||^2``
+    w_rho
+        weight of ``mean_k (rho(E(X)) - lam)^2``, the spectrum from the shape's code (the paper's 1e-4)
+    w_pi
+        weight of ``mean_d (pi(lam) - E(X))^2``, the code from the spectrum (the paper's 1e-4)
+    w_decode_pi
+        weight of ``||D(pi(lam)) - X||^2``, the shape decoded from pi's code (off by default)
     w_cycle
         weight of the IJCV paper's optional cycle term ``mean_k (rho(pi(lam)) - lam)^2`` (off by default)
     lr_schedule
@@ -183,6 +189,19 @@ class SpectralAutoencoder(SpectralModel, L.LightningModule):
 
         sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+
+def _inherited_parameters(base: type) -> str:
+    """``base``'s ``Parameters`` entries, indented as a class docstring's: the options a subclass passes
+    on, documented where they are defined (the command line's help reads each one)."""
+    import inspect
+    import textwrap
+
+    entries = (inspect.getdoc(base) or "").partition("\nParameters\n----------\n")[2].strip("\n")
+    return textwrap.indent(entries, "    ").lstrip()
+
+
+SpectralAutoencoder.__doc__ = SpectralAutoencoder.__doc__.replace("{model_parameters}", _inherited_parameters(SpectralModel))
 
 
 def training_budget(trainer) -> Callable[[], float]:

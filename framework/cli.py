@@ -443,11 +443,22 @@ def explain_unknown(message: str, parser, args: list[str], *, training: bool = F
     key, the close matches among the group's options, and the options themselves; None where the
     message is neither."""
     dests = sorted({a.dest for a in parser._actions if not a.dest.endswith(".help")})
+    bare = re.match(r"^Option '(?P<option>[\w.]+)' is not accepted$", message.strip()) if training else None
+    if bare:  # a config's unknown top-level key as jsonargparse says it when the key holds a class's init_args
+        command = next((a for a in args or [] if not str(a).startswith("-")), "the command")
+        message = f"Subcommand '{command}' does not accept option '{bare.group('option')}'"
     found = _NOT_ACCEPTED.search(message)
     if found:
-        group, option = found.group("group"), found.group("option")
+        group, option, what = found.group("group"), found.group("option"), found.group("what")
+        if what == "Subcommand" and "." in option:  # a dotted key (trainer.max_stepz): the unknown part is past its known groups
+            parts = option.split(".")
+            known = max((i for i in range(1, len(parts)) if any(d.startswith(".".join(parts[:i]) + ".") for d in dests)), default=0)
+            if known:
+                group, option, what = ".".join(parts[:known]), parts[known], "Group"
+            else:
+                option = parts[0]
         # a group's keys are dotted below it (model.encoder); a subcommand's are its own (recover's figure)
-        prefix, key = (f"{group}.", [*group.split("."), option]) if found.group("what") == "Group" else ("", [option])
+        prefix, key = (f"{group}.", [*group.split("."), option]) if what == "Group" else ("", [option])
         options = list(dict.fromkeys(d[len(prefix):].split(".")[0] for d in dests
                                      if d.startswith(prefix) and d not in ("config", "print_config", "help")))
         files = [f for f in _config_files(args) if _holds(f, key)]

@@ -300,7 +300,10 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         what ``scan_views`` depth cameras in random directions see (open3d), with ``scan_noise``; or
         ``"mixed"``: per shape at random, Poisson-disk samples or a scan of 1 to ``scan_views`` views;
         every sample has the dataset's point count (scans are resampled to it)
-    scan_views, scan_noise : the cameras and the depth noise of ``point_sampling="scan"``
+    scan_views
+        the depth cameras of ``point_sampling="scan"`` (at most this many with ``"mixed"``)
+    scan_noise
+        the depth noise of those scans, a fraction of the shape's size
     point_samples
         with ``point_sampling`` other than ``"dataset"``: how many inputs are drawn for each training
         shape (each its own samples, or its own scan with its own cameras); every time a shape comes
@@ -342,7 +345,9 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self.discretization = resolve_discretization(discretization)
         self.k = int(k)
         self.normalize = normalize
-        self.batch_size = check_positive("batch_size", batch_size)
+        if batch_size == 1:  # pi's batch norm needs two shapes a batch in training; it failed at the first step
+            raise InvalidOptionError("batch_size should be at least 2, got 1: batch norm (in pi) normalizes over a batch's shapes")
+        self.batch_size = check_positive("batch_size", batch_size, 2)
         self.spectra_workers = check_positive("spectra_workers", spectra_workers)
         self.cache = cache
         if not _is_fraction(val_fraction) or val_fraction == 1:  # every shape held out: nothing left to train on
@@ -409,18 +414,39 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         if self._collection is None:
             c = self.build()
             c.check(type(self).__name__)
+            self._check_training_size(len(c.train))
             if self.align != "none" and len(c.faces):
                 self._align(c)
             if self.point_sampling != "dataset" and c.train_points is not None:
                 self._sample_points(c)
-            if self.remesh and len(c.faces):
-                self._add_remeshed(c)
-            if self.test_remeshers and c.template_kind != "contour":  # other libraries' surface remeshers
-                self._add_unseen(c)
+            # the remeshed copies take a while on a large template (half a minute on the CoMA face): a bar on a terminal
+            from hearshape.spectrum import _progress
+
+            unseen = bool(self.test_remeshers) and c.template_kind != "contour"  # other libraries' surface remeshers
+            steps = (self.n_train_remeshes + len(RESOLUTIONS) if self.remesh and len(c.faces) else 0) + len(self.test_remeshers) * len(RESOLUTIONS) * unseen
+            with _progress(steps, True, desc="remeshed copies", unit="set") as bar:
+                if self.remesh and len(c.faces):
+                    self._add_remeshed(c, bar.update)
+                if unseen:
+                    self._add_unseen(c, bar.update)
             if not (c.train_alt and self.alt_fraction > 0):  # then no remesher is seen in training
                 c.test_remeshed_seen, c.seen_copies = False, set()
             self._collection = c
         return self._collection
+
+    def _n_val(self, n: int) -> int:
+        """How many of ``n`` training shapes the validation split holds out."""
+        return max(1, int(round(self.val_fraction * n))) if n > 1 and self.val_fraction > 0 else 0  # 0: no validation split
+
+    def _check_training_size(self, n: int) -> None:
+        """Refuse a collection that leaves fewer than two shapes to train on (pi's batch norm needs two
+        a batch), before any training starts."""
+        n_val = self._n_val(n)
+        if n - n_val < 2:
+            held = f" after holding {n_val} out for validation (val_fraction {self.val_fraction:g})" if n_val else ""
+            way = "add training shapes" + (", or set val_fraction 0 (CLI: --data.val_fraction 0) to train on every one" if n_val and n >= 2 else "")
+            raise InvalidOptionError(f"{type(self).__name__}: {n - n_val} training shape{'s' * (n - n_val != 1)}{held}; "
+                                     f"training needs at least 2 (batch norm, in pi, normalizes over a batch's shapes): {way}")
 
     def _align(self, c: Collection) -> None:
         """Procrustes of the training shapes to their mean, the test shapes to that mean; everything that
@@ -466,7 +492,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             return pts[rng.choice(len(pts), n, replace=len(pts) < n)]
         return sample(m, n, how, seed=seed).points
 
-    def _add_remeshed(self, c: Collection) -> None:
+    def _add_remeshed(self, c: Collection, step=lambda n=1: None) -> None:
         from hearshape.remesh import PER_SHAPE, decimate
 
         V = c.train.shape[1]
@@ -477,6 +503,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                 if int(res) < V:
                     r = decimate(template, int(res))
                     c.test_remeshed[res] = [r.apply(v) for v in c.test]
+                step()
         hi = min(self.remesh_max, V - 1)
         lo = min(self.remesh_min, hi)
         if not c.train_alt and self.n_train_remeshes > 0 and hi > lo:
@@ -484,7 +511,10 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             # log-uniform targets, off the test resolutions' exact counts
             targets = np.exp(rng.uniform(np.log(lo), np.log(hi), self.n_train_remeshes)).astype(int)
             kinds = [self.train_remeshers[j % len(self.train_remeshers)] for j in range(len(targets))]
-            remeshings = [None if kind in PER_SHAPE else _train_remeshing(template, kind, int(n)) for kind, n in zip(kinds, targets)]
+            remeshings = []
+            for kind, n in zip(kinds, targets):
+                remeshings.append(None if kind in PER_SHAPE else _train_remeshing(template, kind, int(n)))
+                step()
             which = rng.integers(0, len(remeshings), len(c.train))
             fallback: dict[int, object] = {}
 
@@ -504,7 +534,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             if self.remesh_jitter > 0:
                 c.train_alt = [_jitter(m, self.remesh_jitter * rng.random(), rng) for m in c.train_alt]
 
-    def _add_unseen(self, c: Collection) -> None:
+    def _add_unseen(self, c: Collection, step=lambda n=1: None) -> None:
         """Test copies by other libraries' remeshers, permuted and moved: what a user's own meshes look like."""
         from hearshape.align import Similarity
         from hearshape.remesh import RemeshError, mean_surface_gap, remesh_family
@@ -515,6 +545,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         for name in self.test_remeshers:
             copies = {}
             for res in RESOLUTIONS:
+                step()
                 if all(int(res) < len(m.verts) for m in meshes):
                     out = []
                     try:
@@ -583,7 +614,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         c = self.collection
         n = len(c.train)
         order = np.random.default_rng(self.seed).permutation(n)
-        n_val = max(1, int(round(self.val_fraction * n))) if n > 1 and self.val_fraction > 0 else 0  # 0: no validation split
+        n_val = self._n_val(n)
         self._val_idx, self._train_idx = np.sort(order[:n_val]), np.sort(order[n_val:])
 
     def _split(self, idx: np.ndarray, part: str, alt: bool) -> _Split:

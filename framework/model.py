@@ -164,9 +164,15 @@ class SpectralModel(torch.nn.Module):
         eigenvalues per spectrum; the input size of pi and the output size of rho
     latent_dim
         d
-    encoder, decoder : ``(n_vertices, latent_dim) -> module``: a class, a partial of one, or a registered
-        name; None: the built-in MLPEncoder / MLPDecoder
-    pi, rho : ``(in_features, out_features) -> Mapper``; None: the built-in MLPMapper
+    encoder
+        ``(n_vertices, latent_dim) -> Encoder``: a class, a partial of one, or a registered name;
+        None: the built-in MLPEncoder
+    decoder
+        ``(n_vertices, latent_dim) -> Decoder``, as ``encoder``; None: the built-in MLPDecoder
+    pi
+        ``(k, latent_dim) -> Mapper``, spectrum to code; None: the built-in MLPMapper
+    rho
+        ``(latent_dim, k) -> Mapper``, code to spectrum; None: the built-in MLPMapper
     spectrum_transform
         what pi sees and rho predicts: ``"raw"`` eigenvalues (the paper: batch norm at
         pi's input is the only normalization), ``"log"`` eigenvalues (compresses the growth with the

@@ -525,9 +525,9 @@ def _cached(store, key) -> Spectrum | None:
     return Spectrum(**{n: arrays.get(n) for n in _CACHED_ARRAYS}, **meta, cached=True)
 
 
-def _progress(total: int, enabled: bool):
+def _progress(total: int, enabled: bool, desc: str = "spectra", unit: str = "shape"):
     from tqdm.auto import tqdm
 
     # disable=None: tqdm shows the bar on a terminal only, so logs and pipes stay clean
-    return tqdm(total=total, desc="spectra", unit="shape", disable=None if enabled and total > 1 else True, leave=False)
+    return tqdm(total=total, desc=desc, unit=unit, disable=None if enabled and total > 1 else True, leave=False)
 

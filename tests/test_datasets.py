@@ -236,6 +236,37 @@ def test_test_copies_from_unseen_remeshers_are_permuted_moved_and_isospectral_en
         SyntheticShapes(test_remeshers=["hearshape"], **SMALL)
 
 
+def test_the_remeshed_copies_show_their_progress(tmp_path, monkeypatch):
+    """Making the copies takes half a minute on the CoMA face before the spectra's bar: it has a bar of
+    its own (on a terminal), one step per training connectivity, test resolution and unseen remesher's
+    resolution, and it ends full."""
+    import sys
+
+    from hearshape.plugins.datasets.synthetic import SyntheticShapes
+
+    bars = []
+
+    class Bar:
+        def __init__(self, total, enabled, desc="spectra", unit="shape"):
+            self.total, self.desc, self.n = total, desc, 0
+            bars.append(self)
+
+        def update(self, n=1):
+            self.n += n
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+    monkeypatch.setattr(sys.modules["hearshape.spectrum"], "_progress", Bar)
+    hearshape.save(tmp_path / "t.ply", icosphere(3))
+    SyntheticShapes(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, n_train_remeshes=3, **SMALL).collection
+    copies = [b for b in bars if b.desc == "remeshed copies"]
+    assert len(copies) == 1 and copies[0].total == 3 + 3 + 2 * 3 and copies[0].n == copies[0].total, [(b.desc, b.total, b.n) for b in bars]
+
+
 def test_jittered_training_copies_stay_valid_and_move(tmp_path):
     from hearshape.plugins.datasets.synthetic import SyntheticShapes
 
@@ -415,8 +446,14 @@ def test_coma_errors_name_the_file(tmp_path):
     base = write_coma(tmp_path / "coma", frames=1)
     bad = tmp_path / "coma" / "FaceTalk_B" / "bareteeth" / "bareteeth.000000.ply"
     hearshape.save(bad, icosphere(2), overwrite=True)
-    with pytest.raises(InvalidShapeError, match=r"bareteeth.000000.ply: a CoMA/FLAME mesh has 5023 vertices, got 162"):
+    with pytest.raises(InvalidShapeError, match=r"bareteeth.000000.ply: a CoMA/FLAME mesh has 5023 vertices, got 162$"):
         CoMA(str(tmp_path / "coma"), **SMALL).collection
+    from hearshape.plugins.datasets.coma import remove_eyes
+
+    eyeless = hearshape.Mesh(np.zeros((3931, 3)), np.array([[0, 1, 2]]))  # frames already without the eyeballs: the way out
+    with pytest.raises(InvalidShapeError, match=r"got 3931; with 3931 it looks eyeless already: pass remove_eyes=False "
+                                                r"\(CLI: --data.remove_eyes false\)"):
+        remove_eyes(eyeless, "f.ply")
     v = base.verts.copy()
     v[7] = np.nan
     lines = ["ply", "format ascii 1.0", f"element vertex {len(v)}", "property float x", "property float y",
@@ -504,8 +541,11 @@ def test_smal_errors_name_the_file_and_key(tmp_path):
     with pytest.raises(InvalidOptionError, match="n_betas should be between 1 and the model's 5, got 9"):
         SMAL(str(tmp_path / "ok.pkl"), n_betas=9, **SMALL).collection
     (tmp_path / "junk.pkl").write_bytes(b"not a pickle")
-    with pytest.raises(ShapeIOError, match="could not read"):
+    with pytest.raises(ShapeIOError, match=r"could not read .*junk.pkl \(expected a SMAL file, .pkl as published or .npz, holding v_template, f,"):
         SMAL(str(tmp_path / "junk.pkl"), **SMALL).n_vertices
+    hearshape.save(tmp_path / "horse.off", icosphere(1))  # a mesh where the model goes
+    with pytest.raises(ShapeIOError, match=r"horse.off: expected a SMAL file, .pkl as published or .npz, holding .*; got a .off file$"):
+        SMAL(str(tmp_path / "horse.off"), **SMALL).n_vertices
 
 
 # -- ShapeNet --------------------------------------------------------------------------------------

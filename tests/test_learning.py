@@ -476,7 +476,7 @@ def _write_family(folder, n=6):
     return s
 
 
-def test_mesh_folder_splits_by_pattern_and_trains(tmp_path):
+def test_mesh_folder_splits_by_pattern_and_trains(tmp_path, caplog):
     from hearshape.plugins.datasets.mesh_folder import MeshFolder
 
     _write_family(tmp_path / "f")
@@ -494,9 +494,13 @@ def test_mesh_folder_splits_by_pattern_and_trains(tmp_path):
     (tmp_path / "f" / "notes.txt").write_text("my notes\n")
     hearshape.save(tmp_path / "f" / "scan.xyz", hearshape.PointCloud(np.random.default_rng(0).normal(size=(20, 3))))
     np.savez(tmp_path / "f" / "spectra.npz", eigenvalues=np.arange(1.0, 7.0))  # what hearshape spectrum --out writes
+    (tmp_path / "f" / "old_runs").mkdir()
     with_notes = MeshFolder(str(tmp_path / "f"), test_pattern="*_test*")
-    assert [f.suffix for f in with_notes.files()] == [".off"] * 6
-    assert np.array_equal(with_notes.collection.train, c.train)
+    with caplog.at_level("WARNING"):
+        assert [f.suffix for f in with_notes.files()] == [".off"] * 6
+        assert np.array_equal(with_notes.collection.train, c.train) and with_notes.n_vertices == 162
+    said = [r.getMessage() for r in caplog.records if "skipped" in r.getMessage()]
+    assert len(said) == 1 and "skipped 4 entries" in said[0] and "old_runs/" in said[0], said  # once, folders named
 
 
 def test_mesh_folder_errors_name_the_file(tmp_path):
@@ -517,6 +521,50 @@ def test_mesh_folder_errors_name_the_file(tmp_path):
         MeshFolder(str(tmp_path / "empty*")).collection
     with pytest.raises(InvalidOptionError, match="'.*nowhere' does not exist"):
         MeshFolder(str(tmp_path / "nowhere")).collection
+    (tmp_path / "f" / "shape_98.off").unlink()
+    # a relative path names the folder it was read from; a folder of other files names them and the glob
+    with pytest.raises(InvalidOptionError, match=r"'nowhere' does not exist \(read from the current folder, .*\)"):
+        MeshFolder("nowhere").collection
+    (tmp_path / "npz").mkdir()
+    hearshape.save(tmp_path / "npz" / "a.npz", s)
+    (tmp_path / "npz" / "sub").mkdir()
+    with pytest.raises(InvalidOptionError, match=r"no mesh files .* it holds 1 other file \(a.npz\); and folders \(sub\), "
+                                                 r"which are not read; a glob reads other files that hold meshes, such as '.*npz/\*.npz'"):
+        MeshFolder(str(tmp_path / "npz")).collection
+    # too few shapes to train on: refused before any training, with the way out
+    (tmp_path / "few").mkdir()
+    for name in ("a.off", "b.off", "c_test.off"):
+        hearshape.save(tmp_path / "few" / name, s)
+    with pytest.raises(InvalidOptionError, match=r"MeshFolder: 1 training shape after holding 1 out for validation \(val_fraction 0.05\); "
+                                                 r"training needs at least 2 .*: add training shapes, or set val_fraction 0"):
+        MeshFolder(str(tmp_path / "few")).collection
+    assert MeshFolder(str(tmp_path / "few"), val_fraction=0).collection.train.shape[0] == 2
+    with pytest.raises(InvalidOptionError, match="batch_size should be at least 2, got 1: batch norm"):
+        MeshFolder(str(tmp_path / "few"), batch_size=1)
+
+
+def test_mesh_folder_keeps_the_largest_component_when_asked(tmp_path, caplog):
+    """Meshes of several components (a head and its eyeballs) are refused with the dataset's own way
+    out; components='largest' keeps the same vertices of every shape, and says so once."""
+    from hearshape.plugins.datasets.mesh_folder import MeshFolder
+    from hearshape.testing import icosphere
+
+    big, eye = icosphere(2), icosphere(1)
+    (tmp_path / "heads").mkdir()
+    for i in range(5):
+        verts = np.vstack([big.verts * (1 + 0.1 * i * big.verts[:, :1] ** 2), 0.2 * eye.verts + [3.0, 0, 0]])
+        name = f"head_{i}{'_test' if i == 4 else ''}.ply"
+        hearshape.save(tmp_path / "heads" / name, hearshape.Mesh(verts, np.vstack([big.faces, eye.faces + len(big.verts)])))
+    with pytest.raises(hearshape.InvalidShapeError, match=r"head_0.ply: has 2 connected components .* --data.components largest"):
+        MeshFolder(str(tmp_path / "heads")).collection
+    with caplog.at_level("WARNING"):
+        data = MeshFolder(str(tmp_path / "heads"), components="largest", remesh=False, test_remeshers=[], n_points=30)
+        c = data.collection
+    assert data.n_vertices == len(big.verts) == c.train.shape[1] and np.array_equal(c.faces, big.faces)
+    assert [r.getMessage().count("kept the largest of 2 components, 162 of 204 vertices") for r in caplog.records] == [1]
+    assert c.train.shape[0] == 4 and np.abs(c.train_points).max() < 2  # the eyeball's vertices are no shape's points
+    with pytest.raises(InvalidOptionError, match="components should be 'error' or 'largest'"):
+        MeshFolder(str(tmp_path / "heads"), components="all")
 
 
 def test_contours_train_recover_and_super_resolve_end_to_end(tmp_path, capsys):

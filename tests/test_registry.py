@@ -238,6 +238,32 @@ def test_every_parameter_help_carries_its_whole_docstring_description():
     assert checked > 80, checked
 
 
+def test_every_option_a_user_sets_has_its_own_help():
+    """Every parameter of a registered dataset, discretization and task, and of the training module,
+    has its own ``Parameters`` entry: an entry that names several (``n_train, n_test : ...``) gave
+    none of them a line in ``--help`` (jsonargparse reads the pair as one name). The networks' sizes,
+    which the model binds, are not options."""
+    import inspect
+
+    from hearshape.autoencoder import SpectralAutoencoder
+    from hearshape.data import ShapeDataModule
+    from hearshape.task import _docstring_parts
+
+    registry = hearshape.default_registry()
+    bound = {"encoder", "decoder", "mapper"}  # (n_vertices, latent_dim) and (in_features, out_features): the model's to give
+    classes = {registry.get(kind, name) for kind in registry.kinds() if kind not in bound for name in registry.names(kind)}
+    missing = {}
+    for cls in sorted(classes | {ShapeDataModule, SpectralAutoencoder}, key=lambda c: c.__qualname__):
+        _, documented = _docstring_parts(cls)
+        params = [p for p, v in inspect.signature(cls.__init__).parameters.items()
+                  if p != "self" and v.kind not in (v.VAR_KEYWORD, v.VAR_POSITIONAL)]
+        if params and not documented:
+            missing[cls.__name__] = "no Parameters section"
+        elif [p for p in params if p not in documented]:
+            missing[cls.__name__] = [p for p in params if p not in documented]
+    assert not missing, missing
+
+
 def test_a_task_that_takes_a_taken_subcommand_name_names_both(monkeypatch):
     from hearshape import cli
     from hearshape.plugins.tasks.recover import Recover

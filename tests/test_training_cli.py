@@ -303,7 +303,11 @@ def test_fit_bad_values_are_one_line_before_anything_is_written(tmp_path, monkey
     monkeypatch.chdir(tmp_path)
     base = ["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), *SMALL, "--trainer.max_steps", "2"]
     cases = {
-        ("--data.init_args.batch_size", "0"): "batch_size should be an integer of at least 1, got 0",
+        ("--data.init_args.batch_size", "0"): "batch_size should be an integer of at least 2, got 0",
+        ("--data.init_args.batch_size", "1"): "batch_size should be at least 2, got 1: batch norm (in pi) normalizes over a batch's shapes",
+        ("--data.init_args.n_train", "2"): ("SyntheticShapes: 1 training shape after holding 1 out for validation (val_fraction 0.05); "
+                                            "training needs at least 2 (batch norm, in pi, normalizes over a batch's shapes): add training "
+                                            "shapes, or set val_fraction 0 (CLI: --data.val_fraction 0) to train on every one"),
         ("--model.lr", "-1"): "lr should be a positive number, got -1.0",
         ("--data.init_args.val_fraction", "1.5"): "val_fraction should be a fraction in [0, 1), got 1.5",
         ("--data.init_args.scan_views", "-1"): "scan_views should be an integer of at least 1, got -1",
@@ -367,6 +371,15 @@ def test_a_typo_in_a_config_file_names_the_file_and_the_close_matches(tmp_path, 
         assert main([*config, "--config", str(typo), "--print_config"]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith(f"hearshape: error: {said.format(f=typo)}"), err
+    # a config file alone: a typo under trainer, or of a top-level key, gets the same (it listed fit's own options)
+    alone = {"trainer:\n  max_stepz: 30\n": "trainer.max_stepz in {f}: trainer takes no option 'max_stepz' (did you mean max_steps",
+             "dataa:\n  class_path: SyntheticShapes\n  init_args:\n    k: 3\n": "dataa in {f}: fit takes no option 'dataa' (did you mean data?)"}
+    for i, (text, said) in enumerate(alone.items()):
+        typo = tmp_path / f"alone{i}.yaml"
+        typo.write_text(text)
+        assert main(["fit", "--config", str(typo), "--print_config"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"hearshape: error: {said.format(f=typo)}"), err
     assert main([*config, "--trainer.max_stepz", "3"]) == 2  # on the command line: the option it meant
     assert capsys.readouterr().err.strip() == ("hearshape: error: unrecognized arguments: --trainer.max_stepz 3 "
                                                "(did you mean --trainer.max_steps for --trainer.max_stepz?)")
@@ -374,7 +387,7 @@ def test_a_typo_in_a_config_file_names_the_file_and_the_close_matches(tmp_path, 
     task.write_text("figur: a.png\nzzz: 1\n")
     assert main(["recover", "--config", str(task)]) == 2
     assert capsys.readouterr().err.strip() == f"hearshape: error: figur in {task}: recover takes no option 'figur' (did you mean figure?)"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["typo0.yaml", "typo1.yaml", "typo2.yaml", "typo3.yaml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["alone0.yaml", "alone1.yaml", "typo0.yaml", "typo1.yaml", "typo2.yaml", "typo3.yaml"]
 
 
 def test_a_discretizations_unknown_option_names_its_options(tmp_path, capsys):

@@ -21,7 +21,9 @@ EYELESS_VERTICES = 3931  # its first 3931 vertices are the face and head, the re
 def remove_eyes(mesh: Mesh, source: str = "mesh") -> Mesh:
     """The paper's eyeless face: the first 3931 vertices of a FLAME mesh and the faces that use only them."""
     if len(mesh.verts) != FLAME_VERTICES:
-        raise InvalidShapeError(f"{source}: a CoMA/FLAME mesh has {FLAME_VERTICES} vertices, got {len(mesh.verts)}")
+        already = (f"; with {EYELESS_VERTICES} it looks eyeless already: pass remove_eyes=False (CLI: --data.remove_eyes false)"
+                   if len(mesh.verts) == EYELESS_VERTICES else "")
+        raise InvalidShapeError(f"{source}: a CoMA/FLAME mesh has {FLAME_VERTICES} vertices, got {len(mesh.verts)}{already}")
     keep = (mesh.faces < EYELESS_VERTICES).all(axis=1)
     return Mesh(mesh.verts[:EYELESS_VERTICES], mesh.faces[keep])
 
@@ -43,8 +45,9 @@ class CoMA(ShapeDataModule):
     frame_step
         keep every n-th frame of each sequence
     remove_eyes
-        False keeps the full 5023-vertex FLAME topology (3 components: cubic FEM then needs
-        ``components="largest"``-style handling, so the paper removes them)
+        False keeps the meshes as they are: frames already eyeless (3931 vertices), or the full
+        5023-vertex FLAME topology, whose three components (head and eyeballs) every discretization
+        refuses, so the paper removes the eyeballs
     point_fraction
         share of the vertices in each point sample
     align

@@ -105,7 +105,10 @@ class SyntheticContours(_ContourData):
     ----------
     template
         None for the unit circle, or a contour file (a polyline, or a flat mesh whose boundary loop is taken), resampled by arc length to n_points
-    n_train, n_test : curves in each split
+    n_train
+        training curves (the validation split is taken from them)
+    n_test
+        held-out curves
     n_points
         points per curve (V)
     resolutions

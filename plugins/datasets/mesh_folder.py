@@ -37,28 +37,51 @@ class MeshFolder(ShapeDataModule):
     align
         Procrustes of the collection to its mean before anything else (default rigid); every shape,
         and so every recovery, comes in that aligned frame, centroid at the origin
+    components
+        ``"error"`` refuses meshes of several connected components (a head with separate eyeballs);
+        ``"largest"`` keeps the component of largest area of the first mesh, the same vertices of
+        every shape (they share one connectivity), renumbered in their order
     """
 
     def __init__(self, path: str, test_pattern: str = "*test*", n_points: int = 500,
-                 align: Literal["none", "translation", "rigid", "similarity"] = "rigid", **kwargs):
+                 align: Literal["none", "translation", "rigid", "similarity"] = "rigid",
+                 components: Literal["error", "largest"] = "error", **kwargs):
         super().__init__(align=align, **kwargs)
         self.path = str(path)
         self.test_pattern = test_pattern
         self.n_points = int(n_points)
+        if components not in ("error", "largest"):
+            raise InvalidOptionError(f"components should be 'error' or 'largest', got {components!r}")
+        self.components = components
+        self._files: list[Path] | None = None
 
     def files(self) -> list[Path]:
+        """The mesh files, sorted (found once: the skipped files are said once)."""
+        if self._files is None:
+            self._files = self._find()
+        return self._files
+
+    def _find(self) -> list[Path]:
         p = Path(self.path)
         if p.is_dir():
             found = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in MESH_SUFFIXES)
             others = sorted(f.name for f in p.iterdir() if f.is_file() and f.suffix.lower() not in MESH_SUFFIXES)
-            if others and found:  # notes, point clouds, spectra beside the meshes: not part of the collection
-                log.warning("hearshape: warning: MeshFolder: skipped %d file%s of %s that %s not in a mesh format (%s): %s",
-                            len(others), "s" * (len(others) > 1), self.path, "are" if len(others) > 1 else "is",
-                            ", ".join(MESH_SUFFIXES), ", ".join(others[:5]) + (", ..." if len(others) > 5 else ""))
+            folders = sorted(f.name for f in p.iterdir() if f.is_dir())
+            if not found:
+                held = f"; it holds {len(others)} other file{'s' * (len(others) != 1)} ({', '.join(others[:3])}{', ...' if len(others) > 3 else ''})" if others else ""
+                sub = f"{'; and' if others else '; it holds'} folders ({', '.join(folders[:3])}{', ...' if len(folders) > 3 else ''}), which are not read" if folders else ""
+                raise InvalidOptionError(f"MeshFolder: no mesh files ({', '.join(MESH_SUFFIXES)}) in {self.path!r}{held}{sub}; "
+                                         f"a glob reads other files that hold meshes, such as '{Path(self.path) / '*.npz'}'")
+            skipped = others + [f"{name}/" for name in folders]
+            if skipped:  # notes, point clouds, spectra, folders beside the meshes: not part of the collection
+                log.warning("hearshape: warning: MeshFolder: skipped %d entr%s of %s that %s not a mesh file (%s): %s",
+                            len(skipped), "ies" if len(skipped) > 1 else "y", self.path, "are" if len(skipped) > 1 else "is",
+                            ", ".join(MESH_SUFFIXES), ", ".join(skipped[:5]) + (", ..." if len(skipped) > 5 else ""))
         elif p.is_file():
             found = [p]
         elif not glob.has_magic(self.path):
-            raise InvalidOptionError(f"MeshFolder: {self.path!r} does not exist: give a folder of meshes or a glob such as 'scans/*.off'")
+            where = "" if p.is_absolute() else f" (read from the current folder, {Path.cwd()})"
+            raise InvalidOptionError(f"MeshFolder: {self.path!r} does not exist{where}: give a folder of meshes or a glob such as 'scans/*.off'")
         else:
             found = sorted(Path(f) for f in glob.glob(self.path) if Path(f).is_file())
         if not found:
@@ -67,7 +90,12 @@ class MeshFolder(ShapeDataModule):
 
     @property
     def n_vertices(self) -> int:
-        return len(self._load(self.files()[0]).verts)
+        first = self._load(self.files()[0])
+        if self.components == "largest":  # the kept component's (the first mesh's parts are every mesh's)
+            from hearshape.shapes import largest_component
+
+            return len(largest_component(first)[1])
+        return len(first.verts)
 
     @staticmethod
     def _load(f: Path) -> Mesh:
@@ -88,17 +116,43 @@ class MeshFolder(ShapeDataModule):
                 raise InvalidShapeError(f"{f}: its faces differ from {files[0].name}'s; every mesh needs one connectivity")
             verts.append(m.verts)
         verts = np.stack(verts)
+        faces = self._one_component(files[0], first)  # the first mesh's largest, as n_vertices counts it
+        if faces is not None:
+            faces, kept = faces
+            verts = verts[:, kept]
+        else:
+            faces = first.faces
         test = np.array([fnmatch.fnmatch(f.name, self.test_pattern) for f in files])
         if test.all() or not test.any():
             raise InvalidOptionError(
                 f"MeshFolder: test_pattern {self.test_pattern!r} matches {int(test.sum())} of {len(files)} files; "
-                "both splits need at least one"
+                "both splits need at least one (the test files' names should match it: set test_pattern, CLI --data.test_pattern)"
             )
         rng = np.random.default_rng(self.seed)
         n = min(self.n_points, verts.shape[1])
         points = np.stack([v[rng.choice(len(v), n, replace=False)] for v in verts])
         return Collection(
-            faces=first.faces, train=verts[~test], test=verts[test],
+            faces=faces, train=verts[~test], test=verts[test],
             train_points=points[~test], test_points=points[test],
             names={"train": [str(f) for f, t in zip(files, test) if not t], "test": [str(f) for f, t in zip(files, test) if t]},
         )
+
+    def _one_component(self, first: Path, mesh: Mesh) -> tuple[np.ndarray, np.ndarray] | None:
+        """Where the shapes have several components (or parts that meet only at a vertex): the largest
+        one's faces and vertices (``components="largest"``), or the refusal; None where there is one."""
+        from hearshape.shapes import largest_component
+
+        labels = mesh.parts()
+        if len(mesh.faces) == 0 or labels.max(initial=0) == 0:
+            return None
+        n = int(labels.max()) + 1
+        if self.components == "error":
+            raise InvalidShapeError(
+                f"{first}: has {n} connected components (or parts that meet only at a vertex); every shape of the folder "
+                "shares them. Pass components='largest' (CLI: --data.components largest) to keep the largest, "
+                "the same vertices of every shape"
+            )
+        cut, kept = largest_component(mesh)
+        log.warning("hearshape: warning: MeshFolder: kept the largest of %d components, %d of %d vertices of every shape",
+                    n, len(kept), len(mesh.verts))
+        return cut.faces, kept

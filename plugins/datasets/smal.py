@@ -58,6 +58,9 @@ def read_smal(path: str | Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
     p = Path(path)
     if not p.is_file():
         raise ShapeIOError(f"SMAL: {p} is not a file")
+    expected = f"expected a SMAL file, .pkl as published or .npz, holding {', '.join(keys)}"
+    if p.suffix.lower() not in (".pkl", ".npz", ".pickle"):  # a mesh, say: its own format, not a model's
+        raise ShapeIOError(f"SMAL: {p}: {expected}; got a {p.suffix or 'suffix-less'} file")
     try:
         if p.suffix.lower() == ".npz":
             with np.load(p, allow_pickle=False) as z:
@@ -66,7 +69,7 @@ def read_smal(path: str | Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
             with open(p, "rb") as fh:
                 raw = _Unpickler(fh, encoding="latin1").load()
     except (OSError, ValueError, pickle.UnpicklingError, EOFError, AttributeError, ImportError) as exc:
-        raise ShapeIOError(f"SMAL: could not read {p}: {exc}") from None
+        raise ShapeIOError(f"SMAL: could not read {p} ({expected}): {exc}") from None
     if not isinstance(raw, dict):
         raise ShapeIOError(f"SMAL: {p} should hold a dict of arrays, got {type(raw).__name__}")
     missing = [k for k in keys if k not in raw]
@@ -160,9 +163,11 @@ class SMAL(ShapeDataModule):
     Parameters
     ----------
     model_path
-        smal_CVPR2017.pkl, or an .npz with the keys in MODEL_KEYS
+        smal_CVPR2017.pkl, or an .npz with the arrays v_template, f, shapedirs, posedirs,
+        J_regressor, kintree_table and weights
     data_path
-        smal_CVPR2017_data.pkl (or .npz) with FAMILY_KEYS; None draws the coefficients
+        smal_CVPR2017_data.pkl (or an .npz with cluster_means and cluster_cov); None draws the
+        coefficients
         from a standard normal instead (no families)
     n_shapes
         animals in all, spread evenly over the families

@@ -100,7 +100,10 @@ class SyntheticShapes(ShapeDataModule):
         paper's)
     subdivisions
         icosphere subdivisions (3: 642 vertices)
-    n_train, n_test : shapes in each split
+    n_train
+        training shapes (the validation split is taken from them)
+    n_test
+        held-out shapes, another subject
     n_points
         points per point-cloud sample
     test_radius
