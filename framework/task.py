@@ -314,6 +314,33 @@ def check_positive(name: str, value, minimum: int = 1) -> int:
     return int(value)
 
 
+def _check_not_an_input(cfg, outputs: list) -> None:
+    """Refuse an output that is one of the command's own input files: ``--overwrite`` replaces an
+    earlier answer, never the file the answer is made from."""
+    def values(x):
+        if isinstance(x, dict):
+            for v in x.values():
+                yield from values(v)
+        elif isinstance(x, (list, tuple)):
+            for v in x:
+                yield from values(v)
+        elif isinstance(x, (str, os.PathLike)):
+            yield x
+
+    config = cfg.as_dict() if hasattr(cfg, "as_dict") else dict(vars(cfg))
+    given = [v for k, v in config.items() if k not in ("out", "figure")]
+    for out in outputs:
+        if out is None or not Path(out).is_file():
+            continue
+        for v in values(given):
+            try:
+                same = Path(v).is_file() and os.path.samefile(v, out)
+            except (OSError, ValueError):
+                same = False
+            if same:
+                raise InvalidOptionError(f"{out} is also an input of this command; its answer would replace it: write it to another file")
+
+
 def check_free(*paths, overwrite: bool) -> None:
     """Refuse before any work when an output exists and may not be replaced."""
     for p in paths:
@@ -718,6 +745,7 @@ class Task(abc.ABC):
     @classmethod
     def main(cls, cfg) -> int:
         """The command: refuse existing outputs, load the model, read the inputs, call, save, draw, print."""
+        _check_not_an_input(cfg, cls.outputs(cfg))
         check_free(*cls.outputs(cfg), overwrite=cfg.overwrite)
         _check_out_kind(cls, cfg.out)
         _check_folder(str(cfg.out).rstrip("/\\") or cfg.out)  # a file, or a folder of results: where it goes must exist

@@ -254,3 +254,20 @@ def test_a_folder_is_its_shape_files(tmp_path, capsys):
     assert main(["spectrum", str(empty), "--out", str(tmp_path / "s.npz")]) == 2
     assert capsys.readouterr().err.startswith(f"hearshape: error: {empty}: a folder with no shape file (PLY,")
     assert not (tmp_path / "s.npz").exists()
+
+
+def test_an_answer_never_replaces_the_file_it_is_made_from(mesh_file, tmp_path, capsys):
+    """--overwrite replaces an earlier answer, not the input: remeshing a mesh onto its own file
+    (or sampling it onto its own name through another path) is refused, and the input stays."""
+    before = Path(mesh_file).read_bytes()
+    same = tmp_path / "." / "sphere.ply"  # the same file, spelled another way
+    for argv in (["remesh", mesh_file, "--vertices", "100", "--out", mesh_file, "--overwrite"],
+                 ["sample", mesh_file, "--n", "50", "--out", str(same), "--overwrite", "true"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("hearshape: error: ") and "is also an input of this command; its answer would replace it" in err, err
+    assert Path(mesh_file).read_bytes() == before
+    out = tmp_path / "coarse.ply"
+    hearshape.save(out, icosphere(1))
+    assert main(["remesh", mesh_file, "--vertices", "100", "--out", str(out), "--overwrite"]) == 0  # an earlier answer is replaced
+    assert len(hearshape.load(out).verts) != len(icosphere(1).verts)
