@@ -265,6 +265,13 @@ def make_cli(args: list[str], run: bool = True):
             shown = ", ".join(f"{k} {tuple(v.shape)}" for k, v in arrays.items())
             print(f"predictions: {out / 'predictions.npz'} ({shown}, on the data's test split)")
 
+        def after_fit(self):
+            # where the run went: Lightning says nothing of it
+            ckpt = getattr(self.trainer, "checkpoint_callback", None)
+            last = getattr(ckpt, "last_model_path", "") or getattr(ckpt, "best_model_path", "")
+            if self.trainer.is_global_zero and last:
+                print(f"checkpoint: {last} (hearshape test --config {Path(self.trainer.log_dir or '.') / 'config.yaml'} --ckpt_path {last})")
+
         def after_test(self):
             from hearshape.evaluate import evaluate, write_report
 

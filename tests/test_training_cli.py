@@ -1,6 +1,8 @@
 """hearshape fit / test / recover from the command line, as a user runs them."""
 
+import contextlib
 import csv
+import io
 import json
 import os
 import subprocess
@@ -146,11 +148,14 @@ def trained(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("fit")
     cwd = os.getcwd()
     os.chdir(tmp)
+    said = io.StringIO()
     try:
-        code = main(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--trainer.max_steps", "30",
-                     "--trainer.enable_progress_bar", "false", *SMALL])
+        with contextlib.redirect_stdout(said):
+            code = main(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--trainer.max_steps", "30",
+                         "--trainer.enable_progress_bar", "false", *SMALL])
     finally:
         os.chdir(cwd)
+    (tmp / "fit_stdout.txt").write_text(said.getvalue())  # what the run said, for the tests below
     assert code == 0
     ckpts = sorted(tmp.glob("runs/**/checkpoints/*.ckpt"))
     assert ckpts, list(tmp.rglob("*"))
@@ -164,6 +169,10 @@ def test_fit_writes_checkpoint_csv_logs_and_its_config(trained):
     assert "train/loss_recon" in (run / "metrics.csv").read_text()
     saved = yaml.safe_load((run / "config.yaml").read_text())
     assert saved["data"]["init_args"]["n_train"] == 24
+    # the run says where its checkpoint went, and how to test it
+    said = [line for line in (tmp / "fit_stdout.txt").read_text().splitlines() if line.startswith("checkpoint: ")]
+    assert len(said) == 1 and said[0].split()[1] == str((run / "checkpoints" / "last.ckpt").relative_to(tmp)), said
+    assert f"hearshape test --config {(run / 'config.yaml').relative_to(tmp)} --ckpt_path " in said[0]
 
 
 def test_a_run_prints_no_cloud_logger_advertisement(trained):
