@@ -206,9 +206,12 @@ def write_report(metrics: dict[str, Any], out_dir: str | Path, title: str = "hea
     out = Path(out_dir)
     se = metrics["shape_error"]
     cols = list(se["model"])
+    run = metrics.get("run") or {}
+    said = [f"{key}: `{run[key]}`" for key in ("checkpoint", "data") if run.get(key)]
     lines = [
         f"# {title}",
         "",
+        *([", ".join(said), ""] if said else []),
         f"Shape-from-spectrum error on {metrics['n_test']} held-out shapes: mean over vertices of the squared",
         "Euclidean distance to the ground truth, no alignment, with spectra from the full-resolution shape",
         "and from remeshed copies (the ground truth stays the full mesh).",

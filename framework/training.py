@@ -277,6 +277,13 @@ def make_cli(args: list[str], run: bool = True):
 
             model, data = self.model, self.datamodule
             metrics = evaluate(model, data, point_model=model if model.point_input else None)
+            # what was evaluated: the checkpoint, and the data as the config gave it (its class and options)
+            given = self.config.get(str(self.subcommand), self.config)
+            data_cfg = given.get("data") if hasattr(given, "get") else None
+            options = getattr(data_cfg, "init_args", None)
+            where = {k: v for k, v in (vars(options).items() if options is not None else []) if k in ("path", "template", "model_path") and v is not None}
+            metrics["run"] = {"checkpoint": str(given.get("ckpt_path") or "") or None,
+                              "data": f"{type(data).__name__}({', '.join(f'{k}={v}' for k, v in where.items())})"}
             out = Path(self.trainer.log_dir or ".")
             out.mkdir(parents=True, exist_ok=True)
             report = write_report(metrics, out, title=f"hearshape test: {type(data).__name__}")

@@ -457,6 +457,9 @@ def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch, capl
     assert metrics["unseen"]["random Delaunay"]["seen"] and not metrics["unseen"]["open3d-quadric"]["seen"]
     text = reports[0].read_text()
     assert "| random Delaunay (seen) | 0." in text and "| open3d-quadric (unseen) | - |" in text
+    # what was evaluated: the checkpoint and the data, in the metrics and on the report's first lines
+    assert metrics["run"]["checkpoint"] == str(ckpt) and metrics["run"]["data"].startswith("SyntheticShapes(")
+    assert f"checkpoint: `{ckpt}`, data: `SyntheticShapes(" in text.splitlines()[2]
     # --trainer.default_root_dir moves the default loggers' folder, and with it the report
     assert main(["test", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--ckpt_path", str(ckpt),
                  "--trainer.enable_progress_bar", "false", "--trainer.default_root_dir", "elsewhere", *SMALL]) == 0
