@@ -31,6 +31,12 @@ class _StepCount:
             return self.trainer.max_steps
         return super().total_train_batches
 
+    def get_metrics(self, trainer, pl_module) -> dict:
+        # the logger's version number (v_num: 0.000 in the CSV logger's float form) says nothing of the run
+        metrics = super().get_metrics(trainer, pl_module)
+        metrics.pop("v_num", None)
+        return metrics
+
     def on_train_batch_end(self, trainer, pl_module, outputs: Any, batch: Any, batch_idx: int) -> None:
         # the base bars show batch_idx + 1; under max_steps that is the global step
         n = trainer.global_step if _by_steps(trainer) else batch_idx + 1

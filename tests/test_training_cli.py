@@ -205,6 +205,7 @@ def test_a_saved_config_reruns_and_resumes_the_step_count(trained, tmp_path, mon
     # the bar counts steps against max_steps, from the checkpoint's step, never "Epoch 33/-2"
     out, err = capsys.readouterr()
     assert "34/34" in out and "/-" not in out, out[-2000:]
+    assert "v_num" not in out and " loss: " in out, out[-2000:]  # the loss, not the logger's version number
     # the checkpoint's model options win (Lightning's rule), and the one given that they replace is named
     warned = [line for line in err.splitlines() if "the checkpoint's model options replace" in line]
     assert len(warned) == 1 and "model.lr 0.5 -> 0.001" in warned[0], err[-2000:]
