@@ -535,7 +535,7 @@ def test_smal_errors_name_the_file_and_key(tmp_path):
     (tmp_path / "n.pkl").write_bytes(pickle.dumps(a))
     with pytest.raises(InvalidShapeError, match=r"n.pkl: 'v_template' holds NaN or inf"):
         SMAL(str(tmp_path / "n.pkl"), **SMALL).n_vertices
-    with pytest.raises(ShapeIOError, match="is not a file"):
+    with pytest.raises(ShapeIOError, match=r"missing.pkl is not a file \(the model_path option: point it at your copy, CLI --data.init_args.model_path PATH\)"):
         SMAL(str(tmp_path / "missing.pkl"), **SMALL).n_vertices
     (tmp_path / "ok.pkl").write_bytes(pickle.dumps(smal_arrays(icosphere(2))))
     with pytest.raises(InvalidOptionError, match="n_betas should be between 1 and the model's 5, got 9"):

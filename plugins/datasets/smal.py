@@ -53,11 +53,13 @@ def _array(value) -> np.ndarray | object:
     return value
 
 
-def read_smal(path: str | Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """The named arrays of a SMAL model or data file (.pkl as published, or .npz); clear errors name the file."""
+def read_smal(path: str | Path, keys: tuple[str, ...], option: str | None = None) -> dict[str, np.ndarray]:
+    """The named arrays of a SMAL model or data file (.pkl as published, or .npz); clear errors name the
+    file, and ``option`` (the dataset's option that gave it) where it is missing."""
     p = Path(path)
     if not p.is_file():
-        raise ShapeIOError(f"SMAL: {p} is not a file")
+        told = f" (the {option} option: point it at your copy, CLI --data.init_args.{option} PATH)" if option else ""
+        raise ShapeIOError(f"SMAL: {p} is not a file{told}")
     expected = f"expected a SMAL file, .pkl as published or .npz, holding {', '.join(keys)}"
     if p.suffix.lower() not in (".pkl", ".npz", ".pickle"):  # a mesh, say: its own format, not a model's
         raise ShapeIOError(f"SMAL: {p}: {expected}; got a {p.suffix or 'suffix-less'} file")
@@ -201,7 +203,7 @@ class SMAL(ShapeDataModule):
     @property
     def model(self) -> SMALModel:
         if self._model is None:
-            self._model = SMALModel(read_smal(self.model_path, MODEL_KEYS), self.model_path)
+            self._model = SMALModel(read_smal(self.model_path, MODEL_KEYS, "model_path"), self.model_path)
         return self._model
 
     @property
@@ -216,7 +218,7 @@ class SMAL(ShapeDataModule):
         if self.data_path is None:
             n = self.n_betas or model.n_betas
             return np.zeros((1, n)), np.eye(n)[None]
-        d = read_smal(self.data_path, FAMILY_KEYS)
+        d = read_smal(self.data_path, FAMILY_KEYS, "data_path")
         means, cov = d["cluster_means"], d["cluster_cov"]
         if means.ndim != 2 or cov.shape != (len(means), means.shape[1], means.shape[1]):
             raise InvalidShapeError(
