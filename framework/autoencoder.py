@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 from collections.abc import Callable
 from typing import Literal
 
@@ -197,11 +198,13 @@ def _inherited_parameters(base: type) -> str:
     import inspect
     import textwrap
 
-    entries = (inspect.getdoc(base) or "").partition("\nParameters\n----------\n")[2].strip("\n")
+    entries = (inspect.getdoc(base) or "").partition("\nParameters\n----------\n")[2]
+    entries = re.split(r"\n\S[^\n]*\n-{3,}\n", entries)[0].strip("\n")  # up to the next section (Notes, ...)
     return textwrap.indent(entries, "    ").lstrip()
 
 
-SpectralAutoencoder.__doc__ = SpectralAutoencoder.__doc__.replace("{model_parameters}", _inherited_parameters(SpectralModel))
+if SpectralAutoencoder.__doc__:  # (python -OO strips docstrings)
+    SpectralAutoencoder.__doc__ = SpectralAutoencoder.__doc__.replace("{model_parameters}", _inherited_parameters(SpectralModel))
 
 
 def training_budget(trainer) -> Callable[[], float]:

@@ -201,6 +201,9 @@ def cmd_spectrum(cfg, disc) -> int:
             raise CLIError(f"{out} is a folder; name a .npz file to write (in it, or beside it)")
         if out.exists() and not cfg.overwrite:
             raise CLIError(f"{out} exists; pass --overwrite true to replace it")
+        from hearshape.task import check_not_an_input
+
+        check_not_an_input(cfg, [out])
     cfg.paths = _expand_folders(cfg.paths)
     shapes = [load(p, force=cfg.force) for p in cfg.paths]
     share = _distributed_share(cfg)

@@ -345,9 +345,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self.discretization = resolve_discretization(discretization)
         self.k = int(k)
         self.normalize = normalize
-        if batch_size == 1:  # pi's batch norm needs two shapes a batch in training; it failed at the first step
-            raise InvalidOptionError("batch_size should be at least 2, got 1: batch norm (in pi) normalizes over a batch's shapes")
-        self.batch_size = check_positive("batch_size", batch_size, 2)
+        self.batch_size = check_positive("batch_size", batch_size)
         self.spectra_workers = check_positive("spectra_workers", spectra_workers)
         self.cache = cache
         if not _is_fraction(val_fraction) or val_fraction == 1:  # every shape held out: nothing left to train on
@@ -414,7 +412,6 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         if self._collection is None:
             c = self.build()
             c.check(type(self).__name__)
-            self._check_training_size(len(c.train))
             if self.align != "none" and len(c.faces):
                 self._align(c)
             if self.point_sampling != "dataset" and c.train_points is not None:
@@ -424,7 +421,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
 
             unseen = bool(self.test_remeshers) and c.template_kind != "contour"  # other libraries' surface remeshers
             steps = (self.n_train_remeshes + len(RESOLUTIONS) if self.remesh and len(c.faces) else 0) + len(self.test_remeshers) * len(RESOLUTIONS) * unseen
-            with _progress(steps, True, desc="remeshed copies", unit="set") as bar:
+            trainer = getattr(self, "trainer", None)
+            with _progress(steps, trainer is None or trainer.global_rank == 0, desc="remeshed copies", unit="set") as bar:
                 if self.remesh and len(c.faces):
                     self._add_remeshed(c, bar.update)
                 if unseen:
@@ -438,15 +436,20 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         """How many of ``n`` training shapes the validation split holds out."""
         return max(1, int(round(self.val_fraction * n))) if n > 1 and self.val_fraction > 0 else 0  # 0: no validation split
 
-    def _check_training_size(self, n: int) -> None:
-        """Refuse a collection that leaves fewer than two shapes to train on (pi's batch norm needs two
-        a batch), before any training starts."""
+    def _check_training_size(self, n: int, world: int = 1) -> None:
+        """Refuse, when training starts, a batch of one shape or a collection that leaves fewer than two
+        training shapes a process: pi's batch norm normalizes over a batch's shapes (a traceback at the
+        first step before). Testing and prediction take any size."""
+        why = "batch norm, in pi, normalizes over a batch's shapes"
+        if self.batch_size < 2:
+            raise InvalidOptionError(f"batch_size should be at least 2 for training, got {self.batch_size}: {why}")
         n_val = self._n_val(n)
-        if n - n_val < 2:
+        if n - n_val < 2 * world:
             held = f" after holding {n_val} out for validation (val_fraction {self.val_fraction:g})" if n_val else ""
-            way = "add training shapes" + (", or set val_fraction 0 (CLI: --data.val_fraction 0) to train on every one" if n_val and n >= 2 else "")
+            each = f" ({world} processes: 2 each)" if world > 1 else ""
+            way = "add training shapes" + (", or set val_fraction 0 (CLI: --data.val_fraction 0) to train on every one" if n_val and n >= 2 * world else "")
             raise InvalidOptionError(f"{type(self).__name__}: {n - n_val} training shape{'s' * (n - n_val != 1)}{held}; "
-                                     f"training needs at least 2 (batch norm, in pi, normalizes over a batch's shapes): {way}")
+                                     f"training needs at least {2 * world}{each} ({why}): {way}")
 
     def _align(self, c: Collection) -> None:
         """Procrustes of the training shapes to their mean, the test shapes to that mean; everything that
@@ -504,6 +507,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                     r = decimate(template, int(res))
                     c.test_remeshed[res] = [r.apply(v) for v in c.test]
                 step()
+        else:  # the dataset's own
+            step(len(RESOLUTIONS))
         hi = min(self.remesh_max, V - 1)
         lo = min(self.remesh_min, hi)
         if not c.train_alt and self.n_train_remeshes > 0 and hi > lo:
@@ -514,7 +519,8 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             remeshings = []
             for kind, n in zip(kinds, targets):
                 remeshings.append(None if kind in PER_SHAPE else _train_remeshing(template, kind, int(n)))
-                step()
+                if kind not in PER_SHAPE:  # a per-shape kind's step comes with its copies, below
+                    step()
             which = rng.integers(0, len(remeshings), len(c.train))
             fallback: dict[int, object] = {}
 
@@ -529,10 +535,13 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                     return fallback[j].apply(v)
 
             c.train_alt = [copy(j, v) for j, v in zip(which, c.train)]
+            step(sum(kind in PER_SHAPE for kind in kinds))
             if own_test:  # those copies are seen only where training's remeshers include the decimation
                 c.test_remeshed_seen = "hearshape" in kinds
             if self.remesh_jitter > 0:
                 c.train_alt = [_jitter(m, self.remesh_jitter * rng.random(), rng) for m in c.train_alt]
+        else:  # the dataset's own copies, or none to make
+            step(self.n_train_remeshes)
 
     def _add_unseen(self, c: Collection, step=lambda n=1: None) -> None:
         """Test copies by other libraries' remeshers, permuted and moved: what a user's own meshes look like."""
@@ -595,11 +604,13 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         """Nothing to download; spectra are computed in :meth:`setup`, split across ranks."""
 
     def setup(self, stage: str | None = None) -> None:
+        trainer = getattr(self, "trainer", None)
+        world = trainer.world_size if trainer is not None else 1
+        if stage == "fit":  # before any spectrum: a run that cannot train says so at once
+            self._check_training_size(len(self.collection.train), world)
         if self.evals:
             return
         jobs = self._jobs()
-        trainer = getattr(self, "trainer", None)
-        world = trainer.world_size if trainer is not None else 1
         rank = trainer.global_rank if trainer is not None else 0
         names = {job: self._names(job, len(shapes)) for job, shapes in jobs.items()}
         flat = [s for shapes in jobs.values() for s in shapes]

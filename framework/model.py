@@ -522,8 +522,10 @@ class SpectralModel(torch.nn.Module):
             return self.spectrum_spec.compute(x)
         if isinstance(x, PointCloud):
             return self.estimate_spectrum(x)
-        if isinstance(x, np.ndarray):
-            return self.check_spectrum(x)[0].astype(np.float64)
+        if isinstance(x, np.ndarray):  # checked, and kept as given (float64), not the networks' float32
+            self.check_spectrum(x)
+            a = np.asarray(x, dtype=np.float64)
+            return a[0] if a.ndim == 2 else a
         raise InvalidShapeError(f"expected a spectrum, a mesh or a point cloud, got a {getattr(x, 'noun', type(x).__name__)}")
 
     # -- how far an input lies from what the model knows ----------------------------------------------

@@ -314,9 +314,10 @@ def check_positive(name: str, value, minimum: int = 1) -> int:
     return int(value)
 
 
-def _check_not_an_input(cfg, outputs: list) -> None:
-    """Refuse an output that is one of the command's own input files: ``--overwrite`` replaces an
-    earlier answer, never the file the answer is made from."""
+def check_not_an_input(cfg, outputs: list, skip: tuple[str, ...] = ("out", "figure")) -> None:
+    """Refuse an output that is one of the command's own input files (any option's value that names
+    a file, or a file in a folder it names): ``--overwrite`` replaces an earlier answer, never the file
+    the answer is made from."""
     def values(x):
         if isinstance(x, dict):
             for v in x.values():
@@ -327,17 +328,18 @@ def _check_not_an_input(cfg, outputs: list) -> None:
         elif isinstance(x, (str, os.PathLike)):
             yield x
 
+    outs = [Path(o) for o in outputs if o is not None and Path(o).is_file()]
+    if not outs:
+        return
     config = cfg.as_dict() if hasattr(cfg, "as_dict") else dict(vars(cfg))
-    given = [v for k, v in config.items() if k not in ("out", "figure")]
-    for out in outputs:
-        if out is None or not Path(out).is_file():
+    for v in values([v for k, v in config.items() if k not in skip]):
+        try:
+            p = Path(v)
+            files = [p] if p.is_file() else [f for f in p.iterdir() if f.is_file()] if p.is_dir() else []
+        except (OSError, ValueError):
             continue
-        for v in values(given):
-            try:
-                same = Path(v).is_file() and os.path.samefile(v, out)
-            except (OSError, ValueError):
-                same = False
-            if same:
+        for out in outs:
+            if any(os.path.samefile(f, out) for f in files):
                 raise InvalidOptionError(f"{out} is also an input of this command; its answer would replace it: write it to another file")
 
 
@@ -745,7 +747,7 @@ class Task(abc.ABC):
     @classmethod
     def main(cls, cfg) -> int:
         """The command: refuse existing outputs, load the model, read the inputs, call, save, draw, print."""
-        _check_not_an_input(cfg, cls.outputs(cfg))
+        check_not_an_input(cfg, cls.outputs(cfg))
         check_free(*cls.outputs(cfg), overwrite=cfg.overwrite)
         _check_out_kind(cls, cfg.out)
         _check_folder(str(cfg.out).rstrip("/\\") or cfg.out)  # a file, or a folder of results: where it goes must exist

@@ -277,13 +277,15 @@ def make_cli(args: list[str], run: bool = True):
 
             model, data = self.model, self.datamodule
             metrics = evaluate(model, data, point_model=model if model.point_input else None)
-            # what was evaluated: the checkpoint, and the data as the config gave it (its class and options)
+            # what was evaluated: the checkpoint, and the data as the config gave it (its class, the options not at their defaults)
+            import inspect
+
             given = self.config.get(str(self.subcommand), self.config)
-            data_cfg = given.get("data") if hasattr(given, "get") else None
-            options = getattr(data_cfg, "init_args", None)
-            where = {k: v for k, v in (vars(options).items() if options is not None else []) if k in ("path", "template", "model_path") and v is not None}
-            metrics["run"] = {"checkpoint": str(given.get("ckpt_path") or "") or None,
-                              "data": f"{type(data).__name__}({', '.join(f'{k}={v}' for k, v in where.items())})"}
+            options = getattr(given.get("data") if hasattr(given, "get") else None, "init_args", None)
+            defaults = {n: p.default for cls in type(data).__mro__ if "__init__" in vars(cls)
+                        for n, p in inspect.signature(cls.__init__).parameters.items()}
+            changed = [f"{k}={v!r}" for k, v in (vars(options).items() if options is not None else []) if defaults.get(k, inspect.Parameter.empty) != v]
+            metrics["run"] = {"checkpoint": str(given.get("ckpt_path") or "") or None, "data": f"{type(data).__name__}({', '.join(changed)})"}
             out = Path(self.trainer.log_dir or ".")
             out.mkdir(parents=True, exist_ok=True)
             report = write_report(metrics, out, title=f"hearshape test: {type(data).__name__}")

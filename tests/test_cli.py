@@ -256,17 +256,22 @@ def test_a_folder_is_its_shape_files(tmp_path, capsys):
     assert not (tmp_path / "s.npz").exists()
 
 
-def test_an_answer_never_replaces_the_file_it_is_made_from(mesh_file, tmp_path, capsys):
-    """--overwrite replaces an earlier answer, not the input: remeshing a mesh onto its own file
-    (or sampling it onto its own name through another path) is refused, and the input stays."""
+def test_an_answer_never_replaces_the_file_it_is_made_from(mesh_file, tmp_path, monkeypatch, capsys):
+    """--overwrite replaces an earlier answer, not the input: remeshing a mesh onto its own file, sampling
+    it onto its own name spelled another way, writing spectra over a mesh they read, or over a file of a
+    folder they read, is refused, and the input stays."""
+    monkeypatch.chdir(tmp_path)
     before = Path(mesh_file).read_bytes()
-    same = tmp_path / "." / "sphere.ply"  # the same file, spelled another way
+    npz = hearshape.save(tmp_path / "m.npz", icosphere(1))
+    kept = npz.read_bytes()
     for argv in (["remesh", mesh_file, "--vertices", "100", "--out", mesh_file, "--overwrite"],
-                 ["sample", mesh_file, "--n", "50", "--out", str(same), "--overwrite", "true"]):
-        assert main(argv) == 2
+                 ["sample", mesh_file, "--n", "50", "--out", "sphere.ply", "--overwrite", "true"],  # relative: the same file
+                 ["spectrum", str(npz), "-k", "3", "--out", "m.npz", "--overwrite", "true"],
+                 ["spectrum", str(tmp_path), "-k", "3", "--out", str(npz), "--overwrite", "true"]):  # a file of a folder read
+        assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip()
         assert err.startswith("hearshape: error: ") and "is also an input of this command; its answer would replace it" in err, err
-    assert Path(mesh_file).read_bytes() == before
+    assert Path(mesh_file).read_bytes() == before and npz.read_bytes() == kept
     out = tmp_path / "coarse.ply"
     hearshape.save(out, icosphere(1))
     assert main(["remesh", mesh_file, "--vertices", "100", "--out", str(out), "--overwrite"]) == 0  # an earlier answer is replaced

@@ -265,6 +265,10 @@ def test_the_remeshed_copies_show_their_progress(tmp_path, monkeypatch):
     SyntheticShapes(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, n_train_remeshes=3, **SMALL).collection
     copies = [b for b in bars if b.desc == "remeshed copies"]
     assert len(copies) == 1 and copies[0].total == 3 + 3 + 2 * 3 and copies[0].n == copies[0].total, [(b.desc, b.total, b.n) for b in bars]
+    del bars[:]  # each shape decimated on its own: the bar still ends full
+    SyntheticShapes(template=str(tmp_path / "t.ply"), n_train=6, n_test=2, n_train_remeshes=2, train_remeshers=["hearshape-quadric"],
+                    test_remeshers=[], **SMALL).collection
+    assert [(b.total, b.n) for b in bars if b.desc == "remeshed copies"] == [(2 + 3, 2 + 3)]
 
 
 def test_jittered_training_copies_stay_valid_and_move(tmp_path):
@@ -535,7 +539,7 @@ def test_smal_errors_name_the_file_and_key(tmp_path):
     (tmp_path / "n.pkl").write_bytes(pickle.dumps(a))
     with pytest.raises(InvalidShapeError, match=r"n.pkl: 'v_template' holds NaN or inf"):
         SMAL(str(tmp_path / "n.pkl"), **SMALL).n_vertices
-    with pytest.raises(ShapeIOError, match=r"missing.pkl is not a file \(the model_path option: point it at your copy, CLI --data.init_args.model_path PATH\)"):
+    with pytest.raises(ShapeIOError, match=r"missing.pkl is not a file \(the model_path option: point it at your copy, CLI --data.model_path PATH\)"):
         SMAL(str(tmp_path / "missing.pkl"), **SMALL).n_vertices
     (tmp_path / "ok.pkl").write_bytes(pickle.dumps(smal_arrays(icosphere(2))))
     with pytest.raises(InvalidOptionError, match="n_betas should be between 1 and the model's 5, got 9"):

@@ -531,16 +531,20 @@ def test_mesh_folder_errors_name_the_file(tmp_path):
     with pytest.raises(InvalidOptionError, match=r"no mesh files .* it holds 1 other file \(a.npz\); and folders \(sub\), "
                                                  r"which are not read; a glob reads other files that hold meshes, such as '.*npz/\*.npz'"):
         MeshFolder(str(tmp_path / "npz")).collection
-    # too few shapes to train on: refused before any training, with the way out
+    # too few shapes to train on: refused when training starts, with the way out; testing takes any size
     (tmp_path / "few").mkdir()
     for name in ("a.off", "b.off", "c_test.off"):
         hearshape.save(tmp_path / "few" / name, s)
+    few = dict(discretization="LinearFEM", k=4, cache=False, remesh=False, test_remeshers=[])
     with pytest.raises(InvalidOptionError, match=r"MeshFolder: 1 training shape after holding 1 out for validation \(val_fraction 0.05\); "
                                                  r"training needs at least 2 .*: add training shapes, or set val_fraction 0"):
-        MeshFolder(str(tmp_path / "few")).collection
-    assert MeshFolder(str(tmp_path / "few"), val_fraction=0).collection.train.shape[0] == 2
-    with pytest.raises(InvalidOptionError, match="batch_size should be at least 2, got 1: batch norm"):
-        MeshFolder(str(tmp_path / "few"), batch_size=1)
+        MeshFolder(str(tmp_path / "few"), **few).setup("fit")
+    MeshFolder(str(tmp_path / "few"), val_fraction=0, **few).setup("fit")
+    one = MeshFolder(str(tmp_path / "few"), batch_size=1, **few)
+    with pytest.raises(InvalidOptionError, match="batch_size should be at least 2 for training, got 1: batch norm"):
+        one.setup("fit")
+    one.setup("test")  # a batch of one is fine for testing (batch norm in eval mode), and so is one training shape
+    assert len(next(iter(one.test_dataloader()))["verts"]) == 1
 
 
 def test_mesh_folder_keeps_the_largest_component_when_asked(tmp_path, caplog):

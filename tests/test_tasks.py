@@ -306,6 +306,8 @@ def test_each_mesh_input_is_solved_once(tiny, tmp_path, monkeypatch):
     seq, grid, transfer, superres, edit = results.values()
     assert np.allclose(superres.shape.verts, ends[0]) and superres.info["confidence"] == own["a"]
     assert np.allclose(edit.shape.verts, ends[1], atol=1e-5)
+    exact = model.spectrum_spec.compute(b)  # the solver's float64 values, not the networks' float32 copy
+    assert edit["eigenvalues"].dtype == np.float64 and np.array_equal(edit["eigenvalues"], exact)
     assert np.allclose(seq["step_000"].verts, ends[0], atol=1e-5) and np.allclose(seq["step_002"].verts, ends[1], atol=1e-5)
     assert np.allclose(grid["row_1_col_0"].verts, ends[1], atol=1e-5)
     assert seq.info["confidence"] == {"input 1": own["a"], "input 2": own["b"]}

@@ -313,8 +313,8 @@ def test_fit_bad_values_are_one_line_before_anything_is_written(tmp_path, monkey
     monkeypatch.chdir(tmp_path)
     base = ["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), *SMALL, "--trainer.max_steps", "2"]
     cases = {
-        ("--data.init_args.batch_size", "0"): "batch_size should be an integer of at least 2, got 0",
-        ("--data.init_args.batch_size", "1"): "batch_size should be at least 2, got 1: batch norm (in pi) normalizes over a batch's shapes",
+        ("--data.init_args.batch_size", "0"): "batch_size should be an integer of at least 1, got 0",
+        ("--data.init_args.batch_size", "1"): "batch_size should be at least 2 for training, got 1: batch norm, in pi, normalizes over a batch's shapes",
         ("--data.init_args.n_train", "2"): ("SyntheticShapes: 1 training shape after holding 1 out for validation (val_fraction 0.05); "
                                             "training needs at least 2 (batch norm, in pi, normalizes over a batch's shapes): add training "
                                             "shapes, or set val_fraction 0 (CLI: --data.val_fraction 0) to train on every one"),

@@ -91,11 +91,8 @@ class MeshFolder(ShapeDataModule):
     @property
     def n_vertices(self) -> int:
         first = self._load(self.files()[0])
-        if self.components == "largest":  # the kept component's (the first mesh's parts are every mesh's)
-            from hearshape.shapes import largest_component
-
-            return len(largest_component(first)[1])
-        return len(first.verts)
+        cut = self._one_component(self.files()[0], first, quiet=True)  # the build's rule: its kept vertices
+        return len(first.verts) if cut is None else len(cut[1])
 
     @staticmethod
     def _load(f: Path) -> Mesh:
@@ -137,7 +134,7 @@ class MeshFolder(ShapeDataModule):
             names={"train": [str(f) for f, t in zip(files, test) if not t], "test": [str(f) for f, t in zip(files, test) if t]},
         )
 
-    def _one_component(self, first: Path, mesh: Mesh) -> tuple[np.ndarray, np.ndarray] | None:
+    def _one_component(self, first: Path, mesh: Mesh, quiet: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
         """Where the shapes have several components (or parts that meet only at a vertex): the largest
         one's faces and vertices (``components="largest"``), or the refusal; None where there is one."""
         from hearshape.shapes import largest_component
@@ -153,6 +150,7 @@ class MeshFolder(ShapeDataModule):
                 "the same vertices of every shape"
             )
         cut, kept = largest_component(mesh)
-        log.warning("hearshape: warning: MeshFolder: kept the largest of %d components, %d of %d vertices of every shape",
-                    n, len(kept), len(mesh.verts))
+        if not quiet:
+            log.warning("hearshape: warning: MeshFolder: kept the largest of %d components, %d of %d vertices of every shape",
+                        n, len(kept), len(mesh.verts))
         return cut.faces, kept

@@ -58,7 +58,7 @@ def read_smal(path: str | Path, keys: tuple[str, ...], option: str | None = None
     file, and ``option`` (the dataset's option that gave it) where it is missing."""
     p = Path(path)
     if not p.is_file():
-        told = f" (the {option} option: point it at your copy, CLI --data.init_args.{option} PATH)" if option else ""
+        told = f" (the {option} option: point it at your copy, CLI --data.{option} PATH)" if option else ""
         raise ShapeIOError(f"SMAL: {p} is not a file{told}")
     expected = f"expected a SMAL file, .pkl as published or .npz, holding {', '.join(keys)}"
     if p.suffix.lower() not in (".pkl", ".npz", ".pickle"):  # a mesh, say: its own format, not a model's
