@@ -269,8 +269,9 @@ def make_cli(args: list[str], run: bool = True):
             # where the run went: Lightning says nothing of it
             ckpt = getattr(self.trainer, "checkpoint_callback", None)
             last = getattr(ckpt, "last_model_path", "") or getattr(ckpt, "best_model_path", "")
+            folder = Path(self.trainer.log_dir or ".")  # a broadcast under DDP: every rank asks, or rank 0 waits for ever
             if self.trainer.is_global_zero and last:
-                print(f"checkpoint: {last} (hearshape test --config {Path(self.trainer.log_dir or '.') / 'config.yaml'} --ckpt_path {last})")
+                print(f"checkpoint: {last} (hearshape test --config {folder / 'config.yaml'} --ckpt_path {last})")
 
         def after_test(self):
             from hearshape.evaluate import evaluate, write_report

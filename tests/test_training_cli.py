@@ -526,6 +526,8 @@ def test_ddp_two_cpu_processes(tmp_path):
                  "--trainer.enable_progress_bar", "false", *SMALL], cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert list(tmp_path.glob("runs/**/checkpoints/*.ckpt"))
+    said = [line for line in proc.stdout.splitlines() if line.startswith("checkpoint: ")]
+    assert len(said) == 1, proc.stdout[-2000:]  # rank 0 says where the checkpoint went, once
 
 
 def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, capsys):
