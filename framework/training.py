@@ -86,6 +86,18 @@ class _NoTip:
         return "Tip: For seamless cloud logging" not in record.getMessage()
 
 
+def changed_options(cls: type, options: dict) -> dict:
+    """The ``options`` that differ from ``cls``'s defaults, a subclass's default before its bases'
+    (MeshFolder aligns rigidly by default where the base aligns nothing)."""
+    import inspect
+
+    defaults: dict = {}
+    for base in reversed(cls.__mro__):  # the subclass last, so its defaults win
+        if "__init__" in vars(base):
+            defaults.update((n, p.default) for n, p in inspect.signature(base.__init__).parameters.items())
+    return {k: v for k, v in options.items() if defaults.get(k, inspect.Parameter.empty) != v}
+
+
 def make_cli(args: list[str], run: bool = True):
     """The LightningCLI of hearshape, parsing ``args`` (``["fit", "--config", ...]``)."""
     from lightning.pytorch.callbacks import ModelCheckpoint
@@ -279,14 +291,11 @@ def make_cli(args: list[str], run: bool = True):
             model, data = self.model, self.datamodule
             metrics = evaluate(model, data, point_model=model if model.point_input else None)
             # what was evaluated: the checkpoint, and the data as the config gave it (its class, the options not at their defaults)
-            import inspect
-
             given = self.config.get(str(self.subcommand), self.config)
             options = getattr(given.get("data") if hasattr(given, "get") else None, "init_args", None)
-            defaults = {n: p.default for cls in type(data).__mro__ if "__init__" in vars(cls)
-                        for n, p in inspect.signature(cls.__init__).parameters.items()}
-            changed = [f"{k}={v!r}" for k, v in (vars(options).items() if options is not None else []) if defaults.get(k, inspect.Parameter.empty) != v]
-            metrics["run"] = {"checkpoint": str(given.get("ckpt_path") or "") or None, "data": f"{type(data).__name__}({', '.join(changed)})"}
+            changed = changed_options(type(data), vars(options) if options is not None else {})
+            metrics["run"] = {"checkpoint": str(given.get("ckpt_path") or "") or None,
+                              "data": f"{type(data).__name__}({', '.join(f'{k}={v!r}' for k, v in changed.items())})"}
             out = Path(self.trainer.log_dir or ".")
             out.mkdir(parents=True, exist_ok=True)
             report = write_report(metrics, out, title=f"hearshape test: {type(data).__name__}")

@@ -461,6 +461,11 @@ def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch, capl
     # what was evaluated: the checkpoint and the data, in the metrics and on the report's first lines
     assert metrics["run"]["checkpoint"] == str(ckpt) and metrics["run"]["data"].startswith("SyntheticShapes(")
     assert f"checkpoint: `{ckpt}`, data: `SyntheticShapes(" in text.splitlines()[2]
+    from hearshape.plugins.datasets.mesh_folder import MeshFolder
+    from hearshape.training import changed_options
+
+    # a subclass's own default is its default (MeshFolder aligns rigidly; the base aligns nothing)
+    assert changed_options(MeshFolder, {"path": "f", "align": "rigid", "k": 30, "batch_size": 4}) == {"path": "f", "batch_size": 4}
     # --trainer.default_root_dir moves the default loggers' folder, and with it the report
     assert main(["test", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--ckpt_path", str(ckpt),
                  "--trainer.enable_progress_bar", "false", "--trainer.default_root_dir", "elsewhere", *SMALL]) == 0
