@@ -419,11 +419,12 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             # the remeshed copies take a while on a large template (half a minute on the CoMA face): a bar on a terminal
             from hearshape.spectrum import _progress
 
+            own = self.remesh and len(c.faces) > 0  # hearshape's copies: a step per training connectivity and test resolution
             unseen = bool(self.test_remeshers) and c.template_kind != "contour"  # other libraries' surface remeshers
-            steps = (self.n_train_remeshes + len(RESOLUTIONS) if self.remesh and len(c.faces) else 0) + len(self.test_remeshers) * len(RESOLUTIONS) * unseen
+            steps = (self.n_train_remeshes + len(RESOLUTIONS)) * own + len(self.test_remeshers) * len(RESOLUTIONS) * unseen
             trainer = getattr(self, "trainer", None)
             with _progress(steps, trainer is None or trainer.global_rank == 0, desc="remeshed copies", unit="set") as bar:
-                if self.remesh and len(c.faces):
+                if own:
                     self._add_remeshed(c, bar.update)
                 if unseen:
                     self._add_unseen(c, bar.update)

@@ -481,11 +481,12 @@ def frame_warning(model, points, name: str) -> str | None:
     points from its centroid) off theirs by more than 2x. The encoder reads points where they stand,
     so a scan in a camera's frame or in millimetres is read as another shape; ``--fit surface`` fits
     the pose. None where the cloud lies in the frame (a rotation within it is not seen here)."""
-    mean = model.mean_shape.detach().cpu().numpy().astype(np.float64)
-    centre, size = mean.mean(axis=0), float(np.sqrt(((mean - mean.mean(axis=0)) ** 2).sum(axis=1).mean()))
-    pts = np.asarray(points.points, dtype=np.float64)
-    c = pts.mean(axis=0)
-    r = float(np.sqrt(((pts - c) ** 2).sum(axis=1).mean()))
+    def centre_and_size(x: np.ndarray) -> tuple[np.ndarray, float]:  # the centroid, and the rms distance from it
+        c = x.mean(axis=0)
+        return c, float(np.sqrt(((x - c) ** 2).sum(axis=1).mean()))
+
+    centre, size = centre_and_size(model.mean_shape.detach().cpu().numpy().astype(np.float64))
+    c, r = centre_and_size(np.asarray(points.points, dtype=np.float64))
     off, ratio = float(np.linalg.norm(c - centre)) / size, r / size
     if off <= 1 and 0.5 <= ratio <= 2:
         return None
