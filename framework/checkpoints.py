@@ -100,18 +100,62 @@ def register_model(name: str, checkpoint: str | os.PathLike, *, registry_path: s
         "n_vertices": model.n_vertices,
         "encoder": type(model.encoder).__name__,
     }
-    models[name] = entry
-    block = yaml.safe_dump({"models": models}, sort_keys=False)
-    lines = text.splitlines(keepends=True)
-    start = next((i for i, line in enumerate(lines) if re.match(r"models\s*:", line)), None)
-    if start is None:
-        new = text + ("" if not text or text.endswith("\n") else "\n") + block
-    else:
-        end = next((j for j in range(start + 1, len(lines)) if lines[j][:1] not in (" ", "\t", "\n", "")), len(lines))
-        new = "".join(lines[:start]) + block + "".join(lines[end:])
+    new = _with_model(text, name, entry)
+    try:
+        kept = yaml.safe_load(new)["models"] == {**models, name: entry}
+    except yaml.YAMLError:
+        kept = False
+    if not kept:  # a layout the line edit does not know: the models block written anew
+        new = _with_model(text, name, entry, keep_entries=False)
     with atomic_path(reg_file, overwrite=True) as tmp:
         tmp.write_text(new)
     return entry
+
+
+def _with_model(text: str, name: str, entry: dict, *, keep_entries: bool = True) -> str:
+    """registry.yaml's text with ``models[name] = entry``, every other line as it was.
+
+    The entry replaces the lines of an entry of that name, or follows the last entry; only a
+    ``models:`` in flow style (``models: {}``) or empty is written anew, as a block.
+    """
+    import yaml
+
+    lines = text.splitlines(keepends=True)
+    root = yaml.compose(text) if text.strip() else None
+    found = [(k, v) for k, v in root.value if k.value == "models"] if isinstance(root, yaml.MappingNode) else []
+    if not found:
+        block = yaml.safe_dump({"models": {name: entry}}, sort_keys=False)
+        return text + ("" if not text or text.endswith("\n") else "\n") + block
+    key, value = found[0]
+    entries = value.value if isinstance(value, yaml.MappingNode) and not value.flow_style else []
+    if not entries or not keep_entries:  # written anew, as a block (a flow mapping holds no comments to keep)
+        current = yaml.safe_load(text)["models"] or {}
+        block = yaml.safe_dump({"models": {**current, name: entry}}, sort_keys=False)
+        return _joined(lines[:key.start_mark.line], block, lines[_last_line(lines, key.start_mark.line, value.end_mark) + 1:])
+    indent = " " * entries[0][0].start_mark.column
+    own = "".join(indent + line + "\n" for line in yaml.safe_dump({name: entry}, sort_keys=False).splitlines())
+    same = [(k, v) for k, v in entries if k.value == name]
+    if same:
+        k, v = same[0]
+        first, last = k.start_mark.line, _last_line(lines, k.start_mark.line, v.end_mark)
+    else:
+        first = last = _last_line(lines, entries[-1][0].start_mark.line, entries[-1][1].end_mark)
+        first += 1
+    return _joined(lines[:first], own, lines[last + 1:])
+
+
+def _joined(before: list[str], block: str, after: list[str]) -> str:
+    head = "".join(before)
+    return head + ("\n" if head and not head.endswith("\n") else "") + block + "".join(after)
+
+
+def _last_line(lines: list[str], first: int, end) -> int:
+    """The last line of a YAML node that starts on line ``first`` and whose parser mark ends at ``end``:
+    the mark of a block node stands at the next token, past the comments and blank lines that follow."""
+    last = end.line if end.line < len(lines) and lines[end.line][:end.column].strip() else end.line - 1
+    while last > first and lines[last].strip()[:1] in ("", "#"):
+        last -= 1
+    return last
 
 
 def read_ckpt(path: str | os.PathLike) -> dict:

@@ -607,12 +607,19 @@ def test_register_a_trained_model_and_recover_by_name(trained, tmp_path, monkeyp
     assert entry["dataset"] == "SyntheticShapes" and entry["discretization"]["class_path"] == "LinearFEM" and entry["k"] == 8
     assert main(["register", "face", str(local), "--registry", str(reg)]) == 2
     assert "registered already" in capsys.readouterr().err
+    # the user's own notes inside models: survive a new entry and a replaced one
+    reg.write_text(text.replace("  face:\n", "  # trained on Monday\n  face:\n") + "")
+    assert main(["register", "face2", str(local), "--registry", str(reg)]) == 0
     assert main(["register", "face", str(local), "--registry", str(reg), "--overwrite", "true"]) == 0
+    text = reg.read_text()
+    assert "  # trained on Monday\n  face:\n" in text and text.endswith("# kept, too\n"), text
+    assert list(yaml.safe_load(text)["models"]) == ["face", "face2"]
     monkeypatch.setenv("HEARSHAPE_REGISTRY", str(reg))
     capsys.readouterr()
     assert main(["list", "model"]) == 0
     listed = capsys.readouterr().out.splitlines()
     assert listed[0] == f"# {reg}" and listed[2].split() == ["face", "SyntheticShapes", "LinearFEM", "8", "models/face.ckpt"], listed
+    assert listed[3].split()[0] == "face2", listed
     spec = tmp_path / "s.npz"
     np.savez(spec, eigenvalues=np.linspace(1, 30, 8))
     assert main(["recover", "--model", "face", "--spectrum", str(spec), "--out", str(tmp_path / "r.ply")]) == 0
