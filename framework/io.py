@@ -13,6 +13,9 @@
 | .npz | Mesh from ``verts`` and ``faces``; PointCloud from ``points``; Contour from ``contour`` |
 | .mat | Mesh from a MATLAB struct (or top-level variables) with ``VERT`` and 1-based ``TRIV`` |
 
+In a file of points (any format), the points with a NaN or infinite coordinate (a depth sensor's
+pixels without a return) are left out with a warning; a mesh's or a contour's are refused.
+
 ``force`` turns what a file holds into another shape type where that is well defined: ``"points"``
 keeps a mesh's vertices, ``"contour"`` takes the boundary loop of a flat mesh.
 """
@@ -102,14 +105,14 @@ def _trimesh(p: Path) -> Shape:
             points = [np.asarray(g.vertices) for g in placed if len(getattr(g, "vertices", ()))]
             if not points:
                 raise ShapeIOError("file holds no vertices")
-            return PointCloud(np.concatenate(points))
+            return _cloud(np.concatenate(points), p)
         loaded = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
     if isinstance(loaded, trimesh.PointCloud):
-        return PointCloud(np.asarray(loaded.vertices))
+        return _cloud(np.asarray(loaded.vertices), p)
     if len(loaded.faces) == 0:
         if len(loaded.vertices) == 0:
             raise ShapeIOError("file holds no vertices")
-        return PointCloud(np.asarray(loaded.vertices))
+        return _cloud(np.asarray(loaded.vertices), p)
     return Mesh(np.asarray(loaded.vertices), np.asarray(loaded.faces))
 
 
@@ -178,7 +181,7 @@ def _ply(p: Path) -> Shape:
         if len(elements) == 1 or elements[1][1] == 0:
             if n_verts == 0:
                 raise ShapeIOError("file holds no vertices")
-            return PointCloud(verts)
+            return _cloud(verts, p)
         _, n_faces, fprops = elements[1]
         if len(fprops) != 1 or fprops[0][0] != "list" or fprops[0][1] not in _PLY_TYPES or fprops[0][2] not in _PLY_TYPES:
             return _trimesh(p)
@@ -218,9 +221,21 @@ def _open3d_points(p: Path) -> Shape:
         raise ShapeIOError(f"open3d read no points from it (not a {p.suffix[1:].upper()} point cloud, or an empty one)")
     if p.suffix.lower() == ".pcd":
         _check_ascii_pcd(p)
+    return _cloud(points, p)
+
+
+def _cloud(points: np.ndarray, p: Path) -> PointCloud:
+    """A point cloud file's points, those with a NaN or infinite coordinate left out with a warning.
+
+    Depth sensors mark the pixels without a return as NaN (PCL's organized clouds, and their
+    exports to every format), so a file of points may hold them whatever its format; a mesh's or a
+    contour's NaN is refused (the shape's own check), since their vertices are joined.
+    """
+    points = np.asarray(points)
+    if points.ndim != 2 or points.dtype.kind not in "fiu":
+        return PointCloud(points)  # the shape's own check says what is wrong
     finite = np.isfinite(points).all(axis=1)
     if not finite.all():
-        # depth sensors' organized clouds (PCL's convention) mark the pixels without a return as NaN
         if not finite.any():
             raise ShapeIOError(f"every one of its {len(points)} points has a NaN or infinite coordinate")
         log.warning("hearshape: warning: %s: left out %d of %d points with NaN or infinite coordinates "
@@ -248,12 +263,12 @@ def _check_ascii_pcd(p: Path) -> None:
         raise ShapeIOError(f"its header says {expected} points and the file holds {held} rows: truncated")
 
 
-def _points_array(a: np.ndarray) -> Shape:
+def _points_array(a: np.ndarray, p: Path) -> Shape:
     if a.ndim != 2 or a.shape[1] < 2:
         raise InvalidShapeError(f"expected an (N, 3) point array or an (N, 2) contour, got shape {a.shape}")
     if a.shape[1] == 2:
         return Contour(a)
-    return PointCloud(a[:, :3])
+    return _cloud(a[:, :3], p)
 
 
 def _loadtxt(p: Path, **kw) -> np.ndarray:
@@ -268,7 +283,7 @@ def _text(p: Path) -> Shape:
     a = _loadtxt(p)
     if a.size == 0:
         raise ShapeIOError("file holds no points")
-    return _points_array(a)
+    return _points_array(a, p)
 
 
 def _pts(p: Path) -> Shape:
@@ -279,11 +294,11 @@ def _pts(p: Path) -> Shape:
     a = _loadtxt(p, skiprows=skip)
     if a.size == 0:
         raise ShapeIOError("file holds no points")
-    return _points_array(a)
+    return _points_array(a, p)
 
 
 def _npy(p: Path) -> Shape:
-    return _points_array(np.load(p, allow_pickle=False))
+    return _points_array(np.load(p, allow_pickle=False), p)
 
 
 def _npz(p: Path) -> Shape:
@@ -292,7 +307,7 @@ def _npz(p: Path) -> Shape:
         if {"verts", "faces"} <= keys:
             return Mesh(z["verts"], z["faces"])
         if "points" in keys:
-            return PointCloud(z["points"])
+            return _cloud(z["points"], p)
         if "contour" in keys:
             return Contour(z["contour"])
     raise InvalidShapeError(

@@ -152,6 +152,44 @@ def test_a_sensors_pcd_with_missing_returns_loses_them_with_a_warning(tmp_path, 
         hearshape.load(tmp_path / "cut.pcd")
 
 
+def test_missing_returns_are_left_out_in_every_point_format_and_refused_in_a_mesh_or_contour(tmp_path, sphere, caplog):
+    """A sensor's export marks its pixels without a return as NaN in any format, not only in PCD:
+    every file of points leaves them out with the same warning; a mesh's or a contour's NaN vertex
+    is refused, since their vertices are joined."""
+    p = hearshape.sample(sphere, 40).points.copy()
+    p[[1, 7]] = np.nan
+    p[9, 2] = -np.inf
+    kept = p[np.isfinite(p).all(axis=1)]
+    rows = "\n".join(" ".join(map(repr, r.tolist())) for r in p) + "\n"
+    files = {"scan.xyz": rows, "scan.txt": rows, "scan.xyzn": rows.replace("\n", " 0 0 1\n"),
+             "scan.xyzrgb": rows.replace("\n", " 0.5 0.5 0.5\n"), "scan.pts": "40\n" + rows,
+             "scan.ply": "ply\nformat ascii 1.0\nelement vertex 40\nproperty float x\nproperty float y\nproperty float z\nend_header\n" + rows}
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    np.save(tmp_path / "scan.npy", p)
+    np.savez(tmp_path / "scan.npz", points=p)
+    hearshape.save(tmp_path / "binary.ply", hearshape.PointCloud(kept))
+    raw = (tmp_path / "binary.ply").read_bytes()
+    head = raw[:raw.index(b"end_header\n") + len(b"end_header\n")]
+    (tmp_path / "binary.ply").write_bytes(head.replace(b"vertex 37", b"vertex 40") + p.astype("<f8").tobytes())
+    for name in [*files, "scan.npy", "scan.npz", "binary.ply"]:
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="hearshape.io"):
+            got = hearshape.load(tmp_path / name)
+        np.testing.assert_allclose(got.points, kept, rtol=1e-6, err_msg=name)
+        said = [r.getMessage() for r in caplog.records]
+        assert len(said) == 1 and f"{name}: left out 3 of 40 points with NaN or infinite coordinates" in said[0], (name, said)
+    (tmp_path / "none.xyz").write_text("nan nan nan\n0 nan 0\n")
+    with pytest.raises(ShapeIOError, match="none.xyz: every one of its 2 points has a NaN"):
+        hearshape.load(tmp_path / "none.xyz")
+    (tmp_path / "contour.xyz").write_text("0 0\n1 0\nnan 1\n0 1\n")
+    with pytest.raises(InvalidShapeError, match="contour.xyz: .*finite"):
+        hearshape.load(tmp_path / "contour.xyz")
+    (tmp_path / "mesh.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 nan 0\nf 1 2 3\n")
+    with pytest.raises(InvalidShapeError, match="mesh.obj: .*finite"):
+        hearshape.load(tmp_path / "mesh.obj")
+
+
 def test_a_scan_file_through_the_cli(tiny_points, tmp_path, capsys):
     from hearshape.cli import main
 
