@@ -358,7 +358,17 @@ def run_lightning(args: list[str]) -> int:
 
 def _one_line(exc: BaseException) -> str:
     text = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
-    return _required(_union_problem(text.replace('Parser key "', '"')))
+    return _expected(_required(_union_problem(text.replace('Parser key "', '"'))))
+
+
+def _expected(text: str) -> str:
+    """jsonargparse's "\"align\": Expected a typing.Literal['none', 'rigid']. Got value: bogus" as
+    "align: expected one of 'none', 'rigid', got 'bogus'" (and "expected an int, got 'many'")."""
+    text = re.sub(r"Expected a typing\.Literal\[(?P<choices>[^\]]*)\]\. Got value: (?P<value>.*)$",
+                  lambda m: f"expected one of {m.group('choices')}, got {m.group('value')!r}", text)
+    text = re.sub(r"Expected a <class '(?P<type>\w+)'>\. Got value: (?P<value>.*)$",
+                  lambda m: f"expected {'an' if m.group('type')[0] in 'aeiou' else 'a'} {m.group('type')}, got {m.group('value')!r}", text)
+    return re.sub(r'(^|: )"([\w.]+)": ', r"\1\2: ", text)
 
 
 def _required(text: str) -> str:
@@ -408,8 +418,12 @@ def _union_problem(text: str) -> str:
     found = _UNION.match(text) or _CALLABLE.match(text)
     if not found:
         return text
-    key, cls, why = found.group("key"), found.group("cls"), found.group("why").strip()
+    key, cls = found.group("key").strip('"'), found.group("cls")
+    why = re.sub(r"\s*Given value type: .*$", "", found.group("why")).strip()  # the value again, as jsonargparse holds it
     short = cls.rsplit(".", 1)[-1]
+    inner = _union_problem(why) if re.match(r'^"?[\w.]+"?: ', why) else why
+    if inner != why:  # a class option inside this one's init_args (data's discretization): its problem, under both keys
+        return re.sub(r'^"?([\w.]+)"?', lambda m: f"{key}.{m.group(1)}", inner, count=1)
     unknown = re.match(r"Option '([^']+)' is not accepted", why)
     if unknown:
         try:
@@ -482,6 +496,16 @@ def explain_unknown(message: str, parser, args: list[str], *, training: bool = F
         files = [f for f in _config_files(args) if _holds(f, [*found.group("group").split("."), found.group("option")])]
         text = " ".join(line.strip() for line in message.splitlines() if line.strip())
         return re.sub(r"^(\S+ \([^)]*\))", rf"\1 in {', '.join(files)}", _one_line(text), count=1) if files else None
+    flat = _one_line(message)
+    found = (re.match(r"^(?P<outer>[\w.]+) \([\w.]+\): (?P<key>[\w.]+): (?P<why>expected .*)$", flat)
+             or re.match(r"^(?P<key>[\w.]+): (?P<why>expected .*)$", flat))
+    if found:  # a value of the wrong type or choice: the config file that gave it
+        keys = [*(found.groupdict().get("outer") or "").split("."), *found.group("key").split(".")]
+        keys = [k for k in keys if k]
+        got = re.search(r", got '(.*)'$", found.group("why"))
+        # the last file that gives this very value: a later file, or the command line, replaces an earlier one's
+        files = [f for f in _config_files(args) if got and str(_value_at(f, keys)) == got.group(1)]
+        return f"{'.'.join(keys)} in {files[-1]}: {found.group('why')}" if files else None
     found = _UNRECOGNIZED.search(message)
     if found:
         known = [s for a in parser._actions for s in a.option_strings if not s.endswith(".help")]
@@ -500,22 +524,30 @@ def _config_files(args: list[str]) -> list[str]:
     return [f for f in given if Path(f).is_file()]
 
 
+_ABSENT = object()
+
+
 def _holds(path: str, keys: list[str]) -> bool:
     """Whether the YAML file at ``path`` has the nested key ``keys`` (a class's ``init_args`` level
     passed through, as configs write them)."""
+    return _value_at(path, keys) is not _ABSENT
+
+
+def _value_at(path: str, keys: list[str]):
+    """The value of the nested key ``keys`` in the YAML file at ``path``, or ``_ABSENT``."""
     import yaml
 
     try:
         node = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError):
-        return False
+        return _ABSENT
     for key in keys:
         if isinstance(node, dict) and key not in node and isinstance(node.get("init_args"), dict):
             node = node["init_args"]
         if not isinstance(node, dict) or key not in node:
-            return False
+            return _ABSENT
         node = node[key]
-    return True
+    return node
 
 
 COMPONENT_FLAGS = {
@@ -621,6 +653,10 @@ def main(args: list[str] | None = None) -> int:
         if isinstance(exc, ArgumentError) or cause is not None:
             print(f"{PROG}: error: {(cause is None and _explained(exc, args)) or _one_line(cause or exc)}", file=sys.stderr)
             return 2
+        refused = _refused_by_class(exc)
+        if refused is not None:
+            print(f"{PROG}: error: {refused}", file=sys.stderr)
+            return 2
         raise
 
 
@@ -632,6 +668,22 @@ def _explained(exc: BaseException, args: list[str]) -> str | None:
     except Exception:  # the parser is jsonargparse's; its own message stands
         return None
     return None if sub is None else explain_unknown(str(exc), sub, args)
+
+
+def _refused_by_class(exc: BaseException) -> str | None:
+    """A class's own refusal of its options while jsonargparse instantiates it inside a Union (the data
+    module's discretization given ``n_neighbors 0``): the class and its message, from the tree of
+    subtypes that jsonargparse's ValueError spells out (it keeps no chain to the class's own error)."""
+    text = str(exc)
+    if not isinstance(exc, ValueError) or not text.startswith("Does not validate against any of the Union subtypes"):
+        return None
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        said = re.match(r"^\s*- (?P<why>.+)$", line)
+        if said and not re.match(r"(Expected a |Does not validate against|Problem with given class_path)", said.group("why")):
+            given = next((re.search(r"class_path='(?:[\w.]+\.)?(\w+)'", ln) for ln in lines[i + 1:] if "Given value:" in ln), None)
+            return f"{given.group(1)}: {said.group('why')}" if given else said.group("why")
+    return None
 
 
 def _hearshape_cause(exc: BaseException) -> HearshapeError | None:

@@ -356,10 +356,18 @@ def test_a_class_options_wrong_init_args_are_a_short_line_with_the_close_matches
     monkeypatch.chdir(tmp_path)
     config = ["fit", "--config", str(ROOT / "configs" / "synthetic.yaml")]
     cases = {
-        ("--data.init_args.n_trian", "24"): ['"data" (SyntheticShapes): SyntheticShapes takes no option \'n_trian\' (did you mean n_train?); '
+        ("--data.init_args.n_trian", "24"): ["data (SyntheticShapes): SyntheticShapes takes no option 'n_trian' (did you mean n_train?); "
                                              "its options: template,", " batch_size,"],  # the base data module's options too
-        ("--data.init_args.align", "bogus"): ['"data" (SyntheticShapes): "align": Expected a typing.Literal[\'none\'', "Got value: bogus"],
-        ("--model.encoder.init_args.hiden", "[3]"): ['"model.encoder" (MLPEncoder): MLPEncoder takes no option \'hiden\' (did you mean hidden?)'],
+        ("--data.init_args.align", "bogus"): ["data (SyntheticShapes): align: expected one of 'none', 'translation', 'rigid', "
+                                              "'similarity', got 'bogus'"],
+        ("--model.encoder.init_args.hiden", "[3]"): ["model.encoder (MLPEncoder): MLPEncoder takes no option 'hiden' (did you mean hidden?)"],
+        # a class option inside the data's: the inner class and its problem, as `hearshape spectrum` says it
+        ("--data.discretization.factr", "2"): ["data.discretization (CubicFEM): CubicFEM takes no option 'factr'; it takes no options"],
+        ("--data.discretization", "LinearFEM", "--data.discretization.mass", "lumpd"):
+            ["data.discretization (LinearFEM): mass: expected one of 'consistent', 'lumped', got 'lumpd'"],
+        # a class that refuses its options when it is built (not when parsed): its own message
+        ("--data.discretization", "PointCloudLaplacian", "--data.discretization.n_neighbors", "0"):
+            ["hearshape: error: PointCloudLaplacian: n_neighbors should be an integer of at least 3, got 0"],
     }
     for extra, said in cases.items():
         assert main([*config, *extra]) == 2
@@ -374,7 +382,11 @@ def test_a_typo_in_a_config_file_names_the_file_and_the_close_matches(tmp_path, 
     config = ["fit", "--config", str(ROOT / "configs" / "synthetic.yaml")]
     typos = {"model:\n  encodr: mlp\n": "model.encodr in {f}: model takes no option 'encodr' (did you mean encoder",
              "trainer:\n  maxx_epochs: 2\n": "trainer.maxx_epochs in {f}: trainer takes no option 'maxx_epochs' (did you mean max_epochs",
-             "data:\n  init_args:\n    kk: 3\n": "\"data\" (SyntheticShapes) in {f}: SyntheticShapes takes no option 'kk' (did you mean k?"}
+             "data:\n  init_args:\n    kk: 3\n": "data (SyntheticShapes) in {f}: SyntheticShapes takes no option 'kk' (did you mean k?",
+             # a value of the wrong type or choice: the file that gave it
+             "data:\n  init_args:\n    n_train: many\n": "data.n_train in {f}: expected an int, got 'many'",
+             "data:\n  init_args:\n    discretization: {class_path: LinearFEM, init_args: {mass: lumpd}}\n":
+                 "data.discretization.mass in {f}: expected one of 'consistent', 'lumped', got 'lumpd'"}
     for i, (text, said) in enumerate(typos.items()):
         typo = tmp_path / f"typo{i}.yaml"
         typo.write_text(text)
@@ -393,23 +405,26 @@ def test_a_typo_in_a_config_file_names_the_file_and_the_close_matches(tmp_path, 
     assert main([*config, "--trainer.max_stepz", "3"]) == 2  # on the command line: the option it meant
     assert capsys.readouterr().err.strip() == ("hearshape: error: unrecognized arguments: --trainer.max_stepz 3 "
                                                "(did you mean --trainer.max_steps for --trainer.max_stepz?)")
-    task = tmp_path / "typo3.yaml"  # a task's config file is its options, flat
+    task = tmp_path / "task.yaml"  # a task's config file is its options, flat
     task.write_text("figur: a.png\nzzz: 1\n")
     assert main(["recover", "--config", str(task)]) == 2
     assert capsys.readouterr().err.strip() == f"hearshape: error: figur in {task}: recover takes no option 'figur' (did you mean figure?)"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["alone0.yaml", "alone1.yaml", "typo0.yaml", "typo1.yaml", "typo2.yaml", "typo3.yaml"]
+    task.write_text("figure: a.png\nfit_iterations: many\n")  # a value of the wrong type there: the file too
+    assert main(["superres", "--config", str(task)]) == 2
+    assert capsys.readouterr().err.strip() == f"hearshape: error: fit_iterations in {task}: expected an int, got 'many'"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["alone0.yaml", "alone1.yaml", "task.yaml", *(f"typo{i}.yaml" for i in range(len(typos)))]
 
 
 def test_a_discretizations_unknown_option_names_its_options(tmp_path, capsys):
     mesh = hearshape.save(tmp_path / "s.ply", hearshape.testing.icosphere(2))
     assert main(["spectrum", str(mesh), "--discretization", "LinearFEM", "--discretization.mas", "lumped"]) == 2
-    assert capsys.readouterr().err.strip() == ('hearshape: error: "discretization" (LinearFEM): LinearFEM takes no option '
+    assert capsys.readouterr().err.strip() == ('hearshape: error: discretization (LinearFEM): LinearFEM takes no option '
                                                "'mas' (did you mean mass?); its options: mass, nonmanifold")
 
 
 def test_an_optional_choice_out_of_its_list_is_one_short_line(capsys):
     assert main(["list", "bogus"]) == 2
-    assert capsys.readouterr().err.strip() == ('hearshape: error: "kind": expected one of \'discretization\', \'encoder\', '
+    assert capsys.readouterr().err.strip() == ('hearshape: error: kind: expected one of \'discretization\', \'encoder\', '
                                                "'decoder', 'mapper', 'dataset', 'task', 'preset', 'model', got 'bogus'")
 
 
