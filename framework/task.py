@@ -240,7 +240,9 @@ def as_shape(x):
 
     s = as_input(x)
     if not isinstance(s, Shape):
-        raise InvalidShapeError(f"expected a shape here, got a spectrum of {len(s)} eigenvalues")
+        got = f"a spectrum of {len(s)} eigenvalues" if s.ndim == 1 else f"an array of shape {s.shape}"
+        raise InvalidShapeError(f"expected a shape here (a Mesh, PointCloud, Result or file path), got {got}"
+                                + ("; wrap vertex arrays as hearshape.Mesh(verts, faces) or hearshape.PointCloud(points)" if s.ndim == 2 else ""))
     return s
 
 

@@ -166,6 +166,12 @@ def test_recover_many_inputs_in_one_batch(tiny, tmp_path):
     with pytest.raises(hearshape.ShapeIOError, match="exists"):
         many.save(tmp_path / "out")
     assert len(many.save(tmp_path / "out", overwrite=True)) == 3  # an earlier result's folder may be replaced
+    # an (n, k) array is n spectra, as SpectralModel.recover takes it, beside other inputs
+    rows = Recover()(model, data.evals["test"][:2], inputs[0])
+    assert list(rows.shapes) == ["shape_000", "shape_001", "shape_002"] and len(rows.info["confidence"]) == 3
+    assert np.allclose(rows["shape_001"].verts, model.recover(data.evals["test"][1]), atol=1e-5)
+    with pytest.raises(InvalidShapeError, match=r"expected a shape here .*got an array of shape \(5, 3\); wrap vertex arrays"):
+        SuperResolution()(model, np.zeros((5, 3)))
 
 
 def test_estimate_spectrum_from_points(tiny_points, tiny):

@@ -58,6 +58,8 @@ class Recover(Task):
 
         if not inputs:
             raise InvalidOptionError("recover takes at least one spectrum, mesh or point cloud")
+        # an (n, k) array is n spectra, as SpectralModel.recover and an (n, k) spectrum file take it
+        inputs = tuple(row for x in inputs for row in (x if isinstance(x, np.ndarray) and x.ndim == 2 else [x]))
         if names is None:
             names = [Path(x).stem if isinstance(x, (str, Path)) else f"shape_{i:03d}" for i, x in enumerate(inputs)]
         if len(names) != len(inputs) or len(set(names)) < len(names):
