@@ -20,7 +20,7 @@ from typing import Any
 import pluggy
 
 from hearshape import hookspecs
-from hearshape.errors import DuplicateComponentError, HearshapeError, UnknownComponentError
+from hearshape.errors import DuplicateComponentError, HearshapeError, InvalidOptionError, UnknownComponentError
 
 __all__ = ["KINDS", "Registry", "build_plugin_manager", "default_registry", "ENTRY_POINT_GROUP"]
 
@@ -125,6 +125,19 @@ def _load_entry_points(pm: pluggy.PluginManager) -> None:
             pm.register(plugin, name=ep.name)
         except (ValueError, pluggy.PluginValidationError) as exc:
             raise HearshapeError(f"plugin {ep.name!r} ({ep.value}) could not register: {exc}; {_WAY_OUT}") from None
+        _check_marked(plugin, ep.name)
+
+
+def _check_marked(plugin, name: str) -> None:
+    """A function named like a hook (``hearshape_...``) but not decorated with ``@hearshape.hookimpl``
+    registers nothing, silently; that is a plugin's mistake, said in one line like a misspelled hook."""
+    marker = f"{hookspecs.PROJECT}_impl"  # the attribute pluggy's HookimplMarker sets on what it decorates
+    for attr in sorted(dir(plugin)):
+        value = getattr(plugin, attr, None)
+        if attr.startswith(f"{hookspecs.PROJECT}_") and callable(value) and not inspect.isclass(value) \
+                and getattr(value, marker, None) is None:
+            raise HearshapeError(f"plugin {name!r}: {attr} is named as a hook but not marked as one; decorate it with "
+                                 f"@hearshape.hookimpl (without it, it registers nothing); {_WAY_OUT}")
 
 
 class Registry:
@@ -211,6 +224,10 @@ class Registry:
     def get(self, kind: str, name: str) -> type:
         """The class registered as ``name``; an unknown name raises with the close matches."""
         table = self._table(kind)
+        if not isinstance(name, str):
+            shown = name.__name__ if isinstance(name, type) else type(name).__name__
+            raise UnknownComponentError(f"a {kind}'s name should be a string (one of {', '.join(sorted(table))}), got {shown}"
+                                        + ("; a class is built by calling it" if isinstance(name, type) else ""))
         if name in table:
             return table[name]
         folded = {n.lower(): n for n in table}
@@ -232,6 +249,10 @@ class Registry:
             raise UnknownComponentError(
                 f"{name} does not take {sorted(kwargs)}: {exc}; its options are {params}"
             ) from None
+        for option, value in kwargs.items():  # the type hints, as the command line and configs check them
+            wanted = _hint(cls, option)
+            if wanted is not None and not _fits(value, wanted):
+                raise InvalidOptionError(f"{name}: {option} should be {_spelled(wanted)}, got {value!r}")
         return cls(**kwargs)
 
     def rows(self, kind: str | None = None) -> list[tuple[str, str, str, str]]:
@@ -244,6 +265,57 @@ class Registry:
                 doc = inspect.getdoc(cls) or ""
                 out.append((k, name, cls.__module__, doc.strip().splitlines()[0] if doc else ""))
         return out
+
+
+def _hint(cls: type, option: str):
+    """The type hint of ``cls``'s option, or None where there is none that can be read."""
+    import typing
+
+    try:
+        return typing.get_type_hints(cls.__init__).get(option)
+    except Exception:  # a hint naming what this module cannot import: unchecked, as before
+        return None
+
+
+def _fits(value: Any, hint: Any) -> bool:
+    """Whether ``value`` is of the simple type ``hint`` (int, float, bool, str, Literal, Optional and
+    Union of them); any other hint is not checked here (the class checks it)."""
+    import typing
+
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin is typing.Literal:
+        return value in args
+    if origin is typing.Union or (origin is not None and getattr(origin, "__name__", "") == "UnionType"):
+        return any(_fits(value, a) for a in args)
+    if hint is type(None):
+        return value is None
+    import numbers
+
+    import numpy as np
+
+    flag = isinstance(value, (bool, np.bool_))
+    if hint is bool:
+        return flag
+    if hint is int:
+        return isinstance(value, numbers.Integral) and not flag
+    if hint is float:
+        return isinstance(value, numbers.Real) and not flag
+    if hint is str:
+        return isinstance(value, str)
+    return True
+
+
+def _spelled(hint: Any) -> str:
+    import typing
+
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin is typing.Literal:
+        return "one of " + ", ".join(repr(a) for a in args)
+    if origin is typing.Union or (origin is not None and getattr(origin, "__name__", "") == "UnionType"):
+        return " or ".join(_spelled(a) for a in args)
+    if hint is type(None):
+        return "None"
+    return {bool: "True or False", int: "an integer", float: "a number", str: "a string"}.get(hint, str(hint))
 
 
 REGISTRY_ENV = "HEARSHAPE_REGISTRY"

@@ -90,8 +90,24 @@ def resolve_discretization(discretization: str | Discretization | type | dict, r
     if hasattr(discretization, "as_dict") and not isinstance(discretization, dict):  # a parsed jsonargparse Namespace
         discretization = discretization.as_dict()
     if isinstance(discretization, dict) and "class_path" in discretization:
-        name = str(discretization["class_path"]).rsplit(".", 1)[-1]
-        return registry.create("discretization", name, **dict(discretization.get("init_args") or {}))
+        path = str(discretization["class_path"])
+        module, _, name = path.rpartition(".")
+        options = dict(discretization.get("init_args") or {})
+        if not module:  # a registered name
+            return registry.create("discretization", name, **options)
+        import importlib
+
+        try:  # a dotted path is that module's class, as jsonargparse reads it: registered or not
+            cls = getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError):
+            known = registry.get("discretization", name) if name in registry.names("discretization") else None
+            where = f"; the registered {name} is {known.__module__}.{known.__qualname__}" if known is not None else ""
+            raise InvalidOptionError(f"class_path {path!r}: no class {name} in a module {module}{where}") from None
+        if not (isinstance(cls, type) and issubclass(cls, Discretization)):
+            raise InvalidOptionError(f"class_path {path!r} is a {type(cls).__name__}, not a Discretization")
+        if name in registry.names("discretization") and registry.get("discretization", name) is cls:
+            return registry.create("discretization", name, **options)  # the registry's checks of the options
+        return cls(**options)
     raise InvalidOptionError(
         f"discretization should be a registered name, a Discretization or a class_path dict, "
         f"got {type(discretization).__name__}"
@@ -166,9 +182,11 @@ def spectrum(
         raise InvalidOptionError(f"normalize should be one of {NORMALIZE}, got {normalize!r}")
     if not isinstance(eigenvectors, (bool, np.bool_)):
         raise InvalidOptionError(f"eigenvectors should be True or False, got {eigenvectors!r}")
+    from hearshape.discretization import assembled
+
     disc = resolve_discretization(discretization)
     shape, kept = _prepare(shape, components, repair)
-    L, M = disc.assemble(shape)
+    L, M = assembled(disc, shape)
     if components == "largest" and isinstance(shape, PointCloud) and L.shape[0] == shape.n_points:
         # a point cloud's pieces are those of its operator's graph: the one of largest mass is kept
         from scipy.sparse import csgraph
@@ -178,7 +196,7 @@ def spectrum(
             part = np.flatnonzero(labels == np.argmax(np.bincount(labels, weights=np.asarray(M.sum(axis=1)).ravel())))
             shape = PointCloud(shape.points[part])
             kept = part if kept is None else kept[part]
-            L, M = disc.assemble(shape)
+            L, M = assembled(disc, shape)
     D = L.shape[0]
     from hearshape import eigen  # scipy's solvers load with the first spectrum, not with hearshape
 

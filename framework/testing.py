@@ -187,8 +187,25 @@ def check_invariances(disc: Discretization, shape: Shape | None = None, k: int =
         assert err <= rtol, f"{disc.name}: {what} changed the spectrum by {err:.3g} (relative)"
 
 
+def check_documented(cls: type) -> None:
+    """Every ``__init__`` option of ``cls`` has a help text as the command line reads it (jsonargparse's
+    reading of the docstring's ``Parameters``: the name on its line, the text indented below)."""
+    import inspect
+
+    from jsonargparse._optionals import parse_docs
+
+    params = [p for p, v in inspect.signature(cls.__init__).parameters.items()
+              if p != "self" and v.kind not in (v.VAR_POSITIONAL, v.VAR_KEYWORD)]
+    docs = parse_docs(cls, None, logger=None)
+    missing = [p for p in params if not docs.get(p)]
+    assert not missing, (f"{cls.__name__}: no help for {missing} as the command line reads the docstring; write each as "
+                         "'name' on its own line in Parameters, its text on the indented lines below")
+
+
 def check_discretization(disc: Discretization, shape: Shape | None = None) -> None:
-    """Every contract check above, on ``shape`` or on an example shape of the first accepted type."""
+    """Every contract check above, on ``shape`` or on an example shape of the first accepted type,
+    and the options' help (:func:`check_documented`)."""
+    check_documented(type(disc))
     check_matrices(disc, shape)
     check_spectrum(disc, shape)
     check_invariances(disc, shape)

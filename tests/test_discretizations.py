@@ -2,9 +2,11 @@
 
 import numpy as np
 import pytest
+from scipy import sparse
 
 import hearshape
 from hearshape import Contour, InvalidShapeError, PointCloud
+from hearshape.discretization import Discretization
 from hearshape.plugins.discretizations.linear_fem import LinearFEM
 from hearshape.testing import check_discretization, check_invariances, check_matrices, check_spectrum, icosphere
 
@@ -218,9 +220,11 @@ def test_contour_with_repeated_points_is_refused():
 
 def test_bad_options_are_refused():
     reg = hearshape.default_registry()
+    with pytest.raises(hearshape.InvalidOptionError, match="LinearFEM: mass should be one of 'consistent', 'lumped', got 'lumpy'"):
+        reg.create("discretization", "LinearFEM", mass="lumpy")  # the registry reads the type hint
     with pytest.raises(hearshape.InvalidOptionError, match="mass should be 'consistent' or 'lumped', got 'lumpy'"):
-        reg.create("discretization", "LinearFEM", mass="lumpy")
-    with pytest.raises(hearshape.InvalidOptionError, match="order should be 1 or 3"):
+        LinearFEM(mass="lumpy")  # and the class itself refuses it too
+    with pytest.raises(hearshape.InvalidOptionError, match="ContourLaplacian: order should be one of 1, 3, got 2"):
         reg.create("discretization", "ContourLaplacian", order=2)
     with pytest.raises(hearshape.UnknownComponentError, match="does not take"):
         reg.create("discretization", "CubicFEM", mass="lumped")
@@ -300,3 +304,101 @@ def test_planar_domain_of_a_flat_shapes_boundary_agrees_with_cubic_fem_on_the_sh
     region = hearshape.spectrum(loop, "PlanarDomain", k=10).eigenvalues
     own = hearshape.spectrum(mesh, "CubicFEM", k=10).eigenvalues
     np.testing.assert_allclose(region, own, rtol=5e-3)
+
+
+class _Plugin(Discretization):
+    """A third party's discretization (this module is not hearshape's), wrong in the way ``how`` says."""
+
+    def __init__(self, how: str = "right"):
+        self.how = how
+
+    def assemble(self, shape):
+        L, M = LinearFEM().assemble(shape)
+        if self.how == "raises":
+            raise RuntimeError("my bug")
+        return {"dense": lambda: (L.toarray(), M), "one": lambda: L, "three": lambda: (L, M, None),
+                "small M": lambda: (L, M[:-1, :-1]), "asymmetric": lambda: (L + sparse.triu(L, 1) * 0.5, M),
+                "negated": lambda: (-L, M), "nan": lambda: (L * np.nan, M), "right": lambda: (L, M)}[self.how]()
+
+
+class _Hidden(Discretization):
+    def __init__(self, factor: float = 1.0):
+        self._factor = factor
+
+    def assemble(self, shape):
+        return LinearFEM().assemble(shape)
+
+
+def test_a_plugins_mistakes_in_assemble_are_one_line_that_names_it():
+    """What a discretization of another package returns is checked before the eigensolve: an error of
+    its own, dense or missing matrices, other sizes, asymmetry, a flipped sign, NaN, each one line
+    that names the class and its module (a flipped L was diagnosed as a disconnected operator)."""
+    import hearshape
+    from hearshape.errors import HearshapeError
+
+    mesh = icosphere(1)
+    who = f"_Plugin ({__name__})"
+    said = {"raises": f"{who} raised RuntimeError in assemble: my bug",
+            "dense": f"{who}: assemble's L should be a scipy sparse matrix, got a ndarray",
+            "one": f"{who}: assemble should return (L, M), two sparse matrices, got a csr_array",
+            "three": f"{who}: assemble should return (L, M), two sparse matrices, got a tuple of 3",
+            "small M": f"{who}: assemble's L (42, 42) and M (41, 41) should be (D, D) of one size D",
+            "asymmetric": f"{who}: assemble's L should be symmetric",
+            "negated": f"{who}: assemble's L should be positive semi-definite",
+            "nan": f"{who}: assemble's L holds NaN or infinite entries"}
+    for how, text in said.items():
+        with pytest.raises(HearshapeError) as err:
+            hearshape.spectrum(mesh, _Plugin(how), k=5)
+        assert str(err.value).startswith(text), (how, str(err.value))
+    assert isinstance(err.value, HearshapeError)
+    with pytest.raises(HearshapeError) as err:
+        hearshape.spectrum(mesh, _Plugin("raises"), k=5)
+    assert isinstance(err.value.__cause__, RuntimeError)  # the plugin's own traceback, for its author
+    np.testing.assert_array_equal(hearshape.spectrum(mesh, _Plugin(), k=5).eigenvalues, hearshape.spectrum(mesh, "LinearFEM", k=5).eigenvalues)
+    with pytest.raises(HearshapeError, match=r"_Hidden keeps no attribute 'factor': a discretization keeps each __init__ option "
+                                             r"under an attribute of its name \(self.factor = factor\)"):
+        hearshape.spectrum(mesh, _Hidden(2.0), k=5)
+
+
+def test_a_class_path_is_the_class_at_that_path():
+    """A dotted class_path names a module's class, as jsonargparse reads it: a wrong module is refused,
+    not replaced by the registered class of that name; an unregistered class there is built."""
+    import hearshape
+    from hearshape.errors import InvalidOptionError
+
+    mesh = icosphere(1)
+    with pytest.raises(InvalidOptionError, match=r"class_path 'wrong.module.LinearFEM': no class LinearFEM in a module "
+                                                 r"wrong.module; the registered LinearFEM is hearshape.plugins.discretizations.linear_fem.LinearFEM"):
+        hearshape.spectrum(mesh, {"class_path": "wrong.module.LinearFEM"}, k=5)
+    full = {"class_path": "hearshape.plugins.discretizations.linear_fem.LinearFEM", "init_args": {"mass": "lumped"}}
+    np.testing.assert_array_equal(hearshape.spectrum(mesh, full, k=5).eigenvalues,
+                                  hearshape.spectrum(mesh, LinearFEM(mass="lumped"), k=5).eigenvalues)
+    spec = hearshape.spectrum(mesh, {"class_path": f"{__name__}._Plugin"}, k=5)
+    assert spec.discretization == "_Plugin"
+    with pytest.raises(InvalidOptionError, match="is a function, not a Discretization"):
+        hearshape.spectrum(mesh, {"class_path": f"{__name__}.test_a_class_path_is_the_class_at_that_path"}, k=5)
+
+
+def test_check_documented_finds_options_without_help_as_the_command_line_reads_them():
+    from hearshape.testing import check_documented
+
+    class OneLine(Discretization):
+        """A one-line entry: jsonargparse reads its text as the type, and shows no help.
+
+        Parameters
+        ----------
+        weight : the weight of every edge
+        """
+
+        def __init__(self, weight: float = 1.0):
+            self.weight = weight
+
+        def assemble(self, shape):
+            return LinearFEM().assemble(shape)
+
+    with pytest.raises(AssertionError, match=r"OneLine: no help for \['weight'\]"):
+        check_documented(OneLine)
+    OneLine.__doc__ = "Two-line entries.\n\nParameters\n----------\nweight\n    the weight of every edge\n"
+    check_documented(OneLine)
+    for name in hearshape.default_registry().names("discretization"):  # hearshape's own
+        check_documented(hearshape.default_registry().get("discretization", name))

@@ -106,6 +106,10 @@ def _site_with(tmp_path, module: str, body: str):
     ("import hearshape\n@hearshape.hookimpl\ndef hearshape_register_discretizaton():\n    return []\n", "unknown hook"),
     ("import hearshape\n@hearshape.hookimpl\ndef hearshape_register_discretizations():\n    raise ValueError('hook exploded')\n",
      "failed in its hook hearshape_register_discretizations: ValueError: hook exploded"),
+    # a hook without its decorator registers nothing: said, not silent (a right name or a typo alike)
+    ("def hearshape_register_tasks():\n    return []\n",
+     "hearshape_register_tasks is named as a hook but not marked as one; decorate it with @hearshape.hookimpl"),
+    ("def hearshape_register_discretizaton():\n    return []\n", "hearshape_register_discretizaton is named as a hook but not marked"),
 ])
 def test_a_broken_installed_plugin_is_one_line_that_names_it(tmp_path, body, said):
     site = _site_with(tmp_path, "broken_plugin", body)

@@ -170,6 +170,16 @@ def test_create_passes_hyperparameters_and_checks_their_names():
     assert repr(disc) == "LinearFEM(mass='lumped', nonmanifold='error')"
     with pytest.raises(UnknownComponentError, match=r"LinearFEM does not take \['mas'\].*options are \['mass', 'nonmanifold'\]"):
         reg.create("discretization", "LinearFEM", mas="lumped")
+    # the type hints, as the command line checks them: a plugin's own `if not weight > 0` then reads a number
+    from hearshape.errors import InvalidOptionError
+
+    with pytest.raises(InvalidOptionError, match="LinearFEM: mass should be one of 'consistent', 'lumped', got 3"):
+        reg.create("discretization", "LinearFEM", mass=3)
+    with pytest.raises(InvalidOptionError, match="PointCloudLaplacian: n_neighbors should be an integer, got 'abc'"):
+        reg.create("discretization", "PointCloudLaplacian", n_neighbors="abc")
+    assert reg.create("discretization", "PointCloudLaplacian", mollify_factor=1).mollify_factor == 1  # an int is a number
+    with pytest.raises(UnknownComponentError, match="a discretization's name should be a string .*got LinearFEM; a class is built by calling it"):
+        reg.create("discretization", LinearFEM)
 
 
 def test_kinds_load_lazily_so_spectra_never_import_torch():

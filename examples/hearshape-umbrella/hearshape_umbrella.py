@@ -16,7 +16,8 @@ class UmbrellaLaplacian(hearshape.Discretization):
 
     Parameters
     ----------
-    weight : the weight of every edge
+    weight
+        the weight of every edge (the text on its own indented line: ``--discretization.help`` shows it)
     """
 
     def __init__(self, weight: float = 1.0):
