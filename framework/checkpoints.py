@@ -84,7 +84,7 @@ def register_model(name: str, checkpoint: str | os.PathLike, *, registry_path: s
         raise HearshapeError(f"{checkpoint}: this checkpoint carries no dataset or discretization (not trained on a hearshape dataset)")
     text = reg_file.read_text() if reg_file.exists() else ""
     if name in models and not overwrite:
-        raise HearshapeError(f"{reg_file}: a model named {name!r} is registered already; pass --overwrite true to replace it")
+        raise HearshapeError(f"{reg_file}: a model named {name!r} is registered already; pass overwrite=True (CLI: --overwrite true) to replace it")
     ckpt = Path(checkpoint).resolve()
     try:
         file = str(ckpt.relative_to(reg_file.resolve().parent))

@@ -159,11 +159,16 @@ class Result:
     def _npz(self) -> dict[str, Any]:
         return {**self.arrays, **({"info": self.info} if self.info else {})}
 
-    def figure(self, path: str | Path) -> Path:
-        """Draw the result to a PNG (headless matplotlib)."""
+    def figure(self, path: str | Path, *, overwrite: bool = False) -> Path:
+        """Draw the result to an image (headless matplotlib; :data:`FIGURE_SUFFIXES`, by the suffix),
+        atomically; an existing file is replaced only with ``overwrite``, as :meth:`save` does."""
+        from hearshape.io import atomic_path
+
         if self.draw is None:
             raise InvalidOptionError(f"the {self.task} result has no figure")
-        self.draw(Path(path))
+        check_figure(path)
+        with atomic_path(path, overwrite=overwrite) as tmp:
+            self.draw(tmp)
         return Path(path)
 
 
@@ -353,9 +358,9 @@ def check_free(*paths, overwrite: bool) -> None:
             raise ShapeIOError(f"{p} is a folder; name a file to write (in it, or beside it)")
         if p is not None and Path(p).is_dir() and not overwrite:  # a folder of several results, or a file's name
             raise ShapeIOError(f"{p} exists, a folder: for one shape name a file ({', '.join(SHAPE_SUFFIXES)}); for "
-                               "several, a new folder, or pass --overwrite true to replace an earlier result's folder")
+                               "several, a new folder, or pass overwrite=True (CLI: --overwrite true) to replace an earlier result's folder")
         if p is not None and Path(p).exists() and not overwrite:
-            raise ShapeIOError(f"{p} exists; pass --overwrite true to replace it")
+            raise ShapeIOError(f"{p} exists; pass overwrite=True (CLI: --overwrite true) to replace it")
 
 
 def template_shape(model, verts: np.ndarray):
@@ -581,7 +586,7 @@ def check_figure(path) -> None:
     suffix name an image format (:data:`FIGURE_SUFFIXES`; matplotlib draws by the suffix)."""
     p = Path(str(path))
     if p.suffix.lower() not in FIGURE_SUFFIXES:
-        raise ShapeIOError(f"{path}: expected an image path ({', '.join(FIGURE_SUFFIXES)}) for --figure, got {p.suffix or 'no suffix'}")
+        raise ShapeIOError(f"{path}: expected an image path ({', '.join(FIGURE_SUFFIXES)}) for a figure, got {p.suffix or 'no suffix'}")
     _check_folder(p)
 
 
@@ -789,7 +794,7 @@ class Task(abc.ABC):
         # the figure first, beside its place: a drawing that fails leaves no result, a save that fails no figure
         with atomic_path(cfg.figure, overwrite=cfg.overwrite) if cfg.figure else contextlib.nullcontext() as figure:
             if figure is not None:
-                result.figure(figure)
+                result.figure(figure, overwrite=True)  # the temporary file beside it
             result.save(cfg.out, overwrite=cfg.overwrite)
         print(result.message or f"{cfg.out}: {result.task} done")
         for line in result.warnings:

@@ -172,6 +172,15 @@ def test_recover_many_inputs_in_one_batch(tiny, tmp_path):
     assert np.allclose(rows["shape_001"].verts, model.recover(data.evals["test"][1]), atol=1e-5)
     with pytest.raises(InvalidShapeError, match=r"expected a shape here .*got an array of shape \(5, 3\); wrap vertex arrays"):
         SuperResolution()(model, np.zeros((5, 3)))
+    # a figure in Python follows the command line's rules: an image format, and nothing replaced unasked
+    for bad in ("f.gif", "f.xyz", "f"):
+        with pytest.raises(hearshape.ShapeIOError, match=f"{bad}: expected an image path"):
+            rows.figure(tmp_path / bad)
+    assert rows.figure(tmp_path / "f.png").stat().st_size > 0
+    with pytest.raises(hearshape.ShapeIOError, match=r"f.png exists; pass overwrite=True \(CLI: --overwrite true\)"):
+        rows.figure(tmp_path / "f.png")
+    rows.figure(tmp_path / "f.png", overwrite=True)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")] and not (tmp_path / "f.gif").exists()
 
 
 def test_estimate_spectrum_from_points(tiny_points, tiny):

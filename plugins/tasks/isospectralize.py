@@ -152,10 +152,12 @@ class Isospectralize(Task):
         target = as_input(target)
         disc, mass = self.discretization, self.mass
         if self.mode == "latent" and (model is None or init is not None):
-            raise InvalidOptionError("mode 'latent' optimizes the model's latent code: give --model NAME_OR_CKPT and no --init")
+            raise InvalidOptionError("mode 'latent' optimizes the model's latent code: give a model and no init "
+                                     "(CLI: --model NAME_OR_CKPT and no --init)")
         if init is None:
             if model is None:
-                raise InvalidOptionError("give exactly one of --init MESH (classic) and --model NAME_OR_CKPT (refine its recovery)")
+                raise InvalidOptionError("give an init mesh (classic) or a model (refine its recovery) (CLI: --init MESH or "
+                                         "--model NAME_OR_CKPT)")
             spec = model.spectrum_spec
             opts = dict(spec.options)
             if spec.discretization not in ORDERS or opts.get("mass", "consistent") != "consistent" or opts.get("nonmanifold", "error") != "error":

@@ -271,7 +271,8 @@ class Match(Task):
 
         method = self.method if self.method != "auto" else ("hearshape" if model is not None else "fmap")
         if method == "hearshape" and model is None:
-            raise InvalidOptionError("method 'hearshape' needs a model (--model NAME_OR_CKPT); 'fmap' and 'descriptors' need none")
+            raise InvalidOptionError("method 'hearshape' needs a model (a SpectralModel, checkpoint or registered name; CLI: --model NAME_OR_CKPT); "
+                                     "'fmap' and 'descriptors' need none")
         a, b = as_shape(a), as_shape(b)
         for which, s in (("first", a), ("second", b)):
             if not isinstance(s, Mesh):
