@@ -126,16 +126,21 @@ LIGHTNING = {
 
 def tasks() -> dict:
     """Subcommand name -> registered Task class."""
+    from hearshape.registry import _WAY_OUT, BUILTIN_PLUGINS
+
     reg = default_registry()
     out = {}
-    for name in reg.names("task"):
-        cls = reg.get("task", name)
+    # hearshape's own tasks first: where a plugin's asks for a taken name, the plugin's is the newcomer
+    for cls in sorted((reg.get("task", n) for n in reg.names("task")), key=lambda c: (reg.plugin_of(c) not in BUILTIN_PLUGINS, c.__name__)):
         if cls.command in SUBCOMMANDS or cls.command in LIGHTNING or cls.command in out:
             other = out.get(cls.command)
-            by = (f"by the task {other.__module__}.{other.__qualname__}" if other is not None
-                  else "by one of hearshape's own commands")
-            raise HearshapeError(f"task {cls.__module__}.{cls.__qualname__} takes the subcommand name {cls.command!r}, which is "
-                                 f"taken {by}; give one of them another command")
+            by = ("hearshape's own command" if other is None else
+                  f"hearshape's task {other.__module__}.{other.__qualname__}" if reg.plugin_of(other) in BUILTIN_PLUGINS else
+                  f"the task {other.__module__}.{other.__qualname__} of plugin {reg.plugin_of(other)!r}")
+            mine = reg.plugin_of(cls)
+            raise HearshapeError(f"task {cls.__module__}.{cls.__qualname__} of plugin {mine!r} takes the subcommand name "
+                                 f"{cls.command!r}, which {by} has; give it another command"
+                                 + ("" if mine in BUILTIN_PLUGINS else f"; {_WAY_OUT}"))
         out[cls.command] = cls
     return out
 

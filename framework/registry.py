@@ -150,6 +150,7 @@ class Registry:
     def __init__(self, pm: pluggy.PluginManager | None = None):
         self._pm = pm
         self._components: dict[str, dict[str, type]] = {}
+        self._plugins: dict[type, str] = {}  # the plugin (entry point or built-in module) that registered each class
 
     @classmethod
     def from_plugin_manager(cls, pm: pluggy.PluginManager) -> Registry:
@@ -179,12 +180,12 @@ class Registry:
         """Register ``cls`` under its class name; a second class of the same name raises."""
         base = self._kind(kind).base
         table = self._table(kind)
+        way_out = "" if plugin in BUILTIN_PLUGINS else f"; {_WAY_OUT}"
         if not (inspect.isclass(cls) and issubclass(cls, base)):
             raise HearshapeError(
                 f"plugin {plugin or '?'} registered {cls!r} as {_a(kind)}; expected a subclass of "
-                f"{base.__module__}.{base.__qualname__}"
+                f"{base.__module__}.{base.__qualname__}{way_out}"
             )
-        way_out = "" if plugin in BUILTIN_PLUGINS else f"; {_WAY_OUT}"
         if inspect.isabstract(cls):
             missing = ", ".join(sorted(getattr(cls, "__abstractmethods__", ())))
             raise HearshapeError(f"plugin {plugin or '?'} registered the abstract class {cls.__qualname__} as {_a(kind)}: "
@@ -208,6 +209,11 @@ class Registry:
                 f"{cls.__module__}.{cls.__qualname__}; rename one of them{way_out}"
             )
         table[cls.__name__] = cls
+        self._plugins[cls] = plugin or "?"
+
+    def plugin_of(self, cls: type) -> str:
+        """The plugin that registered ``cls``: a built-in module (``hearshape.plugins.*``) or an entry point's name."""
+        return self._plugins.get(cls, "?")
 
     def _kind(self, kind: str) -> Kind:
         if kind not in KINDS:

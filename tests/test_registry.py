@@ -287,4 +287,7 @@ def test_a_task_that_takes_a_taken_subcommand_name_names_both(monkeypatch):
     with pytest.raises(HearshapeError) as err:
         cli.tasks()
     said = str(err.value)
-    assert "'recover'" in said and "Shift" in said and "hearshape.plugins.tasks.recover.Recover" in said, said
+    assert said.startswith(f"task {__name__}.test_a_task_that_takes_a_taken_subcommand_name_names_both.<locals>.Shift of plugin "
+                           "'mine' takes the subcommand name 'recover', which hearshape's task "
+                           "hearshape.plugins.tasks.recover.Recover has; give it another command; "), said
+    assert "HEARSHAPE_DISABLE_PLUGIN_AUTOLOAD=1" in said, said
