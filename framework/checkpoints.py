@@ -37,6 +37,8 @@ def load_model(name_or_path: str | os.PathLike, *, registry_path: str | os.PathL
     from hearshape.model import read_checkpoint
     from hearshape.registry import read_registry, registry_file
 
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise HearshapeError(f"load_model takes a checkpoint's path or a registered model's name, got a {type(name_or_path).__name__}")
     path = Path(name_or_path)
     expected = None
     if path.suffix != ".ckpt" and not path.exists():

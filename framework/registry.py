@@ -307,7 +307,12 @@ def _fits(value: Any, hint: Any) -> bool:
     if hint is float:
         return isinstance(value, numbers.Real) and not flag
     if hint is str:
-        return isinstance(value, str)
+        return isinstance(value, (str, os.PathLike))  # a path where a file's name is asked
+    if origin in (list, tuple) and args:  # list[int], tuple[str, ...]: a sequence of those (an array too)
+        if not isinstance(value, (list, tuple, np.ndarray)):
+            return False
+        items = args[:1] if origin is list or args[-1] is Ellipsis else args
+        return all(_fits(v, items[min(i, len(items) - 1)]) for i, v in enumerate(value))
     return True
 
 
@@ -321,6 +326,8 @@ def _spelled(hint: Any) -> str:
         return " or ".join(_spelled(a) for a in args)
     if hint is type(None):
         return "None"
+    if origin in (list, tuple) and args:
+        return f"a list of {_spelled(args[0]).replace('an integer', 'integers').replace('a number', 'numbers').replace('a string', 'strings')}"
     return {bool: "True or False", int: "an integer", float: "a number", str: "a string"}.get(hint, str(hint))
 
 

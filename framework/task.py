@@ -590,6 +590,39 @@ def check_figure(path) -> None:
     _check_folder(p)
 
 
+def _checking_hints(init):
+    """A task's ``__init__`` that first checks its options against their simple type hints (numbers,
+    flags, strings, choices, lists of them), as the command line does: in Python ``Match(refine="false")``
+    was taken as True, and ``Isospectralize(stages=10)`` failed on a bare TypeError."""
+    from hearshape.registry import _fits, _spelled
+
+    signature = inspect.signature(init)
+
+    @functools.wraps(init)
+    def checked(self, *args, **kwargs):
+        try:
+            given = signature.bind(self, *args, **kwargs).arguments
+        except TypeError:
+            return init(self, *args, **kwargs)  # Python's own message for a missing or unknown option
+        hints = _hints(init)
+        for option, value in given.items():
+            wanted = hints.get(option)
+            if option != "self" and wanted is not None and not _fits(value, wanted):
+                raise InvalidOptionError(f"{type(self).__name__}: {option} should be {_spelled(wanted)}, got {value!r}")
+        return init(self, *args, **kwargs)
+
+    checked.checks_hints = True
+    return checked
+
+
+@functools.lru_cache(maxsize=None)
+def _hints(init) -> dict:
+    try:
+        return typing.get_type_hints(init)
+    except Exception:  # a hint that cannot be resolved here: unchecked, as the class checks it
+        return {}
+
+
 class Task(abc.ABC):
     """One application of a trained model (or of none, for baselines).
 
@@ -629,6 +662,9 @@ class Task(abc.ABC):
         # every task's __call__ takes its model as a SpectralModel, a checkpoint path or a registered
         # name, and says in words when it needs one and got none (or something else)
         super().__init_subclass__(**kwargs)
+        init = cls.__dict__.get("__init__")
+        if init is not None and not getattr(init, "checks_hints", False):
+            cls.__init__ = _checking_hints(init)
         call = cls.__dict__.get("__call__")
         if call is None or getattr(call, "takes_model_names", False) or getattr(call, "__isabstractmethod__", False):
             return

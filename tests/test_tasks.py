@@ -19,6 +19,24 @@ from hearshape.tasks import EditSpectrum, EstimateSpectrum, Interpolate, Recover
 TASKS = hearshape.default_registry().names("task")
 
 
+def test_a_tasks_options_in_python_are_checked_as_the_command_line_checks_them(tmp_path):
+    """Built in Python, a task's options meet their type hints, as jsonargparse makes them meet on the
+    command line: a string where a flag is asked was taken as True, an integer where a list is asked
+    failed later on a bare TypeError."""
+    from hearshape.tasks import Isospectralize, Match
+
+    cases = [(lambda: Match(refine="false"), "Match: refine should be True or False, got 'false'"),
+             (lambda: Isospectralize(stages=10), "Isospectralize: stages should be a list of integers or None, got 10"),
+             (lambda: Isospectralize(stages=["10"]), r"Isospectralize: stages should be a list of integers or None, got \['10'\]"),
+             (lambda: Recover(workers=2.5), "Recover: workers should be an integer, got 2.5"),
+             (lambda: Recover(fit="surfce"), "Recover: fit should be one of 'none', 'surface', got 'surfce'")]
+    for make, said in cases:
+        with pytest.raises(InvalidOptionError, match=said):
+            make()
+    assert Isospectralize(stages=np.array([10, 20])).stages == (10, 20) and Match(refine=False).refine is False
+    assert inspect.signature(Match).parameters["refine"].annotation in (bool, "bool")  # the command line reads the same signature
+
+
 def test_every_task_is_registered_with_a_subcommand():
     from hearshape.cli import tasks
 
@@ -446,7 +464,7 @@ def test_isospectralize_lowers_the_spectral_error(solver, steps):
     assert counts["ritz"] >= 0.5 * info["steps"], counts
     with pytest.raises(InvalidOptionError, match="ascending"):
         Isospectralize(stages=[20, 10])
-    with pytest.raises(InvalidOptionError, match="differentiates"):
+    with pytest.raises(InvalidOptionError, match="discretization should be one of .CubicFEM., .LinearFEM. or None, got .PointCloudLaplacian."):
         Isospectralize("PointCloudLaplacian")
     with pytest.raises(InvalidShapeError, match="deforms a mesh"):
         Isospectralize("LinearFEM", stages=[4], steps=1)(None, target, PointCloud(m.verts))
