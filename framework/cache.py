@@ -111,6 +111,18 @@ class SpectrumCache:
             return None
         return arrays, info
 
+    def writable(self) -> bool:
+        """Whether entries can be written under ``root`` (the folder made if need be, a file written and removed)."""
+        import tempfile
+
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+            with tempfile.NamedTemporaryFile(dir=self.root, prefix=".probe."):
+                pass
+        except OSError:
+            return False
+        return True
+
     def put(self, key: str, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Path | None:
         """Store ``arrays`` (names other than ``meta`` and ``checksum``) and ``meta`` under ``key``,
         replacing what was there; None (and one warning per cache) where the folder cannot be written

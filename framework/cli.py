@@ -206,6 +206,8 @@ def cmd_spectrum(cfg, disc) -> int:
             raise CLIError(f"{out} is a folder; name a .npz file to write (in it, or beside it)")
         if out.exists() and not cfg.overwrite:
             raise CLIError(f"{out} exists; pass --overwrite true to replace it")
+        if not out.parent.is_dir():  # said now, not after every spectrum is computed
+            raise CLIError(f"{out.parent}: {'not a folder' if out.parent.exists() else 'no such folder'} (--out {cfg.out})")
         from hearshape.task import check_not_an_input
 
         check_not_an_input(cfg, [out])
@@ -225,14 +227,21 @@ def cmd_spectrum(cfg, disc) -> int:
             dist.destroy_process_group()
     if share and share["rank"] != 0:  # every rank holds every spectrum; rank 0 alone writes and prints them
         return 0
+    # printed first: standard output that cannot be written (a full disk, a closed pipe) leaves no --out behind
+    try:
+        if cfg.format == "json":
+            for path, r in zip(cfg.paths, results):
+                print(json.dumps(r.to_json(path=path)))
+        else:
+            _print_table(cfg.paths, results, disc)
+        sys.stdout.flush()
+    except OSError as exc:
+        if isinstance(exc, BrokenPipeError):
+            raise
+        raise CLIError(f"standard output: {exc.strerror or exc}{'; --out was not written' if out is not None else ''}") from None
     if out is not None:
         config = {"discretization": disc.name, "options": disc.options, "k": cfg.k, "normalize": cfg.normalize}
         write_spectra(out, results, cfg.paths, config, overwrite=cfg.overwrite)
-    if cfg.format == "json":
-        for path, r in zip(cfg.paths, results):
-            print(json.dumps(r.to_json(path=path)))
-    else:
-        _print_table(cfg.paths, results, disc)
     return 0
 
 
@@ -604,9 +613,35 @@ def _expand_presets(args: list[str]) -> list[str]:
     return out
 
 
+class _Terminated(BaseException):
+    """SIGTERM (``kill PID``, a scheduler's stop) as an exception, so that a command stops the way
+    Ctrl-C stops it: worker processes ended, nothing half-written left (the default action ends
+    this process alone, and its workers lived on)."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the ``hearshape`` command with ``args`` (default: ``sys.argv[1:]``); return the exit code."""
+    import signal
+    import threading
+
     args = list(sys.argv[1:] if args is None else args)
+    # not for training: Lightning handles SIGTERM itself (SLURM's requeue, DDP's ranks)
+    ours = (not (args and args[0] in LIGHTNING) and threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL)
+    if ours:
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        return _main(args)
+    finally:
+        if ours:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _main(args: list[str]) -> int:
     try:
         if args and args[0] in LIGHTNING:
             _check_names(args)
@@ -645,6 +680,9 @@ def main(args: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C: outputs are written atomically, so nothing half-written is left
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print(f"{PROG}: terminated", file=sys.stderr)
+        return 143
     except BrokenPipeError:  # `hearshape spectrum ... | head`: the reader has all it wanted
         return BROKEN_PIPE
     except OSError as exc:  # the system's refusal (no permission, a read-only or full disk), in one line

@@ -206,6 +206,20 @@ FACTORIZATIONS: dict[str, Callable[[sparse.csr_array], Factor]] = {
 _MODULES = {"cvxopt": "cvxopt.cholmod", "cholespy": "cholespy", "cholmod": "sksparse.cholmod", "superlu": "scipy.sparse.linalg"}
 
 
+def check_factorization(factorization: str) -> None:
+    """Refuse, before any work, a factorization that is no name of :data:`FACTORIZATIONS` or not
+    installed here (a dense or cached problem would never ask for it, and a family's first sparse one
+    would fail late, blaming its file)."""
+    if factorization == "auto":
+        return
+    if factorization not in FACTORIZATIONS:
+        raise InvalidOptionError(f"factorization should be 'auto' or one of {sorted(FACTORIZATIONS)}, got {factorization!r}")
+    if factorization not in available_factorizations():
+        hint = " (pip install hearshape[cvxopt])" if factorization == "cvxopt" else (
+            " (scikit-sparse, over the system's SuiteSparse)" if factorization == "cholmod" else "")
+        raise InvalidOptionError(f"factorization {factorization!r} is not installed{hint}; available here: {available_factorizations()}")
+
+
 def available_factorizations() -> list[str]:
     """Names of the factorizations importable here, fastest first."""
     import importlib.util

@@ -8,7 +8,7 @@ import os
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -378,6 +378,11 @@ def spectra(
                                  "; pass [it], or use hearshape.spectrum for one shape")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InvalidOptionError(f"workers should be a positive integer, got {workers!r}")
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise InvalidOptionError(f"k should be a positive integer, got {k!r}")  # before any shape is read or solved
+    from hearshape.eigen import check_factorization
+
+    check_factorization(factorization)
     if workers > 1 and _bootstrapping():
         # a worker importing a script without the __main__ guard: leave quietly; the script's own
         # process then says, in one error, what to do (multiprocessing would print a long traceback here)
@@ -403,14 +408,56 @@ def spectra(
         raise InvalidOptionError("spectra across processes (world_size > 1) meet in the cache: pass cache=True or a path every rank sees, not False")
     if barrier is None:
         raise InvalidOptionError("spectra across processes (world_size > 1) need barrier, a function every rank calls to wait for the others")
+    from hearshape.cache import SpectrumCache
+
+    root = _cache_root(cache)
+    if not SpectrumCache(root).writable():  # each rank would compute its share, then every spectrum again
+        raise InvalidOptionError(f"spectra across processes (world_size > 1) meet in the cache, and {root} cannot be written: "
+                                 "set HEARSHAPE_CACHE_DIR (or cache=) to a folder every rank can write")
+    cap = rank_threads(world_size)  # this machine's cores shared among its ranks
+    if workers > cap:
+        log.warning("hearshape: warning: workers=%d on each of this machine's ranks is more than its share of the cores (%d); "
+                    "computing with %d", workers, cap, cap)
+        options["workers"] = cap
     items = list(shapes)
     names = names if names is not None else _default_names(items)
     share = list(range(rank, len(items), world_size))
+    before = _in_cache(items, names, **options)  # what an earlier run left: the rest this job's ranks compute
+    _wait(barrier, rank, world_size)  # every rank has looked before any writes
     with _thread_limit(threads):
         _spectra([items[i] for i in share], names=[names[i] for i in share], progress=progress,
                  report=f"rank {rank} of {world_size}: its share", **options)
+        _wait(barrier, rank, world_size)
+        out = _spectra(items, names=names, progress=False, report=f"rank {rank} of {world_size}: all, after the barrier", **options)
+    # "cached" says whether a spectrum was in the cache before this job, not whether a rank of it wrote it there
+    return [replace(r, cached=was) for r, was in zip(out, before)]
+
+
+def _wait(barrier: Callable[[], None], rank: int, world_size: int) -> None:
+    """``barrier()``; where another rank stopped before it (its own error comes first, on its stderr),
+    one line instead of the process group's traceback."""
+    try:
         barrier()
-        return _spectra(items, names=names, progress=False, report=f"rank {rank} of {world_size}: all, after the barrier", **options)
+    except Exception as exc:
+        raise HearshapeError(f"rank {rank} of {world_size}: another rank stopped before the barrier (its error comes "
+                             f"first), so its spectra will not come (the process group's {type(exc).__name__})") from None
+
+
+def _in_cache(items: list, names: list[str], *, discretization, k, normalize, eigenvectors, components, repair, cache,
+              factorization, **_) -> list[bool]:
+    """Whether the cache holds each item's spectrum now (its file exists; a corrupt one is found later)."""
+    from hearshape.cache import SpectrumCache, spectrum_key
+    from hearshape.io import load
+
+    disc = resolve_discretization(discretization)
+    config = dict(discretization=disc, k=k, normalize=normalize, eigenvectors=eigenvectors,
+                  components=components, repair=repair, factorization=factorization)
+    store = SpectrumCache(_cache_root(cache))
+    out = []
+    for item, name in zip(items, names):
+        shape = _named(name, load, item) if isinstance(item, (str, os.PathLike)) else item
+        out.append(store.path(spectrum_key(shape, disc, config)).exists())
+    return out
 
 
 def _spectra(items: list, *, discretization, k, normalize, eigenvectors, components, repair, workers, cache,

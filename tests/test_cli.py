@@ -2,6 +2,7 @@
 
 import importlib
 import json
+import os
 import subprocess
 import sys
 
@@ -145,6 +146,7 @@ BAD = [
     (["spectrum", "{empty}"], "file is empty"),
     (["spectrum", "{nan}"], "NaN or inf"),
     (["spectrum", "{mesh}", "--out", "{dir}/x.txt"], "--out should name a .npz file"),
+    (["spectrum", "{mesh}", "--out", "{dir}/nodir/x.npz"], "nodir: no such folder (--out "),  # before any spectrum
     (["spectrum", "{mesh}", "--preset", "nope"], "unknown preset 'nope'"),
     (["spectrum"], "paths"),
     (["frobnicate"], "frobnicate"),
@@ -165,6 +167,67 @@ def test_bad_input_is_one_line_exit_2_and_no_output_file(args, message, mesh_fil
     assert lines[0].startswith("hearshape: error: ") and message in lines[0]
     assert "Traceback" not in proc.stderr and proc.stdout == ""
     assert not (tmp_path / "result.npz").exists() and not list(tmp_path.glob(".result*"))
+
+
+def test_spectrum_checks_its_factorization_and_output_before_any_work(mesh_file, tmp_path, monkeypatch, capsys):
+    """A factorization that is not installed is refused up front, not at the first sparse problem
+    (a cached or small one never asked for it, and a family's first file was blamed); standard
+    output that cannot be written leaves no --out behind."""
+    import hearshape.eigen
+
+    monkeypatch.setattr(hearshape.eigen, "available_factorizations", lambda: ["superlu"])
+    assert main(["spectrum", mesh_file, "--discretization", "LinearFEM", "-k", "3", "--factorization", "cvxopt"]) == 2
+    assert capsys.readouterr().err.strip() == ("hearshape: error: factorization 'cvxopt' is not installed (pip install "
+                                               "hearshape[cvxopt]); available here: ['superlu']")
+    monkeypatch.undo()
+    out = tmp_path / "s.npz"
+    with open("/dev/full", "w") as full:
+        proc = subprocess.run([sys.executable, "-m", "hearshape", "spectrum", mesh_file, "-k", "3", "--out", str(out)],
+                              stdout=full, stderr=subprocess.PIPE, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.strip() == ("hearshape: error: standard output: No space left on device; "
+                                                            "--out was not written"), proc.stderr
+    assert not out.exists() and not list(tmp_path.glob(".s.npz*"))
+
+
+def _session_processes(sid: int) -> list[int]:
+    """The processes of session ``sid`` still alive (Linux /proc; a zombie counts as gone)."""
+    alive = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == sid and fields[0] != "Z":
+            alive.append(int(stat.parent.name))
+    return alive
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from Linux's /proc")
+def test_sigterm_stops_the_spectrum_workers_too(tmp_path):
+    """`kill PID` (SIGTERM to the command alone) ends it the way Ctrl-C does: exit 143, one line, and
+    no worker process left behind (the default action ended the main process alone; its forkserver
+    and workers lived on, orphaned)."""
+    import signal
+    import time
+
+    from hearshape.testing import icosphere
+
+    base = icosphere(4)  # 40 CubicFEM spectra of 2562 vertices: far more than the 4 s before the signal
+    paths = [str(hearshape.save(tmp_path / f"s{i:02d}.ply", hearshape.Mesh(base.verts * [1 + 0.02 * i, 1, 1], base.faces)))
+             for i in range(40)]
+    proc = subprocess.Popen([sys.executable, "-m", "hearshape", "spectrum", *paths, "-k", "20", "--workers", "2", "--cache", "false"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(4)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143 and err.strip().splitlines()[-1] == "hearshape: terminated", err
+    deadline = time.time() + 10
+    while _session_processes(proc.pid) and time.time() < deadline:
+        time.sleep(0.2)
+    left = _session_processes(proc.pid)
+    for pid in left:  # not to leave them to the next test, had they lived
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"processes left behind: {left}"
 
 
 def test_help_and_version():

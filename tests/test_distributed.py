@@ -103,6 +103,31 @@ def test_spectrum_cli_under_torchrun_shares_the_work(tmp_path):
     evals, _ = read_spectra(out)
     alone = hearshape.spectra(paths, "LinearFEM", k=5, cache=False, progress=False)
     np.testing.assert_allclose(evals, np.stack([s.eigenvalues for s in alone]), rtol=1e-12)
+    assert "(cached)" not in proc.stdout  # computed by this job's ranks, though rank 0 read the others' from the cache
+
+
+def test_spectrum_cli_under_torchrun_a_rank_that_fails_stops_the_other_in_one_line(tmp_path):
+    base = icosphere(2)
+    good = [str(hearshape.save(tmp_path / f"s{i}.ply", hearshape.Mesh(base.verts * [1 + 0.1 * i, 1, 1], base.faces))) for i in range(3)]
+    two = hearshape.Mesh(np.vstack([base.verts, base.verts + 5]), np.vstack([base.faces, base.faces + len(base.verts)]))
+    bad = str(hearshape.save(tmp_path / "two.ply", two))  # rank 1's: two pieces
+    env = dict(os.environ, HEARSHAPE_CACHE_DIR=str(tmp_path / "cache"))
+    proc = subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
+         "-m", "hearshape", "spectrum", good[0], bad, *good[1:], "--discretization", "LinearFEM", "-k", "5",
+         "--out", str(tmp_path / "all.npz")],
+        capture_output=True, text=True, env=env, timeout=300,
+    )
+    assert proc.returncode != 0 and not (tmp_path / "all.npz").exists()
+    ours = [line for line in proc.stderr.splitlines() if line.startswith("hearshape: error:")]
+    assert any("two.ply" in line and "components" in line for line in ours), proc.stderr[-3000:]
+    assert any("rank 0 of 2: another rank stopped before the barrier" in line for line in ours), proc.stderr[-3000:]
+    # no rank's traceback (torchrun's launcher prints its own report of a failed child after them)
+    assert "[rank0]" not in proc.stderr and "barrier()" not in proc.stderr, proc.stderr[-3000:]
+    # and a cache no rank can write is refused before any work: each would compute its share, then all of them
+    (tmp_path / "file").write_text("")
+    with pytest.raises(InvalidOptionError, match="meet in the cache, and .*file/spectra cannot be written"):
+        hearshape.spectra(good, "LinearFEM", k=3, rank=0, world_size=2, cache=tmp_path / "file" / "spectra", barrier=lambda: None)
 
 
 def test_spectra_across_processes_refuses_what_cannot_work():
