@@ -227,7 +227,9 @@ def cmd_spectrum(cfg, disc) -> int:
             dist.destroy_process_group()
     if share and share["rank"] != 0:  # every rank holds every spectrum; rank 0 alone writes and prints them
         return 0
-    # printed first: standard output that cannot be written (a full disk, a closed pipe) leaves no --out behind
+    # printed first: standard output that cannot be written (a full disk) leaves no --out behind; a
+    # reader that stopped early (`| head`) had all it wanted, and --out is written all the same
+    closed = None
     try:
         if cfg.format == "json":
             for path, r in zip(cfg.paths, results):
@@ -235,13 +237,15 @@ def cmd_spectrum(cfg, disc) -> int:
         else:
             _print_table(cfg.paths, results, disc)
         sys.stdout.flush()
+    except BrokenPipeError as exc:
+        closed = exc
     except OSError as exc:
-        if isinstance(exc, BrokenPipeError):
-            raise
         raise CLIError(f"standard output: {exc.strerror or exc}{'; --out was not written' if out is not None else ''}") from None
     if out is not None:
         config = {"discretization": disc.name, "options": disc.options, "k": cfg.k, "normalize": cfg.normalize}
         write_spectra(out, results, cfg.paths, config, overwrite=cfg.overwrite)
+    if closed is not None:
+        raise closed
     return 0
 
 

@@ -124,7 +124,8 @@ def assembled(disc: Discretization, shape: Shape) -> tuple[sparse.csr_array, spa
             scale = abs(A).max()
             if not np.isfinite(scale):
                 raise HearshapeError(f"{who}: assemble's {name} holds NaN or infinite entries")
-            if abs(A - A.T).max() > 1e-10 * scale:
+            tol = max(1e-10, 100 * float(np.finfo(A.dtype).eps)) if A.dtype.kind == "f" else 1e-10  # float32 matrices too
+            if abs(A - A.T).max() > tol * scale:
                 raise HearshapeError(f"{who}: assemble's {name} should be symmetric, off by {abs(A - A.T).max():.3g} "
                                      f"(its largest entry {scale:.3g})")
         if L.diagonal().min() < 0:

@@ -8,7 +8,9 @@ fresh ones.
 
 from __future__ import annotations
 
+import collections.abc
 import difflib
+import functools
 import importlib
 import inspect
 import os
@@ -132,9 +134,11 @@ def _check_marked(plugin, name: str) -> None:
     """A function named like a hook (``hearshape_...``) but not decorated with ``@hearshape.hookimpl``
     registers nothing, silently; that is a plugin's mistake, said in one line like a misspelled hook."""
     marker = f"{hookspecs.PROJECT}_impl"  # the attribute pluggy's HookimplMarker sets on what it decorates
-    for attr in sorted(dir(plugin)):
+    home = getattr(plugin, "__name__", None) if inspect.ismodule(plugin) else type(plugin).__module__
+    for attr in sorted(a for a in dir(plugin) if a.startswith(f"{hookspecs.PROJECT}_")):  # the name first: no lazy imports
         value = getattr(plugin, attr, None)
-        if attr.startswith(f"{hookspecs.PROJECT}_") and callable(value) and not inspect.isclass(value) \
+        # the plugin's own functions only: one it imports (hearshape.remesh.hearshape_decimate) is no hook of it
+        if (inspect.isfunction(value) or inspect.ismethod(value)) and getattr(value, "__module__", None) == home \
                 and getattr(value, marker, None) is None:
             raise HearshapeError(f"plugin {name!r}: {attr} is named as a hook but not marked as one; decorate it with "
                                  f"@hearshape.hookimpl (without it, it registers nothing); {_WAY_OUT}")
@@ -275,12 +279,22 @@ class Registry:
 
 def _hint(cls: type, option: str):
     """The type hint of ``cls``'s option, or None where there is none that can be read."""
+    return _hints_of(cls.__init__).get(option)
+
+
+@functools.lru_cache(maxsize=256)
+def _hints_of(function) -> dict:
+    """A function's type hints, once (each spectrum of a name resolves its discretization's); a hint
+    naming what cannot be imported here leaves them all unchecked, as before."""
     import typing
 
     try:
-        return typing.get_type_hints(cls.__init__).get(option)
-    except Exception:  # a hint naming what this module cannot import: unchecked, as before
-        return None
+        hints = typing.get_type_hints(function)
+    except Exception:
+        return {}
+    params = inspect.signature(function).parameters
+    # *args and **kwargs are checked by the class (an annotation there types each item, not the tuple or dict)
+    return {n: h for n, h in hints.items() if n in params and params[n].kind not in (params[n].VAR_POSITIONAL, params[n].VAR_KEYWORD)}
 
 
 def _fits(value: Any, hint: Any) -> bool:
@@ -288,30 +302,32 @@ def _fits(value: Any, hint: Any) -> bool:
     Union of them); any other hint is not checked here (the class checks it)."""
     import typing
 
-    origin, args = typing.get_origin(hint), typing.get_args(hint)
-    if origin is typing.Literal:
-        return value in args
-    if origin is typing.Union or (origin is not None and getattr(origin, "__name__", "") == "UnionType"):
-        return any(_fits(value, a) for a in args)
-    if hint is type(None):
-        return value is None
     import numbers
 
     import numpy as np
 
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
     flag = isinstance(value, (bool, np.bool_))
+    if origin is typing.Literal:  # the same value of the same kind: True is not the choice 1, an array no choice
+        return any(flag == isinstance(a, bool) and isinstance(value, (str, numbers.Number)) and value == a for a in args)
+    if origin is typing.Union or (origin is not None and getattr(origin, "__name__", "") == "UnionType"):
+        return any(_fits(value, a) for a in args)
+    if hint is type(None):
+        return value is None
     if hint is bool:
         return flag
-    if hint is int:
-        return isinstance(value, numbers.Integral) and not flag
+    if hint is int:  # an integral number of any type (1e4, 30.0), as the classes' own checks take it
+        return isinstance(value, numbers.Real) and not flag and float(value).is_integer()
     if hint is float:
         return isinstance(value, numbers.Real) and not flag
     if hint is str:
         return isinstance(value, (str, os.PathLike))  # a path where a file's name is asked
-    if origin in (list, tuple) and args:  # list[int], tuple[str, ...]: a sequence of those (an array too)
-        if not isinstance(value, (list, tuple, np.ndarray)):
+    if origin in (list, tuple, collections.abc.Sequence) and args:  # a sequence of those: a tuple, range or array too
+        if isinstance(value, (str, os.PathLike)):
+            return all(_fits(value, a) for a in args[:1]) if origin is list else False  # one string for a list of them
+        if not isinstance(value, (collections.abc.Sequence, np.ndarray)):
             return False
-        items = args[:1] if origin is list or args[-1] is Ellipsis else args
+        items = args[:1] if origin is not tuple or args[-1] is Ellipsis else args
         return all(_fits(v, items[min(i, len(items) - 1)]) for i, v in enumerate(value))
     return True
 

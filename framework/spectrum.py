@@ -410,11 +410,7 @@ def spectra(
         raise InvalidOptionError("spectra across processes (world_size > 1) need barrier, a function every rank calls to wait for the others")
     from hearshape.cache import SpectrumCache
 
-    root = _cache_root(cache)
-    if not SpectrumCache(root).writable():  # each rank would compute its share, then every spectrum again
-        raise InvalidOptionError(f"spectra across processes (world_size > 1) meet in the cache, and {root} cannot be written: "
-                                 "set HEARSHAPE_CACHE_DIR (or cache=) to a folder every rank can write")
-    cap = rank_threads(world_size)  # this machine's cores shared among its ranks
+    cap = threads or rank_threads(world_size)  # this rank's share of its machine's cores (threads: the caller knows it)
     if workers > cap:
         log.warning("hearshape: warning: workers=%d on each of this machine's ranks is more than its share of the cores (%d); "
                     "computing with %d", workers, cap, cap)
@@ -422,30 +418,41 @@ def spectra(
     items = list(shapes)
     names = names if names is not None else _default_names(items)
     share = list(range(rank, len(items), world_size))
-    before = _in_cache(items, names, **options)  # what an earlier run left: the rest this job's ranks compute
+    # the shapes read and their cache keys once, for the three passes; what an earlier run left is
+    # what "cached" will say (not what a rank of this job wrote)
+    items, keys, before = _keyed(items, names, **options)
+    root = _cache_root(cache)
+    if not all(before) and not SpectrumCache(root).writable():  # each rank would compute its share, then all again
+        raise InvalidOptionError(f"spectra across processes (world_size > 1) meet in the cache, and {root} cannot be written: "
+                                 "set HEARSHAPE_CACHE_DIR (or cache=) to a folder every rank can write")
     _wait(barrier, rank, world_size)  # every rank has looked before any writes
     with _thread_limit(threads):
-        _spectra([items[i] for i in share], names=[names[i] for i in share], progress=progress,
+        _spectra([items[i] for i in share], names=[names[i] for i in share], progress=progress, keys=[keys[i] for i in share],
                  report=f"rank {rank} of {world_size}: its share", **options)
         _wait(barrier, rank, world_size)
-        out = _spectra(items, names=names, progress=False, report=f"rank {rank} of {world_size}: all, after the barrier", **options)
-    # "cached" says whether a spectrum was in the cache before this job, not whether a rank of it wrote it there
+        out = _spectra(items, names=names, progress=False, keys=keys, report=f"rank {rank} of {world_size}: all, after the barrier",
+                       **options)
     return [replace(r, cached=was) for r, was in zip(out, before)]
 
 
 def _wait(barrier: Callable[[], None], rank: int, world_size: int) -> None:
-    """``barrier()``; where another rank stopped before it (its own error comes first, on its stderr),
-    one line instead of the process group's traceback."""
+    """``barrier()``; where it fails (another rank stopped before it, and its own error comes first on
+    its stderr; or the process group's timeout), one line instead of the process group's traceback."""
     try:
         barrier()
     except Exception as exc:
-        raise HearshapeError(f"rank {rank} of {world_size}: another rank stopped before the barrier (its error comes "
-                             f"first), so its spectra will not come (the process group's {type(exc).__name__})") from None
+        said = str(exc).lower()
+        why = ("the barrier timed out waiting for the other ranks (one is slower than the process group's timeout, or hangs)"
+               if "timeout" in said or "timed out" in said else
+               "another rank stopped before the barrier (its error comes first)")
+        raise HearshapeError(f"rank {rank} of {world_size}: {why}, so its spectra will not come "
+                             f"(the process group's {type(exc).__name__})") from None
 
 
-def _in_cache(items: list, names: list[str], *, discretization, k, normalize, eigenvectors, components, repair, cache,
-              factorization, **_) -> list[bool]:
-    """Whether the cache holds each item's spectrum now (its file exists; a corrupt one is found later)."""
+def _keyed(items: list, names: list[str], *, discretization, k, normalize, eigenvectors, components, repair, cache,
+           factorization, **_) -> tuple[list, list[str], list[bool]]:
+    """The items read (paths loaded), their cache keys, and whether the cache holds each one now (its
+    file exists; a corrupt one is found later)."""
     from hearshape.cache import SpectrumCache, spectrum_key
     from hearshape.io import load
 
@@ -453,15 +460,16 @@ def _in_cache(items: list, names: list[str], *, discretization, k, normalize, ei
     config = dict(discretization=disc, k=k, normalize=normalize, eigenvectors=eigenvectors,
                   components=components, repair=repair, factorization=factorization)
     store = SpectrumCache(_cache_root(cache))
-    out = []
+    shapes, keys = [], []
     for item, name in zip(items, names):
         shape = _named(name, load, item) if isinstance(item, (str, os.PathLike)) else item
-        out.append(store.path(spectrum_key(shape, disc, config)).exists())
-    return out
+        shapes.append(shape)
+        keys.append(spectrum_key(shape, disc, config))
+    return shapes, keys, [store.path(key).exists() for key in keys]
 
 
 def _spectra(items: list, *, discretization, k, normalize, eigenvectors, components, repair, workers, cache,
-             factorization, names, progress, report: str | None = None) -> list[Spectrum]:
+             factorization, names, progress, report: str | None = None, keys: list[str] | None = None) -> list[Spectrum]:
     """:func:`spectra` in one process (of ``workers``); logs what it computed under ``report``'s name."""
     from hearshape.cache import SpectrumCache, spectrum_key
     from hearshape.io import load
@@ -476,6 +484,7 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
     store = SpectrumCache(root) if root else None
     names = names if names is not None else _default_names(items)
     results: list[Spectrum | None] = [None] * len(items)
+    given = keys
     keys: list[str | None] = [None] * len(items)
     todo = []
     same: dict[int, int] = {}  # a shape given again (the same key) -> where it is computed
@@ -486,7 +495,7 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
                 shape = load(item) if isinstance(item, (str, os.PathLike)) else item
             except HearshapeError as exc:
                 raise type(exc)(str(exc)) from None
-            keys[i] = spectrum_key(shape, disc, config)
+            keys[i] = given[i] if given is not None else spectrum_key(shape, disc, config)
             results[i] = _cached(store, keys[i])
             items[i] = shape
             if results[i] is None and keys[i] in first:
@@ -532,9 +541,17 @@ def _in_pool(n_workers: int, todo: list[int], items: list, config: dict, names: 
     from concurrent.futures import as_completed
     from concurrent.futures.process import BrokenProcessPool
 
+    import multiprocessing.forkserver
+
+    multiprocessing.forkserver.ensure_running()  # the server first (it imports the script: about a second)
     pool = ProcessPoolExecutor(n_workers, mp_context=mp.get_context("forkserver"), initializer=_worker_init)
-    futures = {pool.submit(_compute, items[i], config): i for i in todo}
     try:
+        # the workers are started by the first submissions: a Ctrl-C or SIGTERM there waits until each
+        # is known to the pool, to be killed with it (one started but not yet known outlived this
+        # process and printed its own traceback); the threads the pool starts keep the mask, so the
+        # signal comes to this thread, here, once it is unblocked
+        with _signals_held():
+            futures = {pool.submit(_compute, items[i], config): i for i in todo}
         for fut in as_completed(futures):
             i = futures[fut]
             results[i] = _named(names[i], fut.result)
@@ -548,13 +565,48 @@ def _in_pool(n_workers: int, todo: list[int], items: list, config: dict, names: 
             "(for memory?), or the calling script lacks the guard that worker processes need, since each "
             "imports the script that started it: put the script's top-level code under "
             "`if __name__ == \"__main__\":`, or pass workers=1") from None
-    except BaseException:  # a shape failed, or Ctrl-C: stop now, not after every queued shape
+    except BaseException:  # a shape failed, Ctrl-C or SIGTERM: stop now, not after every queued shape
         running = list((getattr(pool, "_processes", None) or {}).values())  # shutdown forgets them
         pool.shutdown(wait=False, cancel_futures=True)
+        # killed and waited for: they compute only (the cache is written here), and one still starting
+        # would otherwise print its own traceback when this process's semaphores are gone
         for proc in running:
-            proc.terminate()
+            proc.kill()
+        for proc in running:
+            proc.join(timeout=5)
+        # and the pool's thread, which now sees its workers gone and closes its pipe: left running, it
+        # raced the interpreter's exit hook writing to that pipe ("Exception ignored in threading")
+        manager = getattr(pool, "_executor_manager_thread", None)
+        if manager is not None:
+            manager.join(timeout=10)
         raise
     pool.shutdown(wait=True)
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM held for the block, then handled as they would have been (in the main
+    thread; elsewhere the block runs as it is). Python's own handlers, not the thread's signal mask:
+    a signal the main thread blocks still reaches its handler through any other thread (BLAS's)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending: list[int] = []
+    before = {sig: signal.signal(sig, lambda signum, frame: pending.append(signum)) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
+        if pending:
+            handler = before[pending[0]]
+            if callable(handler):
+                handler(pending[0], None)  # Ctrl-C's KeyboardInterrupt, the command's SIGTERM
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(pending[0])  # its default action, now
 
 
 def _default_names(items: list) -> list[str]:

@@ -192,20 +192,23 @@ def check_documented(cls: type) -> None:
     reading of the docstring's ``Parameters``: the name on its line, the text indented below)."""
     import inspect
 
+    import logging
+
     from jsonargparse._optionals import parse_docs
 
     params = [p for p, v in inspect.signature(cls.__init__).parameters.items()
               if p != "self" and v.kind not in (v.VAR_POSITIONAL, v.VAR_KEYWORD)]
-    docs = parse_docs(cls, None, logger=None)
+    quiet = logging.getLogger("hearshape.testing.docs")
+    # where jsonargparse looks: the class's docstring, and __init__'s own
+    docs = {**parse_docs(cls.__init__, cls, quiet), **{k: v for k, v in parse_docs(cls, None, quiet).items() if v}}
     missing = [p for p in params if not docs.get(p)]
     assert not missing, (f"{cls.__name__}: no help for {missing} as the command line reads the docstring; write each as "
                          "'name' on its own line in Parameters, its text on the indented lines below")
 
 
 def check_discretization(disc: Discretization, shape: Shape | None = None) -> None:
-    """Every contract check above, on ``shape`` or on an example shape of the first accepted type,
-    and the options' help (:func:`check_documented`)."""
-    check_documented(type(disc))
+    """Every contract check above, on ``shape`` or on an example shape of the first accepted type
+    (the options' help is :func:`check_documented`'s, a check of its own)."""
     check_matrices(disc, shape)
     check_spectrum(disc, shape)
     check_invariances(disc, shape)

@@ -187,6 +187,10 @@ def test_spectrum_checks_its_factorization_and_output_before_any_work(mesh_file,
     assert proc.returncode == 2 and proc.stderr.strip() == ("hearshape: error: standard output: No space left on device; "
                                                             "--out was not written"), proc.stderr
     assert not out.exists() and not list(tmp_path.glob(".s.npz*"))
+    # a reader that stops early (`| true` reads nothing) had all it wanted: --out is written, exit 141
+    proc = subprocess.run(["bash", "-c", f"'{sys.executable}' -m hearshape spectrum '{mesh_file}' -k 3 --out '{out}' | true; "
+                           "echo ${PIPESTATUS[0]}"], capture_output=True, text=True, timeout=120)
+    assert proc.stdout.strip() == "141" and out.exists() and proc.stderr == "", proc
 
 
 def _session_processes(sid: int) -> list[int]:
@@ -215,19 +219,30 @@ def test_sigterm_stops_the_spectrum_workers_too(tmp_path):
     base = icosphere(4)  # 40 CubicFEM spectra of 2562 vertices: far more than the 4 s before the signal
     paths = [str(hearshape.save(tmp_path / f"s{i:02d}.ply", hearshape.Mesh(base.verts * [1 + 0.02 * i, 1, 1], base.faces)))
              for i in range(40)]
-    proc = subprocess.Popen([sys.executable, "-m", "hearshape", "spectrum", *paths, "-k", "20", "--workers", "2", "--cache", "false"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(4)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 143 and err.strip().splitlines()[-1] == "hearshape: terminated", err
-    deadline = time.time() + 10
-    while _session_processes(proc.pid) and time.time() < deadline:
-        time.sleep(0.2)
-    left = _session_processes(proc.pid)
-    for pid in left:  # not to leave them to the next test, had they lived
-        os.kill(pid, signal.SIGKILL)
-    assert not left, f"processes left behind: {left}"
+    def entries(cache):
+        return [f for f in cache.rglob("*.npz") if not f.name.startswith(".")]
+
+    # signalled as the workers start (the pool still being built), and while they compute
+    for when, ready in (("starting", lambda cache: len(_session_processes(proc.pid)) >= 3),
+                        ("computing", lambda cache: len(entries(cache)) >= 1)):
+        cache = tmp_path / when
+        proc = subprocess.Popen([sys.executable, "-m", "hearshape", "spectrum", *paths, "-k", "20", "--workers", "2"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                                env=dict(os.environ, HEARSHAPE_CACHE_DIR=str(cache)))
+        deadline = time.time() + 120
+        while not ready(cache) and proc.poll() is None and time.time() < deadline:
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 143 and err.strip().splitlines() == ["hearshape: terminated"], (when, err)
+        assert len(entries(cache)) < len(paths), when  # stopped at once, not after the queue
+        deadline = time.time() + 10
+        while _session_processes(proc.pid) and time.time() < deadline:
+            time.sleep(0.2)
+        left = _session_processes(proc.pid)
+        for pid in left:  # not to leave them to the next test, had they lived
+            os.kill(pid, signal.SIGKILL)
+        assert not left, f"{when}: processes left behind: {left}"
 
 
 def test_help_and_version():

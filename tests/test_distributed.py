@@ -104,9 +104,22 @@ def test_spectrum_cli_under_torchrun_shares_the_work(tmp_path):
     alone = hearshape.spectra(paths, "LinearFEM", k=5, cache=False, progress=False)
     np.testing.assert_allclose(evals, np.stack([s.eigenvalues for s in alone]), rtol=1e-12)
     assert "(cached)" not in proc.stdout  # computed by this job's ranks, though rank 0 read the others' from the cache
+    again = subprocess.run([*proc.args, "--overwrite", "true"], capture_output=True, text=True, env=env, timeout=300)
+    assert again.returncode == 0 and again.stdout.count("(cached)") == 5, again.stderr[-2000:]  # an earlier run's, now
+    assert all("computed 0 of" in line for line in again.stderr.splitlines() if line.startswith("hearshape: rank"))
 
 
-def test_spectrum_cli_under_torchrun_a_rank_that_fails_stops_the_other_in_one_line(tmp_path):
+def test_spectra_across_processes_cap_the_workers_at_a_ranks_cores(tmp_path, caplog):
+    shapes = [icosphere(1), icosphere(2)]
+    with caplog.at_level("WARNING", logger="hearshape.spectrum"):
+        got = hearshape.spectra(shapes, "LinearFEM", k=3, cache=tmp_path, progress=False, rank=0, world_size=2,
+                                barrier=lambda: None, workers=64, threads=1)
+    assert len(got) == 2 and all(not s.cached for s in got)
+    said = [r.getMessage() for r in caplog.records if "workers=64" in r.getMessage()]
+    assert len(said) == 1 and "more than its share of the cores (1); computing with 1" in said[0], said
+
+
+def test_spectrum_cli_under_torchrun_a_rank_that_fails_stops_the_other_in_one_line(tmp_path, monkeypatch):
     base = icosphere(2)
     good = [str(hearshape.save(tmp_path / f"s{i}.ply", hearshape.Mesh(base.verts * [1 + 0.1 * i, 1, 1], base.faces))) for i in range(3)]
     two = hearshape.Mesh(np.vstack([base.verts, base.verts + 5]), np.vstack([base.faces, base.faces + len(base.verts)]))
@@ -128,6 +141,16 @@ def test_spectrum_cli_under_torchrun_a_rank_that_fails_stops_the_other_in_one_li
     (tmp_path / "file").write_text("")
     with pytest.raises(InvalidOptionError, match="meet in the cache, and .*file/spectra cannot be written"):
         hearshape.spectra(good, "LinearFEM", k=3, rank=0, world_size=2, cache=tmp_path / "file" / "spectra", barrier=lambda: None)
+    # one that holds every spectrum already is read, writable or not (a read-only copy of a finished job's)
+    full = tmp_path / "full"
+    hearshape.spectra(good, "LinearFEM", k=3, cache=full, progress=False)
+    from hearshape.cache import SpectrumCache
+
+    monkeypatch.setattr(SpectrumCache, "writable", lambda self: False)
+    got = hearshape.spectra(good, "LinearFEM", k=3, rank=0, world_size=2, cache=full, barrier=lambda: None)
+    assert len(got) == 3 and all(s.cached for s in got)
+    with pytest.raises(InvalidOptionError, match="cannot be written"):  # and one that lacks some is refused
+        hearshape.spectra([*good, icosphere(1)], "LinearFEM", k=3, rank=0, world_size=2, cache=full, barrier=lambda: None)
 
 
 def test_spectra_across_processes_refuses_what_cannot_work():

@@ -57,11 +57,12 @@ def test_passes_the_contract_checks(installed, monkeypatch):
 
     importlib.invalidate_caches()
     from hearshape.registry import Registry, build_plugin_manager
-    from hearshape.testing import check_discretization
+    from hearshape.testing import check_discretization, check_documented
 
     reg = Registry.from_plugin_manager(build_plugin_manager())
     disc = reg.create("discretization", "UmbrellaLaplacian", weight=1.5)
     check_discretization(disc)
+    check_documented(type(disc))  # its options' help, as --discretization.help shows it
     # and the umbrella operator really is the uniform graph Laplacian
     from hearshape.testing import example_shape
     from hearshape import Mesh
@@ -99,6 +100,13 @@ def _site_with(tmp_path, module: str, body: str):
     (info / "entry_points.txt").write_text(f"[hearshape]\n{module} = {module}\n")
     (site / f"{module}.py").write_text(body)
     return site
+
+
+def test_a_plugin_may_import_hearshapes_own_functions_named_like_hooks(tmp_path):
+    body = ("import hearshape\nfrom hearshape.remesh import hearshape_decimate  # hearshape's, not a hook of this plugin\n"
+            "@hearshape.hookimpl\ndef hearshape_register_discretizations():\n    return []\n")
+    out = run_cli(["list", "discretization"], _site_with(tmp_path, "fine_plugin", body))
+    assert out.returncode == 0 and "CubicFEM" in out.stdout, out.stderr
 
 
 @pytest.mark.parametrize("body, said", [

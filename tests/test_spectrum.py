@@ -304,7 +304,8 @@ def test_ctrl_c_stops_the_workers_of_the_command_at_once(tmp_path):
                              "--out", str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     deadline = time.monotonic() + 240
-    while not list(cache.rglob("*.npz")) and proc.poll() is None and time.monotonic() < deadline:
+    # a whole entry, not the temporary file one is written to (.KEY.npz.XXXX.npz): that one goes with the interrupt
+    while not [f for f in cache.rglob("*.npz") if not f.name.startswith(".")] and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     assert proc.poll() is None, proc.communicate()
     os.kill(proc.pid, signal.SIGINT)

@@ -188,6 +188,10 @@ def test_recover_many_inputs_in_one_batch(tiny, tmp_path):
     rows = Recover()(model, data.evals["test"][:2], inputs[0])
     assert list(rows.shapes) == ["shape_000", "shape_001", "shape_002"] and len(rows.info["confidence"]) == 3
     assert np.allclose(rows["shape_001"].verts, model.recover(data.evals["test"][1]), atol=1e-5)
+    named = Recover()(model, data.evals["test"][:2], inputs[0], names=["pair", "one"])  # an array's name is its rows'
+    assert list(named.shapes) == ["pair_000", "pair_001", "one"]
+    with pytest.raises(InvalidOptionError, match="names should give one name per input: 1 names for 2 inputs"):
+        Recover()(model, inputs[0], inputs[1], names=["a"])
     with pytest.raises(InvalidShapeError, match=r"expected a shape here .*got an array of shape \(5, 3\); wrap vertex arrays"):
         SuperResolution()(model, np.zeros((5, 3)))
     # a figure in Python follows the command line's rules: an image format, and nothing replaced unasked

@@ -58,11 +58,20 @@ class Recover(Task):
 
         if not inputs:
             raise InvalidOptionError("recover takes at least one spectrum, mesh or point cloud")
-        # an (n, k) array is n spectra, as SpectralModel.recover and an (n, k) spectrum file take it
-        inputs = tuple(row for x in inputs for row in (x if isinstance(x, np.ndarray) and x.ndim == 2 else [x]))
+        # an (n, k) array is n spectra, as SpectralModel.recover and an (n, k) spectrum file take it; a name
+        # (or vertex count) given for such an array is its rows' (name_000, ...)
+        rows = [len(x) if isinstance(x, np.ndarray) and x.ndim == 2 else None for x in inputs]
+        if any(n is not None for n in rows):
+            if names is not None and len(names) == len(inputs):
+                names = [m for name, n in zip(names, rows) for m in ([name] if n is None else [f"{name}_{j:03d}" for j in range(n)])]
+            if vertices is not None and len(vertices) == len(inputs):
+                vertices = [each for v, n in zip(vertices, rows) for each in ([v] if n is None else [v] * n)]
+            inputs = tuple(row for x in inputs for row in (x if isinstance(x, np.ndarray) and x.ndim == 2 else [x]))
         if names is None:
             names = [Path(x).stem if isinstance(x, (str, Path)) else f"shape_{i:03d}" for i, x in enumerate(inputs)]
-        if len(names) != len(inputs) or len(set(names)) < len(names):
+        if len(names) != len(inputs):
+            raise InvalidOptionError(f"names should give one name per input: {len(names)} names for {len(inputs)} inputs")
+        if len(set(names)) < len(names):
             names = [f"{i:03d}_{n}" for i, n in enumerate(names)]
         inputs = [as_input(x) for x in inputs]
         if self.fit == "surface" and not all(isinstance(x, Shape) for x in inputs):
