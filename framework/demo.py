@@ -37,6 +37,9 @@ def train(data, *, encoder: str = "MLPEncoder", max_steps: int = 2000, lr: float
     from hearshape.progress import progress_bar
     from hearshape.registry import default_registry
 
+    from hearshape.training import quiet_lightning
+
+    quiet_lightning()
     enc = default_registry().get("encoder", encoder)
     L.seed_everything(data.seed if seed is None else seed, verbose=False)
     model = SpectralAutoencoder(data.n_vertices, k=data.k, encoder=enc, lr=lr, spectrum_transform=spectrum_transform,
@@ -49,11 +52,12 @@ def train(data, *, encoder: str = "MLPEncoder", max_steps: int = 2000, lr: float
         callbacks=[progress_bar()] if progress else None,  # steps against max_steps, not "Epoch 9/-2"
         enable_model_summary=False,
         check_val_every_n_epoch=10,
+        log_every_n_steps=10,  # within an epoch of the demo's (35 batches): Lightning warns at its 50
         accelerator="cpu",
         devices=1,
     )
     trainer.fit(model, datamodule=data)
-    trainer.save_checkpoint(out / f"{name}.ckpt")
+    trainer.save_checkpoint(out / f"{name}.ckpt", weights_only=False)  # the whole checkpoint, as Lightning's default, said outright
     return model.eval()
 
 

@@ -79,6 +79,18 @@ def _say_where_last_is(trainer, subcommand: str = "fit") -> None:
           f"version_N folder unless the logger's version is fixed), so {then}{hint}", file=sys.stderr)
 
 
+def quiet_lightning() -> None:
+    """Two lines of every Lightning run that ask nothing of a user, dropped: a deprecation inside
+    Lightning's own use of torch's pytree, and an advertisement for a cloud logger."""
+    import logging
+    import warnings
+
+    warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\)` is deprecated")
+    rank_zero = logging.getLogger("lightning.pytorch.utilities.rank_zero")
+    if not any(isinstance(f, _NoTip) for f in rank_zero.filters):
+        rank_zero.addFilter(_NoTip())
+
+
 class _NoTip:
     """Drops Lightning's "Tip:" lines (a cloud logger's advertisement) from its rank-zero log."""
 
@@ -112,14 +124,7 @@ def make_cli(args: list[str], run: bool = True):
 
     # main(args) passes the command line on purpose; Lightning warns when args equal sys.argv
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
-    # two lines of every run that ask nothing of a user: a deprecation inside Lightning's own use of
-    # torch's pytree, and an advertisement for a cloud logger
-    warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\)` is deprecated")
-    import logging
-
-    rank_zero = logging.getLogger("lightning.pytorch.utilities.rank_zero")
-    if not any(isinstance(f, _NoTip) for f in rank_zero.filters):
-        rank_zero.addFilter(_NoTip())
+    quiet_lightning()
     registry = default_registry()
     for kind in NETWORK_KINDS + ("discretization",):
         registry.names(kind)  # import every component, so class names resolve in configs

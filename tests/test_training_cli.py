@@ -550,7 +550,7 @@ def test_ddp_two_cpu_processes(tmp_path):
     assert len(said) == 1, proc.stdout[-2000:]  # rank 0 says where the checkpoint went, once
 
 
-def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, capsys):
+def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, capsys, caplog):
     monkeypatch.setenv("HEARSHAPE_CACHE_DIR", str(tmp_path / "cache"))
     out = tmp_path / "demo"
     args = ["demo", "--out", str(out), "--n_train", "24", "--n_test", "4", "--steps", "20"]
@@ -565,7 +565,10 @@ def test_demo_writes_every_result_and_reuses_spectra(tmp_path, monkeypatch, caps
 
     monkeypatch.setattr(Registry, "create", spy)
     monkeypatch.setattr("hearshape.demo.DEMO_FITS", 1)  # the report's surface-fit rows on one shape (44 fits were most of this test)
-    assert main(args) == 0
+    with caplog.at_level("INFO"):
+        assert main(args) == 0
+    said = [r.getMessage() for r in caplog.records]  # Lightning's lines that ask nothing of a user, as fit drops them
+    assert not [m for m in said if "Tip: For seamless cloud logging" in m or "`weights_only` was not set" in m], said
     assert json.loads((out / "metrics.json").read_text())["surface_fit"]["n"] == 1
     # hearshape's recipe without the noise on the copies' spectra (the demo family's copies lie close to the exact ones)
     (data,) = [o for o in created if hasattr(o, "spectrum_noise")]
