@@ -259,10 +259,7 @@ class Registry:
             raise UnknownComponentError(
                 f"{name} does not take {sorted(kwargs)}: {exc}; its options are {params}"
             ) from None
-        for option, value in kwargs.items():  # the type hints, as the command line and configs check them
-            wanted = _hint(cls, option)
-            if wanted is not None and not _fits(value, wanted):
-                raise InvalidOptionError(f"{name}: {option} should be {_spelled(wanted)}, got {value!r}")
+        check_hints(name, cls.__init__, kwargs)  # the type hints, as the command line and configs check them
         return cls(**kwargs)
 
     def rows(self, kind: str | None = None) -> list[tuple[str, str, str, str]]:
@@ -277,9 +274,14 @@ class Registry:
         return out
 
 
-def _hint(cls: type, option: str):
-    """The type hint of ``cls``'s option, or None where there is none that can be read."""
-    return _hints_of(cls.__init__).get(option)
+def check_hints(owner: str, function, given: dict) -> None:
+    """Refuse an option of ``given`` (name -> value) that does not meet ``function``'s simple type
+    hint (:func:`_fits`), in one line that names ``owner``, the option, what it takes and what came."""
+    hints = _hints_of(function)
+    for option, value in given.items():
+        wanted = hints.get(option)
+        if wanted is not None and not _fits(value, wanted):
+            raise InvalidOptionError(f"{owner}: {option} should be {_spelled(wanted)}, got {value!r}")
 
 
 @functools.lru_cache(maxsize=256)

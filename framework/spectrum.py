@@ -449,6 +449,13 @@ def _wait(barrier: Callable[[], None], rank: int, world_size: int) -> None:
                              f"(the process group's {type(exc).__name__})") from None
 
 
+def _config(discretization, **options) -> tuple:
+    """The discretization resolved, and what one spectrum is computed with (the cache key's part
+    besides the shape): one place for every pass of :func:`spectra`."""
+    disc = resolve_discretization(discretization)
+    return disc, dict(discretization=disc, **options)
+
+
 def _keyed(items: list, names: list[str], *, discretization, k, normalize, eigenvectors, components, repair, cache,
            factorization, **_) -> tuple[list, list[str], list[bool]]:
     """The items read (paths loaded), their cache keys, and whether the cache holds each one now (its
@@ -456,9 +463,8 @@ def _keyed(items: list, names: list[str], *, discretization, k, normalize, eigen
     from hearshape.cache import SpectrumCache, spectrum_key
     from hearshape.io import load
 
-    disc = resolve_discretization(discretization)
-    config = dict(discretization=disc, k=k, normalize=normalize, eigenvectors=eigenvectors,
-                  components=components, repair=repair, factorization=factorization)
+    disc, config = _config(discretization, k=k, normalize=normalize, eigenvectors=eigenvectors,
+                           components=components, repair=repair, factorization=factorization)
     store = SpectrumCache(_cache_root(cache))
     shapes, keys = [], []
     for item, name in zip(items, names):
@@ -475,11 +481,8 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
     from hearshape.io import load
 
     items = list(items)
-    disc = resolve_discretization(discretization)
-    config = dict(
-        discretization=disc, k=k, normalize=normalize, eigenvectors=eigenvectors,
-        components=components, repair=repair, factorization=factorization,
-    )
+    disc, config = _config(discretization, k=k, normalize=normalize, eigenvectors=eigenvectors,
+                           components=components, repair=repair, factorization=factorization)
     root = _cache_root(cache)
     store = SpectrumCache(root) if root else None
     names = names if names is not None else _default_names(items)
@@ -546,10 +549,9 @@ def _in_pool(n_workers: int, todo: list[int], items: list, config: dict, names: 
     multiprocessing.forkserver.ensure_running()  # the server first (it imports the script: about a second)
     pool = ProcessPoolExecutor(n_workers, mp_context=mp.get_context("forkserver"), initializer=_worker_init)
     try:
-        # the workers are started by the first submissions: a Ctrl-C or SIGTERM there waits until each
-        # is known to the pool, to be killed with it (one started but not yet known outlived this
-        # process and printed its own traceback); the threads the pool starts keep the mask, so the
-        # signal comes to this thread, here, once it is unblocked
+        # the workers are started by the first submissions: a Ctrl-C or SIGTERM there is held until
+        # each is known to the pool, to be killed with it below (one started but not yet known
+        # outlived this process and printed its own traceback)
         with _signals_held():
             futures = {pool.submit(_compute, items[i], config): i for i in todo}
         for fut in as_completed(futures):

@@ -594,7 +594,7 @@ def _checking_hints(init):
     """A task's ``__init__`` that first checks its options against their simple type hints (numbers,
     flags, strings, choices, lists of them), as the command line does: in Python ``Match(refine="false")``
     was taken as True, and ``Isospectralize(stages=10)`` failed on a bare TypeError."""
-    from hearshape.registry import _fits, _hints_of, _spelled
+    from hearshape.registry import check_hints
 
     signature = inspect.signature(init)
 
@@ -604,11 +604,7 @@ def _checking_hints(init):
             given = signature.bind(self, *args, **kwargs).arguments
         except TypeError:
             return init(self, *args, **kwargs)  # Python's own message for a missing or unknown option
-        hints = _hints_of(init)
-        for option, value in given.items():
-            wanted = hints.get(option)
-            if option != "self" and wanted is not None and not _fits(value, wanted):
-                raise InvalidOptionError(f"{type(self).__name__}: {option} should be {_spelled(wanted)}, got {value!r}")
+        check_hints(type(self).__name__, init, given)  # `self` has no hint
         return init(self, *args, **kwargs)
 
     checked.checks_hints = True
