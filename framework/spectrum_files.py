@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,14 @@ from hearshape.errors import ShapeIOError
 __all__ = ["SPECTRUM_SUFFIXES", "read_spectra", "read_spectrum", "is_spectrum_file", "write_spectra"]
 
 SPECTRUM_SUFFIXES = (".npy", ".npz", ".json", ".jsonl", ".txt", ".csv")
+#: how a binary format's files begin: NumPy's magic string; a zip archive's first entry, or its end when it holds none
+_MAGIC = {".npy": ((b"\x93NUMPY",), "a NumPy .npy file"), ".npz": ((b"PK\x03\x04", b"PK\x05\x06"), "a NumPy .npz file (a zip archive)")}
+
+
+def _begins_as(p: Path, ext: str) -> bool:
+    with open(p, "rb") as f:
+        head = f.read(8)
+    return head.startswith(_MAGIC[ext][0])
 
 
 def _check(p: Path, evals, what: str) -> np.ndarray:
@@ -62,6 +71,10 @@ def read_spectra(path: str | os.PathLike) -> tuple[np.ndarray, list[dict[str, An
     ext = p.suffix.lower()
     if ext not in SPECTRUM_SUFFIXES:
         raise ShapeIOError(f"{p}: unknown spectrum format {ext or '(no extension)'}; expected one of {', '.join(SPECTRUM_SUFFIXES)}")
+    if p.stat().st_size == 0:
+        raise ShapeIOError(f"{p}: file is empty; expected a spectrum")
+    if ext in _MAGIC and not _begins_as(p, ext):
+        raise ShapeIOError(f"{p}: not {_MAGIC[ext][1]} (it does not begin as one does); a file cut short, or of another format")
     try:
         if ext == ".npy":
             return _check(p, np.load(p, allow_pickle=False), "the array"), []
@@ -105,7 +118,7 @@ def read_spectra(path: str | os.PathLike) -> tuple[np.ndarray, list[dict[str, An
         return _check(p, [float(r.rstrip(",")) for r in rows], "the text"), []
     except ShapeIOError:
         raise
-    except (OSError, ValueError, UnicodeDecodeError) as exc:
+    except (OSError, ValueError, UnicodeDecodeError, EOFError, zipfile.BadZipFile) as exc:  # cut short, or another format
         raise ShapeIOError(f"{p}: cannot read as a {ext[1:]} spectrum file: {type(exc).__name__}: {exc}") from None
 
 
@@ -144,7 +157,7 @@ def is_spectrum_file(path: str | os.PathLike) -> bool:
             rows = [r.split("#", 1)[0].strip() for r in p.read_text().splitlines()]
             rows = [r for r in rows if r]
             return bool(rows) and all(len(r.replace(",", " ").split()) == 1 for r in rows)
-    except (OSError, ValueError, UnicodeDecodeError):
+    except (OSError, ValueError, UnicodeDecodeError, EOFError, zipfile.BadZipFile):
         return False
     return False
 

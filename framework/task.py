@@ -31,6 +31,7 @@ import abc
 import contextlib
 import functools
 import inspect
+import glob
 import json
 import os
 import re
@@ -116,10 +117,12 @@ class Result:
         if len(self.shapes) == 1:
             if p.suffix.lower() not in SHAPE_SUFFIXES:
                 raise ShapeIOError(f"{p}: expected a shape file ({', '.join(SHAPE_SUFFIXES)}) for the {self.task} result")
+            if self.arrays or self.info:
+                check_sidecar(p, self.sidecar)
             check_free(*self.layout(p), overwrite=overwrite)
             written = [save(p, self.shape, overwrite=overwrite)]
             if self.arrays or self.info:
-                written.append(write_npz(sidecar_path(p, self.sidecar), overwrite=overwrite, **self._npz()))
+                written.append(write_npz(sidecar_path(p, self.sidecar), overwrite=overwrite, shape_file=p.name, **self._npz()))
             return written
         if not self.shapes:
             if p.suffix.lower() != ".npz":
@@ -192,6 +195,35 @@ def shape_suffix(shape) -> str:
 
 def sidecar_path(path: Path, word: str) -> Path:
     return path.with_name(f"{path.stem}.{word}.npz")
+
+
+def check_sidecar(path: str | Path, word: str) -> None:
+    """Refuse, ``overwrite`` or not, to write the sidecar of ``path`` over a file that is no sidecar of
+    it: one a user made, or the sidecar of another output of that stem (``body.ply`` and ``body.obj``
+    share ``body.result.npz``; replacing it would pair ``body.ply`` with the other's arrays). A sidecar
+    names its shape file (``shape_file``); one written before it did is taken as the sidecar of the
+    only shape file of its stem beside it."""
+    p = Path(path)
+    side = sidecar_path(p, word)
+    if not side.is_file():
+        return
+    try:
+        with np.load(side, allow_pickle=False) as z:
+            files = set(z.files)
+            of = str(z["shape_file"]) if "shape_file" in files else None
+    except Exception:  # noqa: BLE001 - any file that numpy cannot read as an .npz is not a sidecar
+        files, of = set(), None
+    way_out = f"name the output otherwise, or move {side.name} away first"
+    if of is None and "info" not in files:
+        raise ShapeIOError(f"{side} exists and is no sidecar that hearshape wrote, and {p.name}'s {word} would go there "
+                          f"(beside a shape file, NAME.{word}.npz); {way_out}")
+    if of is None:  # written before sidecars named their shape file
+        others = [q.name for q in p.parent.glob(f"{glob.escape(p.stem)}.*")
+                  if q.stem == p.stem and q.suffix.lower() in SHAPE_SUFFIXES and q.name != p.name]
+        of = others[0] if len(others) == 1 and not p.exists() else p.name
+    if of != p.name:
+        raise ShapeIOError(f"{side} holds the {word} of {of}, and {p.name}'s would replace it (a sidecar is named by the stem "
+                           f"alone); {way_out}")
 
 
 def _savez(path: Path, arrays: dict[str, Any]) -> None:
@@ -638,6 +670,8 @@ class Task(abc.ABC):
     #: for ``out_kind = "shape"``, the kind of shape written (``"mesh"`` or ``"points"``), so that a
     #: refused ``--out`` lists the formats that shape is written as; None: any shape file
     out_shape: ClassVar[Optional[str]] = None
+    #: the word of the sidecar its one-shape results write beside ``--out`` (:attr:`Result.sidecar`)
+    sidecar: ClassVar[str] = "result"
     #: the command line's default of a ``discretization`` option whose Python default is None, as a
     #: ``class_path``/``init_args`` dict, so that ``--discretization.OPTION VALUE`` alone refines it
     discretization_default: ClassVar[Optional[dict]] = None
@@ -781,6 +815,8 @@ class Task(abc.ABC):
         """The command: refuse existing outputs, load the model, read the inputs, call, save, draw, print."""
         check_not_an_input(cfg, cls.outputs(cfg))
         check_free(*cls.outputs(cfg), overwrite=cfg.overwrite)
+        if Path(str(cfg.out)).suffix.lower() in SHAPE_SUFFIXES:
+            check_sidecar(cfg.out, cls.sidecar)  # before the work, as Result.save checks it again
         _check_out_kind(cls, cfg.out)
         _check_folder(str(cfg.out).rstrip("/\\") or cfg.out)  # a file, or a folder of results: where it goes must exist
         if cfg.figure:

@@ -70,6 +70,26 @@ def test_bad_spectrum_files_say_what_was_expected(tmp_path, content, suffix, mes
         read_spectra(tmp_path / "missing.npy")
 
 
+def test_empty_cut_short_or_foreign_binary_files_are_one_line_in_every_reader(tmp_path):
+    """An empty .npy or .npz, an .npz cut short, or bytes that are no NumPy file: each one line, from
+    the reader of spectra and from the check of whether a file holds one (numpy's EOFError and
+    zipfile's BadZipFile had escaped both as tracebacks)."""
+    np.savez(tmp_path / "whole.npz", eigenvalues=LAM)
+    cases = {"empty.npy": b"", "empty.npz": b"", "cut.npz": (tmp_path / "whole.npz").read_bytes()[:200],
+             "text.npy": b"not numpy at all", "cut.npy": b"\x93NUMPY\x01\x00v\x00{'descr': '<f8',"}
+    expected = {"empty": "file is empty", "cut.npz": "cannot read as a npz spectrum file: BadZipFile",
+                "text.npy": "not a NumPy .npy file", "cut.npy": "cannot read as a npy spectrum file"}
+    for name, content in cases.items():
+        (tmp_path / name).write_bytes(content)
+        message = next(v for k, v in expected.items() if name.startswith(k) or name == k)
+        with pytest.raises(ShapeIOError, match=message):
+            read_spectra(tmp_path / name)
+        assert not is_spectrum_file(tmp_path / name), name
+    np.savez(tmp_path / "nothing.npz")  # a whole zip archive that holds no array
+    with pytest.raises(ShapeIOError, match="expected an array 'eigenvalues'"):
+        read_spectra(tmp_path / "nothing.npz")
+
+
 def test_index_out_of_range(tmp_path):
     np.save(tmp_path / "s.npy", LAM)
     with pytest.raises(ShapeIOError, match="holds 1 spectra, index 3 is out of range"):

@@ -625,6 +625,51 @@ def test_an_out_path_the_result_cannot_take_is_refused_before_any_work(tmp_path,
         assert not (tmp_path / out).exists()
 
 
+def test_a_sidecar_is_never_written_over_another_outputs_or_a_users_file(tmp_path, capsys, monkeypatch):
+    """body.ply and body.obj share body.result.npz: writing body.obj with overwrite had replaced
+    body.ply's confidence with its own, leaving body.ply paired with another shape's numbers; and a
+    user's own file of that name went the same way. Both are refused, overwrite or not, and before
+    the work from the command line; a result's own sidecar is still replaced with overwrite."""
+    from hearshape.errors import ShapeIOError
+    from hearshape.testing import icosphere
+
+    def result(value):
+        return Result(task="Recover", shapes={"recovered": icosphere(1)}, info={"value": value})
+
+    result(1).save(tmp_path / "body.ply")
+    with np.load(tmp_path / "body.result.npz") as z:
+        assert str(z["shape_file"]) == "body.ply"
+    for overwrite in (False, True):
+        with pytest.raises(ShapeIOError, match="holds the result of body.ply, and body.obj's would replace it"):
+            result(2).save(tmp_path / "body.obj", overwrite=overwrite)
+        assert not (tmp_path / "body.obj").exists()
+    result(3).save(tmp_path / "body.ply", overwrite=True)  # its own: replaced when asked
+    with np.load(tmp_path / "body.result.npz") as z:
+        assert json.loads(str(z["info"])) == {"value": 3}
+    (tmp_path / "mine.result.npz").write_bytes(b"my notes")
+    with pytest.raises(ShapeIOError, match="is no sidecar that hearshape wrote"):
+        result(4).save(tmp_path / "mine.ply", overwrite=True)
+    assert (tmp_path / "mine.result.npz").read_bytes() == b"my notes" and not (tmp_path / "mine.ply").exists()
+    # a sidecar written before sidecars named their shape file: the one shape file of its stem beside it
+    result(5).save(tmp_path / "old.ply")
+    np.savez(tmp_path / "old.result.npz", info=json.dumps({"value": 5}))
+    with pytest.raises(ShapeIOError, match="holds the result of old.ply"):
+        result(6).save(tmp_path / "old.off", overwrite=True)
+    result(7).save(tmp_path / "old.ply", overwrite=True)
+
+    import hearshape.tasks
+
+    def never(*args, **kwargs):
+        raise AssertionError("the task ran")
+
+    monkeypatch.setattr(hearshape.tasks.Isospectralize, "__call__", never)
+    hearshape.save(tmp_path / "t.ply", icosphere(1))
+    assert main(["isospectralize", "--target", str(tmp_path / "t.ply"), "--init", str(tmp_path / "t.ply"),
+                 "--out", str(tmp_path / "body.off"), "--overwrite", "true"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "body.result.npz holds the result of body.ply" in err, err
+
+
 def test_isospectral_refinement_of_a_recovery(tiny, tmp_path, capsys):
     data, model, ckpt = tiny  # LinearFEM, k = 12
     lam = data.evals["test"][0]

@@ -32,6 +32,7 @@ class EditSpectrum(Task):
 
     command = "edit-spectrum"
     out_kind = "shape"
+    sidecar = "spectrum"
     out_help = "the shape (.ply, .obj, .off, .stl); its edited spectrum goes beside it (NAME.spectrum.npz)"
 
     def __init__(self, scale: Optional[list[str]] = None, set: Optional[list[str]] = None,  # noqa: A002
@@ -91,7 +92,7 @@ class EditSpectrum(Task):
         bands, values = len(self.scale), len(self.set)
         edited = f"edited {bands} band{'s' * (bands != 1)} and {values} eigenvalue{'s' * (values != 1)}"
         return Result("EditSpectrum", shapes={"edited": shape}, arrays={"eigenvalues": lam, "original": original},
-                      sidecar="spectrum", draw=draw, info=info, warnings=warnings, message=f"{edited}\n{line}")
+                      sidecar=self.sidecar, draw=draw, info=info, warnings=warnings, message=f"{edited}\n{line}")
 
     @classmethod
     def add_inputs(cls, parser) -> None:
@@ -102,7 +103,7 @@ class EditSpectrum(Task):
     def outputs(cls, cfg) -> list:
         if Path(cfg.out).suffix.lower() not in (".ply", ".obj", ".off", ".stl"):
             raise InvalidOptionError(f"--out should be a mesh file (.ply, .obj, .off, .stl), got {cfg.out!r}; the spectrum goes beside it")
-        return [cfg.out, sidecar_path(Path(cfg.out), "spectrum"), cfg.figure]
+        return [cfg.out, sidecar_path(Path(cfg.out), cls.sidecar), cfg.figure]
 
     @classmethod
     def input_files(cls, cfg) -> list:
