@@ -367,7 +367,7 @@ def run_lightning(args: list[str]) -> int:
         if found is None:
             raise
         raise CLIError(f"{found.group(1)} exists: a run there already saved its config, which this run would replace; "
-                       "give another --trainer.logger.init_args.version or --trainer.default_root_dir") from None
+                       "give another --trainer.logger.init_args.version or --trainer.logger.init_args.save_dir") from None
     return 0
 
 

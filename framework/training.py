@@ -261,6 +261,12 @@ def make_cli(args: list[str], run: bool = True):
             if cfg.get("enable_progress_bar") is not False and not any(isinstance(c, ProgressBar) for c in callbacks + extra):
                 kwargs.setdefault("callbacks", [*callbacks, progress_bar()])
             trainer = super().instantiate_trainer(**kwargs)
+            if self.save_config_callback is not None and trainer.log_dir and (Path(trainer.log_dir) / "config.yaml").exists():
+                # refused here, before the loggers first write: Lightning's CSV logger deletes the folder's
+                # metrics.csv when it starts, and its refusal to replace the config comes after that
+                raise HearshapeError(f"{Path(trainer.log_dir) / 'config.yaml'} exists: a run there already saved its config, "
+                                     "which this run would replace; give another --trainer.logger.init_args.version or "
+                                     "--trainer.logger.init_args.save_dir")
             if trainer.log_dir:  # what exists before the run (the logger makes its folders later): a failed run removes only its own
                 here = Path(trainer.log_dir).resolve()
                 self._folders_before = {p for p in (here, *here.parents) if p.exists()}

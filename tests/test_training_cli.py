@@ -343,13 +343,15 @@ def test_a_run_that_fails_on_its_data_leaves_no_empty_folders_but_keeps_the_user
 def test_a_run_folder_that_holds_a_config_is_one_line_and_kept(trained, monkeypatch, capsys):
     tmp, ckpt = trained
     run = ckpt.parent.parent
-    before = (run / "config.yaml").read_bytes()
+    # every file of the run, metrics.csv too: the CSV logger deleted it on starting, before the refusal
+    before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    assert run / "metrics.csv" in before
     monkeypatch.chdir(tmp)
     assert main(["fit", "--config", str(run / "config.yaml"), "--trainer.logger.init_args.version", run.name,
                  "--trainer.max_steps", "2", "--trainer.enable_progress_bar", "false"]) == 2
     err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("hearshape:")]
     assert len(err) == 1 and "config.yaml exists: a run there already saved its config" in err[0], err
-    assert (run / "config.yaml").read_bytes() == before
+    assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
 
 
 def test_a_class_options_wrong_init_args_are_a_short_line_with_the_close_matches(tmp_path, monkeypatch, capsys):
