@@ -79,6 +79,44 @@ def _say_where_last_is(trainer, subcommand: str = "fit") -> None:
           f"version_N folder unless the logger's version is fixed), so {then}{hint}", file=sys.stderr)
 
 
+def _misconfigured(exc: BaseException) -> bool:
+    from lightning.fabric.utilities.exceptions import MisconfigurationException
+
+    return isinstance(exc, MisconfigurationException)
+
+
+def _misconfiguration(exc: BaseException, config) -> str:
+    """Lightning's refusal of a run's settings, with the way out where it is known."""
+    import re
+
+    text = " ".join(str(exc).split())
+    found = re.search(r"restored a checkpoint with current_epoch=(\d+), but you have set Trainer\(max_epochs=(\d+)\)", text)
+    if found:
+        return _past_max_epochs(config.get("ckpt_path"), int(found.group(1)), int(found.group(2)))
+    return f"Lightning refused the run: {text}"
+
+
+def _past_max_epochs(path, epoch: int, most: int) -> str:
+    return (f"--ckpt_path {path}: the checkpoint is at epoch {epoch}, past --trainer.max_epochs {most}; give a larger "
+            "--trainer.max_epochs to train on, or leave out --ckpt_path to train anew")
+
+
+def _say_where_to_resume(trainer, subcommand: str) -> None:
+    """After Ctrl-C in ``fit``: the newest checkpoint of this run and the command that resumes it."""
+    if subcommand != "fit":
+        return
+    ckpt = getattr(trainer, "checkpoint_callback", None)
+    last = getattr(ckpt, "last_model_path", "") or getattr(ckpt, "best_model_path", "")
+    if last and Path(last).exists():
+        config = Path(trainer.log_dir or ".") / "config.yaml"
+        again = f"hearshape fit --config {config}" if config.exists() else "hearshape fit (the same options)"
+        print(f"hearshape: stopped at step {trainer.global_step}; the run's last checkpoint is {last}: resume with "
+              f"{again} --ckpt_path {last}", file=sys.stderr)
+    else:
+        print("hearshape: stopped before this run saved a checkpoint (one is saved at each epoch's end); the spectra "
+              "already computed stay in the cache, where it is on", file=sys.stderr)
+
+
 def quiet_lightning() -> None:
     """Two lines of every Lightning run that ask nothing of a user, dropped: a deprecation inside
     Lightning's own use of torch's pytree, and an advertisement for a cloud logger."""
@@ -108,6 +146,29 @@ def changed_options(cls: type, options: dict) -> dict:
         if "__init__" in vars(base):
             defaults.update((n, p.default) for n, p in inspect.signature(base.__init__).parameters.items())
     return {k: v for k, v in options.items() if defaults.get(k, inspect.Parameter.empty) != v}
+
+
+def _save_config_callback():
+    """Lightning's SaveConfigCallback, except that ``fit``'s saved config is the run's recipe: the
+    ``--ckpt_path`` it resumed from is left out (a comment at the top names it), so that ``hearshape
+    fit --config .../config.yaml`` trains the same model from the start, anywhere, instead of resuming
+    a checkpoint it was never asked to (or failing on a relative path that is no longer there)."""
+    from lightning.pytorch.cli import SaveConfigCallback
+
+    class SaveRecipe(SaveConfigCallback):
+        def setup(self, trainer, pl_module, stage):
+            resumed = self.config.get("ckpt_path") if stage == "fit" and not self.already_saved else None
+            if resumed is None:
+                return super().setup(trainer, pl_module, stage)
+            self.config = self.config.clone()
+            self.config.ckpt_path = None
+            super().setup(trainer, pl_module, stage)
+            path = Path(trainer.log_dir or ".") / self.config_filename
+            if trainer.is_global_zero and path.is_file():
+                path.write_text(f"# this run resumed from {resumed} (--ckpt_path), left out here so that this config trains "
+                                "from the start; add --ckpt_path FILE to resume\n" + path.read_text())
+
+    return SaveRecipe
 
 
 def make_cli(args: list[str], run: bool = True):
@@ -188,14 +249,31 @@ def make_cli(args: list[str], run: bool = True):
             # logger makes it before hearshape reads the data; a folder with anything in it stays
             try:
                 super()._run_subcommand(subcommand)
-            except BaseException:
-                folder = Path(self.trainer.log_dir) if getattr(self, "trainer", None) is not None and self.trainer.log_dir else None
-                # the empty folders this run made (runs/lightning_logs/version_N), never one that was there before it
+            except BaseException as exc:
+                trainer = getattr(self, "trainer", None)
+                folder = Path(trainer.log_dir) if trainer is not None and trainer.log_dir else None
+                interrupted = isinstance(exc, (SystemExit, KeyboardInterrupt)) and trainer is not None and trainer.interrupted
+                # the empty folders this run made (runs/lightning_logs/version_N), never one that was there before it;
+                # a run that failed before its first step leaves only its config and hyperparameters there: those go too
                 before = getattr(self, "_folders_before", None)
+                if (not interrupted and before is not None and folder is not None and folder.is_dir()
+                        and folder.resolve() not in before and {p.name for p in folder.iterdir()} <= {"config.yaml", "hparams.yaml"}):
+                    for name in ("config.yaml", "hparams.yaml"):
+                        (folder / name).unlink(missing_ok=True)
                 while (before is not None and folder is not None and folder.is_dir() and folder.resolve() not in before
                        and not any(folder.iterdir())):
                     folder.rmdir()
                     folder = folder.parent
+                if _misconfigured(exc):  # Lightning's refusal of the run (a checkpoint past max_epochs, ...), in one line
+                    raise HearshapeError(_misconfiguration(exc, self.config.get(str(subcommand), self.config))) from None
+                if interrupted and isinstance(exc, SystemExit):
+                    # Ctrl-C: Lightning shuts down, then exits 1 with no word; hearshape says where to resume
+                    # and exits 130 as its other commands do
+                    import signal
+
+                    signal.signal(signal.SIGINT, signal.default_int_handler)  # Lightning ignores a second one
+                    _say_where_to_resume(trainer, subcommand)
+                    raise KeyboardInterrupt from None
                 raise
 
         def _parse_ckpt_path(self):
@@ -230,7 +308,7 @@ def make_cli(args: list[str], run: bool = True):
         def _prepare_subcommand_kwargs(self, subcommand):
             # a --ckpt_path that Lightning would fail on late, with a traceback, is refused first in one
             # line; hearshape's checkpoints (which carry their networks' classes) load as read_checkpoint does
-            from hearshape.checkpoints import LIGHTNING_CKPT_NAMES, check_ckpt_path
+            from hearshape.checkpoints import LIGHTNING_CKPT_NAMES, check_ckpt_path, read_ckpt
 
             kwargs = super()._prepare_subcommand_kwargs(subcommand)
             path = kwargs.get("ckpt_path")
@@ -242,8 +320,12 @@ def make_cli(args: list[str], run: bool = True):
             if path is not None and str(path) not in LIGHTNING_CKPT_NAMES:
                 read, self._ckpt = getattr(self, "_ckpt", None), None  # not kept through the run: its weights are Lightning's to load
                 ckpt = read[1] if read is not None and read[0] == str(path) else None
+                ckpt = ckpt if ckpt is not None else read_ckpt(path)
                 for line in check_ckpt_path(path, self.model, self.datamodule, ckpt=ckpt):
                     print(f"hearshape: warning: {line}", file=sys.stderr)
+                epoch, most = ckpt.get("epoch"), self.trainer.max_epochs
+                if subcommand == "fit" and isinstance(epoch, int) and most not in (None, -1) and epoch > most:
+                    raise HearshapeError(_past_max_epochs(path, epoch, most))  # Lightning's own refusal comes after its summary
                 if "weights_only" in self._subcommand_method_arguments[subcommand] and kwargs.get("weights_only") is None:
                     kwargs["weights_only"] = False
             return kwargs
@@ -330,6 +412,7 @@ def make_cli(args: list[str], run: bool = True):
         run=run,
         trainer_defaults={"logger": _loggers(), "default_root_dir": "runs"},
         parser_kwargs={"exit_on_error": False},
+        save_config_callback=_save_config_callback(),
         save_config_kwargs={"overwrite": False},
     )
 

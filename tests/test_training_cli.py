@@ -210,6 +210,23 @@ def test_a_saved_config_reruns_and_resumes_the_step_count(trained, tmp_path, mon
     warned = [line for line in err.splitlines() if "the checkpoint's model options replace" in line]
     assert len(warned) == 1 and "model.lr 0.5 -> 0.001" in warned[0], err[-2000:]
     assert yaml.safe_load((run / "config.yaml").read_text())["model"]["lr"] == 0.001
+    # the resumed run's config is its recipe: the checkpoint it resumed from is named in a comment, not
+    # taken again by a rerun (which had resumed silently in place, and failed elsewhere on the relative path)
+    text = (run / "config.yaml").read_text()
+    assert text.startswith(f"# this run resumed from {last} (--ckpt_path)") and yaml.safe_load(text)["ckpt_path"] is None
+    # a checkpoint past the epochs asked for: one line before any work, no run folder (Lightning's traceback came after its own)
+    assert main(["fit", "--config", str(run / "config.yaml"), "--ckpt_path", str(last), "--trainer.max_epochs", "1",
+                 "--trainer.enable_progress_bar", "false"]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("hearshape:")]
+    assert len(err) == 1 and f"--ckpt_path {last}: the checkpoint is at epoch " in err[0] and "past --trainer.max_epochs 1" in err[0], err
+    assert sorted(p.name for p in (tmp_path / "runs" / "lightning_logs").iterdir()) == ["version_0"]
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert main(["fit", "--config", str(run / "config.yaml"), "--trainer.max_steps", "2", "--trainer.enable_progress_bar", "false"]) == 0
+    assert torch.load(elsewhere / "runs" / "lightning_logs" / "version_0" / "checkpoints" / "last.ckpt", weights_only=False)["global_step"] == 2
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
     # --ckpt_path last finds no last.ckpt in the new run's folder: Lightning starts from scratch, and the
     # warning names the newest earlier run's file to give instead
     assert main(["fit", "--config", str(saved), "--trainer.max_steps", "2", "--ckpt_path", "last",
@@ -217,6 +234,33 @@ def test_a_saved_config_reruns_and_resumes_the_step_count(trained, tmp_path, mon
     warned = [line for line in capsys.readouterr().err.splitlines() if "--ckpt_path last:" in line]
     assert len(warned) == 1 and "starts from scratch" in warned[0], warned
     assert warned[0].endswith(f"--ckpt_path {Path('runs') / 'lightning_logs' / 'version_0' / 'checkpoints' / 'last.ckpt'}"), warned
+
+
+def test_ctrl_c_in_fit_says_where_to_resume_and_exits_130(tmp_path, monkeypatch, capsys):
+    """Lightning shuts down on Ctrl-C and exits 1 with no word of it; hearshape's fit exits 130 as its
+    other commands do, naming the run's last checkpoint and the command that resumes it."""
+    from hearshape.autoencoder import SpectralAutoencoder
+
+    step = SpectralAutoencoder.training_step
+
+    def pressed(self, batch, batch_idx):
+        if self.global_step == 5:
+            raise KeyboardInterrupt
+        return step(self, batch, batch_idx)
+
+    monkeypatch.setattr(SpectralAutoencoder, "training_step", pressed)
+    monkeypatch.chdir(tmp_path)
+    assert main(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--trainer.max_epochs", "50",
+                 "--trainer.enable_progress_bar", "false", *SMALL]) == 130
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("hearshape:")]
+    run = Path("runs") / "lightning_logs" / "version_0"
+    last = run / "checkpoints" / "last.ckpt"
+    assert err == [f"hearshape: stopped at step 5; the run's last checkpoint is {last}: resume with hearshape fit --config "
+                   f"{run / 'config.yaml'} --ckpt_path {last}", "hearshape: interrupted"], err
+    assert last.exists()
+    import signal
+
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # Lightning had left it ignored
 
 
 def test_recover_from_a_mesh_and_from_a_spectrum_file(trained, tmp_path, capsys):
