@@ -585,10 +585,37 @@ def _check_names(args: list[str]) -> None:
     the registry's own error: the close matches and every registered name."""
     for i, arg in enumerate(args):
         key, eq, value = arg.partition("=")
+        value = value if eq else (args[i + 1] if i + 1 < len(args) else "")
         if key in COMPONENT_FLAGS:
-            value = value if eq else (args[i + 1] if i + 1 < len(args) else "")
             if value and "." not in value and not value.lstrip().startswith(("{", "[")):
                 default_registry().get(COMPONENT_FLAGS[key], value)
+        elif key == "--config" and value:
+            _check_config_names(value)
+
+
+def _check_config_names(config: str) -> None:
+    """:func:`_check_names` for the components a config file (or YAML string) names, as ``data:
+    MeshFoldr`` or ``class_path: MeshFoldr`` (jsonargparse's answer was a Union dump), the file named."""
+    import yaml
+
+    from hearshape.errors import HearshapeError
+
+    path = Path(config)
+    try:
+        tree = yaml.safe_load(path.read_text()) if path.is_file() else yaml.safe_load(config)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return  # jsonargparse says what is wrong with the file
+    for flag, kind in COMPONENT_FLAGS.items():
+        node = tree
+        for part in flag[2:].split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        name = node.get("class_path") if isinstance(node, dict) else node
+        if isinstance(name, str) and name and "." not in name:
+            try:
+                default_registry().get(kind, name)
+            except HearshapeError as exc:
+                where = config if path.is_file() else "the config"
+                raise type(exc)(f"{flag[2:]} in {where}: {exc}") from None
 
 
 def _expand_presets(args: list[str]) -> list[str]:

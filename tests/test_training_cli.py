@@ -432,7 +432,12 @@ def test_a_typo_in_a_config_file_names_the_file_and_the_close_matches(tmp_path, 
              # a value of the wrong type or choice: the file that gave it
              "data:\n  init_args:\n    n_train: many\n": "data.n_train in {f}: expected an int, got 'many'",
              "data:\n  init_args:\n    discretization: {class_path: LinearFEM, init_args: {mass: lumpd}}\n":
-                 "data.discretization.mass in {f}: expected one of 'consistent', 'lumped', got 'lumpd'"}
+                 "data.discretization.mass in {f}: expected one of 'consistent', 'lumped', got 'lumpd'",
+             # an unknown component: the registry's answer, as on the command line (it was jsonargparse's Union dump)
+             "data:\n  class_path: MeshFoldr\n": "data in {f}: unknown dataset 'MeshFoldr'. Did you mean 'MeshFolder'?",
+             "model:\n  encoder: MLPEncodr\n": "model.encoder in {f}: unknown encoder 'MLPEncodr'. Did you mean 'MLPEncoder'?",
+             "data:\n  init_args:\n    discretization: LinearFM\n":
+                 "data.init_args.discretization in {f}: unknown discretization 'LinearFM'. Did you mean 'LinearFEM'?"}
     for i, (text, said) in enumerate(typos.items()):
         typo = tmp_path / f"typo{i}.yaml"
         typo.write_text(text)
@@ -458,6 +463,9 @@ def test_a_typo_in_a_config_file_names_the_file_and_the_close_matches(tmp_path, 
     task.write_text("figure: a.png\nfit_iterations: many\n")  # a value of the wrong type there: the file too
     assert main(["superres", "--config", str(task)]) == 2
     assert capsys.readouterr().err.strip() == f"hearshape: error: fit_iterations in {task}: expected an int, got 'many'"
+    task.write_text("discretization: {class_path: CubicFM}\n")
+    assert main(["spectrum", "--config", str(task), str(tmp_path / "task.yaml")]) == 2
+    assert capsys.readouterr().err.strip().startswith(f"hearshape: error: discretization in {task}: unknown discretization 'CubicFM'")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["alone0.yaml", "alone1.yaml", "task.yaml", *(f"typo{i}.yaml" for i in range(len(typos)))]
 
 
