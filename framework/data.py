@@ -11,6 +11,7 @@ from __future__ import annotations
 import abc
 import logging
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 import lightning as L
@@ -103,6 +104,20 @@ class Collection:
         if self.train_meshes and isinstance(self.train_meshes[0], Contour):
             return "contour"
         return "mesh" if len(self.faces) else "points"
+
+    def unit_outliers(self, factor: float = 10.0) -> list[tuple[str, float]]:
+        """The shapes whose size (RMS distance of their points to their centroid) lies ``factor`` or
+        more from the median size of the collection, as (name, size over the median): in one template
+        family that is another unit (millimetres among metres), not another shape."""
+        shapes = np.concatenate([self.train, self.test])
+        sizes = np.sqrt(((shapes - shapes.mean(axis=1, keepdims=True)) ** 2).sum(axis=2).mean(axis=1))
+        median = float(np.median(sizes))
+        if not median > 0:
+            return []
+        names = self.names.get("train", []) + self.names.get("test", [])
+        names = names if len(names) == len(shapes) else [f"shape {i}" for i in range(len(shapes))]
+        ratio = sizes / median
+        return [(names[i], float(ratio[i])) for i in np.flatnonzero((ratio >= factor) | (ratio <= 1 / factor))]
 
     def check(self, source: str) -> None:
         V = self.train.shape[1] if self.train.ndim == 3 else -1
@@ -412,6 +427,13 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         if self._collection is None:
             c = self.build()
             c.check(type(self).__name__)
+            odd = c.unit_outliers() if len(c.faces) else []
+            if odd:
+                shown = ", ".join(f"{Path(n).name} {r:.0f}x" if r > 1 else f"{Path(n).name} 1/{1 / r:.0f}" for n, r in odd[:4]) + (f" and {len(odd) - 4} more" if len(odd) > 4 else "")
+                log.warning("hearshape: warning: %s: %d of %d shapes lie an order of magnitude or more from the median size (%s): "
+                            "another unit? A spectrum scales as 1/size^2, so they dominate training; rescale them to one unit "
+                            "(align: similarity scales every shape to the mean size, a unit of none)",
+                            type(self).__name__, len(odd), len(c.train) + len(c.test), shown)
             if self.align != "none" and len(c.faces):
                 self._align(c)
             if self.point_sampling != "dataset" and c.train_points is not None:

@@ -1,6 +1,7 @@
 """The dataset plugins on small files the tests write: CoMA's layout, a SMAL model, ShapeNet folders, remeshing."""
 
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -655,6 +656,29 @@ def test_mesh_folder_aligns_a_collection_in_any_pose(tmp_path):
     data.setup("fit")
     own = hearshape.spectrum(hearshape.load(tmp_path / "moved" / "shape_0.ply"), "LinearFEM", k=6).eigenvalues
     assert np.allclose(data.evals["train"][0], own, rtol=1e-8)  # rigid alignment leaves spectra as they were
+
+
+def test_a_folder_that_mixes_units_is_warned_of_by_name(tmp_path, caplog):
+    """A template folder with a few shapes in millimetres among metres trained on without a word (a
+    model 27x worse than the nearest neighbour); the shapes an order of magnitude off the median size
+    are named, and a folder of one unit is not warned of."""
+    from hearshape.plugins.datasets.mesh_folder import MeshFolder
+
+    s = icosphere(2)
+    for i in range(8):
+        v = s.verts * (1 + 0.1 * np.sin(i + s.verts[:, :1])) * (1000 if i in (2, 5) else 1)
+        hearshape.save(tmp_path / f"shape_{i}{'_test' if i >= 6 else ''}.ply", Mesh(v, s.faces))
+    kw = dict(SMALL, remesh=False)
+    with caplog.at_level("WARNING"):
+        MeshFolder(str(tmp_path), n_points=50, **kw).collection
+    said = [r.getMessage() for r in caplog.records if "order of magnitude" in r.getMessage()]
+    assert len(said) == 1 and "2 of 8 shapes" in said[0] and re.search(r"shape_2.ply 10\d\dx", said[0]) and "shape_5.ply" in said[0], said
+    for i in (2, 5):
+        hearshape.save(tmp_path / f"shape_{i}.ply", Mesh(s.verts * 3, s.faces), overwrite=True)  # 3x: a bigger shape, one unit
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        MeshFolder(str(tmp_path), n_points=50, **kw).collection
+    assert not [r for r in caplog.records if "order of magnitude" in r.getMessage()]
 
 
 def test_point_inputs_turn_at_random_when_asked(tmp_path, caplog):
