@@ -511,15 +511,43 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
         line += "".join(f"\n  {n}: {numbers(f)}" for n, f in zip(names[:shown], found[:shown]))
         if shown < len(found):
             line += f"\n  ... and {len(found) - shown} more (every input's numbers are in result.npz's info)"
-    return info, line, [_beyond_warning(n, f, residual(f)) for n, f in zip(names, found) if f["beyond_99th"]]
+    warnings = []
+    for n, x, f in zip(names, inputs, found):
+        units = units_hint(model, x) if isinstance(x, np.ndarray) else None
+        if f["beyond_99th"]:
+            warnings.append(_beyond_warning(n, f, residual(f)) + (f"; {units}" if units else ""))
+        elif units:
+            warnings.append(f"{n}: {units}")
+    return info, line, warnings
 
 
-def frame_warning(model, points, name: str) -> str | None:
+def units_hint(model, spectrum) -> str | None:
+    """Where a spectrum's eigenvalues lie a hundredfold or more from the training spectra's (their
+    geometric mean ratio to the training mean), what that says: a shape in another unit (eigenvalues
+    scale as 1/size^2, so millimetres among metres put them a million times lower), and the factor
+    that rescales it. None where they are of the training spectra's scale, or size is normalized out."""
+    if model.spectrum_spec.normalize == "area":
+        return None
+    mean = model.spectrum_mean.detach().cpu().numpy().astype(np.float64)
+    mean = np.exp(mean) if model.spectrum_transform == "log" else mean
+    lam = np.asarray(spectrum, dtype=np.float64).ravel()[:len(mean)]
+    if len(lam) != len(mean) or not (np.all(lam > 0) and np.all(mean > 0)):
+        return None
+    s = float(np.exp(np.mean(np.log(lam / mean))))
+    if 1e-2 < s < 1e2:
+        return None
+    return (f"its eigenvalues are about {s:.3g}x the training spectra's, as a shape {1 / np.sqrt(s):.3g}x the training "
+            f"shapes' size gives (eigenvalues scale as 1/size^2): another unit? Rescale the shape by about {np.sqrt(s):.3g}")
+
+
+def frame_warning(model, points, name: str, fitted: bool = False) -> str | None:
     """One line where a point cloud given to the point encoder stands away from the training shapes'
     frame: its centroid farther from theirs than their size, or its size (the rms distance of its
     points from its centroid) off theirs by more than 2x. The encoder reads points where they stand,
-    so a scan in a camera's frame or in millimetres is read as another shape; ``--fit surface`` fits
-    the pose. None where the cloud lies in the frame (a rotation within it is not seen here)."""
+    so a scan in a camera's frame or in millimetres is read as another shape. ``--fit surface`` fits
+    the pose, rigidly: it is offered for a cloud that is only moved, and not again when ``fitted``;
+    a cloud of another size is told to be rescaled, which no fit does. None where the cloud lies in
+    the frame (a rotation within it is not seen here)."""
     def centre_and_size(x: np.ndarray) -> tuple[np.ndarray, float]:  # the centroid, and the rms distance from it
         c = x.mean(axis=0)
         return c, float(np.sqrt(((x - c) ** 2).sum(axis=1).mean()))
@@ -527,11 +555,15 @@ def frame_warning(model, points, name: str) -> str | None:
     centre, size = centre_and_size(model.mean_shape.detach().cpu().numpy().astype(np.float64))
     c, r = centre_and_size(np.asarray(points.points, dtype=np.float64))
     off, ratio = float(np.linalg.norm(c - centre)) / size, r / size
-    if off <= 1 and 0.5 <= ratio <= 2:
+    sized = 0.5 <= ratio <= 2
+    if off <= 1 and sized or sized and fitted:  # in the frame, or only moved and the fit took the pose
         return None
-    return (f"{name}: the points stand away from the training shapes' frame (centroid {off:.3g} of their size away, "
-            f"{ratio:.3g}x their size): the point encoder reads them where they stand, so give them in the training "
-            "shapes' frame and units, or pass --fit surface, which fits their pose")
+    where = (f"{name}: the points stand away from the training shapes' frame (centroid {off:.3g} of their size away, "
+             f"{ratio:.3g}x their size): the point encoder reads them where they stand")
+    if sized:
+        return f"{where}, so give them in the training shapes' frame, or pass --fit surface, which fits their pose"
+    return (f"{where}, and a fit moves them rigidly, with no scale: another unit? Rescale them by about {1 / ratio:.3g} "
+            "to the training shapes' units" + ("" if off <= 1 or fitted else ", and --fit surface fits their pose"))
 
 
 #: below this many held-out inputs, the confidence line says how few its percentiles rank among

@@ -190,6 +190,37 @@ def test_missing_returns_are_left_out_in_every_point_format_and_refused_in_a_mes
         hearshape.load(tmp_path / "mesh.obj")
 
 
+def test_the_frame_warning_asks_for_a_rescale_where_no_fit_can_help(tiny_points, tiny):
+    """A cloud of another size was told to pass --fit surface, which moves it rigidly and made the
+    answer worse; and the advice came again after the fit was given. A mesh or spectrum in another
+    unit now says so too (its eigenvalues a million times off), with the factor that rescales it."""
+    from hearshape.task import confidence_report, frame_warning, units_hint
+
+    data, model, _ = tiny_points
+    c = data.collection
+    points = PointCloud(c.test_points[0])
+    centre = c.test_points[0].mean(axis=0)
+    assert frame_warning(model, points, "p") is None
+    bigger = frame_warning(model, PointCloud(centre + (c.test_points[0] - centre) * 1000), "mm")
+    assert "another unit? Rescale them by about 0.001" in bigger and "--fit surface" not in bigger, bigger
+    moved = PointCloud(c.test_points[0] + 50 * np.abs(c.test_points[0]).max())
+    assert "pass --fit surface, which fits their pose" in frame_warning(model, moved, "moved")
+    assert frame_warning(model, moved, "moved", fitted=True) is None  # the fit took the pose: no advice again
+    both = frame_warning(model, PointCloud(moved.points * 1000), "both")
+    assert "Rescale them by about" in both and both.endswith("and --fit surface fits their pose"), both
+    assert "--fit surface" not in frame_warning(model, PointCloud(moved.points * 1000), "both", fitted=True)
+
+    data, model, _ = tiny
+    lam = data.evals["test"][0]
+    assert units_hint(model, lam) is None and units_hint(model, lam * 3) is None
+    ratio = float(np.exp(np.mean(np.log(lam / model.spectrum_mean.numpy()))))  # of the training mean: about 1
+    hint = units_hint(model, lam * 1e-6)  # the shape in millimetres
+    assert f"about {ratio * 1e-6:.3g}x the training spectra's" in hint and f"{1e3 / np.sqrt(ratio):.3g}x the training shapes' size" in hint
+    assert f"Rescale the shape by about {1e-3 * np.sqrt(ratio):.3g}" in hint, hint
+    _, _, warnings = confidence_report(model, [lam, lam * 1e-6], ["m", "mm"])
+    assert len(warnings) == 1 and warnings[0].startswith("mm: ") and "another unit?" in warnings[0], warnings
+
+
 def test_a_scan_file_through_the_cli(tiny_points, tmp_path, capsys):
     from hearshape.cli import main
 

@@ -95,7 +95,7 @@ class EstimateSpectrum(Task):
         if not np.all(np.isfinite(est["model"])):  # never a file of NaN with exit code 0
             raise SpectrumError(f"{name or 'the points'}: the model's answer is not finite; the points are far outside what it reads")
         conf, line, warnings = confidence_report(model, [shape], [name or "points"])
-        frame = frame_warning(model, shape, name or "points")
+        frame = frame_warning(model, shape, name or "points", fitted=self.fit == "surface")
         warnings = ([frame] if frame else []) + warnings + ([skipped] if skipped else [])
         info.update(conf)
         lines = []

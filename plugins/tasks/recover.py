@@ -87,7 +87,7 @@ class Recover(Task):
         codes = torch.cat([_named(n, model.code_of, x, v) for n, x, v in zip(names, inputs, vertices)])  # (B, d)
         verts = model._eval(lambda: model.decode(codes).cpu().numpy().astype(np.float64))  # (B, V, 3)
         info, line, warnings = confidence_report(model, inputs, names, vertices)
-        framed = [frame_warning(model, x, n) for x, n in zip(originals, names) if isinstance(x, PointCloud)]
+        framed = [frame_warning(model, x, n, fitted=self.fit == "surface") for x, n in zip(originals, names) if isinstance(x, PointCloud)]
         warnings = [w for w in framed if w] + warnings
         if self.fit == "surface":
             from hearshape.surface_fit import fit_surface
