@@ -39,6 +39,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/remeshers.py  # every remesher on the real meshes of ../shared/data (--data PATH)
 	$(BIN)/python benchmarks/confidence.py  # after make demo: it reads runs/demo/model.ckpt
 	$(BIN)/python benchmarks/confidence.py --points-model runs/demo/pointcloud.ckpt  # the point clouds' confidence, the demo's point model
+	$(BIN)/python benchmarks/scan_fits.py  # after make demo: the shape fit of scans, the table docs/data.md quotes (printed)
 	$(BIN)/python benchmarks/cycle.py
 	$(BIN)/python benchmarks/matching.py  # add --pyfm-landmarks PATH for the lion-to-cat row
 	$(BIN)/python benchmarks/segmentation.py  # after make demo: the demo's two models

@@ -77,6 +77,9 @@ class SurfaceFit:
     prior : the code prior's weight the fit used (0: none; see :func:`fit_surface`)
     code_distance : the fitted code's Mahalanobis distance from the start over the training codes
         (None for a model without them)
+    coverage : the fraction of the fitted surface (area-weighted samples) that the input lies near:
+        within three of its point spacings plus three final distances. About 1 for a whole surface;
+        about half for a one-view scan of a closed shape, whose unseen side no fit reads
     """
 
     vertices: np.ndarray
@@ -87,6 +90,7 @@ class SurfaceFit:
     iterations: int
     prior: float = 0.0
     code_distance: float | None = None
+    coverage: float = 1.0
 
     def registered(self, shape):
         """``shape`` (the fit's input, a Mesh or PointCloud) moved into the template's frame by
@@ -100,7 +104,7 @@ class SurfaceFit:
     def summary(self) -> dict:
         """The distances and steps, JSON-ready (what the tasks write into a result's info)."""
         return {"distance": self.distance, "start_distance": self.start_distance, "iterations": self.iterations,
-                "prior": self.prior, "code_distance": self.code_distance}
+                "prior": self.prior, "code_distance": self.code_distance, "coverage": self.coverage}
 
 
 def check_fit_options(fit: str, iterations, curved) -> tuple[str, int, bool]:
@@ -371,9 +375,23 @@ def fit_surface(model, shape, code: torch.Tensor | None = None, *, iterations: i
         # the Jacobian at the step taken; its residuals are the trial's (partners are found in every call)
         r, J, centre, _ = residuals(x, move, _decoder_jacobian(model, z), z)
     # x, r and kept always belong to (z, move): the answer and its distance need no further pass
-    return SurfaceFit(vertices=x, code=z.detach(), transform=move, distance=data_rms(r, kept),
+    distance = data_rms(r, kept)
+    return SurfaceFit(vertices=x, code=z.detach(), transform=move, distance=distance,
                       start_distance=start_rms, iterations=taken, prior=prior,
-                      code_distance=None if whiten is None else float(np.linalg.norm(whiten @ (_flat(z) - z0))))
+                      code_distance=None if whiten is None else float(np.linalg.norm(whiten @ (_flat(z) - z0))),
+                      coverage=_coverage(np.einsum("sc,scj->sj", bary, x[corners]), move(fit_points), distance))
+
+
+def _coverage(decoded: np.ndarray, seen: np.ndarray, distance: float) -> float:
+    """The fraction of ``decoded`` (area-weighted samples of the fitted surface) within three point
+    spacings of ``seen`` (the input's points in the template's frame; its spacing, their median
+    distance to the nearest other) plus three times the fit's final distance."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(seen)
+    spacing = float(np.median(tree.query(seen, k=2)[0][:, 1])) if len(seen) > 1 else 0.0
+    near = tree.query(decoded)[0] <= 3 * spacing + 3 * distance
+    return float(near.mean())
 
 
 def _rms(r: np.ndarray, kept: list[float]) -> float:

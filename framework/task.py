@@ -540,6 +540,21 @@ def units_hint(model, spectrum) -> str | None:
             f"shapes' size gives (eigenvalues scale as 1/size^2): another unit? Rescale the shape by about {np.sqrt(s):.3g}")
 
 
+#: below this coverage, a surface fit without a prior is told that it read part of the surface only
+PARTIAL_COVERAGE = 0.75
+
+
+def partial_fit_warning(fitted, name: str) -> str | None:
+    """One line where a surface fit without a code prior read a part of the surface only (a one-view
+    scan covers about half of a closed shape): its free code may put the unseen part anywhere, and on
+    the demo model's one-view scans it did on three of four shapes (docs/data.md)."""
+    if fitted.prior > 0 or fitted.coverage >= PARTIAL_COVERAGE:
+        return None
+    return (f"{name}: the input lies near only {fitted.coverage:.0%} of the fitted surface (a partial scan): a fit without "
+            "a prior places the rest where the decoder likes; fit_prior=0.3 (CLI: --fit_prior 0.3) keeps the code near "
+            "its start there")
+
+
 def frame_warning(model, points, name: str, fitted: bool = False) -> str | None:
     """One line where a point cloud given to the point encoder stands away from the training shapes'
     frame: its centroid farther from theirs than their size, or its size (the rms distance of its

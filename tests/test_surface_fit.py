@@ -121,6 +121,16 @@ def test_a_partial_point_cloud_fits_by_its_points_alone(tiny):
     before = shape_error(_decoded(model, start)[None], truth[None])
     after = shape_error(fit.vertices[None], truth[None])
     assert after < 0.05 * before, (before, after)
+    # it read half of the answer, and says so where no prior holds the rest; the whole shape is covered
+    from hearshape.task import partial_fit_warning
+
+    whole = fit_surface(model, PointCloud(truth @ R.T + 0.3), start)
+    assert 0.3 < fit.coverage < 0.7 and whole.coverage > 0.95, (fit.coverage, whole.coverage)
+    assert fit.summary()["coverage"] == fit.coverage
+    said = partial_fit_warning(fit, "half")
+    assert said.startswith(f"half: the input lies near only {fit.coverage:.0%} of the fitted surface") and "fit_prior=0.3" in said
+    assert partial_fit_warning(whole, "whole") is None
+    assert partial_fit_warning(fit_surface(model, points, start, prior=0.3), "half") is None
 
 
 def test_the_code_prior_holds_the_code_where_the_points_say_nothing(tiny):

@@ -10,8 +10,8 @@ import numpy as np
 from hearshape.discretization import Discretization
 from hearshape.errors import InvalidOptionError
 from hearshape.task import (
-    Result, Task, as_input, check_positive, confidence_report, frame_warning, mesh_spectra, read_input, reads_spectra,
-    resolve_optional_discretization, template_shape,
+    Result, Task, as_input, check_positive, confidence_report, frame_warning, mesh_spectra, partial_fit_warning, read_input,
+    reads_spectra, resolve_optional_discretization, template_shape,
 )
 
 
@@ -96,6 +96,7 @@ class Recover(Task):
                     for i, x in enumerate(originals)]
             shown = [f.registered(x) for f, x in zip(fits[:4], originals[:4])]  # drawn where they lie on the answers
             verts = np.stack([f.vertices for f in fits])
+            warnings += [w for w in (partial_fit_warning(f, n) for f, n in zip(fits, names)) if w]
             info["surface_fit"] = {n: f.summary() for n, f in zip(names, fits)}
             line += "\nsurface fit: rms distance to the input " + ", ".join(f"{f.distance:.4g}" for f in fits[:4]) + (
                 ", ..." if len(fits) > 4 else "") + f" (from {', '.join(f'{f.start_distance:.4g}' for f in fits[:4])})"

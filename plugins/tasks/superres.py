@@ -6,9 +6,10 @@ from pathlib import Path
 from typing import Literal, Optional
 
 from hearshape.discretization import Discretization
+from hearshape.shapes import PointCloud
 from hearshape.task import (
-    Result, Task, as_shape, confidence_report, mesh_spectra, reads_spectra, resolve_optional_discretization,
-    template_shape,
+    Result, Task, as_shape, confidence_report, frame_warning, mesh_spectra, partial_fit_warning, reads_spectra,
+    resolve_optional_discretization, template_shape,
 )
 
 
@@ -66,10 +67,16 @@ class SuperResolution(Task):
             from hearshape.figures import shape_grid
 
             shown, where = (fitted.registered(low), ", registered") if fitted is not None else (low, "")
-            shape_grid([shown, high], path, titles=[f"input{where}, {low.n_points} vertices", f"output, {high.n_points} vertices"])
+            unit = "points" if isinstance(low, PointCloud) else "vertices"
+            shape_grid([shown, high], path, titles=[f"input{where}, {low.n_points} {unit}", f"output, {high.n_points} vertices"])
 
         info, line, warnings = confidence_report(model, [given], [name or "input"], [vertices])
+        if isinstance(low, PointCloud):  # as recover --points says it
+            framed = frame_warning(model, low, name or "input", fitted=fitted is not None)
+            warnings = ([framed] if framed else []) + warnings
         if fitted is not None:
+            partial = partial_fit_warning(fitted, name or "input")
+            warnings += [partial] if partial else []
             info["surface_fit"] = {**fitted.summary(), "rotation": fitted.transform.rotation.tolist(),
                                    "translation": fitted.transform.translation.tolist()}
             line += (f"\nsurface fit: rms distance to the input {fitted.distance:.4g} (from {fitted.start_distance:.4g} "
