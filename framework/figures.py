@@ -83,17 +83,26 @@ def _frame(ax, centre, half, view=VIEW) -> None:
     ax.set_axis_off()
 
 
+def _reach(points: np.ndarray, centre: np.ndarray) -> float:
+    """How far ``points`` reach from ``centre``: the radius a camera frame must hold in any view (half
+    the largest extent along an axis left a cube's corners, which face the camera, outside its cell)."""
+    return float(np.sqrt(((np.asarray(points, dtype=np.float64) - centre) ** 2).sum(axis=1).max())) if len(points) else 0.0
+
+
 def cell_frames(rows, shared: bool = False) -> tuple[list[list[np.ndarray]], float]:
     """Each shape's cell centre and the one half-side of all cells, what :func:`shape_grid` frames:
-    the middle of each shape's bounding box and half the largest extent of any shape along any axis;
-    ``shared``: the middle and half the largest extent of the bounding box of them all, for every cell."""
-    boxes = [[(p.min(0), p.max(0)) for p in map(_xyz, row)] for row in rows]
+    the middle of each shape's bounding box and the farthest any shape reaches from its centre;
+    ``shared``: the middle of the bounding box of them all, for every cell, and how far they reach from it."""
+    points = [list(map(_xyz, row)) for row in rows]
+    boxes = [[(p.min(0), p.max(0)) for p in row] for row in points]
     if shared:
         lo = np.min([b[0] for row in boxes for b in row], axis=0)
         hi = np.max([b[1] for row in boxes for b in row], axis=0)
-        return [[(lo + hi) / 2 for _ in row] for row in boxes], (float((hi - lo).max()) / 2 or 1.0)
-    half = max(float((hi - lo).max()) for row in boxes for lo, hi in row) / 2
-    return [[(lo + hi) / 2 for lo, hi in row] for row in boxes], (half or 1.0)
+        centre = (lo + hi) / 2
+        return [[centre for _ in row] for row in boxes], (max(_reach(p, centre) for row in points for p in row) or 1.0)
+    centres = [[(lo + hi) / 2 for lo, hi in row] for row in boxes]
+    half = max(_reach(p, c) for row, cs in zip(points, centres) for p, c in zip(row, cs))
+    return centres, (half or 1.0)
 
 
 def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: float | None = None, cmap: str = "Reds",
@@ -259,7 +268,8 @@ def correspondence_figure(a, b, p2p: np.ndarray, path: str | Path, view=VIEW) ->
     fig = plt.figure(figsize=(5.2, 2.8), dpi=110)
     for i, (m, c, title) in enumerate(((a, colour_a, "first, coloured through the map"), (b, colour_b, "second"))):
         ax = fig.add_subplot(1, 2, i + 1, projection="3d")
-        centre, half = (m.verts.min(0) + m.verts.max(0)) / 2, np.ptp(m.verts, axis=0).max() / 2
+        centre = (m.verts.min(0) + m.verts.max(0)) / 2
+        half = _reach(m.verts, centre)
         _draw(ax, m, face_colors=np.clip(c[m.faces].mean(axis=1), 0, 1), centre=centre, half=half, view=view)
         ax.set_title(title, fontsize=8)
     fig.subplots_adjust(left=0, right=1, top=0.9, bottom=0, wspace=0)
@@ -284,7 +294,8 @@ def labels_figure(items, path: str | Path, view=VIEW) -> Path:
     for i, (shape, lab, title) in enumerate(items):
         ax = fig.add_subplot(1, len(items), i + 1, projection="3d")
         p = shape.points
-        centre, half = (p.min(0) + p.max(0)) / 2, np.ptp(p, axis=0).max() / 2
+        centre = (p.min(0) + p.max(0)) / 2
+        half = _reach(p, centre)
         if isinstance(shape, Mesh):
             _draw(ax, shape, face_colors=colour(np.asarray(lab)[shape.faces[:, 0]]), centre=centre, half=half, view=view)
         else:
