@@ -172,18 +172,23 @@ def build_parser(only: str | None = None) -> ArgumentParser:
 
 def cmd_list(cfg) -> int:
     if cfg.kind in ("preset", "model"):
-        from hearshape.registry import read_registry, registry_file
+        from hearshape.registry import preset_sources, read_registry, registry_file
 
         file = registry_file()
         table = read_registry(file)[f"{cfg.kind}s"]
-        if cfg.kind == "preset":
+        if cfg.kind == "preset":  # the built-in ones too, under a registry of the user's own: each says whose it is
+            sources = preset_sources(file)
+            if any(source != file for _, source in sources.values()):
+                print("# " + ", ".join(sorted({str(source) for _, source in sources.values()}, key=lambda s: s != str(file))))
+                file = None
             header = ("preset", "command", "summary")
-            rows = [(name, str(p["command"]), str(p.get("summary", ""))) for name, p in table.items()]
+            rows = [(name, str(p["command"]), str(p.get("summary", ""))) for name, (p, _) in sources.items()]
         else:
             header = ("model", "dataset", "discretization", "k", "file")
             rows = [(name, str(m.get("dataset", "")), str((m.get("discretization") or {}).get("class_path", "")).rsplit(".", 1)[-1],
                      str(m.get("k", "")), str(m["file"])) for name, m in table.items()]
-        print(f"# {file}" + ("" if rows else f": no {cfg.kind}s"))
+        if file is not None:
+            print(f"# {file}" + ("" if rows else f": no {cfg.kind}s"))
     else:
         header = ("kind", "name", "module", "summary")
         rows = default_registry().rows(cfg.kind)

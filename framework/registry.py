@@ -355,6 +355,11 @@ REGISTRY_ENV = "HEARSHAPE_REGISTRY"
 PACKAGED_REGISTRY = Path(__file__).resolve().parent / "_data" / "registry.yaml"  # a wheel's copy, see setup.py
 
 
+def builtin_registry_file() -> Path:
+    """hearshape's own registry.yaml: the copy shipped in the package, or a checkout's."""
+    return PACKAGED_REGISTRY if PACKAGED_REGISTRY.exists() else Path(__file__).resolve().parents[1] / "registry.yaml"
+
+
 def registry_file(*, writing: bool = False) -> Path:
     """The registry.yaml in use: ``$HEARSHAPE_REGISTRY``; else, installed from a wheel, the copy
     shipped in the package (``hearshape/_data``, with ``configs/`` beside it); else, in a source
@@ -415,11 +420,27 @@ def read_registry(file: str | os.PathLike) -> dict[str, dict[str, Any]]:
 
 
 def load_presets(path: str | os.PathLike | None = None) -> dict[str, dict[str, Any]]:
-    """The ``presets`` table of registry.yaml: name -> {command, summary, config (a dict or a file)}."""
+    """The ``presets`` table of registry.yaml: name -> {command, summary, config (a dict or a file)}.
+
+    A registry of the user's own (``path``, ``$HEARSHAPE_REGISTRY``) adds its presets to hearshape's
+    built-in ones, a name of its own replacing a built-in one: a registry made to hold one's models
+    does not lose ``--preset synthetic``. :func:`preset_sources` says which file gave each."""
     file = Path(path) if path else registry_file()
     if not file.exists():
         raise HearshapeError(f"{file}: no registry file (set {REGISTRY_ENV} to a registry.yaml)")
-    return read_registry(file)["presets"]
+    return {name: preset for name, (preset, _) in preset_sources(file).items()}
+
+
+def preset_sources(file: str | os.PathLike | None = None) -> dict[str, tuple[dict[str, Any], Path]]:
+    """Every preset in use, name -> (its entry, the registry file that gives it): the built-in
+    registry's, then those of ``file`` (the registry in use) over them."""
+    file = Path(file) if file else registry_file()
+    builtin = builtin_registry_file()
+    layers = [builtin] if builtin.exists() and builtin.resolve() != file.resolve() else []
+    out: dict[str, tuple[dict[str, Any], Path]] = {}
+    for source in (*layers, file):
+        out.update({name: (preset, source) for name, preset in read_registry(source)["presets"].items()})
+    return out
 
 
 #: commands that take another command's presets: the training ones take fit's
@@ -429,8 +450,16 @@ PRESET_COMMAND = {"validate": "fit", "test": "fit", "predict": "fit"}
 def get_preset(name: str, command: str | None = None, path: str | os.PathLike | None = None) -> dict[str, Any] | Path:
     """One preset's ``config``: a dict, or the path of a config file (a string in registry.yaml,
     relative to the registry file). An unknown name raises with the close matches."""
-    presets = load_presets(path)
+    file = Path(path) if path else registry_file()
+    if not file.exists():
+        raise HearshapeError(f"{file}: no registry file (set {REGISTRY_ENV} to a registry.yaml)")
+    sources = preset_sources(file)
+    presets = {name: preset for name, (preset, _) in sources.items()}
     wanted = PRESET_COMMAND.get(command, command)  # the command whose presets this one takes
+    if command and presets and not any(p["command"] == wanted for p in presets.values()):  # a task: it has none
+        having = sorted({p["command"] for p in presets.values()})
+        raise HearshapeError(f"hearshape {command} takes no --preset: presets are for "
+                             f"{' and '.join(f'hearshape {c}' for c in having)}; give {command}'s options, or --config FILE.yaml")
     if name not in presets:
         # the presets of this command, where it has any (fit's for fit and test, spectrum's for spectrum)
         own = [n for n, p in presets.items() if p["command"] == wanted]
@@ -443,7 +472,7 @@ def get_preset(name: str, command: str | None = None, path: str | os.PathLike | 
         raise HearshapeError(f"preset {name!r} is for 'hearshape {preset['command']}', not 'hearshape {command}'")
     config = preset["config"]
     if isinstance(config, str):
-        file = Path(path) if path else registry_file()
+        file = sources[name][1]  # a file named relative to the registry that gives the preset
         config = (file.parent / config).resolve()
         if not config.exists():
             raise HearshapeError(f"{file}: preset {name!r} names {config}, which does not exist")

@@ -92,6 +92,30 @@ def test_presets_and_config_files(mesh_file, tmp_path, capsys):
     assert rec["discretization"] == "ContourLaplacian" and rec["options"] == {"order": 3} and rec["n_dofs"] == 120
 
 
+def test_a_registry_of_ones_own_keeps_the_built_in_presets(mesh_file, tmp_path, capsys, monkeypatch):
+    """A registry made to hold one's models ($HEARSHAPE_REGISTRY) had lost every built-in preset
+    (`fit --preset synthetic`: unknown, an empty list); its own presets are added over them, a file
+    preset read relative to the registry that gives it."""
+    from hearshape.registry import builtin_registry_file, get_preset, load_presets
+
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "k4.yaml").write_text("discretization: LinearFEM\nk: 4\n")
+    own = tmp_path / "mine" / "registry.yaml"
+    own.write_text("presets:\n  my-k4:\n    command: spectrum\n    config: k4.yaml\n"
+                   "  linear-lumped-k30:\n    command: spectrum\n    config: {k: 5}\nmodels: {}\n")
+    monkeypatch.setenv("HEARSHAPE_REGISTRY", str(own))
+    presets = load_presets()
+    assert "synthetic" in presets and "my-k4" in presets and presets["linear-lumped-k30"]["config"] == {"k": 5}  # its own wins
+    assert get_preset("my-k4", "spectrum") == (tmp_path / "mine" / "k4.yaml").resolve()
+    assert get_preset("synthetic", "fit") == (builtin_registry_file().parent / "configs" / "synthetic.yaml").resolve()
+    assert main(["spectrum", mesh_file, "--preset", "my-k4", "--format", "json"]) == 0
+    assert json.loads(capsys.readouterr().out)["k"] == 4
+    assert main(["list", "preset"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == f"# {own}, {builtin_registry_file()}" and any(line.startswith("my-k4 ") for line in out)
+    assert any(line.startswith("synthetic ") for line in out)
+
+
 def test_workers_and_cache_flags(mesh_file, tmp_path, capsys, monkeypatch):
     files = [mesh_file, str(hearshape.save(tmp_path / "b.ply", hearshape.Mesh(icosphere(2).verts * 3, icosphere(2).faces)))]
     assert main(["spectrum", *files, "-k", "4", "--workers", "2", "--format", "json", "--discretization", "LinearFEM"]) == 0

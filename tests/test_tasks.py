@@ -2,6 +2,7 @@
 
 import inspect
 import json
+import re
 
 import numpy as np
 import pytest
@@ -605,6 +606,10 @@ def test_an_out_path_the_result_cannot_take_is_refused_before_any_work(tmp_path,
     for name, cls in tasks().items():
         good = {"shape": "o.ply", "arrays": "o.npz", None: "o"}[cls.out_kind]
         _check_out_kind(cls, tmp_path / good)  # no error
+        assert "{" not in cls.out_text(), name
+        if cls.out_kind == "shape":  # every suffix its --help lists is taken (recover's left out .stl, which it took)
+            for suffix in re.findall(r"\.[a-z]{3}\b", cls.out_text().split("goes beside")[0]):
+                _check_out_kind(cls, tmp_path / f"o{suffix}")
         if cls.out_kind is not None:
             with pytest.raises(ShapeIOError, match="expected"):
                 _check_out_kind(cls, tmp_path / ("o.json" if cls.out_kind == "shape" else "o.ply"))
@@ -990,8 +995,11 @@ def test_every_task_that_computes_spectra_takes_a_discretization(tiny, tmp_path,
 
 
 def test_a_preset_on_a_task_subcommand_is_a_clear_error(capsys):
-    assert main(["superres", "--preset", "coma-dense", "--model", "m.ckpt", "--mesh", "a.ply", "--out", "b.ply"]) == 2
-    assert "is for 'hearshape fit', not 'hearshape superres'" in capsys.readouterr().err
+    # a task has no presets: said so, whatever the name (an unknown one listed every other command's presets)
+    for name in ("coma-dense", "x"):
+        assert main(["superres", "--preset", name, "--model", "m.ckpt", "--mesh", "a.ply", "--out", "b.ply"]) == 2
+        assert capsys.readouterr().err.strip() == ("hearshape: error: hearshape superres takes no --preset: presets are for "
+                                                   "hearshape fit and hearshape spectrum; give superres's options, or --config FILE.yaml")
 
 
 def test_recover_every_spectrum_of_a_file_into_a_folder(tiny, tmp_path, capsys):
