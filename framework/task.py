@@ -644,9 +644,9 @@ def _check_out_kind(cls, out) -> None:
         if suffix not in allowed:
             what = {"mesh": "a mesh file", "points": "a point-cloud file"}.get(cls.out_shape, "a shape file")
             raise ShapeIOError(f"{out}: expected {what} ({', '.join(allowed)}) for the {cls.__name__} result"
-                               + (f", {cls.out_help}" if kind is None else ""))
+                               + (f", {cls.out_text()}" if kind is None else ""))
     if cls.out_kind == "arrays" and suffix != ".npz":
-        raise ShapeIOError(f"{out}: expected an .npz path for the {cls.__name__} result, {cls.out_help}")
+        raise ShapeIOError(f"{out}: expected an .npz path for the {cls.__name__} result, {cls.out_text()}")
     if cls.out_kind is not None:  # one file: written into a folder that exists
         _check_folder(out)
 
@@ -709,6 +709,7 @@ class Task(abc.ABC):
     #: work (one that computes no spectrum of it, such as a remesh); ``"whole"``, taken as it is (a
     #: command that works on any surface: sampling, scanning)
     pieces: ClassVar[Literal["spectrum", "first", "whole"]] = "spectrum"
+    #: what ``--out`` receives, for its help; ``{mesh}`` and ``{points}`` stand for the suffixes those are written as
     out_help: ClassVar[str] = "the result (.ply)"
     #: what ``--out`` receives, so that a wrong path is refused before any work: ``"shape"`` (one
     #: shape file), ``"arrays"`` (an ``.npz``), or None where it depends on the inputs (one file or
@@ -804,7 +805,7 @@ class Task(abc.ABC):
                            help="an input mesh in several pieces: refused (error), or its largest piece kept (largest)"
                            if cls.pieces != "whole" else "an input mesh in several pieces: taken whole (error, the default: this command needs no single "
                                 "surface), or its largest piece kept (largest)")
-        p.add_argument("--out", type=str, required=True, help=cls.out_help)
+        p.add_argument("--out", type=str, required=True, help=cls.out_text())
         p.add_argument("--overwrite", type=bool, nargs="?", const=True, default=False, help="replace --out if it exists")
         p.add_argument("--figure", type=Optional[str], default=None,
                        help="also draw the result to this PNG (or .pdf, .svg, .jpg), in a folder that exists")
@@ -839,6 +840,15 @@ class Task(abc.ABC):
     def from_config(cls, cfg) -> Task:
         """The task built from parsed options (its constructor's arguments)."""
         return cls(**{name: cfg[name] for name in cls.options() if name in cfg})
+
+    @classmethod
+    def out_text(cls) -> str:
+        """:attr:`out_help` with ``{mesh}`` and ``{points}`` as the suffixes those shapes are written as
+        (:data:`hearshape.io.WRITES`), so that the help lists what ``--out`` takes."""
+        from hearshape.io import WRITES
+        from hearshape.shapes import Mesh, PointCloud
+
+        return cls.out_help.replace("{mesh}", ", ".join(WRITES[Mesh])).replace("{points}", ", ".join(WRITES[PointCloud]))
 
     @classmethod
     def outputs(cls, cfg) -> list:

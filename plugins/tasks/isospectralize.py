@@ -101,7 +101,7 @@ class Isospectralize(Task):
     command = "isospectralize"
     out_kind = "shape"
     needs_model = "optional"
-    out_help = "the deformed mesh (.ply)"
+    out_help = "the deformed mesh ({mesh})"
 
     def __init__(self, discretization: Optional[Literal["CubicFEM", "LinearFEM"]] = None, stages: Optional[list[int]] = None,
                  steps: Optional[int] = None, lr: Optional[float] = None, w_smooth: float = 0.1, w_volume: float = 0.0,

@@ -50,7 +50,7 @@ class Sample(_FromMesh):
 
     command = "sample"
     pieces = "whole"  # every piece of the surface is sampled
-    out_help = "the points (.pcd, .ply, .xyz, .npz)"
+    out_help = "the points ({points})"
     out_shape = "points"
 
     def __init__(self, n: int = 2048, method: Literal["poisson_disk", "uniform"] = "poisson_disk", seed: int = 0):
@@ -82,7 +82,7 @@ class Scan(_FromMesh):
 
     command = "scan"
     pieces = "whole"  # the cameras see every piece
-    out_help = "the scan (.pcd, .ply, .xyz, .npz)"
+    out_help = "the scan ({points})"
     out_shape = "points"
 
     def __init__(self, views: int = 1, resolution: int = 64, noise: float = 0.0, distance: float = 6.0, seed: int = 0):
@@ -118,7 +118,7 @@ class Remesh(_FromMesh):
 
     command = "remesh"
     pieces = "first"  # what it makes is for spectra, which refuse pieces: refused before the work
-    out_help = "the remeshed mesh (.ply, .obj, .off)"
+    out_help = "the remeshed mesh ({mesh})"
     out_shape = "mesh"
 
     def __init__(self, vertices: int = 500,
@@ -160,7 +160,7 @@ class Reconstruct(Task):
     command = "reconstruct"
     needs_model = "none"
     out_kind = "shape"
-    out_help = "the mesh (.ply, .obj, .off)"
+    out_help = "the mesh ({mesh})"
     out_shape = "mesh"
 
     def __init__(self, depth: int = 8, n_neighbors: int = 30, trim: float = 0.02):

@@ -38,7 +38,7 @@ class Recover(Task):
     """
 
     command = "recover"
-    out_help = "the recovered shape (.ply, .obj, .off, .npz); with several inputs, a new folder of them"
+    out_help = "the recovered shape (a mesh: {mesh}; points, from a model without a template: {points}); with several inputs, a new folder of them"
 
     def __init__(self, workers: int = 1, discretization: Optional[Discretization] = None,
                  fit: Literal["none", "surface"] = "none", fit_iterations: int = 30, fit_curved: bool = True, fit_prior: float = 0.0):
@@ -108,7 +108,12 @@ class Recover(Task):
 
             out = list(shapes.values())[:4]
             rows = [shown, out] if len(shown) == len(out) else [out]
-            titles = [["input"] + [""] * (len(shown) - 1), ["recovered"] + [""] * (len(out) - 1)]
+            # each column named by its input, and an input beyond the held-out 99th percentile marked
+            found = info["confidence"] if len(names) == 1 else [info["confidence"][n] for n in names]
+            flagged = [found["beyond_99th"]] if len(names) == 1 else [f["beyond_99th"] for f in found]
+            named = [f"{n}{' (beyond the 99th)' if b else ''}" for n, b in zip(names[:4], flagged)]
+            titles = [[f"input: {named[0]}", *named[1:len(shown)]], [f"recovered{'' if len(rows) == 2 else ': ' + named[0]}",
+                                                                       *([""] * (len(out) - 1) if len(rows) == 2 else named[1:len(out)])]]
             shape_grid(rows, path, titles=titles[-len(rows):])
 
         plural = "s" if len(shapes) > 1 else ""

@@ -233,7 +233,7 @@ class SegmentationTransfer(Task):
 
     @classmethod
     def input_options(cls, cfg) -> dict:
-        return {"name": Path(cfg.shape).name, "labels": None if cfg.labels is None else read_labels(cfg.labels)}
+        return {"name": Path(cfg.shape).stem, "labels": None if cfg.labels is None else read_labels(cfg.labels)}
 
 
 def _moved(shape, transform):

@@ -37,7 +37,7 @@ class SuperResolution(Task):
 
     command = "superres"
     out_kind = "shape"
-    out_help = "the template-resolution mesh (.ply)"
+    out_help = "the template-resolution mesh ({mesh})"
 
     def __init__(self, discretization: Optional[Discretization] = None, fit: Literal["none", "surface"] = "none",
                  fit_iterations: int = 30, fit_curved: bool = True, fit_prior: float = 0.0):
