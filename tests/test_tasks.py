@@ -1023,7 +1023,7 @@ def test_recover_every_spectrum_of_a_file_into_a_folder(tiny, tmp_path, capsys):
     (tmp_path / "bad.npy").write_bytes(b"not numpy")
     assert main(["recover", "--model", str(ckpt), "--spectrum", str(tmp_path / "bad.npy"), "--out", str(tmp_path / "b.ply")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "cannot read as a npy spectrum file" in err[0] and not (tmp_path / "b.ply").exists()
+    assert len(err) == 1 and "bad.npy: not a NumPy .npy file" in err[0] and not (tmp_path / "b.ply").exists()
 
 
 def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, capsys):
