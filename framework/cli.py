@@ -176,10 +176,13 @@ def cmd_list(cfg) -> int:
 
         file = registry_file()
         table = read_registry(file)[f"{cfg.kind}s"]
-        if cfg.kind == "preset":  # the built-in ones too, under a registry of the user's own: each says whose it is
+        if cfg.kind == "preset":  # the built-in ones too, under a registry of the user's own: both files named
+            from hearshape.registry import builtin_registry_file
+
             sources = preset_sources(file)
-            if any(source != file for _, source in sources.values()):
-                print("# " + ", ".join(sorted({str(source) for _, source in sources.values()}, key=lambda s: s != str(file))))
+            builtin = builtin_registry_file()
+            if builtin.exists() and builtin.resolve() != file.resolve():
+                print(f"# {file}{'' if file.exists() else ' (not written yet)'}, {builtin}")
                 file = None
             header = ("preset", "command", "summary")
             rows = [(name, str(p["command"]), str(p.get("summary", ""))) for name, (p, _) in sources.items()]
@@ -363,16 +366,22 @@ def cmd_explore(cfg) -> int:
 def run_lightning(args: list[str]) -> int:
     import re
 
-    from hearshape.training import make_cli
+    from hearshape.training import _misconfigured, make_cli
 
     try:
         make_cli(args)
-    except RuntimeError as exc:  # Lightning's refusal to save a run's config over an existing one, in words
+    except Exception as exc:
+        if _misconfigured(exc):  # Lightning's refusal of the Trainer's own options (--trainer.accelerator gpu here), in one line
+            raise CLIError(f"Lightning refused the run: {' '.join(str(exc).split())}") from None
+        if not isinstance(exc, RuntimeError):
+            raise
+        # Lightning's refusal to save a run's config over an existing one, in words
         found = re.search(r"SaveConfigCallback expected (.+?) to NOT exist", str(exc))
         if found is None:
             raise
         raise CLIError(f"{found.group(1)} exists: a run there already saved its config, which this run would replace; "
-                       "give another --trainer.logger.init_args.version or --trainer.logger.init_args.save_dir") from None
+                       "give another --trainer.logger.init_args.version or --trainer.logger.init_args.save_dir (without a "
+                       "logger, another --trainer.default_root_dir)") from None
     return 0
 
 
@@ -594,7 +603,7 @@ def _check_names(args: list[str]) -> None:
         if key in COMPONENT_FLAGS:
             if value and "." not in value and not value.lstrip().startswith(("{", "[")):
                 default_registry().get(COMPONENT_FLAGS[key], value)
-        elif key == "--config" and value:
+        elif key in ("--config", "-c") and value:
             _check_config_names(value)
 
 

@@ -109,27 +109,42 @@ class Collection:
         """The shapes whose size (RMS distance of their points to their centroid) lies ``factor`` or
         more from the median size of the collection, as (name, size over the median): in one template
         family that is another unit (millimetres among metres), not another shape."""
-        shapes = np.concatenate([self.train, self.test])
-        sizes = np.sqrt(((shapes - shapes.mean(axis=1, keepdims=True)) ** 2).sum(axis=2).mean(axis=1))
+        def size(a):  # in chunks: a full dataset's copy of its shapes would cost gigabytes
+            return np.concatenate([np.sqrt(((a[i:i + 256] - a[i:i + 256].mean(axis=1, keepdims=True)) ** 2).sum(axis=2).mean(axis=1))
+                                   for i in range(0, len(a), 256)]) if len(a) else np.zeros(0)
+
+        sizes = np.concatenate([size(self.train), size(self.test)])
         median = float(np.median(sizes))
         if not median > 0:
             return []
         names = self.names.get("train", []) + self.names.get("test", [])
-        names = names if len(names) == len(shapes) else [f"shape {i}" for i in range(len(shapes))]
+        names = names if len(names) == len(sizes) else [f"shape {i}" for i in range(len(sizes))]
         ratio = sizes / median
         return [(names[i], float(ratio[i])) for i in np.flatnonzero((ratio >= factor) | (ratio <= 1 / factor))]
 
     def check(self, source: str) -> None:
-        V = self.train.shape[1] if self.train.ndim == 3 else -1
+        for name in ("faces", "train", "test"):
+            a = getattr(self, name)
+            if not isinstance(a, np.ndarray):
+                raise InvalidShapeError(f"{source}: the collection's {name} should be a NumPy array, got a {type(a).__name__}")
+        V = self.train.shape[1] if self.train.ndim == 3 else None
         for name in ("train", "test"):
             a = getattr(self, name)
             if a.ndim != 3 or a.shape[1:] != (V, 3):
-                raise InvalidShapeError(f"{source}: {name} shapes should be (n, {V}, 3), got {a.shape}")
+                want = f"(n, {V}, 3)" if V is not None else "(n, V, 3): n shapes of V vertices"
+                raise InvalidShapeError(f"{source}: {name} shapes should be {want}, got {a.shape}")
             if len(a) == 0:
                 raise InvalidShapeError(f"{source}: the {name} split is empty")
             if not np.all(np.isfinite(a)):
                 bad = np.flatnonzero(~np.isfinite(a).all(axis=(1, 2)))
                 raise InvalidShapeError(f"{source}: {name} shapes {bad[:5].tolist()} hold NaN or inf")
+        if len(self.faces):  # the template's faces, named with the dataset (a mesh built from them said it without)
+            f = self.faces
+            if f.ndim != 2 or f.shape[1] != 3:
+                raise InvalidShapeError(f"{source}: the template's faces should be an (F, 3) array of vertex indices, got shape {f.shape}")
+            if f.min() < 0 or f.max() >= V:
+                raise InvalidShapeError(f"{source}: the template's face indices should lie in [0, {V - 1}] for its {V} vertices, "
+                                        f"got indices from {f.min()} to {f.max()}")
         for name in ("train", "test"):
             meshes = getattr(self, f"{name}_meshes")
             if meshes and len(meshes) != len(getattr(self, name)):
@@ -425,14 +440,14 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
     @property
     def collection(self) -> Collection:
         if self._collection is None:
-            c = self.build()
+            c = self._built()
             c.check(type(self).__name__)
             odd = c.unit_outliers() if len(c.faces) else []
             if odd:
                 shown = ", ".join(f"{Path(n).name} {r:.0f}x" if r > 1 else f"{Path(n).name} 1/{1 / r:.0f}" for n, r in odd[:4]) + (f" and {len(odd) - 4} more" if len(odd) > 4 else "")
                 log.warning("hearshape: warning: %s: %d of %d shapes lie an order of magnitude or more from the median size (%s): "
-                            "another unit? A spectrum scales as 1/size^2, so they dominate training; rescale them to one unit "
-                            "(align: similarity scales every shape to the mean size, a unit of none)",
+                            "another unit? A spectrum scales as 1/size^2, so they dominate training (align: similarity would scale every "
+                            "shape to the mean size, a unit of none); rescale them to one unit",
                             type(self).__name__, len(odd), len(c.train) + len(c.test), shown)
             if self.align != "none" and len(c.faces):
                 self._align(c)
@@ -454,6 +469,27 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                 c.test_remeshed_seen, c.seen_copies = False, set()
             self._collection = c
         return self._collection
+
+    def _built(self) -> Collection:
+        """:meth:`build`, with a plugin's mistakes in one line that names it: its own exception
+        (chained, for its traceback), or something other than a :class:`Collection`."""
+        from hearshape.errors import HearshapeError
+
+        cls = type(self)
+        who = f"{cls.__name__} ({cls.__module__})"
+        ours = cls.__module__ == "hearshape" or cls.__module__.startswith("hearshape.")
+        try:
+            c = self.build()
+        except HearshapeError:
+            raise
+        except Exception as exc:
+            if ours:
+                raise
+            raise HearshapeError(f"{who} raised {type(exc).__name__} in build: {exc}") from exc
+        if not isinstance(c, Collection):
+            raise HearshapeError(f"{who}: build should return a hearshape.data.Collection (faces, train and test arrays), "
+                                 f"got {'None (no return?)' if c is None else 'a ' + type(c).__name__}")
+        return c
 
     def _n_val(self, n: int) -> int:
         """How many of ``n`` training shapes the validation split holds out."""

@@ -13,6 +13,7 @@ import difflib
 import functools
 import importlib
 import inspect
+import logging
 import os
 from dataclasses import dataclass
 from functools import cache
@@ -25,6 +26,8 @@ from hearshape import hookspecs
 from hearshape.errors import DuplicateComponentError, HearshapeError, InvalidOptionError, UnknownComponentError
 
 __all__ = ["KINDS", "Registry", "build_plugin_manager", "default_registry", "ENTRY_POINT_GROUP"]
+
+log = logging.getLogger(__name__)
 
 ENTRY_POINT_GROUP = "hearshape"
 AUTOLOAD_ENV = "HEARSHAPE_DISABLE_PLUGIN_AUTOLOAD"
@@ -198,6 +201,13 @@ class Registry:
             raise HearshapeError(f"plugin {plugin or '?'} registered {cls.__qualname__} as {_a(kind)}, a class defined inside "
                                  f"a function: configs and checkpoints name a class by its import path (module.Class), "
                                  f"so define it at the top level of a module (the hook may import that module){way_out}")
+        # what the base class has as a property (a dataset's n_vertices) a subclass must not make a method: the
+        # config links it as a number, and a method failed there with jsonargparse's traceback
+        for attr, value in vars(base).items():
+            mine = inspect.getattr_static(cls, attr, None)
+            if isinstance(value, property) and mine is not None and not isinstance(mine, property):
+                raise HearshapeError(f"plugin {plugin or '?'} registered {cls.__qualname__} as {_a(kind)}, whose {attr} is a "
+                                     f"{type(mine).__name__}: {base.__qualname__}.{attr} is a property, so mark it @property{way_out}")
         sizes = NETWORK_SIZES.get(kind)
         if sizes is not None:
             try:
@@ -212,6 +222,14 @@ class Registry:
                 f"two {kind}s are named {cls.__name__}: {old.__module__}.{old.__qualname__} and "
                 f"{cls.__module__}.{cls.__qualname__}; rename one of them{way_out}"
             )
+        if plugin not in BUILTIN_PLUGINS and cls not in _WARNED_UNTYPED:
+            untyped = _untyped_options(cls)
+            _WARNED_UNTYPED.add(cls)
+            if untyped:  # the command line passes such an option any value as it comes: said once, to the plugin's author
+                log.warning("hearshape: warning: plugin %s: %s's option%s %s %s no type hint, so the command line hands %s "
+                            "whatever it is given (a string, a list); annotate %s (for example %s)", plugin or "?",
+                            cls.__name__, "s" * (len(untyped) > 1), ", ".join(untyped), "have" if len(untyped) > 1 else "has",
+                            "them" if len(untyped) > 1 else "it", "them" if len(untyped) > 1 else "it", _annotated_example(cls, untyped[0]))
         table[cls.__name__] = cls
         self._plugins[cls] = plugin or "?"
 
@@ -269,8 +287,8 @@ class Registry:
         for k in kinds:
             for name in self.names(k):
                 cls = self._table(k)[name]
-                doc = inspect.getdoc(cls) or ""
-                out.append((k, name, cls.__module__, doc.strip().splitlines()[0] if doc else ""))
+                doc = inspect.cleandoc(cls.__dict__.get("__doc__") or "")  # its own: a base class's is not its summary
+                out.append((k, name, cls.__module__, doc.strip().splitlines()[0] if doc.strip() else "(no docstring)"))
         return out
 
 
@@ -280,8 +298,34 @@ def check_hints(owner: str, function, given: dict) -> None:
     hints = _hints_of(function)
     for option, value in given.items():
         wanted = hints.get(option)
-        if wanted is not None and not _fits(value, wanted):
+        if isinstance(wanted, _Inferred):
+            if not _fits(value, wanted.hint):
+                what = "a number" if wanted.hint is float else _spelled(wanted.hint)
+                raise InvalidOptionError(f"{owner}: {option} should be {what}, as its default {wanted.default!r} is (the option "
+                                         f"has no type hint), got {value!r}")
+        elif wanted is not None and not _fits(value, wanted):
             raise InvalidOptionError(f"{owner}: {option} should be {_spelled(wanted)}, got {value!r}")
+
+
+_WARNED_UNTYPED: set[type] = set()  # the plugin classes whose untyped options were warned of: once a process
+
+
+def _untyped_options(cls: type) -> list[str]:
+    """The options of ``cls.__init__`` (named, not ``*args``/``**kwargs``) without a type hint."""
+    try:
+        params = inspect.signature(cls.__init__).parameters
+    except (TypeError, ValueError):
+        return []
+    return [n for i, (n, p) in enumerate(params.items()) if i > 0 and p.annotation is inspect.Parameter.empty
+            and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+
+
+def _annotated_example(cls: type, name: str) -> str:
+    default = inspect.signature(cls.__init__).parameters[name].default
+    if default is inspect.Parameter.empty:
+        return f"{name}: int"
+    kind = type(default).__name__ if isinstance(default, (bool, int, float, str)) else "Optional[float]" if default is None else "..."
+    return f"{name}: {kind} = {default!r}"
 
 
 @functools.lru_cache(maxsize=256)
@@ -296,7 +340,20 @@ def _hints_of(function) -> dict:
         return {}
     params = inspect.signature(function).parameters
     # *args and **kwargs are checked by the class (an annotation there types each item, not the tuple or dict)
-    return {n: h for n, h in hints.items() if n in params and params[n].kind not in (params[n].VAR_POSITIONAL, params[n].VAR_KEYWORD)}
+    out = {n: h for n, h in hints.items() if n in params and params[n].kind not in (params[n].VAR_POSITIONAL, params[n].VAR_KEYWORD)}
+    # an option without a hint whose default is a plain number, flag or string takes that kind (a number for a
+    # number: 1 takes 1.5 too), as jsonargparse reads it from the default; the command line hands it any string
+    for n, p in params.items():
+        if n not in out and p.annotation is inspect.Parameter.empty and type(p.default) in (bool, int, float, str):
+            out[n] = _Inferred(float if type(p.default) in (int, float) else type(p.default), p.default)
+    return out
+
+
+class _Inferred:
+    """A type hint read from an unannotated option's default (:func:`_hints_of`)."""
+
+    def __init__(self, hint, default):
+        self.hint, self.default = hint, default
 
 
 def _fits(value: Any, hint: Any) -> bool:
@@ -425,10 +482,7 @@ def load_presets(path: str | os.PathLike | None = None) -> dict[str, dict[str, A
     A registry of the user's own (``path``, ``$HEARSHAPE_REGISTRY``) adds its presets to hearshape's
     built-in ones, a name of its own replacing a built-in one: a registry made to hold one's models
     does not lose ``--preset synthetic``. :func:`preset_sources` says which file gave each."""
-    file = Path(path) if path else registry_file()
-    if not file.exists():
-        raise HearshapeError(f"{file}: no registry file (set {REGISTRY_ENV} to a registry.yaml)")
-    return {name: preset for name, (preset, _) in preset_sources(file).items()}
+    return {name: preset for name, (preset, _) in preset_sources(path).items()}
 
 
 def preset_sources(file: str | os.PathLike | None = None) -> dict[str, tuple[dict[str, Any], Path]]:
@@ -436,6 +490,9 @@ def preset_sources(file: str | os.PathLike | None = None) -> dict[str, tuple[dic
     registry's, then those of ``file`` (the registry in use) over them."""
     file = Path(file) if file else registry_file()
     builtin = builtin_registry_file()
+    if not file.exists() and not builtin.exists():
+        raise HearshapeError(f"{file}: no registry file (set {REGISTRY_ENV} to a registry.yaml)")
+    # a registry of one's own that is not written yet (register writes it) reads as empty
     layers = [builtin] if builtin.exists() and builtin.resolve() != file.resolve() else []
     out: dict[str, tuple[dict[str, Any], Path]] = {}
     for source in (*layers, file):
@@ -450,10 +507,7 @@ PRESET_COMMAND = {"validate": "fit", "test": "fit", "predict": "fit"}
 def get_preset(name: str, command: str | None = None, path: str | os.PathLike | None = None) -> dict[str, Any] | Path:
     """One preset's ``config``: a dict, or the path of a config file (a string in registry.yaml,
     relative to the registry file). An unknown name raises with the close matches."""
-    file = Path(path) if path else registry_file()
-    if not file.exists():
-        raise HearshapeError(f"{file}: no registry file (set {REGISTRY_ENV} to a registry.yaml)")
-    sources = preset_sources(file)
+    sources = preset_sources(path)
     presets = {name: preset for name, (preset, _) in sources.items()}
     wanted = PRESET_COMMAND.get(command, command)  # the command whose presets this one takes
     if command and presets and not any(p["command"] == wanted for p in presets.values()):  # a task: it has none

@@ -46,7 +46,7 @@ from typing import Any, ClassVar, Literal, Optional
 
 import numpy as np
 
-from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError, SpectrumError
+from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeError, ShapeIOError, SpectrumError
 
 __all__ = ["Task", "Result", "as_input", "as_shape", "read_input", "check_free", "check_positive", "template_shape", "mesh_spectra",
            "model_discretization", "reads_spectra", "RESULT_MARKER"]
@@ -114,6 +114,7 @@ class Result:
         from hearshape.io import atomic_path, cannot_write, new_file_mode, save
 
         p = Path(path)
+        check_not_a_sidecar(p)
         if len(self.shapes) == 1:
             if p.suffix.lower() not in SHAPE_SUFFIXES:
                 raise ShapeIOError(f"{p}: expected a shape file ({', '.join(SHAPE_SUFFIXES)}) for the {self.task} result")
@@ -125,8 +126,11 @@ class Result:
                 written.append(write_npz(sidecar_path(p, self.sidecar), overwrite=overwrite, shape_file=p.name, **self._npz()))
             return written
         if not self.shapes:
+            if not self.arrays and not self.info:
+                raise ShapeIOError(f"{p}: the {self.task} result holds no shapes, arrays or info: nothing to write")
             if p.suffix.lower() != ".npz":
-                raise ShapeIOError(f"{p}: the {self.task} result is arrays ({', '.join(self.arrays)}); expected an .npz path")
+                held = f"arrays ({', '.join(self.arrays)})" if self.arrays else f"info ({', '.join(self.info)})"
+                raise ShapeIOError(f"{p}: the {self.task} result holds {held} and no shape; expected an .npz path")
             return [write_npz(p, overwrite=overwrite, **self._npz())]
         if p.suffix.lower() in SHAPE_SUFFIXES:
             raise ShapeIOError(f"{p}: the {self.task} result holds {len(self.shapes)} shapes; give a folder, not a file name")
@@ -197,12 +201,28 @@ def sidecar_path(path: Path, word: str) -> Path:
     return path.with_name(f"{path.stem}.{word}.npz")
 
 
+def check_not_a_sidecar(path: str | Path) -> None:
+    """Refuse, ``overwrite`` or not, to write an output over the sidecar of a shape file that is there
+    (``--out body.result.npz`` beside ``body.ply``): the pair would lose its arrays."""
+    p = Path(path)
+    if not (p.is_file() and p.suffix.lower() == ".npz"):
+        return
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            of = str(z["shape_file"]) if "shape_file" in z.files else None
+    except Exception:  # noqa: BLE001 - not an .npz numpy reads: no sidecar
+        return
+    if of is not None and (p.parent / of).exists() and p.name != of:
+        raise ShapeIOError(f"{p} is the sidecar of {of} (its arrays and info); name this output otherwise")
+
+
 def check_sidecar(path: str | Path, word: str) -> None:
     """Refuse, ``overwrite`` or not, to write the sidecar of ``path`` over a file that is no sidecar of
     it: one a user made, or the sidecar of another output of that stem (``body.ply`` and ``body.obj``
     share ``body.result.npz``; replacing it would pair ``body.ply`` with the other's arrays). A sidecar
     names its shape file (``shape_file``); one written before it did is taken as the sidecar of the
-    only shape file of its stem beside it."""
+    only shape file of its stem beside it. A sidecar whose shape file is gone is replaced, with
+    ``overwrite``, as any output is."""
     p = Path(path)
     side = sidecar_path(p, word)
     if not side.is_file():
@@ -218,10 +238,10 @@ def check_sidecar(path: str | Path, word: str) -> None:
         raise ShapeIOError(f"{side} exists and is no sidecar that hearshape wrote, and {p.name}'s {word} would go there "
                           f"(beside a shape file, NAME.{word}.npz); {way_out}")
     if of is None:  # written before sidecars named their shape file
-        others = [q.name for q in p.parent.glob(f"{glob.escape(p.stem)}.*")
-                  if q.stem == p.stem and q.suffix.lower() in SHAPE_SUFFIXES and q.name != p.name]
+        others = [q.name for q in p.parent.glob(f"{glob.escape(p.stem)}.*")  # shape files, not an .npz or .txt of its stem
+                  if q.stem == p.stem and q.suffix.lower() in (".ply", ".obj", ".off", ".stl", ".xyz", ".pcd") and q.name != p.name]
         of = others[0] if len(others) == 1 and not p.exists() else p.name
-    if of != p.name:
+    if of != p.name and (p.parent / of).exists():  # an orphan (its shape file gone) is replaced as any result is
         raise ShapeIOError(f"{side} holds the {word} of {of}, and {p.name}'s would replace it (a sidecar is named by the stem "
                            f"alone); {way_out}")
 
@@ -537,7 +557,12 @@ def units_hint(model, spectrum) -> str | None:
     if 1e-2 < s < 1e2:
         return None
     return (f"its eigenvalues are about {s:.3g}x the training spectra's, as a shape {1 / np.sqrt(s):.3g}x the training "
-            f"shapes' size gives (eigenvalues scale as 1/size^2): another unit? Rescale the shape by about {np.sqrt(s):.3g}")
+            f"shapes' size gives (eigenvalues scale as 1/size^2): another unit? Rescale the shape it comes from by about {np.sqrt(s):.3g}")
+
+
+def _ours(cls) -> bool:
+    """Whether a class is hearshape's own (its bugs are ours, and keep their traceback) or a plugin's."""
+    return cls.__module__ == "hearshape" or cls.__module__.startswith("hearshape.")
 
 
 #: below this coverage, a surface fit without a prior is told that it read part of the surface only
@@ -606,7 +631,7 @@ def _docstring_parts(cls) -> tuple[str, dict[str, str]]:
     on one line (hearshape's short form), or ``name`` alone with its text on the indented lines
     below (the NumPy form, for a longer text: a ``name : text`` line with more lines under it would
     give its first line to the type in jsonargparse's reading)."""
-    doc = inspect.getdoc(cls) or ""
+    doc = inspect.cleandoc(cls.__dict__.get("__doc__") or "")  # its own (inspect.getdoc would give Task's to a class without one)
     head, _, params = doc.partition("\nParameters\n----------\n")
     out: dict[str, str] = {}
     name = None
@@ -718,8 +743,9 @@ class Task(abc.ABC):
     #: for ``out_kind = "shape"``, the kind of shape written (``"mesh"`` or ``"points"``), so that a
     #: refused ``--out`` lists the formats that shape is written as; None: any shape file
     out_shape: ClassVar[Optional[str]] = None
-    #: the word of the sidecar its one-shape results write beside ``--out`` (:attr:`Result.sidecar`)
-    sidecar: ClassVar[str] = "result"
+    #: the word of the sidecar its one-shape results write beside ``--out`` (:attr:`Result.sidecar`); None
+    #: for a task whose results hold a shape alone (no arrays or info: no sidecar)
+    sidecar: ClassVar[Optional[str]] = "result"
     #: the command line's default of a ``discretization`` option whose Python default is None, as a
     #: ``class_path``/``init_args`` dict, so that ``--discretization.OPTION VALUE`` alone refines it
     discretization_default: ClassVar[Optional[dict]] = None
@@ -748,7 +774,20 @@ class Task(abc.ABC):
             except TypeError as exc:
                 takes = ", ".join(str(p) for name, p in signature.parameters.items() if name != "self")
                 raise InvalidOptionError(f"{type(self).__name__}: {exc}; it takes ({takes})") from None
-            return call(self, as_model(model, type(self)), *inputs, **kw)
+            model = as_model(model, type(self))
+            who = f"{type(self).__name__} ({type(self).__module__})"
+            try:
+                result = call(self, model, *inputs, **kw)
+            except HearshapeError:
+                raise
+            except Exception as exc:  # a plugin's own bug, in one line that names it (chained, for its traceback)
+                if _ours(type(self)):
+                    raise
+                raise HearshapeError(f"{who} raised {type(exc).__name__} in __call__: {exc}") from exc
+            if not isinstance(result, Result):
+                raise HearshapeError(f"{who}: __call__ should return a hearshape.task.Result (its shapes, arrays and info), "
+                                     f"got {'None (no return?)' if result is None else 'a ' + type(result).__name__}")
+            return result
 
         checked.takes_model_names = True
         cls.__call__ = checked
@@ -872,7 +911,8 @@ class Task(abc.ABC):
         """The command: refuse existing outputs, load the model, read the inputs, call, save, draw, print."""
         check_not_an_input(cfg, cls.outputs(cfg))
         check_free(*cls.outputs(cfg), overwrite=cfg.overwrite)
-        if Path(str(cfg.out)).suffix.lower() in SHAPE_SUFFIXES:
+        check_not_a_sidecar(cfg.out)
+        if cls.sidecar is not None and cls.out_kind != "arrays" and Path(str(cfg.out)).suffix.lower() in SHAPE_SUFFIXES:
             check_sidecar(cfg.out, cls.sidecar)  # before the work, as Result.save checks it again
         _check_out_kind(cls, cfg.out)
         _check_folder(str(cfg.out).rstrip("/\\") or cfg.out)  # a file, or a folder of results: where it goes must exist

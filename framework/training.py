@@ -101,17 +101,27 @@ def _past_max_epochs(path, epoch: int, most: int) -> str:
             "--trainer.max_epochs to train on, or leave out --ckpt_path to train anew")
 
 
-def _say_where_to_resume(trainer, subcommand: str) -> None:
+def _new_version_hint(config) -> str:
+    """The option a rerun of a run whose logger version the config fixed needs (its folder holds its
+    config, which the rerun may not replace); nothing where the logger numbers its runs."""
+    logger = config.get("trainer", {}).get("logger") if hasattr(config, "get") else None
+    first = logger[0] if isinstance(logger, list) and logger else logger
+    args = getattr(first, "init_args", None)
+    version = args.get("version") if args is not None and hasattr(args, "get") else None
+    return f" --trainer.logger.init_args.version {version}-resumed" if version not in (None, "") else ""
+
+
+def _say_where_to_resume(trainer, subcommand: str, config=None) -> None:
     """After Ctrl-C in ``fit``: the newest checkpoint of this run and the command that resumes it."""
     if subcommand != "fit":
         return
     ckpt = getattr(trainer, "checkpoint_callback", None)
     last = getattr(ckpt, "last_model_path", "") or getattr(ckpt, "best_model_path", "")
     if last and Path(last).exists():
-        config = Path(trainer.log_dir or ".") / "config.yaml"
-        again = f"hearshape fit --config {config}" if config.exists() else "hearshape fit (the same options)"
+        saved = Path(trainer.log_dir or ".") / "config.yaml"
+        again = f"hearshape fit --config {saved}" if saved.exists() else "hearshape fit (the same options)"
         print(f"hearshape: stopped at step {trainer.global_step}; the run's last checkpoint is {last}: resume with "
-              f"{again} --ckpt_path {last}", file=sys.stderr)
+              f"{again} --ckpt_path {last}{_new_version_hint(config or {})}", file=sys.stderr)
     else:
         print("hearshape: stopped before this run saved a checkpoint (one is saved at each epoch's end); the spectra "
               "already computed stay in the cache, where it is on", file=sys.stderr)
@@ -165,8 +175,10 @@ def _save_config_callback():
             super().setup(trainer, pl_module, stage)
             path = Path(trainer.log_dir or ".") / self.config_filename
             if trainer.is_global_zero and path.is_file():
+                again = _new_version_hint(self.config)
                 path.write_text(f"# this run resumed from {resumed} (--ckpt_path), left out here so that this config trains "
-                                "from the start; add --ckpt_path FILE to resume\n" + path.read_text())
+                                f"from the start; add --ckpt_path FILE to resume{(' and' + again + ' (its version is fixed)') if again else ''}\n"
+                                + path.read_text())
 
     return SaveRecipe
 
@@ -256,7 +268,7 @@ def make_cli(args: list[str], run: bool = True):
                 # the empty folders this run made (runs/lightning_logs/version_N), never one that was there before it;
                 # a run that failed before its first step leaves only its config and hyperparameters there: those go too
                 before = getattr(self, "_folders_before", None)
-                if (not interrupted and before is not None and folder is not None and folder.is_dir()
+                if (not interrupted and before is not None and folder is not None and folder.is_dir() and trainer.global_step == 0
                         and folder.resolve() not in before and {p.name for p in folder.iterdir()} <= {"config.yaml", "hparams.yaml"}):
                     for name in ("config.yaml", "hparams.yaml"):
                         (folder / name).unlink(missing_ok=True)
@@ -266,13 +278,19 @@ def make_cli(args: list[str], run: bool = True):
                     folder = folder.parent
                 if _misconfigured(exc):  # Lightning's refusal of the run (a checkpoint past max_epochs, ...), in one line
                     raise HearshapeError(_misconfiguration(exc, self.config.get(str(subcommand), self.config))) from None
+                if interrupted and getattr(trainer, "received_sigterm", False):
+                    # SIGTERM (a scheduler's stop): Lightning stops at the next step; said as every command says it (exit 143)
+                    from hearshape.cli import _Terminated
+
+                    _say_where_to_resume(trainer, subcommand, self.config.get(str(subcommand), self.config))
+                    raise _Terminated from None
                 if interrupted and isinstance(exc, SystemExit):
                     # Ctrl-C: Lightning shuts down, then exits 1 with no word; hearshape says where to resume
                     # and exits 130 as its other commands do
                     import signal
 
                     signal.signal(signal.SIGINT, signal.default_int_handler)  # Lightning ignores a second one
-                    _say_where_to_resume(trainer, subcommand)
+                    _say_where_to_resume(trainer, subcommand, self.config.get(str(subcommand), self.config))
                     raise KeyboardInterrupt from None
                 raise
 
@@ -346,9 +364,10 @@ def make_cli(args: list[str], run: bool = True):
             if self.save_config_callback is not None and trainer.log_dir and (Path(trainer.log_dir) / "config.yaml").exists():
                 # refused here, before the loggers first write: Lightning's CSV logger deletes the folder's
                 # metrics.csv when it starts, and its refusal to replace the config comes after that
+                way = ("another --trainer.logger.init_args.version or --trainer.logger.init_args.save_dir" if trainer.logger is not None
+                       else "another --trainer.default_root_dir (this run has no logger, so its config goes there)")
                 raise HearshapeError(f"{Path(trainer.log_dir) / 'config.yaml'} exists: a run there already saved its config, "
-                                     "which this run would replace; give another --trainer.logger.init_args.version or "
-                                     "--trainer.logger.init_args.save_dir")
+                                     f"which this run would replace; give {way}")
             if trainer.log_dir:  # what exists before the run (the logger makes its folders later): a failed run removes only its own
                 here = Path(trainer.log_dir).resolve()
                 self._folders_before = {p for p in (here, *here.parents) if p.exists()}

@@ -114,6 +114,13 @@ def test_a_registry_of_ones_own_keeps_the_built_in_presets(mesh_file, tmp_path, 
     out = capsys.readouterr().out.splitlines()
     assert out[0] == f"# {own}, {builtin_registry_file()}" and any(line.startswith("my-k4 ") for line in out)
     assert any(line.startswith("synthetic ") for line in out)
+    later = tmp_path / "later" / "registry.yaml"  # named before register writes it: the built-in presets, no error
+    monkeypatch.setenv("HEARSHAPE_REGISTRY", str(later))
+    assert "synthetic" in load_presets()
+    assert main(["spectrum", mesh_file, "--preset", "linear-lumped-k30", "-k", "3", "--format", "json"]) == 0
+    assert json.loads(capsys.readouterr().out)["options"]["mass"] == "lumped"
+    assert main(["list", "preset"]) == 0
+    assert capsys.readouterr().out.splitlines()[0] == f"# {later} (not written yet), {builtin_registry_file()}"
 
 
 def test_workers_and_cache_flags(mesh_file, tmp_path, capsys, monkeypatch):

@@ -216,7 +216,7 @@ def test_the_frame_warning_asks_for_a_rescale_where_no_fit_can_help(tiny_points,
     ratio = float(np.exp(np.mean(np.log(lam / model.spectrum_mean.numpy()))))  # of the training mean: about 1
     hint = units_hint(model, lam * 1e-6)  # the shape in millimetres
     assert f"about {ratio * 1e-6:.3g}x the training spectra's" in hint and f"{1e3 / np.sqrt(ratio):.3g}x the training shapes' size" in hint
-    assert f"Rescale the shape by about {1e-3 * np.sqrt(ratio):.3g}" in hint, hint
+    assert f"Rescale the shape it comes from by about {1e-3 * np.sqrt(ratio):.3g}" in hint, hint
     _, _, warnings = confidence_report(model, [lam, lam * 1e-6], ["m", "mm"])
     assert len(warnings) == 1 and warnings[0].startswith("mm: ") and "another unit?" in warnings[0], warnings
 
@@ -308,8 +308,8 @@ def test_remesh_subcommand_writes_the_other_librarys_remesh_and_refuses_bad_targ
     loose = hearshape.save(tmp_path / "loose.ply", hearshape.Mesh(np.vstack([icosphere(3).verts, [[5.0, 5, 5]]]), icosphere(3).faces))
     assert main(["remesh", str(loose), "--vertices", "300", "--out", str(tmp_path / "l.ply")]) == 0
     # sampling needs no single surface: every piece gets points
-    assert main(["sample", str(pieces), "--n", "200", "--method", "uniform", "--out", str(tmp_path / "t.xyz")]) == 0
-    pts = hearshape.load(tmp_path / "t.xyz").points
+    assert main(["sample", str(pieces), "--n", "200", "--method", "uniform", "--out", str(tmp_path / "s.xyz")]) == 0
+    pts = hearshape.load(tmp_path / "s.xyz").points
     assert (pts[:, 0] > 1.5).any() and (pts[:, 0] < 1.5).any()
 
 

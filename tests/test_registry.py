@@ -124,6 +124,100 @@ def test_a_plugins_mistakes_in_what_it_registers_are_one_line_each():
         cls.__qualname__ = f"test_a_plugins_mistakes_in_what_it_registers_are_one_line_each.<locals>.{cls.__name__}"
 
 
+def test_a_plugins_task_and_dataset_mistakes_are_one_line_that_names_them(caplog, tmp_path):
+    """A plugin's task that raises, or returns no Result, and a dataset whose build raises, returns no
+    Collection or a malformed one, ended in tracebacks; an untyped option took any string; a class
+    without a docstring was listed with the base class's; n_vertices as a method failed in
+    jsonargparse. Each is one line that names the class and its module, or a warning once."""
+    import numpy as np
+
+    from hearshape.data import Collection, ShapeDataModule
+    from hearshape.task import Result, Task
+    from hearshape.testing import icosphere
+
+    class Loose(Task):
+        command = "loose"
+        needs_model = "none"
+
+        def __init__(self, x=1, mode="dict"):
+            self.x, self.mode = x, mode
+
+        def __call__(self, model, shape):
+            return {"dict": {"v": 1}, "none": None, "raise": 1 / (self.x - 1) if self.mode == "raise" else 0,
+                    "fine": Result("Loose", info={"x": self.x})}[self.mode]
+
+        @classmethod
+        def add_inputs(cls, parser):
+            pass
+
+        @classmethod
+        def inputs(cls, cfg, model):
+            return ()
+
+    Loose.__module__ = "my_plugin"
+    mesh = icosphere(1)
+    with pytest.raises(HearshapeError, match=r"^Loose \(my_plugin\): __call__ should return a hearshape.task.Result .*got a dict$"):
+        Loose()(None, mesh)
+    with pytest.raises(HearshapeError, match=r"got None \(no return\?\)$"):
+        Loose(mode="none")(None, mesh)
+    with pytest.raises(HearshapeError, match=r"^Loose \(my_plugin\) raised ZeroDivisionError in __call__: division by zero$") as err:
+        Loose(mode="raise")(None, mesh)
+    assert isinstance(err.value.__cause__, ZeroDivisionError)  # chained: the plugin's traceback stays in Python
+    assert Loose(x=2.0, mode="fine")(None, mesh).info == {"x": 2.0}
+    with pytest.raises(HearshapeError, match=r"^Loose: x should be a number, as its default 1 is \(the option has no type hint\), got 'abc'$"):
+        Loose(x="abc")
+    reg = Registry(build_plugin_manager(autoload=False))
+    with caplog.at_level("WARNING"):
+        reg.add("task", Loose, plugin="my_plugin")
+        reg.add("task", Loose, plugin="my_plugin")
+    said = [r.getMessage() for r in caplog.records if "no type hint" in r.getMessage()]
+    assert said == ["hearshape: warning: plugin my_plugin: Loose's options x, mode have no type hint, so the command line hands "
+                    "them whatever it is given (a string, a list); annotate them (for example x: int = 1)"], said
+    assert ("task", "Loose", "my_plugin", "(no docstring)") in reg.rows("task")  # not Task's own first line
+
+    class Blobs(ShapeDataModule):
+        """Blobs that go wrong as asked."""
+
+        def __init__(self, mode: str = "fine", **kwargs):
+            self.mode = mode
+            super().__init__(**kwargs)
+
+        @property
+        def n_vertices(self) -> int:
+            return 42
+
+        def build(self):
+            s = icosphere(1)
+            train = np.stack([s.verts * (1 + 0.1 * i) for i in range(6)])
+            if self.mode == "raise":
+                raise ValueError("cannot read my folder")
+            return {"tuple": (train, train, s.faces), "list": Collection(faces=s.faces, train=list(train), test=train[:2]),
+                    "faces": Collection(faces=s.faces + 100, train=train, test=train[:2]),
+                    "flat": Collection(faces=s.faces, train=train.reshape(6, -1), test=train[:2]),
+                    "fine": Collection(faces=s.faces, train=train, test=train[:2])}[self.mode]
+
+    Blobs.__module__ = "my_plugin"
+    said = {"raise": r"^Blobs \(my_plugin\) raised ValueError in build: cannot read my folder$",
+            "tuple": r"^Blobs \(my_plugin\): build should return a hearshape.data.Collection .*got a tuple$",
+            "list": r"^Blobs: the collection's train should be a NumPy array, got a list$",
+            "faces": r"^Blobs: the template's face indices should lie in \[0, 41\] for its 42 vertices, got indices from 100 to 141$",
+            "flat": r"^Blobs: train shapes should be \(n, V, 3\): n shapes of V vertices, got \(6, 126\)$"}
+    for mode, message in said.items():
+        with pytest.raises(HearshapeError, match=message):
+            Blobs(mode=mode, k=4, discretization="LinearFEM", remesh=False, test_remeshers=[]).collection
+    assert Blobs(k=4, remesh=False, test_remeshers=[]).collection.train.shape == (6, 42, 3)
+
+    class Method(Blobs):
+        """n_vertices as a method: the config links it as a number."""
+
+        def n_vertices(self):
+            return 42
+
+    Method.__qualname__ = "Method"
+    with pytest.raises(HearshapeError, match="whose n_vertices is a function: ShapeDataModule.n_vertices is a property"):
+        reg.add("dataset", Method, plugin="my_plugin")
+
+
 def test_a_misspelled_hook_fails_loudly(monkeypatch):
     mod = types.ModuleType("typo")
 

@@ -661,6 +661,14 @@ def test_a_sidecar_is_never_written_over_another_outputs_or_a_users_file(tmp_pat
     with pytest.raises(ShapeIOError, match="holds the result of old.ply"):
         result(6).save(tmp_path / "old.off", overwrite=True)
     result(7).save(tmp_path / "old.ply", overwrite=True)
+    (tmp_path / "body.ply").unlink()  # an orphan sidecar, its shape file gone: replaced as any output is, when asked
+    with pytest.raises(ShapeIOError, match="body.result.npz exists; pass overwrite=True"):
+        result(8).save(tmp_path / "body.obj")
+    result(8).save(tmp_path / "body.obj", overwrite=True)
+    with np.load(tmp_path / "body.result.npz") as z:
+        assert str(z["shape_file"]) == "body.obj"
+    (tmp_path / "body.obj").unlink()
+    result(1).save(tmp_path / "body.ply", overwrite=True)  # for the command line's refusal below
 
     import hearshape.tasks
 
@@ -673,6 +681,14 @@ def test_a_sidecar_is_never_written_over_another_outputs_or_a_users_file(tmp_pat
                  "--out", str(tmp_path / "body.off"), "--overwrite", "true"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "body.result.npz holds the result of body.ply" in err, err
+    # what writes no sidecar is not refused for one there (a shape alone, an arrays result of that stem)
+    assert main(["sample", str(tmp_path / "t.ply"), "--n", "50", "--out", str(tmp_path / "body.xyz")]) == 0
+    Result(task="Match", arrays={"p2p": np.arange(3)}).save(tmp_path / "body.npz")
+    # and no output is written over a sidecar whose shape file is there
+    with pytest.raises(ShapeIOError, match="body.result.npz is the sidecar of body.ply"):
+        Result(task="Match", arrays={"p2p": np.arange(3)}).save(tmp_path / "body.result.npz", overwrite=True)
+    assert main(["sample", str(tmp_path / "t.ply"), "--n", "50", "--out", str(tmp_path / "body.result.npz"), "--overwrite", "true"]) == 2
+    assert "body.result.npz is the sidecar of body.ply (its arrays and info)" in capsys.readouterr().err
 
 
 def test_isospectral_refinement_of_a_recovery(tiny, tmp_path, capsys):

@@ -263,6 +263,29 @@ def test_ctrl_c_in_fit_says_where_to_resume_and_exits_130(tmp_path, monkeypatch,
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # Lightning had left it ignored
 
 
+def test_sigterm_in_fit_is_terminated_and_a_fixed_version_is_named_in_the_resume(tmp_path, monkeypatch, capsys):
+    """SIGTERM (a scheduler's stop) had been reported as Ctrl-C; and a run whose logger version is fixed
+    was told to resume with its own folder's config, which the next run refuses to replace."""
+    import signal
+
+    from hearshape.autoencoder import SpectralAutoencoder
+
+    step = SpectralAutoencoder.training_step
+
+    def stopped(self, batch, batch_idx):
+        if self.global_step == 5:
+            os.kill(os.getpid(), signal.SIGTERM)  # Lightning's own handler holds it until the step ends
+        return step(self, batch, batch_idx)
+
+    monkeypatch.setattr(SpectralAutoencoder, "training_step", stopped)
+    monkeypatch.chdir(tmp_path)
+    assert main(["fit", "--config", str(ROOT / "configs" / "synthetic.yaml"), "--trainer.max_epochs", "50",
+                 "--trainer.logger.init_args.version", "mine", "--trainer.enable_progress_bar", "false", *SMALL]) == 143
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("hearshape:")]
+    assert len(err) == 2 and err[1] == "hearshape: terminated", err
+    assert err[0].endswith("--ckpt_path runs/lightning_logs/mine/checkpoints/last.ckpt --trainer.logger.init_args.version mine-resumed"), err
+
+
 def test_recover_from_a_mesh_and_from_a_spectrum_file(trained, tmp_path, capsys):
     _, ckpt = trained
     from hearshape.plugins.datasets.synthetic import SyntheticShapes

@@ -49,6 +49,7 @@ class Sample(_FromMesh):
     """
 
     command = "sample"
+    sidecar = None  # a shape alone: nothing beside it
     pieces = "whole"  # every piece of the surface is sampled
     out_help = "the points ({points})"
     out_shape = "points"
@@ -81,6 +82,7 @@ class Scan(_FromMesh):
     """
 
     command = "scan"
+    sidecar = None  # a shape alone: nothing beside it
     pieces = "whole"  # the cameras see every piece
     out_help = "the scan ({points})"
     out_shape = "points"
@@ -158,6 +160,7 @@ class Reconstruct(Task):
     """
 
     command = "reconstruct"
+    sidecar = None  # a shape alone: nothing beside it
     needs_model = "none"
     out_kind = "shape"
     out_help = "the mesh ({mesh})"
