@@ -570,6 +570,11 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             step(len(RESOLUTIONS))
         hi = min(self.remesh_max, V - 1)
         lo = min(self.remesh_min, hi)
+        if not c.train_alt and self.n_train_remeshes > 0 and not hi > lo and self.alt_fraction > 0:
+            log.warning("hearshape: warning: %s: the template has %d vertices, no more than remesh_min %d: training gets no "
+                        "remeshed copies (the remeshers only coarsen), so alt_fraction %g has no effect%s; lower remesh_min "
+                        "(CLI: --data.remesh_min) to have them", type(self).__name__, V, self.remesh_min, self.alt_fraction,
+                        "" if c.test_remeshed else ", and the evaluation has no remeshed test copies")
         if not c.train_alt and self.n_train_remeshes > 0 and hi > lo:
             rng = np.random.default_rng(self.seed + 2)
             # log-uniform targets, off the test resolutions' exact counts

@@ -263,6 +263,9 @@ def _unseen_table(metrics: dict[str, Any]) -> list[str]:
     """Seen and unseen remeshers in separate rows: each error, and over the model's own full-resolution error."""
     se, unseen = metrics["shape_error"], metrics["unseen"]
     res = [r for r in RESOLUTIONS if r in se["model"] or any(r in u["model"] for u in unseen.values())]
+    if not res:  # a template of fewer vertices than every resolution: the remeshers only coarsen
+        return ["", f"By remesher: no remeshed test copies (every resolution, {', '.join(RESOLUTIONS)} vertices, lies above "
+                    "the template's vertex count, and the remeshers only coarsen)."]
     full = se["model"]["full"]
     lines = [
         "",

@@ -681,6 +681,25 @@ def test_a_folder_that_mixes_units_is_warned_of_by_name(tmp_path, caplog):
     assert not [r for r in caplog.records if "order of magnitude" in r.getMessage()]
 
 
+def test_a_template_below_remesh_min_says_it_gets_no_copies_and_the_report_no_broken_table(tmp_path, caplog):
+    """A 162-vertex template lost every remeshed copy without a word (alt_fraction had no effect), and
+    the report drew a by-remesher table of empty columns."""
+    from hearshape.evaluate import _unseen_table
+    from hearshape.plugins.datasets.mesh_folder import MeshFolder
+
+    s = icosphere(2)
+    for i in range(6):
+        hearshape.save(tmp_path / f"shape_{i}{'_test' if i >= 4 else ''}.ply", Mesh(s.verts * (1 + 0.1 * i), s.faces))
+    with caplog.at_level("WARNING"):
+        c = MeshFolder(str(tmp_path), n_points=50, **dict(SMALL, test_remeshers=[])).collection
+    said = [r.getMessage() for r in caplog.records if "remesh_min" in r.getMessage()]
+    assert len(said) == 1 and "the template has 162 vertices, no more than remesh_min 200" in said[0], said
+    assert not c.train_alt and not c.test_remeshed
+    lines = _unseen_table({"shape_error": {"model": {"full": 1.0}, "nearest_neighbour": {"full": 2.0}},
+                           "unseen": {"open3d-quadric": {"model": {}, "nearest_neighbour": {}, "surface": {}}}})
+    assert lines[-1].startswith("By remesher: no remeshed test copies") and not any(line.startswith("|") for line in lines)
+
+
 def test_point_inputs_turn_at_random_when_asked(tmp_path, caplog):
     from hearshape.plugins.datasets.synthetic import SyntheticShapes
 
