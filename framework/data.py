@@ -473,23 +473,9 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
     def _built(self) -> Collection:
         """:meth:`build`, with a plugin's mistakes in one line that names it: its own exception
         (chained, for its traceback), or something other than a :class:`Collection`."""
-        from hearshape.errors import HearshapeError
+        from hearshape.errors import plugin_call
 
-        cls = type(self)
-        who = f"{cls.__name__} ({cls.__module__})"
-        ours = cls.__module__ == "hearshape" or cls.__module__.startswith("hearshape.")
-        try:
-            c = self.build()
-        except HearshapeError:
-            raise
-        except Exception as exc:
-            if ours:
-                raise
-            raise HearshapeError(f"{who} raised {type(exc).__name__} in build: {exc}") from exc
-        if not isinstance(c, Collection):
-            raise HearshapeError(f"{who}: build should return a hearshape.data.Collection (faces, train and test arrays), "
-                                 f"got {'None (no return?)' if c is None else 'a ' + type(c).__name__}")
-        return c
+        return plugin_call(type(self), "build", self.build, Collection, "a hearshape.data.Collection (faces, train and test arrays)")
 
     def _n_val(self, n: int) -> int:
         """How many of ``n`` training shapes the validation split holds out."""

@@ -37,3 +37,26 @@ class DuplicateComponentError(HearshapeError):
 
 class SpectrumError(HearshapeError, ArithmeticError):
     """The eigenvalue problem cannot give what was asked (too many eigenvalues, disconnected operator)."""
+
+
+def is_ours(cls: type) -> bool:
+    """Whether a class is hearshape's own (its bugs are ours, and keep their traceback) or a plugin's."""
+    return cls.__module__ == "hearshape" or cls.__module__.startswith("hearshape.")
+
+
+def plugin_call(cls: type, method: str, call, returns: type, expected: str):
+    """``call()``, a plugin's ``cls.method``, with what it gets wrong in one line that names the class
+    and its module: its own exception (chained, for its traceback in Python; hearshape's own classes
+    keep theirs as they are), or a value that is not a ``returns`` (``expected`` says what it should be)."""
+    who = f"{cls.__name__} ({cls.__module__})"
+    try:
+        out = call()
+    except HearshapeError:
+        raise
+    except Exception as exc:
+        if is_ours(cls):
+            raise
+        raise HearshapeError(f"{who} raised {type(exc).__name__} in {method}: {exc}") from exc
+    if not isinstance(out, returns):
+        raise HearshapeError(f"{who}: {method} should return {expected}, got {'None (no return?)' if out is None else 'a ' + type(out).__name__}")
+    return out

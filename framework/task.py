@@ -46,7 +46,7 @@ from typing import Any, ClassVar, Literal, Optional
 
 import numpy as np
 
-from hearshape.errors import HearshapeError, InvalidOptionError, InvalidShapeError, ShapeIOError, SpectrumError
+from hearshape.errors import InvalidOptionError, InvalidShapeError, ShapeIOError, SpectrumError, plugin_call
 
 __all__ = ["Task", "Result", "as_input", "as_shape", "read_input", "check_free", "check_positive", "template_shape", "mesh_spectra",
            "model_discretization", "reads_spectra", "RESULT_MARKER"]
@@ -560,11 +560,6 @@ def units_hint(model, spectrum) -> str | None:
             f"shapes' size gives (eigenvalues scale as 1/size^2): another unit? Rescale the shape it comes from by about {np.sqrt(s):.3g}")
 
 
-def _ours(cls) -> bool:
-    """Whether a class is hearshape's own (its bugs are ours, and keep their traceback) or a plugin's."""
-    return cls.__module__ == "hearshape" or cls.__module__.startswith("hearshape.")
-
-
 #: below this coverage, a surface fit without a prior is told that it read part of the surface only
 PARTIAL_COVERAGE = 0.75
 
@@ -775,19 +770,9 @@ class Task(abc.ABC):
                 takes = ", ".join(str(p) for name, p in signature.parameters.items() if name != "self")
                 raise InvalidOptionError(f"{type(self).__name__}: {exc}; it takes ({takes})") from None
             model = as_model(model, type(self))
-            who = f"{type(self).__name__} ({type(self).__module__})"
-            try:
-                result = call(self, model, *inputs, **kw)
-            except HearshapeError:
-                raise
-            except Exception as exc:  # a plugin's own bug, in one line that names it (chained, for its traceback)
-                if _ours(type(self)):
-                    raise
-                raise HearshapeError(f"{who} raised {type(exc).__name__} in __call__: {exc}") from exc
-            if not isinstance(result, Result):
-                raise HearshapeError(f"{who}: __call__ should return a hearshape.task.Result (its shapes, arrays and info), "
-                                     f"got {'None (no return?)' if result is None else 'a ' + type(result).__name__}")
-            return result
+            # a plugin's own bug, or a value that is no Result, in one line that names it
+            return plugin_call(type(self), "__call__", lambda: call(self, model, *inputs, **kw), Result,
+                               "a hearshape.task.Result (its shapes, arrays and info)")
 
         checked.takes_model_names = True
         cls.__call__ = checked
