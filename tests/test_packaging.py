@@ -17,7 +17,6 @@ import pytest
 from scipy.spatial import ConvexHull
 
 import hearshape.registry
-from hearshape.errors import HearshapeError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -143,5 +142,5 @@ def test_checkout_uses_the_root_registry(monkeypatch):
     assert hearshape.registry.get_preset("coma-dense") == ROOT / "configs" / "coma-dense.yaml"
     monkeypatch.setenv("HEARSHAPE_REGISTRY", str(ROOT / "elsewhere.yaml"))
     assert hearshape.registry.registry_file(writing=True) == ROOT / "elsewhere.yaml"
-    with pytest.raises(HearshapeError, match="no registry file"):
-        hearshape.registry.load_presets()
+    # a registry of one's own not written yet (register writes it) reads as empty, over the built-in presets
+    assert hearshape.registry.load_presets() == hearshape.registry.read_registry(ROOT / "registry.yaml")["presets"]
