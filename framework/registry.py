@@ -226,10 +226,11 @@ class Registry:
             untyped = _untyped_options(cls)
             _WARNED_UNTYPED.add(cls)
             if untyped:  # the command line passes such an option any value as it comes: said once, to the plugin's author
-                log.warning("hearshape: warning: plugin %s: %s's option%s %s %s no type hint, so the command line hands %s "
-                            "whatever it is given (a string, a list); annotate %s (for example %s)", plugin or "?",
-                            cls.__name__, "s" * (len(untyped) > 1), ", ".join(untyped), "have" if len(untyped) > 1 else "has",
-                            "them" if len(untyped) > 1 else "it", "them" if len(untyped) > 1 else "it", _annotated_example(cls, untyped[0]))
+                log.warning("hearshape: warning: plugin %s: %s's option%s %s %s no type hint: hearshape checks %s as the kind "
+                            "of %s default, which a default of None tells nothing, and a dataset's command line does not; annotate "
+                            "%s (for example %s)", plugin or "?", cls.__name__, "s" * (len(untyped) > 1), ", ".join(untyped),
+                            "have" if len(untyped) > 1 else "has", "each" if len(untyped) > 1 else "it",
+                            "its" , "them" if len(untyped) > 1 else "it", _annotated_example(cls, untyped[0]))
         table[cls.__name__] = cls
         self._plugins[cls] = plugin or "?"
 
@@ -300,9 +301,8 @@ def check_hints(owner: str, function, given: dict) -> None:
         wanted = hints.get(option)
         if isinstance(wanted, _Inferred):
             if not _fits(value, wanted.hint):
-                what = "a number" if wanted.hint is float else _spelled(wanted.hint)
-                raise InvalidOptionError(f"{owner}: {option} should be {what}, as its default {wanted.default!r} is (the option "
-                                         f"has no type hint), got {value!r}")
+                raise InvalidOptionError(f"{owner}: {option} should be {_spelled(wanted.hint)}, as its default {wanted.default!r} "
+                                         f"is (the option has no type hint), got {value!r}")
         elif wanted is not None and not _fits(value, wanted):
             raise InvalidOptionError(f"{owner}: {option} should be {_spelled(wanted)}, got {value!r}")
 
@@ -312,8 +312,8 @@ _WARNED_UNTYPED: set[type] = set()  # the plugin classes whose untyped options w
 
 def _untyped_options(cls: type) -> list[str]:
     """The options of ``cls.__init__`` (named, not ``*args``/``**kwargs``) without a type hint."""
-    try:
-        params = inspect.signature(cls.__init__).parameters
+    try:  # the class's own __init__, not a task's checking wrapper (whose signature types them from their defaults)
+        params = inspect.signature(inspect.unwrap(cls.__init__)).parameters
     except (TypeError, ValueError):
         return []
     return [n for i, (n, p) in enumerate(params.items()) if i > 0 and p.annotation is inspect.Parameter.empty
@@ -321,7 +321,7 @@ def _untyped_options(cls: type) -> list[str]:
 
 
 def _annotated_example(cls: type, name: str) -> str:
-    default = inspect.signature(cls.__init__).parameters[name].default
+    default = inspect.signature(inspect.unwrap(cls.__init__)).parameters[name].default
     if default is inspect.Parameter.empty:
         return f"{name}: int"
     kind = type(default).__name__ if isinstance(default, (bool, int, float, str)) else "Optional[float]" if default is None else "..."
@@ -341,11 +341,11 @@ def _hints_of(function) -> dict:
     params = inspect.signature(function).parameters
     # *args and **kwargs are checked by the class (an annotation there types each item, not the tuple or dict)
     out = {n: h for n, h in hints.items() if n in params and params[n].kind not in (params[n].VAR_POSITIONAL, params[n].VAR_KEYWORD)}
-    # an option without a hint whose default is a plain number, flag or string takes that kind (a number for a
-    # number: 1 takes 1.5 too), as jsonargparse reads it from the default; the command line hands it any string
+    # an option without a hint whose default is a plain number, flag or string takes that kind (an integral
+    # float for an int, as a hint of int takes), as a task's command line now parses it
     for n, p in params.items():
         if n not in out and p.annotation is inspect.Parameter.empty and type(p.default) in (bool, int, float, str):
-            out[n] = _Inferred(float if type(p.default) in (int, float) else type(p.default), p.default)
+            out[n] = _Inferred(type(p.default), p.default)
     return out
 
 

@@ -707,6 +707,12 @@ def _checking_hints(init):
         return init(self, *args, **kwargs)
 
     checked.checks_hints = True
+    # an option without a hint shows and parses as the kind of its default on the command line too (jsonargparse
+    # read it as "Union[int, Untyped]" and passed any string through); the class itself is left as it was
+    typed = {int: int, float: float, bool: bool, str: str}
+    params = [p.replace(annotation=typed[type(p.default)]) if p.annotation is inspect.Parameter.empty and type(p.default) in typed
+              else p for p in signature.parameters.values()]
+    checked.__signature__ = signature.replace(parameters=params)
     return checked
 
 

@@ -154,6 +154,12 @@ def test_a_plugins_task_and_dataset_mistakes_are_one_line_that_names_them(caplog
         def inputs(cls, cfg, model):
             return ()
 
+    # the command line parses it as that kind too (jsonargparse had read "Union[int, Untyped]" and passed any string)
+    parser = Loose.parser()
+    assert parser.parse_args(["--x", "3", "--out", "o.npz"]).x == 3
+    with pytest.raises(Exception, match="x"):
+        parser.parse_args(["--x", "abc", "--out", "o.npz"])
+    assert "Untyped" not in parser.format_help()
     Loose.__module__ = "my_plugin"
     mesh = icosphere(1)
     with pytest.raises(HearshapeError, match=r"^Loose \(my_plugin\): __call__ should return a hearshape.task.Result .*got a dict$"):
@@ -164,15 +170,16 @@ def test_a_plugins_task_and_dataset_mistakes_are_one_line_that_names_them(caplog
         Loose(mode="raise")(None, mesh)
     assert isinstance(err.value.__cause__, ZeroDivisionError)  # chained: the plugin's traceback stays in Python
     assert Loose(x=2.0, mode="fine")(None, mesh).info == {"x": 2.0}
-    with pytest.raises(HearshapeError, match=r"^Loose: x should be a number, as its default 1 is \(the option has no type hint\), got 'abc'$"):
+    with pytest.raises(HearshapeError, match=r"^Loose: x should be an integer, as its default 1 is \(the option has no type hint\), got 'abc'$"):
         Loose(x="abc")
     reg = Registry(build_plugin_manager(autoload=False))
     with caplog.at_level("WARNING"):
         reg.add("task", Loose, plugin="my_plugin")
         reg.add("task", Loose, plugin="my_plugin")
     said = [r.getMessage() for r in caplog.records if "no type hint" in r.getMessage()]
-    assert said == ["hearshape: warning: plugin my_plugin: Loose's options x, mode have no type hint, so the command line hands "
-                    "them whatever it is given (a string, a list); annotate them (for example x: int = 1)"], said
+    assert said == ["hearshape: warning: plugin my_plugin: Loose's options x, mode have no type hint: hearshape checks each as "
+                    "the kind of its default, which a default of None tells nothing, and a dataset's command line does not; "
+                    "annotate them (for example x: int = 1)"], said
     assert ("task", "Loose", "my_plugin", "(no docstring)") in reg.rows("task")  # not Task's own first line
 
     class Blobs(ShapeDataModule):
