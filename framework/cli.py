@@ -172,13 +172,11 @@ def build_parser(only: str | None = None) -> ArgumentParser:
 
 def cmd_list(cfg) -> int:
     if cfg.kind in ("preset", "model"):
-        from hearshape.registry import preset_sources, read_registry, registry_file
+        from hearshape.registry import builtin_registry_file, preset_sources, read_registry, registry_file
 
         file = registry_file()
         table = read_registry(file)[f"{cfg.kind}s"]
         if cfg.kind == "preset":  # the built-in ones too, under a registry of the user's own: both files named
-            from hearshape.registry import builtin_registry_file
-
             sources = preset_sources(file)
             builtin = builtin_registry_file()
             if builtin.exists() and builtin.resolve() != file.resolve():
@@ -614,9 +612,9 @@ def _check_config_names(config: str) -> None:
 
     from hearshape.errors import HearshapeError
 
-    path = Path(config)
     try:
-        tree = yaml.safe_load(path.read_text()) if path.is_file() else yaml.safe_load(config)
+        is_file = Path(config).is_file()
+        tree = yaml.safe_load(Path(config).read_text() if is_file else config)
     except (OSError, UnicodeDecodeError, yaml.YAMLError):
         return  # jsonargparse says what is wrong with the file
     for flag, kind in COMPONENT_FLAGS.items():
@@ -628,7 +626,7 @@ def _check_config_names(config: str) -> None:
             try:
                 default_registry().get(kind, name)
             except HearshapeError as exc:
-                where = config if path.is_file() else "the config"
+                where = config if is_file else "the config"
                 raise type(exc)(f"{flag[2:]} in {where}: {exc}") from None
 
 

@@ -223,14 +223,16 @@ class Registry:
                 f"{cls.__module__}.{cls.__qualname__}; rename one of them{way_out}"
             )
         if plugin not in BUILTIN_PLUGINS and cls not in _WARNED_UNTYPED:
-            untyped = _untyped_options(cls)
             _WARNED_UNTYPED.add(cls)
-            if untyped:  # the command line passes such an option any value as it comes: said once, to the plugin's author
+            untyped = untyped_options(cls.__init__)
+            if untyped:  # said once, to the plugin's author
+                first = next(iter(untyped))
+                many = len(untyped) > 1
+                example = _annotated_example(first, untyped[first], inspect.signature(inspect.unwrap(cls.__init__)).parameters[first].default)
                 log.warning("hearshape: warning: plugin %s: %s's option%s %s %s no type hint: hearshape checks %s as the kind "
-                            "of %s default, which a default of None tells nothing, and a dataset's command line does not; annotate "
-                            "%s (for example %s)", plugin or "?", cls.__name__, "s" * (len(untyped) > 1), ", ".join(untyped),
-                            "have" if len(untyped) > 1 else "has", "each" if len(untyped) > 1 else "it",
-                            "its" , "them" if len(untyped) > 1 else "it", _annotated_example(cls, untyped[0]))
+                            "of its default, which a default of None tells nothing, and a dataset's command line does not; "
+                            "annotate %s (for example %s)", plugin or "?", cls.__name__, "s" * many, ", ".join(untyped),
+                            "have" if many else "has", "each" if many else "it", "them" if many else "it", example)
         table[cls.__name__] = cls
         self._plugins[cls] = plugin or "?"
 
@@ -310,22 +312,22 @@ def check_hints(owner: str, function, given: dict) -> None:
 _WARNED_UNTYPED: set[type] = set()  # the plugin classes whose untyped options were warned of: once a process
 
 
-def _untyped_options(cls: type) -> list[str]:
-    """The options of ``cls.__init__`` (named, not ``*args``/``**kwargs``) without a type hint."""
-    try:  # the class's own __init__, not a task's checking wrapper (whose signature types them from their defaults)
-        params = inspect.signature(inspect.unwrap(cls.__init__)).parameters
+def untyped_options(function) -> dict[str, type | None]:
+    """The named options of ``function`` (not ``*args``/``**kwargs``, not ``self``) without a type hint,
+    each with the kind its default gives (bool, int, float or str), or None where the default says
+    none (None, a list, no default): what the checks and a task's command line read instead."""
+    try:
+        params = list(inspect.signature(inspect.unwrap(function)).parameters.values())
     except (TypeError, ValueError):
-        return []
-    return [n for i, (n, p) in enumerate(params.items()) if i > 0 and p.annotation is inspect.Parameter.empty
-            and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+        return {}
+    return {p.name: type(p.default) if type(p.default) in (bool, int, float, str) else None
+            for p in params[1:] if p.annotation is inspect.Parameter.empty and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
 
 
-def _annotated_example(cls: type, name: str) -> str:
-    default = inspect.signature(inspect.unwrap(cls.__init__)).parameters[name].default
+def _annotated_example(name: str, kind: type | None, default) -> str:
     if default is inspect.Parameter.empty:
         return f"{name}: int"
-    kind = type(default).__name__ if isinstance(default, (bool, int, float, str)) else "Optional[float]" if default is None else "..."
-    return f"{name}: {kind} = {default!r}"
+    return f"{name}: {kind.__name__ if kind is not None else 'Optional[float]' if default is None else '...'} = {default!r}"
 
 
 @functools.lru_cache(maxsize=256)
@@ -342,10 +344,10 @@ def _hints_of(function) -> dict:
     # *args and **kwargs are checked by the class (an annotation there types each item, not the tuple or dict)
     out = {n: h for n, h in hints.items() if n in params and params[n].kind not in (params[n].VAR_POSITIONAL, params[n].VAR_KEYWORD)}
     # an option without a hint whose default is a plain number, flag or string takes that kind (an integral
-    # float for an int, as a hint of int takes), as a task's command line now parses it
-    for n, p in params.items():
-        if n not in out and p.annotation is inspect.Parameter.empty and type(p.default) in (bool, int, float, str):
-            out[n] = _Inferred(type(p.default), p.default)
+    # float for an int, as a hint of int takes), as a task's command line parses it
+    for n, kind in untyped_options(function).items():
+        if kind is not None and n not in out:
+            out[n] = _Inferred(kind, params[n].default)
     return out
 
 

@@ -201,17 +201,23 @@ def sidecar_path(path: Path, word: str) -> Path:
     return path.with_name(f"{path.stem}.{word}.npz")
 
 
+def _npz_keys(path: Path) -> tuple[set[str], str | None]:
+    """An ``.npz``'s array names and the shape file it names as a sidecar (``shape_file``, else None);
+    nothing for a file numpy cannot read as one."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return set(z.files), (str(z["shape_file"]) if "shape_file" in z.files else None)
+    except Exception:  # noqa: BLE001 - any file that numpy cannot read as an .npz is not a sidecar
+        return set(), None
+
+
 def check_not_a_sidecar(path: str | Path) -> None:
     """Refuse, ``overwrite`` or not, to write an output over the sidecar of a shape file that is there
     (``--out body.result.npz`` beside ``body.ply``): the pair would lose its arrays."""
     p = Path(path)
     if not (p.is_file() and p.suffix.lower() == ".npz"):
         return
-    try:
-        with np.load(p, allow_pickle=False) as z:
-            of = str(z["shape_file"]) if "shape_file" in z.files else None
-    except Exception:  # noqa: BLE001 - not an .npz numpy reads: no sidecar
-        return
+    of = _npz_keys(p)[1]
     if of is not None and (p.parent / of).exists() and p.name != of:
         raise ShapeIOError(f"{p} is the sidecar of {of} (its arrays and info); name this output otherwise")
 
@@ -227,12 +233,7 @@ def check_sidecar(path: str | Path, word: str) -> None:
     side = sidecar_path(p, word)
     if not side.is_file():
         return
-    try:
-        with np.load(side, allow_pickle=False) as z:
-            files = set(z.files)
-            of = str(z["shape_file"]) if "shape_file" in files else None
-    except Exception:  # noqa: BLE001 - any file that numpy cannot read as an .npz is not a sidecar
-        files, of = set(), None
+    files, of = _npz_keys(side)
     way_out = f"name the output otherwise, or move {side.name} away first"
     if of is None and "info" not in files:
         raise ShapeIOError(f"{side} exists and is no sidecar that hearshape wrote, and {p.name}'s {word} would go there "
@@ -693,7 +694,7 @@ def _checking_hints(init):
     """A task's ``__init__`` that first checks its options against their simple type hints (numbers,
     flags, strings, choices, lists of them), as the command line does: in Python ``Match(refine="false")``
     was taken as True, and ``Isospectralize(stages=10)`` failed on a bare TypeError."""
-    from hearshape.registry import check_hints
+    from hearshape.registry import check_hints, untyped_options
 
     signature = inspect.signature(init)
 
@@ -709,10 +710,9 @@ def _checking_hints(init):
     checked.checks_hints = True
     # an option without a hint shows and parses as the kind of its default on the command line too (jsonargparse
     # read it as "Union[int, Untyped]" and passed any string through); the class itself is left as it was
-    typed = {int: int, float: float, bool: bool, str: str}
-    params = [p.replace(annotation=typed[type(p.default)]) if p.annotation is inspect.Parameter.empty and type(p.default) in typed
-              else p for p in signature.parameters.values()]
-    checked.__signature__ = signature.replace(parameters=params)
+    kinds = {n: k for n, k in untyped_options(init).items() if k is not None}
+    checked.__signature__ = signature.replace(parameters=[p.replace(annotation=kinds[p.name]) if p.name in kinds else p
+                                                          for p in signature.parameters.values()])
     return checked
 
 

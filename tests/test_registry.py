@@ -157,7 +157,7 @@ def test_a_plugins_task_and_dataset_mistakes_are_one_line_that_names_them(caplog
     # the command line parses it as that kind too (jsonargparse had read "Union[int, Untyped]" and passed any string)
     parser = Loose.parser()
     assert parser.parse_args(["--x", "3", "--out", "o.npz"]).x == 3
-    with pytest.raises(Exception, match="x"):
+    with pytest.raises(Exception, match=r"\"x\":\s+Expected a <class 'int'>. Got value: abc"):
         parser.parse_args(["--x", "abc", "--out", "o.npz"])
     assert "Untyped" not in parser.format_help()
     Loose.__module__ = "my_plugin"

@@ -109,12 +109,13 @@ class Recover(Task):
             out = list(shapes.values())[:4]
             rows = [shown, out] if len(shown) == len(out) else [out]
             # each column named by its input, and an input beyond the held-out 99th percentile marked
-            found = info["confidence"] if len(names) == 1 else [info["confidence"][n] for n in names]
-            flagged = [found["beyond_99th"]] if len(names) == 1 else [f["beyond_99th"] for f in found]
-            named = [f"{n}{' (beyond the 99th)' if b else ''}" for n, b in zip(names[:4], flagged)]
-            titles = [[f"input: {named[0]}", *named[1:len(shown)]], [f"recovered{'' if len(rows) == 2 else ': ' + named[0]}",
-                                                                       *([""] * (len(out) - 1) if len(rows) == 2 else named[1:len(out)])]]
-            shape_grid(rows, path, titles=titles[-len(rows):])
+            found = [info["confidence"]] if len(names) == 1 else [info["confidence"][n] for n in names]
+            named = [f"{n}{' (beyond the 99th)' if f['beyond_99th'] else ''}" for n, f in zip(names[:4], found)]
+            if len(rows) == 2:  # the inputs above, named; their answers below
+                titles = [[f"input: {named[0]}", *named[1:]], ["recovered"] + [""] * (len(out) - 1)]
+            else:
+                titles = [[f"recovered: {named[0]}", *named[1:]]]
+            shape_grid(rows, path, titles=titles)
 
         plural = "s" if len(shapes) > 1 else ""
         return Result("Recover", shapes=shapes, draw=draw, info=info, warnings=warnings,
