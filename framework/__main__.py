@@ -1,5 +1,5 @@
 """``python -m hearshape`` is the ``hearshape`` command."""
 
-from hearshape.cli import run
+from hearshape.console import run
 
 run()

@@ -310,6 +310,23 @@ def test_ctrl_c_is_one_line_and_exit_130(monkeypatch, capsys):
     assert capsys.readouterr().err.strip() == "hearshape: interrupted"
 
 
+def test_ctrl_c_during_the_first_imports_is_one_line_too():
+    """Ctrl-C while the command still imports numpy and jsonargparse (the first half second): the console
+    script imported all of it before any handler stood, so it printed a traceback and exit 1."""
+    stop = ("import sys, importlib.abc\n"
+            "class Stop(importlib.abc.MetaPathFinder):\n"
+            "    def find_spec(self, name, path=None, target=None):\n"
+            "        if name == 'jsonargparse':\n"
+            "            raise KeyboardInterrupt\n"
+            "sys.meta_path.insert(0, Stop())\n"
+            "sys.argv = ['hearshape', 'list']\n"
+            "from hearshape.console import run\n"
+            "run()\n")
+    proc = subprocess.run([sys.executable, "-c", stop], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 130 and proc.stderr.strip() == "hearshape: interrupted", (proc.returncode, proc.stderr)
+    assert proc.stdout == ""
+
+
 def test_a_folder_that_cannot_be_written_is_one_line_and_exit_2(mesh_file, tmp_path, monkeypatch, capsys):
     """A read-only folder, or one without permission, refuses the temporary file every output goes
     through: the commands said so in a PermissionError traceback (exit 1); now one line, exit 2. So does
