@@ -823,6 +823,9 @@ class Task(abc.ABC):
             p.add_argument("--model", type=str if cls.needs_model == "required" else Optional[str], required=cls.needs_model == "required",
                            default=None, help="a checkpoint (.ckpt) or a model named in registry.yaml")
         p.add_class_arguments(cls, nested_key=None, fail_untyped=True)
+        for group in p._action_groups:  # a class without a docstring: jsonargparse titles its group by repr
+            if group.title and group.title.startswith("<class "):
+                group.title = f"{cls.command} options"
         if cls.discretization_default is not None:
             p.set_defaults(discretization=cls.discretization_default)
         for action in p._actions:  # the options' help, from the docstring's Parameters

@@ -127,7 +127,7 @@ def test_a_plugins_mistakes_in_what_it_registers_are_one_line_each():
 def test_a_plugins_task_and_dataset_mistakes_are_one_line_that_names_them(caplog, tmp_path):
     """A plugin's task that raises, or returns no Result, and a dataset whose build raises, returns no
     Collection or a malformed one, ended in tracebacks; an untyped option took any string; a class
-    without a docstring was listed with the base class's; n_vertices as a method failed in
+    without a docstring was listed with the base class's, its options titled by its repr in --help; n_vertices as a method failed in
     jsonargparse. Each is one line that names the class and its module, or a warning once."""
     import numpy as np
 
@@ -160,6 +160,7 @@ def test_a_plugins_task_and_dataset_mistakes_are_one_line_that_names_them(caplog
     with pytest.raises(Exception, match=r"\"x\":\s+Expected a <class 'int'>. Got value: abc"):
         parser.parse_args(["--x", "abc", "--out", "o.npz"])
     assert "Untyped" not in parser.format_help()
+    assert "\nloose options:\n" in parser.format_help() and "<class" not in parser.format_help()  # not titled by repr
     Loose.__module__ = "my_plugin"
     mesh = icosphere(1)
     with pytest.raises(HearshapeError, match=r"^Loose \(my_plugin\): __call__ should return a hearshape.task.Result .*got a dict$"):
