@@ -230,9 +230,14 @@ class Registry:
                 many = len(untyped) > 1
                 example = _annotated_example(first, untyped[first], inspect.signature(inspect.unwrap(cls.__init__)).parameters[first].default)
                 log.warning("hearshape: warning: plugin %s: %s's option%s %s %s no type hint: hearshape checks %s as the kind "
-                            "of its default, which a default of None tells nothing, and a dataset's command line does not; "
-                            "annotate %s (for example %s)", plugin or "?", cls.__name__, "s" * many, ", ".join(untyped),
-                            "have" if many else "has", "each" if many else "it", "them" if many else "it", example)
+                            "of its default, which a default of None tells nothing; annotate %s (for example %s)",
+                            plugin or "?", cls.__name__, "s" * many, ", ".join(untyped), "have" if many else "has",
+                            "each" if many else "it", "them" if many else "it", example)
+            own = cls.__dict__.get("__init__")
+            if untyped and inspect.isfunction(own):
+                # the command line and config files (LightningCLI, jsonargparse) read the signature: an untyped
+                # option there took any string (--data.n abc); the function itself is left as it was
+                own.__signature__ = typed_signature(own)
         table[cls.__name__] = cls
         self._plugins[cls] = plugin or "?"
 
@@ -315,13 +320,26 @@ _WARNED_UNTYPED: set[type] = set()  # the plugin classes whose untyped options w
 def untyped_options(function) -> dict[str, type | None]:
     """The named options of ``function`` (not ``*args``/``**kwargs``, not ``self``) without a type hint,
     each with the kind its default gives (bool, int, float or str), or None where the default says
-    none (None, a list, no default): what the checks and a task's command line read instead."""
+    none (None, a list, no default): what the checks and the command line read instead. The
+    function's own annotations decide, not a ``__signature__`` that :func:`typed_signature` gave it."""
+    function = inspect.unwrap(function)
     try:
-        params = list(inspect.signature(inspect.unwrap(function)).parameters.values())
+        params = list(inspect.signature(function).parameters.values())
+        annotated = inspect.get_annotations(function) if inspect.isfunction(function) else None
     except (TypeError, ValueError):
         return {}
     return {p.name: type(p.default) if type(p.default) in (bool, int, float, str) else None
-            for p in params[1:] if p.annotation is inspect.Parameter.empty and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
+            for p in params[1:] if (p.name not in annotated if annotated is not None else p.annotation is inspect.Parameter.empty)
+            and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
+
+
+def typed_signature(function) -> inspect.Signature:
+    """``function``'s signature with each untyped option annotated as the kind of its default
+    (:func:`untyped_options`): what jsonargparse parses the command line and config files by."""
+    signature = inspect.signature(function)
+    kinds = {n: k for n, k in untyped_options(function).items() if k is not None}
+    return signature.replace(parameters=[p.replace(annotation=kinds[p.name]) if p.name in kinds else p
+                                         for p in signature.parameters.values()])
 
 
 def _annotated_example(name: str, kind: type | None, default) -> str:

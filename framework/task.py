@@ -694,7 +694,7 @@ def _checking_hints(init):
     """A task's ``__init__`` that first checks its options against their simple type hints (numbers,
     flags, strings, choices, lists of them), as the command line does: in Python ``Match(refine="false")``
     was taken as True, and ``Isospectralize(stages=10)`` failed on a bare TypeError."""
-    from hearshape.registry import check_hints, untyped_options
+    from hearshape.registry import check_hints, typed_signature
 
     signature = inspect.signature(init)
 
@@ -710,9 +710,7 @@ def _checking_hints(init):
     checked.checks_hints = True
     # an option without a hint shows and parses as the kind of its default on the command line too (jsonargparse
     # read it as "Union[int, Untyped]" and passed any string through); the class itself is left as it was
-    kinds = {n: k for n, k in untyped_options(init).items() if k is not None}
-    checked.__signature__ = signature.replace(parameters=[p.replace(annotation=kinds[p.name]) if p.name in kinds else p
-                                                          for p in signature.parameters.values()])
+    checked.__signature__ = typed_signature(init)
     return checked
 
 

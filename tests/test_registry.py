@@ -1,5 +1,6 @@
 """The plugin system: fresh managers, the registry's keys, its errors."""
 
+import sys
 import types
 
 import pluggy
@@ -9,7 +10,7 @@ import hearshape
 from hearshape import DuplicateComponentError, HearshapeError, UnknownComponentError, hookimpl
 from hearshape.plugins.discretizations.cubic_fem import CubicFEM
 from hearshape.plugins.discretizations.linear_fem import LinearFEM
-from hearshape.registry import Registry, build_plugin_manager
+from hearshape.registry import Registry, build_plugin_manager, check_hints
 
 
 def plugin(name, classes):
@@ -179,7 +180,7 @@ def test_a_plugins_task_and_dataset_mistakes_are_one_line_that_names_them(caplog
         reg.add("task", Loose, plugin="my_plugin")
     said = [r.getMessage() for r in caplog.records if "no type hint" in r.getMessage()]
     assert said == ["hearshape: warning: plugin my_plugin: Loose's options x, mode have no type hint: hearshape checks each as "
-                    "the kind of its default, which a default of None tells nothing, and a dataset's command line does not; "
+                    "the kind of its default, which a default of None tells nothing; "
                     "annotate them (for example x: int = 1)"], said
     assert ("task", "Loose", "my_plugin", "(no docstring)") in reg.rows("task")  # not Task's own first line
 
@@ -224,6 +225,47 @@ def test_a_plugins_task_and_dataset_mistakes_are_one_line_that_names_them(caplog
     Method.__qualname__ = "Method"
     with pytest.raises(HearshapeError, match="whose n_vertices is a function: ShapeDataModule.n_vertices is a property"):
         reg.add("dataset", Method, plugin="my_plugin")
+
+
+def test_a_plugins_untyped_dataset_option_is_parsed_as_its_defaults_kind(monkeypatch, caplog):
+    """`hearshape fit --data Sized --data.init_args.size abc` took "abc" for an option `size=3` without a
+    type hint (jsonargparse reads no hint as any value) and the dataset failed later, or trained on it.
+    Registered, the option parses as an int on the command line and in config files, as in Python."""
+    from jsonargparse import ArgumentParser
+
+    from hearshape.data import ShapeDataModule
+
+    module = types.ModuleType("my_sized_plugin")
+
+    class Sized(ShapeDataModule):
+        """Sized blobs."""
+
+        def __init__(self, size=3, label="a", **kwargs):
+            self.size, self.label = size, label
+            super().__init__(**kwargs)
+
+        @property
+        def n_vertices(self) -> int:
+            return 42
+
+        def build(self):
+            raise NotImplementedError
+
+    Sized.__module__, Sized.__qualname__ = module.__name__, "Sized"
+    module.Sized = Sized
+    monkeypatch.setitem(sys.modules, module.__name__, module)
+    with caplog.at_level("WARNING"):
+        Registry(build_plugin_manager(autoload=False)).add("dataset", Sized, plugin="my_sized_plugin")
+    assert any("size, label have no type hint" in r.getMessage() for r in caplog.records)
+    parser = ArgumentParser(exit_on_error=False)
+    parser.add_subclass_arguments(ShapeDataModule, "data")
+    given = ["--data", "my_sized_plugin.Sized", "--data.k", "4"]
+    cfg = parser.parse_args([*given, "--data.size", "5", "--data.label", "b"])
+    assert cfg.data.init_args.size == 5 and cfg.data.init_args.label == "b"
+    with pytest.raises(Exception, match=r"\"size\":\s+Expected a <class 'int'>. Got value: abc"):
+        parser.parse_args([*given, "--data.size", "abc"])
+    with pytest.raises(HearshapeError, match=r"^Sized: size should be an integer, as its default 3 is \(the option has no type hint\), got 'abc'$"):
+        check_hints("Sized", Sized.__init__, {"size": "abc"})  # Python's check still reads the option as untyped
 
 
 def test_a_misspelled_hook_fails_loudly(monkeypatch):
