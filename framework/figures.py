@@ -21,6 +21,7 @@ LIGHT = (0.8, 0.8, 0.85, 1.0)
 VIEW = (20, -60)
 TOP = (90, -90)  # planar shapes in the xy plane, x to the right
 BAR_MARGIN = 1.25  # inches right of a coloured grid: the colour bar, its ticks and its label (0.9 cut the label off)
+OWN_SCALE = 10.0  # sizes further apart than this in one grid: each shape at its own scale (shape_grid)
 
 
 def _plt():
@@ -109,7 +110,9 @@ def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: floa
                label: str = "vertex error", row_titles=None, view=VIEW, cell: float = 2.4, centre: str = "each") -> Path:
     """Shapes (a list, or a list of rows) as one PNG: one camera direction and one scale for all, each
     cell centred on its own shape (so that sizes compare, and a shape in another place, such as an
-    input in its own frame beside an answer in the template's, stays in view).
+    input in its own frame beside an answer in the template's, stays in view). Shapes whose sizes lie
+    more than ``OWN_SCALE`` apart (another unit) are each drawn at their own scale instead, every title
+    marked "(own scale)".
 
     ``values``: per shape (same nesting), a per-vertex array or None; coloured with ``cmap`` from 0
     to ``vmax`` (default: the largest value) with one colour bar labelled ``label``.
@@ -134,6 +137,14 @@ def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: floa
 
         raise InvalidOptionError(f"centre should be 'each' or 'shared', got {centre!r}")
     centres, half = cell_frames(rows, shared=centre == "shared")
+    halves = [[half for _ in row] for row in rows]
+    reaches = [[_reach(_xyz(shape), c) or half for shape, c in zip(row, cs)] for row, cs in zip(rows, centres)]
+    if centre == "each" and half > OWN_SCALE * min(min(r) for r in reaches):
+        # sizes orders of magnitude apart (an input in millimetres beside an answer in metres): one scale
+        # would leave the small ones a dot, so each is drawn at its own, and its title says so
+        halves = reaches
+        titles = [[f"{t} (own scale)" if t else "(own scale)" for t in (titles[r] if titles is not None and r < len(titles) else [""] * len(row))]
+                  for r, row in enumerate(rows)]
     coloured = values is not None and any(v is not None for r in values for v in r)
     norm = colormap = None
     if coloured:
@@ -145,7 +156,7 @@ def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: floa
         for c, shape in enumerate(row):
             ax = fig.add_subplot(n_rows, n_cols, r * n_cols + c + 1, projection="3d")
             v = values[r][c] if coloured and c < len(values[r]) else None
-            _draw(ax, shape, v, cmap=colormap, norm=norm, centre=centres[r][c], half=half, view=view)
+            _draw(ax, shape, v, cmap=colormap, norm=norm, centre=centres[r][c], half=halves[r][c], view=view)
             if titles is not None and r < len(titles) and c < len(titles[r]) and titles[r][c]:
                 ax.set_title(titles[r][c], fontsize=8)
             if row_titles is not None and c == 0:

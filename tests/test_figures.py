@@ -104,3 +104,20 @@ def test_superres_figure_colours_the_answers(tiny, tmp_path):
     shapes = img[:, : int(w * 4.8 / (4.8 + BAR_MARGIN))]  # the two columns, left of the colour bar
     red = (shapes[..., 0] - shapes[..., 2]) > 0.2
     assert red[h // 2:].sum() > 100 and red[: h // 2].sum() < 0.05 * red[h // 2:].sum()  # inputs grey, answers coloured
+
+
+def test_shapes_of_sizes_far_apart_are_each_drawn_at_their_own_scale(tmp_path):
+    """A mesh in millimetres beside an answer in metres: at one scale the answer was a dot in its cell.
+    Sizes more than OWN_SCALE apart are each drawn at their own, and the titles say so; sizes of one
+    order keep the common scale, where they compare."""
+    from hearshape.figures import OWN_SCALE
+
+    s = icosphere(2)
+    big = type(s)(s.verts * 1000.0, s.faces)
+    img = imread(shape_grid([big, s], tmp_path / "units.png", titles=["input, mm", "answer"], cell=2.0))
+    cells = [ink(img[:, c * 220:(c + 1) * 220]).mean() for c in range(2)]
+    assert min(cells) > 0.1 and abs(cells[0] - cells[1]) < 0.05 * cells[0], cells  # the same sphere, the same picture
+    near = type(s)(s.verts * (OWN_SCALE / 2), s.faces)
+    img = imread(shape_grid([near, s], tmp_path / "near.png", cell=2.0))
+    cells = [ink(img[:, c * 220:(c + 1) * 220]).mean() for c in range(2)]
+    assert cells[1] < 0.1 * cells[0], cells  # one scale: five times smaller covers a twenty-fifth
