@@ -220,7 +220,9 @@ class Explorer:
             if len(faces) and c is None:
                 server.scene.add_mesh_simple("/shape", v, faces, color=(200, 200, 215), flat_shading=False)
             elif len(faces):
-                import trimesh
+                from hearshape.interrupts import import_held
+
+                trimesh = import_held("trimesh")  # hearshape.interrupts: Ctrl-C during its import
 
                 mesh = trimesh.Trimesh(v, faces, vertex_colors=c, process=False)
                 _ = mesh.vertex_normals  # cached, so the GLB carries them: smooth shading, as the plain mesh has

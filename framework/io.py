@@ -93,7 +93,9 @@ def _convert(shape: Shape, force: str | None, p: Path) -> Shape:
 
 
 def _trimesh(p: Path) -> Shape:
-    import trimesh
+    from hearshape.interrupts import import_held
+
+    trimesh = import_held("trimesh")  # hearshape.interrupts: Ctrl-C during its import
 
     loaded = trimesh.load(str(p), process=False, maintain_order=True)
     if isinstance(loaded, trimesh.Scene):
@@ -453,7 +455,9 @@ def save(path: str | os.PathLike, shape: Shape, *, overwrite: bool = False) -> P
             _write_ply(tmp, shape.verts if isinstance(shape, Mesh) else shape.points,
                        shape.faces if isinstance(shape, Mesh) else None)
         else:  # .obj, .off, .stl: a mesh
-            import trimesh
+            from hearshape.interrupts import import_held
+
+            trimesh = import_held("trimesh")  # hearshape.interrupts: Ctrl-C during its import
 
             trimesh.Trimesh(shape.verts, shape.faces, process=False).export(str(tmp), file_type=ext[1:])
     return dest

@@ -62,7 +62,9 @@ def _check_target(name: str, template: Mesh, n_vertices: int) -> int:
 
 def _on_template(template: Mesh, centroids, points: np.ndarray, faces: np.ndarray) -> Remeshing:
     """The coarse mesh (points, faces) as a :class:`Remeshing`: each point as a barycentric point of its nearest template face."""
-    import trimesh
+    from hearshape.interrupts import import_held
+
+    trimesh = import_held("trimesh")  # hearshape.interrupts: Ctrl-C during its import
 
     face_index, on_surface = _closest_faces(template, centroids, np.asarray(points, dtype=np.float64))
     corners = template.verts[template.faces[face_index]]
@@ -224,7 +226,9 @@ def _manifold(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _closest_faces(template: Mesh, centroids, points: np.ndarray, candidates: int = 16) -> tuple[np.ndarray, np.ndarray]:
     """For each point, the template face nearest to it among the faces of the nearest centroids, and the closest point on it."""
-    import trimesh
+    from hearshape.interrupts import import_held
+
+    trimesh = import_held("trimesh")  # hearshape.interrupts: Ctrl-C during its import
 
     k = min(candidates, len(template.faces))
     _, cand = centroids.query(points, k=k)

@@ -261,7 +261,9 @@ class Contour(Shape):
 
 def icosphere(subdivisions: int = 2) -> Mesh:
     """Unit icosphere: 12, 42, 162, 642, 2562, 10242 vertices for 0..5 subdivisions."""
-    import trimesh
+    from hearshape.interrupts import import_held
+
+    trimesh = import_held("trimesh")  # hearshape.interrupts: Ctrl-C during its import
 
     ico = trimesh.creation.icosphere(subdivisions=subdivisions)
     return Mesh(np.asarray(ico.vertices), np.asarray(ico.faces))

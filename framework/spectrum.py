@@ -546,13 +546,15 @@ def _in_pool(n_workers: int, todo: list[int], items: list, config: dict, names: 
 
     import multiprocessing.forkserver
 
+    from hearshape.interrupts import held
+
     multiprocessing.forkserver.ensure_running()  # the server first (it imports the script: about a second)
     pool = ProcessPoolExecutor(n_workers, mp_context=mp.get_context("forkserver"), initializer=_worker_init)
     try:
         # the workers are started by the first submissions: a Ctrl-C or SIGTERM there is held until
         # each is known to the pool, to be killed with it below (one started but not yet known
         # outlived this process and printed its own traceback)
-        with _signals_held():
+        with held():
             futures = {pool.submit(_compute, items[i], config): i for i in todo}
         for fut in as_completed(futures):
             i = futures[fut]
@@ -585,30 +587,6 @@ def _in_pool(n_workers: int, todo: list[int], items: list, config: dict, names: 
     pool.shutdown(wait=True)
 
 
-@contextlib.contextmanager
-def _signals_held():
-    """SIGINT and SIGTERM held for the block, then handled as they would have been (in the main
-    thread; elsewhere the block runs as it is). Python's own handlers, not the thread's signal mask:
-    a signal the main thread blocks still reaches its handler through any other thread (BLAS's)."""
-    import signal
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    pending: list[int] = []
-    before = {sig: signal.signal(sig, lambda signum, frame: pending.append(signum)) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for sig, handler in before.items():
-            signal.signal(sig, handler)
-        if pending:
-            handler = before[pending[0]]
-            if callable(handler):
-                handler(pending[0], None)  # Ctrl-C's KeyboardInterrupt, the command's SIGTERM
-            elif handler == signal.SIG_DFL:
-                signal.raise_signal(pending[0])  # its default action, now
 
 
 def _default_names(items: list) -> list[str]:

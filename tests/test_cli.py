@@ -327,6 +327,31 @@ def test_ctrl_c_during_the_first_imports_is_one_line_too():
     assert proc.stdout == ""
 
 
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_a_signal_while_trimesh_imports_is_not_lost(tmp_path, sig):
+    """trimesh catches BaseException around its optional imports: a SIGTERM or Ctrl-C that came while
+    it imported (in the first second of `hearshape spectrum` over .obj files) was caught there, and the
+    command ran to its end with exit 0 and its whole table. The signal is now held over that import
+    and handled after it."""
+    from hearshape.testing import icosphere
+
+    obj = hearshape.save(tmp_path / "ball.obj", icosphere(2))  # read through trimesh
+    code = ("import os, signal, sys, importlib.abc\n"
+            "class Signal(importlib.abc.MetaPathFinder):\n"
+            "    sent = False\n"
+            "    def find_spec(self, name, path=None, target=None):\n"
+            "        if name == 'scipy.spatial' and 'trimesh.grouping' in sys.modules and not Signal.sent:  # in trimesh's try\n"
+            "            Signal.sent = True  # once, as a user presses Ctrl-C once\n"
+            f"            os.kill(os.getpid(), signal.{sig})\n"
+            "sys.meta_path.insert(0, Signal())\n"
+            f"sys.argv = ['hearshape', 'spectrum', {str(obj)!r}, '-k', '3', '--cache', 'false']\n"
+            "from hearshape.console import run\n"
+            "run()\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    said = "terminated" if sig == "SIGTERM" else "interrupted"
+    assert (proc.returncode, proc.stderr.strip(), proc.stdout) == (143 if sig == "SIGTERM" else 130, f"hearshape: {said}", ""), proc
+
+
 def test_a_folder_that_cannot_be_written_is_one_line_and_exit_2(mesh_file, tmp_path, monkeypatch, capsys):
     """A read-only folder, or one without permission, refuses the temporary file every output goes
     through: the commands said so in a PermissionError traceback (exit 1); now one line, exit 2. So does
