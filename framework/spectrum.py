@@ -244,7 +244,12 @@ def _cache_root(cache: bool | str | os.PathLike) -> Path | None:
 def _worker_init() -> None:
     """One thread per worker: the workers are the parallelism. The environment caps the OpenMP
     threads of libraries a worker loads later (cholespy's CHOLMOD: two workers of two OpenMP threads
-    each on two cores ran 2.5x slower than one worker alone); threadpoolctl caps the BLAS already loaded."""
+    each on two cores ran 2.5x slower than one worker alone); threadpoolctl caps the BLAS already loaded.
+    Ctrl-C at a terminal reaches the workers too: they leave it to the parent, which stops them (each
+    had printed its KeyboardInterrupt's traceback under "Process ForkServerProcess-1:")."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[name] = "1"
     try:

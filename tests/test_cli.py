@@ -276,6 +276,34 @@ def test_sigterm_stops_the_spectrum_workers_too(tmp_path):
         assert not left, f"{when}: processes left behind: {left}"
 
 
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from Linux's /proc")
+def test_ctrl_c_that_reaches_the_workers_is_left_to_the_command(tmp_path):
+    """Ctrl-C at a terminal reaches every process of the command: each worker had raised its own
+    KeyboardInterrupt and printed its traceback under "Process ForkServerProcess-1:" beside the
+    command's one line. A worker now leaves it to the command; signalled alone, it computes on."""
+    import signal
+    import time
+
+    from hearshape.testing import icosphere
+
+    base = icosphere(4)
+    paths = [str(hearshape.save(tmp_path / f"s{i:02d}.ply", hearshape.Mesh(base.verts * [1 + 0.02 * i, 1, 1], base.faces)))
+             for i in range(16)]
+    cache = tmp_path / "cache"
+    proc = subprocess.Popen([sys.executable, "-m", "hearshape", "spectrum", *paths, "-k", "10", "--workers", "2"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            env=dict(os.environ, HEARSHAPE_CACHE_DIR=str(cache)))
+    deadline = time.time() + 120
+    while not any(cache.rglob("*.npz")) and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+    others = [pid for pid in _session_processes(proc.pid) if pid != proc.pid]  # the workers, the forkserver, the tracker
+    for pid in others:
+        os.kill(pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert len(others) >= 3 and proc.returncode == 0 and err == "", (others, proc.returncode, err)
+    assert len([f for f in cache.rglob("*.npz") if not f.name.startswith(".")]) == len(paths)
+
+
 def test_help_and_version():
     for args in (["--help"], ["spectrum", "--help"], ["list", "--help"]):
         proc = subprocess.run([sys.executable, "-m", "hearshape", *args], capture_output=True, text=True, timeout=120)
