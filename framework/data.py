@@ -320,7 +320,10 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
     align
         template collections only: ``"translation"``, ``"rigid"`` or ``"similarity"`` Procrustes
         to the mean, iterated (:mod:`hearshape.align`), before anything else; the shapes, their point
-        samples and copies, and so every recovery, are in that aligned frame (centroid at the origin)
+        samples and copies, and so every recovery, are in that aligned frame (centroid at the origin);
+        run against a checkpoint (``test``, ``validate``, ``predict``, a resumed ``fit``), every shape
+        is aligned to that model's frame instead (:meth:`use_frame`), so that adding, removing or
+        renaming a file cannot move it
     rotate
         the point encoder's training inputs turned at random, ``"z"`` (about the vertical) or
         ``"so3"`` (any rotation), for scans in any pose; the reconstruction targets stay aligned
@@ -422,6 +425,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self.point_samples = int(point_samples)
         self.seed = int(seed)
         self._collection: Collection | None = None
+        self.frame: np.ndarray | None = None  # a trained model's mean shape, the frame to align to (use_frame)
         self.evals: dict[str, np.ndarray] = {}
 
     # -- what subclasses give --------------------------------------------------------------------------
@@ -496,12 +500,29 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             raise InvalidOptionError(f"{type(self).__name__}: {n - n_val} training shape{'s' * (n - n_val != 1)}{held}; "
                                      f"training needs at least {2 * world}{each} ({why}): {way}")
 
+    def use_frame(self, mean_shape) -> None:
+        """Align to a trained model's frame: its (V, 3) mean training shape, onto which every shape is
+        aligned once, instead of this collection's own mean (iterated Procrustes starts from the first
+        training shape's orientation, so a folder with a file added, removed or renamed would come out
+        in another frame than the model's, and its errors measured in the wrong one). Only where
+        ``align`` is not ``"none"`` and before the collection is built; a mean of another size is left
+        to the checkpoint's own checks."""
+        mean_shape = np.asarray(mean_shape, dtype=np.float64)
+        if self.align == "none" or mean_shape.shape != (self.n_vertices, 3):
+            return
+        if self._collection is not None:
+            raise InvalidOptionError(f"{type(self).__name__}: use_frame comes before the collection is built")
+        self.frame = mean_shape
+
     def _align(self, c: Collection) -> None:
         """Procrustes of the training shapes to their mean, the test shapes to that mean; everything that
         belongs to a shape (its points, its copies) moves with it."""
         from hearshape.align import align_collection
 
-        c.train, moves, mean = align_collection(c.train, self.align)
+        if self.frame is not None:  # a trained model's frame: each shape once onto its mean shape
+            c.train, moves, mean = align_collection(c.train, self.align, reference=self.frame)
+        else:
+            c.train, moves, mean = align_collection(c.train, self.align)
         c.test, test_moves, _ = align_collection(c.test, self.align, reference=mean)
         for name, ts in (("train_points", moves), ("test_points", test_moves)):
             pts = getattr(c, name)

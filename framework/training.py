@@ -341,6 +341,9 @@ def make_cli(args: list[str], run: bool = True):
                 ckpt = ckpt if ckpt is not None else read_ckpt(path)
                 for line in check_ckpt_path(path, self.model, self.datamodule, ckpt=ckpt):
                     print(f"hearshape: warning: {line}", file=sys.stderr)
+                frame = (ckpt.get("state_dict") or {}).get("mean_shape")
+                if frame is not None and hasattr(self.datamodule, "use_frame"):  # the model's frame, not this folder's own
+                    self.datamodule.use_frame(frame.numpy() if hasattr(frame, "numpy") else frame)
                 epoch, most = ckpt.get("epoch"), self.trainer.max_epochs
                 if subcommand == "fit" and isinstance(epoch, int) and most not in (None, -1) and epoch > most:
                     raise HearshapeError(_past_max_epochs(path, epoch, most))  # Lightning's own refusal comes after its summary

@@ -571,6 +571,40 @@ def test_test_writes_the_table_and_the_plot(trained, tmp_path, monkeypatch, capl
     assert "the report's seen and unseen labels follow the checkpoint" in caplog.text
 
 
+def test_test_aligns_a_changed_folder_to_the_checkpoints_frame(tmp_path, monkeypatch, capsys):
+    """Iterated Procrustes starts from the first training shape's orientation: the same folder with one
+    file renamed came out in another frame, and `test` measured the model in it (an error 1500x the
+    first, with no word). Against a checkpoint every shape is aligned to the model's own mean shape."""
+    import shutil
+
+    from hearshape.data import random_rotation
+    from hearshape.testing import icosphere
+
+    rng = np.random.default_rng(3)
+    s = icosphere(2)
+    folder = tmp_path / "moved"
+    folder.mkdir()
+    for i in range(14):
+        v = s.verts * (1 + 0.15 * np.sin(i + 2 * s.verts[:, :1])) @ random_rotation(rng, "so3").T + rng.normal(size=3)
+        hearshape.save(folder / f"shape_{i:02d}{'_test' if i >= 12 else ''}.ply", hearshape.Mesh(v, s.faces))
+    renamed = tmp_path / "renamed"
+    shutil.copytree(folder, renamed)
+    (renamed / "shape_00.ply").rename(renamed / "shape_99.ply")  # another shape is first now
+    monkeypatch.chdir(tmp_path)
+    data = [*COMMON, "--data.init_args.remesh", "false", "--data.init_args.test_remeshers", "[]",
+            "--data.init_args.val_fraction", "0", "--data.init_args.batch_size", "4", "--trainer.enable_progress_bar", "false"]
+    assert main(["fit", "--data", "MeshFolder", "--data.init_args.path", str(folder), *data, "--trainer.max_steps", "20",
+                 "--trainer.default_root_dir", "fit"]) == 0
+    ckpt = next(tmp_path.glob("fit/**/checkpoints/last.ckpt"))
+    errors = {}
+    for name in ("moved", "renamed"):
+        assert main(["test", "--data", "MeshFolder", "--data.init_args.path", str(tmp_path / name), *data, "--ckpt_path", str(ckpt),
+                     "--trainer.default_root_dir", f"test_{name}"]) == 0
+        metrics = json.loads(next(tmp_path.glob(f"test_{name}/**/metrics.json")).read_text())
+        errors[name] = metrics["shape_error"]["model"]["full"]
+    assert errors["renamed"] == pytest.approx(errors["moved"], rel=1e-4), errors
+
+
 def test_predict_writes_the_answers_of_the_test_split(trained, tmp_path, monkeypatch, capsys):
     _, ckpt = trained
     monkeypatch.chdir(tmp_path)
