@@ -33,6 +33,7 @@ __all__ = ["SpectralModel", "SpectrumSpec", "read_checkpoint", "chamfer", "SPECT
 
 SPECTRUM_TRANSFORMS = ("raw", "log", "standardize")
 MIN_POINTS = 16
+UNLEARNED_RHO = 0.5  # held-out cycle residuals with this median or more: rho has not learned the spectra (confidence)
 
 # the built-in components a model is made of unless told otherwise: names resolved by the registry
 DEFAULT_COMPONENTS = {"encoder": "MLPEncoder", "decoder": "MLPDecoder", "pi": "MLPMapper", "rho": "MLPMapper"}
@@ -640,6 +641,14 @@ class SpectralModel(torch.nn.Module):
         refs = [self.calibration.get(f"heldout_points_{n}" if points else f"heldout_{n}") for n in ("cycle_residual", "latent_distance")]
         out["reference_size"] = max((int(len(r)) for r in refs if r is not None), default=0)
         deciding = ("cycle_residual", "latent_distance") if points else ("cycle_residual",)
+        held = self.calibration.get("heldout_cycle_residual")
+        if not points and held is not None and len(held) and float(np.median(held)) >= UNLEARNED_RHO:
+            # rho has not learned the spectra (raw eigenvalues in m^-2 after a short run: it answers about 0 for
+            # every input, residuals 0.999 to 1.001), so their ranks are noise: the code's distance decides
+            deciding = ("latent_distance",)
+            out["note"] = (f"rho has not learned the spectra (the held-out cycle residuals' median is {float(np.median(held)):.3g}), "
+                           "so the code's distance to the training codes ranks the input instead; train longer, or with "
+                           "spectrum_transform: standardize")
         for name in ("cycle_residual", "latent_distance"):
             ref = self.calibration.get(f"heldout_points_{name}" if points else f"heldout_{name}")
             if ref is None or len(ref) == 0 or out[name] is None:
@@ -648,7 +657,9 @@ class SpectralModel(torch.nn.Module):
             out[f"{name}_percentile"] = float(100.0 * np.searchsorted(ref, out[name], side="right") / len(ref))
             if name in deciding:
                 beyond = beyond or out[name] > float(np.quantile(ref, 0.99))
-        out["beyond_99th"] = bool(beyond)
+        ranked = any(out.get(f"{name}_percentile") is not None for name in deciding)
+        # None where nothing ranks the input (no held-out values in the checkpoint): not a "false" that reads as trusted
+        out["beyond_99th"] = bool(beyond) if ranked or beyond else None
         return out
 
     def estimate_spectrum(self, shape) -> np.ndarray:

@@ -520,13 +520,15 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
     c = found[0]
     line = f"confidence: {numbers(c)}"
     if len(found) > 1:
-        line = f"confidence: {sum(not f['beyond_99th'] for f in found)} of {len(found)} inputs within the held-out inputs' 99th percentile"
+        line = f"confidence: {sum(f['beyond_99th'] is False for f in found)} of {len(found)} inputs within the held-out inputs' 99th percentile"
     size = c.get("reference_size")
     if not size:  # a model trained with val_fraction 0, or a checkpoint from before the calibration
         line += " (not ranked: the checkpoint holds no held-out inputs' values to rank among)"
     elif size < FEW_HELD_OUT:  # a checkpoint of a small run: its percentiles rank among a handful
         line += (f" (ranked among only {size} held-out {c.get('reference', 'spectra')}: a percentile of so few says little;"
                  " a larger validation split gives more)")
+    if c.get("note") and c.get("cycle_residual") is not None:  # rho unlearned: what ranks the inputs instead
+        line += f"\n  ({c['note']})"
     if len(found) > 1:  # then each input's own numbers, as one input's line gives them
         shown = min(len(found), SHOWN_INPUTS)
         line += "".join(f"\n  {n}: {numbers(f)}" for n, f in zip(names[:shown], found[:shown]))
@@ -611,6 +613,10 @@ SHOWN_INPUTS = 10
 def _beyond_warning(name: str, found: dict, residual: str) -> str:
     """The one line for an input beyond the held-out 99th percentile: what lies beyond it, of what."""
     tail = "it lies outside what the model was trained on, and the answer may be far from the shape"
+    if found.get("reference") != "point clouds" and found.get("note") and found.get("cycle_residual") is not None:
+        dist = found["latent_distance"]
+        return (f"{name}: its code lies beyond the 99th percentile of the held-out spectra's distances to the training codes "
+                f"(distance {dist:.3g}; rho is unlearned, so the cycle residual does not rank it): {tail}")
     if found.get("reference") != "point clouds":
         return f"{name}: pi and rho disagree on its spectrum beyond the 99th percentile of the held-out spectra (cycle residual {residual}): {tail}"
     def pct(key):  # a number that has none (rho gave no spectrum, no training codes) shows none

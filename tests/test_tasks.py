@@ -1042,6 +1042,34 @@ def test_recover_every_spectrum_of_a_file_into_a_folder(tiny, tmp_path, capsys):
     assert len(err) == 1 and "bad.npy: not a NumPy .npy file" in err[0] and not (tmp_path / "b.ply").exists()
 
 
+def test_an_unlearned_rho_leaves_the_ranking_to_the_codes_distance_and_an_unranked_input_is_not_false(tiny, capsys):
+    """A short run on raw eigenvalues in m^-2 leaves rho answering about 0 for every input: its held-out
+    cycle residuals all lay between 0.999 and 1.001, their percentiles were noise, and spectra of the
+    family were warned of. Then the code's distance decides, and the line says why; a checkpoint with
+    no held-out values (val_fraction 0) answers beyond_99th None, not a False that reads as trusted."""
+    from hearshape.checkpoints import load_model
+    from hearshape.task import confidence_report
+
+    data, _, ckpt = tiny
+    model = load_model(ckpt)
+    familiar = data.evals["test"]
+    rng = np.random.default_rng(0)
+    model.calibration["heldout_cycle_residual"] = np.sort(rng.uniform(0.999, 1.001, 40))  # what an unlearned rho gives
+    model.calibration["heldout_latent_distance"] = np.sort(np.r_[[model.confidence(lam)["latent_distance"] for lam in familiar]] * 1.5)
+    found = [model.confidence(lam) for lam in familiar]
+    assert not any(f["beyond_99th"] for f in found) and all("rho has not learned" in f["note"] for f in found), found
+    info, line, warnings = confidence_report(model, [familiar[0]], ["face.ply"])
+    assert "rho has not learned the spectra" in line and not warnings, (line, warnings)
+    model.calibration["heldout_latent_distance"] = model.calibration["heldout_latent_distance"] * 1e-3  # now every code is far
+    assert all(model.confidence(lam)["beyond_99th"] is True for lam in familiar)  # the distance decides, not the residual
+    info, line, warnings = confidence_report(model, [familiar[0]], ["face.ply"])
+    assert len(warnings) == 1 and "distances to the training codes" in warnings[0] and "rho is unlearned" in warnings[0], warnings
+    for key in ("heldout_cycle_residual", "heldout_latent_distance"):
+        del model.calibration[key]
+    unranked = model.confidence(familiar[0])
+    assert unranked["beyond_99th"] is None and unranked["cycle_residual_percentile"] is None, unranked
+
+
 def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, capsys):
     """Every checkpoint carries the training codes and the held-out spectra's cycle residuals and latent
     distances; a spectrum of the training family ranks among them, a shape the model never saw lies
