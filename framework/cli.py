@@ -305,10 +305,18 @@ def _distributed_share(cfg) -> dict:
     logger = logging.getLogger("hearshape.spectra")
     if not logger.handlers:  # each rank's line of what it computed, once however often main() runs
         handler = logging.StreamHandler(sys.stderr)
-        handler.setFormatter(logging.Formatter("hearshape: %(message)s"))
+        handler.setFormatter(_Prefixed())
         logger.addHandler(handler)
     logger.setLevel(logging.INFO)
     return {"rank": dist.get_rank(), "world_size": dist.get_world_size(), "barrier": dist.barrier}
+
+
+class _Prefixed:
+    """A log line as hearshape says it: ``hearshape: `` before it, once (a warning already begins so)."""
+
+    def format(self, record) -> str:
+        text = record.getMessage()
+        return text if text.startswith(f"{PROG}: ") else f"{PROG}: {text}"
 
 
 def _print_table(paths, results, disc) -> None:

@@ -104,8 +104,11 @@ def test_spectrum_cli_under_torchrun_shares_the_work(tmp_path):
     alone = hearshape.spectra(paths, "LinearFEM", k=5, cache=False, progress=False)
     np.testing.assert_allclose(evals, np.stack([s.eigenvalues for s in alone]), rtol=1e-12)
     assert "(cached)" not in proc.stdout  # computed by this job's ranks, though rank 0 read the others' from the cache
-    again = subprocess.run([*proc.args, "--overwrite", "true"], capture_output=True, text=True, env=env, timeout=300)
+    again = subprocess.run([*proc.args, "--overwrite", "true", "--workers", str(2 * (os.cpu_count() or 1))],
+                           capture_output=True, text=True, env=env, timeout=300)
     assert again.returncode == 0 and again.stdout.count("(cached)") == 5, again.stderr[-2000:]  # an earlier run's, now
+    # the ranks' own lines and warnings, each with hearshape's prefix once ("hearshape: hearshape: warning: workers=...")
+    assert "more than its share of the cores" in again.stderr and "hearshape: hearshape:" not in again.stderr, again.stderr[-2000:]
     assert all("computed 0 of" in line for line in again.stderr.splitlines() if line.startswith("hearshape: rank"))
 
 
