@@ -66,6 +66,14 @@ class Discretization(abc.ABC):
                                  "can be reported, saved with a spectrum and read back")
         return {p: getattr(self, p) for p in names}
 
+    def check(self, shape: Shape) -> None:
+        """Raise :class:`InvalidShapeError` where ``shape`` is none this discretization can assemble, by the
+        cheap checks (its type; a mesh's validity, for the FEM) that :meth:`assemble` makes first.
+        :func:`hearshape.spectra` runs them over every shape before the first spectrum, so that a dataset's
+        bad files are all named at once, not one a run after minutes of eigensolves. The default checks
+        the type; a plugin whose ``assemble`` refuses more may say so here too."""
+        self.check_type(shape)
+
     def check_type(self, shape: Shape) -> None:
         """Raise :class:`InvalidShapeError` unless ``shape`` is one of :attr:`accepts`."""
         if not isinstance(shape, self.accepts):

@@ -371,6 +371,10 @@ def _count_repeated_rows(a: np.ndarray) -> int:
     return int(np.all(s[1:] == s[:-1], axis=1).sum())
 
 
+def _plural(n: int, one: str, many: str) -> str:
+    return one if n == 1 else many
+
+
 def mesh_problems(mesh: Mesh, *, manifold: bool = True, repair_flag: str = "--repair",
                   components_flag: str = "--components largest") -> list[str]:
     """What keeps a mesh from being a valid FEM domain, as sentences; empty when it is valid.
@@ -388,7 +392,7 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True, repair_flag: str = "--re
     if not used.all():
         idx = np.flatnonzero(~used)
         return [
-            f"mesh has {idx.size} unreferenced vertices (first: {idx[:5].tolist()}); "
+            f"mesh has {idx.size} unreferenced {_plural(idx.size, 'vertex', 'vertices')} (first: {idx[:5].tolist()}); "
             f"remove them with hearshape.repair(mesh) or {repair_flag}"
         ]
     f = mesh.faces
@@ -397,13 +401,13 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True, repair_flag: str = "--re
     if degenerate.any():
         idx = np.flatnonzero(degenerate)
         return [
-            f"mesh has {idx.size} zero-area faces (first: {idx[:5].tolist()}); "
+            f"mesh has {idx.size} zero-area {_plural(idx.size, 'face', 'faces')} (first: {idx[:5].tolist()}); "
             f"remove them with hearshape.repair(mesh) or {repair_flag}"
         ]
     n_distinct = n - _count_repeated_rows(mesh.verts)
     if n_distinct < n:
         return [
-            f"mesh has {n - n_distinct} vertices at the same position as another vertex "
+            f"mesh has {n - n_distinct} {_plural(n - n_distinct, 'vertex', 'vertices')} at the same position as another vertex "
             f"({n} vertices, {n_distinct} distinct positions): the surface is cut along seams; "
             f"merge them with hearshape.repair(mesh) or {repair_flag}"
         ]
@@ -416,7 +420,7 @@ def mesh_problems(mesh: Mesh, *, manifold: bool = True, repair_flag: str = "--re
             repeated = len(mesh.faces) - len(np.unique(np.sort(mesh.faces, axis=1), axis=0))
             hint = (f"; {repeated} faces are repeats of others, which hearshape.repair(mesh) (CLI: {repair_flag}, where a "
                     "command takes it) removes") if repeated else ""
-            return [f"mesh has {bad.size} non-manifold edges shared by more than two faces (first: {shown}){hint}"]
+            return [f"mesh has {bad.size} non-manifold {_plural(bad.size, 'edge', 'edges')} shared by more than two faces (first: {shown}){hint}"]
     parts = mesh.parts(face_edges)  # one part is one component (every vertex is on a face, checked above)
     n_parts = int(parts.max()) + 1
     n_comp = 1 if n_parts == 1 else int(mesh.components().max()) + 1

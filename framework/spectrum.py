@@ -512,6 +512,8 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
             first.setdefault(keys[i], i)
         if results[i] is None:
             todo.append(i)
+    if len(todo) > 1:  # every shape's cheap checks before the first eigensolve: all the bad ones named at once
+        _check_all(disc, [items[i] for i in todo], [names[i] for i in todo], components, repair)
     n_workers = min(workers, len(todo))
     if n_workers > _cores():
         log.warning("hearshape: warning: workers=%d is more than the %d cores this process may run on, and each worker "
@@ -538,6 +540,31 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
     if report is not None:
         log.info("%s: computed %d of %d spectra, %d from the cache", report, len(todo), len(items), len(items) - len(todo))
     return results  # type: ignore[return-value]
+
+
+SHOWN_BAD = 5  # the bad shapes named one by one in _check_all's error
+
+
+def _check_all(disc: Discretization, items: list, names: list[str], components: str, repair: bool) -> None:
+    """``disc.check`` of every shape, as :func:`spectrum` prepares it (``repair``, ``components``):
+    one error that names each that fails (the first few), or nothing. A shape given as a path is
+    loaded for it (then read again by its worker: a file, not a spectrum, is what a worker is sent)."""
+    from hearshape.io import load
+
+    bad = []
+    for name, item in zip(names, items):
+        try:
+            shape = load(item) if isinstance(item, (str, os.PathLike)) else item
+            disc.check(_prepare(shape, components, repair)[0])
+        except InvalidShapeError as exc:
+            bad.append(f"{name}: {exc}")
+        except HearshapeError:  # another refusal (a plugin's, the file's): its own spectrum says it, in order
+            continue
+    if len(bad) == 1:
+        raise InvalidShapeError(bad[0])
+    if bad:
+        more = f"; and {len(bad) - SHOWN_BAD} more" if len(bad) > SHOWN_BAD else ""
+        raise InvalidShapeError(f"{len(bad)} of {len(items)} shapes cannot be computed, none was: " + "; ".join(bad[:SHOWN_BAD]) + more)
 
 
 def _in_pool(n_workers: int, todo: list[int], items: list, config: dict, names: list[str], results: list,

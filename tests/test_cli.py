@@ -304,6 +304,32 @@ def test_ctrl_c_that_reaches_the_workers_is_left_to_the_command(tmp_path):
     assert len([f for f in cache.rglob("*.npz") if not f.name.startswith(".")]) == len(paths)
 
 
+def test_a_folders_bad_meshes_are_all_named_before_the_first_spectrum(tmp_path, capsys):
+    """A dataset with two bad meshes among good ones: the first was found after every good spectrum
+    before it (minutes of CubicFEM), the second only on the next run. Each shape's cheap checks
+    (Discretization.check) now run first, and one line names both; nothing is computed."""
+    from hearshape.testing import icosphere
+
+    s = icosphere(2)
+    folder = tmp_path / "data"
+    folder.mkdir()
+    for i in range(3):
+        hearshape.save(folder / f"good_{i}.ply", hearshape.Mesh(s.verts * (1 + 0.1 * i), s.faces))
+    a, b = s.faces[0, 0], s.faces[0, 1]  # a fin on the first face's edge: three faces there
+    fin = hearshape.Mesh(np.vstack([s.verts, [[3.0, 3.0, 3.0]]]), np.vstack([s.faces, [[a, b, len(s.verts)]]]))
+    hearshape.save(folder / "zz_fin.ply", fin)
+    two = hearshape.Mesh(np.vstack([s.verts, s.verts + 5.0]), np.vstack([s.faces, s.faces + len(s.verts)]))
+    hearshape.save(folder / "zz_two.ply", two)
+    cache = tmp_path / "cache"
+    assert main(["spectrum", str(folder), "-k", "4", "--cache", "false"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("hearshape: error: 2 of 5 shapes cannot be computed, none was: "), err
+    assert "zz_fin.ply: CubicFEM: mesh has 1 non-manifold edge shared" in err and "zz_two.ply: CubicFEM: " in err, err
+    spectra = hearshape.spectra([folder / "good_0.ply", folder / "zz_two.ply"], "CubicFEM", k=4, cache=cache, progress=False,
+                                components="largest")  # what the command would compute is what is checked
+    assert len(spectra) == 2 and len(list(cache.rglob("*.npz"))) == 2
+
+
 def test_help_and_version():
     for args in (["--help"], ["spectrum", "--help"], ["list", "--help"]):
         proc = subprocess.run([sys.executable, "-m", "hearshape", *args], capture_output=True, text=True, timeout=120)

@@ -205,18 +205,18 @@ def test_mesh_problems_in_order():
     v, f = SPHERE.verts, SPHERE.faces
     assert mesh_problems(SPHERE) == []
     unref = Mesh(np.vstack([v, [[3.0, 3, 3]]]), f)
-    assert "1 unreferenced vertices (first: [42])" in mesh_problems(unref)[0]
+    assert "1 unreferenced vertex (first: [42])" in mesh_problems(unref)[0]
     degenerate = Mesh(v, np.vstack([f, [[0, 0, 1]]]))
-    assert "1 zero-area faces" in mesh_problems(degenerate)[0]
+    assert "1 zero-area face (" in mesh_problems(degenerate)[0]
     a, b = f[0, 0], f[0, 1]
     collinear = Mesh(np.vstack([v, [(v[a] + v[b]) / 2]]), np.vstack([f, [[a, b, len(v)]]]))
-    assert "1 zero-area faces (first: [80])" in mesh_problems(collinear)[0]
+    assert "1 zero-area face (first: [80])" in mesh_problems(collinear)[0]
     dup = Mesh(np.vstack([v, v[:1]]), np.vstack([f[1:], [[len(v), f[0, 1], f[0, 2]]]]))
-    assert "1 vertices at the same position" in mesh_problems(dup)[0]
+    assert "1 vertex at the same position" in mesh_problems(dup)[0]
     two = Mesh(np.vstack([v, v + 5]), np.vstack([f, f + len(v)]))
     assert "2 connected components" in mesh_problems(two)[0]
     fin = Mesh(np.vstack([v, [[2.0, 0, 0]]]), np.vstack([f, [[f[0, 0], f[0, 1], len(v)]]]))
-    assert "1 non-manifold edges" in mesh_problems(fin)[0] and "repair" not in mesh_problems(fin)[0]
+    assert "1 non-manifold edge shared" in mesh_problems(fin)[0] and "repair" not in mesh_problems(fin)[0]
     repeated = Mesh(v, np.vstack([f, f[:1, ::-1]]))  # a face twice: three edges of three faces each
     assert "1 faces are repeats of others, which hearshape.repair(mesh)" in mesh_problems(repeated)[0]
 

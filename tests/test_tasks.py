@@ -933,7 +933,7 @@ def test_match_refuses_bad_landmarks_and_names_the_mesh_it_cannot_discretize(tin
     ff = hearshape.save(tmp_path / "fin.ply", fin)
     assert main(["match", str(fa), str(ff), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert f"the second mesh, {ff}: LinearFEM: mesh has 1 non-manifold edges" in err and not out.exists(), err
+    assert f"the second mesh, {ff}: LinearFEM: mesh has 1 non-manifold edge shared" in err and not out.exists(), err
     assert "--discretization.nonmanifold tufted" in err
     assert main(["match", str(fa), str(ff), "--discretization.nonmanifold", "tufted", "--out", str(out)]) == 0
     with np.load(out) as z:

@@ -18,12 +18,15 @@ class CubicFEM(Discretization):
     is what remains, and ``normalize="area"`` removes most of it.
     """
 
-    def assemble(self, shape: Mesh) -> tuple[sparse.csr_array, sparse.csr_array]:
+    def check(self, shape: Mesh) -> None:
         self.check_type(shape)
         self.check_mesh(
             shape,
             nonmanifold_hint="CubicFEM needs a manifold mesh: use LinearFEM(nonmanifold='tufted') "
             "(CLI: --discretization LinearFEM --discretization.nonmanifold tufted) or fix the mesh",
         )
+
+    def assemble(self, shape: Mesh) -> tuple[sparse.csr_array, sparse.csr_array]:
+        self.check(shape)
         L, M, _ = fem.assemble(shape.verts, shape.faces, 3)
         return L, M

@@ -39,13 +39,16 @@ class LinearFEM(Discretization):
         self.mass = mass
         self.nonmanifold = nonmanifold
 
-    def assemble(self, shape: Mesh) -> tuple[sparse.csr_array, sparse.csr_array]:
+    def check(self, shape: Mesh) -> None:
         self.check_type(shape)
         self.check_mesh(
             shape,
             manifold=self.nonmanifold == "error",
             nonmanifold_hint="pass nonmanifold='tufted' (CLI: --discretization.nonmanifold tufted) to accept them",
         )
+
+    def assemble(self, shape: Mesh) -> tuple[sparse.csr_array, sparse.csr_array]:
+        self.check(shape)
         L, M, _ = fem.assemble(shape.verts, shape.faces, 1)
         if self.mass == "lumped":
             M = fem.lumped(M)
