@@ -679,9 +679,20 @@ def _check_out_kind(cls, out) -> None:
 
 
 def _check_folder(path) -> None:
-    """Refuse, before any work, an output file whose folder does not exist."""
-    if not Path(str(path)).parent.is_dir():
-        raise ShapeIOError(f"{path}: its folder {Path(str(path)).parent} does not exist")
+    """Refuse, before any work, an output file whose folder does not exist or cannot be written (a
+    read-only disk, no permission: found by writing a file there and removing it, since what the
+    permission bits say is not what a read-only mount or an ACL does)."""
+    import tempfile
+
+    folder = Path(str(path)).parent
+    if not folder.is_dir():
+        raise ShapeIOError(f"{path}: its folder {folder} does not exist")
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".hearshape-probe-")
+    except OSError as exc:
+        raise ShapeIOError(f"{path}: its folder {folder} cannot be written ({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")

@@ -408,8 +408,9 @@ def test_a_signal_while_trimesh_imports_is_not_lost(tmp_path, sig):
 
 def test_a_folder_that_cannot_be_written_is_one_line_and_exit_2(mesh_file, tmp_path, monkeypatch, capsys):
     """A read-only folder, or one without permission, refuses the temporary file every output goes
-    through: the commands said so in a PermissionError traceback (exit 1); now one line, exit 2. So does
-    any other refusal of the system's (a full disk) while a command writes."""
+    through: the commands said so in a PermissionError traceback (exit 1), then in one line after all
+    their work (every spectrum computed); now in one line before it, exit 2. So does any other refusal
+    of the system's (a full disk) while a command writes."""
     import tempfile
 
     import hearshape.cli as cli
@@ -425,7 +426,8 @@ def test_a_folder_that_cannot_be_written_is_one_line_and_exit_2(mesh_file, tmp_p
                  ["spectrum", mesh_file, "-k", "3", "--out", str(out.with_suffix(".npz"))]):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert err == [f"hearshape: error: cannot write {out.with_suffix(Path(argv[-1]).suffix)}: Permission denied"], err
+        target = out.with_suffix(Path(argv[-1]).suffix)
+        assert err == [f"hearshape: error: {target}: its folder {out.parent} cannot be written (Permission denied)"], err
     assert not list(out.parent.iterdir())
     from hearshape.task import Result
 
