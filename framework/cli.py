@@ -273,16 +273,34 @@ def _expand_folders(paths: list[str]) -> list[str]:
         if not folder.is_dir():
             out.append(path)
             continue
-        files = sorted(f for f in folder.iterdir() if f.is_file() and not f.name.startswith("."))
+        entries = sorted(f for f in folder.iterdir() if not f.name.startswith("."))
+        files = [f for f in entries if f.is_file()]
         found = [f for f in files if f.suffix.lower() in FOLDER_SUFFIXES]
         others = [f.name for f in files if f.suffix.lower() not in FOLDER_SUFFIXES]
+        # what a dataset stored as subject/*.ply holds below, and links that lead nowhere: skipped, but said
+        below = {f.name: sum(1 for g in f.rglob("*") if g.suffix.lower() in FOLDER_SUFFIXES and g.is_file())
+                 for f in entries if f.is_dir()}
+        below = {name: n for name, n in below.items() if n}
+        broken = [f.name for f in entries if f.is_symlink() and not f.exists()]
+        sub = ""
+        if below:
+            names = ", ".join(list(below)[:3]) + (f" and {len(below) - 3} more" if len(below) > 3 else "")
+            sub = (f"{len(below)} subfolder{'s' * (len(below) > 1)} ({names}) with {sum(below.values())} shape file{'s' * (sum(below.values()) > 1)}, which a "
+                   f"folder is not read into: name {'them' if len(below) > 1 else 'it'} too, or {folder}/*/*.ply")
         if not found:
-            raise CLIError(f"{folder}: a folder with no shape file ({', '.join(s[1:].upper() for s in FOLDER_SUFFIXES)}); "
-                           "name NPY, NPZ or TXT files one by one")
+            raise CLIError(f"{folder}: a folder with no shape file ({', '.join(s[1:].upper() for s in FOLDER_SUFFIXES)})"
+                           f"{'; it holds ' + sub if sub else ''}; name NPY, NPZ or TXT files one by one")
+        skipped = []
         if others:
             shown = ", ".join(others[:5]) + (f" and {len(others) - 5} more" if len(others) > 5 else "")
-            print(f"{PROG}: warning: {folder}: skipping {len(others)} files that are not meshes or point clouds ({shown})",
-                  file=sys.stderr)
+            skipped.append(f"{len(others)} file{'s' * (len(others) > 1)} that {'are' if len(others) > 1 else 'is'} not "
+                           f"meshes or point clouds ({shown})")
+        if broken:
+            skipped.append(f"{len(broken)} link{'s' * (len(broken) > 1)} to nothing ({', '.join(broken[:5])})")
+        if sub:
+            skipped.append(sub)
+        if skipped:
+            print(f"{PROG}: warning: {folder}: skipping {'; '.join(skipped)}", file=sys.stderr)
         out += [str(f) for f in found]
     return out
 

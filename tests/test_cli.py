@@ -449,18 +449,28 @@ def test_a_folder_is_its_shape_files(tmp_path, capsys):
     hearshape.save(folder / "b.ply", icosphere(2))
     hearshape.save(folder / "a.off", hearshape.Mesh(icosphere(2).verts * 2, icosphere(2).faces))
     (folder / "README.txt").write_text("notes")  # TXT holds anything: named one by one, not read from a folder
-    (folder / "sub").mkdir()
+    (folder / "sub").mkdir()  # empty: nothing to say of it
     assert main(["spectrum", str(folder), "-k", "3", "--format", "json", "--discretization", "LinearFEM"]) == 0
     captured = capsys.readouterr()
     rows = [json.loads(line) for line in captured.out.splitlines()]
     assert [r["path"] for r in rows] == [str(folder / "a.off"), str(folder / "b.ply")]
     np.testing.assert_allclose(rows[0]["eigenvalues"], np.array(rows[1]["eigenvalues"]) / 4, rtol=1e-10)
-    assert captured.err.strip() == f"hearshape: warning: {folder}: skipping 1 files that are not meshes or point clouds (README.txt)"
+    assert captured.err.strip() == f"hearshape: warning: {folder}: skipping 1 file that is not meshes or point clouds (README.txt)"
+    # a dataset stored as subject/*.ply, and a link that leads nowhere, were skipped without a word
+    hearshape.save(folder / "sub" / "c.ply", icosphere(1))
+    (folder / "gone.ply").symlink_to(tmp_path / "nowhere.ply")
+    assert main(["spectrum", str(folder), "-k", "3", "--format", "json", "--discretization", "LinearFEM"]) == 0
+    err = capsys.readouterr().err.strip()
+    assert "1 link to nothing (gone.ply)" in err and "1 subfolder (sub) with 1 shape file, which a folder is not read into" in err, err
     empty = tmp_path / "empty"
     empty.mkdir()
     assert main(["spectrum", str(empty), "--out", str(tmp_path / "s.npz")]) == 2
     assert capsys.readouterr().err.startswith(f"hearshape: error: {empty}: a folder with no shape file (PLY,")
     assert not (tmp_path / "s.npz").exists()
+    (empty / "subject_1").mkdir()
+    hearshape.save(empty / "subject_1" / "scan.ply", icosphere(1))
+    assert main(["spectrum", str(empty)]) == 2
+    assert "; it holds 1 subfolder (subject_1) with 1 shape file" in capsys.readouterr().err
 
 
 def test_an_answer_never_replaces_the_file_it_is_made_from(mesh_file, tmp_path, monkeypatch, capsys):
