@@ -8,7 +8,7 @@
 | .glb .gltf | Mesh (trimesh; a scene's meshes in their placed frames, as one); glTF splits a vertex wherever its normals or texture coordinates differ, so corners at the same position are merged as for STL; a scene of points only gives a PointCloud |
 | .xyz .txt | PointCloud from the first three columns, or Contour from two columns |
 | .xyzn .xyzrgb .pts | PointCloud from the first three columns (normals, colours, intensities dropped); a .pts count line is skipped |
-| .pcd | PointCloud (open3d: ASCII, binary or compressed); written as binary PCD |
+| .pcd | PointCloud (open3d: ASCII, binary or compressed); written as binary PCD; an ASCII file's rows are checked (a row cut short or of words is refused with its line, where open3d read it as the point 0, 0, 0) |
 | .npy | PointCloud from (N, 3), Contour from (N, 2) |
 | .npz | Mesh from ``verts`` and ``faces``; PointCloud from ``points``; Contour from ``contour`` |
 | .mat | Mesh from a MATLAB struct (or top-level variables) with ``VERT`` and 1-based ``TRIV`` |
@@ -260,9 +260,28 @@ def _check_ascii_pcd(p: Path) -> None:
         expected = int(header[b"POINTS"][0])
     except (KeyError, IndexError, ValueError):
         return
-    held = sum(1 for line in lines[end + 1:] if line.strip())
+    rows = [(i, line) for i, line in enumerate(lines[end + 1:], start=end + 2) if line.strip()]
+    held = len(rows)
     if held < expected:
         raise ShapeIOError(f"its header says {expected} points and the file holds {held} rows: truncated")
+    # a row of words where numbers belong became the point (0, 0, 0), without a word from open3d
+    width = len(header.get(b"FIELDS") or [b"x", b"y", b"z"])
+    try:
+        numbers = np.array(b" ".join(line for _, line in rows).split(), dtype=np.float64)
+        whole = numbers.size == width * held
+    except ValueError:
+        whole = False
+    if not whole:
+        for i, line in rows:
+            words = line.split()
+            try:
+                [float(w) for w in words]
+            except ValueError:
+                words = []
+            if len(words) != width:
+                shown = line.decode("utf-8", "replace").strip()
+                raise ShapeIOError(f"line {i} should hold {width} numbers ({', '.join(w.decode() for w in header.get(b'FIELDS', []))}), "
+                                   f"got {shown[:60]!r}")
 
 
 def _points_array(a: np.ndarray, p: Path) -> Shape:

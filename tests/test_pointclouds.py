@@ -150,6 +150,14 @@ def test_a_sensors_pcd_with_missing_returns_loses_them_with_a_warning(tmp_path, 
     (tmp_path / "cut.pcd").write_text(header.format(n=60) + "\n".join(" ".join(map(str, r)) for r in p[:2]) + "\n")
     with pytest.raises(ShapeIOError, match="cut.pcd: its header says 60 points and the file holds 2 rows: truncated"):
         hearshape.load(tmp_path / "cut.pcd")
+    # a row of words, or of two numbers: open3d made it the point (0, 0, 0) and said nothing
+    rows = [" ".join(map(str, r)) for r in p[np.isfinite(p).all(axis=1)][:30]]
+    for bad, said in (("foo bar baz", "'foo bar baz'"), ("0.5 0.25", "'0.5 0.25'")):
+        text = header.format(n=30) + "\n".join(rows[:5] + [bad] + rows[6:]) + "\n"
+        (tmp_path / "words.pcd").write_text(text)
+        line = text.splitlines().index(bad) + 1
+        with pytest.raises(ShapeIOError, match=f"words.pcd: line {line} should hold 3 numbers \\(x, y, z\\), got {said}$"):
+            hearshape.load(tmp_path / "words.pcd")
 
 
 def test_missing_returns_are_left_out_in_every_point_format_and_refused_in_a_mesh_or_contour(tmp_path, sphere, caplog):
