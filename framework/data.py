@@ -775,6 +775,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             "spectrum": SpectrumSpec(d.name, dict(d.options), self.k, self.normalize),
             "dataset": type(self).__name__,
             "seen_remeshers": c.seen_remeshers,
+            "align": self.align if len(c.faces) else "none",
             "train_shapes": train,
             # a few spectra to start from, for the explorer: names are the split and the index
             "examples": {f"{part} {i}": self.evals[part][i].tolist()

@@ -237,6 +237,7 @@ class SpectralModel(torch.nn.Module):
         self.dataset: str | None = None
         self.examples: dict[str, list[float]] = {}
         self.seen_remeshers: list[str] | None = None  # the evaluation copies' remeshers that training read
+        self.align = "none"  # how the training collection was aligned: "similarity" removed size, so a mesh is read at its size
         # what confidence() compares an input with: the training codes and the held-out spectra's values
         self.calibration: dict[str, np.ndarray] = {}
 
@@ -249,7 +250,7 @@ class SpectralModel(torch.nn.Module):
 
     def attach(self, *, mean_shape, spectra, faces, spectrum: SpectrumSpec, dataset: str,
                train_shapes=None, examples: dict | None = None, template_kind: str | None = None,
-               seen_remeshers: list[str] | None = None) -> None:
+               seen_remeshers: list[str] | None = None, align: str | None = None) -> None:
         """Record what the model needs to run without its data: template, centring and scale, spectrum statistics."""
         mean_shape = torch.as_tensor(np.asarray(mean_shape), dtype=torch.float32)
         if mean_shape.shape != (self.n_vertices, 3):
@@ -272,6 +273,8 @@ class SpectralModel(torch.nn.Module):
         self.dataset = dataset
         self.examples = {name: list(map(float, ev)) for name, ev in (examples or {}).items()}
         self.seen_remeshers = None if seen_remeshers is None else sorted(map(str, seen_remeshers))
+        self.align = str(align or "none")
+        self._training_area = None  # of the mean shape, as at_training_size reads it
 
     def _kind(self, given: str | None) -> str:
         """The template's kind as the data named it, else what its faces say (checkpoints before the field)."""
@@ -286,6 +289,7 @@ class SpectralModel(torch.nn.Module):
             "dataset": self.dataset,
             "examples": dict(self.examples),
             "seen_remeshers": self.seen_remeshers,
+            "align": self.align,
             # tensors, not NumPy arrays: Lightning resumes with torch.load(weights_only=True), which refuses NumPy
             "calibration": {k: torch.as_tensor(np.asarray(v)) for k, v in self.calibration.items()},
         }
@@ -303,6 +307,8 @@ class SpectralModel(torch.nn.Module):
         self.examples = dict(meta.get("examples") or {})
         seen = meta.get("seen_remeshers")  # None in checkpoints before the field: the test data's options decide
         self.seen_remeshers = None if seen is None else list(seen)
+        self.align = str(meta.get("align") or "none")  # checkpoints before the field: as trained, sizes as they come
+        self._training_area = None
         self.calibration = {k: (v.numpy() if isinstance(v, torch.Tensor) else np.asarray(v))
                             for k, v in (meta.get("calibration") or {}).items()}
 
@@ -312,6 +318,20 @@ class SpectralModel(torch.nn.Module):
         if self.spec is None:
             raise InvalidOptionError("this model carries no template: it was not trained on a hearshape dataset")
         return self.template_faces
+
+    def at_training_size(self, eigenvalues, shape):
+        """A mesh's eigenvalues as the model reads them: for a model trained on a collection aligned by
+        similarity (every shape scaled to one size), those of the mesh scaled to the size of the
+        training shapes (its area to the mean shape's: eigenvalues scale as 1 / area), since the
+        model never saw another size; for any other model, as they are. The answer is then at that
+        size, in the aligned frame, as every answer of such a model is."""
+        from hearshape.shapes import Mesh
+
+        if self.align != "similarity" or not isinstance(shape, Mesh) or not len(self.template_faces):
+            return eigenvalues
+        if getattr(self, "_training_area", None) is None:
+            self._training_area = float(Mesh(self.mean_shape.detach().cpu().numpy().astype(np.float64), self.template_faces).area)
+        return np.asarray(eigenvalues, dtype=np.float64) * (float(shape.area) / self._training_area)
 
     @property
     def spectrum_spec(self) -> SpectrumSpec:
@@ -498,7 +518,7 @@ class SpectralModel(torch.nn.Module):
         if isinstance(x, PointCloud):
             return self._eval(lambda: self.encode(self._points(x)))
         if isinstance(x, (Mesh, Contour)):
-            x, vertices = self.spectrum_spec.compute(x), x.n_points
+            x, vertices = self.at_training_size(self.spectrum_spec.compute(x), x), x.n_points
         if not isinstance(x, np.ndarray):
             raise InvalidShapeError(f"expected a spectrum, a mesh or a point cloud, got a {getattr(x, 'noun', type(x).__name__)}")
         lam = torch.from_numpy(self.check_spectrum(x)).to(self._tensor_device())
@@ -520,7 +540,7 @@ class SpectralModel(torch.nn.Module):
 
         x = as_input(x)
         if isinstance(x, (Mesh, Contour)):
-            return self.spectrum_spec.compute(x)
+            return self.at_training_size(self.spectrum_spec.compute(x), x)
         if isinstance(x, PointCloud):
             return self.estimate_spectrum(x)
         if isinstance(x, np.ndarray):  # checked, and kept as given (float64), not the networks' float32
@@ -620,7 +640,7 @@ class SpectralModel(torch.nn.Module):
         x = as_input(x)
         points = isinstance(x, PointCloud) and "heldout_points_latent_distance" in self.calibration
         if isinstance(x, (Mesh, Contour)):  # one eigensolve, shared by the code and the residual
-            x, vertices = self.spectrum_spec.compute(x), x.n_points
+            x, vertices = self.at_training_size(self.spectrum_spec.compute(x), x), x.n_points
         z = self.code_of(x, vertices)
         if isinstance(x, np.ndarray):
             lam = x

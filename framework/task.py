@@ -496,7 +496,7 @@ def mesh_spectra(model, inputs: list, names: list[str] | None = None, *, workers
         found = spectra([inputs[i] for i in meshes], spec.build(), k=spec.k, normalize=spec.normalize, workers=workers,
                         names=[names[i] for i in meshes], progress=progress)
         for i, s in zip(meshes, found):
-            inputs[i] = s.eigenvalues
+            inputs[i] = model.at_training_size(s.eigenvalues, inputs[i])
     return inputs, vertices
 
 

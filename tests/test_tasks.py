@@ -14,7 +14,7 @@ from hearshape.cli import main
 from hearshape.errors import InvalidOptionError, InvalidShapeError
 from hearshape.evaluate import NearestNeighbour, shape_error
 from hearshape.shapes import Mesh, PointCloud
-from hearshape.task import Result, Task, confidence_report
+from hearshape.task import Result, Task, confidence_report, mesh_spectra
 from hearshape.tasks import EditSpectrum, EstimateSpectrum, Interpolate, Recover, StyleTransfer, SuperResolution
 
 TASKS = hearshape.default_registry().names("task")
@@ -1068,6 +1068,32 @@ def test_an_unlearned_rho_leaves_the_ranking_to_the_codes_distance_and_an_unrank
         del model.calibration[key]
     unranked = model.confidence(familiar[0])
     assert unranked["beyond_99th"] is None and unranked["cycle_residual_percentile"] is None, unranked
+
+
+def test_a_model_trained_on_similarity_aligned_shapes_reads_a_mesh_at_the_training_size(tiny, tmp_path):
+    """`align: similarity` scales every training shape to one size, yet recover read a user's mesh at
+    its own: the same held-out shape at 0.5x, 1x and 2x gave three answers, each 1.3x off. Such a model
+    reads a mesh's eigenvalues as those of the mesh scaled to the training shapes' area (the answer at
+    that size, in the aligned frame); a model aligned otherwise hears size, as before."""
+    from hearshape.checkpoints import load_model
+    from hearshape.shapes import Mesh
+
+    data, _, ckpt = tiny
+    model = load_model(ckpt)
+    shape = Mesh(data.collection.test[0], data.collection.faces)
+    sizes = [Mesh(shape.verts * f, shape.faces) for f in (0.5, 1.0, 2.0)]
+    heard = [model.recover(m)[0] for m in sizes]
+    assert np.abs(heard[0] - heard[2]).max() > 1e-3  # a model of align none hears the size
+    model.align = "similarity"
+    read = [model.recover(m)[0] for m in sizes]
+    np.testing.assert_allclose(read[0], read[2], atol=1e-5)
+    np.testing.assert_allclose(read[1], read[2], atol=1e-5)
+    lam = [model.spectrum_of(m) for m in sizes]
+    np.testing.assert_allclose(lam[0], lam[2], rtol=1e-8)  # what every task reads: one spectrum, at the training size
+    (given,), _ = mesh_spectra(model, [sizes[0]])
+    np.testing.assert_allclose(given, lam[2], rtol=1e-8)
+    assert model.confidence(sizes[0])["cycle_residual"] == pytest.approx(model.confidence(sizes[2])["cycle_residual"], rel=1e-6)
+    assert load_model(ckpt).align == data.align  # what the checkpoint records
 
 
 def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, capsys):
