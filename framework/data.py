@@ -32,6 +32,7 @@ RESOLUTIONS = ("1000", "500", "200")
 
 #: the paper's recipe: pi reads every shape's own spectrum, nothing else (the data module's defaults
 #: are hearshape's recipe, which also reads remeshed, jittered copies and noisy spectra)
+POSE_ANGLE, POSE_MOVE = 20.0, 0.5  # degrees, sizes: a collection's poses beyond these, unaligned, is warned of
 PAPER_RECIPE = {"alt_fraction": 0.0, "n_train_remeshes": 0, "remesh_jitter": 0.0, "spectrum_noise": 0.0}
 
 
@@ -121,6 +122,22 @@ class Collection:
         names = names if len(names) == len(sizes) else [f"shape {i}" for i in range(len(sizes))]
         ratio = sizes / median
         return [(names[i], float(ratio[i])) for i in np.flatnonzero((ratio >= factor) | (ratio <= 1 / factor))]
+
+    def pose_spread(self, sample: int = 64) -> tuple[float, float]:
+        """How far the training shapes' poses lie apart: the median angle (degrees) of the rotation and
+        the median distance of the centroids (over the median size) that bring each of up to ``sample``
+        of them onto the first by rigid Procrustes. A registered family lies at a few degrees and a
+        small fraction of its size; a collection in random poses at tens of degrees or several sizes."""
+        from hearshape.align import procrustes
+
+        train = self.train[np.linspace(0, len(self.train) - 1, min(sample, len(self.train))).astype(int)]
+        if len(train) < 2:
+            return 0.0, 0.0
+        first = train[0]
+        size = float(np.median([np.sqrt(((x - x.mean(0)) ** 2).sum(1).mean()) for x in train]))
+        angles = [np.degrees(np.arccos(np.clip((np.trace(procrustes(x, first).rotation) - 1) / 2, -1, 1))) for x in train[1:]]
+        moves = [float(np.linalg.norm(x.mean(0) - first.mean(0))) for x in train[1:]]
+        return float(np.median(angles)), float(np.median(moves)) / max(size, 1e-300)
 
     def check(self, source: str) -> None:
         for name in ("faces", "train", "test"):
@@ -455,6 +472,13 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                             type(self).__name__, len(odd), len(c.train) + len(c.test), shown)
             if self.align != "none" and len(c.faces):
                 self._align(c)
+            elif len(c.faces) and c.template_kind == "mesh":
+                angle, moved = c.pose_spread()
+                if angle > POSE_ANGLE or moved > POSE_MOVE:  # a spectrum cannot hear a pose: the model would have to guess it
+                    log.warning("hearshape: warning: %s: the training shapes lie in different poses (a median %.0f degrees and %.2g "
+                                "of their size apart) and align is none: a spectrum hears no pose, so the model would learn to "
+                                "answer their average; align: rigid (CLI: --data.init_args.align rigid) aligns them first",
+                                type(self).__name__, angle, moved)
             if self.point_sampling != "dataset" and c.train_points is not None:
                 self._sample_points(c)
             # the remeshed copies take a while on a large template (half a minute on the CoMA face): a bar on a terminal

@@ -846,3 +846,33 @@ def test_contour_folder_reads_polylines_and_flat_meshes_in_one_sampling(tmp_path
         ContourFolder(str(tmp_path), test_pattern="*nothing*", n_points=48).collection
     with pytest.raises(hearshape.InvalidShapeError, match="expected n_points = 48"):
         ContourFolder(str(tmp_path), n_points=48, resample=False).collection
+
+
+def test_a_folder_in_random_poses_left_unaligned_is_warned_of(tmp_path, caplog):
+    """align: none on shapes in random poses trained without a word into a model that answers their
+    average pose (rotated 80 degrees, 0.79x the size in a user's run); a registered family is not
+    warned of."""
+    from hearshape.data import random_rotation
+    from hearshape.plugins.datasets.mesh_folder import MeshFolder
+
+    rng = np.random.default_rng(2)
+    s = icosphere(2)
+    s = Mesh(s.verts * [1.0, 0.6, 0.3], s.faces)  # no symmetry of the sphere's to hide a rotation
+    for folder, move in (("still", False), ("moved", True)):
+        (tmp_path / folder).mkdir()
+        for i in range(8):
+            v = s.verts * (1 + 0.1 * np.sin(i + 2 * s.verts[:, :1]))
+            if move:
+                v = v @ random_rotation(rng, "so3").T + rng.normal(size=3)
+            hearshape.save(tmp_path / folder / f"shape_{i}{'_test' if i >= 6 else ''}.ply", Mesh(v, s.faces))
+    for folder, warned in (("still", False), ("moved", True)):
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="hearshape.data"):
+            MeshFolder(str(tmp_path / folder), n_points=50, align="none", remesh=False, test_remeshers=[], **SMALL).collection
+        said = [r.getMessage() for r in caplog.records if "different poses" in r.getMessage()]
+        assert len(said) == int(warned), (folder, said)
+    assert "and align is none" in said[0] and "align: rigid" in said[0], said
+    with caplog.at_level("WARNING", logger="hearshape.data"):
+        caplog.clear()
+        MeshFolder(str(tmp_path / "moved"), n_points=50, remesh=False, test_remeshers=[], **SMALL).collection  # rigid, the default
+    assert not [r for r in caplog.records if "different poses" in r.getMessage()]
