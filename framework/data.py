@@ -703,6 +703,10 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         world = trainer.world_size if trainer is not None else 1
         if stage == "fit":  # before any spectrum: a run that cannot train says so at once
             self._check_training_size(len(self.collection.train), world)
+            if trainer is not None and self._n_val(len(self.collection.train)) == 0:
+                # val_fraction 0: no validation, said by the option; Lightning's "Total length of DataLoader
+                # across ranks is zero. Please make sure this was your intention." would ask it again
+                trainer.limit_val_batches = 0
         if self.evals:
             return
         jobs = self._jobs()

@@ -593,8 +593,14 @@ def test_test_aligns_a_changed_folder_to_the_checkpoints_frame(tmp_path, monkeyp
     monkeypatch.chdir(tmp_path)
     data = [*COMMON, "--data.init_args.remesh", "false", "--data.init_args.test_remeshers", "[]",
             "--data.init_args.val_fraction", "0", "--data.init_args.batch_size", "4", "--trainer.enable_progress_bar", "false"]
-    assert main(["fit", "--data", "MeshFolder", "--data.init_args.path", str(folder), *data, "--trainer.max_steps", "20",
-                 "--trainer.default_root_dir", "fit"]) == 0
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main(["fit", "--data", "MeshFolder", "--data.init_args.path", str(folder), *data, "--trainer.max_steps", "20",
+                     "--trainer.default_root_dir", "fit"]) == 0
+    # val_fraction 0 says there is no validation: Lightning's "Total length of DataLoader across ranks is zero" asked again
+    assert not [w for w in caught if "across ranks is zero" in str(w.message)], [str(w.message) for w in caught]
     ckpt = next(tmp_path.glob("fit/**/checkpoints/last.ckpt"))
     errors = {}
     for name in ("moved", "renamed"):
