@@ -77,8 +77,14 @@ class Discretization(abc.ABC):
     def check_type(self, shape: Shape) -> None:
         """Raise :class:`InvalidShapeError` unless ``shape`` is one of :attr:`accepts`."""
         if not isinstance(shape, self.accepts):
+            from hearshape.shapes import PointCloud
+
             want = " or ".join(t.__name__ for t in self.accepts)
-            raise InvalidShapeError(f"{self.name} takes a {want}, got {type(shape).__name__}")
+            hint = ""
+            if isinstance(shape, PointCloud) and Mesh in self.accepts:  # a PLY of vertices alone, a scan
+                hint = ("; points without faces are read by a point-cloud Laplacian (PointCloudLaplacian; CLI: "
+                        "--discretization PointCloudLaplacian), or made a mesh by hearshape.reconstruct (hearshape reconstruct)")
+            raise InvalidShapeError(f"{self.name} takes a {want}, got {type(shape).__name__}{hint}")
 
     def check_mesh(self, mesh: Mesh, *, manifold: bool = True, nonmanifold_hint: str = "") -> None:
         """Raise :class:`InvalidShapeError` with the first problem that makes ``mesh`` no FEM domain.

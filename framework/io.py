@@ -73,6 +73,13 @@ def load(path: str | os.PathLike, *, force: str | None = None) -> Shape:
     except (InvalidShapeError, ShapeIOError) as exc:
         raise type(exc)(f"{p}: {exc}") from None
     except Exception as exc:  # a reader's own error: the file is not what its extension says
+        import re
+
+        past = re.fullmatch(r"index (-?\d+) is out of bounds for axis 0 with size (\d+)", str(exc)) if isinstance(exc, IndexError) else None
+        if past:  # a face that names a vertex the file does not hold (trimesh's IndexError, in words)
+            raise ShapeIOError(f"{p}: cannot read as {ext[1:].upper()}: a face refers to vertex {int(past.group(1)) + (ext == '.obj')}"
+                               f"{' (counted from 1)' if ext == '.obj' else ' (counted from 0)'} and the file holds {past.group(2)} "
+                               "vertices: cut short, or not one mesh") from None
         raise ShapeIOError(f"{p}: cannot read as {ext[1:].upper()}: {type(exc).__name__}: {exc}") from None
     return _convert(shape, force, p)
 

@@ -196,8 +196,8 @@ def test_tufted_stiffness_equals_cotangent_on_a_delaunay_manifold_mesh(sphere162
 
 
 def test_wrong_shape_type_is_refused(sphere162):
-    with pytest.raises(InvalidShapeError, match="LinearFEM takes a Mesh, got PointCloud"):
-        hearshape.spectrum(PointCloud(sphere162.verts), "LinearFEM")
+    with pytest.raises(InvalidShapeError, match="LinearFEM takes a Mesh, got PointCloud; points without faces are read by a point-cloud Laplacian"):
+        hearshape.spectrum(PointCloud(sphere162.verts), "LinearFEM")  # and the way out: a PLY of vertices alone said only the first half
     with pytest.raises(InvalidShapeError, match="ContourLaplacian takes a Contour, got Mesh"):
         hearshape.spectrum(sphere162, "ContourLaplacian")
 

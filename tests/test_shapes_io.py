@@ -288,6 +288,8 @@ def test_every_shapenet_pair_gives_a_clear_answer():
         (b"\x00\xff garbage \x13\x37" * 20, "junk.ply", "cannot read as PLY"),
         (b"OFF\n3 1 0\n0 0 0\n1 0 0\n", "short.off", "cannot read as OFF"),
         (b"not numbers at all\n", "p.xyz", "cannot read as XYZ"),
+        # trimesh's IndexError ("index 6 is out of bounds for axis 0 with size 2"), in words
+        (b"v 0 0 0\nv 1 0 0\nf 1 2 7\n", "cut.obj", r"cannot read as OBJ: a face refers to vertex 7 \(counted from 1\) and the file holds 2 vertices"),
         (b"solid x\n", "s.stl", "file holds no geometry"),
         (b"hello", "x.mat", "cannot read as MAT"),
         (b"hello", "x.npz", "cannot read as NPZ"),
