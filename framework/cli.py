@@ -42,7 +42,10 @@ def _spectrum_parser() -> ArgumentParser:
     p = _parser(description="Laplace-Beltrami spectra of meshes, point clouds and contours.")
     p.add_argument("--config", action=ActionConfigFile, help="a YAML file (or string) of these options")
     p.add_argument("--preset", type=Optional[str], default=None, help="a named config of registry.yaml (hearshape list preset shows them)")
-    p.add_argument("paths", nargs="+", help="shape files (PLY, OBJ, OFF, STL, XYZ, PCD, NPY, NPZ, MAT), or folders of them")
+    from hearshape.io import READERS
+
+    formats = ", ".join(s[1:].upper() for s in READERS)  # every format hearshape.load reads, as it reads them
+    p.add_argument("paths", nargs="+", help=f"shape files ({formats}), or folders of them (their own files, not their subfolders')")
     p.add_argument(
         "--discretization",
         type=Discretization,
@@ -59,8 +62,10 @@ def _spectrum_parser() -> ArgumentParser:
                    help="BLAS threads of this process (default: the libraries' own; under torchrun, the machine's cores shared among its ranks)")
     p.add_argument("--components", type=Literal["error", "largest"], default="error", help="meshes of several components")
     p.add_argument("--repair", type=bool, nargs="?", const=True, default=False, help="merge duplicate vertices, drop degenerate faces first")
-    p.add_argument("--force", type=Optional[Literal[FORCE]], default=None, help="read every file as this shape type")
-    p.add_argument("--cache", type=bool, default=True, help="reuse spectra cached in $HEARSHAPE_CACHE_DIR")
+    p.add_argument("--force", type=Optional[Literal[FORCE]], default=None,
+                   help=f"read every file as this shape type ({', '.join(FORCE)}): a mesh's vertices as points, a flat mesh's boundary as a contour")
+    p.add_argument("--cache", type=bool, default=True,
+                   help="reuse spectra cached in $HEARSHAPE_CACHE_DIR/spectra (default: ~/.cache/hearshape/spectra, or under $XDG_CACHE_HOME)")
     p.add_argument(
         "--factorization", type=Literal["auto", "cvxopt", "cholespy", "cholmod", "superlu"], default="auto",
         help="sparse factorization of the eigensolver",

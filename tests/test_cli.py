@@ -331,9 +331,15 @@ def test_a_folders_bad_meshes_are_all_named_before_the_first_spectrum(tmp_path, 
 
 
 def test_help_and_version():
+    from hearshape.io import READERS
+
     for args in (["--help"], ["spectrum", "--help"], ["list", "--help"]):
         proc = subprocess.run([sys.executable, "-m", "hearshape", *args], capture_output=True, text=True, timeout=120)
         assert proc.returncode == 0 and "usage" in proc.stdout.lower()
+        if args[0] == "spectrum":  # every format load reads (GLB, PTS, XYZN were missing), the --force choices, the cache's folder
+            text = " ".join(proc.stdout.split())
+            assert all(s[1:].upper() in text for s in READERS), text
+            assert "(mesh, points, contour)" in text and "~/.cache/hearshape/spectra" in text, text
     proc = subprocess.run([sys.executable, "-m", "hearshape", "--version"], capture_output=True, text=True)
     assert proc.stdout.strip() == f"hearshape {hearshape.__version__}"
 
