@@ -206,7 +206,7 @@ def cmd_list(cfg) -> int:
 
 def cmd_spectrum(cfg, disc) -> int:
     from hearshape.io import load
-    from hearshape.spectrum import spectra
+    from hearshape.spectrum import progress_kind, spectra
     from hearshape.spectrum_files import write_spectra
 
     out = Path(cfg.out) if cfg.out else None
@@ -229,7 +229,7 @@ def cmd_spectrum(cfg, disc) -> int:
     try:
         results = spectra(
             shapes, disc, k=cfg.k, normalize=cfg.normalize, components=cfg.components, repair=cfg.repair,
-            workers=cfg.workers, cache=cfg.cache, progress=sys.stderr.isatty(), factorization=cfg.factorization,
+            workers=cfg.workers, cache=cfg.cache, progress=progress_kind(), factorization=cfg.factorization,
             names=cfg.paths, threads=cfg.threads, **share,
         )
     finally:

@@ -719,7 +719,9 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             # the ranks on this machine share its cores (Lightning's launcher leaves each library every core)
             share = dict(rank=rank, world_size=world, barrier=lambda: trainer.strategy.barrier("hearshape-spectra"),
                          threads=rank_threads(world, local=getattr(trainer, "num_devices", None)))
-        out = iter(self._spectra(flat, flat_names, progress=rank == 0, **share))
+        from hearshape.spectrum import progress_kind
+
+        out = iter(self._spectra(flat, flat_names, progress=rank == 0 and progress_kind(), **share))
         self.evals = {job: np.stack([next(out).eigenvalues for _ in shapes]) for job, shapes in jobs.items()}
         c = self.collection
         n = len(c.train)

@@ -337,7 +337,7 @@ def spectra(
     repair: bool = False,
     workers: int = 1,
     cache: bool | str | os.PathLike = True,
-    progress: bool = True,
+    progress: bool | str = True,
     factorization: str = "auto",
     names: list[str] | None = None,
     rank: int = 0,
@@ -360,6 +360,10 @@ def spectra(
     ``barrier()`` (every rank waits there for the others), then reads every spectrum from the cache.
     Every rank returns all of them. It needs the cache (``cache`` a path all ranks see) and the same
     ``shapes`` on every rank. Each rank logs what it computed to the ``hearshape.spectra`` logger.
+
+    ``progress``: a bar on a terminal (True), none (False), or ``"lines"``: a line on stderr at every
+    tenth of a job of 20 shapes or more, with its rate and the time left, for a batch job's log
+    (what ``hearshape spectrum`` and the datasets show where stderr is no terminal).
 
     ``threads``: how many BLAS and OpenMP threads this process computes with (threadpoolctl; each of
     ``workers`` runs one). None: as the libraries set themselves for one process, and with
@@ -654,9 +658,56 @@ def _cached(store, key) -> Spectrum | None:
     return Spectrum(**{n: arrays.get(n) for n in _CACHED_ARRAYS}, **meta, cached=True)
 
 
-def _progress(total: int, enabled: bool, desc: str = "spectra", unit: str = "shape"):
+LINES_MIN = 20  # progress="lines": jobs of fewer shapes say nothing until they end
+
+
+def _progress(total: int, enabled: bool | str, desc: str = "spectra", unit: str = "shape"):
+    """A bar on a terminal (``enabled`` True: tqdm's, shown on a terminal only, so pipes stay clean),
+    or with ``"lines"`` a line on stderr at every tenth of a job of at least ``LINES_MIN`` (a batch
+    job's log, where a bar's redraws would be noise and nothing at all says nothing for an hour)."""
+    if enabled == "lines":
+        return _Lines(total, desc) if total >= LINES_MIN else _Lines(0, desc)
     from tqdm.auto import tqdm
 
     # disable=None: tqdm shows the bar on a terminal only, so logs and pipes stay clean
     return tqdm(total=total, desc=desc, unit=unit, disable=None if enabled and total > 1 else True, leave=False)
+
+
+def progress_kind() -> bool | str:
+    """What a command shows of a long job: the bar on a terminal, lines in a log (``"lines"``)."""
+    import sys
+
+    return True if sys.stderr.isatty() else "lines"
+
+
+class _Lines:
+    """Progress as lines: ``hearshape: spectra: 196 of 1953 (10%), 1.9 a second, about 15 min left``."""
+
+    def __init__(self, total: int, desc: str):
+        import time
+
+        self.total, self.desc, self.n, self.said, self.start = total, desc, 0, 0, time.perf_counter()
+
+    def update(self, n: int = 1) -> None:
+        import sys
+        import time
+
+        self.n += n
+        tenth = 10 * self.n // self.total if self.total else 0
+        if self.total and tenth > self.said and self.n < self.total:
+            self.said = tenth
+            rate = self.n / max(time.perf_counter() - self.start, 1e-9)
+            left = (self.total - self.n) / rate
+            when = f"{left / 60:.0f} min" if left >= 90 else f"{left:.0f} s"
+            print(f"hearshape: {self.desc}: {self.n} of {self.total} ({100 * self.n // self.total}%), {rate:.3g} a second, "
+                  f"about {when} left", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 

@@ -3,6 +3,7 @@
 import importlib
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -265,7 +266,8 @@ def test_sigterm_stops_the_spectrum_workers_too(tmp_path):
             time.sleep(0.02)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
-        assert proc.returncode == 143 and err.strip().splitlines() == ["hearshape: terminated"], (when, err)
+        said = [line for line in err.strip().splitlines() if not line.startswith("hearshape: spectra: ")]  # progress, in a log
+        assert proc.returncode == 143 and said == ["hearshape: terminated"], (when, err)
         assert len(entries(cache)) < len(paths), when  # stopped at once, not after the queue
         deadline = time.time() + 10
         while _session_processes(proc.pid) and time.time() < deadline:
@@ -328,6 +330,23 @@ def test_a_folders_bad_meshes_are_all_named_before_the_first_spectrum(tmp_path, 
     spectra = hearshape.spectra([folder / "good_0.ply", folder / "zz_two.ply"], "CubicFEM", k=4, cache=cache, progress=False,
                                 components="largest")  # what the command would compute is what is checked
     assert len(spectra) == 2 and len(list(cache.rglob("*.npz"))) == 2
+
+
+def test_a_long_job_in_a_log_says_how_far_it_is(tmp_path):
+    """With stderr in a file (a batch job's log), `hearshape spectrum` over hundreds of shapes said
+    nothing until it ended (the bar is for terminals): now a line at every tenth, with the time left."""
+    from hearshape.testing import icosphere
+
+    base = icosphere(1)
+    paths = [str(hearshape.save(tmp_path / f"s{i:02d}.ply", hearshape.Mesh(base.verts * [1 + 0.01 * i, 1, 1], base.faces)))
+             for i in range(30)]
+    proc = subprocess.run([sys.executable, "-m", "hearshape", "spectrum", *paths, "-k", "3", "--discretization", "LinearFEM",
+                           "--cache", "false"], capture_output=True, text=True, timeout=300)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 0 and len(lines) == 9 and all(re.fullmatch(
+        r"hearshape: spectra: \d+ of 30 \(\d+%\), [\d.e+]+ a second, about \d+ (s|min) left", line) for line in lines), lines
+    few = subprocess.run([*proc.args[:4], *paths[:5], *proc.args[4 + len(paths):]], capture_output=True, text=True, timeout=300)
+    assert few.returncode == 0 and few.stderr == "", few.stderr  # a short job: nothing until its table
 
 
 def test_help_and_version():
