@@ -469,3 +469,23 @@ def test_a_point_cloud_takes_repair_and_components_as_a_mesh_does():
     np.testing.assert_allclose(merged.eigenvalues, alone.eigenvalues, rtol=1e-10)
     np.testing.assert_array_equal(merged.vertices, np.r_[np.arange(7), np.arange(14, 407)])
     assert hearshape.spectrum(hearshape.PointCloud(sphere), "PointCloudLaplacian", k=5, repair=True).vertices is None
+
+
+def test_one_spectrum_takes_a_thread_count_as_many_do(monkeypatch):
+    """`hearshape.spectra(..., threads=1)` ran 4.5x faster than the libraries' own threads on a busy
+    machine, and `hearshape.spectrum` had no such option: it takes one now, and answers the same."""
+    import importlib
+
+    from hearshape.testing import icosphere
+
+    module = importlib.import_module("hearshape.spectrum")  # hearshape.spectrum, the attribute, is the function
+    mesh = icosphere(3)
+    seen = []
+    real = module._thread_limit
+    monkeypatch.setattr(module, "_thread_limit", lambda n: seen.append(n) or real(n))
+    one = hearshape.spectrum(mesh, "LinearFEM", k=6, threads=1)
+    assert seen == [1]
+    np.testing.assert_allclose(one.eigenvalues, hearshape.spectrum(mesh, "LinearFEM", k=6).eigenvalues, rtol=1e-10)
+    for bad in (0, 1.5, True):
+        with pytest.raises(hearshape.InvalidOptionError, match="threads should be a positive integer or None"):
+            hearshape.spectrum(mesh, "LinearFEM", k=6, threads=bad)
