@@ -37,7 +37,16 @@ _LAZY = {
                                              "largest_component", "repair")},
 }
 # eager: importing the submodule hearshape.spectrum would otherwise shadow the function of that name
-from hearshape.spectrum import Spectrum, spectra, spectrum  # noqa: E402
+try:
+    from hearshape.spectrum import Spectrum, spectra, spectrum  # noqa: E402
+except KeyboardInterrupt:  # Ctrl-C while the `hearshape` command starts (numpy): one line, as the command says it later
+    import os as _os
+    import sys as _sys
+
+    if _os.path.basename(_sys.argv[0]) != "hearshape":  # a Python user's import: theirs to handle
+        raise
+    print("hearshape: interrupted", file=_sys.stderr)
+    raise SystemExit(130) from None
 
 
 #: submodules that are attributes after a plain ``import hearshape`` (``hearshape.remesh.remesh(...)``,

@@ -389,21 +389,28 @@ def test_ctrl_c_is_one_line_and_exit_130(monkeypatch, capsys):
     assert capsys.readouterr().err.strip() == "hearshape: interrupted"
 
 
-def test_ctrl_c_during_the_first_imports_is_one_line_too():
-    """Ctrl-C while the command still imports numpy and jsonargparse (the first half second): the console
-    script imported all of it before any handler stood, so it printed a traceback and exit 1."""
-    stop = ("import sys, importlib.abc\n"
-            "class Stop(importlib.abc.MetaPathFinder):\n"
-            "    def find_spec(self, name, path=None, target=None):\n"
-            "        if name == 'jsonargparse':\n"
-            "            raise KeyboardInterrupt\n"
-            "sys.meta_path.insert(0, Stop())\n"
-            "sys.argv = ['hearshape', 'list']\n"
-            "from hearshape.console import run\n"
-            "run()\n")
-    proc = subprocess.run([sys.executable, "-c", stop], capture_output=True, text=True, timeout=120)
+@pytest.mark.parametrize("where", ["numpy", "jsonargparse"])
+def test_ctrl_c_during_the_first_imports_is_one_line_too(where):
+    """Ctrl-C while the command still imports numpy (the package's own import) or jsonargparse (the
+    command's): the console script imported all of it before any handler stood, so it printed a
+    traceback and exit 1. A Python user's `import hearshape` still raises KeyboardInterrupt."""
+    def stop(argv0):
+        return ("import sys, importlib.abc\n"
+                "class Stop(importlib.abc.MetaPathFinder):\n"
+                "    def find_spec(self, name, path=None, target=None):\n"
+                f"        if name == {where!r}:\n"
+                "            raise KeyboardInterrupt\n"
+                "sys.meta_path.insert(0, Stop())\n"
+                f"sys.argv = [{argv0!r}, 'list']\n"
+                "from hearshape.console import run\n"
+                "run()\n")
+
+    proc = subprocess.run([sys.executable, "-c", stop("/usr/local/bin/hearshape")], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 130 and proc.stderr.strip() == "hearshape: interrupted", (proc.returncode, proc.stderr)
     assert proc.stdout == ""
+    if where == "numpy":  # inside `import hearshape`: a script's own import is not the command, and its Ctrl-C stays its own
+        script = subprocess.run([sys.executable, "-c", stop("my_script.py")], capture_output=True, text=True, timeout=120)
+        assert script.returncode != 130 and "KeyboardInterrupt" in script.stderr, script
 
 
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
