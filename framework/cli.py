@@ -283,7 +283,7 @@ def _expand_folders(paths: list[str]) -> list[str]:
         found = [f for f in files if f.suffix.lower() in FOLDER_SUFFIXES]
         others = [f.name for f in files if f.suffix.lower() not in FOLDER_SUFFIXES]
         # what a dataset stored as subject/*.ply holds below, and links that lead nowhere: skipped, but said
-        below = {f.name: sum(1 for g in f.rglob("*") if g.suffix.lower() in FOLDER_SUFFIXES and g.is_file())
+        below = {f.name: sum(1 for g in f.iterdir() if g.suffix.lower() in FOLDER_SUFFIXES and g.is_file())  # one level: subject/*.ply
                  for f in entries if f.is_dir()}
         below = {name: n for name, n in below.items() if n}
         broken = [f.name for f in entries if f.is_symlink() and not f.exists()]

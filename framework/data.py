@@ -706,6 +706,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
             if trainer is not None and self._n_val(len(self.collection.train)) == 0:
                 # val_fraction 0: no validation, said by the option; Lightning's "Total length of DataLoader
                 # across ranks is zero. Please make sure this was your intention." would ask it again
+                self._limit_val = (trainer, trainer.limit_val_batches)  # given back at the fit's end (teardown)
                 trainer.limit_val_batches = 0
         if self.evals:
             return
@@ -721,13 +722,20 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
                          threads=rank_threads(world, local=getattr(trainer, "num_devices", None)))
         from hearshape.spectrum import progress_kind
 
-        out = iter(self._spectra(flat, flat_names, progress=rank == 0 and progress_kind(), **share))
+        # a bar on a terminal, lines in a log; none where the run turned its progress bar off
+        shown = rank == 0 and (trainer is None or getattr(trainer, "progress_bar_callback", None) is not None)
+        out = iter(self._spectra(flat, flat_names, progress=shown and progress_kind(), **share))
         self.evals = {job: np.stack([next(out).eigenvalues for _ in shapes]) for job, shapes in jobs.items()}
         c = self.collection
         n = len(c.train)
         order = np.random.default_rng(self.seed).permutation(n)
         n_val = self._n_val(n)
         self._val_idx, self._train_idx = np.sort(order[:n_val]), np.sort(order[n_val:])
+
+    def teardown(self, stage: str | None = None) -> None:
+        trainer, limit = getattr(self, "_limit_val", (None, None))
+        if trainer is not None:  # the trainer's own setting again, for whatever it runs next
+            trainer.limit_val_batches, self._limit_val = limit, (None, None)
 
     def _split(self, idx: np.ndarray, part: str, alt: bool) -> _Split:
         c = self.collection

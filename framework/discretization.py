@@ -68,11 +68,11 @@ class Discretization(abc.ABC):
 
     def check(self, shape: Shape) -> None:
         """Raise :class:`InvalidShapeError` where ``shape`` is none this discretization can assemble, by the
-        cheap checks (its type; a mesh's validity, for the FEM) that :meth:`assemble` makes first.
+        cheap checks (its type, a mesh's validity) that :meth:`assemble` makes first.
         :func:`hearshape.spectra` runs them over every shape before the first spectrum, so that a dataset's
         bad files are all named at once, not one a run after minutes of eigensolves. The default checks
-        the type; a plugin whose ``assemble`` refuses more may say so here too."""
-        self.check_type(shape)
+        nothing (``assemble`` alone decides what it takes, as it always did); LinearFEM and CubicFEM
+        check the type and the mesh, and a plugin may say here what its ``assemble`` refuses."""
 
     def check_type(self, shape: Shape) -> None:
         """Raise :class:`InvalidShapeError` unless ``shape`` is one of :attr:`accepts`."""

@@ -139,7 +139,7 @@ def shape_grid(shapes, path: str | Path, titles=None, values=None, *, vmax: floa
     centres, half = cell_frames(rows, shared=centre == "shared")
     halves = [[half for _ in row] for row in rows]
     reaches = [[_reach(_xyz(shape), c) or half for shape, c in zip(row, cs)] for row, cs in zip(rows, centres)]
-    if centre == "each" and half > OWN_SCALE * min(min(r) for r in reaches):
+    if centre == "each" and half > OWN_SCALE * min(min(r) for r in reaches if r):  # a row may be empty
         # sizes orders of magnitude apart (an input in millimetres beside an answer in metres): one scale
         # would leave the small ones a dot, so each is drawn at its own, and its title says so
         halves = reaches

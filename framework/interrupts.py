@@ -33,7 +33,7 @@ def held():
         yield
     finally:
         for sig, handler in before.items():
-            signal.signal(sig, handler)
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)  # None: a handler set outside Python
         if pending:
             handler = before[pending[0]]
             if callable(handler):

@@ -272,7 +272,11 @@ def _check_ascii_pcd(p: Path) -> None:
     if held < expected:
         raise ShapeIOError(f"its header says {expected} points and the file holds {held} rows: truncated")
     # a row of words where numbers belong became the point (0, 0, 0), without a word from open3d
-    width = len(header.get(b"FIELDS") or [b"x", b"y", b"z"])
+    fields = header.get(b"FIELDS") or [b"x", b"y", b"z"]
+    try:  # a field may hold several numbers (COUNT 1 1 1 33: a descriptor's histogram)
+        width = sum(int(c) for c in header[b"COUNT"]) if b"COUNT" in header else len(fields)
+    except ValueError:
+        return
     try:
         numbers = np.array(b" ".join(line for _, line in rows).split(), dtype=np.float64)
         whole = numbers.size == width * held
@@ -287,7 +291,7 @@ def _check_ascii_pcd(p: Path) -> None:
                 words = []
             if len(words) != width:
                 shown = line.decode("utf-8", "replace").strip()
-                raise ShapeIOError(f"line {i} should hold {width} numbers ({', '.join(w.decode() for w in header.get(b'FIELDS', []))}), "
+                raise ShapeIOError(f"line {i} should hold {width} numbers ({', '.join(w.decode() for w in fields)}), "
                                    f"got {shown[:60]!r}")
 
 

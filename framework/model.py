@@ -323,11 +323,12 @@ class SpectralModel(torch.nn.Module):
         """A mesh's eigenvalues as the model reads them: for a model trained on a collection aligned by
         similarity (every shape scaled to one size), those of the mesh scaled to the size of the
         training shapes (its area to the mean shape's: eigenvalues scale as 1 / area), since the
-        model never saw another size; for any other model, as they are. The answer is then at that
-        size, in the aligned frame, as every answer of such a model is."""
+        model never saw another size; for any other model, or spectra normalized by area, as they
+        are. The answer is then at that size, in the aligned frame, as every answer of such a model is."""
         from hearshape.shapes import Mesh
 
-        if self.align != "similarity" or not isinstance(shape, Mesh) or not len(self.template_faces):
+        if (self.align != "similarity" or not isinstance(shape, Mesh) or not len(self.template_faces)
+                or self.spectrum_spec.normalize == "area"):  # area-normalized eigenvalues already hear no size
             return eigenvalues
         if getattr(self, "_training_area", None) is None:
             self._training_area = float(Mesh(self.mean_shape.detach().cpu().numpy().astype(np.float64), self.template_faces).area)
@@ -616,7 +617,7 @@ class SpectralModel(torch.nn.Module):
         :meth:`latent_distance`), each with its percentile among the held-out inputs of training
         (``*_percentile``, 0-100, None without a calibration), ``reference`` (which held-out inputs:
         ``"spectra"``, or ``"point clouds"``) and ``beyond_99th``: whether the input lies beyond
-        their 99th percentile.
+        their 99th percentile (None where nothing ranks it: a checkpoint without held-out values).
 
         A spectrum or mesh is ranked among the held-out spectra, and the cycle residual alone
         decides: on the demo family the latent distance flagged a fifth of a held-out subject's
@@ -626,6 +627,8 @@ class SpectralModel(torch.nn.Module):
         ranked among those, and either number beyond their 99th percentile decides: ``rho(E(P))`` is
         rho's own output, which pi reads back well whatever the points were, so the cycle residual
         alone let most point clouds of other shapes by, and the code's distance catches them.
+        Where rho has not learned the spectra (the held-out cycle residuals' median at least
+        ``UNLEARNED_RHO``), a spectrum is ranked by the code's distance instead, and ``note`` says so.
         """
         from hearshape.shapes import Contour, Mesh, PointCloud
         from hearshape.task import as_input

@@ -526,7 +526,7 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
         if results[i] is None:
             todo.append(i)
     if len(todo) > 1:  # every shape's cheap checks before the first eigensolve: all the bad ones named at once
-        _check_all(disc, [items[i] for i in todo], [names[i] for i in todo], components, repair)
+        _check_all(disc, [items[i] for i in todo], [names[i] for i in todo], components, repair, total=len(items))
     n_workers = min(workers, len(todo))
     if n_workers > _cores():
         log.warning("hearshape: warning: workers=%d is more than the %d cores this process may run on, and each worker "
@@ -558,26 +558,29 @@ def _spectra(items: list, *, discretization, k, normalize, eigenvectors, compone
 SHOWN_BAD = 5  # the bad shapes named one by one in _check_all's error
 
 
-def _check_all(disc: Discretization, items: list, names: list[str], components: str, repair: bool) -> None:
-    """``disc.check`` of every shape, as :func:`spectrum` prepares it (``repair``, ``components``):
-    one error that names each that fails (the first few), or nothing. A shape given as a path is
-    loaded for it (then read again by its worker: a file, not a spectrum, is what a worker is sent)."""
+def _check_all(disc: Discretization, items: list, names: list[str], components: str, repair: bool, *, total: int) -> None:
+    """``disc.check`` of every shape to compute, as :func:`spectrum` prepares it (``repair``,
+    ``components``): one error that names each that fails (the first few; ``total``: the shapes of the
+    whole job), or nothing. A shape given as a path is loaded for it (then read again by its worker: a
+    file, not a spectrum, is what a worker is sent). Another failure (a file that does not load, a
+    plugin's own error) is left to that shape's spectrum, which says it in order, as it always did."""
     from hearshape.io import load
 
-    bad = []
+    bad: dict[str, str] = {}  # name -> the error, once a name (a shape given twice is one)
     for name, item in zip(names, items):
         try:
             shape = load(item) if isinstance(item, (str, os.PathLike)) else item
             disc.check(_prepare(shape, components, repair)[0])
         except InvalidShapeError as exc:
-            bad.append(f"{name}: {exc}")
-        except HearshapeError:  # another refusal (a plugin's, the file's): its own spectrum says it, in order
+            bad.setdefault(name, str(exc) if str(exc).startswith(str(name)) else f"{name}: {exc}")
+        except Exception:
             continue
-    if len(bad) == 1:
-        raise InvalidShapeError(bad[0])
-    if bad:
-        more = f"; and {len(bad) - SHOWN_BAD} more" if len(bad) > SHOWN_BAD else ""
-        raise InvalidShapeError(f"{len(bad)} of {len(items)} shapes cannot be computed, none was: " + "; ".join(bad[:SHOWN_BAD]) + more)
+    said = list(bad.values())
+    if len(said) == 1:
+        raise InvalidShapeError(said[0])
+    if said:
+        more = f"; and {len(said) - SHOWN_BAD} more" if len(said) > SHOWN_BAD else ""
+        raise InvalidShapeError(f"{len(said)} of {total} shapes cannot be computed, none was: " + "; ".join(said[:SHOWN_BAD]) + more)
 
 
 def _in_pool(n_workers: int, todo: list[int], items: list, config: dict, names: list[str], results: list,

@@ -519,8 +519,10 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
 
     c = found[0]
     line = f"confidence: {numbers(c)}"
-    if len(found) > 1:
+    if len(found) > 1 and any(f["beyond_99th"] is not None for f in found):
         line = f"confidence: {sum(f['beyond_99th'] is False for f in found)} of {len(found)} inputs within the held-out inputs' 99th percentile"
+    elif len(found) > 1:  # nothing ranks them: their numbers below, no count that reads as all flagged
+        line = f"confidence of {len(found)} inputs:"
     size = c.get("reference_size")
     if not size:  # a model trained with val_fraction 0, or a checkpoint from before the calibration
         line += " (not ranked: the checkpoint holds no held-out inputs' values to rank among)"
@@ -925,6 +927,8 @@ class Task(abc.ABC):
             check_sidecar(cfg.out, cls.sidecar)  # before the work, as Result.save checks it again
         _check_out_kind(cls, cfg.out)
         _check_folder(str(cfg.out).rstrip("/\\") or cfg.out)  # a file, or a folder of results: where it goes must exist
+        if Path(str(cfg.out)).is_dir():  # a folder of results that is there already: it is written into too
+            _check_folder(Path(str(cfg.out)) / "result")
         if cfg.figure:
             check_figure(cfg.figure)
         task = cls.from_config(cfg)

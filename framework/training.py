@@ -79,6 +79,26 @@ def _say_where_last_is(trainer, subcommand: str = "fit") -> None:
           f"version_N folder unless the logger's version is fixed), so {then}{hint}", file=sys.stderr)
 
 
+def _last_checkpoint(trainer) -> str | None:
+    """The newest checkpoint ``--ckpt_path last`` resumes (Lightning's own search), or None."""
+    import os
+
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    found = set()
+    for cb in trainer.checkpoint_callbacks:
+        if isinstance(cb, ModelCheckpoint):
+            found |= cb._find_last_checkpoints(trainer)
+    return max(found, key=os.path.getmtime) if found else None
+
+
+def _use_frame_of(datamodule, ckpt: dict) -> None:
+    """Align ``datamodule`` to the frame of the model in ``ckpt`` (its mean shape: ShapeDataModule.use_frame)."""
+    frame = (ckpt.get("state_dict") or {}).get("mean_shape")
+    if frame is not None:
+        datamodule.use_frame(frame.numpy() if hasattr(frame, "numpy") else frame)
+
+
 def _misconfigured(exc: BaseException) -> bool:
     from lightning.fabric.utilities.exceptions import MisconfigurationException
 
@@ -332,6 +352,9 @@ def make_cli(args: list[str], run: bool = True):
             path = kwargs.get("ckpt_path")
             if str(path) == "last":
                 _say_where_last_is(self.trainer, subcommand)
+                last = _last_checkpoint(self.trainer)
+                if last is not None and hasattr(self.datamodule, "use_frame"):  # the run it resumes has a frame too
+                    _use_frame_of(self.datamodule, read_ckpt(last))
             if path is None and subcommand in ("validate", "test", "predict"):
                 print(f"hearshape: warning: {subcommand} without --ckpt_path runs the model as the config builds it, with "
                       "untrained weights; give --ckpt_path FILE.ckpt to measure a trained model", file=sys.stderr)
@@ -341,9 +364,8 @@ def make_cli(args: list[str], run: bool = True):
                 ckpt = ckpt if ckpt is not None else read_ckpt(path)
                 for line in check_ckpt_path(path, self.model, self.datamodule, ckpt=ckpt):
                     print(f"hearshape: warning: {line}", file=sys.stderr)
-                frame = (ckpt.get("state_dict") or {}).get("mean_shape")
-                if frame is not None and hasattr(self.datamodule, "use_frame"):  # the model's frame, not this folder's own
-                    self.datamodule.use_frame(frame.numpy() if hasattr(frame, "numpy") else frame)
+                if hasattr(self.datamodule, "use_frame"):  # the model's frame, not this folder's own
+                    _use_frame_of(self.datamodule, ckpt)
                 epoch, most = ckpt.get("epoch"), self.trainer.max_epochs
                 if subcommand == "fit" and isinstance(epoch, int) and most not in (None, -1) and epoch > most:
                     raise HearshapeError(_past_max_epochs(path, epoch, most))  # Lightning's own refusal comes after its summary

@@ -330,6 +330,22 @@ def test_a_folders_bad_meshes_are_all_named_before_the_first_spectrum(tmp_path, 
     spectra = hearshape.spectra([folder / "good_0.ply", folder / "zz_two.ply"], "CubicFEM", k=4, cache=cache, progress=False,
                                 components="largest")  # what the command would compute is what is checked
     assert len(spectra) == 2 and len(list(cache.rglob("*.npz"))) == 2
+    with pytest.raises(hearshape.InvalidShapeError, match=r"^2 of 4 shapes cannot be computed, none was: .*zz_fin.ply: CubicFEM: mesh .*"
+                                                          r"zz_two.ply: CubicFEM: mesh has 2 connected components"):
+        hearshape.spectra([folder / "good_0.ply", folder / "zz_fin.ply", folder / "zz_two.ply", folder / "zz_fin.ply"], "CubicFEM",
+                          k=4, cache=False, progress=False)  # one line a shape, a shape given twice once, the job's count
+
+    from hearshape.discretization import Discretization
+    from hearshape.plugins.discretizations.linear_fem import LinearFEM
+
+    class Points(Discretization):
+        """A plugin's operator that reads any shape's points, and never said which shapes it takes."""
+
+        def assemble(self, shape):
+            return LinearFEM().assemble(hearshape.Mesh(shape.points, s.faces))
+
+    clouds = [hearshape.PointCloud(s.verts * (1 + 0.1 * i)) for i in range(2)]
+    assert len(hearshape.spectra(clouds, Points(), k=3, cache=False, progress=False)) == 2  # as spectrum() takes them
 
 
 def test_a_long_job_in_a_log_says_how_far_it_is(tmp_path):

@@ -121,3 +121,4 @@ def test_shapes_of_sizes_far_apart_are_each_drawn_at_their_own_scale(tmp_path):
     img = imread(shape_grid([near, s], tmp_path / "near.png", cell=2.0))
     cells = [ink(img[:, c * 220:(c + 1) * 220]).mean() for c in range(2)]
     assert cells[1] < 0.1 * cells[0], cells  # one scale: five times smaller covers a twenty-fifth
+    assert shape_grid([[s], []], tmp_path / "ragged.png", cell=2.0).exists()  # a row without shapes, as before

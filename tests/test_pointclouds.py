@@ -158,6 +158,11 @@ def test_a_sensors_pcd_with_missing_returns_loses_them_with_a_warning(tmp_path, 
         line = text.splitlines().index(bad) + 1
         with pytest.raises(ShapeIOError, match=f"words.pcd: line {line} should hold 3 numbers \\(x, y, z\\), got {said}$"):
             hearshape.load(tmp_path / "words.pcd")
+    # a field of several numbers (COUNT 3) is as many numbers on each row: read, not refused
+    wide = ("# .PCD v0.7\nVERSION 0.7\nFIELDS x y z h\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 3\nWIDTH 30\nHEIGHT 1\n"
+            "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 30\nDATA ascii\n" + "\n".join(f"{r} 1 2 3" for r in rows) + "\n")
+    (tmp_path / "wide.pcd").write_text(wide)
+    assert hearshape.load(tmp_path / "wide.pcd").n_points == 30
 
 
 def test_missing_returns_are_left_out_in_every_point_format_and_refused_in_a_mesh_or_contour(tmp_path, sphere, caplog):

@@ -943,7 +943,7 @@ def test_match_refuses_bad_landmarks_and_names_the_mesh_it_cannot_discretize(tin
     loose = hearshape.save(tmp_path / "loose.ply", Mesh(np.vstack([b.verts, [[9.0, 9, 9]]]), b.faces))
     assert main(["match", str(fa), str(loose), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "unreferenced vertices" in err and "match takes no --repair" in err and "or --repair" not in err, err
+    assert "1 unreferenced vertex (first" in err and "match takes no --repair" in err and "or --repair" not in err, err
     # a mesh in two pieces: the way out is Python's, not a --components match does not take
     two = hearshape.save(tmp_path / "two.ply", Mesh(np.vstack([b.verts, b.verts + 5]), np.vstack([b.faces, b.faces + len(b.verts)])))
     assert main(["match", str(fa), str(two), "--out", str(out)]) == 2
@@ -1094,6 +1094,10 @@ def test_a_model_trained_on_similarity_aligned_shapes_reads_a_mesh_at_the_traini
     np.testing.assert_allclose(given, lam[2], rtol=1e-8)
     assert model.confidence(sizes[0])["cycle_residual"] == pytest.approx(model.confidence(sizes[2])["cycle_residual"], rel=1e-6)
     assert load_model(ckpt).align == data.align  # what the checkpoint records
+    import dataclasses
+
+    model.spec = dataclasses.replace(model.spec, normalize="area")  # eigenvalues that already hear no size: left as they are
+    np.testing.assert_array_equal(model.at_training_size(lam[0], sizes[2]), lam[0])
 
 
 def test_confidence_ranks_inputs_against_the_held_out_spectra(tiny, tmp_path, capsys):

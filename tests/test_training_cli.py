@@ -609,6 +609,14 @@ def test_test_aligns_a_changed_folder_to_the_checkpoints_frame(tmp_path, monkeyp
         metrics = json.loads(next(tmp_path.glob(f"test_{name}/**/metrics.json")).read_text())
         errors[name] = metrics["shape_error"]["model"]["full"]
     assert errors["renamed"] == pytest.approx(errors["moved"], rel=1e-4), errors
+    # a resumed fit on the changed folder trains on in the checkpoint's frame: its mean shape stays where it was
+    import torch
+
+    assert main(["fit", "--data", "MeshFolder", "--data.init_args.path", str(renamed), *data, "--trainer.max_steps", "24",
+                 "--ckpt_path", str(ckpt), "--trainer.default_root_dir", "resumed"]) == 0
+    before = torch.load(ckpt, weights_only=False)["state_dict"]["mean_shape"]
+    after = torch.load(next(tmp_path.glob("resumed/**/checkpoints/last.ckpt")), weights_only=False)["state_dict"]["mean_shape"]
+    assert float((after - before).abs().max()) < 1e-4 * float(before.abs().max()), float((after - before).abs().max())
 
 
 def test_predict_writes_the_answers_of_the_test_split(trained, tmp_path, monkeypatch, capsys):
