@@ -626,22 +626,29 @@ def test_procrustes_undoes_rigid_and_similarity_motions():
         procrustes(s, s, "affine")
 
 
+def _still_and_moved(root, s: Mesh, *, n: int, n_test: int, bump: float, seed: int) -> None:
+    """Folders ``still`` and ``moved`` under ``root``: the same ``n`` deformations of ``s`` (the last
+    ``n_test`` named ``*_test``), in one pose, and each under a random rigid motion."""
+    from hearshape.data import random_rotation
+
+    rng = np.random.default_rng(seed)
+    for folder, move in (("still", False), ("moved", True)):
+        (root / folder).mkdir()
+        for i in range(n):
+            v = s.verts * (1 + bump * np.sin(i + 2 * s.verts[:, :1]))
+            if move:
+                v = v @ random_rotation(rng, "so3").T + rng.normal(size=3)
+            hearshape.save(root / folder / f"shape_{i}{'_test' if i >= n - n_test else ''}.ply", Mesh(v, s.faces))
+
+
 def test_mesh_folder_aligns_a_collection_in_any_pose(tmp_path):
     """The same shapes under random rigid motions give, after align='rigid', the aligned collection of the
     unmoved folder (up to one rigid motion), and the same spectra; align='none' keeps the motions."""
     from hearshape.align import procrustes
-    from hearshape.data import random_rotation
     from hearshape.plugins.datasets.mesh_folder import MeshFolder
 
-    rng = np.random.default_rng(1)
     s = icosphere(2)
-    for folder, move in (("still", False), ("moved", True)):
-        (tmp_path / folder).mkdir()
-        for i in range(6):
-            v = s.verts * (1 + 0.15 * np.sin(i + 2 * s.verts[:, :1]))
-            if move:
-                v = v @ random_rotation(rng, "so3").T + rng.normal(size=3)
-            hearshape.save(tmp_path / folder / f"shape_{i}{'_test' if i >= 4 else ''}.ply", Mesh(v, s.faces))
+    _still_and_moved(tmp_path, s, n=6, n_test=2, bump=0.15, seed=1)
     kw = dict(SMALL, remesh=False)
     still = MeshFolder(str(tmp_path / "still"), n_points=50, **kw).collection
     moved = MeshFolder(str(tmp_path / "moved"), n_points=50, **kw).collection
@@ -852,19 +859,11 @@ def test_a_folder_in_random_poses_left_unaligned_is_warned_of(tmp_path, caplog):
     """align: none on shapes in random poses trained without a word into a model that answers their
     average pose (rotated 80 degrees, 0.79x the size in a user's run); a registered family is not
     warned of."""
-    from hearshape.data import random_rotation
     from hearshape.plugins.datasets.mesh_folder import MeshFolder
 
-    rng = np.random.default_rng(2)
     s = icosphere(2)
     s = Mesh(s.verts * [1.0, 0.6, 0.3], s.faces)  # no symmetry of the sphere's to hide a rotation
-    for folder, move in (("still", False), ("moved", True)):
-        (tmp_path / folder).mkdir()
-        for i in range(8):
-            v = s.verts * (1 + 0.1 * np.sin(i + 2 * s.verts[:, :1]))
-            if move:
-                v = v @ random_rotation(rng, "so3").T + rng.normal(size=3)
-            hearshape.save(tmp_path / folder / f"shape_{i}{'_test' if i >= 6 else ''}.ply", Mesh(v, s.faces))
+    _still_and_moved(tmp_path, s, n=8, n_test=2, bump=0.1, seed=2)
     for folder, warned in (("still", False), ("moved", True)):
         caplog.clear()
         with caplog.at_level("WARNING", logger="hearshape.data"):
