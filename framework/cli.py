@@ -219,10 +219,10 @@ def cmd_spectrum(cfg, disc) -> int:
             raise CLIError(f"{out} exists; pass --overwrite true to replace it")
         if not out.parent.is_dir():  # said now, not after every spectrum is computed
             raise CLIError(f"{out.parent}: {'not a folder' if out.parent.exists() else 'no such folder'} (--out {cfg.out})")
-        from hearshape.task import _check_folder, check_not_an_input
+        from hearshape.task import check_folder, check_not_an_input
 
         check_not_an_input(cfg, [out])
-        _check_folder(out)  # and that it can be written there (a read-only disk was found after every spectrum)
+        check_folder(out)  # and that it can be written there (a read-only disk was found after every spectrum)
     cfg.paths = _expand_folders(cfg.paths)
     shapes = [load(p, force=cfg.force) for p in cfg.paths]
     share = _distributed_share(cfg)

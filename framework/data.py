@@ -30,9 +30,10 @@ __all__ = ["ShapeDataModule", "Collection", "RESOLUTIONS", "PAPER_RECIPE"]
 
 RESOLUTIONS = ("1000", "500", "200")
 
+POSE_ANGLE, POSE_MOVE = 20.0, 0.5  # degrees, sizes: a collection's poses beyond these, unaligned, is warned of
+
 #: the paper's recipe: pi reads every shape's own spectrum, nothing else (the data module's defaults
 #: are hearshape's recipe, which also reads remeshed, jittered copies and noisy spectra)
-POSE_ANGLE, POSE_MOVE = 20.0, 0.5  # degrees, sizes: a collection's poses beyond these, unaligned, is warned of
 PAPER_RECIPE = {"alt_fraction": 0.0, "n_train_remeshes": 0, "remesh_jitter": 0.0, "spectrum_noise": 0.0}
 
 
@@ -443,6 +444,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self.seed = int(seed)
         self._collection: Collection | None = None
         self.frame: np.ndarray | None = None  # a trained model's mean shape, the frame to align to (use_frame)
+        self._limit_val = (None, None)  # the trainer whose limit_val_batches setup set to 0, and its own value
         self.evals: dict[str, np.ndarray] = {}
 
     # -- what subclasses give --------------------------------------------------------------------------
@@ -733,7 +735,7 @@ class ShapeDataModule(L.LightningDataModule, abc.ABC):
         self._val_idx, self._train_idx = np.sort(order[:n_val]), np.sort(order[n_val:])
 
     def teardown(self, stage: str | None = None) -> None:
-        trainer, limit = getattr(self, "_limit_val", (None, None))
+        trainer, limit = self._limit_val
         if trainer is not None:  # the trainer's own setting again, for whatever it runs next
             trainer.limit_val_batches, self._limit_val = limit, (None, None)
 

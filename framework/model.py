@@ -238,6 +238,7 @@ class SpectralModel(torch.nn.Module):
         self.examples: dict[str, list[float]] = {}
         self.seen_remeshers: list[str] | None = None  # the evaluation copies' remeshers that training read
         self.align = "none"  # how the training collection was aligned: "similarity" removed size, so a mesh is read at its size
+        self._training_area: float | None = None  # of the mean shape, as at_training_size reads it (once)
         # what confidence() compares an input with: the training codes and the held-out spectra's values
         self.calibration: dict[str, np.ndarray] = {}
 
@@ -274,7 +275,7 @@ class SpectralModel(torch.nn.Module):
         self.examples = {name: list(map(float, ev)) for name, ev in (examples or {}).items()}
         self.seen_remeshers = None if seen_remeshers is None else sorted(map(str, seen_remeshers))
         self.align = str(align or "none")
-        self._training_area = None  # of the mean shape, as at_training_size reads it
+        self._training_area = None
 
     def _kind(self, given: str | None) -> str:
         """The template's kind as the data named it, else what its faces say (checkpoints before the field)."""
@@ -330,9 +331,13 @@ class SpectralModel(torch.nn.Module):
         if (self.align != "similarity" or not isinstance(shape, Mesh) or not len(self.template_faces)
                 or self.spectrum_spec.normalize == "area"):  # area-normalized eigenvalues already hear no size
             return eigenvalues
-        if getattr(self, "_training_area", None) is None:
+        if self._training_area is None:
             self._training_area = float(Mesh(self.mean_shape.detach().cpu().numpy().astype(np.float64), self.template_faces).area)
         return np.asarray(eigenvalues, dtype=np.float64) * (float(shape.area) / self._training_area)
+
+    def _mesh_spectrum(self, shape) -> np.ndarray:
+        """A mesh's (or contour's) spectrum as the model reads it: the spec's, at the training size."""
+        return self.at_training_size(self.spectrum_spec.compute(shape), shape)
 
     @property
     def spectrum_spec(self) -> SpectrumSpec:
@@ -519,7 +524,7 @@ class SpectralModel(torch.nn.Module):
         if isinstance(x, PointCloud):
             return self._eval(lambda: self.encode(self._points(x)))
         if isinstance(x, (Mesh, Contour)):
-            x, vertices = self.at_training_size(self.spectrum_spec.compute(x), x), x.n_points
+            x, vertices = self._mesh_spectrum(x), x.n_points
         if not isinstance(x, np.ndarray):
             raise InvalidShapeError(f"expected a spectrum, a mesh or a point cloud, got a {getattr(x, 'noun', type(x).__name__)}")
         lam = torch.from_numpy(self.check_spectrum(x)).to(self._tensor_device())
@@ -541,7 +546,7 @@ class SpectralModel(torch.nn.Module):
 
         x = as_input(x)
         if isinstance(x, (Mesh, Contour)):
-            return self.at_training_size(self.spectrum_spec.compute(x), x)
+            return self._mesh_spectrum(x)
         if isinstance(x, PointCloud):
             return self.estimate_spectrum(x)
         if isinstance(x, np.ndarray):  # checked, and kept as given (float64), not the networks' float32
@@ -643,7 +648,7 @@ class SpectralModel(torch.nn.Module):
         x = as_input(x)
         points = isinstance(x, PointCloud) and "heldout_points_latent_distance" in self.calibration
         if isinstance(x, (Mesh, Contour)):  # one eigensolve, shared by the code and the residual
-            x, vertices = self.at_training_size(self.spectrum_spec.compute(x), x), x.n_points
+            x, vertices = self._mesh_spectrum(x), x.n_points
         z = self.code_of(x, vertices)
         if isinstance(x, np.ndarray):
             lam = x

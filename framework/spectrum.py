@@ -635,8 +635,6 @@ def _in_pool(n_workers: int, todo: list[int], items: list, config: dict, names: 
     pool.shutdown(wait=True)
 
 
-
-
 def _default_names(items: list) -> list[str]:
     """How errors name the shapes when the caller gave no names: a path, or the position."""
     return [str(s) if isinstance(s, (str, os.PathLike)) else f"shape {i}" for i, s in enumerate(items)]
@@ -696,13 +694,10 @@ class _Lines:
     """Progress as lines: ``hearshape: spectra: 196 of 1953 (10%), 1.9 a second, about 15 min left``."""
 
     def __init__(self, total: int, desc: str):
-        import time
-
         self.total, self.desc, self.n, self.said, self.start = total, desc, 0, 0, time.perf_counter()
 
     def update(self, n: int = 1) -> None:
         import sys
-        import time
 
         self.n += n
         tenth = 10 * self.n // self.total if self.total else 0

@@ -240,7 +240,8 @@ def check_sidecar(path: str | Path, word: str) -> None:
                           f"(beside a shape file, NAME.{word}.npz); {way_out}")
     if of is None:  # written before sidecars named their shape file
         others = [q.name for q in p.parent.glob(f"{glob.escape(p.stem)}.*")  # shape files, not an .npz or .txt of its stem
-                  if q.stem == p.stem and q.suffix.lower() in (".ply", ".obj", ".off", ".stl", ".xyz", ".pcd") and q.name != p.name]
+                  if q.stem == p.stem and q.suffix.lower() in SHAPE_SUFFIXES and q.suffix.lower() not in (".npz", ".txt")
+                  and q.name != p.name]
         of = others[0] if len(others) == 1 and not p.exists() else p.name
     if of != p.name and (p.parent / of).exists():  # an orphan (its shape file gone) is replaced as any result is
         raise ShapeIOError(f"{side} holds the {word} of {of}, and {p.name}'s would replace it (a sidecar is named by the stem "
@@ -529,7 +530,7 @@ def confidence_report(model, inputs: list, names: list[str], vertices: list | No
     elif size < FEW_HELD_OUT:  # a checkpoint of a small run: its percentiles rank among a handful
         line += (f" (ranked among only {size} held-out {c.get('reference', 'spectra')}: a percentile of so few says little;"
                  " a larger validation split gives more)")
-    if c.get("note") and c.get("cycle_residual") is not None:  # rho unlearned: what ranks the inputs instead
+    if _ranked_by_distance(c):  # rho unlearned: what ranks the inputs instead
         line += f"\n  ({c['note']})"
     if len(found) > 1:  # then each input's own numbers, as one input's line gives them
         shown = min(len(found), SHOWN_INPUTS)
@@ -612,10 +613,16 @@ FEW_HELD_OUT = 20
 SHOWN_INPUTS = 10
 
 
+def _ranked_by_distance(found: dict) -> bool:
+    """Whether :meth:`SpectralModel.confidence` ranked a spectrum by its code's distance, rho being
+    unlearned (its ``note`` says so; a point cloud's note is of another kind, and has no residual)."""
+    return found.get("reference") != "point clouds" and bool(found.get("note")) and found.get("cycle_residual") is not None
+
+
 def _beyond_warning(name: str, found: dict, residual: str) -> str:
     """The one line for an input beyond the held-out 99th percentile: what lies beyond it, of what."""
     tail = "it lies outside what the model was trained on, and the answer may be far from the shape"
-    if found.get("reference") != "point clouds" and found.get("note") and found.get("cycle_residual") is not None:
+    if _ranked_by_distance(found):
         dist = found["latent_distance"]
         return (f"{name}: its code lies beyond the 99th percentile of the held-out spectra's distances to the training codes "
                 f"(distance {dist:.3g}; rho is unlearned, so the cycle residual does not rank it): {tail}")
@@ -676,11 +683,9 @@ def _check_out_kind(cls, out) -> None:
                                + (f", {cls.out_text()}" if kind is None else ""))
     if cls.out_kind == "arrays" and suffix != ".npz":
         raise ShapeIOError(f"{out}: expected an .npz path for the {cls.__name__} result, {cls.out_text()}")
-    if cls.out_kind is not None:  # one file: written into a folder that exists
-        _check_folder(out)
 
 
-def _check_folder(path) -> None:
+def check_folder(path) -> None:
     """Refuse, before any work, an output file whose folder does not exist or cannot be written (a
     read-only disk, no permission: found by writing a file there and removing it, since what the
     permission bits say is not what a read-only mount or an ACL does)."""
@@ -706,7 +711,7 @@ def check_figure(path) -> None:
     p = Path(str(path))
     if p.suffix.lower() not in FIGURE_SUFFIXES:
         raise ShapeIOError(f"{path}: expected an image path ({', '.join(FIGURE_SUFFIXES)}) for a figure, got {p.suffix or 'no suffix'}")
-    _check_folder(p)
+    check_folder(p)
 
 
 def _checking_hints(init):
@@ -926,9 +931,9 @@ class Task(abc.ABC):
         if cls.sidecar is not None and cls.out_kind != "arrays" and Path(str(cfg.out)).suffix.lower() in SHAPE_SUFFIXES:
             check_sidecar(cfg.out, cls.sidecar)  # before the work, as Result.save checks it again
         _check_out_kind(cls, cfg.out)
-        _check_folder(str(cfg.out).rstrip("/\\") or cfg.out)  # a file, or a folder of results: where it goes must exist
+        check_folder(str(cfg.out).rstrip("/\\") or cfg.out)  # a file, or a folder of results: where it goes must exist
         if Path(str(cfg.out)).is_dir():  # a folder of results that is there already: it is written into too
-            _check_folder(Path(str(cfg.out)) / "result")
+            check_folder(Path(str(cfg.out)) / "result")
         if cfg.figure:
             check_figure(cfg.figure)
         task = cls.from_config(cfg)

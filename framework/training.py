@@ -61,13 +61,7 @@ def _say_where_last_is(trainer, subcommand: str = "fit") -> None:
     logger's version is fixed: where it finds nothing, Lightning starts from scratch (its choice, so
     that a config can name ``last`` before the first run). Say so in one line, with the newest
     ``last.ckpt`` of earlier runs to give instead."""
-    from lightning.pytorch.callbacks import ModelCheckpoint
-
-    found = set()
-    for cb in trainer.checkpoint_callbacks:
-        if isinstance(cb, ModelCheckpoint):
-            found |= cb._find_last_checkpoints(trainer)
-    if found:
+    if _last_checkpoint(trainer) is not None:
         return
     root = Path(trainer.log_dir).parent if trainer.log_dir else Path(trainer.default_root_dir)
     earlier = sorted(root.glob("*/checkpoints/last*.ckpt"), key=lambda p: p.stat().st_mtime)
@@ -93,9 +87,10 @@ def _last_checkpoint(trainer) -> str | None:
 
 
 def _use_frame_of(datamodule, ckpt: dict) -> None:
-    """Align ``datamodule`` to the frame of the model in ``ckpt`` (its mean shape: ShapeDataModule.use_frame)."""
+    """Align ``datamodule`` to the frame of the model in ``ckpt`` (its mean shape: ShapeDataModule.use_frame),
+    where the data module is one of hearshape's."""
     frame = (ckpt.get("state_dict") or {}).get("mean_shape")
-    if frame is not None:
+    if frame is not None and hasattr(datamodule, "use_frame"):
         datamodule.use_frame(frame.numpy() if hasattr(frame, "numpy") else frame)
 
 
@@ -353,7 +348,7 @@ def make_cli(args: list[str], run: bool = True):
             if str(path) == "last":
                 _say_where_last_is(self.trainer, subcommand)
                 last = _last_checkpoint(self.trainer)
-                if last is not None and hasattr(self.datamodule, "use_frame"):  # the run it resumes has a frame too
+                if last is not None:  # the run it resumes has a frame too
                     _use_frame_of(self.datamodule, read_ckpt(last))
             if path is None and subcommand in ("validate", "test", "predict"):
                 print(f"hearshape: warning: {subcommand} without --ckpt_path runs the model as the config builds it, with "
@@ -364,8 +359,7 @@ def make_cli(args: list[str], run: bool = True):
                 ckpt = ckpt if ckpt is not None else read_ckpt(path)
                 for line in check_ckpt_path(path, self.model, self.datamodule, ckpt=ckpt):
                     print(f"hearshape: warning: {line}", file=sys.stderr)
-                if hasattr(self.datamodule, "use_frame"):  # the model's frame, not this folder's own
-                    _use_frame_of(self.datamodule, ckpt)
+                _use_frame_of(self.datamodule, ckpt)  # the model's frame, not this folder's own
                 epoch, most = ckpt.get("epoch"), self.trainer.max_epochs
                 if subcommand == "fit" and isinstance(epoch, int) and most not in (None, -1) and epoch > most:
                     raise HearshapeError(_past_max_epochs(path, epoch, most))  # Lightning's own refusal comes after its summary
